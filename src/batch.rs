@@ -1,0 +1,160 @@
+//! N environments with one configuration, stepped into flat, caller-visible buffers.
+//! Lanes run in parallel (rayon) above `PARALLEL_THRESHOLD`; each lane owns its generator,
+//! so results do not depend on the thread count or on the batch size.
+
+use crate::env::{EndReason, Env, EnvConfig, StepInfo, StepOutcome};
+use crate::error::{Error, Result};
+use crate::valve::Valves;
+use rayon::prelude::*;
+use std::sync::Arc;
+
+/// Below this many lanes the threads cost more than they save (measured in benches/step.rs).
+pub const PARALLEL_THRESHOLD: usize = 256;
+/// Lanes per rayon task, so that a task is worth scheduling.
+const MIN_LANES_PER_TASK: usize = 64;
+
+/// What happens when a lane's episode ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Autoreset {
+    /// Gymnasium's default: the next step resets the lane and ignores its action.
+    NextStep,
+    /// Stable-baselines3's: the lane resets in the same step; `final_observation` keeps the last one.
+    SameStep,
+    /// The caller resets lanes itself; stepping an ended lane is an error.
+    Disabled,
+}
+
+impl Autoreset {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "next_step" => Ok(Autoreset::NextStep),
+            "same_step" => Ok(Autoreset::SameStep),
+            "disabled" => Ok(Autoreset::Disabled),
+            other => Err(Error::parameter("autoreset_mode", format!("{other:?}"), "\"next_step\", \"same_step\" or \"disabled\"")),
+        }
+    }
+}
+
+/// One lane's result of a batch step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LaneOutcome {
+    pub outcome: StepOutcome,
+    /// Next-step mode: this step reset the lane and ignored its action.
+    pub autoreset: bool,
+}
+
+pub struct Batch {
+    lanes: Vec<Env>,
+    pub autoreset: Autoreset,
+    observation_size: usize,
+    /// Observations after the last step (or reset), lane-major.
+    pub observations: Vec<f32>,
+    /// Same-step mode: the observation that ended each finished lane's episode.
+    pub final_observations: Vec<f32>,
+    pub outcomes: Vec<LaneOutcome>,
+}
+
+impl Batch {
+    pub fn new(num_envs: usize, config: EnvConfig, autoreset: Autoreset) -> Result<Self> {
+        if num_envs == 0 {
+            return Err(Error::parameter("num_envs", 0, ">= 1"));
+        }
+        let observation_size = config.observation_size();
+        let config = Arc::new(config);
+        let first = Env::new(Arc::clone(&config))?;
+        Ok(Batch {
+            lanes: vec![first; num_envs],
+            autoreset,
+            observation_size,
+            observations: vec![0.0; num_envs * observation_size],
+            final_observations: vec![0.0; num_envs * observation_size],
+            outcomes: vec![LaneOutcome::default(); num_envs],
+        })
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.lanes.len()
+    }
+    pub fn observation_size(&self) -> usize {
+        self.observation_size
+    }
+    pub fn lanes(&self) -> &[Env] {
+        &self.lanes
+    }
+    pub fn lane_mut(&mut self, index: usize) -> &mut Env {
+        &mut self.lanes[index]
+    }
+
+    /// Resets every lane whose entry of `seeds` is `Some(_)` or `None` (every lane); lanes with
+    /// `mask[i] == false` are left alone.
+    pub fn reset(&mut self, seeds: &[Option<u64>], mask: Option<&[bool]>) -> Result<()> {
+        if seeds.len() != self.lanes.len() {
+            return Err(Error::parameter("seeds", seeds.len(), format!("one per lane ({})", self.lanes.len())));
+        }
+        let size = self.observation_size;
+        for (index, (lane, observation)) in self.lanes.iter_mut().zip(self.observations.chunks_mut(size)).enumerate() {
+            if mask.is_none_or(|m| m[index]) {
+                let info = lane.reset(seeds[index], observation)?;
+                self.outcomes[index] = LaneOutcome {
+                    outcome: StepOutcome { info, ..StepOutcome::default() },
+                    autoreset: false,
+                };
+            }
+        }
+        Ok(())
+    }
+
+    /// Steps every lane with its valves; results land in `observations`, `outcomes` and
+    /// (same-step mode) `final_observations`.
+    pub fn step(&mut self, actions: &[Valves]) -> Result<()> {
+        if actions.len() != self.lanes.len() {
+            return Err(Error::Action(format!("expected {} valve commands (one per lane), got {}", self.lanes.len(), actions.len())));
+        }
+        let size = self.observation_size;
+        let mode = self.autoreset;
+        let work = |((lane, action), ((observation, final_observation), slot)): (
+            (&mut Env, &Valves),
+            ((&mut [f32], &mut [f32]), &mut LaneOutcome),
+        )|
+         -> Result<()> {
+            *slot = step_lane(lane, *action, observation, final_observation, mode)?;
+            Ok(())
+        };
+        if self.lanes.len() >= PARALLEL_THRESHOLD {
+            self.lanes
+                .par_iter_mut()
+                .zip(actions.par_iter())
+                .zip(
+                    self.observations
+                        .par_chunks_mut(size)
+                        .zip(self.final_observations.par_chunks_mut(size))
+                        .zip(self.outcomes.par_iter_mut()),
+                )
+                .with_min_len(MIN_LANES_PER_TASK)
+                .try_for_each(work)
+        } else {
+            let outputs = self
+                .observations
+                .chunks_mut(size)
+                .zip(self.final_observations.chunks_mut(size))
+                .zip(self.outcomes.iter_mut());
+            self.lanes.iter_mut().zip(actions.iter()).zip(outputs).try_for_each(work)
+        }
+    }
+}
+
+fn step_lane(lane: &mut Env, action: Valves, observation: &mut [f32], final_observation: &mut [f32], mode: Autoreset) -> Result<LaneOutcome> {
+    if lane.is_done() && mode == Autoreset::NextStep {
+        let info: StepInfo = lane.reset(None, observation)?;
+        return Ok(LaneOutcome {
+            outcome: StepOutcome { info, ..StepOutcome::default() },
+            autoreset: true,
+        });
+    }
+    let outcome = lane.step(action, observation)?;
+    if mode == Autoreset::SameStep && outcome.reason != EndReason::None {
+        final_observation.copy_from_slice(observation);
+        lane.reset(None, observation)?;
+    }
+    Ok(LaneOutcome { outcome, autoreset: false })
+}

@@ -1,0 +1,179 @@
+//! The thesis's controllers (MODEL.md section 6), stepping whole batches. They see only what
+//! a real controller sees: the measured angle and the target, plus their own memory.
+
+use crate::error::{check_non_negative, check_positive, Error, Result};
+use crate::valve::Valves;
+
+/// Apparatus logic: outside a band around the target, inflate the muscle that moves the arm
+/// toward the target and vent the other; inside the band, close every valve (hold).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BangBang {
+    /// Half-width of the hold band [rad].
+    pub band: f64,
+}
+
+impl BangBang {
+    pub fn new(band: f64) -> Result<Self> {
+        check_non_negative("band", band)?;
+        Ok(BangBang { band })
+    }
+    pub fn act(&self, measured_angle: f64, target: f64) -> Valves {
+        let error = target - measured_angle;
+        if error > self.band {
+            // theta grows when muscle 1 shortens: fill muscle 1, vent muscle 2.
+            Valves([true, false, false, true])
+        } else if error < -self.band {
+            Valves([false, true, true, false])
+        } else {
+            Valves::default()
+        }
+    }
+}
+
+/// How duty cycles become on/off valve states.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Modulation {
+    /// Each period of `period` control steps, valve j is open for the first round(U_j period) steps;
+    /// duties are sampled at the start of each period (thesis).
+    Pwm { period: u32 },
+    /// First-order sigma-delta: a per-valve accumulator of duty opens the valve when it reaches one.
+    SigmaDelta,
+}
+
+impl Modulation {
+    pub fn parse(name: &str, period: u32) -> Result<Self> {
+        match name {
+            "pwm" => {
+                if period == 0 {
+                    return Err(Error::parameter("pwm_period", 0, ">= 1 control step"));
+                }
+                Ok(Modulation::Pwm { period })
+            }
+            "sigma_delta" => Ok(Modulation::SigmaDelta),
+            other => Err(Error::parameter("modulation", format!("{other:?}"), "\"pwm\" or \"sigma_delta\"")),
+        }
+    }
+}
+
+/// The six gains of the two PIDs, [kp_a, ki_a, kd_a, kp_b, ki_b, kd_b] in units of duty per
+/// rad, per rad s and per rad/s.
+pub type Gains = [f64; 6];
+
+/// Shared settings of a bank of two-PID controllers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PidSettings {
+    /// Controller period [s] (the env's control_dt).
+    pub control_dt: f64,
+    pub modulation: Modulation,
+    /// Time constant of the derivative's first-order low-pass [s]; 0 = unfiltered.
+    pub derivative_filter: f64,
+    /// Anti-windup: |integral of error| is held below this [rad s].
+    pub integral_limit: f64,
+    /// Errors smaller than this [rad] count as zero.
+    pub dead_band: f64,
+}
+
+impl PidSettings {
+    pub fn validate(&self) -> Result<()> {
+        check_positive("control_dt", self.control_dt)?;
+        check_non_negative("derivative_filter", self.derivative_filter)?;
+        check_positive("integral_limit", self.integral_limit)?;
+        check_non_negative("dead_band", self.dead_band)
+    }
+}
+
+/// Memory of one two-PID controller.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PidMemory {
+    integral_a: f64,
+    integral_b: f64,
+    previous_angle: Option<f64>,
+    derivative: f64,
+    /// PWM: steps into the current period, and the duties latched at its start.
+    phase: u32,
+    latched: [f64; 4],
+    /// Sigma-delta accumulators.
+    accumulators: [f64; 4],
+    /// Duty cycles U1..U4 computed on the last call.
+    pub duties: [f64; 4],
+}
+
+/// Thesis Fig. 20 signal mixing: U = [clip(uA), clip(-uB), clip(-uA), clip(uB)] in action order.
+pub fn mix(u_a: f64, u_b: f64) -> [f64; 4] {
+    [u_a.clamp(0.0, 1.0), (-u_b).clamp(0.0, 1.0), (-u_a).clamp(0.0, 1.0), u_b.clamp(0.0, 1.0)]
+}
+
+/// Validates gains: each finite and >= 0 (the mixing already assigns the signs).
+pub fn validate_gains(gains: &Gains) -> Result<()> {
+    const NAMES: [&str; 6] = ["kp_a", "ki_a", "kd_a", "kp_b", "ki_b", "kd_b"];
+    for (name, value) in NAMES.iter().zip(gains) {
+        check_non_negative(&format!("gains.{name}"), *value)?;
+    }
+    Ok(())
+}
+
+impl PidMemory {
+    /// One controller period: the duties from the error, then the valve states.
+    pub fn act(&mut self, gains: &Gains, settings: &PidSettings, measured_angle: f64, target: f64) -> Valves {
+        let dt = settings.control_dt;
+        let mut error = target - measured_angle;
+        if error.abs() < settings.dead_band {
+            error = 0.0;
+        }
+        // Derivative on the measurement (no kick when the target steps), low-pass filtered.
+        let raw = match self.previous_angle {
+            Some(previous) => -(measured_angle - previous) / dt,
+            None => 0.0,
+        };
+        self.previous_angle = Some(measured_angle);
+        let smoothing = dt / (settings.derivative_filter + dt);
+        self.derivative += smoothing * (raw - self.derivative);
+
+        let limit = settings.integral_limit;
+        let output = |kp: f64, ki: f64, kd: f64, integral: f64| kp * error + ki * integral + kd * self.derivative;
+        let integrate = |integral: &mut f64, kp: f64, ki: f64, kd: f64| {
+            let candidate = (*integral + error * dt).clamp(-limit, limit);
+            // Conditional integration: do not wind further into a saturated output.
+            let saturated = output(kp, ki, kd, candidate).abs() > 1.0 && error * output(kp, ki, kd, candidate) > 0.0;
+            if !saturated {
+                *integral = candidate;
+            }
+        };
+        let mut integral_a = self.integral_a;
+        let mut integral_b = self.integral_b;
+        integrate(&mut integral_a, gains[0], gains[1], gains[2]);
+        integrate(&mut integral_b, gains[3], gains[4], gains[5]);
+        self.integral_a = integral_a;
+        self.integral_b = integral_b;
+        let u_a = output(gains[0], gains[1], gains[2], integral_a);
+        let u_b = output(gains[3], gains[4], gains[5], integral_b);
+        self.duties = mix(u_a, u_b);
+        self.modulate(settings.modulation)
+    }
+
+    fn modulate(&mut self, modulation: Modulation) -> Valves {
+        let mut valves = Valves::default();
+        match modulation {
+            Modulation::Pwm { period } => {
+                if self.phase == 0 {
+                    self.latched = self.duties;
+                }
+                for (j, open) in valves.0.iter_mut().enumerate() {
+                    let on_steps = (self.latched[j] * period as f64).round() as u32;
+                    *open = self.phase < on_steps;
+                }
+                self.phase = (self.phase + 1) % period;
+            }
+            Modulation::SigmaDelta => {
+                for (j, open) in valves.0.iter_mut().enumerate() {
+                    self.accumulators[j] += self.duties[j];
+                    *open = self.accumulators[j] >= 1.0;
+                    if *open {
+                        self.accumulators[j] -= 1.0;
+                    }
+                }
+            }
+        }
+        valves
+    }
+}

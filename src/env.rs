@@ -1,0 +1,280 @@
+//! One environment: a simulator, a target, the observation and the reward.
+//! `reset(seed)` / `step(valves)` write the observation into a caller's buffer, so the
+//! single env and every lane of a batch run exactly this code.
+
+use crate::error::{Error, Result};
+use crate::randomize::Randomization;
+use crate::rig::{Noise, Rig};
+use crate::sensor::Measurement;
+use crate::simulator::{generator, standard_litres, Generator, Simulator};
+use crate::task::{RewardTerms, RewardWeights, Target};
+use crate::valve::{ValveModel, Valves};
+use rand::RngCore;
+use std::sync::Arc;
+
+/// Observation scales, fixed so that one policy reads every rig alike.
+pub const ANGLE_SCALE: f64 = 0.5; // [rad]
+pub const VELOCITY_SCALE: f64 = 5.0; // [rad/s]
+pub const PRESSURE_SCALE: f64 = 500e3; // [Pa]
+/// Entries before the optional target preview.
+pub const OBSERVATION_BASE_SIZE: usize = 10;
+/// Weight of the newest finite difference in the velocity estimate (first-order low-pass).
+const VELOCITY_SMOOTHING: f64 = 0.5;
+
+/// Everything that is the same for every lane of a batch.
+#[derive(Debug, Clone)]
+pub struct EnvConfig {
+    pub rig: Rig,
+    pub valve_model: ValveModel,
+    pub noise: Noise,
+    pub control_dt: f64,
+    pub substep: f64,
+    pub episode_steps: usize,
+    pub target: Target,
+    pub reward: RewardWeights,
+    pub randomization: Option<Randomization>,
+    pub preview_steps: usize,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig {
+            rig: Rig::default(),
+            valve_model: ValveModel::Ramp,
+            noise: Noise::default(),
+            control_dt: 0.01,
+            substep: 0.001,
+            episode_steps: 1000,
+            target: Target::RandomSteps { hold: 1.0, fraction: 0.625 },
+            reward: RewardWeights::default(),
+            randomization: None,
+            preview_steps: 0,
+        }
+    }
+}
+
+impl EnvConfig {
+    pub fn observation_size(&self) -> usize {
+        OBSERVATION_BASE_SIZE + self.preview_steps
+    }
+}
+
+/// Why an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(i8)]
+pub enum EndReason {
+    #[default]
+    None = 0,
+    TimeLimit = 1,
+    NumericalError = 2,
+}
+
+impl EndReason {
+    pub fn name(self) -> Option<&'static str> {
+        match self {
+            EndReason::None => None,
+            EndReason::TimeLimit => Some("time_limit"),
+            EndReason::NumericalError => Some("numerical_error"),
+        }
+    }
+}
+
+/// Truth and costs of one step (the env's `info`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepInfo {
+    pub theta: f64,
+    pub omega: f64,
+    pub pressure1: f64,
+    pub pressure2: f64,
+    pub target: f64,
+    pub abs_error: f64,
+    /// Air used this episode [standard litres].
+    pub air_used: f64,
+    pub valve_switches: u32,
+    pub terms: RewardTerms,
+    pub episode_return: f64,
+    pub episode_length: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepOutcome {
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub reason: EndReason,
+    pub info: StepInfo,
+}
+
+#[derive(Debug, Clone)]
+pub struct Env {
+    config: Arc<EnvConfig>,
+    simulator: Simulator,
+    /// The episode-level generator: rigs, targets, and the seed of each episode's sensor noise.
+    rng: Generator,
+    targets: Vec<f64>,
+    step_index: usize,
+    measurement: Measurement,
+    previous_angle: f64,
+    velocity: f64,
+    episode_return: f64,
+    done: bool,
+}
+
+impl Env {
+    pub fn new(config: Arc<EnvConfig>) -> Result<Self> {
+        if config.episode_steps == 0 {
+            return Err(Error::parameter("episode_steps", 0, ">= 1"));
+        }
+        if let Some(randomization) = &config.randomization {
+            randomization.validate()?;
+        }
+        let simulator = Simulator::new(&config.rig, config.valve_model, config.noise, config.control_dt, config.substep, Some(0))?;
+        Ok(Env {
+            config,
+            simulator,
+            rng: generator(None),
+            targets: Vec::new(),
+            step_index: 0,
+            measurement: Measurement::default(),
+            previous_angle: 0.0,
+            velocity: 0.0,
+            episode_return: 0.0,
+            done: true,
+        })
+    }
+
+    pub fn config(&self) -> &EnvConfig {
+        &self.config
+    }
+    pub fn simulator(&self) -> &Simulator {
+        &self.simulator
+    }
+    pub fn step_index(&self) -> usize {
+        self.step_index
+    }
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+    pub fn targets(&self) -> &[f64] {
+        &self.targets[..self.config.episode_steps]
+    }
+    /// The smaller stop magnitude of the current rig [rad]; scales the tracking reward.
+    pub fn stop_angle(&self) -> f64 {
+        self.simulator.geometry.theta_max.min(-self.simulator.geometry.theta_min)
+    }
+
+    /// Starts an episode. A seed restarts the episode generator; without one it continues,
+    /// so a sequence of unseeded resets is reproducible from the first seed.
+    pub fn reset(&mut self, seed: Option<u64>, observation: &mut [f32]) -> Result<StepInfo> {
+        if let Some(seed) = seed {
+            self.rng = generator(Some(seed));
+        }
+        let config = Arc::clone(&self.config);
+        if let Some(randomization) = &config.randomization {
+            let (rig, noise) = randomization.sample(&config.rig, &config.noise, &mut self.rng)?;
+            let geometry = rig.geometry()?;
+            if config.valve_model == ValveModel::Orifice && rig.valve_delay > config.control_dt {
+                return Err(Error::parameter("Rig.valve_delay", rig.valve_delay, "<= control_dt"));
+            }
+            self.simulator.set_rig(geometry, noise);
+        }
+        let stop_angle = self.stop_angle();
+        let count = config.episode_steps + config.preview_steps + 1;
+        config.target.generate(count, config.control_dt, stop_angle, &mut self.rng, &mut self.targets);
+        let noise_seed = self.rng.next_u64();
+        self.measurement = self.simulator.reset(Some(noise_seed));
+        self.step_index = 0;
+        self.previous_angle = self.measurement.angle;
+        self.velocity = 0.0;
+        self.episode_return = 0.0;
+        self.done = false;
+        self.write_observation(observation);
+        let state = self.simulator.state;
+        Ok(StepInfo {
+            theta: state.theta,
+            omega: state.omega,
+            pressure1: state.pressure1,
+            pressure2: state.pressure2,
+            target: self.targets[0],
+            abs_error: (self.targets[0] - state.theta).abs(),
+            ..StepInfo::default()
+        })
+    }
+
+    /// Applies `valves` for one control step. Stepping a finished episode is an error.
+    pub fn step(&mut self, valves: Valves, observation: &mut [f32]) -> Result<StepOutcome> {
+        if self.done {
+            return Err(Error::Usage("step() called on an episode that has ended (or never started); call reset() first".into()));
+        }
+        let previous_valves = self.simulator.valves;
+        let air_before = self.simulator.state.air_mass;
+        self.measurement = self.simulator.step(valves);
+        let target = self.targets[self.step_index];
+        self.step_index += 1;
+        let state = self.simulator.state;
+        let switches = valves.switches_from(&previous_valves);
+        let (reward, terms, reason) = if state.is_finite() {
+            let raw_velocity = (self.measurement.angle - self.previous_angle) / self.config.control_dt;
+            self.velocity += VELOCITY_SMOOTHING * (raw_velocity - self.velocity);
+            self.previous_angle = self.measurement.angle;
+            let air_litres = standard_litres(state.air_mass - air_before);
+            let terms = RewardTerms::compute(&self.config.reward, (target - state.theta).abs(), self.stop_angle(), switches, air_litres);
+            let reason = if self.step_index >= self.config.episode_steps { EndReason::TimeLimit } else { EndReason::None };
+            (terms.total(), terms, reason)
+        } else {
+            // A non-finite state must not leak into a training batch: end the episode with a
+            // zero reward and a finite observation; the autoreset gives a fresh state.
+            (0.0, RewardTerms::default(), EndReason::NumericalError)
+        };
+        self.episode_return += reward;
+        self.done = reason != EndReason::None;
+        self.write_observation(observation);
+        Ok(StepOutcome {
+            reward,
+            terminated: reason == EndReason::NumericalError,
+            truncated: reason == EndReason::TimeLimit,
+            reason,
+            info: StepInfo {
+                theta: state.theta,
+                omega: state.omega,
+                pressure1: state.pressure1,
+                pressure2: state.pressure2,
+                target,
+                abs_error: (target - state.theta).abs(),
+                air_used: self.simulator.air_used(),
+                valve_switches: switches,
+                terms,
+                episode_return: self.episode_return,
+                episode_length: self.step_index,
+            },
+        })
+    }
+
+    fn write_observation(&self, observation: &mut [f32]) {
+        let m = &self.measurement;
+        let next_target = self.targets[self.step_index];
+        let angle = ANGLE_SCALE.recip();
+        let entries = [
+            m.angle * angle,
+            next_target * angle,
+            (next_target - m.angle) * angle,
+            self.velocity / VELOCITY_SCALE,
+            m.pressure1 / PRESSURE_SCALE,
+            m.pressure2 / PRESSURE_SCALE,
+        ];
+        for (slot, value) in observation.iter_mut().zip(entries) {
+            *slot = if value.is_finite() { value as f32 } else { 0.0 };
+        }
+        for (i, open) in self.simulator.valves.0.iter().enumerate() {
+            observation[6 + i] = if *open { 1.0 } else { 0.0 };
+        }
+        for k in 0..self.config.preview_steps {
+            observation[OBSERVATION_BASE_SIZE + k] = (self.targets[self.step_index + 1 + k] * angle) as f32;
+        }
+    }
+
+    /// Test hook: poisons the state so that the next step ends with a numerical error.
+    pub fn force_nonfinite(&mut self) {
+        self.simulator.state.theta = f64::NAN;
+    }
+}

@@ -1,0 +1,63 @@
+//! One error type for the whole crate. Every variant names what was wrong so
+//! that a user can fix their input without reading the source.
+
+use thiserror::Error;
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum Error {
+    /// A parameter is out of its valid range (or not finite).
+    #[error("{field} = {value} is invalid: must be {allowed}")]
+    Parameter {
+        field: String,
+        value: String,
+        allowed: String,
+    },
+    /// A valve command or action is malformed.
+    #[error("invalid action: {0}")]
+    Action(String),
+    /// A target (reference trajectory) specification is malformed.
+    #[error("invalid target: {0}")]
+    Target(String),
+    /// The environment was used out of order (for example stepped after the episode ended).
+    #[error("{0}")]
+    Usage(String),
+}
+
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl Error {
+    pub fn parameter(field: impl Into<String>, value: impl std::fmt::Display, allowed: impl Into<String>) -> Self {
+        Error::Parameter {
+            field: field.into(),
+            value: value.to_string(),
+            allowed: allowed.into(),
+        }
+    }
+}
+
+/// Checks that `value` is finite and strictly positive.
+pub fn check_positive(field: &str, value: f64) -> Result<()> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::parameter(field, value, "finite and > 0"))
+    }
+}
+
+/// Checks that `value` is finite and not negative.
+pub fn check_non_negative(field: &str, value: f64) -> Result<()> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::parameter(field, value, "finite and >= 0"))
+    }
+}
+
+/// Checks `low < value < high` (open interval) and finiteness.
+pub fn check_open_interval(field: &str, value: f64, low: f64, high: f64) -> Result<()> {
+    if value.is_finite() && value > low && value < high {
+        Ok(())
+    } else {
+        Err(Error::parameter(field, value, format!("finite and in ({low}, {high})")))
+    }
+}

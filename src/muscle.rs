@@ -1,0 +1,167 @@
+//! One McKibben muscle: braid geometry and force laws (thesis Eqs. 1, 10, 13-15, 18).
+//!
+//! Pure functions of the muscle's parameters, its length L [m] and gauge pressure P [Pa].
+//! Braid strands are inextensible, so the braid length `b` and number of turns `n`
+//! are constants of the muscle; everything else follows from them.
+
+use crate::error::{check_open_interval, check_positive, Error, Result};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// The largest braid angle a McKibben muscle can reach, arctan(sqrt 2) [rad] (54.7356 deg):
+/// at this angle the ideal force vanishes (Eq. 18).
+pub const MAX_BRAID_ANGLE: f64 = 0.955_316_618_124_509_3;
+
+/// Which force law to use for the muscle tension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ForceModel {
+    /// Eq. 10: ideal force plus the bladder's hoop and axial elasticity (Kothera et al.).
+    Thesis,
+    /// Eq. 1: the ideal, lossless braid.
+    Ideal,
+}
+
+impl ForceModel {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "thesis" => Ok(ForceModel::Thesis),
+            "ideal" => Ok(ForceModel::Ideal),
+            other => Err(Error::parameter("Rig.force_model", format!("{other:?}"), "\"thesis\" or \"ideal\"")),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            ForceModel::Thesis => "thesis",
+            ForceModel::Ideal => "ideal",
+        }
+    }
+}
+
+/// Parameters of one muscle (thesis Table 1 defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Muscle {
+    /// Unpressurised length L0 [m]; > 0.
+    pub rest_length: f64,
+    /// Unpressurised radius R0 [m]; > 0.
+    pub rest_radius: f64,
+    /// Bladder wall thickness t [m]; 0 < t < rest_radius.
+    pub wall_thickness: f64,
+    /// Braid angle at rest, measured from the muscle axis [rad]; 0 < a0 < 54.7356 deg.
+    pub rest_braid_angle: f64,
+    /// Young's modulus of the bladder E_R [Pa]; > 0.
+    pub bladder_modulus: f64,
+}
+
+impl Default for Muscle {
+    fn default() -> Self {
+        Muscle {
+            rest_length: 0.14,
+            rest_radius: 0.005,
+            wall_thickness: 0.001,
+            rest_braid_angle: 20.0_f64.to_radians(),
+            bladder_modulus: 1.0e6,
+        }
+    }
+}
+
+/// Constants derived once from a `Muscle`, so the force law costs a handful of flops.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MuscleGeometry {
+    pub rest_length: f64,
+    pub rest_radius: f64,
+    /// Braid length b = L0 / cos(a0) [m].
+    pub braid_length: f64,
+    /// Braid turns n = b sin(a0) / (2 pi R0).
+    pub turns: f64,
+    /// Bladder volume V_b = pi R0^2 L0 [m^3], held constant (thesis).
+    pub bladder_volume: f64,
+    /// 1 / (4 pi n^2) [1/1], shared by Eq. 1 and the volume law.
+    inverse_four_pi_n2: f64,
+    /// E_R t / (2 pi n^2) [N/m^3 * m ... ] coefficient of the hoop term of Eq. 10.
+    hoop_coefficient: f64,
+    /// E_R V_b [N m]: coefficient of the axial term of Eq. 10.
+    axial_coefficient: f64,
+    bladder_modulus: f64,
+}
+
+impl Muscle {
+    /// Validates every field; the error names the field, the value and the range.
+    pub fn validate(&self, name: &str) -> Result<()> {
+        check_positive(&format!("{name}.rest_length"), self.rest_length)?;
+        check_positive(&format!("{name}.rest_radius"), self.rest_radius)?;
+        check_open_interval(&format!("{name}.wall_thickness"), self.wall_thickness, 0.0, self.rest_radius)?;
+        check_open_interval(&format!("{name}.rest_braid_angle"), self.rest_braid_angle, 0.0, MAX_BRAID_ANGLE)?;
+        check_positive(&format!("{name}.bladder_modulus"), self.bladder_modulus)?;
+        Ok(())
+    }
+
+    pub fn geometry(&self) -> MuscleGeometry {
+        let braid_length = self.rest_length / self.rest_braid_angle.cos();
+        let turns = braid_length * self.rest_braid_angle.sin() / (2.0 * PI * self.rest_radius);
+        let bladder_volume = PI * self.rest_radius * self.rest_radius * self.rest_length;
+        MuscleGeometry {
+            rest_length: self.rest_length,
+            rest_radius: self.rest_radius,
+            braid_length,
+            turns,
+            bladder_volume,
+            inverse_four_pi_n2: 1.0 / (4.0 * PI * turns * turns),
+            hoop_coefficient: self.bladder_modulus * self.wall_thickness / (2.0 * PI * turns * turns),
+            axial_coefficient: self.bladder_modulus * bladder_volume,
+            bladder_modulus: self.bladder_modulus,
+        }
+    }
+}
+
+impl MuscleGeometry {
+    /// Shortest admissible length, b / sqrt(3), where the ideal force vanishes (Eq. 18) [m].
+    pub fn min_length(&self) -> f64 {
+        self.braid_length / 3.0_f64.sqrt()
+    }
+
+    /// Radius at length L, sqrt(b^2 - L^2) / (2 pi n) (Eqs. 14-15) [m].
+    pub fn radius(&self, length: f64) -> f64 {
+        (self.braid_length * self.braid_length - length * length).sqrt() / (2.0 * PI * self.turns)
+    }
+
+    /// Enclosed volume V(L) = L (b^2 - L^2) / (4 pi n^2) [m^3].
+    pub fn volume(&self, length: f64) -> f64 {
+        length * (self.braid_length * self.braid_length - length * length) * self.inverse_four_pi_n2
+    }
+
+    /// dV/dL = (b^2 - 3 L^2) / (4 pi n^2) [m^2].
+    pub fn volume_slope(&self, length: f64) -> f64 {
+        (self.braid_length * self.braid_length - 3.0 * length * length) * self.inverse_four_pi_n2
+    }
+
+    /// Ideal tension, Eq. 1: P (3 L^2 - b^2) / (4 pi n^2) [N].
+    pub fn ideal_force(&self, pressure: f64, length: f64) -> f64 {
+        pressure * (3.0 * length * length - self.braid_length * self.braid_length) * self.inverse_four_pi_n2
+    }
+
+    /// Tension of the thesis model, Eq. 10 [N]; may be negative (the muscle would push).
+    pub fn thesis_force(&self, pressure: f64, length: f64) -> f64 {
+        let hoop = self.hoop_coefficient * length * length * (1.0 / self.rest_radius - 1.0 / self.radius(length));
+        let axial = self.axial_coefficient * (1.0 / self.rest_length - 1.0 / length);
+        self.ideal_force(pressure, length) - hoop + axial
+    }
+
+    /// Tension of the chosen model, unclamped [N].
+    pub fn force(&self, model: ForceModel, pressure: f64, length: f64) -> f64 {
+        match model {
+            ForceModel::Thesis => self.thesis_force(pressure, length),
+            ForceModel::Ideal => self.ideal_force(pressure, length),
+        }
+    }
+
+    /// Force on the cord: a muscle pulls and cannot push, so max(F, 0) [N].
+    pub fn cord_force(&self, model: ForceModel, pressure: f64, length: f64) -> f64 {
+        self.force(model, pressure, length).max(0.0)
+    }
+
+    pub fn bladder_modulus(&self) -> f64 {
+        self.bladder_modulus
+    }
+}

@@ -1,0 +1,177 @@
+//! Domain randomisation (MODEL.md section 8): distributions of rigs and sensor noise.
+
+use crate::error::{Error, Result};
+use crate::muscle::Muscle;
+use crate::rig::{Noise, Rig};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// A closed interval `[low, high]` sampled uniformly.
+pub type Range = (f64, f64);
+
+/// Ranges of the randomised parameters; every sample passes `Rig::geometry` (re-drawn until it does).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Randomization {
+    /// Rest length L0 [m], drawn per pair.
+    pub rest_length: Range,
+    /// Rest radius R0 [m].
+    pub rest_radius: Range,
+    /// Rest braid angle [rad].
+    pub rest_braid_angle: Range,
+    /// Bladder wall thickness [m]; samples at or above the radius are re-drawn.
+    pub wall_thickness: Range,
+    /// Bladder modulus [Pa].
+    pub bladder_modulus: Range,
+    /// Manufacturing spread: each muscle's fields are scaled by 1 + U(-mismatch, mismatch), independently.
+    pub mismatch: f64,
+    /// Precontraction e0 [-].
+    pub precontraction: Range,
+    /// Stop angle theta_max [rad]; sets pulley_radius = e0 min(L0_1, L0_2) / theta_max.
+    pub stop_angle: Range,
+    /// Inertia J [kg m^2].
+    pub inertia: Range,
+    /// Damping B [N m s/rad].
+    pub damping: Range,
+    /// Supply pressure [Pa]; initial_pressure is half of it.
+    pub supply_pressure: Range,
+    /// fill_rate and vent_rate, drawn independently [Pa/s].
+    pub valve_rate: Range,
+    /// Sonic conductance [m^3/(s Pa)].
+    pub sonic_conductance: Range,
+    /// Factor on both noise standard deviations of the base noise [-].
+    pub noise_scale: Range,
+}
+
+impl Default for Randomization {
+    fn default() -> Self {
+        Randomization {
+            rest_length: (0.10, 0.25),
+            rest_radius: (0.004, 0.020),
+            rest_braid_angle: (18.0_f64.to_radians(), 32.0_f64.to_radians()),
+            wall_thickness: (0.0005, 0.002),
+            bladder_modulus: (0.5e6, 3.0e6),
+            mismatch: 0.03,
+            precontraction: (0.06, 0.10),
+            stop_angle: (0.45, 0.70),
+            inertia: (0.05, 0.2),
+            damping: (0.4, 1.2),
+            supply_pressure: (400e3, 600e3),
+            valve_rate: (0.6e6, 1.5e6),
+            sonic_conductance: (0.5e-9, 2.0e-9),
+            noise_scale: (0.5, 2.0),
+        }
+    }
+}
+
+/// Draws beyond this many invalid rigs in a row mean the ranges admit (almost) no valid rig.
+const MAX_DRAWS: usize = 10_000;
+
+fn draw(rng: &mut impl Rng, range: Range) -> f64 {
+    if range.0 == range.1 {
+        range.0
+    } else {
+        rng.random_range(range.0..=range.1)
+    }
+}
+
+impl Randomization {
+    fn ranges(&self) -> [(&'static str, Range); 13] {
+        [
+            ("rest_length", self.rest_length),
+            ("rest_radius", self.rest_radius),
+            ("rest_braid_angle", self.rest_braid_angle),
+            ("wall_thickness", self.wall_thickness),
+            ("bladder_modulus", self.bladder_modulus),
+            ("precontraction", self.precontraction),
+            ("stop_angle", self.stop_angle),
+            ("inertia", self.inertia),
+            ("damping", self.damping),
+            ("supply_pressure", self.supply_pressure),
+            ("valve_rate", self.valve_rate),
+            ("sonic_conductance", self.sonic_conductance),
+            ("noise_scale", self.noise_scale),
+        ]
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        for (name, (low, high)) in self.ranges() {
+            if !(low.is_finite() && high.is_finite()) {
+                return Err(Error::parameter(format!("Randomization.{name}"), format!("({low}, {high})"), "finite bounds"));
+            }
+            if low > high {
+                return Err(Error::parameter(format!("Randomization.{name}"), format!("({low}, {high})"), "low <= high"));
+            }
+            let allows_zero = matches!(name, "damping" | "noise_scale");
+            if low < 0.0 || (low == 0.0 && !allows_zero) {
+                return Err(Error::parameter(
+                    format!("Randomization.{name}"),
+                    format!("({low}, {high})"),
+                    if allows_zero { "bounds >= 0" } else { "bounds > 0" },
+                ));
+            }
+        }
+        if !(self.mismatch.is_finite() && (0.0..0.5).contains(&self.mismatch)) {
+            return Err(Error::parameter("Randomization.mismatch", self.mismatch, "in [0, 0.5)"));
+        }
+        Ok(())
+    }
+
+    /// One rig and noise; `base` supplies every field not randomised (force model, orifice constants...).
+    pub fn sample(&self, base: &Rig, base_noise: &Noise, rng: &mut impl Rng) -> Result<(Rig, Noise)> {
+        for _ in 0..MAX_DRAWS {
+            let rig = self.draw_rig(base, rng);
+            let scale = draw(rng, self.noise_scale);
+            if rig.geometry().is_ok() {
+                let noise = Noise {
+                    angle_noise: base_noise.angle_noise * scale,
+                    pressure_noise: base_noise.pressure_noise * scale,
+                    ..*base_noise
+                };
+                return Ok((rig, noise));
+            }
+        }
+        Err(Error::parameter(
+            "Randomization",
+            "these ranges",
+            format!("ranges that give a valid rig (none in {MAX_DRAWS} draws)"),
+        ))
+    }
+
+    fn draw_rig(&self, base: &Rig, rng: &mut impl Rng) -> Rig {
+        let pair = Muscle {
+            rest_length: draw(rng, self.rest_length),
+            rest_radius: draw(rng, self.rest_radius),
+            rest_braid_angle: draw(rng, self.rest_braid_angle),
+            wall_thickness: draw(rng, self.wall_thickness),
+            bladder_modulus: draw(rng, self.bladder_modulus),
+        };
+        let mut spread = |value: f64| value * (1.0 + draw(rng, (-self.mismatch, self.mismatch)));
+        let mut mismatched = |m: &Muscle| Muscle {
+            rest_length: spread(m.rest_length),
+            rest_radius: spread(m.rest_radius),
+            rest_braid_angle: spread(m.rest_braid_angle),
+            wall_thickness: spread(m.wall_thickness),
+            bladder_modulus: spread(m.bladder_modulus),
+        };
+        let muscle1 = mismatched(&pair);
+        let muscle2 = mismatched(&pair);
+        let precontraction = draw(rng, self.precontraction);
+        let stop_angle = draw(rng, self.stop_angle);
+        let supply_pressure = draw(rng, self.supply_pressure);
+        Rig {
+            muscle1,
+            muscle2,
+            pulley_radius: precontraction * muscle1.rest_length.min(muscle2.rest_length) / stop_angle,
+            inertia: draw(rng, self.inertia),
+            damping: draw(rng, self.damping),
+            precontraction,
+            supply_pressure,
+            initial_pressure: 0.5 * supply_pressure,
+            fill_rate: draw(rng, self.valve_rate),
+            vent_rate: draw(rng, self.valve_rate),
+            sonic_conductance: draw(rng, self.sonic_conductance),
+            ..*base
+        }
+    }
+}

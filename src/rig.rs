@@ -1,0 +1,232 @@
+//! The apparatus: two muscles on a pulley, the joint, the air supply and the valves
+//! (MODEL.md sections 2-3), plus sensor noise (section 4). Parameters are validated
+//! once here; the derived constants in `RigGeometry` are what the integrator uses.
+
+use crate::error::{check_non_negative, check_open_interval, check_positive, Error, Result};
+use crate::muscle::{ForceModel, Muscle, MuscleGeometry};
+use serde::{Deserialize, Serialize};
+
+/// Gas constant of dry air R_air [J/(kg K)].
+pub const AIR_GAS_CONSTANT: f64 = 287.05;
+/// Reference density of air at standard conditions rho0 [kg/m^3] (ISO 6358); one standard
+/// litre of air has mass rho0 / 1000 kg.
+pub const REFERENCE_DENSITY: f64 = 1.185;
+/// Reference temperature T0 [K] (ISO 6358).
+pub const REFERENCE_TEMPERATURE: f64 = 293.15;
+
+/// Parameters of the muscle pair on its pulley, the supply and the valves.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Rig {
+    pub muscle1: Muscle,
+    pub muscle2: Muscle,
+    /// Pulley radius Rp [m]; > 0 (assumed 0.02).
+    pub pulley_radius: f64,
+    /// Moment of inertia J of pulley and arm [kg m^2]; > 0 (thesis: 0.1).
+    pub inertia: f64,
+    /// Viscous joint damping B [N m s/rad]; >= 0 (assumed 0.8).
+    pub damping: f64,
+    /// Contraction e0 of both muscles at theta = 0; 0 < e0 < 1 (assumed 0.08).
+    pub precontraction: f64,
+    /// Tank gauge pressure Ps [Pa]; > 0 (assumed 500 kPa).
+    pub supply_pressure: f64,
+    /// Gauge pressure of both muscles at reset [Pa]; in [0, supply_pressure] (assumed 250 kPa).
+    pub initial_pressure: f64,
+    pub force_model: ForceModel,
+    /// Ramp valve model: pressure rise rate with the inlet open [Pa/s]; > 0.
+    pub fill_rate: f64,
+    /// Ramp valve model: pressure fall rate with the exhaust open [Pa/s]; > 0.
+    pub vent_rate: f64,
+    /// Orifice model: ISO 6358 sonic conductance C [m^3/(s Pa)]; > 0.
+    pub sonic_conductance: f64,
+    /// Orifice model: critical pressure ratio b_c; 0 < b_c < laminar_ratio.
+    pub critical_ratio: f64,
+    /// Orifice model: pressure ratio above which flow is laminar (linear in 1 - r); b_c < r_lam < 1.
+    pub laminar_ratio: f64,
+    /// Orifice model: polytropic index kappa of the chamber air; 1 <= kappa <= 1.4.
+    pub polytropic_index: f64,
+    /// Orifice model: tubing volume added to each muscle's chamber [m^3]; >= 0.
+    pub dead_volume: f64,
+    /// Orifice model: air temperature T [K]; > 0.
+    pub temperature: f64,
+    /// Orifice model: atmospheric pressure [Pa absolute]; > 0.
+    pub atmosphere: f64,
+    /// Orifice model: dead time between a valve command and the valve moving [s]; 0 <= delay <= control_dt.
+    pub valve_delay: f64,
+}
+
+impl Default for Rig {
+    fn default() -> Self {
+        Rig {
+            muscle1: Muscle::default(),
+            muscle2: Muscle::default(),
+            pulley_radius: 0.02,
+            inertia: 0.1,
+            damping: 0.8,
+            precontraction: 0.08,
+            supply_pressure: 500e3,
+            initial_pressure: 250e3,
+            force_model: ForceModel::Thesis,
+            fill_rate: 1.0e6,
+            vent_rate: 1.0e6,
+            sonic_conductance: 1.0e-9,
+            critical_ratio: 0.3,
+            laminar_ratio: 0.999,
+            polytropic_index: 1.2,
+            dead_volume: 10e-6,
+            temperature: 293.15,
+            atmosphere: 101_325.0,
+            valve_delay: 0.0,
+        }
+    }
+}
+
+/// Constants derived from a validated `Rig`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigGeometry {
+    pub rig: Rig,
+    pub muscle1: MuscleGeometry,
+    pub muscle2: MuscleGeometry,
+    /// Joint stop where muscle 1 reaches its rest length, -e0 L0_1 / Rp [rad].
+    pub theta_min: f64,
+    /// Joint stop where muscle 2 reaches its rest length, +e0 L0_2 / Rp [rad].
+    pub theta_max: f64,
+    /// Length of each muscle at theta = 0: L0 (1 - e0) [m].
+    pub neutral_length1: f64,
+    pub neutral_length2: f64,
+}
+
+impl Rig {
+    /// Validates every field and the range of motion, and derives the constants.
+    pub fn geometry(&self) -> Result<RigGeometry> {
+        self.muscle1.validate("Rig.muscle1")?;
+        self.muscle2.validate("Rig.muscle2")?;
+        check_positive("Rig.pulley_radius", self.pulley_radius)?;
+        check_positive("Rig.inertia", self.inertia)?;
+        check_non_negative("Rig.damping", self.damping)?;
+        check_open_interval("Rig.precontraction", self.precontraction, 0.0, 1.0)?;
+        check_positive("Rig.supply_pressure", self.supply_pressure)?;
+        if !(self.initial_pressure.is_finite()
+            && self.initial_pressure >= 0.0
+            && self.initial_pressure <= self.supply_pressure)
+        {
+            return Err(Error::parameter(
+                "Rig.initial_pressure",
+                self.initial_pressure,
+                format!("in [0, supply_pressure = {}]", self.supply_pressure),
+            ));
+        }
+        check_positive("Rig.fill_rate", self.fill_rate)?;
+        check_positive("Rig.vent_rate", self.vent_rate)?;
+        check_positive("Rig.sonic_conductance", self.sonic_conductance)?;
+        check_open_interval("Rig.critical_ratio", self.critical_ratio, 0.0, 1.0)?;
+        check_open_interval("Rig.laminar_ratio", self.laminar_ratio, self.critical_ratio, 1.0)?;
+        if !(self.polytropic_index.is_finite() && (1.0..=1.4).contains(&self.polytropic_index)) {
+            return Err(Error::parameter("Rig.polytropic_index", self.polytropic_index, "in [1.0, 1.4]"));
+        }
+        check_non_negative("Rig.dead_volume", self.dead_volume)?;
+        check_positive("Rig.temperature", self.temperature)?;
+        check_positive("Rig.atmosphere", self.atmosphere)?;
+        check_non_negative("Rig.valve_delay", self.valve_delay)?;
+
+        let muscle1 = self.muscle1.geometry();
+        let muscle2 = self.muscle2.geometry();
+        let theta_min = -self.precontraction * self.muscle1.rest_length / self.pulley_radius;
+        let theta_max = self.precontraction * self.muscle2.rest_length / self.pulley_radius;
+        let geometry = RigGeometry {
+            rig: *self,
+            muscle1,
+            muscle2,
+            theta_min,
+            theta_max,
+            neutral_length1: self.muscle1.rest_length * (1.0 - self.precontraction),
+            neutral_length2: self.muscle2.rest_length * (1.0 - self.precontraction),
+        };
+        // Lengths are monotonic in theta, so the extremes of the stop range bound them.
+        for (name, muscle, theta) in [
+            ("muscle1", &muscle1, theta_max),
+            ("muscle2", &muscle2, theta_min),
+        ] {
+            let (length1, length2) = geometry.lengths(theta);
+            let length = if name == "muscle1" { length1 } else { length2 };
+            if length <= muscle.min_length() {
+                return Err(Error::parameter(
+                    format!("Rig.{name} length at the stop (theta = {theta:.4} rad)"),
+                    format!("{length:.6} m"),
+                    format!(
+                        "> b/sqrt(3) = {:.6} m (reduce precontraction or pulley_radius, or the braid angle)",
+                        muscle.min_length()
+                    ),
+                ));
+            }
+        }
+        Ok(geometry)
+    }
+}
+
+impl RigGeometry {
+    /// Muscle lengths at joint angle theta (Eqs. 22-23) [m].
+    #[inline]
+    pub fn lengths(&self, theta: f64) -> (f64, f64) {
+        let travel = self.rig.pulley_radius * theta;
+        (self.neutral_length1 - travel, self.neutral_length2 + travel)
+    }
+
+    /// Net joint torque from the two cords, Rp (max(F1,0) - max(F2,0)) [N m] (Eq. 24).
+    #[inline]
+    pub fn muscle_torque(&self, theta: f64, pressure1: f64, pressure2: f64) -> f64 {
+        let (length1, length2) = self.lengths(theta);
+        let model = self.rig.force_model;
+        self.rig.pulley_radius
+            * (self.muscle1.cord_force(model, pressure1, length1) - self.muscle2.cord_force(model, pressure2, length2))
+    }
+
+    /// Angular acceleration J^-1 (torque - B omega) [rad/s^2].
+    #[inline]
+    pub fn angular_acceleration(&self, theta: f64, omega: f64, pressure1: f64, pressure2: f64) -> f64 {
+        (self.muscle_torque(theta, pressure1, pressure2) - self.rig.damping * omega) / self.rig.inertia
+    }
+}
+
+/// Sensor noise (MODEL.md section 4): Gaussian standard deviations and optional quantisation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Noise {
+    /// Standard deviation of the angle measurement [rad]; >= 0.
+    pub angle_noise: f64,
+    /// Standard deviation of each pressure measurement [Pa]; >= 0.
+    pub pressure_noise: f64,
+    /// Quantisation step of the angle reading [rad]; 0 = off.
+    pub angle_quantum: f64,
+    /// Quantisation step of the pressure readings [Pa]; 0 = off.
+    pub pressure_quantum: f64,
+}
+
+impl Default for Noise {
+    fn default() -> Self {
+        Noise {
+            angle_noise: 0.003,
+            pressure_noise: 2e3,
+            angle_quantum: 0.0,
+            pressure_quantum: 0.0,
+        }
+    }
+}
+
+impl Noise {
+    pub fn off() -> Self {
+        Noise {
+            angle_noise: 0.0,
+            pressure_noise: 0.0,
+            angle_quantum: 0.0,
+            pressure_quantum: 0.0,
+        }
+    }
+    pub fn validate(&self) -> Result<()> {
+        check_non_negative("Noise.angle_noise", self.angle_noise)?;
+        check_non_negative("Noise.pressure_noise", self.pressure_noise)?;
+        check_non_negative("Noise.angle_quantum", self.angle_quantum)?;
+        check_non_negative("Noise.pressure_quantum", self.pressure_quantum)?;
+        Ok(())
+    }
+}

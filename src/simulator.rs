@@ -1,0 +1,131 @@
+//! One simulated apparatus: a validated rig, its state, the clock, the valves and the
+//! sensors, with its own random number generator.
+
+use crate::error::{Error, Result};
+use crate::plant::{advance, State, Stepping};
+use crate::rig::{Noise, Rig, RigGeometry, REFERENCE_DENSITY};
+use crate::sensor::{measure, Measurement};
+use crate::valve::{ValveModel, Valves};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// The generator used everywhere: ChaCha8 is portable and its stream is fixed by its
+/// specification, so a seed gives the same numbers on every platform and release.
+pub type Generator = ChaCha8Rng;
+
+/// A generator from a seed, or from the operating system's entropy when there is none.
+pub fn generator(seed: Option<u64>) -> Generator {
+    match seed {
+        Some(seed) => Generator::seed_from_u64(seed),
+        None => Generator::from_os_rng(),
+    }
+}
+
+/// Validates `control_dt` and `substep` and returns how to step.
+pub fn stepping(valve_model: ValveModel, control_dt: f64, substep: f64) -> Result<Stepping> {
+    crate::error::check_positive("control_dt", control_dt)?;
+    crate::error::check_positive("substep", substep)?;
+    if substep > control_dt {
+        return Err(Error::parameter("substep", substep, format!("<= control_dt = {control_dt}")));
+    }
+    let ratio = control_dt / substep;
+    let substeps = ratio.round();
+    if (ratio - substeps).abs() > 1e-9 * ratio || substeps > 1e6 {
+        return Err(Error::parameter(
+            "substep",
+            substep,
+            format!("a whole fraction of control_dt = {control_dt} (control_dt / substep = {ratio} is not an integer)"),
+        ));
+    }
+    Ok(Stepping {
+        valve_model,
+        control_dt,
+        substeps: substeps as u32,
+    })
+}
+
+/// Kilograms of air to standard litres.
+pub fn standard_litres(mass: f64) -> f64 {
+    mass / REFERENCE_DENSITY * 1000.0
+}
+
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    pub geometry: RigGeometry,
+    pub noise: Noise,
+    pub stepping: Stepping,
+    pub state: State,
+    /// Valve states applied during the last control step.
+    pub valves: Valves,
+    /// Control steps since reset.
+    pub steps: u64,
+    rng: Generator,
+}
+
+impl Simulator {
+    pub fn new(rig: &Rig, valve_model: ValveModel, noise: Noise, control_dt: f64, substep: f64, seed: Option<u64>) -> Result<Self> {
+        let geometry = rig.geometry()?;
+        noise.validate()?;
+        let stepping = stepping(valve_model, control_dt, substep)?;
+        if valve_model == ValveModel::Orifice && rig.valve_delay > control_dt {
+            return Err(Error::parameter("Rig.valve_delay", rig.valve_delay, format!("in [0, control_dt = {control_dt}]")));
+        }
+        Ok(Simulator {
+            state: State::at_rest(&geometry),
+            geometry,
+            noise,
+            stepping,
+            valves: Valves::default(),
+            steps: 0,
+            rng: generator(seed),
+        })
+    }
+
+    /// Elapsed simulated time since reset [s].
+    pub fn time(&self) -> f64 {
+        self.steps as f64 * self.stepping.control_dt
+    }
+
+    /// Air drawn from the supply since reset [standard litres].
+    pub fn air_used(&self) -> f64 {
+        standard_litres(self.state.air_mass)
+    }
+
+    /// Back to rest; reseeds the generator when a seed is given.
+    pub fn reset(&mut self, seed: Option<u64>) -> Measurement {
+        if let Some(seed) = seed {
+            self.rng = generator(Some(seed));
+        }
+        self.restart()
+    }
+
+    /// Back to rest, keeping the generator's stream (an unseeded reset).
+    pub fn restart(&mut self) -> Measurement {
+        self.state = State::at_rest(&self.geometry);
+        self.valves = Valves::default();
+        self.steps = 0;
+        self.measure()
+    }
+
+    /// Replaces the rig (for domain randomisation) and noise; the caller restarts.
+    pub fn set_rig(&mut self, geometry: RigGeometry, noise: Noise) {
+        self.geometry = geometry;
+        self.noise = noise;
+    }
+
+    pub fn measure(&mut self) -> Measurement {
+        measure(&self.state, &self.noise, &mut self.rng)
+    }
+
+    /// Applies `valves` for one control step and returns the measurement at its end.
+    pub fn step(&mut self, valves: Valves) -> Measurement {
+        advance(&self.geometry, &self.stepping, &mut self.state, self.valves, valves);
+        self.valves = valves;
+        self.steps += 1;
+        self.measure()
+    }
+
+    pub fn rng(&mut self) -> &mut Generator {
+        &mut self.rng
+    }
+}
