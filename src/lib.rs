@@ -24,7 +24,8 @@
 //! - [`simulator`]: one apparatus with its clock and generator;
 //! - [`task`]: targets and reward terms; [`env`]: one RL environment; [`batch`]: N of them;
 //! - [`control`]: the thesis's bang-bang and two-PID controllers;
-//! - [`randomize`]: domain randomisation of rigs.
+//! - [`randomize`]: domain randomisation of rigs;
+//! - [`replay`]: the mechanics driven by recorded pressure traces.
 
 pub mod batch;
 pub mod control;
@@ -34,6 +35,7 @@ pub mod integrator;
 pub mod muscle;
 pub mod plant;
 pub mod randomize;
+pub mod replay;
 pub mod rig;
 pub mod sensor;
 pub mod simulator;

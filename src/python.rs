@@ -1284,6 +1284,27 @@ impl PyPidCore {
     }
 }
 
+/// Replays recorded gauge pressures [Pa] at `time` [s] through the mechanics of `rig`
+/// (linear interpolation, RK4 sub-steps of at most `substep` s); returns dict(theta, omega).
+#[pyfunction]
+#[pyo3(signature = (rig, time, p1, p2, substep = 0.001))]
+fn replay_pressures<'py>(
+    py: Python<'py>,
+    rig: PyRef<'_, PyRig>,
+    time: PyReadonlyArray1<'_, f64>,
+    p1: PyReadonlyArray1<'_, f64>,
+    p2: PyReadonlyArray1<'_, f64>,
+    substep: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let geometry = rig.inner.geometry().py_err()?;
+    let (time, p1, p2) = (time.as_slice()?.to_vec(), p1.as_slice()?.to_vec(), p2.as_slice()?.to_vec());
+    let states = py.detach(|| crate::replay::replay_pressures(&geometry, &time, &p1, &p2, substep)).py_err()?;
+    let dict = PyDict::new(py);
+    dict.set_item("theta", Array1::from_iter(states.iter().map(|s| s.0)).into_pyarray(py))?;
+    dict.set_item("omega", Array1::from_iter(states.iter().map(|s| s.1)).into_pyarray(py))?;
+    Ok(dict)
+}
+
 #[pymodule]
 fn _core(module: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = module.py();
@@ -1296,6 +1317,7 @@ fn _core(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PyBatchCore>()?;
     module.add_class::<PyBangBangCore>()?;
     module.add_class::<PyPidCore>()?;
+    module.add_function(wrap_pyfunction!(replay_pressures, module)?)?;
     module.add("McKibbenError", py.get_type::<McKibbenError>())?;
     module.add("ParameterError", py.get_type::<ParameterError>())?;
     module.add("ActionError", py.get_type::<ActionError>())?;

@@ -1,0 +1,292 @@
+//! Laws and numbers of the plant (MODEL.md sections 1-2): check values, symmetry,
+//! equilibrium, stops, energy, and RK4 convergence.
+
+use mckibben_env::muscle::{ForceModel, Muscle};
+use mckibben_env::plant::State;
+use mckibben_env::rig::{Noise, Rig};
+use mckibben_env::simulator::Simulator;
+use mckibben_env::valve::{ValveModel, Valves};
+
+const CLOSED: Valves = Valves([false; 4]);
+
+fn assert_relative(name: &str, measured: f64, expected: f64, tolerance: f64) {
+    let error = (measured - expected).abs() / expected.abs();
+    assert!(error <= tolerance, "{name}: measured {measured}, expected {expected}, relative error {error:e} > {tolerance:e}");
+}
+
+fn quiet_simulator(rig: &Rig, model: ValveModel, substep: f64) -> Simulator {
+    Simulator::new(rig, model, Noise::off(), 0.01, substep, Some(0)).expect("valid rig")
+}
+
+#[test]
+fn default_muscle_matches_model_check_values() {
+    let geometry = Muscle::default().geometry();
+    let l0 = 0.14;
+    assert_relative("braid length b [m]", geometry.braid_length, 0.148985, 1e-4);
+    assert_relative("turns n", geometry.turns, 1.62197, 1e-4);
+    assert_relative("bladder volume [mL]", geometry.bladder_volume * 1e6, 10.996, 1e-4);
+    assert_relative("F(250 kPa, L0) [N]", geometry.thesis_force(250e3, l0), 276.80, 1e-4);
+    assert_relative("F(250 kPa, 0.95 L0) [N]", geometry.thesis_force(250e3, 0.95 * l0), 177.73, 1e-4);
+    assert_relative("F_ideal(250 kPa, 0.95 L0) [N]", geometry.ideal_force(250e3, 0.95 * l0), 233.45, 1e-4);
+    assert_relative("F(0 Pa, 0.95 L0) [N]", geometry.thesis_force(0.0, 0.95 * l0), -55.72, 1e-4);
+    assert_eq!(geometry.cord_force(ForceModel::Thesis, 0.0, 0.95 * l0), 0.0, "a cord cannot push");
+}
+
+#[test]
+fn radius_at_rest_length_is_rest_radius_and_ideal_force_vanishes_at_min_length() {
+    let geometry = Muscle::default().geometry();
+    assert_relative("R(L0)", geometry.radius(0.14), 0.005, 1e-12);
+    let at_min = geometry.ideal_force(300e3, geometry.min_length());
+    assert!(at_min.abs() < 1e-9, "F_ideal(b/sqrt 3) = {at_min}");
+    // dV/dL is the derivative of V(L): compare with a central difference.
+    let (length, h) = (0.12, 1e-6);
+    let numeric = (geometry.volume(length + h) - geometry.volume(length - h)) / (2.0 * h);
+    assert_relative("dV/dL", geometry.volume_slope(length), numeric, 1e-6);
+}
+
+#[test]
+fn ideal_force_is_pressure_times_volume_slope() {
+    // Virtual work: an ideal muscle's tension is P dV/dL with the sign of shortening (Eq. 1).
+    let geometry = Muscle::default().geometry();
+    for length in [0.10, 0.12, 0.14] {
+        assert_relative("F_ideal = -P dV/dL", geometry.ideal_force(2e5, length), -2e5 * geometry.volume_slope(length), 1e-12);
+    }
+}
+
+#[test]
+fn equal_pressures_in_a_symmetric_rig_give_zero_torque() {
+    let geometry = Rig::default().geometry().unwrap();
+    for pressure in [0.0, 100e3, 250e3, 500e3] {
+        let torque = geometry.muscle_torque(0.0, pressure, pressure);
+        assert!(torque.abs() < 1e-12, "torque at theta=0, P={pressure}: {torque}");
+    }
+    // Mirror symmetry: swapping the pressures and the angle flips the torque.
+    let a = geometry.muscle_torque(0.2, 300e3, 150e3);
+    let b = geometry.muscle_torque(-0.2, 150e3, 300e3);
+    assert!((a + b).abs() < 1e-9, "torque(0.2, p1, p2) = {a}, torque(-0.2, p2, p1) = {b}");
+}
+
+#[test]
+fn arm_settles_where_the_muscle_torques_balance() {
+    let rig = Rig::default();
+    let geometry = rig.geometry().unwrap();
+    let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
+    simulator.reset(None);
+    // Three steps of filling muscle 1 and venting muscle 2, then hold (pressures constant).
+    for _ in 0..3 {
+        simulator.step(Valves([true, false, false, true]));
+    }
+    for _ in 0..1500 {
+        simulator.step(CLOSED);
+    }
+    let s = simulator.state;
+    // Equilibrium by bisection on the torque at the held pressures.
+    let (mut low, mut high) = (geometry.theta_min, geometry.theta_max);
+    for _ in 0..200 {
+        let mid = 0.5 * (low + high);
+        if geometry.muscle_torque(mid, s.pressure1, s.pressure2) > 0.0 {
+            low = mid;
+        } else {
+            high = mid;
+        }
+    }
+    let equilibrium = 0.5 * (low + high);
+    assert!(equilibrium > 0.01, "filling muscle 1 must move the equilibrium to theta > 0, got {equilibrium}");
+    assert!((s.theta - equilibrium).abs() < 1e-6, "theta = {} after 15 s, equilibrium {equilibrium}", s.theta);
+    assert!(s.omega.abs() < 1e-6, "omega = {}", s.omega);
+}
+
+#[test]
+fn closed_valves_hold_pressure_in_the_ramp_model() {
+    let rig = Rig::default();
+    let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
+    simulator.reset(None);
+    simulator.step(Valves([true, false, false, true]));
+    let (p1, p2, air) = (simulator.state.pressure1, simulator.state.pressure2, simulator.state.air_mass);
+    for _ in 0..200 {
+        simulator.step(CLOSED);
+        assert_eq!((simulator.state.pressure1, simulator.state.pressure2), (p1, p2));
+    }
+    assert_eq!(simulator.state.air_mass, air, "no air is drawn with the valves closed");
+}
+
+#[test]
+fn ramp_pressures_change_at_the_fill_and_vent_rates_and_stay_within_supply() {
+    let rig = Rig::default();
+    let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
+    simulator.reset(None);
+    simulator.step(Valves([true, false, false, true]));
+    assert_relative("p1 after one step", simulator.state.pressure1, 250e3 + 1e6 * 0.01, 1e-12);
+    assert_relative("p2 after one step", simulator.state.pressure2, 250e3 - 1e6 * 0.01, 1e-12);
+    for _ in 0..100 {
+        simulator.step(Valves([true, false, false, true]));
+    }
+    assert_eq!(simulator.state.pressure1, rig.supply_pressure);
+    assert_eq!(simulator.state.pressure2, 0.0);
+}
+
+#[test]
+fn closed_valves_conserve_air_in_the_orifice_model() {
+    // With no flow, each chamber is polytropic: P_abs V^kappa is constant while the arm moves.
+    let rig = Rig { pulley_radius: 0.02, ..Rig::default() };
+    let geometry = rig.geometry().unwrap();
+    let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
+    simulator.reset(None);
+    for _ in 0..5 {
+        simulator.step(Valves([true, false, false, true]));
+    }
+    let invariant = |s: &State| {
+        let (l1, l2) = geometry.lengths(s.theta);
+        let v1 = geometry.muscle1.volume(l1) + rig.dead_volume;
+        let v2 = geometry.muscle2.volume(l2) + rig.dead_volume;
+        let k = rig.polytropic_index;
+        ((s.pressure1 + rig.atmosphere) * v1.powf(k), (s.pressure2 + rig.atmosphere) * v2.powf(k))
+    };
+    let start = invariant(&simulator.state);
+    let (air, theta_start) = (simulator.state.air_mass, simulator.state.theta);
+    let mut travel: f64 = 0.0;
+    for _ in 0..100 {
+        simulator.step(CLOSED);
+        travel = travel.max((simulator.state.theta - theta_start).abs());
+    }
+    let end = invariant(&simulator.state);
+    assert!(travel > 0.01, "the arm must move for the test to mean anything (moved {travel} rad)");
+    assert_relative("P1 V1^kappa", end.0, start.0, 1e-6);
+    assert_relative("P2 V2^kappa", end.1, start.1, 1e-6);
+    assert_eq!(simulator.state.air_mass, air, "no air is drawn with the valves closed");
+}
+
+#[test]
+fn orifice_pressures_stay_between_atmosphere_and_supply() {
+    let rig = Rig::default();
+    let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
+    simulator.reset(None);
+    let mut air = 0.0;
+    for k in 0..600u32 {
+        let bits = (k.wrapping_mul(2_654_435_761) >> 7) as u8 & 0x0f;
+        simulator.step(Valves::from_bits(bits));
+        let s = simulator.state;
+        assert!((0.0..=rig.supply_pressure).contains(&s.pressure1), "p1 = {} at step {k}", s.pressure1);
+        assert!((0.0..=rig.supply_pressure).contains(&s.pressure2), "p2 = {} at step {k}", s.pressure2);
+        assert!(s.air_mass >= air, "air used must never decrease");
+        air = s.air_mass;
+    }
+    assert!(air > 0.0);
+}
+
+#[test]
+fn orifice_filling_approaches_supply_and_venting_approaches_atmosphere() {
+    let rig = Rig::default();
+    let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
+    simulator.reset(None);
+    for _ in 0..300 {
+        simulator.step(Valves([true, false, false, true]));
+    }
+    let s = simulator.state;
+    assert!(s.pressure1 > 0.99 * rig.supply_pressure, "p1 = {} after 3 s filling", s.pressure1);
+    assert!(s.pressure2 < 0.01 * rig.supply_pressure, "p2 = {} after 3 s venting", s.pressure2);
+}
+
+#[test]
+fn stops_clamp_angle_and_zero_velocity_into_the_stop() {
+    let rig = Rig::default();
+    let geometry = rig.geometry().unwrap();
+    let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
+    simulator.reset(None);
+    for _ in 0..100 {
+        simulator.step(Valves([true, false, false, true]));
+        assert!(simulator.state.theta <= geometry.theta_max);
+    }
+    assert_eq!(simulator.state.theta, geometry.theta_max, "the arm rests on the upper stop");
+    assert_eq!(simulator.state.omega, 0.0, "inelastic stop: no velocity into the stop");
+    for _ in 0..200 {
+        simulator.step(Valves([false, true, true, false]));
+        assert!(simulator.state.theta >= geometry.theta_min);
+    }
+    assert_eq!(simulator.state.theta, geometry.theta_min);
+    assert_eq!(simulator.state.omega, 0.0);
+    assert!((geometry.theta_max - 0.56).abs() < 1e-12, "default stop angle e0 L0 / Rp = 0.56 rad");
+}
+
+/// Mechanical energy of the ideal model with both pressures held: kinetic plus the
+/// potential of each muscle, U_i(L) = P_i (L^3 - b^2 L) / (4 pi n^2), since dU_i/dL_i = F_i.
+fn ideal_energy(rig: &Rig, s: &State) -> f64 {
+    let geometry = rig.geometry().unwrap();
+    let (l1, l2) = geometry.lengths(s.theta);
+    let potential = |m: &mckibben_env::muscle::MuscleGeometry, p: f64, l: f64| {
+        p * (l.powi(3) - m.braid_length.powi(2) * l) / (4.0 * std::f64::consts::PI * m.turns.powi(2))
+    };
+    0.5 * rig.inertia * s.omega * s.omega + potential(&geometry.muscle1, s.pressure1, l1) + potential(&geometry.muscle2, s.pressure2, l2)
+}
+
+fn free_response(damping: f64) -> (Rig, Vec<State>) {
+    let rig = Rig { damping, force_model: ForceModel::Ideal, ..Rig::default() };
+    let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
+    simulator.reset(None);
+    simulator.step(Valves([true, false, false, true]));
+    simulator.step(Valves([true, false, false, true]));
+    let mut states = vec![simulator.state];
+    for _ in 0..300 {
+        simulator.step(CLOSED);
+        states.push(simulator.state);
+    }
+    (rig, states)
+}
+
+#[test]
+fn undamped_ideal_free_response_conserves_energy() {
+    let (rig, states) = free_response(0.0);
+    let geometry = rig.geometry().unwrap();
+    let swing = states.iter().map(|s| s.theta).fold(f64::MIN, f64::max) - states.iter().map(|s| s.theta).fold(f64::MAX, f64::min);
+    assert!(swing > 0.01, "the arm must oscillate (swing {swing} rad)");
+    assert!(states.iter().all(|s| s.theta < geometry.theta_max && s.theta > geometry.theta_min), "stay off the stops");
+    let start = ideal_energy(&rig, &states[0]);
+    let kinetic_scale = states.iter().map(|s| 0.5 * rig.inertia * s.omega * s.omega).fold(0.0, f64::max);
+    let drift = states.iter().map(|s| (ideal_energy(&rig, s) - start).abs()).fold(0.0, f64::max);
+    eprintln!("energy drift {drift:e} J, kinetic scale {kinetic_scale:e} J, swing {swing} rad");
+    assert!(drift < 1e-6 * kinetic_scale, "energy drift {drift:e} J vs kinetic energy scale {kinetic_scale:e} J");
+}
+
+#[test]
+fn damped_free_response_loses_energy() {
+    let (rig, states) = free_response(0.8);
+    let energies: Vec<f64> = states.iter().map(|s| ideal_energy(&rig, s)).collect();
+    for (k, pair) in energies.windows(2).enumerate() {
+        assert!(pair[1] <= pair[0] + 1e-12, "energy rose at step {k}: {} -> {}", pair[0], pair[1]);
+    }
+    let kinetic_scale = states.iter().map(|s| 0.5 * rig.inertia * s.omega * s.omega).fold(0.0, f64::max);
+    assert!(energies[0] - energies.last().unwrap() > 0.5 * kinetic_scale, "damping must dissipate most of the swing");
+}
+
+fn theta_after(substep: f64, model: ValveModel) -> f64 {
+    let rig = Rig::default();
+    let mut simulator = quiet_simulator(&rig, model, substep);
+    simulator.reset(None);
+    // Pressures stay well inside [0, Ps] and the arm away from the stops, so the solution is smooth.
+    let pattern = [Valves([true, false, false, true]), CLOSED, Valves([false, true, true, false]), CLOSED, CLOSED];
+    for k in 0..30 {
+        simulator.step(pattern[k % pattern.len()]);
+    }
+    simulator.state.theta
+}
+
+#[test]
+fn rk4_error_falls_sixteen_fold_when_the_substep_halves() {
+    let reference = theta_after(0.01 / 256.0, ValveModel::Ramp);
+    let errors: Vec<f64> = [0.01 / 2.0, 0.01 / 4.0, 0.01 / 8.0].iter().map(|h| (theta_after(*h, ValveModel::Ramp) - reference).abs()).collect();
+    eprintln!("RK4 errors at control_dt/2, /4, /8: {errors:?}");
+    for pair in errors.windows(2) {
+        let ratio = pair[0] / pair[1];
+        assert!((11.0..24.0).contains(&ratio), "error ratio {ratio} (errors {errors:?}); RK4 expects about 16");
+    }
+}
+
+#[test]
+fn orifice_model_converges_as_the_substep_shrinks() {
+    let reference = theta_after(0.01 / 256.0, ValveModel::Orifice);
+    let coarse = (theta_after(0.001, ValveModel::Orifice) - reference).abs();
+    let fine = (theta_after(0.00025, ValveModel::Orifice) - reference).abs();
+    eprintln!("orifice errors: 1 ms {coarse:e}, 0.25 ms {fine:e}");
+    assert!(fine < coarse / 4.0, "orifice errors: 1 ms {coarse:e}, 0.25 ms {fine:e}");
+    assert!(coarse < 1e-4, "1 ms sub-step error {coarse:e} rad");
+}
