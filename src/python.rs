@@ -138,34 +138,29 @@ fn merge_fields(owner: &str, defaults: &Value, fields: Option<&Bound<'_, PyDict>
 fn build<T: Serialize + DeserializeOwned + Default>(owner: &str, fields: Option<&Bound<'_, PyDict>>) -> PyResult<T> {
     let defaults = serde_json::to_value(T::default()).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let merged = merge_fields(owner, &defaults, fields)?;
-    serde_json::from_value(merged.clone()).map_err(|_| {
-        // The only values serde rejects after the checks above are the non-finite numbers
-        // carried as strings; name the first of them.
-        let mut culprit = String::from(owner);
-        if let Some(map) = merged.as_object() {
-            for (key, value) in map {
-                if let Value::String(text) = value {
-                    if text.parse::<f64>().is_ok() {
-                        culprit = format!("{owner}.{key} = {text} is invalid: must be finite");
-                        break;
-                    }
-                }
-                if let Value::Object(inner) = value {
-                    if let Some((inner_key, text)) = inner.iter().find(|(_, v)| v.is_string()) {
-                        culprit = format!("{owner}.{key}.{inner_key} = {} is invalid: must be finite", text.as_str().unwrap_or(""));
-                        break;
-                    }
-                }
-                if let Value::Array(items) = value {
-                    if items.iter().any(|v| v.is_string()) {
-                        culprit = format!("{owner}.{key} = {items:?} is invalid: bounds must be finite");
-                        break;
-                    }
-                }
-            }
+    serde_json::from_value(merged.clone()).map_err(|error| ParameterError::new_err(culprit::<T>(owner, &defaults, &merged, &error)))
+}
+
+/// Names the field that made deserialisation fail: the non-finite numbers carried as
+/// strings, or an unknown enum variant (force_model).
+fn culprit<T: DeserializeOwned>(owner: &str, defaults: &Value, merged: &Value, error: &serde_json::Error) -> String {
+    let Some(map) = merged.as_object() else {
+        return format!("{owner}: {error}");
+    };
+    for (key, value) in map {
+        let mut single = defaults.clone();
+        single[key.as_str()] = value.clone();
+        if serde_json::from_value::<T>(single).is_ok() {
+            continue;
         }
-        ParameterError::new_err(culprit)
-    })
+        return match value {
+            Value::String(text) if text.parse::<f64>().is_ok() => format!("{owner}.{key} = {text} is invalid: must be finite"),
+            Value::Object(_) => culprit::<Muscle>(&format!("{owner}.{key}"), &defaults[key.as_str()], value, error),
+            Value::Array(items) => format!("{owner}.{key} = ({}) is invalid: bounds must be finite", items.iter().map(|i| i.to_string().replace('"', "")).collect::<Vec<_>>().join(", ")),
+            other => format!("{owner}.{key} = {other} is invalid: {}", error.to_string().split(" at line").next().unwrap_or("")),
+        };
+    }
+    format!("{owner}: {error}")
 }
 
 fn to_dict<'py, T: Serialize>(py: Python<'py>, value: &T) -> PyResult<Bound<'py, PyDict>> {

@@ -1,0 +1,232 @@
+"""Type stubs for the Rust extension ``mckibben_env._core`` (see docs/CORE_API.md)."""
+
+from typing import Any, Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+ANGLE_SCALE: float
+VELOCITY_SCALE: float
+PRESSURE_SCALE: float
+OBSERVATION_BASE_SIZE: int
+TARGET_NAMES: list[str]
+STEP_LEVELS: list[float]
+
+class McKibbenError(ValueError): ...
+class ParameterError(McKibbenError): ...
+class ActionError(McKibbenError): ...
+class TargetError(McKibbenError): ...
+class UsageError(McKibbenError): ...
+
+class _Parameters:
+    def replace(self, **changes: Any) -> Any: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    @classmethod
+    def from_dict(cls, fields: dict[str, Any]) -> Any: ...
+    def __getattr__(self, name: str) -> Any: ...
+
+class Muscle(_Parameters):
+    rest_length: float  # L0 [m]
+    rest_radius: float  # R0 [m]
+    wall_thickness: float  # t [m]
+    rest_braid_angle: float  # [rad]
+    bladder_modulus: float  # E_R [Pa]
+    def __init__(
+        self,
+        *,
+        rest_length: float = 0.14,
+        rest_radius: float = 0.005,
+        wall_thickness: float = 0.001,
+        rest_braid_angle: float = 0.3490658503988659,
+        bladder_modulus: float = 1.0e6,
+    ) -> None: ...
+    @property
+    def braid_length(self) -> float: ...
+    @property
+    def turns(self) -> float: ...
+    @property
+    def bladder_volume(self) -> float: ...
+    @property
+    def min_length(self) -> float: ...
+    def force(self, pressure: float, length: float, force_model: str = "thesis") -> float: ...
+    def radius(self, length: float) -> float: ...
+    def volume(self, length: float) -> float: ...
+
+class Rig(_Parameters):
+    muscle1: Muscle
+    muscle2: Muscle
+    pulley_radius: float
+    inertia: float
+    damping: float
+    precontraction: float
+    supply_pressure: float
+    initial_pressure: float
+    force_model: str
+    fill_rate: float
+    vent_rate: float
+    sonic_conductance: float
+    critical_ratio: float
+    laminar_ratio: float
+    polytropic_index: float
+    dead_volume: float
+    temperature: float
+    atmosphere: float
+    valve_delay: float
+    def __init__(
+        self,
+        *,
+        muscle1: Muscle | dict[str, float] = ...,
+        muscle2: Muscle | dict[str, float] = ...,
+        pulley_radius: float = 0.02,
+        inertia: float = 0.1,
+        damping: float = 0.8,
+        precontraction: float = 0.08,
+        supply_pressure: float = 500e3,
+        initial_pressure: float = 250e3,
+        force_model: str = "thesis",
+        fill_rate: float = 1.0e6,
+        vent_rate: float = 1.0e6,
+        sonic_conductance: float = 1.0e-9,
+        critical_ratio: float = 0.3,
+        laminar_ratio: float = 0.999,
+        polytropic_index: float = 1.2,
+        dead_volume: float = 10e-6,
+        temperature: float = 293.15,
+        atmosphere: float = 101325.0,
+        valve_delay: float = 0.0,
+    ) -> None: ...
+    @property
+    def angle_limits(self) -> tuple[float, float]: ...
+    def lengths(self, theta: float) -> tuple[float, float]: ...
+    def torque(self, theta: float, pressure1: float, pressure2: float) -> float: ...
+
+class Noise(_Parameters):
+    angle_noise: float
+    pressure_noise: float
+    angle_quantum: float
+    pressure_quantum: float
+    def __init__(
+        self, *, angle_noise: float = 0.003, pressure_noise: float = 2e3, angle_quantum: float = 0.0, pressure_quantum: float = 0.0
+    ) -> None: ...
+    @staticmethod
+    def off() -> Noise: ...
+
+class Randomization(_Parameters):
+    def __init__(self, **ranges: tuple[float, float] | float) -> None: ...
+    def sample(self, seed: int, rig: Rig | None = None, noise: Noise | None = None) -> tuple[Rig, Noise]: ...
+
+class Simulator:
+    def __init__(
+        self,
+        rig: Rig | None = None,
+        valve_model: str = "ramp",
+        noise: bool | Noise | None = None,
+        control_dt: float = 0.01,
+        substep: float = 0.001,
+        seed: int | None = None,
+    ) -> None: ...
+    def reset(self, seed: int | None = None) -> npt.NDArray[np.float64]: ...
+    def step(self, valves: Sequence[float] | npt.ArrayLike) -> npt.NDArray[np.float64]: ...
+    def rollout(self, valves: npt.ArrayLike) -> dict[str, npt.NDArray[np.float64]]: ...
+    @property
+    def state(self) -> dict[str, float]: ...
+    time: float
+    air_used: float
+    rig: Rig
+    noise: Noise
+    control_dt: float
+    substep: float
+    valve_model: str
+
+class EnvCore:
+    def __init__(
+        self,
+        rig: Rig | None = None,
+        valve_model: str = "ramp",
+        noise: bool | Noise | None = None,
+        control_dt: float = 0.01,
+        substep: float = 0.001,
+        episode_steps: int = 1000,
+        target: str = "random_steps",
+        target_kwargs: dict[str, float] | None = None,
+        target_array: npt.ArrayLike | None = None,
+        reward_weights: dict[str, float] | None = None,
+        randomization: Randomization | None = None,
+        preview_steps: int = 0,
+        action_mode: str = "multibinary",
+    ) -> None: ...
+    def reset(self, seed: int | None = None) -> tuple[npt.NDArray[np.float32], dict[str, Any]]: ...
+    def step(self, action: Any) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]: ...
+    def force_nonfinite(self) -> None: ...
+    observation_size: int
+    episode_steps: int
+    control_dt: float
+    rig: Rig
+    noise: Noise
+    time: float
+    step_index: int
+    targets: npt.NDArray[np.float64]
+    state: dict[str, float]
+    valves: list[bool]
+
+class BatchCore:
+    def __init__(
+        self,
+        num_envs: int,
+        rig: Rig | None = None,
+        valve_model: str = "ramp",
+        noise: bool | Noise | None = None,
+        control_dt: float = 0.01,
+        substep: float = 0.001,
+        episode_steps: int = 1000,
+        target: str = "random_steps",
+        target_kwargs: dict[str, float] | None = None,
+        target_array: npt.ArrayLike | None = None,
+        reward_weights: dict[str, float] | None = None,
+        randomization: Randomization | None = None,
+        preview_steps: int = 0,
+        action_mode: str = "multibinary",
+        autoreset_mode: str = "next_step",
+    ) -> None: ...
+    def reset(self, seeds: int | Sequence[int | None] | None = None, mask: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.float32]: ...
+    def step(
+        self, actions: npt.ArrayLike
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]: ...
+    def last_info(self) -> dict[str, npt.NDArray[Any]]: ...
+    def rigs(self) -> list[Rig]: ...
+    def targets(self, lane: int) -> npt.NDArray[np.float64]: ...
+    def force_nonfinite(self, lane: int) -> None: ...
+    num_envs: int
+    observation_size: int
+    episode_steps: int
+    control_dt: float
+    autoreset_mode: str
+
+class BangBangCore:
+    def __init__(self, num_envs: int, band: float = 0.02) -> None: ...
+    def act(self, measured_angle: npt.NDArray[np.float64], target: npt.NDArray[np.float64]) -> npt.NDArray[np.uint8]: ...
+    def reset(self, mask: npt.NDArray[np.bool_] | None = None) -> None: ...
+    band: float
+    num_envs: int
+
+class PidCore:
+    def __init__(
+        self,
+        num_envs: int,
+        gains: npt.ArrayLike,
+        control_dt: float = 0.01,
+        modulation: str = "pwm",
+        pwm_period: int = 5,
+        derivative_filter: float = 0.02,
+        integral_limit: float = 1.0,
+        dead_band: float = 0.0,
+    ) -> None: ...
+    def act(self, measured_angle: npt.NDArray[np.float64], target: npt.NDArray[np.float64]) -> npt.NDArray[np.uint8]: ...
+    def duties(self) -> npt.NDArray[np.float64]: ...
+    def reset(self, mask: npt.NDArray[np.bool_] | None = None) -> None: ...
+    gains: npt.NDArray[np.float64]
+    num_envs: int
+
+def replay_pressures(
+    rig: Rig, time: npt.NDArray[np.float64], p1: npt.NDArray[np.float64], p2: npt.NDArray[np.float64], substep: float = 0.001
+) -> dict[str, npt.NDArray[np.float64]]: ...
