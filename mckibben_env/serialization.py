@@ -1,0 +1,49 @@
+"""Saving parameter objects (Rig, Muscle, Noise, Randomization) to JSON and back.
+
+A file holds ``{"type": "Rig", "fields": {...}}``; loading validates the fields exactly as
+the constructor does, so a hand-edited file with a bad value fails with the field named.
+"""
+
+import json
+from pathlib import Path
+
+from mckibben_env._core import McKibbenError, Muscle, Noise, ParameterError, Randomization, Rig
+
+_TYPES = {cls.__name__: cls for cls in (Rig, Muscle, Noise, Randomization)}
+
+
+def to_json_dict(value):
+    """``{"type": ..., "fields": ...}`` for a parameter object."""
+    name = type(value).__name__
+    if name not in _TYPES:
+        raise ParameterError(f"cannot serialise {name}: expected one of {sorted(_TYPES)}")
+    return {"type": name, "fields": value.to_dict()}
+
+
+def from_json_dict(data):
+    """The parameter object described by ``{"type": ..., "fields": ...}``."""
+    if not isinstance(data, dict) or set(data) != {"type", "fields"}:
+        raise ParameterError('a parameter file must be a JSON object with exactly the keys "type" and "fields"')
+    cls = _TYPES.get(data["type"])
+    if cls is None:
+        raise ParameterError(f"type = {data['type']!r} is invalid: must be one of {sorted(_TYPES)}")
+    if not isinstance(data["fields"], dict):
+        raise ParameterError("fields must be a JSON object of field names to values")
+    return cls.from_dict(data["fields"])
+
+
+def save_json(value, path):
+    """Writes a parameter object to ``path`` as JSON."""
+    Path(path).write_text(json.dumps(to_json_dict(value), indent=2) + "\n")
+
+
+def load_json(path):
+    """Reads a parameter object written by :func:`save_json`."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except json.JSONDecodeError as error:
+        raise ParameterError(f"{path}: not valid JSON ({error})") from error
+    try:
+        return from_json_dict(data)
+    except McKibbenError as error:
+        raise type(error)(f"{path}: {error}") from error
