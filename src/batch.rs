@@ -107,10 +107,32 @@ impl Batch {
     /// Steps every lane with its valves; results land in `observations`, `outcomes` and
     /// (same-step mode) `final_observations`.
     pub fn step(&mut self, actions: &[Valves]) -> Result<()> {
-        if actions.len() != self.lanes.len() {
-            return Err(Error::Action(format!("expected {} valve commands (one per lane), got {}", self.lanes.len(), actions.len())));
-        }
+        let mut observations = std::mem::take(&mut self.observations);
+        let mut final_observations = std::mem::take(&mut self.final_observations);
+        let mut outcomes = std::mem::take(&mut self.outcomes);
+        let result = self.step_into(actions, &mut observations, &mut final_observations, &mut outcomes);
+        self.observations = observations;
+        self.final_observations = final_observations;
+        self.outcomes = outcomes;
+        result
+    }
+
+    /// Steps every lane, writing into caller-provided buffers: `observations` and
+    /// `final_observations` of `num_envs * observation_size`, `outcomes` of `num_envs`.
+    pub fn step_into(&mut self, actions: &[Valves], observations: &mut [f32], final_observations: &mut [f32], outcomes: &mut [LaneOutcome]) -> Result<()> {
+        let lanes = self.lanes.len();
         let size = self.observation_size;
+        if actions.len() != lanes {
+            return Err(Error::Action(format!("expected {lanes} valve commands (one per lane), got {}", actions.len())));
+        }
+        if observations.len() != lanes * size || final_observations.len() != lanes * size || outcomes.len() != lanes {
+            return Err(Error::Usage(format!(
+                "output buffers must hold {lanes} x {size} observations and {lanes} outcomes; got {}, {} and {}",
+                observations.len(),
+                final_observations.len(),
+                outcomes.len()
+            )));
+        }
         let mode = self.autoreset;
         let work = |((lane, action), ((observation, final_observation), slot)): (
             (&mut Env, &Valves),
@@ -120,24 +142,15 @@ impl Batch {
             *slot = step_lane(lane, *action, observation, final_observation, mode)?;
             Ok(())
         };
-        if self.lanes.len() >= PARALLEL_THRESHOLD {
+        if lanes >= PARALLEL_THRESHOLD {
             self.lanes
                 .par_iter_mut()
                 .zip(actions.par_iter())
-                .zip(
-                    self.observations
-                        .par_chunks_mut(size)
-                        .zip(self.final_observations.par_chunks_mut(size))
-                        .zip(self.outcomes.par_iter_mut()),
-                )
+                .zip(observations.par_chunks_mut(size).zip(final_observations.par_chunks_mut(size)).zip(outcomes.par_iter_mut()))
                 .with_min_len(MIN_LANES_PER_TASK)
                 .try_for_each(work)
         } else {
-            let outputs = self
-                .observations
-                .chunks_mut(size)
-                .zip(self.final_observations.chunks_mut(size))
-                .zip(self.outcomes.iter_mut());
+            let outputs = observations.chunks_mut(size).zip(final_observations.chunks_mut(size)).zip(outcomes.iter_mut());
             self.lanes.iter_mut().zip(actions.iter()).zip(outputs).try_for_each(work)
         }
     }

@@ -1,0 +1,171 @@
+"""Tracking metrics on hand-computable traces, and run_policy / summarize."""
+
+import numpy as np
+import pytest
+
+from mckibben_env import STEP_LEVELS, Rig
+from mckibben_env.baselines import BangBangPolicy, PIDPolicy, episode_iae
+from mckibben_env.evaluate import SETTLING_FLOOR, run_policy, summarize, tracking_metrics
+
+DT = 0.01
+
+
+class ClosedValves:
+    """Do-nothing policy: every valve closed."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.zeros((len(observation), 4), dtype=np.uint8), state
+
+
+def times(count):
+    return DT * np.arange(1, count + 1)
+
+
+def metrics(theta, target, **kwargs):
+    count = len(theta)
+    return tracking_metrics(times(count), theta, target, np.zeros(count), np.zeros(count), DT, **kwargs)
+
+
+# --- tracking_metrics ---------------------------------------------------------------------
+
+
+def test_iae_rmse_and_max_error_of_a_constant_error():
+    result = metrics(np.zeros(100), np.full(100, 0.1))
+    assert result["iae"] == pytest.approx(0.1 * 100 * DT)  # 0.1 rad for 1 s
+    assert result["rmse"] == pytest.approx(0.1)
+    assert result["max_abs_error"] == pytest.approx(0.1)
+    assert result["duration"] == pytest.approx(1.0)
+    assert result["step_count"] == 0  # no level before the first sample was given
+
+
+def test_overshoot_of_a_trace_that_peaks_past_the_level():
+    # 0 -> 1 rad at sample 10; the angle ramps to 1.2, then returns to 1.
+    target = np.concatenate([np.zeros(10), np.ones(90)])
+    theta = np.concatenate([np.zeros(10), np.linspace(0, 1.2, 20), np.linspace(1.2, 1.0, 20), np.ones(50)])
+    step = metrics(theta, target)["steps"][0]
+    assert step["size"] == pytest.approx(1.0)
+    assert step["time"] == pytest.approx(0.1)
+    assert step["overshoot"] == pytest.approx(0.2)
+    assert step["overshoot_percent"] == pytest.approx(20.0)
+
+
+def test_overshoot_of_a_downward_step_counts_below_the_level():
+    target = np.concatenate([np.full(10, 0.5), np.full(40, 0.1)])
+    theta = np.concatenate([np.full(10, 0.5), np.full(5, 0.3), np.full(5, 0.05), np.full(30, 0.1)])
+    step = metrics(theta, target)["steps"][0]
+    assert step["size"] == pytest.approx(-0.4)
+    assert step["overshoot"] == pytest.approx(0.05)
+    assert step["overshoot_percent"] == pytest.approx(12.5)
+
+
+def test_rise_and_settling_time_of_a_first_order_response():
+    # theta = 1 - exp(-(t - 0.1) / tau) after a unit step at t = 0.1 s, sampled every 10 ms:
+    # 10 % first reached at sample time 0.12 s, 90 % at 0.34 s (tau ln 10 = 0.230 s after the
+    # step), 2 % band for good at 0.50 s (tau ln 50 = 0.391 s after the step).
+    tau = 0.1
+    time = times(100)
+    target = np.where(np.arange(100) >= 10, 1.0, 0.0)
+    theta = np.where(target > 0, 1 - np.exp(-(time - 0.1) / tau), 0.0)
+    step = metrics(theta, target)["steps"][0]
+    assert step["rise_time"] == pytest.approx(0.34 - 0.12)
+    assert step["settling_time"] == pytest.approx(0.50 - 0.1)
+    assert step["overshoot"] == 0.0
+
+
+def test_settling_band_has_an_absolute_floor_for_small_steps():
+    # A 0.1 rad step: 2 % would be 0.002 rad, the floor makes the band 0.005 rad.
+    target = np.concatenate([np.zeros(10), np.full(50, 0.1)])
+    inside = np.concatenate([np.zeros(10), np.full(50, 0.1 - 0.8 * SETTLING_FLOOR)])
+    outside = np.concatenate([np.zeros(10), np.full(50, 0.1 - 1.2 * SETTLING_FLOOR)])
+    assert metrics(inside, target)["steps"][0]["settling_time"] == pytest.approx(DT)
+    unsettled = metrics(outside, target)
+    assert np.isnan(unsettled["steps"][0]["settling_time"])
+    assert unsettled["settled_fraction"] == 0.0
+    assert np.isnan(unsettled["mean_settling_time"])
+
+
+def test_initial_target_makes_the_first_level_a_step():
+    target = np.full(50, 0.3)
+    theta = np.full(50, 0.3)
+    assert metrics(theta, target)["step_count"] == 0
+    result = metrics(theta, target, initial_target=0.0)
+    assert result["step_count"] == 1
+    assert result["steps"][0]["size"] == pytest.approx(0.3)
+
+
+def test_continuously_changing_targets_have_no_steps():
+    target = 0.2 * np.sin(2 * np.pi * 0.5 * times(300))
+    result = metrics(np.zeros(300), target)
+    assert result["step_count"] == 0
+    assert np.isnan(result["mean_overshoot"])
+
+
+def test_air_is_the_final_cumulative_value_and_switches_are_a_rate():
+    count = 200  # 2 s
+    air = np.linspace(0.0, 0.4, count)
+    switches = np.zeros(count)
+    switches[::10] = 2  # 40 toggles
+    result = tracking_metrics(times(count), np.zeros(count), np.zeros(count), air, switches, DT)
+    assert result["air_used"] == pytest.approx(0.4)
+    assert result["switches_per_second"] == pytest.approx(20.0)
+
+
+# --- run_policy ---------------------------------------------------------------------------
+
+
+def test_closed_valves_leave_the_arm_at_rest_so_iae_is_the_schedule_area():
+    result = run_policy(ClosedValves(), dict(noise=False))[0]
+    hold = 1.0  # [s] per level of the "steps" schedule
+    assert result["iae"] == pytest.approx(sum(abs(level) for level in STEP_LEVELS) * hold)
+    assert result["duration"] == pytest.approx(len(STEP_LEVELS) * hold)
+    assert result["air_used"] == 0.0
+    assert result["switches_per_second"] == 0.0
+    assert result["termination"] == "time_limit"
+
+
+def test_run_policy_gives_one_result_per_rig_and_seed_with_traces():
+    rigs = [Rig(), Rig(damping=1.2)]
+    # 2 s of the "steps" schedule: level 0, then the 0.1 rad step.
+    results = run_policy(PIDPolicy(), seeds=(0, 1), rigs=rigs, episode_seconds=2.0, record=True)
+    assert [(r["rig_index"], r["seed"]) for r in results] == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    trace = results[0]["trace"]
+    assert trace["time"].shape == (200,)
+    assert trace["time"][-1] == pytest.approx(2.0)
+    assert trace["valves"].shape == trace["duties"].shape == (200, 4)
+    assert set(np.unique(trace["valves"])) == {0, 1}
+    assert results[0]["step_count"] == 1
+    assert results[0]["iae"] != results[1]["iae"]  # different seeds, different noise
+    assert results[0]["iae"] != results[2]["iae"]  # different rigs
+
+
+def test_bang_bang_traces_have_no_duties():
+    trace = run_policy(BangBangPolicy(), episode_seconds=0.5, record=True)[0]["trace"]
+    assert "duties" not in trace
+    assert trace["measured_angle"].shape == (50,)
+
+
+def test_run_policy_measures_the_tuning_objective():
+    # Two independent evaluation paths (policy.predict vs PidCore lanes) give the same IAE.
+    policy = PIDPolicy()
+    env_kwargs = dict(noise=True, target="steps", episode_steps=1000)
+    objective = episode_iae(policy.gains.as_array()[None, :], env_kwargs, (0, 1), policy.settings)[0]
+    iae = np.mean([r["iae"] for r in run_policy(policy, env_kwargs, seeds=(0, 1))])
+    assert iae == pytest.approx(objective, rel=1e-12)
+
+
+def test_run_policy_rejects_arguments_it_sets_itself():
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        run_policy(ClosedValves(), dict(autoreset_mode="next_step"))
+    with pytest.raises(ValueError, match="rigs"):
+        run_policy(ClosedValves(), dict(rig=Rig()), rigs=[Rig()])
+
+
+# --- summarize ----------------------------------------------------------------------------
+
+
+def test_summarize_gives_median_and_10_90_percentiles_ignoring_nan():
+    results = [{"seed": i, "iae": float(i + 1), "mean_settling_time": np.nan if i < 2 else 1.0, "steps": []} for i in range(11)]
+    summary = summarize(results)
+    assert summary["iae"] == {"median": 6.0, "p10": 2.0, "p90": 10.0, "count": 11}
+    assert summary["mean_settling_time"]["count"] == 9
+    assert "seed" not in summary and "steps" not in summary
