@@ -155,8 +155,9 @@ impl Env {
     pub fn is_done(&self) -> bool {
         self.done
     }
+    /// The current episode's targets, one per control step; empty before the first reset.
     pub fn targets(&self) -> &[f64] {
-        &self.targets[..self.config.episode_steps]
+        &self.targets[..self.config.episode_steps.min(self.targets.len())]
     }
     /// The smaller stop magnitude of the current rig [rad]; scales the tracking reward.
     pub fn stop_angle(&self) -> f64 {

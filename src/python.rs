@@ -492,6 +492,12 @@ fn describe(object: &Bound<'_, PyAny>) -> String {
 fn single_action(object: &Bound<'_, PyAny>, mode: ActionMode) -> PyResult<Valves> {
     let action_error = |detail: String| ActionError::new_err(format!("invalid action: {detail}"));
     if mode == ActionMode::Discrete {
+        // Python and numpy integers (Discrete.sample() returns numpy.int64) but not bools.
+        if !object.is_instance_of::<PyBool>() && !object.is_instance_of::<numpy::PyUntypedArray>() {
+            if let Ok(value) = object.extract::<i64>() {
+                return discrete_value(value as f64, None);
+            }
+        }
         if let Ok(array) = object.cast::<numpy::PyUntypedArray>() {
             if array.ndim() == 0 || (array.ndim() == 1 && array.len() == 1) {
                 let value: f64 = object.call_method0("item")?.extract().map_err(|_| action_error(format!("expected an integer in [0, 16); got {}", describe(object))))?;

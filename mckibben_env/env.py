@@ -1,0 +1,278 @@
+"""The single environment: a gymnasium.Env over the Rust `EnvCore`.
+
+`core_arguments` turns the environment's keyword arguments into the core's; the vector
+and stable-baselines3 environments share it, so all three are configured alike.
+"""
+
+import math
+from collections.abc import Collection
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from mckibben_env._core import EnvCore, ParameterError, Randomization
+from mckibben_env._spaces import action_space, observation_space
+from mckibben_env.render import RENDER_MODES, Window, check_render_mode, draw_frame
+
+
+def core_arguments(
+    *,
+    rig=None,
+    valve_model: str = "ramp",
+    noise=True,
+    control_dt: float = 0.01,
+    substep: float = 0.001,
+    episode_seconds: float = 10.0,
+    target="random_steps",
+    target_kwargs: dict[str, float] | None = None,
+    reward_weights: dict[str, float] | None = None,
+    action_mode: str = "multibinary",
+    randomize=None,
+    preview_steps: int = 0,
+) -> dict[str, Any]:
+    """The keyword arguments of `EnvCore` / `BatchCore` for an environment configured with
+    these arguments (documented on `McKibbenEnv`). The core validates everything it
+    receives; this checks only what it derives here."""
+    if isinstance(target, str):
+        target_name, target_array = target, None
+    else:
+        target_name, target_array = "array", target
+    return {
+        "rig": rig,
+        "valve_model": valve_model,
+        "noise": noise,
+        "control_dt": control_dt,
+        "substep": substep,
+        "episode_steps": episode_steps(episode_seconds, control_dt),
+        "target": target_name,
+        "target_kwargs": target_kwargs,
+        "target_array": target_array,
+        "reward_weights": reward_weights,
+        "randomization": _randomization(randomize),
+        "preview_steps": preview_steps,
+        "action_mode": action_mode,
+    }
+
+
+def episode_steps(episode_seconds: float, control_dt: float) -> int:
+    """Control steps in an episode of `episode_seconds` [s], rounded to a whole step."""
+    seconds, step = _number(episode_seconds), _number(control_dt)
+    if not (math.isfinite(step) and step > 0):
+        raise ParameterError(f"control_dt = {control_dt!r} is invalid: must be finite and > 0")
+    if not math.isfinite(seconds) or round(seconds / step) < 1:
+        raise ParameterError(
+            f"episode_seconds = {episode_seconds!r} is invalid: must be finite and last at least one control step ({step} s)"
+        )
+    return round(seconds / step)
+
+
+def check_reset_options(options: dict[str, Any] | None, allowed: Collection[str] = ()) -> None:
+    """Raises ParameterError if `options` holds a key outside `allowed`: the environments
+    define no reset options of their own, and a silently ignored option hides a mistake."""
+    unknown = sorted(set(options or {}) - set(allowed))
+    if unknown:
+        accepted = f"only {sorted(allowed)}" if allowed else "none"
+        raise ParameterError(f"reset options {unknown} are invalid: this environment accepts {accepted}")
+
+
+def _number(value) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _randomization(randomize) -> Randomization | None:
+    if randomize is None or randomize is False:
+        return None
+    if randomize is True:
+        return Randomization()
+    if isinstance(randomize, Randomization):
+        return randomize
+    raise ParameterError(f"randomize = {randomize!r} is invalid: must be None, a bool or a Randomization")
+
+
+class McKibbenEnv(gymnasium.Env):
+    """Track a target angle with an opposed pair of McKibben pneumatic muscles.
+
+    ## Description
+
+    Two McKibben muscles (braided pneumatic actuators, A. G. Arcus, "Modeling of a Dynamic
+    McKibben Style Muscle System Using Material Properties", RIT 2018) pull on opposite
+    sides of a pulley that carries an arm. Four on/off solenoid valves fill each muscle
+    from a supply tank or vent it to the room; a muscle that fills shortens and turns the
+    pulley. The agent switches the valves every `control_dt` seconds so that the arm's
+    angle follows a target trajectory, using as little switching and air as it can. The
+    physics (braid geometry, bladder elasticity, valve flow, RK4 integration, sensor noise)
+    runs in Rust; see MODEL.md.
+
+    ## Action Space
+
+    With `action_mode="multibinary"` (default), `MultiBinary(4)`: valve states, 1 = open.
+
+    | index | valve |
+    |-------|-------|
+    | 0 | inlet of muscle 1 (supply -> muscle 1) |
+    | 1 | exhaust of muscle 1 (muscle 1 -> room) |
+    | 2 | inlet of muscle 2 |
+    | 3 | exhaust of muscle 2 |
+
+    With `action_mode="discrete"`, `Discrete(16)`: one integer whose bit i is valve i.
+    Any other action raises `mckibben_env.ActionError` (a `ValueError`).
+
+    ## Observation Space
+
+    A float32 vector of `10 + preview_steps` entries. Every entry is finite; the space's
+    bounds are the float32 range because sensor noise leaves the measurements without a
+    hard bound. The scales are fixed (independent of the rig), so one policy reads every
+    rig alike. The ranges are those of the default rig without noise, target "random_steps".
+
+    | index | entry | unit before scaling | scaling | range |
+    |-------|-------|---------------------|---------|-------|
+    | 0 | measured angle | rad | / 0.5 (`ANGLE_SCALE`) | [-1.12, 1.12] (the stops, +-0.56 rad) |
+    | 1 | target angle for the next step | rad | / 0.5 | [-0.7, 0.7] |
+    | 2 | error = target - measured angle | rad | / 0.5 | [-1.82, 1.82] |
+    | 3 | angular velocity estimate (filtered finite difference of measured angles) | rad/s | / 5 (`VELOCITY_SCALE`) | about [-1.1, 1.1] |
+    | 4 | measured pressure of muscle 1 | Pa, gauge | / 500e3 (`PRESSURE_SCALE`) | [0, 1] (the supply) |
+    | 5 | measured pressure of muscle 2 | Pa, gauge | / 500e3 | [0, 1] |
+    | 6-9 | valve states applied in the last step | - | none | {0, 1} |
+    | 10.. | targets 1..`preview_steps` steps after the next | rad | / 0.5 | as index 1 |
+
+    Angle 0 is the middle of the range; the angle is positive when muscle 1 is the shorter.
+
+    ## Rewards
+
+    Per step, with `reward_weights` `tracking` (default 1.0), `switch` (0.002), `air` (0.5):
+
+        reward = - tracking * |target - true angle| / stop angle
+                 - switch * (number of valves that changed state this step)
+                 - air * (standard litres of air drawn from the supply this step)
+
+    where the stop angle is the smaller joint-stop magnitude of the current rig [rad]. Each
+    term is <= 0; `info` reports them as `reward_tracking`, `reward_switch`, `reward_air`.
+
+    ## Starting State
+
+    Angle 0, velocity 0, both muscles at the rig's `initial_pressure` (250 kPa gauge by
+    default), valves closed. Each reset draws the episode's target trajectory (for random
+    targets) and, with `randomize`, a new rig and sensor noise from the episode's
+    generator. `reset(seed=s)` restarts that generator; an unseeded reset continues it, so
+    a run is reproducible from its first seed (the very first reset without a seed draws
+    one from the operating system).
+
+    ## Episode End
+
+    The episode is truncated after `round(episode_seconds / control_dt)` steps
+    (`info["termination_reason"] = "time_limit"`). It terminates if the simulated state
+    becomes non-finite (`"numerical_error"`; reward 0, a finite observation). At the end
+    `info` also holds `episode_return` and `episode_length`. Note that
+    `gymnasium.make("McKibben-v0")` adds a `TimeLimit` of 1000 steps (10 s at the default
+    `control_dt`): for longer episodes pass `max_episode_steps` to `gymnasium.make` too.
+
+    ## Information
+
+    `info` holds the truth behind the measurements: `theta` [rad], `omega` [rad/s], `p1`,
+    `p2` [Pa, gauge], `target` (the step's target) [rad], `abs_error` [rad], `air_used` (this
+    episode) [standard litres], `valve_switches` (this step), and the reward terms.
+
+    ## Arguments
+
+    | argument | meaning | default |
+    |----------|---------|---------|
+    | `rig` | the apparatus, a `mckibben_env.Rig` (muscles, pulley, supply, valves) | `Rig()` |
+    | `valve_model` | `"ramp"` (the thesis's pressure ramps) or `"orifice"` (compressible flow) | `"ramp"` |
+    | `noise` | sensor noise: `True` (defaults), `False` (measurement = truth) or a `Noise` | `True` |
+    | `control_dt` | seconds between valve switchings [s] | 0.01 |
+    | `substep` | RK4 step, at most `control_dt` [s] | 0.001 |
+    | `episode_seconds` | episode duration [s], rounded to whole control steps | 10.0 |
+    | `target` | `"steps"`, `"random_steps"`, `"thesis_cycle"`, `"sine"`, `"chirp"`, or a 1-D array of angles [rad], one per step (the last is held) | `"random_steps"` |
+    | `target_kwargs` | the named target's parameters: steps `hold` [s]; random_steps `hold` [s], `fraction` (of the stop angle); thesis_cycle `small`, `large` [rad], `small_hold`, `large_hold`, `neutral_hold` [s]; sine `amplitude` [rad], `frequency` [Hz], `offset` [rad]; chirp `amplitude` [rad], `start_frequency`, `end_frequency` [Hz] | `None` |
+    | `reward_weights` | dict with any of `tracking`, `switch`, `air` (each >= 0) | `None` |
+    | `action_mode` | `"multibinary"` or `"discrete"` | `"multibinary"` |
+    | `randomize` | domain randomisation per episode: `None`/`False`, `True` (MODEL.md section 8 ranges) or a `Randomization` | `None` |
+    | `preview_steps` | future targets appended to the observation, 0 to 1000 | 0 |
+    | `render_mode` | `None`, `"rgb_array"` (a 400x400x3 uint8 frame) or `"human"` (a matplotlib window) | `None` |
+
+    Invalid arguments raise `mckibben_env.ParameterError` (a `ValueError`) naming the
+    argument, its value and the valid range.
+
+    ## Version History
+
+    * v0: initial
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 100}
+
+    def __init__(self, *, render_mode: str | None = None, **settings):
+        check_render_mode(render_mode)
+        arguments = core_arguments(**settings)
+        self._settings = settings
+        self._core = EnvCore(**arguments)
+        self._step_core = self._core.step
+        self.observation_space = observation_space(self._core.observation_size)
+        self.action_space = action_space(arguments["action_mode"])
+        self.render_mode = render_mode
+        self.metadata = {**McKibbenEnv.metadata, "render_fps": 1.0 / self._core.control_dt}
+        self._human = render_mode == "human"
+        self._window = None
+        self._started = False
+
+    @property
+    def rig(self):
+        """The current episode's rig (a new one each reset under `randomize`)."""
+        return self._core.rig
+
+    @property
+    def episode_steps(self) -> int:
+        """Control steps per episode: `round(episode_seconds / control_dt)`."""
+        return self._core.episode_steps
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        check_reset_options(options)
+        super().reset(seed=seed)
+        observation, info = self._core.reset(seed=seed)
+        self._started = True
+        if self._human:
+            self.render()
+        return observation, info
+
+    def step(self, action):
+        outcome = self._step_core(action)
+        if self._human:
+            self.render()
+        return outcome
+
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                'Pass render_mode="rgb_array" or "human" when making the environment.'
+            )
+            return None
+        if not self._started:
+            raise gymnasium.error.ResetNeeded("call reset() before render()")
+        state = self._core.state
+        # The target of the step just taken (the first one right after a reset), as in info.
+        target = self._core.targets[max(self._core.step_index - 1, 0)]
+        frame = draw_frame(self._core.rig, state["theta"], target, state["p1"], state["p2"])
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            self._window = Window(self.metadata["render_fps"])
+        self._window.show(frame)
+        return None
+
+    def close(self):
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+
+    # The Rust core does not pickle; an env pickles as its arguments (and spec) and comes
+    # back freshly constructed, needing a reset like a new env.
+    def __getstate__(self) -> dict[str, Any]:
+        return {"render_mode": self.render_mode, "settings": self._settings, "spec": self.spec}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(render_mode=state["render_mode"], **state["settings"])
+        self.spec = state["spec"]

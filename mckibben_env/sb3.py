@@ -1,0 +1,133 @@
+"""N environments in one Rust `BatchCore`, as a stable-baselines3 VecEnv.
+
+Import this module explicitly (`from mckibben_env.sb3 import McKibbenVecEnv`): it needs
+stable-baselines3, which `import mckibben_env` never loads.
+
+    from stable_baselines3 import PPO
+    from mckibben_env.sb3 import McKibbenVecEnv
+
+    model = PPO("MlpPolicy", McKibbenVecEnv(num_envs=8, seed=0)).learn(100_000)
+"""
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
+
+from mckibben_env._core import BatchCore
+from mckibben_env._spaces import action_space, observation_space
+from mckibben_env.env import check_reset_options, core_arguments
+from mckibben_env.render import Window, check_render_mode
+from mckibben_env.vector import STEP_INFO_KEYS, TERMINATION_REASONS, lane_frame
+
+
+def lane_infos(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    """One dict of the per-step keys per lane, from `BatchCore.last_info()`."""
+    columns = [info[key].tolist() for key in STEP_INFO_KEYS]
+    return [dict(zip(STEP_INFO_KEYS, values)) for values in zip(*columns)]
+
+
+class McKibbenVecEnv(VecEnv):
+    """`num_envs` McKibben environments stepped together in Rust, for stable-baselines3.
+
+    Takes every keyword argument of `McKibbenEnv` (all lanes share them) and `seed`: when
+    given, the first `reset()` seeds lane i with `seed + i` (as `VecEnv.seed` does).
+
+    SB3 conventions: a lane that ends is reset within the step ("same step" autoreset);
+    `dones = terminated | truncated`; rewards are float32. `infos[i]` holds the single
+    env's per-step keys and, where lane i ended, `terminal_observation` (its last
+    observation), `TimeLimit.truncated` (ended by the time limit, not terminated),
+    `termination_reason`, `episode_return` and `episode_length`. Every returned array is
+    fresh, since SB3 keeps references to them.
+    """
+
+    def __init__(self, num_envs: int = 8, seed: int | None = None, *, render_mode: str | None = None, **settings):
+        check_render_mode(render_mode)
+        arguments = core_arguments(**settings)
+        self._core = BatchCore(num_envs, autoreset_mode="same_step", **arguments)
+        # Set before VecEnv.__init__, which reads it through get_attr("render_mode").
+        self.render_mode = render_mode
+        super().__init__(
+            self._core.num_envs,
+            observation_space(self._core.observation_size),
+            action_space(arguments["action_mode"]),
+        )
+        self._actions = None
+        self._window = None
+        if seed is not None:
+            self.seed(seed)
+
+    def reset(self) -> VecEnvObs:
+        for options in self._options:
+            check_reset_options(options)
+        observations = self._core.reset(seeds=self._seeds)
+        self.reset_infos = lane_infos(self._core.last_info())
+        self._reset_seeds()
+        self._reset_options()
+        return observations
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observations, rewards, terminations, truncations = self._core.step(self._actions)
+        info = self._core.last_info()
+        infos = lane_infos(info)
+        dones = terminations | truncations
+        for lane in np.flatnonzero(dones):
+            lane_info = infos[lane]
+            lane_info["terminal_observation"] = info["final_obs"][lane]
+            lane_info["TimeLimit.truncated"] = bool(truncations[lane] and not terminations[lane])
+            lane_info["termination_reason"] = TERMINATION_REASONS[info["termination_code"][lane]]
+            lane_info["episode_return"] = float(info["episode_return"][lane])
+            lane_info["episode_length"] = int(info["episode_length"][lane])
+        return observations, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        info = self._core.last_info()
+        rigs = self._core.rigs()
+        return [lane_frame(info, rigs, lane) for lane in range(self.num_envs)]
+
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        """"rgb_array": the lanes' frames tiled into one image (SB3's convention); "human":
+        lane 0 in a matplotlib window."""
+        if self.render_mode == "human" and mode in (None, "human"):
+            if self._window is None:
+                self._window = Window(1.0 / self._core.control_dt)
+            self._window.show(lane_frame(self._core.last_info(), self._core.rigs(), 0))
+            return None
+        return super().render(mode)
+
+    # The lanes live in Rust and share one configuration, so attributes are this object's,
+    # repeated per lane, except `rig`, which randomisation makes per lane.
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        lanes = self._get_indices(indices)
+        if attr_name == "rig":
+            rigs = self._core.rigs()
+            return [rigs[lane] for lane in lanes]
+        value = getattr(self, attr_name)
+        return [value for _ in lanes]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        raise AttributeError(
+            f"cannot set {attr_name!r}: the lanes' configuration is fixed when McKibbenVecEnv is built; build a new one"
+        )
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        lanes = list(self._get_indices(indices))
+        if method_name == "render":
+            info, rigs = self._core.last_info(), self._core.rigs()
+            return [lane_frame(info, rigs, lane) for lane in lanes]
+        if method_name == "get_wrapper_attr":
+            return self.get_attr(*method_args, indices=lanes, **method_kwargs)
+        raise AttributeError(f"McKibbenVecEnv lanes have no method {method_name!r}; they support 'render' and 'get_wrapper_attr'")
+
+    def env_is_wrapped(self, wrapper_class, indices: VecEnvIndices = None) -> list[bool]:
+        # The lanes are bare environments in Rust: no gymnasium wrapper (Monitor, ...) wraps them.
+        return [False for _ in self._get_indices(indices)]

@@ -1,0 +1,142 @@
+"""The stable-baselines3 vector environment, McKibbenVecEnv, and SB3 on the single env."""
+
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_checker import check_env
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
+
+from mckibben_env import McKibbenEnv, Rig
+from mckibben_env.sb3 import McKibbenVecEnv
+
+SHORT = {"episode_seconds": 0.05}  # 5 control steps
+
+
+def random_actions(count, num_envs, seed=0):
+    return np.random.default_rng(seed).integers(0, 2, size=(count, num_envs, 4), dtype=np.int8)
+
+
+def test_sb3_check_env_passes_on_the_single_env_without_warnings():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(McKibbenEnv())
+        check_env(McKibbenEnv(action_mode="discrete"))
+    assert [str(w.message) for w in caught] == []
+
+
+def test_importing_the_package_and_making_envs_loads_neither_sb3_nor_torch():
+    script = (
+        "import sys, gymnasium, mckibben_env\n"
+        "gymnasium.make('McKibben-v0').reset(seed=0)\n"
+        "gymnasium.make_vec('McKibben-v0', num_envs=2).reset(seed=0)\n"
+        "print(sorted(name for name in ('stable_baselines3', 'torch') if name in sys.modules))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "[]"
+
+
+def test_lanes_match_a_dummy_vec_env_of_single_envs_including_terminal_observations():
+    num_envs, seed = 3, 11
+    batch = McKibbenVecEnv(num_envs=num_envs, seed=seed, randomize=True, **SHORT)
+    singles = DummyVecEnv([lambda: McKibbenEnv(randomize=True, **SHORT) for _ in range(num_envs)])
+    singles.seed(seed)
+    np.testing.assert_array_equal(batch.reset(), singles.reset())
+    ends = 0
+    for action in random_actions(12, num_envs):
+        observations, rewards, dones, infos = batch.step(action)
+        expected_observations, expected_rewards, expected_dones, expected_infos = singles.step(action)
+        np.testing.assert_array_equal(observations, expected_observations)
+        np.testing.assert_array_equal(rewards, expected_rewards)
+        np.testing.assert_array_equal(dones, expected_dones)
+        for info, expected in zip(infos, expected_infos):
+            assert ("terminal_observation" in info) == ("terminal_observation" in expected)
+            if "terminal_observation" in info:
+                ends += 1
+                np.testing.assert_array_equal(info["terminal_observation"], expected["terminal_observation"])
+                assert info["TimeLimit.truncated"] is True
+                assert info["termination_reason"] == expected["termination_reason"] == "time_limit"
+                assert info["episode_length"] == 5
+    assert ends == 2 * num_envs
+
+
+def test_step_returns_float32_rewards_bool_dones_and_fresh_arrays():
+    envs = McKibbenVecEnv(num_envs=2, seed=0)
+    first = envs.reset()
+    second, rewards, dones, infos = envs.step(np.ones((2, 4), dtype=np.int8))
+    third, rewards_after, dones_after, _ = envs.step(np.ones((2, 4), dtype=np.int8))
+    assert rewards.dtype == np.float32 and dones.dtype == np.bool_
+    assert len(infos) == 2 and isinstance(infos[0]["theta"], float)
+    assert not np.shares_memory(first, second) and not np.shares_memory(second, third)
+    assert not np.shares_memory(rewards, rewards_after) and not np.shares_memory(dones, dones_after)
+
+
+def test_numerical_error_ends_a_lane_without_time_limit_truncation():
+    envs = McKibbenVecEnv(num_envs=2, seed=0)
+    envs.reset()
+    envs._core.force_nonfinite(0)
+    _, rewards, dones, infos = envs.step(np.zeros((2, 4), dtype=np.int8))
+    np.testing.assert_array_equal(dones, [True, False])
+    assert infos[0]["TimeLimit.truncated"] is False and infos[0]["termination_reason"] == "numerical_error"
+    assert "terminal_observation" not in infos[1]
+
+
+def test_seed_applies_to_the_next_reset_only():
+    envs = McKibbenVecEnv(num_envs=2)
+    assert envs.seed(40) == [40, 41]
+    seeded = envs.reset()
+    np.testing.assert_array_equal(seeded[1], McKibbenEnv().reset(seed=41)[0])
+    single = McKibbenEnv()
+    single.reset(seed=40)
+    np.testing.assert_array_equal(envs.reset()[0], single.reset()[0])
+    assert envs.reset_infos[0]["theta"] == 0.0
+
+
+def test_reset_rejects_options_it_does_not_define():
+    envs = McKibbenVecEnv(num_envs=2)
+    envs.set_options({"speed": 2})
+    with pytest.raises(ValueError, match="speed"):
+        envs.reset()
+
+
+def test_attributes_methods_and_wrappers_are_answered_per_lane():
+    envs = McKibbenVecEnv(num_envs=3, render_mode="rgb_array", randomize=True, seed=0)
+    envs.reset()
+    assert envs.get_attr("render_mode") == ["rgb_array"] * 3
+    rigs = envs.get_attr("rig", indices=[0, 2])
+    assert len(rigs) == 2 and all(isinstance(rig, Rig) for rig in rigs) and rigs[0] != rigs[1]
+    assert envs.env_is_wrapped(Monitor) == [False, False, False]
+    assert envs.has_attr("render_mode") and not envs.has_attr("no_such_attribute")
+    with pytest.raises(AttributeError, match="fixed"):
+        envs.set_attr("render_mode", None)
+    frames = envs.env_method("render", indices=1)
+    assert len(frames) == 1 and frames[0].shape == (400, 400, 3)
+    with pytest.raises(AttributeError, match="compute_reward"):
+        envs.env_method("compute_reward")
+
+
+def test_vec_monitor_and_vec_normalize_wrap_and_record_episodes():
+    envs = VecNormalize(VecMonitor(McKibbenVecEnv(num_envs=2, seed=0, **SHORT)))
+    observations = envs.reset()
+    returns = np.zeros(2)
+    for _ in range(5):
+        observations, rewards, dones, infos = envs.step(np.ones((2, 4), dtype=np.int8))
+        returns += envs.get_original_reward()
+    assert dones.all() and observations.shape == (2, 10)
+    for lane in range(2):
+        assert infos[lane]["episode"]["l"] == 5
+        assert infos[lane]["episode"]["r"] == pytest.approx(returns[lane], abs=1e-5)
+        assert infos[lane]["terminal_observation"].shape == (10,)
+
+
+def test_ppo_learns_for_a_few_thousand_steps():
+    envs = McKibbenVecEnv(num_envs=8, seed=0)
+    model = PPO("MlpPolicy", envs, n_steps=256, batch_size=256, n_epochs=1, seed=0, device="cpu")
+    model.learn(4096)
+    assert model.num_timesteps == 4096
+    action, _ = model.predict(envs.reset(), deterministic=True)
+    assert action.shape == (8, 4) and set(np.unique(action)) <= {0, 1}
