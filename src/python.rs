@@ -406,50 +406,31 @@ fn valves_from_floats(values: impl Iterator<Item = f64>) -> Result<Valves, Strin
     Ok(valves)
 }
 
-/// Calls `$body` with `$slice`, a `&[T]` of the array's data, for the numeric dtypes an
-/// RL library hands over; `$other` otherwise.
+/// Evaluates `$body` with `$values`, an iterator of f64 over a 1-D array's data, for the
+/// numeric and boolean dtypes an RL library hands over; `$other` for any other object.
 macro_rules! with_numeric_slice {
-    ($object:expr, $dims:ty, |$slice:ident| $body:expr, $other:expr) => {{
+    ($object:expr, |$values:ident| $body:expr, $other:expr) => {{
         let object = $object;
-        if let Ok(a) = object.cast::<numpy::PyArray<f32, $dims>>() {
-            let r = a.readonly();
-            let $slice = r.as_slice().map_err(|e| ActionError::new_err(e.to_string()))?;
-            let $slice = $slice.iter().map(|v| *v as f64);
+        with_numeric_slice!(@try object, $values, $body, $other; f32, f64, i64, i8, u8, i32, i16, u16, u32, u64)
+    }};
+    (@try $object:ident, $values:ident, $body:expr, $other:expr; $first:ty $(, $rest:ty)*) => {
+        if let Ok(array) = $object.cast::<numpy::PyArray1<$first>>() {
+            let readonly = array.readonly();
+            let $values = readonly.as_slice().map_err(|e| ActionError::new_err(e.to_string()))?.iter().map(|v| *v as f64);
             $body
-        } else if let Ok(a) = object.cast::<numpy::PyArray<f64, $dims>>() {
-            let r = a.readonly();
-            let $slice = r.as_slice().map_err(|e| ActionError::new_err(e.to_string()))?;
-            let $slice = $slice.iter().copied();
-            $body
-        } else if let Ok(a) = object.cast::<numpy::PyArray<i64, $dims>>() {
-            let r = a.readonly();
-            let $slice = r.as_slice().map_err(|e| ActionError::new_err(e.to_string()))?;
-            let $slice = $slice.iter().map(|v| *v as f64);
-            $body
-        } else if let Ok(a) = object.cast::<numpy::PyArray<i8, $dims>>() {
-            let r = a.readonly();
-            let $slice = r.as_slice().map_err(|e| ActionError::new_err(e.to_string()))?;
-            let $slice = $slice.iter().map(|v| *v as f64);
-            $body
-        } else if let Ok(a) = object.cast::<numpy::PyArray<u8, $dims>>() {
-            let r = a.readonly();
-            let $slice = r.as_slice().map_err(|e| ActionError::new_err(e.to_string()))?;
-            let $slice = $slice.iter().map(|v| *v as f64);
-            $body
-        } else if let Ok(a) = object.cast::<numpy::PyArray<i32, $dims>>() {
-            let r = a.readonly();
-            let $slice = r.as_slice().map_err(|e| ActionError::new_err(e.to_string()))?;
-            let $slice = $slice.iter().map(|v| *v as f64);
-            $body
-        } else if let Ok(a) = object.cast::<numpy::PyArray<bool, $dims>>() {
-            let r = a.readonly();
-            let $slice = r.as_slice().map_err(|e| ActionError::new_err(e.to_string()))?;
-            let $slice = $slice.iter().map(|v| if *v { 1.0 } else { 0.0 });
+        } else {
+            with_numeric_slice!(@try $object, $values, $body, $other; $($rest),*)
+        }
+    };
+    (@try $object:ident, $values:ident, $body:expr, $other:expr; ) => {
+        if let Ok(array) = $object.cast::<numpy::PyArray1<bool>>() {
+            let readonly = array.readonly();
+            let $values = readonly.as_slice().map_err(|e| ActionError::new_err(e.to_string()))?.iter().map(|v| f64::from(u8::from(*v)));
             $body
         } else {
             $other
         }
-    }};
+    };
 }
 
 /// The action space of an environment.
@@ -518,7 +499,6 @@ fn single_action(object: &Bound<'_, PyAny>, mode: ActionMode) -> PyResult<Valves
         let contiguous = object.call_method0("copy")?;
         return with_numeric_slice!(
             &contiguous,
-            numpy::Ix1,
             |values| valves_from_floats(values).map_err(action_error),
             Err(action_error(format!("expected {VALVE_HELP}; got {}", describe(object))))
         );
@@ -569,7 +549,6 @@ fn batch_actions(object: &Bound<'_, PyAny>, num_envs: usize, mode: ActionMode) -
     let flat = contiguous.call_method0("ravel")?;
     let values: Vec<f64> = with_numeric_slice!(
         &flat,
-        numpy::Ix1,
         |values| values.collect(),
         return Err(action_error(format!("expected a numeric or boolean array; got {}", describe(&array))))
     );
