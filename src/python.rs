@@ -591,6 +591,16 @@ fn seed_argument(seed: Option<&Bound<'_, PyAny>>) -> PyResult<Option<u64>> {
     }
 }
 
+/// The true state as dict(theta [rad], omega [rad/s], p1, p2 [Pa gauge]).
+fn state_dict<'py>(py: Python<'py>, state: &crate::plant::State) -> PyResult<Bound<'py, PyDict>> {
+    let dict = PyDict::new(py);
+    dict.set_item("theta", state.theta)?;
+    dict.set_item("omega", state.omega)?;
+    dict.set_item("p1", state.pressure1)?;
+    dict.set_item("p2", state.pressure2)?;
+    Ok(dict)
+}
+
 fn measurement_array<'py>(py: Python<'py>, m: &Measurement) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, &[m.angle, m.pressure1, m.pressure2])
 }
@@ -634,13 +644,7 @@ impl PySimulator {
     /// True state: dict(theta [rad], omega [rad/s], p1, p2 [Pa gauge]).
     #[getter]
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let s = self.inner.state;
-        let dict = PyDict::new(py);
-        dict.set_item("theta", s.theta)?;
-        dict.set_item("omega", s.omega)?;
-        dict.set_item("p1", s.pressure1)?;
-        dict.set_item("p2", s.pressure2)?;
-        Ok(dict)
+        state_dict(py, &self.inner.state)
     }
     #[getter]
     fn time(&self) -> f64 {
@@ -898,13 +902,7 @@ impl PyEnvCore {
     /// True state: dict(theta, omega, p1, p2).
     #[getter]
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let s = self.inner.simulator().state;
-        let dict = PyDict::new(py);
-        dict.set_item("theta", s.theta)?;
-        dict.set_item("omega", s.omega)?;
-        dict.set_item("p1", s.pressure1)?;
-        dict.set_item("p2", s.pressure2)?;
-        Ok(dict)
+        state_dict(py, &self.inner.simulator().state)
     }
     /// Current valve states (as applied during the last step).
     #[getter]
