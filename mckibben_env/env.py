@@ -205,6 +205,8 @@ class McKibbenEnv(gymnasium.Env):
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 100}
 
     def __init__(self, *, render_mode: str | None = None, **settings):
+        # First, so that close() (called by __del__) works even if the arguments are rejected.
+        self._window = None
         check_render_mode(render_mode)
         arguments = core_arguments(**settings)
         self._settings = settings
@@ -215,7 +217,6 @@ class McKibbenEnv(gymnasium.Env):
         self.render_mode = render_mode
         self.metadata = {**McKibbenEnv.metadata, "render_fps": 1.0 / self._core.control_dt}
         self._human = render_mode == "human"
-        self._window = None
         self._started = False
 
     @property

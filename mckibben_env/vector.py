@@ -112,6 +112,8 @@ class McKibbenVectorEnv(gymnasium.vector.VectorEnv):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **settings,
     ):
+        # First, so that close() (called by __del__) works even if the arguments are rejected.
+        self._window = None
         check_render_mode(render_mode)
         self.autoreset_mode = autoreset_mode_from(autoreset_mode)
         arguments = vector_core_arguments(settings, max_episode_steps)
@@ -131,7 +133,6 @@ class McKibbenVectorEnv(gymnasium.vector.VectorEnv):
         self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         self._human = render_mode == "human"
         self._episode_start_times = np.full(self.num_envs, time.perf_counter())  # [s]
-        self._window = None
 
     @property
     def episode_steps(self) -> int:
