@@ -84,6 +84,9 @@ pub struct MuscleGeometry {
     /// E_R V_b [N m]: coefficient of the axial term of Eq. 10.
     axial_coefficient: f64,
     bladder_modulus: f64,
+    inverse_rest_radius: f64,
+    inverse_rest_length: f64,
+    two_pi_turns: f64,
 }
 
 impl Muscle {
@@ -111,6 +114,9 @@ impl Muscle {
             hoop_coefficient: self.bladder_modulus * self.wall_thickness / (2.0 * PI * turns * turns),
             axial_coefficient: self.bladder_modulus * bladder_volume,
             bladder_modulus: self.bladder_modulus,
+            inverse_rest_radius: 1.0 / self.rest_radius,
+            inverse_rest_length: 1.0 / self.rest_length,
+            two_pi_turns: 2.0 * PI * turns,
         }
     }
 }
@@ -143,8 +149,14 @@ impl MuscleGeometry {
 
     /// Tension of the thesis model, Eq. 10 [N]; may be negative (the muscle would push).
     pub fn thesis_force(&self, pressure: f64, length: f64) -> f64 {
-        let hoop = self.hoop_coefficient * length * length * (1.0 / self.rest_radius - 1.0 / self.radius(length));
-        let axial = self.axial_coefficient * (1.0 / self.rest_length - 1.0 / length);
+        // One square root and one division: with s = sqrt(b^2 - L^2) and r = 1 / (L s),
+        // 1/R(L) = 2 pi n / s = 2 pi n L r and 1/L = s r.
+        let root = (self.braid_length * self.braid_length - length * length).sqrt();
+        let reciprocal = 1.0 / (length * root);
+        let inverse_radius = self.two_pi_turns * length * reciprocal;
+        let inverse_length = root * reciprocal;
+        let hoop = self.hoop_coefficient * length * length * (self.inverse_rest_radius - inverse_radius);
+        let axial = self.axial_coefficient * (self.inverse_rest_length - inverse_length);
         self.ideal_force(pressure, length) - hoop + axial
     }
 

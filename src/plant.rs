@@ -100,7 +100,7 @@ fn advance_ramp(geometry: &RigGeometry, stepping: &Stepping, state: &mut State, 
     for k in 0..stepping.substeps {
         let t = k as f64 * h;
         let before = pressures(t);
-        let next = rk4_step(t, &y, h, |time, s| {
+        let next = rk4_step(t, &y, h, #[inline(always)] |time, s| {
             let (p1, p2) = pressures(time);
             [s[1], geometry.angular_acceleration(s[0], s[1], p1, p2)]
         });
@@ -130,7 +130,8 @@ fn advance_ramp(geometry: &RigGeometry, stepping: &Stepping, state: &mut State, 
 }
 
 /// Right-hand side of the orifice model: y = [theta, omega, P1_abs, P2_abs, air_mass].
-#[inline]
+/// Always inlined: outlined, it cost a third of the orifice step.
+#[inline(always)]
 fn orifice_derivative(geometry: &RigGeometry, valves: Valves, y: &[f64; 5]) -> [f64; 5] {
     let rig = &geometry.rig;
     let atmosphere = rig.atmosphere;
@@ -143,9 +144,9 @@ fn orifice_derivative(geometry: &RigGeometry, valves: Valves, y: &[f64; 5]) -> [
     let chamber = |muscle: &crate::muscle::MuscleGeometry, index: usize, length: f64, length_rate: f64, pressure: f64| {
         let volume = muscle.volume(length) + rig.dead_volume;
         let volume_rate = muscle.volume_slope(length) * length_rate;
-        let inflow = if valves.inlet(index) { orifice_mass_flow(rig, supply_absolute, pressure) } else { 0.0 };
-        let outflow = if valves.exhaust(index) { orifice_mass_flow(rig, pressure, atmosphere) } else { 0.0 };
-        let pressure_rate = kappa * gas / volume * (inflow - outflow) - kappa * pressure / volume * volume_rate;
+        let inflow = if valves.inlet(index) { orifice_mass_flow(&geometry.orifice, supply_absolute, pressure) } else { 0.0 };
+        let outflow = if valves.exhaust(index) { orifice_mass_flow(&geometry.orifice, pressure, atmosphere) } else { 0.0 };
+        let pressure_rate = kappa / volume * (gas * (inflow - outflow) - pressure * volume_rate);
         (pressure_rate, inflow)
     };
     let (rate1, inflow1) = chamber(&geometry.muscle1, 0, length1, -travel_rate, y[2]);
@@ -170,7 +171,7 @@ fn advance_orifice(geometry: &RigGeometry, stepping: &Stepping, state: &mut Stat
         // The valve moves `valve_delay` after the command, rounded to the sub-step grid.
         let t = k as f64 * h;
         let valves = if t + 0.5 * h < rig.valve_delay { previous } else { command };
-        y = rk4_step(t, &y, h, |_, s| orifice_derivative(geometry, valves, s));
+        y = rk4_step(t, &y, h, #[inline(always)] |_, s| orifice_derivative(geometry, valves, s));
         apply_stops(geometry, &mut y);
         y[2] = y[2].clamp(atmosphere, supply_absolute);
         y[3] = y[3].clamp(atmosphere, supply_absolute);
@@ -178,8 +179,9 @@ fn advance_orifice(geometry: &RigGeometry, stepping: &Stepping, state: &mut Stat
     *state = State {
         theta: y[0],
         omega: y[1],
-        pressure1: y[2] - atmosphere,
-        pressure2: y[3] - atmosphere,
+        // Clamped again as gauge values: subtracting the atmosphere can round 1 ulp past the supply.
+        pressure1: (y[2] - atmosphere).clamp(0.0, rig.supply_pressure),
+        pressure2: (y[3] - atmosphere).clamp(0.0, rig.supply_pressure),
         air_mass: y[4],
     };
 }

@@ -94,6 +94,8 @@ pub struct RigGeometry {
     /// Length of each muscle at theta = 0: L0 (1 - e0) [m].
     pub neutral_length1: f64,
     pub neutral_length2: f64,
+    pub inverse_inertia: f64,
+    pub orifice: crate::valve::OrificeConstants,
 }
 
 impl Rig {
@@ -141,6 +143,8 @@ impl Rig {
             theta_max,
             neutral_length1: self.muscle1.rest_length * (1.0 - self.precontraction),
             neutral_length2: self.muscle2.rest_length * (1.0 - self.precontraction),
+            inverse_inertia: 1.0 / self.inertia,
+            orifice: crate::valve::OrificeConstants::new(self),
         };
         // Lengths are monotonic in theta, so the extremes of the stop range bound them.
         for (name, muscle, theta) in [
@@ -184,7 +188,7 @@ impl RigGeometry {
     /// Angular acceleration J^-1 (torque - B omega) [rad/s^2].
     #[inline]
     pub fn angular_acceleration(&self, theta: f64, omega: f64, pressure1: f64, pressure2: f64) -> f64 {
-        (self.muscle_torque(theta, pressure1, pressure2) - self.rig.damping * omega) / self.rig.inertia
+        (self.muscle_torque(theta, pressure1, pressure2) - self.rig.damping * omega) * self.inverse_inertia
     }
 }
 

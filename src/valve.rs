@@ -68,29 +68,49 @@ pub fn ramp_rate(rig: &Rig, inlet: bool, exhaust: bool) -> f64 {
     rate
 }
 
-/// ISO 6358 mass flow [kg/s] from absolute upstream pressure `upstream` to `downstream` [Pa].
-/// Zero when the downstream pressure is not lower (the valves are not reversed here: the
-/// chamber pressure never exceeds the supply, nor falls below the room).
+/// Per-rig constants of `orifice_mass_flow`, so that a call costs one division and one root.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrificeConstants {
+    choked_per_pascal: f64,
+    critical_ratio: f64,
+    inverse_subsonic_span: f64,
+    laminar_ratio: f64,
+    laminar_slope: f64,
+}
+
+impl OrificeConstants {
+    pub fn new(rig: &Rig) -> Self {
+        let inverse_subsonic_span = 1.0 / (1.0 - rig.critical_ratio);
+        let x = (rig.laminar_ratio - rig.critical_ratio) * inverse_subsonic_span;
+        OrificeConstants {
+            choked_per_pascal: rig.sonic_conductance * REFERENCE_DENSITY * (REFERENCE_TEMPERATURE / rig.temperature).sqrt(),
+            critical_ratio: rig.critical_ratio,
+            inverse_subsonic_span,
+            laminar_ratio: rig.laminar_ratio,
+            laminar_slope: (1.0 - x * x).max(0.0).sqrt() / (1.0 - rig.laminar_ratio),
+        }
+    }
+}
+
+/// ISO 6358 mass flow [kg/s] from absolute upstream pressure `upstream` to `downstream` [Pa]:
+/// choked below the critical ratio, elliptic (subsonic) above it, and linear in (1 - r) to
+/// zero at r = 1 above `laminar_ratio`, continuous there. The linear end removes the ISO
+/// curve's infinite slope at r = 1, which would make the chamber ODE stiff as the pressures
+/// equalise. Zero when the downstream pressure is not lower (the chamber pressure never
+/// exceeds the supply nor falls below the room, so no valve flows backwards).
 #[inline]
-pub fn orifice_mass_flow(rig: &Rig, upstream: f64, downstream: f64) -> f64 {
+pub fn orifice_mass_flow(constants: &OrificeConstants, upstream: f64, downstream: f64) -> f64 {
     if downstream >= upstream || upstream <= 0.0 {
         return 0.0;
     }
-    let choked = rig.sonic_conductance * REFERENCE_DENSITY * upstream * (REFERENCE_TEMPERATURE / rig.temperature).sqrt();
+    let choked = constants.choked_per_pascal * upstream;
     let ratio = downstream / upstream;
-    let critical = rig.critical_ratio;
-    let subsonic = |r: f64| {
-        let x = (r - critical) / (1.0 - critical);
-        (1.0 - x * x).max(0.0).sqrt()
-    };
-    if ratio <= critical {
+    if ratio <= constants.critical_ratio {
         choked
-    } else if ratio < rig.laminar_ratio {
-        choked * subsonic(ratio)
+    } else if ratio < constants.laminar_ratio {
+        let x = (ratio - constants.critical_ratio) * constants.inverse_subsonic_span;
+        choked * (1.0 - x * x).max(0.0).sqrt()
     } else {
-        // Linear in (1 - r) down to zero at r = 1, continuous with the subsonic law at r_lam;
-        // this removes the infinite slope of the ISO curve at r = 1, which would make the
-        // chamber ODE stiff as the pressures equalise.
-        choked * subsonic(rig.laminar_ratio) * (1.0 - ratio) / (1.0 - rig.laminar_ratio)
+        choked * constants.laminar_slope * (1.0 - ratio)
     }
 }

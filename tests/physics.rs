@@ -290,3 +290,22 @@ fn orifice_model_converges_as_the_substep_shrinks() {
     assert!(fine < coarse / 4.0, "orifice errors: 1 ms {coarse:e}, 0.25 ms {fine:e}");
     assert!(coarse < 1e-4, "1 ms sub-step error {coarse:e} rad");
 }
+
+#[test]
+fn orifice_flow_is_choked_below_the_critical_ratio_and_continuous_to_zero_at_equal_pressures() {
+    use mckibben_env::valve::{orifice_mass_flow, OrificeConstants};
+    let rig = Rig::default();
+    let constants = OrificeConstants::new(&rig);
+    let upstream = 600e3;
+    let choked = rig.sonic_conductance * 1.185 * upstream * (293.15 / rig.temperature).sqrt();
+    assert_relative("choked flow [kg/s]", orifice_mass_flow(&constants, upstream, 0.2 * upstream), choked, 1e-12);
+    // ISO 6358 subsonic law at r = 0.65: sqrt(1 - ((r - b) / (1 - b))^2).
+    assert_relative("subsonic flow", orifice_mass_flow(&constants, upstream, 0.65 * upstream), choked * (1.0 - 0.25f64).sqrt(), 1e-12);
+    for ratio in [rig.critical_ratio, rig.laminar_ratio] {
+        let below = orifice_mass_flow(&constants, upstream, (ratio - 1e-9) * upstream);
+        let above = orifice_mass_flow(&constants, upstream, (ratio + 1e-9) * upstream);
+        assert!((below - above).abs() < 1e-6 * choked, "flow jumps at r = {ratio}: {below} vs {above}");
+    }
+    assert_eq!(orifice_mass_flow(&constants, upstream, upstream), 0.0);
+    assert_eq!(orifice_mass_flow(&constants, upstream, 1.1 * upstream), 0.0, "no reverse flow");
+}

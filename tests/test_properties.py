@@ -1,0 +1,212 @@
+"""Property tests of the Python surface (issue 6), with hypothesis.
+
+Valid keyword arguments (valve model, named targets with their keyword arguments or a
+target array, noise, preview length, control_dt/substep pairs where the sub-step divides
+the control period) must build `_core.EnvCore`, `_core.BatchCore` and `McKibbenEnv`, and
+any valid action sequence must give finite observations of the documented shape and
+finite rewards. A valid configuration with one field made invalid, and any malformed
+action, must raise `mckibben_env.McKibbenError` (a ValueError), never another exception.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import mckibben_env
+from mckibben_env import McKibbenError
+from mckibben_env._core import OBSERVATION_BASE_SIZE, BatchCore, EnvCore
+
+SETTINGS = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+angles = st.floats(-0.4, 0.4)
+holds = st.floats(0.05, 2.0)
+frequencies = st.floats(0.0, 5.0)
+TARGET_KWARGS = {
+    "steps": {"hold": holds},
+    "random_steps": {"hold": holds, "fraction": st.floats(0.0, 1.0)},
+    "thesis_cycle": {"small": angles, "large": angles, "small_hold": holds, "large_hold": holds, "neutral_hold": holds},
+    "sine": {"amplitude": angles, "frequency": frequencies, "offset": st.floats(-0.2, 0.2)},
+    "chirp": {"amplitude": angles, "start_frequency": frequencies, "end_frequency": frequencies},
+}
+
+
+@st.composite
+def target_arguments(draw) -> dict:
+    name = draw(st.sampled_from([*TARGET_KWARGS, "array"]))
+    if name == "array":
+        return {"target": "array", "target_array": draw(st.lists(angles, min_size=1, max_size=30))}
+    # Any subset of the target's keyword arguments; the rest keep their defaults.
+    return {"target": name, "target_kwargs": draw(st.fixed_dictionaries({}, optional=TARGET_KWARGS[name]))}
+
+
+@st.composite
+def core_arguments(draw) -> dict:
+    """Valid keyword arguments of EnvCore / BatchCore."""
+    control_dt = draw(st.sampled_from([0.005, 0.01, 0.02]))
+    # Sub-steps that divide the control period, from control_dt itself down to 0.5 ms.
+    divisor = draw(st.integers(math.ceil(control_dt / 0.002), round(control_dt / 0.0005)))
+    return {
+        "valve_model": draw(st.sampled_from(["ramp", "orifice"])),
+        "noise": draw(st.booleans()),
+        "control_dt": control_dt,
+        "substep": control_dt / divisor,
+        "episode_steps": draw(st.integers(1, 40)),
+        "preview_steps": draw(st.integers(0, 20)),
+        **draw(target_arguments()),
+    }
+
+
+valve_rows = st.lists(st.integers(0, 1), min_size=4, max_size=4)
+action_sequences = st.lists(valve_rows, min_size=1, max_size=60)
+
+
+def env_arguments(core: dict) -> dict:
+    """The McKibbenEnv equivalent of EnvCore arguments (episode length in seconds, a
+    target array passed as the target itself)."""
+    arguments = {key: value for key, value in core.items() if key not in ("episode_steps", "target", "target_array")}
+    arguments["episode_seconds"] = core["episode_steps"] * core["control_dt"]
+    arguments["target"] = core["target_array"] if core["target"] == "array" else core["target"]
+    return arguments
+
+
+def assert_finite_observation(observation: np.ndarray, arguments: dict) -> None:
+    assert observation.dtype == np.float32
+    assert observation.shape[-1] == OBSERVATION_BASE_SIZE + arguments["preview_steps"]
+    assert np.all(np.isfinite(observation)), f"non-finite observation {observation} for {arguments}"
+
+
+@SETTINGS
+@given(arguments=core_arguments(), actions=action_sequences, seed=st.integers(0, 2**64 - 1))
+def test_env_core_gives_finite_observations_and_rewards(arguments, actions, seed):
+    env = EnvCore(**arguments)
+    observation, _ = env.reset(seed=seed)
+    assert_finite_observation(observation, arguments)
+    for action in actions:
+        observation, reward, terminated, truncated, info = env.step(action)
+        assert_finite_observation(observation, arguments)
+        assert math.isfinite(reward), f"reward {reward} for {arguments}"
+        assert all(math.isfinite(value) for value in info.values() if isinstance(value, float)), info
+        if terminated or truncated:
+            assert info["termination_reason"] == "time_limit", info
+            env.reset()
+
+
+@SETTINGS
+@given(
+    arguments=core_arguments(),
+    num_envs=st.integers(1, 6),
+    steps=st.integers(1, 60),
+    autoreset_mode=st.sampled_from(["next_step", "same_step"]),
+    seed=st.integers(0, 2**32),
+    data=st.data(),
+)
+def test_batch_core_gives_finite_observations_and_rewards(arguments, num_envs, steps, autoreset_mode, seed, data):
+    batch = BatchCore(num_envs, autoreset_mode=autoreset_mode, **arguments)
+    assert_finite_observation(batch.reset(seeds=seed), arguments)
+    for _ in range(steps):
+        actions = np.array(data.draw(st.lists(valve_rows, min_size=num_envs, max_size=num_envs)), dtype=np.int8)
+        observations, rewards, terminated, truncated = batch.step(actions)
+        assert observations.shape[0] == num_envs
+        assert_finite_observation(observations, arguments)
+        assert np.all(np.isfinite(rewards)), f"rewards {rewards} for {arguments}"
+        assert not terminated.any(), "a valid configuration must not end with a numerical error"
+        assert_finite_observation(batch.last_info()["final_obs"], arguments)
+
+
+@SETTINGS
+@given(arguments=core_arguments(), actions=action_sequences, seed=st.integers(0, 2**32))
+def test_mckibben_env_observations_lie_in_its_space(arguments, actions, seed):
+    env = mckibben_env.McKibbenEnv(**env_arguments(arguments))
+    observation, _ = env.reset(seed=seed)
+    assert env.observation_space.contains(observation)
+    for action in actions:
+        observation, reward, terminated, truncated, _ = env.step(np.array(action, dtype=np.int8))
+        assert env.observation_space.contains(observation), observation
+        assert math.isfinite(reward)
+        if terminated or truncated:
+            env.reset()
+
+
+# One field of a valid configuration made invalid; each must be refused with McKibbenError.
+INVALID_CHANGES = {
+    "unknown valve model": {"valve_model": "solenoid"},
+    "unknown target": {"target": "square", "target_kwargs": None},
+    "unknown target argument": {"target": "sine", "target_kwargs": {"period": 1.0}},
+    "non-finite target argument": {"target": "sine", "target_kwargs": {"amplitude": math.nan}},
+    "zero hold": {"target": "steps", "target_kwargs": {"hold": 0.0}},
+    "fraction above one": {"target": "random_steps", "target_kwargs": {"fraction": 1.5}},
+    "array target without array": {"target": "array", "target_array": None},
+    "empty target array": {"target": "array", "target_array": []},
+    "non-finite target array": {"target": "array", "target_array": [0.1, math.inf]},
+    "zero control_dt": {"control_dt": 0.0},
+    "non-finite control_dt": {"control_dt": math.nan},
+    "negative substep": {"substep": -0.001},
+    "substep longer than control_dt": {"control_dt": 0.01, "substep": 0.02},
+    "substep that does not divide control_dt": {"control_dt": 0.01, "substep": 0.0037},
+    "negative preview": {"preview_steps": -1},
+    "preview too long": {"preview_steps": 1001},
+    "empty episode": {"episode_steps": 0},
+    "noise of the wrong kind": {"noise": "loud"},
+    "negative reward weight": {"reward_weights": {"tracking": -1.0}},
+    "unknown reward weight": {"reward_weights": {"speed": 1.0}},
+}
+
+
+@SETTINGS
+@given(arguments=core_arguments(), change=st.sampled_from(sorted(INVALID_CHANGES)))
+def test_invalid_configurations_raise_mckibben_error(arguments, change):
+    invalid = {**arguments, **INVALID_CHANGES[change]}
+    with pytest.raises(McKibbenError):
+        EnvCore(**invalid)
+    with pytest.raises(McKibbenError):
+        BatchCore(2, **invalid)
+
+
+@SETTINGS
+@given(arguments=core_arguments(), change=st.sampled_from(sorted(set(INVALID_CHANGES) - {"array target without array"})))
+def test_invalid_configurations_raise_mckibben_error_in_mckibben_env(arguments, change):
+    # McKibbenEnv takes a target array as the target itself, so it has no "array without array" case.
+    invalid = {**arguments, **INVALID_CHANGES[change]}
+    with pytest.raises(McKibbenError):
+        mckibben_env.McKibbenEnv(**env_arguments(invalid))
+
+
+invalid_valve_values = st.one_of(st.sampled_from([2, -1, 0.5, math.nan, math.inf]), st.floats().filter(lambda x: x not in (0.0, 1.0)))
+invalid_single_actions = st.one_of(
+    st.lists(st.integers(0, 1), min_size=0, max_size=3),
+    st.lists(st.integers(0, 1), min_size=5, max_size=8),
+    st.tuples(valve_rows, st.integers(0, 3), invalid_valve_values).map(lambda t: [t[2] if i == t[1] else v for i, v in enumerate(t[0])]),
+    st.just("1010"),
+    st.just(None),
+)
+
+
+@SETTINGS
+@given(arguments=core_arguments(), action=invalid_single_actions)
+def test_invalid_actions_raise_mckibben_error(arguments, action):
+    env = EnvCore(**arguments)
+    env.reset(seed=0)
+    with pytest.raises(McKibbenError):
+        env.step(action)
+
+
+@SETTINGS
+@given(num_envs=st.integers(1, 6), extra_lanes=st.integers(1, 3), bad_value=invalid_valve_values, data=st.data())
+def test_invalid_batch_actions_raise_mckibben_error(num_envs, extra_lanes, bad_value, data):
+    batch = BatchCore(num_envs)
+    batch.reset(seeds=0)
+    with pytest.raises(McKibbenError):
+        batch.step(np.zeros((num_envs + extra_lanes, 4)))
+    with pytest.raises(McKibbenError):
+        batch.step(np.zeros((num_envs, 5)))
+    actions = np.zeros((num_envs, 4))
+    actions[data.draw(st.integers(0, num_envs - 1)), data.draw(st.integers(0, 3))] = bad_value
+    with pytest.raises(McKibbenError):
+        batch.step(actions)
+
+
+def test_mckibben_error_is_a_value_error():
+    assert issubclass(McKibbenError, ValueError)
