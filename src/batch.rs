@@ -2,9 +2,11 @@
 //! Lanes run in parallel (rayon) above `PARALLEL_THRESHOLD`; each lane owns its generator,
 //! so results do not depend on the thread count or on the batch size.
 
-use crate::env::{EndReason, Env, EnvConfig, StepInfo, StepOutcome};
+use crate::env::{EndReason, Env, EnvConfig, StepOutcome};
+use crate::plant::{advance_ramp_lanes, State};
+use crate::rig::RigGeometry;
 use crate::error::{Error, Result};
-use crate::valve::Valves;
+use crate::valve::{ValveModel, Valves};
 use rayon::prelude::*;
 use std::sync::Arc;
 
@@ -12,6 +14,8 @@ use std::sync::Arc;
 pub const PARALLEL_THRESHOLD: usize = 256;
 /// Lanes per rayon task, so that a task is worth scheduling.
 const MIN_LANES_PER_TASK: usize = 64;
+/// Lanes whose ramp-model physics run together (`plant::advance_ramp_lanes`).
+const LOCKSTEP_LANES: usize = 4;
 
 /// What happens when a lane's episode ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -134,40 +138,86 @@ impl Batch {
             )));
         }
         let mode = self.autoreset;
-        let work = |((lane, action), ((observation, final_observation), slot)): (
-            (&mut Env, &Valves),
-            ((&mut [f32], &mut [f32]), &mut LaneOutcome),
+        let group = LOCKSTEP_LANES;
+        let work = |((lanes, actions), ((observations, final_observations), outcomes)): (
+            (&mut [Env], &[Valves]),
+            ((&mut [f32], &mut [f32]), &mut [LaneOutcome]),
         )|
-         -> Result<()> {
-            *slot = step_lane(lane, *action, observation, final_observation, mode)?;
-            Ok(())
-        };
+         -> Result<()> { step_group(lanes, actions, observations, final_observations, outcomes, mode, size) };
         if lanes >= PARALLEL_THRESHOLD {
             self.lanes
-                .par_iter_mut()
-                .zip(actions.par_iter())
-                .zip(observations.par_chunks_mut(size).zip(final_observations.par_chunks_mut(size)).zip(outcomes.par_iter_mut()))
-                .with_min_len(MIN_LANES_PER_TASK)
+                .par_chunks_mut(group)
+                .zip(actions.par_chunks(group))
+                .zip(
+                    observations
+                        .par_chunks_mut(group * size)
+                        .zip(final_observations.par_chunks_mut(group * size))
+                        .zip(outcomes.par_chunks_mut(group)),
+                )
+                .with_min_len(MIN_LANES_PER_TASK / group)
                 .try_for_each(work)
         } else {
-            let outputs = observations.chunks_mut(size).zip(final_observations.chunks_mut(size)).zip(outcomes.iter_mut());
-            self.lanes.iter_mut().zip(actions.iter()).zip(outputs).try_for_each(work)
+            let outputs = observations
+                .chunks_mut(group * size)
+                .zip(final_observations.chunks_mut(group * size))
+                .zip(outcomes.chunks_mut(group));
+            self.lanes.chunks_mut(group).zip(actions.chunks(group)).zip(outputs).try_for_each(work)
         }
     }
 }
 
-fn step_lane(lane: &mut Env, action: Valves, observation: &mut [f32], final_observation: &mut [f32], mode: Autoreset) -> Result<LaneOutcome> {
-    if lane.is_done() && mode == Autoreset::NextStep {
-        let info: StepInfo = lane.reset(None, observation)?;
-        return Ok(LaneOutcome {
-            outcome: StepOutcome { info, ..StepOutcome::default() },
-            autoreset: true,
-        });
+/// Steps up to `LOCKSTEP_LANES` lanes. Lanes due for a next-step autoreset reset instead;
+/// the others step, with their ramp-model physics run together in lockstep when all of
+/// them step (see `plant::advance_ramp_lanes`), else one by one. Either way each lane's
+/// arithmetic is the same, so results do not depend on how lanes are grouped.
+fn step_group(
+    lanes: &mut [Env],
+    actions: &[Valves],
+    observations: &mut [f32],
+    final_observations: &mut [f32],
+    outcomes: &mut [LaneOutcome],
+    mode: Autoreset,
+    size: usize,
+) -> Result<()> {
+    let mut starts = [None; LOCKSTEP_LANES];
+    for (j, lane) in lanes.iter_mut().enumerate() {
+        if lane.is_done() && mode == Autoreset::NextStep {
+            let info = lane.reset(None, &mut observations[j * size..(j + 1) * size])?;
+            outcomes[j] = LaneOutcome {
+                outcome: StepOutcome { info, ..StepOutcome::default() },
+                autoreset: true,
+            };
+        } else {
+            starts[j] = Some(lane.begin_step()?);
+        }
     }
-    let outcome = lane.step(action, observation)?;
-    if mode == Autoreset::SameStep && outcome.reason != EndReason::None {
-        final_observation.copy_from_slice(observation);
-        lane.reset(None, observation)?;
+    let all_step = lanes.len() == LOCKSTEP_LANES && starts.iter().all(Option::is_some);
+    if all_step && lanes[0].simulator().stepping.valve_model == ValveModel::Ramp {
+        let mut states = [State::default(); LOCKSTEP_LANES];
+        for (state, lane) in states.iter_mut().zip(lanes.iter()) {
+            *state = lane.simulator().state;
+        }
+        let geometries: [&RigGeometry; LOCKSTEP_LANES] = std::array::from_fn(|j| &lanes[j].simulator().geometry);
+        advance_ramp_lanes::<{ 2 * LOCKSTEP_LANES }>(&geometries, &lanes[0].simulator().stepping, &mut states, actions);
+        for (lane, state) in lanes.iter_mut().zip(states) {
+            lane.set_plant_state(state);
+        }
+    } else {
+        for ((lane, action), start) in lanes.iter_mut().zip(actions).zip(&starts) {
+            if start.is_some() {
+                lane.advance_physics(*action);
+            }
+        }
     }
-    Ok(LaneOutcome { outcome, autoreset: false })
+    for (j, (lane, start)) in lanes.iter_mut().zip(starts).enumerate() {
+        let Some(start) = start else { continue };
+        let observation = &mut observations[j * size..(j + 1) * size];
+        let outcome = lane.finish_step(start, actions[j], observation);
+        if mode == Autoreset::SameStep && outcome.reason != EndReason::None {
+            final_observations[j * size..(j + 1) * size].copy_from_slice(observation);
+            lane.reset(None, observation)?;
+        }
+        outcomes[j] = LaneOutcome { outcome, autoreset: false };
+    }
+    Ok(())
 }

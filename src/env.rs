@@ -96,6 +96,14 @@ pub struct StepInfo {
     pub episode_length: usize,
 }
 
+/// What a step remembers from before its physics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct StepStart {
+    previous_valves: Valves,
+    /// Air mass drawn since reset before this step [kg].
+    air_before: f64,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepOutcome {
     pub reward: f64,
@@ -204,21 +212,46 @@ impl Env {
 
     /// Applies `valves` for one control step. Stepping a finished episode is an error.
     pub fn step(&mut self, valves: Valves, observation: &mut [f32]) -> Result<StepOutcome> {
+        let start = self.begin_step()?;
+        self.advance_physics(valves);
+        Ok(self.finish_step(start, valves, observation))
+    }
+
+    /// First part of a step: checks the episode is running and notes what the reward needs.
+    pub(crate) fn begin_step(&self) -> Result<StepStart> {
         if self.done {
             return Err(Error::Usage("step() called on an episode that has ended (or never started); call reset() first".into()));
         }
-        let previous_valves = self.simulator.valves;
-        let air_before = self.simulator.state.air_mass;
-        self.measurement = self.simulator.step(valves);
+        Ok(StepStart {
+            previous_valves: self.simulator.valves,
+            air_before: self.simulator.state.air_mass,
+        })
+    }
+
+    /// The physics of a step, between `begin_step` and `finish_step`.
+    pub(crate) fn advance_physics(&mut self, valves: Valves) {
+        let simulator = &mut self.simulator;
+        crate::plant::advance(&simulator.geometry, &simulator.stepping, &mut simulator.state, simulator.valves, valves);
+    }
+
+    /// Replaces the plant state, for a batch that ran several lanes' physics at once
+    /// between `begin_step` and `finish_step`.
+    pub(crate) fn set_plant_state(&mut self, state: crate::plant::State) {
+        self.simulator.state = state;
+    }
+
+    /// Last part of a step, after the physics: sensors, observation, reward, episode end.
+    pub(crate) fn finish_step(&mut self, start: StepStart, valves: Valves, observation: &mut [f32]) -> StepOutcome {
+        self.measurement = self.simulator.complete_step(valves);
         let target = self.targets[self.step_index];
         self.step_index += 1;
         let state = self.simulator.state;
-        let switches = valves.switches_from(&previous_valves);
+        let switches = valves.switches_from(&start.previous_valves);
         let (reward, terms, reason) = if state.is_finite() {
             let raw_velocity = (self.measurement.angle - self.previous_angle) / self.config.control_dt;
             self.velocity += VELOCITY_SMOOTHING * (raw_velocity - self.velocity);
             self.previous_angle = self.measurement.angle;
-            let air_litres = standard_litres(state.air_mass - air_before);
+            let air_litres = standard_litres(state.air_mass - start.air_before);
             let terms = RewardTerms::compute(&self.config.reward, (target - state.theta).abs(), self.stop_angle(), switches, air_litres);
             let reason = if self.step_index >= self.config.episode_steps { EndReason::TimeLimit } else { EndReason::None };
             (terms.total(), terms, reason)
@@ -230,7 +263,7 @@ impl Env {
         self.episode_return += reward;
         self.done = reason != EndReason::None;
         self.write_observation(observation);
-        Ok(StepOutcome {
+        StepOutcome {
             reward,
             terminated: reason == EndReason::NumericalError,
             truncated: reason == EndReason::TimeLimit,
@@ -248,7 +281,7 @@ impl Env {
                 episode_return: self.episode_return,
                 episode_length: self.step_index,
             },
-        })
+        }
     }
 
     fn write_observation(&self, observation: &mut [f32]) {

@@ -120,6 +120,13 @@ impl Simulator {
     /// Applies `valves` for one control step and returns the measurement at its end.
     pub fn step(&mut self, valves: Valves) -> Measurement {
         advance(&self.geometry, &self.stepping, &mut self.state, self.valves, valves);
+        self.complete_step(valves)
+    }
+
+    /// The bookkeeping after the physics of a step (which a batch may run for several
+    /// simulators at once): the valves become the applied ones, the clock ticks, the
+    /// sensors read.
+    pub fn complete_step(&mut self, valves: Valves) -> Measurement {
         self.valves = valves;
         self.steps += 1;
         self.measure()
