@@ -1,0 +1,314 @@
+"""Side-by-side evaluation of controllers: the nominal rig and a held-out set of randomised rigs.
+
+Every controller runs the fixed ``"steps"`` schedule (10 s) through ``evaluate.run_policy``:
+
+- on the nominal rig, one episode per evaluation seed (the seeds vary only the sensor noise);
+- on held-out rig i, one episode with reset seed ``rigsets.EVALUATION_SEED_OFFSET + i`` under
+  ``Randomization()``, which draws exactly ``rigsets.held_out_rigs(...)[i]`` (rig and noise).
+
+``compare_policies`` returns an ``Evaluation`` per controller; ``summary_rows`` reduces them to
+medians and 10/90 percentiles; ``markdown_table``, ``write_rows_csv`` and the ``plot_*``
+functions present them. PID gain files (``save_pid``/``load_pid``) live here too, since a
+comparison is where a tuned PID is used.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mckibben_env import _core
+from mckibben_env.baselines import GAIN_NAMES, PIDGains, PIDPolicy
+from mckibben_env.env import core_arguments
+from mckibben_env.evaluate import run_policy, summarize
+from mckibben_env.rigsets import held_out_seeds
+
+# (key in run_policy's results, column title with unit, digits shown).
+METRICS = (
+    ("iae", "IAE [rad s]", 3),
+    ("rmse", "RMSE [rad]", 4),
+    ("max_abs_error", "max error [rad]", 3),
+    ("mean_overshoot_percent", "overshoot [%]", 1),
+    ("mean_settling_time", "settling [s]", 3),
+    ("air_used", "air [std L]", 3),
+    ("switches_per_second", "switches [1/s]", 1),
+)
+CONDITIONS = ("nominal", "held_out")
+CONDITION_TITLES = {"nominal": "nominal rig", "held_out": "held-out rigs"}
+POLICY_TITLES = {"ppo": "PPO", "pid": "PID (optimised)", "bang_bang": "bang-bang"}
+
+# Settings a trained policy's env has that evaluation replaces with its own.
+_EPISODE_SETTINGS = ("target", "target_kwargs", "randomize", "episode_seconds", "reward_weights", "action_mode", "rig")
+
+
+def evaluation_env_kwargs(env_settings: dict | None = None) -> dict:
+    """``BatchCore`` keyword arguments for evaluating a policy trained with ``env_settings``
+    (``McKibbenEnv`` keyword arguments): the same sensors, valves, timing and observation
+    layout, without its targets, episode length, rig or randomisation."""
+    settings = {name: value for name, value in (env_settings or {}).items() if name not in _EPISODE_SETTINGS}
+    arguments = core_arguments(**settings)
+    for name in ("target", "target_kwargs", "target_array", "episode_steps", "randomization", "rig", "action_mode", "reward_weights"):
+        arguments.pop(name)
+    return arguments
+
+
+# ---------------------------------------------------------------------------------------
+# PID gain files.
+
+
+def save_pid(path, tuning, tuning_settings: dict | None = None) -> None:
+    """Writes a ``tune_pid`` result: gains, the other PID settings, its IAE numbers and how it
+    was tuned (``tuning_settings``), as one JSON object that ``load_pid`` reads."""
+    document = {
+        "gains": {name: float(value) for name, value in zip(GAIN_NAMES, tuning.gains.as_array())},
+        "settings": tuning.pid_settings,
+        "metrics": {
+            "iae_initial": tuning.iae_initial,
+            "iae_tuned": tuning.iae_tuned,
+            "evaluations": tuning.evaluations,
+            "elapsed_seconds": tuning.elapsed_seconds,
+            "history": list(tuning.history),
+        },
+        "tuning": tuning_settings or {},
+    }
+    Path(path).write_text(json.dumps(document, indent=2) + "\n")
+
+
+def load_pid(path) -> PIDPolicy:
+    """A ``PIDPolicy`` from a ``save_pid`` file, or from a bare ``PIDGains.to_json`` file
+    (default PID settings)."""
+    document = json.loads(Path(path).read_text())
+    if "gains" not in document:
+        return PIDPolicy(PIDGains.from_json(path))
+    return PIDPolicy(PIDGains(**document["gains"]), **document.get("settings", {}))
+
+
+# ---------------------------------------------------------------------------------------
+# Evaluation.
+
+
+@dataclass
+class Evaluation:
+    """One controller's episodes: ``nominal`` and ``held_out`` are ``run_policy`` result lists
+    (held-out entry i ran on held-out rig i); ``trace`` is one recorded nominal episode."""
+
+    name: str
+    nominal: list
+    held_out: list
+    trace: dict | None = None
+
+    def episodes(self, condition: str) -> list:
+        return self.nominal if condition == "nominal" else self.held_out
+
+
+def evaluate_policy(name: str, policy, env_kwargs: dict | None = None, nominal_seeds=None, rig_count: int = 16, rig=None, record: bool = True) -> Evaluation:
+    """Runs ``policy`` on the nominal rig (one episode per seed) and on ``rig_count`` held-out rigs.
+
+    Parameters
+    ----------
+    name : str
+        The controller's name in tables.
+    policy : object
+        SB3-style ``predict`` returning (N, 4) valve states.
+    env_kwargs : dict, optional
+        ``BatchCore`` keyword arguments (``evaluation_env_kwargs``); the target is ``"steps"``.
+    nominal_seeds : sequence of int, optional
+        Sensor-noise seeds of the nominal episodes (default the first 4 held-out seeds).
+    rig_count : int
+        Held-out rigs (0 for none).
+    rig : Rig, optional
+        The nominal rig (default ``Rig()``).
+    record : bool
+        Keep the trace of the first nominal episode (for plots).
+    """
+    env_kwargs = dict(env_kwargs or {})
+    nominal_seeds = held_out_seeds(4) if nominal_seeds is None else list(nominal_seeds)
+    nominal = run_policy(policy, env_kwargs={**env_kwargs, "rig": rig}, seeds=nominal_seeds, record=record)
+    trace = nominal[0].pop("trace") if record else None
+    for episode in nominal[1:]:
+        episode.pop("trace", None)
+    held_out = []
+    if rig_count > 0:
+        randomized = {**env_kwargs, "rig": rig, "randomization": _core.Randomization()}
+        held_out = run_policy(policy, env_kwargs=randomized, seeds=held_out_seeds(rig_count))
+    return Evaluation(name=name, nominal=nominal, held_out=held_out, trace=trace)
+
+
+# ---------------------------------------------------------------------------------------
+# Tables.
+
+
+def summary_rows(evaluations) -> list[dict]:
+    """Long-form rows: condition, policy, metric, median, p10, p90, count (values over episodes)."""
+    rows = []
+    for condition in CONDITIONS:
+        for evaluation in evaluations:
+            episodes = evaluation.episodes(condition)
+            if not episodes:
+                continue
+            summary = summarize(episodes)
+            for metric, _, _ in METRICS:
+                statistics = summary.get(metric, {"median": math.nan, "p10": math.nan, "p90": math.nan, "count": 0})
+                rows.append({"condition": condition, "policy": evaluation.name, "metric": metric, **statistics})
+    return rows
+
+
+def episode_rows(evaluations) -> list[dict]:
+    """One row per episode: condition, policy, rig index, seed, termination, every metric."""
+    rows = []
+    for evaluation in evaluations:
+        for condition in CONDITIONS:
+            for index, episode in enumerate(evaluation.episodes(condition)):
+                row = {
+                    "condition": condition,
+                    "policy": evaluation.name,
+                    "rig_index": index if condition == "held_out" else "",
+                    "seed": episode["seed"],
+                    "termination": episode["termination"],
+                }
+                row.update({metric: episode[metric] for metric, _, _ in METRICS})
+                rows.append(row)
+    return rows
+
+
+def write_rows_csv(path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _format(value: float, digits: int) -> str:
+    return "n/a" if not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """A markdown table per condition, a controller per line: the median over episodes and,
+    for held-out rigs, the 10th-90th percentile range in brackets."""
+    lookup = {(row["condition"], row["policy"], row["metric"]): row for row in rows}
+    policies = list(dict.fromkeys(row["policy"] for row in rows))
+    sections = []
+    for condition in CONDITIONS:
+        present = [policy for policy in policies if (condition, policy, METRICS[0][0]) in lookup]
+        if not present:
+            continue
+        count = lookup[(condition, present[0], METRICS[0][0])]["count"]
+        unit = "rigs" if condition == "held_out" else "noise seeds"
+        lines = [
+            f"### {CONDITION_TITLES[condition]} (\"steps\" target, median over {count} {unit}{', [p10, p90]' if condition == 'held_out' else ''})",
+            "",
+            "| controller | " + " | ".join(title for _, title, _ in METRICS) + " |",
+            "|---|" + "---:|" * len(METRICS),
+        ]
+        for policy in present:
+            cells = []
+            for metric, _, digits in METRICS:
+                row = lookup[(condition, policy, metric)]
+                cell = _format(row["median"], digits)
+                if condition == "held_out":
+                    cell += f" [{_format(row['p10'], digits)}, {_format(row['p90'], digits)}]"
+                cells.append(cell)
+            lines.append(f"| {POLICY_TITLES.get(policy, policy)} | " + " | ".join(cells) + " |")
+        sections.append("\n".join(lines))
+    return "\n\n".join(sections) + "\n"
+
+
+def headline(rows: list[dict], learner: str = "ppo", reference: str = "pid") -> dict:
+    """Ratios learner / reference of the median IAE and air, per condition (the goal: IAE
+    ratio <= 0.7 and air ratio <= 1 on both)."""
+    lookup = {(row["condition"], row["policy"], row["metric"]): row["median"] for row in rows}
+    ratios = {}
+    for condition in CONDITIONS:
+        for metric in ("iae", "air_used"):
+            learner_value = lookup.get((condition, learner, metric))
+            reference_value = lookup.get((condition, reference, metric))
+            if learner_value is not None and reference_value:
+                ratios[f"{condition}_{metric}_ratio"] = learner_value / reference_value
+    return ratios
+
+
+def headline_text(ratios: dict) -> str:
+    """One line per condition: PPO/PID ratios of IAE and air, and whether the goal holds."""
+    lines = []
+    for condition in CONDITIONS:
+        iae, air = ratios.get(f"{condition}_iae_ratio"), ratios.get(f"{condition}_air_used_ratio")
+        if iae is None or air is None:
+            continue
+        met = "met" if iae <= 0.7 and air <= 1.0 else "not met"
+        lines.append(f"- {CONDITION_TITLES[condition]}: PPO/PID IAE = {iae:.2f} (goal <= 0.70), air = {air:.2f} (goal <= 1.00): {met}")
+    return "\n".join(lines) + ("\n" if lines else "")
+
+
+# ---------------------------------------------------------------------------------------
+# Plots.
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_tracking(path, evaluations) -> None:
+    """Target and true angle of each controller's first nominal episode, and cumulative air."""
+    plt = _pyplot()
+    traced = [evaluation for evaluation in evaluations if evaluation.trace is not None]
+    figure, axes = plt.subplots(len(traced) + 1, 1, sharex=True, figsize=(9, 2.2 * (len(traced) + 1)))
+    axes = np.atleast_1d(axes)
+    for axis, evaluation in zip(axes, traced):
+        trace = evaluation.trace
+        axis.plot(trace["time"], trace["target"], color="black", linewidth=1, label="target")
+        axis.plot(trace["time"], trace["theta"], label=POLICY_TITLES.get(evaluation.name, evaluation.name))
+        axis.set_ylabel("angle [rad]")
+        axis.legend(loc="upper right", fontsize=8)
+    for evaluation in traced:
+        axes[-1].plot(evaluation.trace["time"], evaluation.trace["air_used"], label=POLICY_TITLES.get(evaluation.name, evaluation.name))
+    axes[-1].set_ylabel("air [std L]")
+    axes[-1].set_xlabel("time [s]")
+    axes[-1].legend(loc="upper left", fontsize=8)
+    axes[0].set_title('"steps" target on the nominal rig')
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def _box_plot(path, evaluations, metric: str, label: str, title: str, log_scale: bool = False) -> None:
+    plt = _pyplot()
+    with_rigs = [evaluation for evaluation in evaluations if evaluation.held_out]
+    if not with_rigs:
+        return
+    figure, axis = plt.subplots(figsize=(6, 4))
+    values = [[episode[metric] for episode in evaluation.held_out] for evaluation in with_rigs]
+    names = [POLICY_TITLES.get(evaluation.name, evaluation.name) for evaluation in with_rigs]
+    axis.boxplot(values, whis=(10, 90))
+    axis.set_xticks(range(1, len(names) + 1), names)
+    for position, evaluation in enumerate(with_rigs, start=1):
+        nominal = float(np.median([episode[metric] for episode in evaluation.nominal]))
+        axis.plot(position, nominal, "r*", markersize=10, label="nominal rig" if position == 1 else None)
+    if log_scale:
+        axis.set_yscale("log")
+    axis.set_ylabel(label)
+    axis.set_title(title)
+    axis.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def plot_error_distribution(path, evaluations) -> None:
+    """IAE over the held-out rigs per controller (box: quartiles, whiskers: 10/90 percentiles)."""
+    _box_plot(path, evaluations, "iae", "IAE [rad s]", "tracking error across held-out rigs")
+
+
+def plot_air_use(path, evaluations) -> None:
+    """Air per 10 s episode over the held-out rigs per controller, the nominal rig starred
+    (log scale: the rigs' muscle volumes span more than a factor of 10)."""
+    _box_plot(path, evaluations, "air_used", "air per episode [std L]", "air use across held-out rigs", log_scale=True)

@@ -1,0 +1,446 @@
+"""PPO training on the native batch env, the run folder it writes, and loading a trained policy.
+
+A run folder holds everything needed to use or rebuild a policy:
+
+=====================  ==================================================================
+``config.json``        the env keyword arguments (``McKibbenEnv``'s), PPO hyper-parameters,
+                       lane count, seed, time limit, library versions
+``model.zip``          the final PPO model (stable-baselines3)
+``vecnormalize.pkl``   the observation (and reward) normalisation statistics of ``model.zip``
+``training.json``      what happened: timesteps done, wall time [s], env steps per second
+``checkpoints/``       ``ppo_<steps>_steps.zip`` with ``ppo_vecnormalize_<steps>_steps.pkl``
+``tensorboard/``       TensorBoard logs (``tensorboard --logdir RUN_DIR/tensorboard``)
+=====================  ==================================================================
+
+``load_policy(run_dir)`` returns an object with stable-baselines3's ``predict`` that
+normalises observations with the saved statistics (frozen) and always answers with the four
+valve states, whatever the action encoding the policy was trained with.
+
+Protocol: training targets are ``"random_steps"``; the fixed ``"steps"`` schedule is kept for
+evaluation. With ``randomize`` every training episode draws its own rig from the lane's random
+stream; held-out evaluation rigs use seeds that training never uses (``rigsets``).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import platform
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from mckibben_env import _core
+
+MODEL_FILE = "model.zip"
+NORMALIZATION_FILE = "vecnormalize.pkl"
+CONFIG_FILE = "config.json"
+TRAINING_FILE = "training.json"
+CHECKPOINT_FOLDER = "checkpoints"
+TENSORBOARD_FOLDER = "tensorboard"
+CHECKPOINT_PREFIX = "ppo"
+
+# Reward weights of training (the env's defaults are tracking 1.0, switch 0.002, air 0.5 per
+# standard litre). Measured in 150 s trials (nominal rig, "steps"): at the env's weights PPO
+# tracks well but chatters (~140 switches/s) and spends ~4x the PID's air; a switch price of
+# 0.02 stops the chatter, which is where most of the air went; air 10-20 (per muscle volume,
+# see AirCostPerVolume) prices the rest. Air 30 without the switch price, or an air price
+# ramped up during training, made the policy stop moving; air 40 saved no more air than 20.
+DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "switch": 0.04, "air": 20.0}
+
+# The env the policy is trained on (``McKibbenEnv`` keyword arguments). ``preview_steps`` = 10
+# shows the policy the next 0.1 s of the target (the PID does not use it): in 150 s trials it
+# cut the nominal IAE from 0.55 to 0.31-0.34 rad s at the same air.
+DEFAULT_ENV = {
+    "target": "random_steps",
+    "valve_model": "ramp",
+    "noise": True,
+    "randomize": True,
+    "episode_seconds": 10.0,
+    "control_dt": 0.01,
+    "substep": 0.001,
+    "action_mode": "multibinary",
+    "preview_steps": 10,
+    "reward_weights": DEFAULT_REWARD_WEIGHTS,
+}
+
+# PPO hyper-parameters. Many lanes and short rollouts keep the data fresh and the batches
+# large; gamma = 0.98 gives a horizon of about 50 steps (0.5 s), a step response's length.
+DEFAULT_PPO = {
+    "n_steps": 32,
+    "batch_size": 4096,
+    "n_epochs": 5,
+    "gamma": 0.98,
+    "gae_lambda": 0.95,
+    "learning_rate": 1e-3,
+    "ent_coef": 0.0,
+    "clip_range": 0.2,
+    "max_grad_norm": 0.5,
+    "net_arch": [64, 64],
+}
+
+
+@dataclass
+class TrainSettings:
+    """One training run.
+
+    Attributes
+    ----------
+    timesteps : int
+        Env steps to train for (all lanes together).
+    num_envs : int
+        Lanes of the native batch env.
+    seed : int
+        Seed of the env lanes (lane i starts from seed + i) and of PPO.
+    env : dict
+        ``McKibbenEnv`` keyword arguments, over ``DEFAULT_ENV``.
+    ppo : dict
+        PPO hyper-parameters, over ``DEFAULT_PPO`` (``net_arch`` is the hidden layer sizes of
+        both the policy and the value network).
+    max_seconds : float or None
+        Wall-time limit of the training [s]; training stops at the first step past it.
+    checkpoint_timesteps : int
+        Env steps between checkpoints.
+    torch_threads : int
+        Threads torch may use. Measured on the shared 2-core machine (128 lanes, 64x64 MLP):
+        1 thread 52k env steps/s, 2 threads 13k (they contend with the env and each other).
+    normalize_reward : bool
+        Scale rewards by a running estimate of the return's spread (VecNormalize).
+    air_cost_per_volume : bool
+        With randomised rigs, charge air per muscle volume (``AirCostPerVolume``).
+    """
+
+    timesteps: int = 2_000_000
+    num_envs: int = 128
+    seed: int = 0
+    env: dict = field(default_factory=dict)
+    ppo: dict = field(default_factory=dict)
+    max_seconds: float | None = None
+    checkpoint_timesteps: int = 1_000_000
+    torch_threads: int = 1
+    normalize_reward: bool = True
+    air_cost_per_volume: bool = True
+
+    def __post_init__(self):
+        unknown = set(self.env) - set(DEFAULT_ENV) - {"rig", "target_kwargs"}
+        if unknown:
+            raise ValueError(f"env settings {sorted(unknown)} are unknown: must be among {sorted(DEFAULT_ENV) + ['rig', 'target_kwargs']}")
+        unknown = set(self.ppo) - set(DEFAULT_PPO)
+        if unknown:
+            raise ValueError(f"PPO settings {sorted(unknown)} are unknown: must be among {sorted(DEFAULT_PPO)}")
+        self.env = {**DEFAULT_ENV, **self.env}
+        self.ppo = {**DEFAULT_PPO, **self.ppo}
+        for name in ("timesteps", "num_envs", "checkpoint_timesteps", "torch_threads"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} = {getattr(self, name)} is invalid: must be >= 1")
+
+
+# ---------------------------------------------------------------------------------------
+# JSON form of the env settings (rigs, noise and randomisations are objects).
+
+
+def env_settings_to_json(env: dict) -> dict:
+    """``McKibbenEnv`` keyword arguments as JSON-ready values (objects as their ``to_dict``)."""
+    encoded = dict(env)
+    if isinstance(encoded.get("rig"), _core.Rig):
+        encoded["rig"] = encoded["rig"].to_dict()
+    if isinstance(encoded.get("noise"), _core.Noise):
+        encoded["noise"] = encoded["noise"].to_dict()
+    if isinstance(encoded.get("randomize"), _core.Randomization):
+        encoded["randomize"] = encoded["randomize"].to_dict()
+    if isinstance(encoded.get("target"), np.ndarray):
+        encoded["target"] = encoded["target"].tolist()
+    return encoded
+
+
+def env_settings_from_json(encoded: dict) -> dict:
+    """Inverse of ``env_settings_to_json``."""
+    env = dict(encoded)
+    if isinstance(env.get("rig"), dict):
+        env["rig"] = _core.Rig.from_dict(env["rig"])
+    if isinstance(env.get("noise"), dict):
+        env["noise"] = _core.Noise.from_dict(env["noise"])
+    if isinstance(env.get("randomize"), dict):
+        env["randomize"] = _core.Randomization.from_dict({name: tuple(value) if isinstance(value, list) else value for name, value in env["randomize"].items()})
+    if isinstance(env.get("target"), list):
+        env["target"] = np.asarray(env["target"], dtype=np.float64)
+    return env
+
+
+def _library_versions() -> dict:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    import mckibben_env
+
+    return {
+        "mckibben_env": mckibben_env.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gymnasium.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def write_config(run_dir: Path, settings: TrainSettings) -> dict:
+    config = asdict(settings)
+    config["env"] = env_settings_to_json(settings.env)
+    config["versions"] = _library_versions()
+    (run_dir / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
+    return config
+
+
+def read_config(run_dir) -> dict:
+    """The ``config.json`` of a run folder, env settings decoded."""
+    path = Path(run_dir) / CONFIG_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: {run_dir} is not a training run folder")
+    config = json.loads(path.read_text())
+    config["env"] = env_settings_from_json(config["env"])
+    return config
+
+
+# ---------------------------------------------------------------------------------------
+# Training.
+
+
+def _muscle_volume(rig: _core.Rig) -> float:
+    """Rest volume of both muscles [m^3] (thesis's bladder volume pi R0^2 L0, summed)."""
+    return rig.muscle1.bladder_volume + rig.muscle2.bladder_volume
+
+
+@functools.cache
+def _air_cost_per_volume_class():
+    """``AirCostPerVolume``, built on first use so that importing this module needs no torch."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class AirCostPerVolume(VecEnvWrapper):
+        """Rebuilds the reward from the env's weighted terms (``info``) with each lane's air
+        term scaled by (nominal muscle volume / the lane's muscle volume).
+
+        Why: the air a move takes grows with the muscles' volume, which randomisation spreads
+        over a factor of about 12 (10th to 90th percentile; the median rig holds 6.5 times
+        the nominal rig's). Charged in litres, the large rigs' air dominates the return and
+        the policy learns to leave the valves shut; charged per volume, every rig asks for
+        the same economy, and the nominal rig pays the env's own price.
+        """
+
+        def __init__(self, venv):
+            super().__init__(venv)
+            self.reference_volume = _muscle_volume(_core.Rig())
+            self.scale = np.ones(venv.num_envs)
+
+        def _refresh(self, lanes) -> None:
+            rigs = self.venv.get_attr("rig", lanes)
+            self.scale[lanes] = [self.reference_volume / _muscle_volume(rig) for rig in rigs]
+
+        def reset(self):
+            observations = self.venv.reset()
+            self._refresh(list(range(self.num_envs)))
+            return observations
+
+        def step_wait(self):
+            observations, rewards, dones, infos = self.venv.step_wait()
+            tracking = np.array([info["reward_tracking"] for info in infos])
+            switch = np.array([info["reward_switch"] for info in infos])
+            air = np.array([info["reward_air"] for info in infos])
+            # A lane that ended was reset within the step: its last reward belongs to the
+            # old rig, so the scale is refreshed only after the reward is computed.
+            rewards = (tracking + switch + air * self.scale).astype(np.float32)
+            ended = np.flatnonzero(dones)
+            if ended.size:
+                self._refresh(ended.tolist())
+            return observations, rewards, dones, infos
+
+    return AirCostPerVolume
+
+
+def make_training_env(settings: TrainSettings):
+    """The native batch env of ``settings`` (air charged per muscle volume when randomised),
+    VecMonitor (returns for the logs) and VecNormalize."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from mckibben_env.sb3 import McKibbenVecEnv
+
+    env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, **settings.env)
+    if settings.air_cost_per_volume and settings.env.get("randomize"):
+        env = _air_cost_per_volume_class()(env)
+    return VecNormalize(VecMonitor(env), norm_obs=True, norm_reward=settings.normalize_reward, gamma=settings.ppo["gamma"])
+
+
+def _time_limit_callback(max_seconds: float):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class TimeLimit(BaseCallback):
+        """Stops training at the first step after ``max_seconds`` of wall time."""
+
+        def _on_training_start(self) -> None:
+            self.started = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            return time.perf_counter() - self.started < max_seconds
+
+    return TimeLimit()
+
+
+@dataclass
+class TrainingSummary:
+    """What a training run did: ``timesteps`` [env steps], ``wall_seconds`` [s] of learning,
+    ``steps_per_second`` (env steps over wall time, learning included), the run folder, and
+    the trained ``policy`` as ``load_policy`` would return it (not written to training.json)."""
+
+    run_dir: str
+    timesteps: int
+    wall_seconds: float
+    steps_per_second: float
+    stopped_by_time_limit: bool
+    policy: TrainedPolicy | None = field(default=None, repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        return {item.name: getattr(self, item.name) for item in fields(self) if item.name != "policy"}
+
+
+def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int = 0) -> TrainingSummary:
+    """Trains PPO per ``settings`` and writes the run folder (see the module docs).
+
+    Parameters
+    ----------
+    settings : TrainSettings
+    run_dir : path
+        Created if needed; files of an earlier run there are overwritten.
+    progress : bool
+        Show a progress bar.
+    verbose : int
+        stable-baselines3's verbosity (0 silent, 1 training statistics).
+
+    Returns
+    -------
+    TrainingSummary
+    """
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_config(run_dir, settings)
+    torch.set_num_threads(settings.torch_threads)
+
+    env = make_training_env(settings)
+    ppo = dict(settings.ppo)
+    net_arch = list(ppo.pop("net_arch"))
+    model = PPO(
+        "MlpPolicy",
+        env,
+        policy_kwargs={"net_arch": {"pi": net_arch, "vf": net_arch}},
+        tensorboard_log=str(run_dir / TENSORBOARD_FOLDER),
+        seed=settings.seed,
+        device="cpu",
+        verbose=verbose,
+        **ppo,
+    )
+    callbacks = [
+        CheckpointCallback(
+            save_freq=max(settings.checkpoint_timesteps // settings.num_envs, 1),
+            save_path=str(run_dir / CHECKPOINT_FOLDER),
+            name_prefix=CHECKPOINT_PREFIX,
+            save_vecnormalize=True,
+        )
+    ]
+    if settings.max_seconds is not None:
+        callbacks.append(_time_limit_callback(settings.max_seconds))
+
+    started = time.perf_counter()
+    model.learn(total_timesteps=settings.timesteps, callback=CallbackList(callbacks), progress_bar=progress, tb_log_name="ppo")
+    wall_seconds = time.perf_counter() - started
+
+    model.save(run_dir / MODEL_FILE)
+    env.save(str(run_dir / NORMALIZATION_FILE))
+    env.close()
+    # Frozen statistics, as load_policy gives them (normalize_obs never updates them).
+    env.training = False
+    env.norm_reward = False
+    summary = TrainingSummary(
+        run_dir=str(run_dir),
+        timesteps=int(model.num_timesteps),
+        wall_seconds=wall_seconds,
+        steps_per_second=model.num_timesteps / wall_seconds,
+        stopped_by_time_limit=model.num_timesteps < settings.timesteps,
+        policy=TrainedPolicy(model, env, read_config(run_dir)),
+    )
+    (run_dir / TRAINING_FILE).write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
+    return summary
+
+
+# ---------------------------------------------------------------------------------------
+# Loading.
+
+
+def valves_from_discrete(actions) -> np.ndarray:
+    """(N,) or () integers 0..15 -> (N, 4) or (4,) valve states; bit i is valve i."""
+    actions = np.asarray(actions, dtype=np.int64)
+    return ((actions[..., None] >> np.arange(4)) & 1).astype(np.uint8)
+
+
+class TrainedPolicy:
+    """A trained PPO model behind stable-baselines3's ``predict``, observations normalised with
+    the run's frozen statistics, answering valve states (uint8, (N, 4) or (4,)).
+
+    Attributes
+    ----------
+    model : stable_baselines3.PPO
+    normalization : stable_baselines3.common.vec_env.VecNormalize
+        The saved statistics (``training`` off, no venv attached).
+    config : dict
+        The run's ``config.json`` (env settings decoded).
+    """
+
+    def __init__(self, model, normalization, config: dict):
+        self.model = model
+        self.normalization = normalization
+        self.config = config
+        if config["env"].get("action_mode", "multibinary") == "discrete":
+            self._to_valves = valves_from_discrete
+        else:
+            self._to_valves = lambda actions: np.asarray(actions, dtype=np.uint8)
+
+    @property
+    def env_settings(self) -> dict:
+        """The ``McKibbenEnv`` keyword arguments the policy was trained with."""
+        return dict(self.config["env"])
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        """Valve states for (D,) or (N, D) observations in the env's layout; SB3's signature."""
+        normalized = self.normalization.normalize_obs(np.asarray(observation, dtype=np.float32))
+        actions, state = self.model.predict(normalized, state=state, episode_start=episode_start, deterministic=deterministic)
+        return self._to_valves(actions), state
+
+
+def load_policy(run_dir, checkpoint_timesteps: int | None = None) -> TrainedPolicy:
+    """The final policy of a run folder, or the checkpoint at ``checkpoint_timesteps``."""
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    run_dir = Path(run_dir)
+    config = read_config(run_dir)
+    if checkpoint_timesteps is None:
+        model_path, normalization_path = run_dir / MODEL_FILE, run_dir / NORMALIZATION_FILE
+    else:
+        folder = run_dir / CHECKPOINT_FOLDER
+        model_path = folder / f"{CHECKPOINT_PREFIX}_{checkpoint_timesteps}_steps.zip"
+        normalization_path = folder / f"{CHECKPOINT_PREFIX}_vecnormalize_{checkpoint_timesteps}_steps.pkl"
+    for path in (model_path, normalization_path):
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} not found")
+    model = PPO.load(model_path, device="cpu")
+    # VecNormalize pickles without its venv; the statistics alone normalise observations.
+    with open(normalization_path, "rb") as file:
+        normalization = pickle.load(file)
+    normalization.training = False
+    normalization.norm_reward = False
+    return TrainedPolicy(model, normalization, config)

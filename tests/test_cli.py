@@ -1,0 +1,151 @@
+"""The ``mckibben`` command: every subcommand on a tiny budget, into temporary folders."""
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from mckibben_env.cli import build_parser, main
+from mckibben_env.compare import METRICS
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "data" / "synthetic_recording.csv"
+TINY_TRAINING = ["--timesteps", "2048", "--num-envs", "8", "--n-steps", "64", "--batch-size", "256", "--n-epochs", "1", "--net-arch", "16,16", "--no-progress"]
+TINY_TUNING = ["--population", "4", "--iterations", "2", "--tune-seeds", "0"]
+TINY_EVALUATION = ["--rigs", "3", "--episodes", "2"]
+SUBCOMMANDS = ("main", "train", "tune-pid", "evaluate", "compare", "simulate")
+
+
+def read_csv(path):
+    with open(path, newline="") as file:
+        return list(csv.DictReader(file))
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "ppo"
+    assert main(["train", "--out", str(out), *TINY_TRAINING]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def pid_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "pid.json"
+    assert main(["tune-pid", "--out", str(out), *TINY_TUNING]) == 0
+    return out
+
+
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_every_subcommand_has_help(command, capsys):
+    with pytest.raises(SystemExit) as exit_status:
+        main([command, "--help"])
+    assert exit_status.value.code == 0
+    assert "usage: mckibben " + command in capsys.readouterr().out
+
+
+def test_no_subcommand_prints_help_and_fails(capsys):
+    assert main([]) == 1
+    printed = capsys.readouterr().out
+    assert all(command in printed for command in SUBCOMMANDS)
+
+
+def test_train_defaults_follow_the_protocol():
+    arguments = build_parser().parse_args(["train"])
+    assert arguments.target == "random_steps" and arguments.randomize is True
+    assert build_parser().parse_args(["train", "--no-randomize"]).randomize is False
+    assert build_parser().parse_args(["main"]).max_minutes == 5.0
+
+
+def test_train_writes_a_complete_run_folder(run_dir):
+    for name in ("config.json", "model.zip", "vecnormalize.pkl", "training.json"):
+        assert (run_dir / name).is_file(), name
+    assert (run_dir / "checkpoints").is_dir() and (run_dir / "tensorboard").is_dir()
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["timesteps"] == 2048 and config["num_envs"] == 8
+    assert json.loads((run_dir / "training.json").read_text())["timesteps"] == 2048
+
+
+def test_tune_pid_writes_gains_settings_and_metrics(pid_file):
+    document = json.loads(pid_file.read_text())
+    assert set(document["gains"]) == {"kp_a", "ki_a", "kd_a", "kp_b", "ki_b", "kd_b"}
+    assert document["settings"]["pwm_period"] >= 1
+    assert document["metrics"]["iae_tuned"] <= document["metrics"]["iae_initial"]
+    assert document["tuning"]["target"] == "steps"
+
+
+@pytest.mark.parametrize("which", ["policy", "pid", "bang-bang"])
+def test_evaluate_writes_tables_for_each_kind_of_controller(which, run_dir, pid_file, tmp_path, capsys):
+    source = {"policy": ["--policy", str(run_dir)], "pid": ["--pid", str(pid_file)], "bang-bang": ["--bang-bang"]}[which]
+    assert main(["evaluate", *source, *TINY_EVALUATION, "--out", str(tmp_path)]) == 0
+    rows = read_csv(tmp_path / "evaluation.csv")
+    assert {(row["condition"], row["metric"]) for row in rows} == {(condition, metric) for condition in ("nominal", "held_out") for metric, _, _ in METRICS}
+    assert len(read_csv(tmp_path / "episodes.csv")) == 2 + 3
+    assert len(json.loads((tmp_path / "rigs.json").read_text())["rigs"]) == 3
+    assert "held-out rigs" in capsys.readouterr().out
+
+
+def test_compare_holds_all_three_controllers_and_every_metric(run_dir, pid_file, tmp_path, capsys):
+    assert main(["compare", "--policy", str(run_dir), "--pid", str(pid_file), *TINY_EVALUATION, "--out", str(tmp_path)]) == 0
+    rows = read_csv(tmp_path / "comparison.csv")
+    expected = {(condition, policy, metric) for condition in ("nominal", "held_out") for policy in ("ppo", "pid", "bang_bang") for metric, _, _ in METRICS}
+    assert {(row["condition"], row["policy"], row["metric"]) for row in rows} == expected
+    iae = {(row["condition"], row["policy"]): float(row["median"]) for row in rows if row["metric"] == "iae"}
+    assert all(value > 0 for value in iae.values())
+    markdown = (tmp_path / "comparison.md").read_text()
+    for title in ("PPO", "PID (optimised)", "bang-bang", "IAE [rad s]", "air [std L]", "switches [1/s]", "PPO/PID IAE"):
+        assert title in markdown, title
+    for plot in ("tracking_steps.png", "error_distribution.png", "air_use.png"):
+        assert (tmp_path / plot).stat().st_size > 10_000, plot
+    assert "PID (optimised)" in capsys.readouterr().out
+
+
+def test_main_job_runs_the_whole_pipeline_into_one_folder(tmp_path, capsys):
+    out = tmp_path / "main"
+    assert main(["main", "--out", str(out), *TINY_TRAINING, *TINY_TUNING, "--rigs", "2", "--episodes", "1"]) == 0
+    for name in ("ppo/model.zip", "pid.json", "rigs.json", "comparison.md", "comparison.csv", "episodes.csv", "summary.json", "tracking_steps.png"):
+        assert (out / name).is_file(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["training"]["timesteps"] == 2048
+    assert set(summary["headline"]) == {f"{condition}_{metric}_ratio" for condition in ("nominal", "held_out") for metric in ("iae", "air_used")}
+    assert "| PPO |" in capsys.readouterr().out
+
+
+def test_simulate_named_pattern_and_valve_file(tmp_path):
+    assert main(["simulate", "--pattern", "square", "--seconds", "1", "--out", str(tmp_path / "pattern")]) == 0
+    rows = read_csv(tmp_path / "pattern" / "simulation.csv")
+    assert len(rows) == 101 and float(rows[0]["time"]) == 0.0
+    assert (tmp_path / "pattern" / "simulation.png").is_file()
+    valves = tmp_path / "valves.csv"
+    valves.write_text("inlet1,exhaust1,inlet2,exhaust2\n" + "1,0,0,1\n" * 10)
+    assert main(["simulate", "--valves", str(valves), "--out", str(tmp_path / "file")]) == 0
+    rows = read_csv(tmp_path / "file" / "simulation.csv")
+    assert len(rows) == 11 and float(rows[-1]["theta"]) > 0
+
+
+def test_simulate_replay_of_the_synthetic_example_has_near_zero_error(tmp_path, capsys):
+    assert main(["simulate", "--replay", str(EXAMPLE), "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "replay.json").read_text())
+    assert summary["max_error_percent"] < 1e-4
+    assert len(read_csv(tmp_path / "replay.csv")) == 6001  # 6 s at the 1 ms simulation rate
+    assert (tmp_path / "replay.png").is_file()
+    assert "% of muscle length" in capsys.readouterr().out
+
+
+def test_simulate_replay_of_a_malformed_file_fails_naming_the_line(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,p1,p2\n0,1,2\n0.1,oops,3\n")
+    assert main(["simulate", "--replay", str(bad), "--out", str(tmp_path / "out")]) == 2
+    assert "line 3" in capsys.readouterr().err
+
+
+def test_pid_files_load_with_their_settings_or_as_bare_gains(pid_file, tmp_path):
+    from mckibben_env.baselines import PIDGains
+    from mckibben_env.compare import load_pid
+
+    document = json.loads(pid_file.read_text())
+    tuned = load_pid(pid_file)
+    assert tuned.gains == PIDGains(**document["gains"])
+    assert tuned.settings["pwm_period"] == document["settings"]["pwm_period"]
+    bare = tmp_path / "gains.json"
+    PIDGains(kp_a=2.0).to_json(bare)
+    assert load_pid(bare).gains.kp_a == 2.0

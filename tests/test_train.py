@@ -1,0 +1,127 @@
+"""PPO training run folders, policy loading, held-out rig sets and evaluation settings."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mckibben_env import _core, rigsets
+from mckibben_env.compare import evaluation_env_kwargs
+from mckibben_env.evaluate import run_policy
+from mckibben_env.rigsets import EVALUATION_SEED_OFFSET, held_out_rigs, held_out_seeds
+from mckibben_env.train import TrainSettings, valves_from_discrete, load_policy, read_config, train
+
+TINY_PPO = {"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16, 16]}
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("run")
+    settings = TrainSettings(timesteps=2048, num_envs=8, seed=3, env={"preview_steps": 2}, ppo=TINY_PPO, checkpoint_timesteps=1024)
+    return train(settings, run_dir, progress=False)
+
+
+def test_run_folder_holds_model_statistics_config_checkpoints_and_logs(trained):
+    run_dir = Path(trained.run_dir)
+    assert (run_dir / "model.zip").is_file()
+    assert (run_dir / "vecnormalize.pkl").is_file()
+    assert sorted(path.name for path in (run_dir / "checkpoints").iterdir()) == [
+        "ppo_1024_steps.zip",
+        "ppo_2048_steps.zip",
+        "ppo_vecnormalize_1024_steps.pkl",
+        "ppo_vecnormalize_2048_steps.pkl",
+    ]
+    assert any((run_dir / "tensorboard").rglob("events.out.tfevents.*"))
+    training = json.loads((run_dir / "training.json").read_text())
+    assert training["timesteps"] == 2048 and training["steps_per_second"] > 0
+    config = read_config(run_dir)
+    assert config["num_envs"] == 8 and config["seed"] == 3
+    assert config["env"]["target"] == "random_steps" and config["env"]["randomize"] is True
+    assert config["env"]["preview_steps"] == 2
+    assert config["ppo"]["n_steps"] == 64 and config["ppo"]["gamma"] == 0.98
+    assert "stable_baselines3" in config["versions"]
+
+
+def test_saved_policy_reproduces_the_in_memory_evaluation_exactly(trained):
+    env_kwargs = evaluation_env_kwargs(trained.policy.env_settings)
+    seeds = held_out_seeds(3)
+    in_memory = run_policy(trained.policy, env_kwargs=env_kwargs, seeds=seeds)
+    reloaded = run_policy(load_policy(trained.run_dir), env_kwargs=env_kwargs, seeds=seeds)
+    again = run_policy(load_policy(trained.run_dir), env_kwargs=env_kwargs, seeds=seeds)
+    for first, second, third in zip(in_memory, reloaded, again):
+        assert first["iae"] == second["iae"] == third["iae"]
+        assert first["air_used"] == second["air_used"] == third["air_used"]
+        assert first["switches_per_second"] == second["switches_per_second"]
+
+
+def test_loaded_policy_normalises_with_frozen_statistics_and_answers_valves(trained):
+    policy = load_policy(trained.run_dir)
+    assert policy.normalization.training is False and policy.normalization.norm_reward is False
+    observations = np.zeros((5, 12), dtype=np.float32)
+    before = policy.normalization.obs_rms.mean.copy()
+    valves, state = policy.predict(observations)
+    assert valves.shape == (5, 4) and valves.dtype == np.uint8 and state is None
+    assert set(np.unique(valves)) <= {0, 1}
+    np.testing.assert_array_equal(policy.normalization.obs_rms.mean, before)
+    single, _ = policy.predict(observations[0])
+    assert single.shape == (4,)
+
+
+def test_checkpoint_loads_by_its_timesteps(trained):
+    policy = load_policy(trained.run_dir, checkpoint_timesteps=1024)
+    valves, _ = policy.predict(np.zeros((2, 12), dtype=np.float32))
+    assert valves.shape == (2, 4)
+    with pytest.raises(FileNotFoundError, match="ppo_999_steps.zip"):
+        load_policy(trained.run_dir, checkpoint_timesteps=999)
+
+
+def test_load_policy_rejects_a_folder_without_a_run(tmp_path):
+    with pytest.raises(FileNotFoundError, match="not a training run folder"):
+        load_policy(tmp_path)
+
+
+def test_time_limit_stops_training_early(tmp_path):
+    settings = TrainSettings(timesteps=10_000_000, num_envs=8, ppo=TINY_PPO, max_seconds=0.0, checkpoint_timesteps=10**9)
+    summary = train(settings, tmp_path, progress=False)
+    assert summary.stopped_by_time_limit
+    assert summary.timesteps < 10_000  # one step past the limit, within the first rollout
+
+
+def test_discrete_actions_decode_to_valve_bits():
+    np.testing.assert_array_equal(valves_from_discrete(np.array([0, 1, 9, 15])), [[0, 0, 0, 0], [1, 0, 0, 0], [1, 0, 0, 1], [1, 1, 1, 1]])
+    np.testing.assert_array_equal(valves_from_discrete(6), [0, 1, 1, 0])
+
+
+def test_train_settings_reject_unknown_names():
+    with pytest.raises(ValueError, match="env settings"):
+        TrainSettings(env={"episode_length": 5})
+    with pytest.raises(ValueError, match="PPO settings"):
+        TrainSettings(ppo={"lr": 1e-3})
+    with pytest.raises(ValueError, match="num_envs"):
+        TrainSettings(num_envs=0)
+
+
+def test_held_out_rigs_are_what_randomised_batch_lanes_draw():
+    seeds = held_out_seeds(4)
+    assert seeds == [EVALUATION_SEED_OFFSET + index for index in range(4)]
+    batch = _core.BatchCore(4, randomization=_core.Randomization())
+    batch.reset(seeds=seeds)
+    assert batch.rigs() == [rig for rig, _ in held_out_rigs(4)]
+    assert len(set(map(repr, batch.rigs()))) == 4
+
+
+def test_rig_set_json_round_trips(tmp_path):
+    path = tmp_path / "rigs.json"
+    rigsets.save_rigs(path, 3)
+    assert rigsets.load_rigs(path) == held_out_rigs(3)
+    document = json.loads(path.read_text())
+    assert [entry["seed"] for entry in document["rigs"]] == held_out_seeds(3)
+
+
+def test_evaluation_settings_keep_the_observation_layout_and_drop_the_training_task():
+    kwargs = evaluation_env_kwargs({"preview_steps": 5, "valve_model": "orifice", "randomize": True, "target": "random_steps", "action_mode": "discrete"})
+    assert kwargs["preview_steps"] == 5 and kwargs["valve_model"] == "orifice"
+    assert not {"target", "randomization", "action_mode", "episode_steps", "rig"} & set(kwargs)
+    batch = _core.BatchCore(1, **kwargs)
+    assert batch.observation_size == 15
