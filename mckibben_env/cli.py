@@ -173,6 +173,10 @@ def _write_comparison(out: Path, evaluations, rig_count: int, extra: dict | None
     markdown = compare.markdown_table(rows)
     if ratios:
         markdown += "\n" + compare.headline_text(ratios)
+    retuned = compare.headline(rows, reference="pid_retuned")
+    if "held_out_iae_ratio" in retuned:
+        markdown += f"- held-out rigs vs the PID re-tuned per rig: PPO/PID IAE = {retuned['held_out_iae_ratio']:.2f}, air = {retuned['held_out_air_used_ratio']:.2f}\n"
+        ratios = {**ratios, **{f"retuned_{key}": value for key, value in retuned.items() if key.startswith("held_out")}}
     (out / "comparison.md").write_text(markdown)
     compare.write_rows_csv(out / "comparison.csv", rows)
     compare.write_rows_csv(out / "episodes.csv", compare.episode_rows(evaluations))
@@ -223,6 +227,9 @@ def _evaluate_contenders(contenders, arguments):
         evaluations.append(
             compare.evaluate_policy(name, policy, env_kwargs, nominal_seeds=held_out_seeds(arguments.episodes), rig_count=arguments.rigs)
         )
+        if name == "pid" and getattr(arguments, "retune_pid", False) and arguments.rigs > 0:
+            progress = lambda pairs: tqdm(pairs, desc="re-tuning the PID per rig", unit="rig")  # noqa: E731
+            evaluations.append(compare.evaluate_retuned_pid(evaluations[-1], policy, env_kwargs, arguments.rigs, progress))
     return evaluations
 
 
@@ -344,6 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_tuning_arguments(main)
     main.add_argument("--rigs", type=_non_negative_int, default=DEFAULT_RIG_COUNT, help="held-out randomised rigs (default %(default)s)")
     main.add_argument("--episodes", type=_positive_int, default=DEFAULT_NOMINAL_EPISODES, help="nominal-rig episodes (default %(default)s)")
+    main.add_argument("--retune-pid", action="store_true", help="also re-tune the PID on every held-out rig (an upper bound for classical control; a few seconds per rig)")
     main.set_defaults(handler=command_main)
 
     train = commands.add_parser("train", help="train PPO into a run folder", description="Train PPO on the native batch env (VecNormalize, checkpoints, TensorBoard).")
@@ -372,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--pid", metavar="GAINS_JSON", help="a tune-pid gains file (default: tune one now)")
     compare.add_argument("--out", default="results/compare", help="results folder (default %(default)s)")
     _add_evaluation_arguments(compare)
+    compare.add_argument("--retune-pid", action="store_true", help="also re-tune the PID on every held-out rig (an upper bound for classical control)")
     _add_tuning_arguments(compare)
     compare.set_defaults(handler=command_compare)
 

@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from mckibben_env import _core
-from mckibben_env.baselines import GAIN_NAMES, PIDGains, PIDPolicy
+from mckibben_env.baselines import GAIN_NAMES, PIDGains, PIDPolicy, tune_pid
 from mckibben_env.env import core_arguments
 from mckibben_env.evaluate import run_policy, summarize
-from mckibben_env.rigsets import held_out_seeds
+from mckibben_env.rigsets import held_out_rigs, held_out_seeds
 
 # (key in run_policy's results, column title with unit, digits shown).
 METRICS = (
@@ -40,7 +40,10 @@ METRICS = (
 )
 CONDITIONS = ("nominal", "held_out")
 CONDITION_TITLES = {"nominal": "nominal rig", "held_out": "held-out rigs"}
-POLICY_TITLES = {"ppo": "PPO", "pid": "PID (optimised)", "bang_bang": "bang-bang"}
+POLICY_TITLES = {"ppo": "PPO", "pid": "PID (optimised)", "pid_retuned": "PID re-tuned per rig", "bang_bang": "bang-bang"}
+# CMA-ES budget of each per-rig re-tuning, warm-started from the nominal PID's gains.
+RETUNE_POPULATION = 24
+RETUNE_ITERATIONS = 30
 
 # Settings a trained policy's env has that evaluation replaces with its own.
 _EPISODE_SETTINGS = ("target", "target_kwargs", "randomize", "episode_seconds", "reward_weights", "action_mode", "rig")
@@ -137,6 +140,35 @@ def evaluate_policy(name: str, policy, env_kwargs: dict | None = None, nominal_s
         randomized = {**env_kwargs, "rig": rig, "randomization": _core.Randomization()}
         held_out = run_policy(policy, env_kwargs=randomized, seeds=held_out_seeds(rig_count))
     return Evaluation(name=name, nominal=nominal, held_out=held_out, trace=trace)
+
+
+def evaluate_retuned_pid(nominal: Evaluation, reference: PIDPolicy, env_kwargs: dict | None = None, rig_count: int = 16, progress=None) -> Evaluation:
+    """The PID re-tuned on each held-out rig: an upper bound for classical control.
+
+    On held-out rig i the PID's gains are tuned again (CMA-ES, ``RETUNE_POPULATION`` x
+    ``RETUNE_ITERATIONS``, warm-started from ``reference``'s gains, its other settings kept) on
+    that rig's own "steps" episode with the rig's sensor noise and evaluation seed, then
+    evaluated on that episode: its best case, as the nominal PID's tuning is on the nominal
+    rig. The rig is fixed rather than drawn, so its noise realisation differs from the other
+    controllers' episode on that rig (same noise level, other samples). On the nominal rig
+    the re-tuned PID is the nominal PID, so ``nominal``'s episodes are reused.
+    """
+    env_kwargs = {key: value for key, value in (env_kwargs or {}).items() if key not in ("rig", "noise", "randomization")}
+    held_out = []
+    pairs = list(zip(held_out_rigs(rig_count), held_out_seeds(rig_count)))
+    for (rig, noise), seed in pairs if progress is None else progress(pairs):
+        tuning = tune_pid(
+            rig=rig,
+            valve_model=env_kwargs.get("valve_model", "ramp"),
+            noise=noise,
+            seeds=(seed,),
+            population=RETUNE_POPULATION,
+            iterations=RETUNE_ITERATIONS,
+            initial=reference.gains,
+            **{key: value for key, value in reference.settings.items()},
+        )
+        held_out.extend(run_policy(tuning.policy(), env_kwargs={**env_kwargs, "rig": rig, "noise": noise}, seeds=[seed]))
+    return Evaluation(name="pid_retuned", nominal=list(nominal.nominal), held_out=held_out, trace=None)
 
 
 # ---------------------------------------------------------------------------------------

@@ -149,3 +149,19 @@ def test_pid_files_load_with_their_settings_or_as_bare_gains(pid_file, tmp_path)
     bare = tmp_path / "gains.json"
     PIDGains(kp_a=2.0).to_json(bare)
     assert load_pid(bare).gains.kp_a == 2.0
+
+
+def test_compare_can_retune_the_pid_on_every_held_out_rig(run_dir, pid_file, tmp_path, monkeypatch):
+    from mckibben_env import compare
+
+    # A tiny re-tuning budget: the test checks the plumbing, not the optimum.
+    monkeypatch.setattr(compare, "RETUNE_POPULATION", 4)
+    monkeypatch.setattr(compare, "RETUNE_ITERATIONS", 2)
+    assert main(["compare", "--policy", str(run_dir), "--pid", str(pid_file), "--rigs", "2", "--episodes", "1", "--retune-pid", "--out", str(tmp_path)]) == 0
+    episodes = [row for row in read_csv(tmp_path / "episodes.csv") if row["policy"] == "pid_retuned"]
+    assert [row["condition"] for row in episodes] == ["nominal", "held_out", "held_out"]
+    pid_held_out = {row["rig_index"]: float(row["iae"]) for row in read_csv(tmp_path / "episodes.csv") if row["policy"] == "pid" and row["condition"] == "held_out"}
+    assert all(float(row["iae"]) > 0 for row in episodes)
+    assert set(pid_held_out) == {"0", "1"}
+    markdown = (tmp_path / "comparison.md").read_text()
+    assert "PID re-tuned per rig" in markdown and "vs the PID re-tuned per rig" in markdown
