@@ -13,7 +13,7 @@ import numpy as np
 
 from mckibben_env._core import EnvCore, ParameterError, Randomization
 from mckibben_env._spaces import action_space, observation_space
-from mckibben_env.render import RENDER_MODES, Window, check_render_mode, draw_frame
+from mckibben_env.render import RENDER_MODES, Window, check_render_mode, draw_frame, warn_no_render_mode
 
 
 def core_arguments(
@@ -246,10 +246,7 @@ class McKibbenEnv(gymnasium.Env):
 
     def render(self):
         if self.render_mode is None:
-            gymnasium.logger.warn(
-                "You are calling render method without specifying any render mode. "
-                'Pass render_mode="rgb_array" or "human" when making the environment.'
-            )
+            warn_no_render_mode()
             return None
         if not self._started:
             raise gymnasium.error.ResetNeeded("call reset() before render()")

@@ -160,3 +160,13 @@ class Window:
             pyplot.close(self._figure)
             self._figure = None
             self._image = None
+
+
+def warn_no_render_mode() -> None:
+    """Gymnasium's warning for render() on an environment made without a render mode."""
+    import gymnasium
+
+    gymnasium.logger.warn(
+        "You are calling render method without specifying any render mode. "
+        'Pass render_mode="rgb_array" or "human" when making the environment.'
+    )

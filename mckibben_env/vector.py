@@ -16,7 +16,7 @@ from gymnasium.vector.utils import batch_space
 from mckibben_env._core import BatchCore, ParameterError
 from mckibben_env._spaces import action_space, observation_space
 from mckibben_env.env import check_reset_options, core_arguments
-from mckibben_env.render import RENDER_MODES, Window, check_render_mode, draw_frame
+from mckibben_env.render import RENDER_MODES, Window, check_render_mode, draw_frame, warn_no_render_mode
 
 # The per-step entries of a single env's info, one (N,) array each in the vector info.
 STEP_INFO_KEYS = (
@@ -212,10 +212,7 @@ class McKibbenVectorEnv(gymnasium.vector.VectorEnv):
 
     def render(self):
         if self.render_mode is None:
-            gymnasium.logger.warn(
-                "You are calling render method without specifying any render mode. "
-                'Pass render_mode="rgb_array" or "human" when making the environment.'
-            )
+            warn_no_render_mode()
             return None
         info = self._core.last_info()
         rigs = self._core.rigs()
