@@ -9,7 +9,6 @@ from collections.abc import Collection
 from typing import Any
 
 import gymnasium
-import numpy as np
 
 from mckibben_env._core import EnvCore, ParameterError, Randomization
 from mckibben_env._spaces import action_space, observation_space

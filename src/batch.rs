@@ -17,6 +17,9 @@ const MIN_LANES_PER_TASK: usize = 64;
 /// Lanes whose ramp-model physics run together (`plant::advance_ramp_lanes`).
 const LOCKSTEP_LANES: usize = 4;
 
+/// One group of lanes with its actions and output slices, as the iterators zip them.
+type GroupSlices<'a> = ((&'a mut [Env], &'a [Valves]), ((&'a mut [f32], &'a mut [f32]), &'a mut [LaneOutcome]));
+
 /// What happens when a lane's episode ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Autoreset {
@@ -139,11 +142,9 @@ impl Batch {
         }
         let mode = self.autoreset;
         let group = LOCKSTEP_LANES;
-        let work = |((lanes, actions), ((observations, final_observations), outcomes)): (
-            (&mut [Env], &[Valves]),
-            ((&mut [f32], &mut [f32]), &mut [LaneOutcome]),
-        )|
-         -> Result<()> { step_group(lanes, actions, observations, final_observations, outcomes, mode, size) };
+        let work = |((lanes, actions), ((observations, final_observations), outcomes)): GroupSlices<'_>| -> Result<()> {
+            step_group(lanes, actions, observations, final_observations, outcomes, mode, size)
+        };
         if lanes >= PARALLEL_THRESHOLD {
             self.lanes
                 .par_chunks_mut(group)

@@ -90,7 +90,7 @@ pub fn advance(geometry: &RigGeometry, stepping: &Stepping, state: &mut State, p
 /// lanes: `y[2j] = theta_j`, `y[2j + 1] = omega_j`.
 pub fn advance_ramp_lanes<const N: usize>(geometries: &[&RigGeometry], stepping: &Stepping, states: &mut [State], valves: &[Valves]) {
     let lanes = N / 2;
-    debug_assert!(N % 2 == 0 && geometries.len() == lanes && states.len() == lanes && valves.len() == lanes);
+    debug_assert!(N.is_multiple_of(2) && geometries.len() == lanes && states.len() == lanes && valves.len() == lanes);
     let h = stepping.substep();
     let mut rates = [[0.0; 2]; N];
     let mut starts = [[0.0; 2]; N];

@@ -693,7 +693,7 @@ impl PySimulator {
         let commands = batch_actions(valves, count, ActionMode::MultiBinary)?;
         let simulator = &mut self.inner;
         let columns = py.detach(|| {
-            let mut columns = vec![Vec::with_capacity(count); 9];
+            let mut columns: Vec<Vec<f64>> = (0..9).map(|_| Vec::with_capacity(count)).collect();
             for command in &commands {
                 let m = simulator.step(*command);
                 let s = simulator.state;
