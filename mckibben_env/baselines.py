@@ -538,6 +538,7 @@ def tune_pid(
     integral_limit: float = 1.0,
     dead_band: float = 0.0,
     control_dt: float = 0.01,
+    progress=None,
 ) -> TuningResult:
     """Optimises the six PID gains (and optionally the PWM period) for least IAE.
 
@@ -579,6 +580,9 @@ def tune_pid(
     modulation, pwm_period, derivative_filter, integral_limit, dead_band, control_dt
         ``PIDPolicy`` settings held fixed during the search (``pwm_period`` is the start
         when ``tune_modulation``).
+    progress : callable, optional
+        Called with the number of candidates after each batched evaluation (for example a
+        ``tqdm`` bar's ``update``).
 
     Returns
     -------
@@ -630,7 +634,10 @@ def tune_pid(
 
     def objective(points: np.ndarray) -> np.ndarray:
         gains, periods = decode(points)
-        return episode_iae(gains, env_kwargs, seeds, pid_settings, periods)
+        costs = episode_iae(gains, env_kwargs, seeds, pid_settings, periods)
+        if progress is not None:
+            progress(len(points))
+        return costs
 
     iae_initial = float(episode_iae(initial.as_array()[None, :], env_kwargs, seeds, pid_settings)[0])
     if method == "cma":

@@ -152,8 +152,12 @@ def _tune_and_save(arguments, path: Path, valve_model: str = "ramp"):
         "tune_modulation": arguments.tune_modulation,
         "seed": 0,
     }
+    from tqdm import tqdm
+
     print(f"tuning the PID (CMA-ES, {arguments.population} x {arguments.iterations} candidates, {len(arguments.tune_seeds)} seeds each) ...", flush=True)
-    tuning = tune_pid(**settings)
+    quiet = getattr(arguments, "no_progress", False)
+    with tqdm(total=arguments.population * arguments.iterations, desc="tuning the PID", unit="candidate", disable=quiet) as bar:
+        tuning = tune_pid(**settings, progress=bar.update)
     save_pid(path, tuning, tuning_settings={**settings, "rig": "nominal Rig()"})
     print(f"PID IAE on its tuning episodes: {tuning.iae_initial:.3f} -> {tuning.iae_tuned:.3f} rad s ({tuning.elapsed_seconds:.1f} s); gains in {path}")
     return tuning

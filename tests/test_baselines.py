@@ -199,3 +199,9 @@ def test_tune_modulation_returns_a_pwm_period_in_range_used_by_the_policy():
 def test_tune_pid_rejects_unknown_method():
     with pytest.raises(ValueError, match="method"):
         tune_pid(method="grid")
+
+
+def test_tune_pid_reports_progress_per_batched_evaluation():
+    counts = []
+    tune_pid(population=4, iterations=3, progress=counts.append)
+    assert counts == [4, 4, 4], counts
