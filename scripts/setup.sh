@@ -12,5 +12,11 @@ export VIRTUAL_ENV="$PWD/.venv"
 export PATH="$VIRTUAL_ENV/bin:$PATH"
 python -m pip install --quiet --upgrade pip
 python -m pip install --quiet "maturin>=1.7,<2"
-# `maturin develop` installs the package (editable) with its dependencies and extras.
-maturin develop --release --quiet --extras train,test
+# `maturin develop` installs the package (editable) with its dependencies and extras; pip's
+# long listing goes to a log, shown only if something fails.
+echo "building the Rust extension and installing dependencies (log: .venv/setup.log) ..."
+if ! maturin develop --release --quiet --extras train,test > .venv/setup.log 2>&1; then
+    cat .venv/setup.log
+    exit 1
+fi
+echo "set-up done"
