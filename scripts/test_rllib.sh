@@ -11,5 +11,9 @@ export VIRTUAL_ENV="$PWD/.venv-rllib"
 export PATH="$VIRTUAL_ENV/bin:$PATH"
 python -m pip install --quiet --upgrade pip
 python -m pip install --quiet "maturin>=1.7,<2"
-maturin develop --release --quiet --extras rllib,test
+echo "building the Rust extension and installing Ray (log: .venv-rllib/setup.log) ..."
+if ! maturin develop --release --quiet --extras rllib,test > .venv-rllib/setup.log 2>&1; then
+    cat .venv-rllib/setup.log
+    exit 1
+fi
 python -m pytest -q tests/test_rllib.py "$@"
