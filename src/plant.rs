@@ -95,8 +95,11 @@ pub fn advance_ramp_lanes<const N: usize>(geometries: &[&RigGeometry], stepping:
     let mut rates = [[0.0; 2]; N];
     let mut starts = [[0.0; 2]; N];
     let mut y = [0.0; N];
+    // Air mass per unit of volume and pressure rise, 1 / (R T) [kg/(m^3 Pa)], per lane.
+    let mut mass_per_pascal_volume = [0.0; N];
     for j in 0..lanes {
         let rig = &geometries[j].rig;
+        mass_per_pascal_volume[j] = 1.0 / (AIR_GAS_CONSTANT * rig.temperature);
         rates[j] = [ramp_rate(rig, valves[j].inlet(0), valves[j].exhaust(0)), ramp_rate(rig, valves[j].inlet(1), valves[j].exhaust(1))];
         starts[j] = [states[j].pressure1, states[j].pressure2];
         y[2 * j] = states[j].theta;
@@ -132,12 +135,11 @@ pub fn advance_ramp_lanes<const N: usize>(geometries: &[&RigGeometry], stepping:
             let (before, after) = (pressures(j, t), pressures(j, t + h));
             let theta_mean = 0.5 * (theta_before + theta_after.clamp(geometry.theta_min, geometry.theta_max));
             let (length1, length2) = geometry.lengths(theta_mean);
-            let mass_per_pascal_volume = 1.0 / (AIR_GAS_CONSTANT * geometry.rig.temperature);
             if valves[j].inlet(0) && after.0 > before.0 {
-                states[j].air_mass += geometry.muscle1.volume(length1) * (after.0 - before.0) * mass_per_pascal_volume;
+                states[j].air_mass += geometry.muscle1.volume(length1) * (after.0 - before.0) * mass_per_pascal_volume[j];
             }
             if valves[j].inlet(1) && after.1 > before.1 {
-                states[j].air_mass += geometry.muscle2.volume(length2) * (after.1 - before.1) * mass_per_pascal_volume;
+                states[j].air_mass += geometry.muscle2.volume(length2) * (after.1 - before.1) * mass_per_pascal_volume[j];
             }
         }
     }

@@ -496,7 +496,8 @@ fn single_action(object: &Bound<'_, PyAny>, mode: ActionMode) -> PyResult<Valves
         if array.shape() != [4] {
             return Err(action_error(format!("expected {VALVE_HELP}, shape (4,); got {}", describe(object))));
         }
-        let contiguous = object.call_method0("copy")?;
+        // The common case, a contiguous array, is read in place; a strided view is copied.
+        let contiguous = if array.is_c_contiguous() { object.clone() } else { object.call_method0("copy")? };
         return with_numeric_slice!(
             &contiguous,
             |values| valves_from_floats(values).map_err(action_error),
