@@ -19,13 +19,7 @@ from mckibben_env._core import BatchCore
 from mckibben_env._spaces import action_space, observation_space
 from mckibben_env.env import check_reset_options, core_arguments
 from mckibben_env.render import Window, check_render_mode
-from mckibben_env.vector import STEP_INFO_KEYS, TERMINATION_REASONS, lane_frame
-
-
-def lane_infos(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
-    """One dict of the per-step keys per lane, from `BatchCore.last_info()`."""
-    columns = [info[key].tolist() for key in STEP_INFO_KEYS]
-    return [dict(zip(STEP_INFO_KEYS, values)) for values in zip(*columns)]
+from mckibben_env.vector import TERMINATION_REASONS, lane_frame
 
 
 class McKibbenVecEnv(VecEnv):
@@ -62,7 +56,7 @@ class McKibbenVecEnv(VecEnv):
         for options in self._options:
             check_reset_options(options)
         observations = self._core.reset(seeds=self._seeds)
-        self.reset_infos = lane_infos(self._core.last_info())
+        self.reset_infos = self._core.lane_infos()
         self._reset_seeds()
         self._reset_options()
         return observations
@@ -72,10 +66,12 @@ class McKibbenVecEnv(VecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         observations, rewards, terminations, truncations = self._core.step(self._actions)
-        info = self._core.last_info()
-        infos = lane_infos(info)
+        infos = self._core.lane_infos()
         dones = terminations | truncations
-        for lane in np.flatnonzero(dones):
+        ended = np.flatnonzero(dones)
+        # The per-lane arrays (final observations, episode statistics) only where lanes ended.
+        info = self._core.last_info() if ended.size else None
+        for lane in ended:
             lane_info = infos[lane]
             lane_info["terminal_observation"] = info["final_obs"][lane]
             lane_info["TimeLimit.truncated"] = bool(truncations[lane] and not terminations[lane])

@@ -1048,6 +1048,13 @@ impl PyBatchCore {
         Ok(dict)
     }
 
+    /// One dict per lane of the last step's per-step info, with exactly the single env's
+    /// per-step keys (what stable-baselines3 wants as `infos`); built here because a Python
+    /// loop over lanes cost as much as the physics.
+    fn lane_infos<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let dicts: PyResult<Vec<_>> = self.inner.outcomes.iter().map(|lane| info_dict(py, &lane.outcome.info, None)).collect();
+        PyList::new(py, dicts?)
+    }
     #[getter]
     fn num_envs(&self) -> usize {
         self.inner.num_envs()
