@@ -143,11 +143,7 @@ def figure_bang_bang(out: Path, cycles: int, seed: int = 0) -> list[Path]:
     pressure_figure, pressure_axes = plt.subplots(len(runs), 1, figsize=(10, 3.2 * len(runs)), squeeze=False)
     for (label, rig, result), axis, pressure_axis in zip(runs, angle_axes[:, 0], pressure_axes[:, 0]):
         trace = result["trace"]
-        axis.plot(trace["time"], trace["measured_angle"], color="0.7", lw=0.6, label="measured angle")
-        axis.plot(trace["time"], trace["theta"], label="angle")
-        axis.step(trace["time"], trace["target"], where="post", color="k", ls="--", label="desired (Table 2 cycle)")
-        axis.set_xlabel("time [s]")
-        axis.set_ylabel("angle [rad]")
+        _plot_tracking(axis, trace, "angle", "desired (Table 2 cycle)")
         axis.set_title(f"Apparatus (bang-bang) logic, band 0.02 rad, {label}: IAE {result['iae']:.2f} rad s")
         # Muscle 1's length is affine in the angle: show it on a second axis, as the thesis plots lengths.
         muscle = rig.muscle1
@@ -163,6 +159,15 @@ def figure_bang_bang(out: Path, cycles: int, seed: int = 0) -> list[Path]:
     ]
 
 
+def _plot_tracking(axis, trace: dict, angle_label: str, target_label: str) -> None:
+    """Measured and true angle against the target over time, with labelled axes."""
+    axis.plot(trace["time"], trace["measured_angle"], color="0.7", lw=0.6, label="measured angle")
+    axis.plot(trace["time"], trace["theta"], label=angle_label)
+    axis.step(trace["time"], trace["target"], where="post", color="k", ls="--", label=target_label)
+    axis.set_xlabel("time [s]")
+    axis.set_ylabel("angle [rad]")
+
+
 def figure_pid(out: Path, policy: PIDPolicy, step_seconds: float, seed: int = 0) -> tuple[list[Path], dict]:
     """Figs. 19 and 21: the PID on a PID_STEP step from rest, and its duty cycles U1..U4.
 
@@ -174,11 +179,7 @@ def figure_pid(out: Path, policy: PIDPolicy, step_seconds: float, seed: int = 0)
     trace, step = result["trace"], result["steps"][0]
 
     figure, axis = plt.subplots(figsize=(9, 4.5))
-    axis.plot(trace["time"], trace["measured_angle"], color="0.7", lw=0.6, label="measured angle")
-    axis.plot(trace["time"], trace["theta"], label="angle (PID)")
-    axis.step(trace["time"], trace["target"], where="post", color="k", ls="--", label="desired")
-    axis.set_xlabel("time [s]")
-    axis.set_ylabel("angle [rad]")
+    _plot_tracking(axis, trace, "angle (PID)", "desired")
     axis.set_title(f"Two-PID control of a {PID_STEP} rad step: rise time {step['rise_time']:.2f} s, overshoot {step['overshoot_percent']:.0f} %")
     settling = f"{step['settling_time']:.2f} s" if np.isfinite(step["settling_time"]) else "not within the run"
     axis.text(

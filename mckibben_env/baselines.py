@@ -608,13 +608,17 @@ def tune_pid(
         target=target,
         target_kwargs=target_kwargs,
     )
+    # The fixed settings exactly as PIDPolicy keeps (and validates) them.
     pid_settings = dict(
-        control_dt=control_dt,
-        modulation=modulation,
-        pwm_period=int(pwm_period),
-        derivative_filter=derivative_filter,
-        integral_limit=integral_limit,
-        dead_band=dead_band,
+        PIDPolicy(
+            initial,
+            modulation=modulation,
+            pwm_period=pwm_period,
+            derivative_filter=derivative_filter,
+            integral_limit=integral_limit,
+            dead_band=dead_band,
+            control_dt=control_dt,
+        ).settings
     )
 
     lower = np.full(6, np.log(GAIN_FLOOR))
