@@ -194,12 +194,10 @@ fn step_group(
     }
     let all_step = lanes.len() == LOCKSTEP_LANES && starts.iter().all(Option::is_some);
     if all_step && lanes[0].simulator().stepping.valve_model == ValveModel::Ramp {
-        let mut states = [State::default(); LOCKSTEP_LANES];
-        for (state, lane) in states.iter_mut().zip(lanes.iter()) {
-            *state = lane.simulator().state;
-        }
+        let mut states: [State; LOCKSTEP_LANES] = std::array::from_fn(|j| lanes[j].simulator().state);
         let geometries: [&RigGeometry; LOCKSTEP_LANES] = std::array::from_fn(|j| &lanes[j].simulator().geometry);
-        advance_ramp_lanes::<{ 2 * LOCKSTEP_LANES }>(&geometries, &lanes[0].simulator().stepping, &mut states, actions);
+        let actions: &[Valves; LOCKSTEP_LANES] = actions.try_into().expect("a full group");
+        advance_ramp_lanes(geometries, &lanes[0].simulator().stepping, &mut states, actions);
         for (lane, state) in lanes.iter_mut().zip(states) {
             lane.set_plant_state(state);
         }

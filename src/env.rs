@@ -169,7 +169,7 @@ impl Env {
     }
     /// The smaller stop magnitude of the current rig [rad]; scales the tracking reward.
     pub fn stop_angle(&self) -> f64 {
-        self.simulator.geometry.theta_max.min(-self.simulator.geometry.theta_min)
+        self.simulator.geometry.joint.theta_max.min(-self.simulator.geometry.joint.theta_min)
     }
 
     /// Starts an episode. A seed restarts the episode generator; without one it continues,

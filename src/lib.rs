@@ -18,6 +18,7 @@
 //! - [`muscle`]: braid geometry and force laws of one muscle;
 //! - [`rig`]: the pair's parameters and derived constants, and sensor noise parameters;
 //! - [`valve`]: the ramp and ISO 6358 orifice valve models;
+//! - [`lanes`]: one formula for one rig (`f64`) or several in lockstep (SIMD lanes);
 //! - [`integrator`]: fixed-step RK4;
 //! - [`plant`]: the state and its evolution over a control step, with the joint stops;
 //! - [`sensor`]: noisy, quantised measurements;
@@ -32,6 +33,7 @@ pub mod control;
 pub mod env;
 pub mod error;
 pub mod integrator;
+pub mod lanes;
 pub mod muscle;
 pub mod plant;
 pub mod randomize;

@@ -5,6 +5,7 @@
 //! are constants of the muscle; everything else follows from them.
 
 use crate::error::{check_open_interval, check_positive, Error, Result};
+use crate::lanes::{Lanes, Real};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -67,26 +68,30 @@ impl Default for Muscle {
 }
 
 /// Constants derived once from a `Muscle`, so the force law costs a handful of flops.
+/// `T` is `f64` for one muscle, or `Lanes<L>` for the same muscle of `L` rigs in lockstep
+/// (see `lanes.rs`); the force laws below are written once for both.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MuscleGeometry {
-    pub rest_length: f64,
-    pub rest_radius: f64,
+pub struct MuscleGeometry<T = f64> {
+    pub rest_length: T,
+    pub rest_radius: T,
     /// Braid length b = L0 / cos(a0) [m].
-    pub braid_length: f64,
+    pub braid_length: T,
     /// Braid turns n = b sin(a0) / (2 pi R0).
-    pub turns: f64,
+    pub turns: T,
     /// Bladder volume V_b = pi R0^2 L0 [m^3], held constant (thesis).
-    pub bladder_volume: f64,
+    pub bladder_volume: T,
+    /// b^2 [m^2].
+    braid_length_squared: T,
     /// 1 / (4 pi n^2) [1/1], shared by Eq. 1 and the volume law.
-    inverse_four_pi_n2: f64,
-    /// E_R t / (2 pi n^2) [N/m^3 * m ... ] coefficient of the hoop term of Eq. 10.
-    hoop_coefficient: f64,
+    inverse_four_pi_n2: T,
+    /// E_R t / (2 pi n^2) [N/m^2]: coefficient of the hoop term of Eq. 10.
+    hoop_coefficient: T,
     /// E_R V_b [N m]: coefficient of the axial term of Eq. 10.
-    axial_coefficient: f64,
-    bladder_modulus: f64,
-    inverse_rest_radius: f64,
-    inverse_rest_length: f64,
-    two_pi_turns: f64,
+    axial_coefficient: T,
+    bladder_modulus: T,
+    inverse_rest_radius: T,
+    inverse_rest_length: T,
+    two_pi_turns: T,
 }
 
 impl Muscle {
@@ -110,6 +115,7 @@ impl Muscle {
             braid_length,
             turns,
             bladder_volume,
+            braid_length_squared: braid_length * braid_length,
             inverse_four_pi_n2: 1.0 / (4.0 * PI * turns * turns),
             hoop_coefficient: self.bladder_modulus * self.wall_thickness / (2.0 * PI * turns * turns),
             axial_coefficient: self.bladder_modulus * bladder_volume,
@@ -132,27 +138,56 @@ impl MuscleGeometry {
         (self.braid_length * self.braid_length - length * length).sqrt() / (2.0 * PI * self.turns)
     }
 
+    pub fn bladder_modulus(&self) -> f64 {
+        self.bladder_modulus
+    }
+
+    /// The same muscle of `L` rigs side by side, lane j from `muscles[j]`.
+    pub fn gather<const L: usize>(muscles: [&MuscleGeometry; L]) -> MuscleGeometry<Lanes<L>> {
+                MuscleGeometry {
+            rest_length: Lanes::gather(muscles, |m| m.rest_length),
+            rest_radius: Lanes::gather(muscles, |m| m.rest_radius),
+            braid_length: Lanes::gather(muscles, |m| m.braid_length),
+            turns: Lanes::gather(muscles, |m| m.turns),
+            bladder_volume: Lanes::gather(muscles, |m| m.bladder_volume),
+            braid_length_squared: Lanes::gather(muscles, |m| m.braid_length_squared),
+            inverse_four_pi_n2: Lanes::gather(muscles, |m| m.inverse_four_pi_n2),
+            hoop_coefficient: Lanes::gather(muscles, |m| m.hoop_coefficient),
+            axial_coefficient: Lanes::gather(muscles, |m| m.axial_coefficient),
+            bladder_modulus: Lanes::gather(muscles, |m| m.bladder_modulus),
+            inverse_rest_radius: Lanes::gather(muscles, |m| m.inverse_rest_radius),
+            inverse_rest_length: Lanes::gather(muscles, |m| m.inverse_rest_length),
+            two_pi_turns: Lanes::gather(muscles, |m| m.two_pi_turns),
+        }
+    }
+}
+
+impl<T: Real> MuscleGeometry<T> {
     /// Enclosed volume V(L) = L (b^2 - L^2) / (4 pi n^2) [m^3].
-    pub fn volume(&self, length: f64) -> f64 {
-        length * (self.braid_length * self.braid_length - length * length) * self.inverse_four_pi_n2
+    #[inline(always)]
+    pub fn volume(&self, length: T) -> T {
+        length * (self.braid_length_squared - length * length) * self.inverse_four_pi_n2
     }
 
     /// dV/dL = (b^2 - 3 L^2) / (4 pi n^2) [m^2].
-    pub fn volume_slope(&self, length: f64) -> f64 {
-        (self.braid_length * self.braid_length - 3.0 * length * length) * self.inverse_four_pi_n2
+    #[inline(always)]
+    pub fn volume_slope(&self, length: T) -> T {
+        (self.braid_length_squared - T::splat(3.0) * length * length) * self.inverse_four_pi_n2
     }
 
     /// Ideal tension, Eq. 1: P (3 L^2 - b^2) / (4 pi n^2) [N].
-    pub fn ideal_force(&self, pressure: f64, length: f64) -> f64 {
-        pressure * (3.0 * length * length - self.braid_length * self.braid_length) * self.inverse_four_pi_n2
+    #[inline(always)]
+    pub fn ideal_force(&self, pressure: T, length: T) -> T {
+        pressure * (T::splat(3.0) * length * length - self.braid_length_squared) * self.inverse_four_pi_n2
     }
 
     /// Tension of the thesis model, Eq. 10 [N]; may be negative (the muscle would push).
-    pub fn thesis_force(&self, pressure: f64, length: f64) -> f64 {
+    #[inline(always)]
+    pub fn thesis_force(&self, pressure: T, length: T) -> T {
         // One square root and one division: with s = sqrt(b^2 - L^2) and r = 1 / (L s),
         // 1/R(L) = 2 pi n / s = 2 pi n L r and 1/L = s r.
-        let root = (self.braid_length * self.braid_length - length * length).sqrt();
-        let reciprocal = 1.0 / (length * root);
+        let root = (self.braid_length_squared - length * length).sqrt();
+        let reciprocal = T::splat(1.0) / (length * root);
         let inverse_radius = self.two_pi_turns * length * reciprocal;
         let inverse_length = root * reciprocal;
         let hoop = self.hoop_coefficient * length * length * (self.inverse_rest_radius - inverse_radius);
@@ -161,7 +196,8 @@ impl MuscleGeometry {
     }
 
     /// Tension of the chosen model, unclamped [N].
-    pub fn force(&self, model: ForceModel, pressure: f64, length: f64) -> f64 {
+    #[inline(always)]
+    pub fn force(&self, model: ForceModel, pressure: T, length: T) -> T {
         match model {
             ForceModel::Thesis => self.thesis_force(pressure, length),
             ForceModel::Ideal => self.ideal_force(pressure, length),
@@ -169,11 +205,8 @@ impl MuscleGeometry {
     }
 
     /// Force on the cord: a muscle pulls and cannot push, so max(F, 0) [N].
-    pub fn cord_force(&self, model: ForceModel, pressure: f64, length: f64) -> f64 {
-        self.force(model, pressure, length).max(0.0)
-    }
-
-    pub fn bladder_modulus(&self) -> f64 {
-        self.bladder_modulus
+    #[inline(always)]
+    pub fn cord_force(&self, model: ForceModel, pressure: T, length: T) -> T {
+        self.force(model, pressure, length).max(T::splat(0.0))
     }
 }

@@ -319,16 +319,16 @@ impl PyRig {
     /// (theta_min, theta_max): the joint stops [rad].
     #[getter]
     fn angle_limits(&self) -> (f64, f64) {
-        let geometry = self.inner.geometry().expect("validated");
-        (geometry.theta_min, geometry.theta_max)
+        let joint = self.inner.geometry().expect("validated").joint;
+        (joint.theta_min, joint.theta_max)
     }
     /// Muscle lengths (L1, L2) at joint angle theta [m].
     fn lengths(&self, theta: f64) -> (f64, f64) {
-        self.inner.geometry().expect("validated").lengths(theta)
+        self.inner.geometry().expect("validated").joint.lengths(theta)
     }
     /// Net muscle torque on the pulley at theta [rad] and gauge pressures [Pa] [N m].
     fn torque(&self, theta: f64, pressure1: f64, pressure2: f64) -> f64 {
-        self.inner.geometry().expect("validated").muscle_torque(theta, pressure1, pressure2)
+        self.inner.geometry().expect("validated").joint.muscle_torque(theta, pressure1, pressure2)
     }
 }
 parameter_methods!(PyRig, "Rig");

@@ -39,13 +39,9 @@ pub fn replay_pressures(geometry: &RigGeometry, times: &[f64], pressure1: &[f64]
         for s in 0..substeps {
             let t = start + s as f64 * h;
             y = rk4_step(t, &y, h, |time, state| {
-                [state[1], geometry.angular_acceleration(state[0], state[1], interpolate(pressure1, time), interpolate(pressure2, time))]
+                [state[1], geometry.joint.angular_acceleration(state[0], state[1], interpolate(pressure1, time), interpolate(pressure2, time))]
             });
-            if y[0] >= geometry.theta_max {
-                y = [geometry.theta_max, y[1].min(0.0)];
-            } else if y[0] <= geometry.theta_min {
-                y = [geometry.theta_min, y[1].max(0.0)];
-            }
+            (y[0], y[1]) = geometry.joint.apply_stops(y[0], y[1]);
         }
         out.push((y[0], y[1]));
     }

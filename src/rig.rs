@@ -3,6 +3,7 @@
 //! once here; the derived constants in `RigGeometry` are what the integrator uses.
 
 use crate::error::{check_non_negative, check_open_interval, check_positive, Error, Result};
+use crate::lanes::{Lanes, Real};
 use crate::muscle::{ForceModel, Muscle, MuscleGeometry};
 use serde::{Deserialize, Serialize};
 
@@ -85,17 +86,31 @@ impl Default for Rig {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigGeometry {
     pub rig: Rig,
-    pub muscle1: MuscleGeometry,
-    pub muscle2: MuscleGeometry,
-    /// Joint stop where muscle 1 reaches its rest length, -e0 L0_1 / Rp [rad].
-    pub theta_min: f64,
-    /// Joint stop where muscle 2 reaches its rest length, +e0 L0_2 / Rp [rad].
-    pub theta_max: f64,
-    /// Length of each muscle at theta = 0: L0 (1 - e0) [m].
-    pub neutral_length1: f64,
-    pub neutral_length2: f64,
-    pub inverse_inertia: f64,
+    pub joint: Joint,
     pub orifice: crate::valve::OrificeConstants,
+}
+
+/// What the joint's mechanics need: the pulley, its stops and the two muscles. `T` is `f64`
+/// for one rig or `Lanes<L>` for `L` rigs stepped in lockstep; the laws are written once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Joint<T = f64> {
+    pub muscle1: MuscleGeometry<T>,
+    pub muscle2: MuscleGeometry<T>,
+    /// Pulley radius Rp [m].
+    pub pulley_radius: T,
+    /// Viscous damping B [N m s/rad].
+    pub damping: T,
+    /// 1 / J [1/(kg m^2)].
+    pub inverse_inertia: T,
+    /// Joint stop where muscle 1 reaches its rest length, -e0 L0_1 / Rp [rad].
+    pub theta_min: T,
+    /// Joint stop where muscle 2 reaches its rest length, +e0 L0_2 / Rp [rad].
+    pub theta_max: T,
+    /// Length of each muscle at theta = 0: L0 (1 - e0) [m].
+    pub neutral_length1: T,
+    pub neutral_length2: T,
+    /// The same for every lane.
+    pub force_model: ForceModel,
 }
 
 impl Rig {
@@ -131,27 +146,29 @@ impl Rig {
         check_positive("Rig.atmosphere", self.atmosphere)?;
         check_non_negative("Rig.valve_delay", self.valve_delay)?;
 
-        let muscle1 = self.muscle1.geometry();
-        let muscle2 = self.muscle2.geometry();
-        let theta_min = -self.precontraction * self.muscle1.rest_length / self.pulley_radius;
-        let theta_max = self.precontraction * self.muscle2.rest_length / self.pulley_radius;
         let geometry = RigGeometry {
             rig: *self,
-            muscle1,
-            muscle2,
-            theta_min,
-            theta_max,
-            neutral_length1: self.muscle1.rest_length * (1.0 - self.precontraction),
-            neutral_length2: self.muscle2.rest_length * (1.0 - self.precontraction),
-            inverse_inertia: 1.0 / self.inertia,
+            joint: Joint {
+                muscle1: self.muscle1.geometry(),
+                muscle2: self.muscle2.geometry(),
+                pulley_radius: self.pulley_radius,
+                damping: self.damping,
+                inverse_inertia: 1.0 / self.inertia,
+                theta_min: -self.precontraction * self.muscle1.rest_length / self.pulley_radius,
+                theta_max: self.precontraction * self.muscle2.rest_length / self.pulley_radius,
+                neutral_length1: self.muscle1.rest_length * (1.0 - self.precontraction),
+                neutral_length2: self.muscle2.rest_length * (1.0 - self.precontraction),
+                force_model: self.force_model,
+            },
             orifice: crate::valve::OrificeConstants::new(self),
         };
+        let joint = &geometry.joint;
         // Lengths are monotonic in theta, so the extremes of the stop range bound them.
         for (name, muscle, theta) in [
-            ("muscle1", &muscle1, theta_max),
-            ("muscle2", &muscle2, theta_min),
+            ("muscle1", &joint.muscle1, joint.theta_max),
+            ("muscle2", &joint.muscle2, joint.theta_min),
         ] {
-            let (length1, length2) = geometry.lengths(theta);
+            let (length1, length2) = joint.lengths(theta);
             let length = if name == "muscle1" { length1 } else { length2 };
             if length <= muscle.min_length() {
                 return Err(Error::parameter(
@@ -168,27 +185,59 @@ impl Rig {
     }
 }
 
-impl RigGeometry {
+impl Joint {
+    /// The joints of `L` rigs side by side, lane j from `joints[j]`; all must share one
+    /// force model (a batch's lanes do: randomisation leaves it alone).
+    pub fn gather<const L: usize>(joints: [&Joint; L]) -> Joint<Lanes<L>> {
+        debug_assert!(joints.iter().all(|joint| joint.force_model == joints[0].force_model));
+                Joint {
+            muscle1: MuscleGeometry::gather(joints.map(|joint| &joint.muscle1)),
+            muscle2: MuscleGeometry::gather(joints.map(|joint| &joint.muscle2)),
+            pulley_radius: Lanes::gather(joints, |joint| joint.pulley_radius),
+            damping: Lanes::gather(joints, |joint| joint.damping),
+            inverse_inertia: Lanes::gather(joints, |joint| joint.inverse_inertia),
+            theta_min: Lanes::gather(joints, |joint| joint.theta_min),
+            theta_max: Lanes::gather(joints, |joint| joint.theta_max),
+            neutral_length1: Lanes::gather(joints, |joint| joint.neutral_length1),
+            neutral_length2: Lanes::gather(joints, |joint| joint.neutral_length2),
+            force_model: joints[0].force_model,
+        }
+    }
+}
+
+impl<T: Real> Joint<T> {
     /// Muscle lengths at joint angle theta (Eqs. 22-23) [m].
-    #[inline]
-    pub fn lengths(&self, theta: f64) -> (f64, f64) {
-        let travel = self.rig.pulley_radius * theta;
+    #[inline(always)]
+    pub fn lengths(&self, theta: T) -> (T, T) {
+        let travel = self.pulley_radius * theta;
         (self.neutral_length1 - travel, self.neutral_length2 + travel)
     }
 
     /// Net joint torque from the two cords, Rp (max(F1,0) - max(F2,0)) [N m] (Eq. 24).
-    #[inline]
-    pub fn muscle_torque(&self, theta: f64, pressure1: f64, pressure2: f64) -> f64 {
+    #[inline(always)]
+    pub fn muscle_torque(&self, theta: T, pressure1: T, pressure2: T) -> T {
         let (length1, length2) = self.lengths(theta);
-        let model = self.rig.force_model;
-        self.rig.pulley_radius
-            * (self.muscle1.cord_force(model, pressure1, length1) - self.muscle2.cord_force(model, pressure2, length2))
+        let model = self.force_model;
+        self.pulley_radius * (self.muscle1.cord_force(model, pressure1, length1) - self.muscle2.cord_force(model, pressure2, length2))
     }
 
     /// Angular acceleration J^-1 (torque - B omega) [rad/s^2].
-    #[inline]
-    pub fn angular_acceleration(&self, theta: f64, omega: f64, pressure1: f64, pressure2: f64) -> f64 {
-        (self.muscle_torque(theta, pressure1, pressure2) - self.rig.damping * omega) * self.inverse_inertia
+    #[inline(always)]
+    pub fn angular_acceleration(&self, theta: T, omega: T, pressure1: T, pressure2: T) -> T {
+        (self.muscle_torque(theta, pressure1, pressure2) - self.damping * omega) * self.inverse_inertia
+    }
+
+    /// Inelastic joint stops: theta clamped to [theta_min, theta_max], and the velocity
+    /// component into a stop it rests on set to zero. Returns (theta, omega).
+    #[inline(always)]
+    pub fn apply_stops(&self, theta: T, omega: T) -> (T, T) {
+        let zero = T::splat(0.0);
+        let upper = theta.greater_equal(self.theta_max);
+        let lower = theta.less_equal(self.theta_min);
+        (
+            T::select(upper, self.theta_max, T::select(lower, self.theta_min, theta)),
+            T::select(upper, omega.min(zero), T::select(lower, omega.max(zero), omega)),
+        )
     }
 }
 

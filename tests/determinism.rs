@@ -194,8 +194,8 @@ fn randomized_rigs_are_valid_and_differ_between_episodes() {
     for _ in 0..200 {
         let (rig, noise) = randomization.sample(&Rig::default(), &Noise::default(), &mut rng).unwrap();
         let geometry = rig.geometry().expect("every sample is a valid rig");
-        let stop = geometry.theta_max.min(-geometry.theta_min);
-        assert!(stop >= 0.45 * 0.96 && geometry.theta_max <= 0.70 * 1.04, "stop angle {stop}");
+        let stop = geometry.joint.theta_max.min(-geometry.joint.theta_min);
+        assert!(stop >= 0.45 * 0.96 && geometry.joint.theta_max <= 0.70 * 1.04, "stop angle {stop}");
         assert!((0.10 * 0.97..=0.25 * 1.03).contains(&rig.muscle1.rest_length));
         assert!((0.5 * 0.003..=2.0 * 0.003 + 1e-12).contains(&noise.angle_noise));
         assert_eq!(rig.initial_pressure, 0.5 * rig.supply_pressure);

@@ -57,12 +57,12 @@ fn ideal_force_is_pressure_times_volume_slope() {
 fn equal_pressures_in_a_symmetric_rig_give_zero_torque() {
     let geometry = Rig::default().geometry().unwrap();
     for pressure in [0.0, 100e3, 250e3, 500e3] {
-        let torque = geometry.muscle_torque(0.0, pressure, pressure);
+        let torque = geometry.joint.muscle_torque(0.0, pressure, pressure);
         assert!(torque.abs() < 1e-12, "torque at theta=0, P={pressure}: {torque}");
     }
     // Mirror symmetry: swapping the pressures and the angle flips the torque.
-    let a = geometry.muscle_torque(0.2, 300e3, 150e3);
-    let b = geometry.muscle_torque(-0.2, 150e3, 300e3);
+    let a = geometry.joint.muscle_torque(0.2, 300e3, 150e3);
+    let b = geometry.joint.muscle_torque(-0.2, 150e3, 300e3);
     assert!((a + b).abs() < 1e-9, "torque(0.2, p1, p2) = {a}, torque(-0.2, p2, p1) = {b}");
 }
 
@@ -81,10 +81,10 @@ fn arm_settles_where_the_muscle_torques_balance() {
     }
     let s = simulator.state;
     // Equilibrium by bisection on the torque at the held pressures.
-    let (mut low, mut high) = (geometry.theta_min, geometry.theta_max);
+    let (mut low, mut high) = (geometry.joint.theta_min, geometry.joint.theta_max);
     for _ in 0..200 {
         let mid = 0.5 * (low + high);
-        if geometry.muscle_torque(mid, s.pressure1, s.pressure2) > 0.0 {
+        if geometry.joint.muscle_torque(mid, s.pressure1, s.pressure2) > 0.0 {
             low = mid;
         } else {
             high = mid;
@@ -136,9 +136,9 @@ fn closed_valves_conserve_air_in_the_orifice_model() {
         simulator.step(Valves([true, false, false, true]));
     }
     let invariant = |s: &State| {
-        let (l1, l2) = geometry.lengths(s.theta);
-        let v1 = geometry.muscle1.volume(l1) + rig.dead_volume;
-        let v2 = geometry.muscle2.volume(l2) + rig.dead_volume;
+        let (l1, l2) = geometry.joint.lengths(s.theta);
+        let v1 = geometry.joint.muscle1.volume(l1) + rig.dead_volume;
+        let v2 = geometry.joint.muscle2.volume(l2) + rig.dead_volume;
         let k = rig.polytropic_index;
         ((s.pressure1 + rig.atmosphere) * v1.powf(k), (s.pressure2 + rig.atmosphere) * v2.powf(k))
     };
@@ -195,28 +195,28 @@ fn stops_clamp_angle_and_zero_velocity_into_the_stop() {
     simulator.reset(None);
     for _ in 0..100 {
         simulator.step(Valves([true, false, false, true]));
-        assert!(simulator.state.theta <= geometry.theta_max);
+        assert!(simulator.state.theta <= geometry.joint.theta_max);
     }
-    assert_eq!(simulator.state.theta, geometry.theta_max, "the arm rests on the upper stop");
+    assert_eq!(simulator.state.theta, geometry.joint.theta_max, "the arm rests on the upper stop");
     assert_eq!(simulator.state.omega, 0.0, "inelastic stop: no velocity into the stop");
     for _ in 0..200 {
         simulator.step(Valves([false, true, true, false]));
-        assert!(simulator.state.theta >= geometry.theta_min);
+        assert!(simulator.state.theta >= geometry.joint.theta_min);
     }
-    assert_eq!(simulator.state.theta, geometry.theta_min);
+    assert_eq!(simulator.state.theta, geometry.joint.theta_min);
     assert_eq!(simulator.state.omega, 0.0);
-    assert!((geometry.theta_max - 0.56).abs() < 1e-12, "default stop angle e0 L0 / Rp = 0.56 rad");
+    assert!((geometry.joint.theta_max - 0.56).abs() < 1e-12, "default stop angle e0 L0 / Rp = 0.56 rad");
 }
 
 /// Mechanical energy of the ideal model with both pressures held: kinetic plus the
 /// potential of each muscle, U_i(L) = P_i (L^3 - b^2 L) / (4 pi n^2), since dU_i/dL_i = F_i.
 fn ideal_energy(rig: &Rig, s: &State) -> f64 {
     let geometry = rig.geometry().unwrap();
-    let (l1, l2) = geometry.lengths(s.theta);
+    let (l1, l2) = geometry.joint.lengths(s.theta);
     let potential = |m: &mckibben_env::muscle::MuscleGeometry, p: f64, l: f64| {
         p * (l.powi(3) - m.braid_length.powi(2) * l) / (4.0 * std::f64::consts::PI * m.turns.powi(2))
     };
-    0.5 * rig.inertia * s.omega * s.omega + potential(&geometry.muscle1, s.pressure1, l1) + potential(&geometry.muscle2, s.pressure2, l2)
+    0.5 * rig.inertia * s.omega * s.omega + potential(&geometry.joint.muscle1, s.pressure1, l1) + potential(&geometry.joint.muscle2, s.pressure2, l2)
 }
 
 fn free_response(damping: f64) -> (Rig, Vec<State>) {
@@ -239,7 +239,7 @@ fn undamped_ideal_free_response_conserves_energy() {
     let geometry = rig.geometry().unwrap();
     let swing = states.iter().map(|s| s.theta).fold(f64::MIN, f64::max) - states.iter().map(|s| s.theta).fold(f64::MAX, f64::min);
     assert!(swing > 0.01, "the arm must oscillate (swing {swing} rad)");
-    assert!(states.iter().all(|s| s.theta < geometry.theta_max && s.theta > geometry.theta_min), "stay off the stops");
+    assert!(states.iter().all(|s| s.theta < geometry.joint.theta_max && s.theta > geometry.joint.theta_min), "stay off the stops");
     let start = ideal_energy(&rig, &states[0]);
     let kinetic_scale = states.iter().map(|s| 0.5 * rig.inertia * s.omega * s.omega).fold(0.0, f64::max);
     let drift = states.iter().map(|s| (ideal_energy(&rig, s) - start).abs()).fold(0.0, f64::max);

@@ -101,7 +101,7 @@ fn check_episode(rig: Rig, noise: Noise, valve_model: ValveModel, seed: u64, sch
     let mut observation = vec![0.0f32; size];
     env.reset(Some(seed), &mut observation).expect("a valid env resets");
     prop_assert!(observation.iter().all(|x| x.is_finite()), "reset observation {observation:?}");
-    let (theta_min, theta_max) = (env.simulator().geometry.theta_min, env.simulator().geometry.theta_max);
+    let (theta_min, theta_max) = (env.simulator().geometry.joint.theta_min, env.simulator().geometry.joint.theta_max);
     let supply = rig.supply_pressure;
     let mut air_used = env.simulator().air_used();
     for (step, valves) in schedule.iter().enumerate() {

@@ -1,0 +1,254 @@
+//! Arithmetic on one value (`f64`) or on `L` values side by side (`Lanes<L>`), so that a
+//! formula is written once and runs either for one rig or for `L` rigs in lockstep.
+//!
+//! `Lanes<L>` is a structure-of-arrays value: each operation is a short loop over the lanes
+//! that the compiler turns into one SIMD instruction (four lanes of `f64` in one AVX
+//! register), so the square roots and divisions of four rigs cost about as much as one.
+//! Every operation is `f64`'s own IEEE-754 operation applied lane by lane: no fused
+//! multiply-add, no reassociation. A lane's result is therefore bit-identical to the scalar
+//! computation, which the determinism tests rely on.
+
+use std::ops::{Add, BitAnd, Div, Mul, Sub};
+
+/// A real number, or several of them in lanes, with the operations the physics needs.
+pub trait Real: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> {
+    /// Result of a comparison: `bool` for one value, one `bool` per lane for `Lanes`.
+    type Mask: Copy + BitAnd<Output = Self::Mask>;
+    /// The same value in every lane.
+    fn splat(value: f64) -> Self;
+    fn sqrt(self) -> Self;
+    /// `f64::max` per lane (a NaN operand yields the other one).
+    fn max(self, other: Self) -> Self;
+    /// `f64::min` per lane (a NaN operand yields the other one).
+    fn min(self, other: Self) -> Self;
+    /// `f64::clamp` per lane, for `low <= high` (NaN stays NaN).
+    fn clamp(self, low: Self, high: Self) -> Self;
+    fn greater(self, other: Self) -> Self::Mask;
+    fn greater_equal(self, other: Self) -> Self::Mask;
+    fn less_equal(self, other: Self) -> Self::Mask;
+    /// Per lane: `if_true` where `mask` holds, else `if_false`.
+    fn select(mask: Self::Mask, if_true: Self, if_false: Self) -> Self;
+}
+
+impl Real for f64 {
+    type Mask = bool;
+    #[inline(always)]
+    fn splat(value: f64) -> Self {
+        value
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        f64::max(self, other)
+    }
+    #[inline(always)]
+    fn min(self, other: Self) -> Self {
+        f64::min(self, other)
+    }
+    #[inline(always)]
+    fn clamp(self, low: Self, high: Self) -> Self {
+        // f64::clamp without its `low <= high` assertion, which callers guarantee.
+        let mut value = self;
+        if value < low {
+            value = low;
+        }
+        if value > high {
+            value = high;
+        }
+        value
+    }
+    #[inline(always)]
+    fn greater(self, other: Self) -> bool {
+        self > other
+    }
+    #[inline(always)]
+    fn greater_equal(self, other: Self) -> bool {
+        self >= other
+    }
+    #[inline(always)]
+    fn less_equal(self, other: Self) -> bool {
+        self <= other
+    }
+    #[inline(always)]
+    fn select(mask: bool, if_true: Self, if_false: Self) -> Self {
+        if mask {
+            if_true
+        } else {
+            if_false
+        }
+    }
+}
+
+/// `L` values of `f64`, one per lane (rig).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lanes<const L: usize>(pub [f64; L]);
+
+/// One `bool` per lane.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LaneMask<const L: usize>(pub [bool; L]);
+
+impl<const L: usize> Lanes<L> {
+    /// Lane j holds `value(j)`.
+    #[inline(always)]
+    pub fn from_fn(value: impl FnMut(usize) -> f64) -> Self {
+        Lanes(std::array::from_fn(value))
+    }
+    /// Lane j holds `field(items[j])`: one quantity of `L` structs side by side.
+    #[inline(always)]
+    pub fn gather<T>(items: [&T; L], field: impl Fn(&T) -> f64) -> Self {
+        Lanes(std::array::from_fn(|j| field(items[j])))
+    }
+    #[inline(always)]
+    fn map(self, operation: impl Fn(f64) -> f64) -> Self {
+        let mut out = self.0;
+        for value in &mut out {
+            *value = operation(*value);
+        }
+        Lanes(out)
+    }
+    #[inline(always)]
+    fn zip(self, other: Self, operation: impl Fn(f64, f64) -> f64) -> Self {
+        let mut out = self.0;
+        for (value, other) in out.iter_mut().zip(other.0) {
+            *value = operation(*value, other);
+        }
+        Lanes(out)
+    }
+    #[inline(always)]
+    fn compare(self, other: Self, operation: impl Fn(f64, f64) -> bool) -> LaneMask<L> {
+        let mut out = [false; L];
+        for (j, value) in out.iter_mut().enumerate() {
+            *value = operation(self.0[j], other.0[j]);
+        }
+        LaneMask(out)
+    }
+}
+
+impl<const L: usize> LaneMask<L> {
+    #[inline(always)]
+    pub fn from_fn(value: impl FnMut(usize) -> bool) -> Self {
+        LaneMask(std::array::from_fn(value))
+    }
+    /// Whether any lane holds.
+    #[inline(always)]
+    pub fn any(self) -> bool {
+        self.0.iter().any(|&value| value)
+    }
+}
+
+impl<const L: usize> BitAnd for LaneMask<L> {
+    type Output = Self;
+    #[inline(always)]
+    fn bitand(self, other: Self) -> Self {
+        let mut out = self.0;
+        for (value, other) in out.iter_mut().zip(other.0) {
+            *value &= other;
+        }
+        LaneMask(out)
+    }
+}
+
+/// Lane-by-lane arithmetic operators.
+macro_rules! lane_operator {
+    ($trait:ident, $method:ident, $operator:tt) => {
+        impl<const L: usize> $trait for Lanes<L> {
+            type Output = Self;
+            #[inline(always)]
+            fn $method(self, other: Self) -> Self {
+                self.zip(other, |a, b| a $operator b)
+            }
+        }
+    };
+}
+lane_operator!(Add, add, +);
+lane_operator!(Sub, sub, -);
+lane_operator!(Mul, mul, *);
+lane_operator!(Div, div, /);
+
+impl<const L: usize> Real for Lanes<L> {
+    type Mask = LaneMask<L>;
+    #[inline(always)]
+    fn splat(value: f64) -> Self {
+        Lanes([value; L])
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        self.map(f64::sqrt)
+    }
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        self.zip(other, f64::max)
+    }
+    #[inline(always)]
+    fn min(self, other: Self) -> Self {
+        self.zip(other, f64::min)
+    }
+    #[inline(always)]
+    fn clamp(self, low: Self, high: Self) -> Self {
+        let mut out = self.0;
+        for (j, value) in out.iter_mut().enumerate() {
+            *value = Real::clamp(*value, low.0[j], high.0[j]);
+        }
+        Lanes(out)
+    }
+    #[inline(always)]
+    fn greater(self, other: Self) -> LaneMask<L> {
+        self.compare(other, |a, b| a > b)
+    }
+    #[inline(always)]
+    fn greater_equal(self, other: Self) -> LaneMask<L> {
+        self.compare(other, |a, b| a >= b)
+    }
+    #[inline(always)]
+    fn less_equal(self, other: Self) -> LaneMask<L> {
+        self.compare(other, |a, b| a <= b)
+    }
+    #[inline(always)]
+    fn select(mask: LaneMask<L>, if_true: Self, if_false: Self) -> Self {
+        let mut out = if_false.0;
+        for (j, value) in out.iter_mut().enumerate() {
+            if mask.0[j] {
+                *value = if_true.0[j];
+            }
+        }
+        Lanes(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Awkward inputs: signed zeros, NaN, infinities, subnormals, ordinary values.
+    const VALUES: [f64; 8] = [0.0, -0.0, f64::NAN, f64::INFINITY, -1.5, 2.0e-310, 3.25, 1.0e300];
+
+    #[test]
+    fn every_lane_operation_matches_the_scalar_bit_for_bit() {
+        let same = |lanes: Lanes<4>, scalar: [f64; 4]| {
+            for j in 0..4 {
+                assert_eq!(lanes.0[j].to_bits(), scalar[j].to_bits(), "lane {j}: {} vs {}", lanes.0[j], scalar[j]);
+            }
+        };
+        for a in VALUES.windows(4) {
+            for b in VALUES.windows(4).rev() {
+                let (x, y) = (Lanes([a[0], a[1], a[2], a[3]]), Lanes([b[0], b[1], b[2], b[3]]));
+                let each = |f: fn(f64, f64) -> f64| std::array::from_fn(|j| f(x.0[j], y.0[j]));
+                same(x + y, each(|p, q| p + q));
+                same(x - y, each(|p, q| p - q));
+                same(x * y, each(|p, q| p * q));
+                same(x / y, each(|p, q| p / q));
+                same(x.max(y), each(f64::max));
+                same(x.min(y), each(f64::min));
+                same(x.sqrt(), each(|p, _| p.sqrt()));
+                let (low, high) = (Lanes::splat(-1.0), Lanes::splat(2.5));
+                same(x.clamp(low, high), each(|p, _| p.clamp(-1.0, 2.5)));
+                let mask = x.greater(y) & x.less_equal(Lanes::splat(3.25));
+                same(Lanes::select(mask, x, y), each(|p, q| if p > q && p <= 3.25 { p } else { q }));
+                assert_eq!(x.greater_equal(y).0, std::array::from_fn(|j| x.0[j] >= y.0[j]));
+            }
+        }
+    }
+}
