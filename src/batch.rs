@@ -1,5 +1,6 @@
 //! N environments with one configuration, stepped into flat, caller-visible buffers.
-//! Lanes run in parallel (rayon) above `PARALLEL_THRESHOLD`; each lane owns its generator,
+//! From `PARALLEL_THRESHOLD` lanes up, the caller shares the lanes with helper threads
+//! (rayon); each lane owns its generator,
 //! so results do not depend on the thread count or on the batch size.
 
 use crate::env::{EndReason, Env, EnvConfig, StepOutcome};
@@ -7,18 +8,21 @@ use crate::plant::{advance_ramp_lanes, State};
 use crate::rig::RigGeometry;
 use crate::error::{Error, Result};
 use crate::valve::{ValveModel, Valves};
-use rayon::prelude::*;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 
-/// Below this many lanes the threads cost more than they save (measured in benches/step.rs).
-pub const PARALLEL_THRESHOLD: usize = 256;
-/// Lanes per rayon task, so that a task is worth scheduling.
-const MIN_LANES_PER_TASK: usize = 64;
+/// Below this many lanes a helper thread's wake-up costs more than it saves: on the 2-core
+/// machine of docs/PERFORMANCE.md, 256 lanes stepped in 72 us alone and 77 us shared,
+/// 384 lanes in 107 us alone and 99 us shared.
+pub const PARALLEL_THRESHOLD: usize = 384;
 /// Lanes whose ramp-model physics run together (`plant::advance_ramp_lanes`).
 const LOCKSTEP_LANES: usize = 4;
 
-/// One group of lanes with its actions and output slices, as the iterators zip them.
-type GroupSlices<'a> = ((&'a mut [Env], &'a [Valves]), ((&'a mut [f32], &'a mut [f32]), &'a mut [LaneOutcome]));
+/// Lanes a thread takes at a time when a batch is shared out: about 20 us of work, so the
+/// claims cost little, and whole cache lines of the outputs, so threads never write one line.
+const LANES_PER_CLAIM: usize = 64;
+
+/// Consecutive lanes with their actions and output slices, as the iterators zip them.
+type LaneSlices<'a> = ((&'a mut [Env], &'a [Valves]), ((&'a mut [f32], &'a mut [f32]), &'a mut [LaneOutcome]));
 
 /// What happens when a lane's episode ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -141,29 +145,96 @@ impl Batch {
             )));
         }
         let mode = self.autoreset;
-        let group = LOCKSTEP_LANES;
-        let work = |((lanes, actions), ((observations, final_observations), outcomes)): GroupSlices<'_>| -> Result<()> {
-            step_group(lanes, actions, observations, final_observations, outcomes, mode, size)
+        let work = |((lanes, actions), ((observations, final_observations), outcomes)): LaneSlices<'_>| -> Result<()> {
+            step_lanes(lanes, actions, observations, final_observations, outcomes, mode, size)
         };
-        if lanes >= PARALLEL_THRESHOLD {
-            self.lanes
-                .par_chunks_mut(group)
-                .zip(actions.par_chunks(group))
-                .zip(
-                    observations
-                        .par_chunks_mut(group * size)
-                        .zip(final_observations.par_chunks_mut(group * size))
-                        .zip(outcomes.par_chunks_mut(group)),
-                )
-                .with_min_len(MIN_LANES_PER_TASK / group)
-                .try_for_each(work)
+        if lanes >= PARALLEL_THRESHOLD && rayon::current_num_threads() > 1 {
+            let claim = LANES_PER_CLAIM;
+            let claims = self
+                .lanes
+                .chunks_mut(claim)
+                .zip(actions.chunks(claim))
+                .zip(observations.chunks_mut(claim * size).zip(final_observations.chunks_mut(claim * size)).zip(outcomes.chunks_mut(claim)));
+            share_out(claims, work)
         } else {
-            let outputs = observations
-                .chunks_mut(group * size)
-                .zip(final_observations.chunks_mut(group * size))
-                .zip(outcomes.chunks_mut(group));
-            self.lanes.chunks_mut(group).zip(actions.chunks(group)).zip(outputs).try_for_each(work)
+            work(((&mut self.lanes, actions), ((observations, final_observations), outcomes)))
         }
+    }
+}
+
+/// Steps consecutive lanes, `LOCKSTEP_LANES` at a time.
+fn step_lanes(
+    lanes: &mut [Env],
+    actions: &[Valves],
+    observations: &mut [f32],
+    final_observations: &mut [f32],
+    outcomes: &mut [LaneOutcome],
+    mode: Autoreset,
+    size: usize,
+) -> Result<()> {
+    let group = LOCKSTEP_LANES;
+    for (((lanes, actions), (observations, final_observations)), outcomes) in lanes
+        .chunks_mut(group)
+        .zip(actions.chunks(group))
+        .zip(observations.chunks_mut(group * size).zip(final_observations.chunks_mut(group * size)))
+        .zip(outcomes.chunks_mut(group))
+    {
+        step_group(lanes, actions, observations, final_observations, outcomes, mode, size)?;
+    }
+    Ok(())
+}
+
+/// Runs `drain` on this thread and on `helpers` tasks of `scope`'s pool.
+fn drain_with_helpers<'scope>(scope: &rayon::Scope<'scope>, helpers: usize, drain: &'scope (impl Fn() + Sync)) {
+    for _ in 0..helpers {
+        scope.spawn(move |_| drain());
+    }
+    drain();
+}
+
+/// Threads that help a caller from outside any rayon pool (Python's): one fewer than the
+/// global pool's size (RAYON_NUM_THREADS or the core count), since the caller is one. Spare
+/// idle threads would spin (`sched_yield`) against the working ones on every step.
+fn helper_pool() -> &'static rayon::ThreadPool {
+    static POOL: OnceLock<rayon::ThreadPool> = OnceLock::new();
+    POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(rayon::current_num_threads().saturating_sub(1).max(1))
+            .thread_name(|index| format!("mckibben-batch-{index}"))
+            .build()
+            .expect("a thread pool")
+    })
+}
+
+/// Runs `work` on every item of `items`, on this thread and on the rayon pool's others.
+///
+/// The calling thread works too, taking items one claim at a time from a shared iterator, as
+/// the helpers do once they wake up. Compared with handing everything to the pool (rayon's
+/// `par_iter`), this spares the caller's sleep and wake-up on every step, which cost about
+/// 80 us per batch step here (a third of a 1024-lane step), and a helper that wakes late
+/// only finds less left to do.
+fn share_out<T: Send>(items: impl Iterator<Item = T> + Send, work: impl Fn(T) -> Result<()> + Sync) -> Result<()> {
+    let queue = Mutex::new(items.fuse());
+    let failure: Mutex<Option<Error>> = Mutex::new(None);
+    let drain = || {
+        loop {
+            let Some(item) = queue.lock().expect("no panic while holding the queue").next() else { return };
+            if let Err(error) = work(item) {
+                failure.lock().expect("no panic while holding the error").get_or_insert(error);
+                return;
+            }
+        }
+    };
+    if rayon::current_thread_index().is_some() {
+        // Already on a pool's thread (a caller's `ThreadPool::install`): share with its others.
+        rayon::in_place_scope(|scope| drain_with_helpers(scope, rayon::current_num_threads() - 1, &drain));
+    } else {
+        let pool = helper_pool();
+        pool.in_place_scope(|scope| drain_with_helpers(scope, pool.current_num_threads(), &drain));
+    }
+    match failure.into_inner().expect("no panic while holding the error") {
+        Some(error) => Err(error),
+        None => Ok(()),
     }
 }
 

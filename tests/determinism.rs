@@ -129,8 +129,11 @@ fn lanes_do_not_depend_on_batch_size_or_thread_count() {
     // 300 lanes run in parallel (above the threshold), 3 lanes sequentially.
     let large_one = single_thread.install(|| run_batch(&config, 300, 7, &actions));
     let large_two = two_threads.install(|| run_batch(&config, 300, 7, &actions));
+    // Called from outside any pool, the caller shares the lanes with the helper pool.
+    let large_shared = run_batch(&config, 300, 7, &actions);
     let small = run_batch(&config, 3, 7, &actions);
     assert_eq!(large_one, large_two, "1 vs 2 threads");
+    assert_eq!(large_one, large_shared, "1 thread vs the caller and its helpers");
     assert_eq!(&large_one[..3], &small[..], "300 lanes vs 3 lanes");
 }
 

@@ -81,3 +81,22 @@ fn targets_reject_unknown_names_keys_and_bad_arrays() {
     assert_names(&Target::named("array", &[], Some(vec![0.0, f64::NAN])).unwrap_err().to_string(), &["target_array[1]"]);
     assert_names(&Target::named("random_steps", &[("hold".into(), 0.0)], None).unwrap_err().to_string(), &["hold", "> 0"]);
 }
+
+#[test]
+fn stepping_ended_lanes_without_autoreset_is_an_error_in_parallel_batches_too() {
+    use mckibben_env::batch::{Autoreset, Batch, PARALLEL_THRESHOLD};
+    use mckibben_env::env::EnvConfig;
+    use mckibben_env::valve::Valves;
+    for lanes in [3, PARALLEL_THRESHOLD + 44] {
+        let config = EnvConfig { episode_steps: 2, ..EnvConfig::default() };
+        let mut batch = Batch::new(lanes, config, Autoreset::Disabled).expect("valid");
+        batch.reset(&vec![Some(1); lanes], None).expect("reset");
+        let actions = vec![Valves::default(); lanes];
+        batch.step(&actions).expect("first step");
+        batch.step(&actions).expect("second step ends the episodes");
+        let message = message_of(batch.step(&actions));
+        assert_names(&message, &["ended", "reset()"]);
+        batch.reset(&vec![None; lanes], None).expect("reset after the error");
+        batch.step(&actions).expect("the batch steps again after a reset");
+    }
+}
