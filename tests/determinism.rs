@@ -1,7 +1,7 @@
 //! Sensors, seeding and batches: noise-free readings are the truth, seeds reproduce
 //! trajectories bit for bit, and a lane does not depend on its batch or the thread count.
 
-use mckibben_env::batch::{Autoreset, Batch};
+use mckibben_env::batch::{Autoreset, Batch, PARALLEL_THRESHOLD};
 use mckibben_env::env::{EndReason, Env, EnvConfig};
 use mckibben_env::randomize::Randomization;
 use mckibben_env::rig::{Noise, Rig};
@@ -126,15 +126,16 @@ fn lanes_do_not_depend_on_batch_size_or_thread_count() {
     let actions = valve_sequence(60, 9);
     let single_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     let two_threads = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-    // 300 lanes run in parallel (above the threshold), 3 lanes sequentially.
-    let large_one = single_thread.install(|| run_batch(&config, 300, 7, &actions));
-    let large_two = two_threads.install(|| run_batch(&config, 300, 7, &actions));
+    // Large batches run in parallel (at or above the threshold), 3 lanes sequentially.
+    let large = PARALLEL_THRESHOLD + 16;
+    let large_one = single_thread.install(|| run_batch(&config, large, 7, &actions));
+    let large_two = two_threads.install(|| run_batch(&config, large, 7, &actions));
     // Called from outside any pool, the caller shares the lanes with the helper pool.
-    let large_shared = run_batch(&config, 300, 7, &actions);
+    let large_shared = run_batch(&config, large, 7, &actions);
     let small = run_batch(&config, 3, 7, &actions);
     assert_eq!(large_one, large_two, "1 vs 2 threads");
     assert_eq!(large_one, large_shared, "1 thread vs the caller and its helpers");
-    assert_eq!(&large_one[..3], &small[..], "300 lanes vs 3 lanes");
+    assert_eq!(&large_one[..3], &small[..], "a large batch vs 3 lanes");
 }
 
 #[test]

@@ -13,11 +13,11 @@ TRAJECTORY_SCRIPT = """
 import hashlib, sys
 import numpy as np
 from mckibben_env import Randomization, _core
-batch = _core.BatchCore(300, randomization=Randomization(), episode_steps=40, target="random_steps")
+batch = _core.BatchCore(500, randomization=Randomization(), episode_steps=40, target="random_steps")
 digest = hashlib.sha256(batch.reset(seeds=123).tobytes())
 rng = np.random.default_rng(0)
 for _ in range(100):
-    observations, rewards, _, _ = batch.step(rng.integers(0, 2, size=(300, 4)))
+    observations, rewards, _, _ = batch.step(rng.integers(0, 2, size=(500, 4)))
     digest.update(observations.tobytes()); digest.update(rewards.tobytes())
 print(digest.hexdigest())
 """
@@ -30,7 +30,7 @@ def _digest_in_subprocess(threads):
 
 
 def test_trajectories_are_identical_across_processes_and_thread_counts():
-    # 300 lanes is above the parallel threshold, so two threads really split the batch.
+    # 500 lanes is above the parallel threshold (384), so two threads really split the batch.
     one_thread = _digest_in_subprocess(1)
     two_threads = _digest_in_subprocess(2)
     again = _digest_in_subprocess(2)
