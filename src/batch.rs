@@ -4,17 +4,17 @@
 //! so results do not depend on the thread count or on the batch size.
 
 use crate::env::{EndReason, Env, EnvConfig, StepOutcome};
-use crate::plant::{advance_ramp_lanes, State};
+use crate::plant::{advance_lanes, State};
 use crate::rig::RigGeometry;
 use crate::error::{Error, Result};
-use crate::valve::{ValveModel, Valves};
+use crate::valve::Valves;
 use std::sync::{Arc, Mutex, OnceLock};
 
 /// Below this many lanes a helper thread's wake-up costs more than it saves: on the 2-core
 /// machine of docs/PERFORMANCE.md, 256 lanes stepped in 72 us alone and 77 us shared,
 /// 384 lanes in 107 us alone and 99 us shared.
 pub const PARALLEL_THRESHOLD: usize = 384;
-/// Lanes whose ramp-model physics run together (`plant::advance_ramp_lanes`).
+/// Lanes whose physics run together (`plant::advance_lanes`): one AVX2 register of f64.
 const LOCKSTEP_LANES: usize = 4;
 
 /// Lanes a thread takes at a time when a batch is shared out: about 20 us of work, so the
@@ -239,8 +239,8 @@ fn share_out<T: Send>(items: impl Iterator<Item = T> + Send, work: impl Fn(T) ->
 }
 
 /// Steps up to `LOCKSTEP_LANES` lanes. Lanes due for a next-step autoreset reset instead;
-/// the others step, with their ramp-model physics run together in lockstep when all of
-/// them step (see `plant::advance_ramp_lanes`), else one by one. Either way each lane's
+/// the others step, with their physics run together in lockstep when all of
+/// them step (see `plant::advance_lanes`), else one by one. Either way each lane's
 /// arithmetic is the same, so results do not depend on how lanes are grouped.
 fn step_group(
     lanes: &mut [Env],
@@ -264,11 +264,12 @@ fn step_group(
         }
     }
     let all_step = lanes.len() == LOCKSTEP_LANES && starts.iter().all(Option::is_some);
-    if all_step && lanes[0].simulator().stepping.valve_model == ValveModel::Ramp {
+    if all_step {
         let mut states: [State; LOCKSTEP_LANES] = std::array::from_fn(|j| lanes[j].simulator().state);
         let geometries: [&RigGeometry; LOCKSTEP_LANES] = std::array::from_fn(|j| &lanes[j].simulator().geometry);
+        let previous: [Valves; LOCKSTEP_LANES] = std::array::from_fn(|j| lanes[j].simulator().valves);
         let actions: &[Valves; LOCKSTEP_LANES] = actions.try_into().expect("a full group");
-        advance_ramp_lanes(geometries, &lanes[0].simulator().stepping, &mut states, actions);
+        advance_lanes(geometries, &lanes[0].simulator().stepping, &mut states, &previous, actions);
         for (lane, state) in lanes.iter_mut().zip(states) {
             lane.set_plant_state(state);
         }

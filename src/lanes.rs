@@ -8,12 +8,12 @@
 //! multiply-add, no reassociation. A lane's result is therefore bit-identical to the scalar
 //! computation, which the determinism tests rely on.
 
-use std::ops::{Add, BitAnd, Div, Mul, Sub};
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
 
 /// A real number, or several of them in lanes, with the operations the physics needs.
-pub trait Real: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> {
+pub trait Real: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> + Neg<Output = Self> {
     /// Result of a comparison: `bool` for one value, one `bool` per lane for `Lanes`.
-    type Mask: Copy + BitAnd<Output = Self::Mask>;
+    type Mask: Copy + BitAnd<Output = Self::Mask> + BitOr<Output = Self::Mask>;
     /// The same value in every lane.
     fn splat(value: f64) -> Self;
     fn sqrt(self) -> Self;
@@ -24,10 +24,14 @@ pub trait Real: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Se
     /// `f64::clamp` per lane, for `low <= high` (NaN stays NaN).
     fn clamp(self, low: Self, high: Self) -> Self;
     fn greater(self, other: Self) -> Self::Mask;
+    fn less(self, other: Self) -> Self::Mask;
     fn greater_equal(self, other: Self) -> Self::Mask;
     fn less_equal(self, other: Self) -> Self::Mask;
     /// Per lane: `if_true` where `mask` holds, else `if_false`.
     fn select(mask: Self::Mask, if_true: Self, if_false: Self) -> Self;
+    /// `select` of two computed sides, where one value (or one lane) computes only the side
+    /// it needs (the same result, bit for bit, either way).
+    fn select_lazy(mask: Self::Mask, if_true: impl FnOnce() -> Self, if_false: impl FnOnce() -> Self) -> Self;
 }
 
 impl Real for f64 {
@@ -65,6 +69,10 @@ impl Real for f64 {
         self > other
     }
     #[inline(always)]
+    fn less(self, other: Self) -> bool {
+        self < other
+    }
+    #[inline(always)]
     fn greater_equal(self, other: Self) -> bool {
         self >= other
     }
@@ -78,6 +86,14 @@ impl Real for f64 {
             if_true
         } else {
             if_false
+        }
+    }
+    #[inline(always)]
+    fn select_lazy(mask: bool, if_true: impl FnOnce() -> Self, if_false: impl FnOnce() -> Self) -> Self {
+        if mask {
+            if_true()
+        } else {
+            if_false()
         }
     }
 }
@@ -151,6 +167,26 @@ impl<const L: usize> BitAnd for LaneMask<L> {
     }
 }
 
+impl<const L: usize> BitOr for LaneMask<L> {
+    type Output = Self;
+    #[inline(always)]
+    fn bitor(self, other: Self) -> Self {
+        let mut out = self.0;
+        for (value, other) in out.iter_mut().zip(other.0) {
+            *value |= other;
+        }
+        LaneMask(out)
+    }
+}
+
+impl<const L: usize> Neg for Lanes<L> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        self.map(|value| -value)
+    }
+}
+
 /// Lane-by-lane arithmetic operators.
 macro_rules! lane_operator {
     ($trait:ident, $method:ident, $operator:tt) => {
@@ -199,6 +235,10 @@ impl<const L: usize> Real for Lanes<L> {
         self.compare(other, |a, b| a > b)
     }
     #[inline(always)]
+    fn less(self, other: Self) -> LaneMask<L> {
+        self.compare(other, |a, b| a < b)
+    }
+    #[inline(always)]
     fn greater_equal(self, other: Self) -> LaneMask<L> {
         self.compare(other, |a, b| a >= b)
     }
@@ -215,6 +255,18 @@ impl<const L: usize> Real for Lanes<L> {
             }
         }
         Lanes(out)
+    }
+    #[inline(always)]
+    fn select_lazy(mask: LaneMask<L>, if_true: impl FnOnce() -> Self, if_false: impl FnOnce() -> Self) -> Self {
+        // Several lanes: both sides, without branches (lanes often disagree, and a
+        // mispredicted branch costs more than the vector arithmetic). One lane: a branch.
+        if L > 1 {
+            Self::select(mask, if_true(), if_false())
+        } else if mask.0[0] {
+            if_true()
+        } else {
+            if_false()
+        }
     }
 }
 
@@ -243,11 +295,14 @@ mod tests {
                 same(x.max(y), each(f64::max));
                 same(x.min(y), each(f64::min));
                 same(x.sqrt(), each(|p, _| p.sqrt()));
+                same(-x, each(|p, _| -p));
                 let (low, high) = (Lanes::splat(-1.0), Lanes::splat(2.5));
                 same(x.clamp(low, high), each(|p, _| p.clamp(-1.0, 2.5)));
                 let mask = x.greater(y) & x.less_equal(Lanes::splat(3.25));
                 same(Lanes::select(mask, x, y), each(|p, q| if p > q && p <= 3.25 { p } else { q }));
+                same(Lanes::select_lazy(mask, || x, || y), each(|p, q| if p > q && p <= 3.25 { p } else { q }));
                 assert_eq!(x.greater_equal(y).0, std::array::from_fn(|j| x.0[j] >= y.0[j]));
+                assert_eq!((x.less(y) | x.greater(y)).0, std::array::from_fn(|j| x.0[j] < y.0[j] || x.0[j] > y.0[j]));
             }
         }
     }

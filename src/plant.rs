@@ -6,8 +6,9 @@
 
 use crate::integrator::rk4_step;
 use crate::lanes::{LaneMask, Lanes, Real};
-use crate::rig::{Joint, RigGeometry, AIR_GAS_CONSTANT};
-use crate::valve::{orifice_mass_flow, ramp_rate, ValveModel, Valves};
+use crate::muscle::MuscleGeometry;
+use crate::rig::{Joint, Rig, RigGeometry, AIR_GAS_CONSTANT};
+use crate::valve::{orifice_mass_flow, ramp_rate, OrificeConstants, ValveModel, Valves};
 
 /// True state of the plant. Pressures are gauge [Pa].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -62,35 +63,41 @@ impl Stepping {
 /// Advances `state` by one control step with `command` applied; `previous` are the valve
 /// states of the last step (used only for the orifice model's `valve_delay`).
 pub fn advance(geometry: &RigGeometry, stepping: &Stepping, state: &mut State, previous: Valves, command: Valves) {
-    match stepping.valve_model {
-        ValveModel::Ramp => advance_ramp_lanes::<1>([geometry], stepping, std::array::from_mut(state), &[command]),
-        ValveModel::Orifice => advance_orifice(geometry, stepping, state, previous, command),
-    }
+    advance_lanes::<1>([geometry], stepping, std::array::from_mut(state), &[previous], &[command]);
 }
 
-/// Ramp model: advances `L` independent lanes (rigs) by one control step, in lockstep.
+/// Advances `L` independent lanes (rigs) by one control step, in lockstep.
 ///
 /// The lanes' constants and states are laid out side by side (`Lanes<L>`, structure of
-/// arrays), so each operation of the mechanics runs on all lanes at once: with AVX, four
-/// lanes' square roots and divisions issue as one vector instruction each. Every lane sees
-/// exactly the arithmetic it would see alone, so the results are bit-identical to `L = 1`
-/// (tests/determinism.rs checks lanes against single envs). All lanes share one force model.
-pub fn advance_ramp_lanes<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], valves: &[Valves; L]) {
+/// arrays), so each operation of the mechanics and the valves runs on all lanes at once: with
+/// AVX, four lanes' square roots and divisions issue as one vector instruction each. Every
+/// lane sees exactly the arithmetic it would see alone, so the results are bit-identical to
+/// `L = 1` (tests below, and tests/determinism.rs against single envs). All lanes share one
+/// `Stepping` and one force model.
+pub fn advance_lanes<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], previous: &[Valves; L], command: &[Valves; L]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor has AVX2, just checked.
-        return unsafe { advance_ramp_lanes_avx2(geometries, stepping, states, valves) };
+        return unsafe { advance_lanes_avx2(geometries, stepping, states, previous, command) };
     }
-    advance_ramp_kernel(geometries, stepping, states, valves)
+    advance_lanes_portable(geometries, stepping, states, previous, command)
 }
 
-/// The same kernel compiled for AVX2 (4 lanes of f64 per register), chosen at run time so
+/// The same kernels compiled for AVX2 (4 lanes of f64 per register), chosen at run time so
 /// the wheel still runs on any x86-64. AVX2 without FMA: no operation is fused, so the
-/// results equal the baseline build's.
+/// results equal the baseline build's. (It helps a single lane too: 3 % in criterion.)
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn advance_ramp_lanes_avx2<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], valves: &[Valves; L]) {
-    advance_ramp_kernel(geometries, stepping, states, valves)
+fn advance_lanes_avx2<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], previous: &[Valves; L], command: &[Valves; L]) {
+    advance_lanes_portable(geometries, stepping, states, previous, command)
+}
+
+#[inline(always)]
+fn advance_lanes_portable<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], previous: &[Valves; L], command: &[Valves; L]) {
+    match stepping.valve_model {
+        ValveModel::Ramp => advance_ramp_kernel(geometries, stepping, states, command),
+        ValveModel::Orifice => advance_orifice_kernel(geometries, stepping, states, previous, command),
+    }
 }
 
 /// One muscle's pressure during a control step of the ramp model, exact: the valves hold
@@ -167,61 +174,127 @@ fn advance_ramp_kernel<const L: usize>(geometries: [&RigGeometry; L], stepping: 
     }
 }
 
-/// Right-hand side of the orifice model: y = [theta, omega, P1_abs, P2_abs, air_mass].
-/// Always inlined: outlined, it cost a third of the orifice step.
+/// What the orifice model's chambers need of each lane's rig.
+struct Chambers<const L: usize> {
+    orifice: OrificeConstants<Lanes<L>>,
+    /// Room pressure [Pa absolute].
+    atmosphere: Lanes<L>,
+    /// Supply pressure [Pa absolute].
+    supply_absolute: Lanes<L>,
+    /// Polytropic index kappa.
+    kappa: Lanes<L>,
+    /// R T [J/kg].
+    gas: Lanes<L>,
+    /// Tubing volume per chamber [m^3].
+    dead_volume: Lanes<L>,
+}
+
+/// Which valves are open in each lane.
+#[derive(Clone, Copy)]
+struct ValveLanes<const L: usize> {
+    inlet: [LaneMask<L>; 2],
+    exhaust: [LaneMask<L>; 2],
+}
+
+impl<const L: usize> ValveLanes<L> {
+    #[inline(always)]
+    fn new(valves: [Valves; L]) -> Self {
+        ValveLanes {
+            inlet: [LaneMask::from_fn(|j| valves[j].inlet(0)), LaneMask::from_fn(|j| valves[j].inlet(1))],
+            exhaust: [LaneMask::from_fn(|j| valves[j].exhaust(0)), LaneMask::from_fn(|j| valves[j].exhaust(1))],
+        }
+    }
+}
+
+/// Mass flow through the valves of one chamber where they are open, else 0 [kg/s]; skipped
+/// when closed in every lane (a single env's closed valves cost nothing).
 #[inline(always)]
-fn orifice_derivative(geometry: &RigGeometry, valves: Valves, y: &[f64; 5]) -> [f64; 5] {
-    let rig = &geometry.rig;
-    let atmosphere = rig.atmosphere;
-    let supply_absolute = rig.supply_pressure + atmosphere;
+fn valve_flow<const L: usize>(open: LaneMask<L>, orifice: &OrificeConstants<Lanes<L>>, upstream: Lanes<L>, downstream: Lanes<L>) -> Lanes<L> {
+    let zero = Lanes::splat(0.0);
+    if open.any() {
+        Lanes::select(open, orifice_mass_flow(orifice, upstream, downstream), zero)
+    } else {
+        zero
+    }
+}
+
+/// Pressure rate of one chamber (polytropic, variable volume) and its inflow [Pa/s, kg/s].
+#[inline(always)]
+fn chamber_rates<const L: usize>(
+    chambers: &Chambers<L>,
+    muscle: &MuscleGeometry<Lanes<L>>,
+    inlet: LaneMask<L>,
+    exhaust: LaneMask<L>,
+    length: Lanes<L>,
+    length_rate: Lanes<L>,
+    pressure: Lanes<L>,
+) -> (Lanes<L>, Lanes<L>) {
+    let volume = muscle.volume(length) + chambers.dead_volume;
+    let volume_rate = muscle.volume_slope(length) * length_rate;
+    let inflow = valve_flow(inlet, &chambers.orifice, chambers.supply_absolute, pressure);
+    let outflow = valve_flow(exhaust, &chambers.orifice, pressure, chambers.atmosphere);
+    let pressure_rate = chambers.kappa / volume * (chambers.gas * (inflow - outflow) - pressure * volume_rate);
+    (pressure_rate, inflow)
+}
+
+/// Right-hand side of the orifice model: y = [theta, omega, P1_abs, P2_abs, air_mass].
+#[inline(always)]
+fn orifice_derivative<const L: usize>(joint: &Joint<Lanes<L>>, chambers: &Chambers<L>, valves: &ValveLanes<L>, y: &[Lanes<L>; 5]) -> [Lanes<L>; 5] {
     let (theta, omega) = (y[0], y[1]);
-    let (length1, length2) = geometry.joint.lengths(theta);
-    let travel_rate = rig.pulley_radius * omega;
-    let kappa = rig.polytropic_index;
-    let gas = AIR_GAS_CONSTANT * rig.temperature;
-    let chamber = |muscle: &crate::muscle::MuscleGeometry, index: usize, length: f64, length_rate: f64, pressure: f64| {
-        let volume = muscle.volume(length) + rig.dead_volume;
-        let volume_rate = muscle.volume_slope(length) * length_rate;
-        let inflow = if valves.inlet(index) { orifice_mass_flow(&geometry.orifice, supply_absolute, pressure) } else { 0.0 };
-        let outflow = if valves.exhaust(index) { orifice_mass_flow(&geometry.orifice, pressure, atmosphere) } else { 0.0 };
-        let pressure_rate = kappa / volume * (gas * (inflow - outflow) - pressure * volume_rate);
-        (pressure_rate, inflow)
-    };
-    let (rate1, inflow1) = chamber(&geometry.joint.muscle1, 0, length1, -travel_rate, y[2]);
-    let (rate2, inflow2) = chamber(&geometry.joint.muscle2, 1, length2, travel_rate, y[3]);
-    let acceleration = geometry.joint.angular_acceleration(theta, omega, y[2] - atmosphere, y[3] - atmosphere);
+    let (length1, length2) = joint.lengths(theta);
+    let travel_rate = joint.pulley_radius * omega;
+    let (rate1, inflow1) = chamber_rates(chambers, &joint.muscle1, valves.inlet[0], valves.exhaust[0], length1, -travel_rate, y[2]);
+    let (rate2, inflow2) = chamber_rates(chambers, &joint.muscle2, valves.inlet[1], valves.exhaust[1], length2, travel_rate, y[3]);
+    let atmosphere = chambers.atmosphere;
+    let acceleration = joint.angular_acceleration(theta, omega, y[2] - atmosphere, y[3] - atmosphere);
     [omega, acceleration, rate1, rate2, inflow1 + inflow2]
 }
 
-fn advance_orifice(geometry: &RigGeometry, stepping: &Stepping, state: &mut State, previous: Valves, command: Valves) {
-    let rig = &geometry.rig;
+/// Orifice model: pressures are states of the RK4, with the valves switching `valve_delay`
+/// after the command (rounded to the sub-step grid, per lane).
+#[inline(always)]
+fn advance_orifice_kernel<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], previous: &[Valves; L], command: &[Valves; L]) {
     let h = stepping.substep();
-    let atmosphere = rig.atmosphere;
-    let supply_absolute = rig.supply_pressure + atmosphere;
+    let joint = Joint::gather(geometries.map(|geometry| &geometry.joint));
+    let rigs = geometries.map(|geometry| &geometry.rig);
+    let rig_lanes = |field: fn(&Rig) -> f64| Lanes::gather(rigs, field);
+    let chambers = Chambers {
+        orifice: OrificeConstants::gather(geometries.map(|geometry| &geometry.orifice)),
+        atmosphere: rig_lanes(|rig| rig.atmosphere),
+        supply_absolute: rig_lanes(|rig| rig.supply_pressure + rig.atmosphere),
+        kappa: rig_lanes(|rig| rig.polytropic_index),
+        gas: rig_lanes(|rig| AIR_GAS_CONSTANT * rig.temperature),
+        dead_volume: rig_lanes(|rig| rig.dead_volume),
+    };
+    let (atmosphere, supply_absolute) = (chambers.atmosphere, chambers.supply_absolute);
     let mut y = [
-        state.theta,
-        state.omega,
-        state.pressure1 + atmosphere,
-        state.pressure2 + atmosphere,
-        state.air_mass,
+        Lanes::from_fn(|j| states[j].theta),
+        Lanes::from_fn(|j| states[j].omega),
+        Lanes::from_fn(|j| states[j].pressure1) + atmosphere,
+        Lanes::from_fn(|j| states[j].pressure2) + atmosphere,
+        Lanes::from_fn(|j| states[j].air_mass),
     ];
     for k in 0..stepping.substeps {
-        // The valve moves `valve_delay` after the command, rounded to the sub-step grid.
         let t = k as f64 * h;
-        let valves = if t + 0.5 * h < rig.valve_delay { previous } else { command };
-        y = rk4_step(t, &y, h, #[inline(always)] |_, s| orifice_derivative(geometry, valves, s));
-        (y[0], y[1]) = geometry.joint.apply_stops(y[0], y[1]);
+        let valves = ValveLanes::new(std::array::from_fn(|j| if t + 0.5 * h < rigs[j].valve_delay { previous[j] } else { command[j] }));
+        y = rk4_step(t, &y, h, #[inline(always)] |_, s| orifice_derivative(&joint, &chambers, &valves, s));
+        (y[0], y[1]) = joint.apply_stops(y[0], y[1]);
         y[2] = y[2].clamp(atmosphere, supply_absolute);
         y[3] = y[3].clamp(atmosphere, supply_absolute);
     }
-    *state = State {
-        theta: y[0],
-        omega: y[1],
-        // Clamped again as gauge values: subtracting the atmosphere can round 1 ulp past the supply.
-        pressure1: (y[2] - atmosphere).clamp(0.0, rig.supply_pressure),
-        pressure2: (y[3] - atmosphere).clamp(0.0, rig.supply_pressure),
-        air_mass: y[4],
-    };
+    // Clamped again as gauge values: subtracting the atmosphere can round 1 ulp past the supply.
+    let zero = Lanes::splat(0.0);
+    let supply = rig_lanes(|rig| rig.supply_pressure);
+    let (pressure1, pressure2) = ((y[2] - atmosphere).clamp(zero, supply), (y[3] - atmosphere).clamp(zero, supply));
+    for (j, state) in states.iter_mut().enumerate() {
+        *state = State {
+            theta: y[0].0[j],
+            omega: y[1].0[j],
+            pressure1: pressure1.0[j],
+            pressure2: pressure2.0[j],
+            air_mass: y[4].0[j],
+        };
+    }
 }
 
 #[cfg(test)]
@@ -232,20 +305,27 @@ mod tests {
     use crate::simulator::generator;
     use rand::Rng;
 
-    /// Four randomised rigs from random states, stepped with random valves for 300 control
-    /// steps; returns each lane's state after every step, as bits.
-    fn trajectories(step: impl Fn([&RigGeometry; 4], &Stepping, &mut [State; 4], &[Valves; 4])) -> Vec<[u64; 20]> {
+    type Kernel<'a> = &'a dyn Fn([&RigGeometry; 4], &Stepping, &mut [State; 4], &[Valves; 4], &[Valves; 4]);
+
+    /// Four randomised rigs (with valve delays) from random states, stepped with random
+    /// valves for 300 control steps; returns each lane's state after every step, as bits.
+    fn trajectories(valve_model: ValveModel, step: Kernel<'_>) -> Vec<[u64; 20]> {
         let mut rng = generator(Some(11));
         let geometries: Vec<RigGeometry> = (0..4)
-            .map(|_| Randomization::default().sample(&Rig::default(), &Noise::default(), &mut rng).expect("valid").0.geometry().expect("valid"))
+            .map(|j| {
+                let (rig, _) = Randomization::default().sample(&Rig::default(), &Noise::default(), &mut rng).expect("valid");
+                Rig { valve_delay: [0.0, 0.002, 0.0045, 0.01][j], ..rig }.geometry().expect("valid")
+            })
             .collect();
         let geometries: [&RigGeometry; 4] = std::array::from_fn(|j| &geometries[j]);
-        let stepping = Stepping { valve_model: ValveModel::Ramp, control_dt: 0.01, substeps: 10 };
+        let stepping = Stepping { valve_model, control_dt: 0.01, substeps: 10 };
         let mut states = geometries.map(|g| State { theta: rng.random_range(g.joint.theta_min..g.joint.theta_max), ..State::at_rest(g) });
+        let mut previous = [Valves::default(); 4];
         (0..300)
             .map(|_| {
-                let valves = std::array::from_fn(|_| Valves::from_bits(rng.random_range(0..16)));
-                step(geometries, &stepping, &mut states, &valves);
+                let command = std::array::from_fn(|_| Valves::from_bits(rng.random_range(0..16)));
+                step(geometries, &stepping, &mut states, &previous, &command);
+                previous = command;
                 let mut bits = [0; 20];
                 for (j, s) in states.iter().enumerate() {
                     bits[5 * j..5 * j + 5].copy_from_slice(&[s.theta, s.omega, s.pressure1, s.pressure2, s.air_mass].map(f64::to_bits));
@@ -257,21 +337,23 @@ mod tests {
 
     #[test]
     fn lockstep_lanes_equal_single_lanes_and_the_portable_build_bit_for_bit() {
-        let single = trajectories(|geometries, stepping, states, valves| {
-            for j in 0..4 {
-                advance_ramp_kernel([geometries[j]], stepping, std::array::from_mut(&mut states[j]), &[valves[j]]);
+        for valve_model in [ValveModel::Ramp, ValveModel::Orifice] {
+            let single = trajectories(valve_model, &|geometries, stepping, states, previous, command| {
+                for j in 0..4 {
+                    advance_lanes_portable([geometries[j]], stepping, std::array::from_mut(&mut states[j]), &[previous[j]], &[command[j]]);
+                }
+            });
+            let portable = trajectories(valve_model, &|g, stepping, states, previous, command| advance_lanes_portable(g, stepping, states, previous, command));
+            let dispatched = trajectories(valve_model, &|g, stepping, states, previous, command| advance_lanes(g, stepping, states, previous, command));
+            assert!(single.last() != single.first(), "{valve_model:?}: the lanes move");
+            assert_eq!(portable, single, "{valve_model:?}: 4 lanes in lockstep (portable build) differ from one lane at a time");
+            assert_eq!(dispatched, single, "{valve_model:?}: the run-time dispatched kernel (AVX2 where available) differs");
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 is present.
+                let avx2 = trajectories(valve_model, &|g, stepping, states, previous, command| unsafe { advance_lanes_avx2(g, stepping, states, previous, command) });
+                assert_eq!(avx2, single, "{valve_model:?}: the AVX2 build differs from the portable one");
             }
-        });
-        let portable = trajectories(|g, stepping, states, valves| advance_ramp_kernel(g, stepping, states, valves));
-        let dispatched = trajectories(|g, stepping, states, valves| advance_ramp_lanes(g, stepping, states, valves));
-        assert!(single.last() != single.first(), "the lanes move");
-        assert_eq!(portable, single, "4 lanes in lockstep (portable build) differ from one lane at a time");
-        assert_eq!(dispatched, single, "the run-time dispatched kernel (AVX2 where available) differs");
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is present.
-            let avx2 = trajectories(|g, stepping, states, valves| unsafe { advance_ramp_lanes_avx2(g, stepping, states, valves) });
-            assert_eq!(avx2, single, "the AVX2 build differs from the portable one");
         }
     }
 }

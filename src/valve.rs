@@ -2,6 +2,7 @@
 //! compressible flow through an orifice. Pure functions.
 
 use crate::error::{Error, Result};
+use crate::lanes::{Lanes, Real};
 use crate::rig::{Rig, REFERENCE_DENSITY, REFERENCE_TEMPERATURE};
 
 /// Which valve model drives the muscle pressures.
@@ -69,13 +70,14 @@ pub fn ramp_rate(rig: &Rig, inlet: bool, exhaust: bool) -> f64 {
 }
 
 /// Per-rig constants of `orifice_mass_flow`, so that a call costs one division and one root.
+/// `T` is `f64` for one rig or `Lanes<L>` for `L` rigs in lockstep.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct OrificeConstants {
-    choked_per_pascal: f64,
-    critical_ratio: f64,
-    inverse_subsonic_span: f64,
-    laminar_ratio: f64,
-    laminar_slope: f64,
+pub struct OrificeConstants<T = f64> {
+    choked_per_pascal: T,
+    critical_ratio: T,
+    inverse_subsonic_span: T,
+    laminar_ratio: T,
+    laminar_slope: T,
 }
 
 impl OrificeConstants {
@@ -90,6 +92,17 @@ impl OrificeConstants {
             laminar_slope: (1.0 - x * x).max(0.0).sqrt() / (1.0 - rig.laminar_ratio),
         }
     }
+
+    /// The constants of `L` rigs side by side, lane j from `constants[j]`.
+    pub fn gather<const L: usize>(constants: [&OrificeConstants; L]) -> OrificeConstants<Lanes<L>> {
+        OrificeConstants {
+            choked_per_pascal: Lanes::gather(constants, |c| c.choked_per_pascal),
+            critical_ratio: Lanes::gather(constants, |c| c.critical_ratio),
+            inverse_subsonic_span: Lanes::gather(constants, |c| c.inverse_subsonic_span),
+            laminar_ratio: Lanes::gather(constants, |c| c.laminar_ratio),
+            laminar_slope: Lanes::gather(constants, |c| c.laminar_slope),
+        }
+    }
 }
 
 /// ISO 6358 mass flow [kg/s] from absolute upstream pressure `upstream` to `downstream` [Pa]:
@@ -98,19 +111,26 @@ impl OrificeConstants {
 /// curve's infinite slope at r = 1, which would make the chamber ODE stiff as the pressures
 /// equalise. Zero when the downstream pressure is not lower (the chamber pressure never
 /// exceeds the supply nor falls below the room, so no valve flows backwards).
-#[inline]
-pub fn orifice_mass_flow(constants: &OrificeConstants, upstream: f64, downstream: f64) -> f64 {
-    if downstream >= upstream || upstream <= 0.0 {
-        return 0.0;
-    }
-    let choked = constants.choked_per_pascal * upstream;
-    let ratio = downstream / upstream;
-    if ratio <= constants.critical_ratio {
-        choked
-    } else if ratio < constants.laminar_ratio {
-        let x = (ratio - constants.critical_ratio) * constants.inverse_subsonic_span;
-        choked * (1.0 - x * x).max(0.0).sqrt()
-    } else {
-        choked * constants.laminar_slope * (1.0 - ratio)
-    }
+///
+/// Written with selects so that lanes need no branches (`select_lazy`: a single rig computes
+/// only its regime); a NaN pressure gives NaN, as branches would.
+#[inline(always)]
+pub fn orifice_mass_flow<T: Real>(constants: &OrificeConstants<T>, upstream: T, downstream: T) -> T {
+    // The closures are always inlined: an outlined one loses the caller's AVX2 (plant.rs).
+    let blocked = downstream.greater_equal(upstream) | upstream.less_equal(T::splat(0.0));
+    T::select_lazy(blocked, #[inline(always)] || T::splat(0.0), #[inline(always)] || {
+        let one = T::splat(1.0);
+        let choked = constants.choked_per_pascal * upstream;
+        let ratio = downstream / upstream;
+        T::select_lazy(ratio.less_equal(constants.critical_ratio), #[inline(always)] || choked, #[inline(always)] || {
+            T::select_lazy(
+                ratio.less(constants.laminar_ratio),
+                #[inline(always)] || {
+                    let x = (ratio - constants.critical_ratio) * constants.inverse_subsonic_span;
+                    choked * (one - x * x).max(T::splat(0.0)).sqrt()
+                },
+                #[inline(always)] || choked * constants.laminar_slope * (one - ratio),
+            )
+        })
+    })
 }
