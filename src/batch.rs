@@ -145,9 +145,7 @@ impl Batch {
             )));
         }
         let mode = self.autoreset;
-        let work = |((lanes, actions), ((observations, final_observations), outcomes)): LaneSlices<'_>| -> Result<()> {
-            step_lanes(lanes, actions, observations, final_observations, outcomes, mode, size)
-        };
+        let work = |slices: LaneSlices<'_>| step_lanes(slices, mode, size);
         if lanes >= PARALLEL_THRESHOLD && rayon::current_num_threads() > 1 {
             let claim = LANES_PER_CLAIM;
             let claims = self
@@ -163,15 +161,7 @@ impl Batch {
 }
 
 /// Steps consecutive lanes, `LOCKSTEP_LANES` at a time.
-fn step_lanes(
-    lanes: &mut [Env],
-    actions: &[Valves],
-    observations: &mut [f32],
-    final_observations: &mut [f32],
-    outcomes: &mut [LaneOutcome],
-    mode: Autoreset,
-    size: usize,
-) -> Result<()> {
+fn step_lanes(((lanes, actions), ((observations, final_observations), outcomes)): LaneSlices<'_>, mode: Autoreset, size: usize) -> Result<()> {
     let group = LOCKSTEP_LANES;
     for (((lanes, actions), (observations, final_observations)), outcomes) in lanes
         .chunks_mut(group)

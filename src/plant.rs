@@ -85,7 +85,8 @@ pub fn advance_lanes<const L: usize>(geometries: [&RigGeometry; L], stepping: &S
 
 /// The same kernels compiled for AVX2 (4 lanes of f64 per register), chosen at run time so
 /// the wheel still runs on any x86-64. AVX2 without FMA: no operation is fused, so the
-/// results equal the baseline build's. (It helps a single lane too: 3 % in criterion.)
+/// results equal the baseline build's. A single lane takes it too: it measured faster than
+/// the portable build (711 against 783 ns per env-step in a 1-lane batch, best of 2 runs each).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn advance_lanes_avx2<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], previous: &[Valves; L], command: &[Valves; L]) {
@@ -117,28 +118,27 @@ impl<T: Real> PressureRamp<T> {
 
 #[inline(always)]
 fn advance_ramp_kernel<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], valves: &[Valves; L]) {
-    type Values<const L: usize> = Lanes<L>;
     let h = stepping.substep();
     let joint = Joint::gather(geometries.map(|geometry| &geometry.joint));
     let rigs = geometries.map(|geometry| &geometry.rig);
-    let supply = Values::from_fn(|j| rigs[j].supply_pressure);
+    let supply = Lanes::gather(rigs, |rig| rig.supply_pressure);
     // Air mass per unit of volume and pressure rise, 1 / (R T) [kg/(m^3 Pa)].
-    let mass_per_pascal_volume = Values::from_fn(|j| 1.0 / (AIR_GAS_CONSTANT * rigs[j].temperature));
+    let mass_per_pascal_volume = Lanes::gather(rigs, |rig| 1.0 / (AIR_GAS_CONSTANT * rig.temperature));
     let ramp1 = PressureRamp {
-        start: Values::from_fn(|j| states[j].pressure1),
-        rate: Values::from_fn(|j| ramp_rate(rigs[j], valves[j].inlet(0), valves[j].exhaust(0))),
+        start: Lanes::from_fn(|j| states[j].pressure1),
+        rate: Lanes::from_fn(|j| ramp_rate(rigs[j], valves[j].inlet(0), valves[j].exhaust(0))),
         supply,
     };
     let ramp2 = PressureRamp {
-        start: Values::from_fn(|j| states[j].pressure2),
-        rate: Values::from_fn(|j| ramp_rate(rigs[j], valves[j].inlet(1), valves[j].exhaust(1))),
+        start: Lanes::from_fn(|j| states[j].pressure2),
+        rate: Lanes::from_fn(|j| ramp_rate(rigs[j], valves[j].inlet(1), valves[j].exhaust(1))),
         supply,
     };
     let inlet1 = LaneMask::from_fn(|j| valves[j].inlet(0));
     let inlet2 = LaneMask::from_fn(|j| valves[j].inlet(1));
-    let mut theta = Values::from_fn(|j| states[j].theta);
-    let mut omega = Values::from_fn(|j| states[j].omega);
-    let mut air_mass = Values::from_fn(|j| states[j].air_mass);
+    let mut theta = Lanes::from_fn(|j| states[j].theta);
+    let mut omega = Lanes::from_fn(|j| states[j].omega);
+    let mut air_mass = Lanes::from_fn(|j| states[j].air_mass);
     let pressures = |t: f64| (ramp1.at(t), ramp2.at(t));
     for k in 0..stepping.substeps {
         let t = k as f64 * h;
@@ -149,16 +149,16 @@ fn advance_ramp_kernel<const L: usize>(geometries: [&RigGeometry; L], stepping: 
         // Air used (MODEL.md 3a): V(L) / (R T) times the pressure rise while the inlet is
         // open, with V at the mean length over the sub-step.
         let (before, after) = (pressures(t), pressures(t + h));
-        let theta_mean = Values::splat(0.5) * (theta + theta_next.clamp(joint.theta_min, joint.theta_max));
+        let theta_mean = Lanes::splat(0.5) * (theta + theta_next.clamp(joint.theta_min, joint.theta_max));
         let (length1, length2) = joint.lengths(theta_mean);
-        // (Skipped when no lane's inlet is open: a single env's step is 3 % faster.)
+        // (Skipped when no lane's inlet is open, which for a single env is half the time.)
         if inlet1.any() {
             let drawn1 = joint.muscle1.volume(length1) * (after.0 - before.0) * mass_per_pascal_volume;
-            air_mass = Values::select(inlet1 & after.0.greater(before.0), air_mass + drawn1, air_mass);
+            air_mass = Lanes::select(inlet1 & after.0.greater(before.0), air_mass + drawn1, air_mass);
         }
         if inlet2.any() {
             let drawn2 = joint.muscle2.volume(length2) * (after.1 - before.1) * mass_per_pascal_volume;
-            air_mass = Values::select(inlet2 & after.1.greater(before.1), air_mass + drawn2, air_mass);
+            air_mass = Lanes::select(inlet2 & after.1.greater(before.1), air_mass + drawn2, air_mass);
         }
         (theta, omega) = joint.apply_stops(theta_next, omega_next);
     }
