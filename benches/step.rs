@@ -10,10 +10,10 @@
 //! on a 2-core machine: `cargo bench --bench step`.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use mckibben_env::batch::{Autoreset, Batch};
-use mckibben_env::env::{Env, EnvConfig};
-use mckibben_env::simulator::generator;
-use mckibben_env::valve::{ValveModel, Valves};
+use mckibben_env::physics::simulator::generator;
+use mckibben_env::physics::valve::{ValveModel, Valves};
+use mckibben_env::task::batch::{Autoreset, Batch};
+use mckibben_env::task::env::{Env, EnvConfig};
 use rand::Rng;
 use std::hint::black_box;
 use std::sync::Arc;
@@ -26,17 +26,25 @@ const ACTION_ROWS: usize = 64;
 const VALVE_MODELS: [ValveModel; 2] = [ValveModel::Ramp, ValveModel::Orifice];
 
 fn config(valve_model: ValveModel) -> EnvConfig {
-    EnvConfig { valve_model, ..EnvConfig::default() }
+    EnvConfig {
+        valve_model,
+        ..EnvConfig::default()
+    }
 }
 
 fn random_valves(count: usize, seed: u64) -> Vec<Valves> {
     let mut rng = generator(Some(seed));
-    (0..count).map(|_| Valves::from_bits(rng.random_range(0..16))).collect()
+    (0..count)
+        .map(|_| Valves::from_bits(rng.random_range(0..16)))
+        .collect()
 }
 
 fn env_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("env_step");
-    group.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(2));
+    group
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(2));
     group.throughput(Throughput::Elements(1));
     for valve_model in VALVE_MODELS {
         let config = Arc::new(config(valve_model));
@@ -50,7 +58,9 @@ fn env_step(c: &mut Criterion) {
                 if env.is_done() {
                     env.reset(None, &mut observation).expect("reset");
                 }
-                let outcome = env.step(actions[index % actions.len()], &mut observation).expect("step");
+                let outcome = env
+                    .step(actions[index % actions.len()], &mut observation)
+                    .expect("step");
                 index += 1;
                 black_box(outcome.reward)
             })
@@ -62,12 +72,18 @@ fn env_step(c: &mut Criterion) {
 fn batch_step(c: &mut Criterion) {
     for valve_model in VALVE_MODELS {
         let mut group = c.benchmark_group(format!("batch_step/{}", valve_model.name()));
-        group.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(2));
+        group
+            .sample_size(10)
+            .warm_up_time(Duration::from_secs(1))
+            .measurement_time(Duration::from_secs(2));
         for lanes in LANE_COUNTS {
-            let mut batch = Batch::new(lanes, config(valve_model), Autoreset::NextStep).expect("default config is valid");
+            let mut batch = Batch::new(lanes, config(valve_model), Autoreset::NextStep)
+                .expect("default config is valid");
             let seeds: Vec<Option<u64>> = (0..lanes as u64).map(Some).collect();
             batch.reset(&seeds, None).expect("reset");
-            let rows: Vec<Vec<Valves>> = (0..ACTION_ROWS as u64).map(|row| random_valves(lanes, row)).collect();
+            let rows: Vec<Vec<Valves>> = (0..ACTION_ROWS as u64)
+                .map(|row| random_valves(lanes, row))
+                .collect();
             let mut index = 0;
             group.throughput(Throughput::Elements(lanes as u64));
             group.bench_with_input(BenchmarkId::from_parameter(lanes), &lanes, |b, _| {

@@ -145,7 +145,9 @@ def vector_env_timing(make_envs: Callable[[], gymnasium.vector.VectorEnv], env_s
     envs.action_space.seed(SEED)
     batches = [envs.action_space.sample() for _ in range(BATCH_POOL)]
     envs.reset(seed=SEED)
-    timing = timed_loop(lambda index: envs.step(batches[index % BATCH_POOL]), max(1, env_steps // envs.num_envs), envs.num_envs)
+    timing = timed_loop(
+        lambda index: envs.step(batches[index % BATCH_POOL]), max(1, env_steps // envs.num_envs), envs.num_envs
+    )
     envs.close()
     return timing
 
@@ -165,7 +167,9 @@ def envpool_pendulum_timing(num_envs: int, env_steps: int) -> Timing:
         warnings.simplefilter("ignore", UserWarning)
         envs = envpool.make_gymnasium("Pendulum-v1", num_envs=num_envs, num_threads=2, seed=SEED)
         envs.reset()
-        timing = timed_loop(lambda index: envs.step(batches[index % BATCH_POOL]), max(1, env_steps // num_envs), num_envs)
+        timing = timed_loop(
+            lambda index: envs.step(batches[index % BATCH_POOL]), max(1, env_steps // num_envs), num_envs
+        )
         envs.close()
     return timing
 
@@ -212,7 +216,15 @@ def ppo_env_share(num_envs: int, timesteps: int) -> tuple[float, float]:
     threads = torch.get_num_threads()
     torch.set_num_threads(PPO_TORCH_THREADS)
     venv = StepWaitTimer(McKibbenVecEnv(num_envs, seed=SEED))
-    model = PPO("MlpPolicy", venv, n_steps=PPO_STEPS_PER_LANE, batch_size=PPO_BATCH, n_epochs=PPO_EPOCHS, device="cpu", seed=SEED)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=PPO_STEPS_PER_LANE,
+        batch_size=PPO_BATCH,
+        n_epochs=PPO_EPOCHS,
+        device="cpu",
+        seed=SEED,
+    )
     collect_rollouts = model.collect_rollouts
     collecting = 0.0
 
@@ -287,27 +299,73 @@ def run(sizes: Sizes) -> tuple[list[tuple[str, str, str, str, str]], list[str]]:
         measurements[f"vector {lanes}"] = lambda lanes=lanes: vector_env_timing(
             lambda: gymnasium.make_vec("McKibben-v0", num_envs=lanes), sizes.vector_env_steps
         )
-        measurements[f"sync {lanes}"] = lambda lanes=lanes: vector_env_timing(lambda: sync_pendulum(lanes), sizes.sync_env_steps)
+        measurements[f"sync {lanes}"] = lambda lanes=lanes: vector_env_timing(
+            lambda: sync_pendulum(lanes), sizes.sync_env_steps
+        )
         if with_envpool:
-            measurements[f"envpool {lanes}"] = lambda lanes=lanes: envpool_pendulum_timing(lanes, sizes.vector_env_steps)
+            measurements[f"envpool {lanes}"] = lambda lanes=lanes: envpool_pendulum_timing(
+                lanes, sizes.vector_env_steps
+            )
         measurements[f"sb3 {lanes}"] = lambda lanes=lanes: sb3_timing(lanes, sizes.sb3_env_steps)
     results = measure_in_rounds(measurements, sizes.repeats)
 
     mckibben = results["mckibben"]
     single = 'single env, `gymnasium.make("McKibben-v0")`'
     rows = [
-        (single, rate_cell(mckibben), "CartPole-v1 (`gymnasium.make`)", rate_cell(results["cartpole"]), ratio_cell(mckibben, results["cartpole"])),
-        (single, rate_cell(mckibben), "Pendulum-v1 (`gymnasium.make`)", rate_cell(results["pendulum"]), ratio_cell(mckibben, results["pendulum"])),
-        (single, rate_cell(mckibben), "bare `_core.EnvCore` (no Python layers)", rate_cell(results["core"]), ratio_cell(mckibben, results["core"])),
+        (
+            single,
+            rate_cell(mckibben),
+            "CartPole-v1 (`gymnasium.make`)",
+            rate_cell(results["cartpole"]),
+            ratio_cell(mckibben, results["cartpole"]),
+        ),
+        (
+            single,
+            rate_cell(mckibben),
+            "Pendulum-v1 (`gymnasium.make`)",
+            rate_cell(results["pendulum"]),
+            ratio_cell(mckibben, results["pendulum"]),
+        ),
+        (
+            single,
+            rate_cell(mckibben),
+            "bare `_core.EnvCore` (no Python layers)",
+            rate_cell(results["core"]),
+            ratio_cell(mckibben, results["core"]),
+        ),
     ]
     for lanes in LANE_COUNTS:
         vector, sync, pool = results[f"vector {lanes}"], results[f"sync {lanes}"], results.get(f"envpool {lanes}")
         name = f'`gymnasium.make_vec("McKibben-v0", num_envs={lanes})`'
-        rows.append((name, rate_cell(vector), f"SyncVectorEnv of {lanes} Pendulum-v1", rate_cell(sync), ratio_cell(vector, sync)))
-        rows.append((name, rate_cell(vector), f"envpool Pendulum-v1, {lanes} envs, 2 threads", rate_cell(pool), ratio_cell(vector, pool, "envpool unavailable")))
+        rows.append(
+            (
+                name,
+                rate_cell(vector),
+                f"SyncVectorEnv of {lanes} Pendulum-v1",
+                rate_cell(sync),
+                ratio_cell(vector, sync),
+            )
+        )
+        rows.append(
+            (
+                name,
+                rate_cell(vector),
+                f"envpool Pendulum-v1, {lanes} envs, 2 threads",
+                rate_cell(pool),
+                ratio_cell(vector, pool, "envpool unavailable"),
+            )
+        )
     for lanes in LANE_COUNTS:
         sb3, vector = results[f"sb3 {lanes}"], results[f"vector {lanes}"]
-        rows.append((f"SB3 `McKibbenVecEnv({lanes})` step", rate_cell(sb3), f"`make_vec`, {lanes} lanes", rate_cell(vector), ratio_cell(sb3, vector)))
+        rows.append(
+            (
+                f"SB3 `McKibbenVecEnv({lanes})` step",
+                rate_cell(sb3),
+                f"`make_vec`, {lanes} lanes",
+                rate_cell(vector),
+                ratio_cell(sb3, vector),
+            )
+        )
 
     learn_share, rollout_share = ppo_env_share(PPO_LANES, sizes.ppo_timesteps)
     ppo = (
@@ -323,16 +381,58 @@ def run(sizes: Sizes) -> tuple[list[tuple[str, str, str, str, str]], list[str]]:
     substeps = round(arguments["control_dt"] / arguments["substep"])
     evaluations = substeps * RK4_STAGES * MUSCLES
     per_evaluation = batch.cpu_nanoseconds / evaluations
-    rows.append((f"ns per env-step per core (`make_vec`, 1024 lanes: wall time x {cores} cores)", f"{cores * 1e9 / batch.rate:,.0f}", "", "", ""))
+    rows.append(
+        (
+            f"ns per env-step per core (`make_vec`, 1024 lanes: wall time x {cores} cores)",
+            f"{cores * 1e9 / batch.rate:,.0f}",
+            "",
+            "",
+            "",
+        )
+    )
     # Wall time x cores overstates the cost when other processes hold a core; the process's
     # own CPU time does not (it includes rayon workers waiting for work).
-    rows.append(("CPU ns per env-step (`make_vec`, 1024 lanes: this process's CPU time)", f"{batch.cpu_nanoseconds:,.0f}", "", "", ""))
-    rows.append((f"RK4 sub-steps per control step (control_dt {arguments['control_dt']} s / substep {arguments['substep']} s)", f"{substeps}", "", "", ""))
-    rows.append((f"muscle-force evaluations per control step ({substeps} x {RK4_STAGES} stages x {MUSCLES} muscles)", f"{evaluations}", "", "", ""))
-    rows.append(("CPU ns per force evaluation (all of a step's CPU time charged to it)", f"{per_evaluation:.1f}", "", "", ""))
+    rows.append(
+        (
+            "CPU ns per env-step (`make_vec`, 1024 lanes: this process's CPU time)",
+            f"{batch.cpu_nanoseconds:,.0f}",
+            "",
+            "",
+            "",
+        )
+    )
+    rows.append(
+        (
+            f"RK4 sub-steps per control step (control_dt {arguments['control_dt']} s / substep {arguments['substep']} s)",
+            f"{substeps}",
+            "",
+            "",
+            "",
+        )
+    )
+    rows.append(
+        (
+            f"muscle-force evaluations per control step ({substeps} x {RK4_STAGES} stages x {MUSCLES} muscles)",
+            f"{evaluations}",
+            "",
+            "",
+            "",
+        )
+    )
+    rows.append(
+        ("CPU ns per force evaluation (all of a step's CPU time charged to it)", f"{per_evaluation:.1f}", "", "", "")
+    )
     hz = clock_hz()
     if hz is not None:
-        rows.append((f"core clock cycles per force evaluation (at the nominal {hz / 1e9:.2f} GHz)", f"{per_evaluation * hz / 1e9:.0f}", "", "", ""))
+        rows.append(
+            (
+                f"core clock cycles per force evaluation (at the nominal {hz / 1e9:.2f} GHz)",
+                f"{per_evaluation * hz / 1e9:.0f}",
+                "",
+                "",
+                "",
+            )
+        )
     return rows, notes
 
 

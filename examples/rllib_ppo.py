@@ -31,19 +31,31 @@ import time
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--num-env-runners", type=int, default=2, help="remote env runner actors (default 2)")
-    parser.add_argument("--num-envs-per-env-runner", type=int, default=16, help="McKibbenVectorEnv lanes per runner (default 16)")
-    parser.add_argument("--num-cpus-per-env-runner", type=float, default=1.0, help="CPUs each runner reserves (default 1)")
+    parser.add_argument(
+        "--num-envs-per-env-runner", type=int, default=16, help="McKibbenVectorEnv lanes per runner (default 16)"
+    )
+    parser.add_argument(
+        "--num-cpus-per-env-runner", type=float, default=1.0, help="CPUs each runner reserves (default 1)"
+    )
     parser.add_argument("--iterations", type=int, default=10, help="training iterations (default 10)")
     parser.add_argument("--target", default="random_steps", help="target trajectory name (default random_steps)")
-    parser.add_argument("--randomize", action="store_true", help="domain randomisation per episode (MODEL.md section 8 ranges)")
+    parser.add_argument(
+        "--randomize", action="store_true", help="domain randomisation per episode (MODEL.md section 8 ranges)"
+    )
     parser.add_argument("--episode-seconds", type=float, default=10.0, help="episode length [s] (default 10)")
     parser.add_argument("--env-config", type=json.loads, default={}, help="more McKibbenEnv arguments as a JSON object")
     parser.add_argument("--train-batch-size", type=int, default=4096, help="env steps per iteration (default 4096)")
     parser.add_argument("--minibatch-size", type=int, default=512, help="PPO minibatch (default 512)")
     parser.add_argument("--num-epochs", type=int, default=10, help="PPO epochs per iteration (default 10)")
     parser.add_argument("--lr", type=float, default=3e-4, help="learning rate (default 3e-4)")
-    parser.add_argument("--seed", type=int, default=None, help="RLlib seed (runner i resets its lanes with seed + i, + lane)")
-    parser.add_argument("--address", default=None, help="Ray cluster address ('auto', 'HEAD:6379'); default RAY_ADDRESS or a local instance")
+    parser.add_argument(
+        "--seed", type=int, default=None, help="RLlib seed (runner i resets its lanes with seed + i, + lane)"
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster address ('auto', 'HEAD:6379'); default RAY_ADDRESS or a local instance",
+    )
     parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
     return parser.parse_args(argv)
 
@@ -84,7 +96,10 @@ def main(argv=None) -> list[dict]:
                 lambda runner: f"{type(runner.env.unwrapped).__name__}({runner.env.num_envs})", local_env_runner=False
             )
             print(f"ray {ray.__version__}; env runners: {', '.join(envs)}; env_config: {env_config}", flush=True)
-            print(f"{'iter':>4} {'return_mean':>12} {'episodes':>8} {'env_steps':>9} {'sample_steps/s':>14} {'iter_s':>7}", flush=True)
+            print(
+                f"{'iter':>4} {'return_mean':>12} {'episodes':>8} {'env_steps':>9} {'sample_steps/s':>14} {'iter_s':>7}",
+                flush=True,
+            )
             for iteration in range(1, args.iterations + 1):
                 start = time.perf_counter()
                 result = algo.train()

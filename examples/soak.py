@@ -37,17 +37,23 @@ def resident_megabytes() -> float:
     raise RuntimeError("VmRSS missing from /proc/self/status")
 
 
-def check_step(valve_model: str, step: int, observations: np.ndarray, rewards: np.ndarray, terminated: np.ndarray) -> list[str]:
+def check_step(
+    valve_model: str, step: int, observations: np.ndarray, rewards: np.ndarray, terminated: np.ndarray
+) -> list[str]:
     """What is wrong with one batch step's results (empty when nothing is)."""
     problems = []
     if not np.isfinite(observations).all():
         lanes = np.flatnonzero(~np.isfinite(observations).all(axis=1))
         problems.append(f"{valve_model} step {step}: non-finite observation in lanes {lanes[:10].tolist()}")
     if not np.isfinite(rewards).all():
-        problems.append(f"{valve_model} step {step}: non-finite reward in lanes {np.flatnonzero(~np.isfinite(rewards))[:10].tolist()}")
+        problems.append(
+            f"{valve_model} step {step}: non-finite reward in lanes {np.flatnonzero(~np.isfinite(rewards))[:10].tolist()}"
+        )
     if terminated.any():
         # The only termination is a non-finite state ("numerical_error"): a valid rig must never produce one.
-        problems.append(f"{valve_model} step {step}: numerical_error in lanes {np.flatnonzero(terminated)[:10].tolist()}")
+        problems.append(
+            f"{valve_model} step {step}: numerical_error in lanes {np.flatnonzero(terminated)[:10].tolist()}"
+        )
     return problems
 
 
@@ -83,15 +89,28 @@ class Report:
         return "\n".join(lines)
 
 
-def soak(steps: int, lanes: int, episode_steps: int, warmup_resets: int, memory_resets: int, memory_limit_megabytes: float, seed: int) -> Report:
+def soak(
+    steps: int,
+    lanes: int,
+    episode_steps: int,
+    warmup_resets: int,
+    memory_resets: int,
+    memory_limit_megabytes: float,
+    seed: int,
+) -> Report:
     report = Report()
     started = time.perf_counter()
     rng = np.random.default_rng(seed)
     batches = {
-        model: BatchCore(lanes, valve_model=model, randomization=Randomization(), episode_steps=episode_steps, preview_steps=3)
+        model: BatchCore(
+            lanes, valve_model=model, randomization=Randomization(), episode_steps=episode_steps, preview_steps=3
+        )
         for model in VALVE_MODELS
     }
-    pools = {model: [rng.integers(0, 2, size=(lanes, 4), dtype=np.int8) for _ in range(ACTION_POOL)] for model in VALVE_MODELS}
+    pools = {
+        model: [rng.integers(0, 2, size=(lanes, 4), dtype=np.int8) for _ in range(ACTION_POOL)]
+        for model in VALVE_MODELS
+    }
     for offset, batch in enumerate(batches.values()):
         batch.reset(seeds=seed + offset * lanes)
     next_check = None
@@ -141,10 +160,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000_000, help="total env-steps over both valve models")
     parser.add_argument("--lanes", type=int, default=256, help="lanes per batch")
-    parser.add_argument("--episode-steps", type=int, default=5, help="steps per episode (short, so resets are frequent)")
+    parser.add_argument(
+        "--episode-steps", type=int, default=5, help="steps per episode (short, so resets are frequent)"
+    )
     parser.add_argument("--warmup-resets", type=int, default=20_000, help="resets before the memory baseline is taken")
     parser.add_argument("--memory-resets", type=int, default=100_000, help="resets between memory checks")
-    parser.add_argument("--memory-limit-mb", type=float, default=5.0, help="allowed growth of resident memory after the warm-up [MB]")
+    parser.add_argument(
+        "--memory-limit-mb", type=float, default=5.0, help="allowed growth of resident memory after the warm-up [MB]"
+    )
     parser.add_argument("--seed", type=int, default=0)
     options = parser.parse_args(argv)
     report = soak(

@@ -48,7 +48,9 @@ SLOW_VALVE_RATE = 1e5
 STIFFER_BLADDER_MODULUS = 3e6  # [Pa] (top of the randomisation range; the thesis's value is lost)
 
 
-def ramp_valves(duration: float, start: float = RAMP_START, seconds: float = RAMP_SECONDS, control_dt: float = CONTROL_DT) -> np.ndarray:
+def ramp_valves(
+    duration: float, start: float = RAMP_START, seconds: float = RAMP_SECONDS, control_dt: float = CONTROL_DT
+) -> np.ndarray:
     """Valve sequence (T, 4): inlet of muscle 1 and exhaust of muscle 2 open for ``seconds``
     from ``start`` [s], everything closed otherwise (the ramp model then holds the pressures)."""
     steps = int(round(duration / control_dt))
@@ -106,7 +108,11 @@ def figure_open_loop(out: Path, duration: float) -> list[Path]:
     """Figs. 9 and 10: the steep ramp on the undamped ideal model and on the damped thesis model."""
     valves = ramp_valves(duration)
     cases = [
-        ("fig09_open_loop_ideal_undamped.png", _core.Rig(force_model="ideal", damping=0.0), "Ideal muscles (Eq. 1), no damping (Eq. 20)"),
+        (
+            "fig09_open_loop_ideal_undamped.png",
+            _core.Rig(force_model="ideal", damping=0.0),
+            "Ideal muscles (Eq. 1), no damping (Eq. 20)",
+        ),
         ("fig10_open_loop_thesis_damped.png", _core.Rig(), "Thesis muscles (Eq. 10), damping 0.8 N m s/rad"),
     ]
     paths = []
@@ -120,7 +126,13 @@ def figure_open_loop(out: Path, duration: float) -> list[Path]:
         left.set_title(f"Open loop: {title}")
         left.legend()
         left.grid(alpha=0.3)
-        _plot_pressures(right, response["time"], response["p1"], response["p2"], f"Steep ramp: valves open {RAMP_SECONDS * 1e3:.0f} ms")
+        _plot_pressures(
+            right,
+            response["time"],
+            response["p1"],
+            response["p2"],
+            f"Steep ramp: valves open {RAMP_SECONDS * 1e3:.0f} ms",
+        )
         paths.append(_save(figure, out / name))
     return paths
 
@@ -130,7 +142,10 @@ def figure_bang_bang(out: Path, cycles: int, seed: int = 0) -> list[Path]:
     cycle_seconds = 0.7 + 1.4 + 0.7
     cases = [
         ("default rig (valve ramps 1 MPa/s)", _core.Rig()),
-        (f"valve ramps {SLOW_VALVE_RATE / 1e6:g} MPa/s", _core.Rig(fill_rate=SLOW_VALVE_RATE, vent_rate=SLOW_VALVE_RATE)),
+        (
+            f"valve ramps {SLOW_VALVE_RATE / 1e6:g} MPa/s",
+            _core.Rig(fill_rate=SLOW_VALVE_RATE, vent_rate=SLOW_VALVE_RATE),
+        ),
     ]
     policy = BangBangPolicy(band=0.02)
     runs = []
@@ -141,18 +156,31 @@ def figure_bang_bang(out: Path, cycles: int, seed: int = 0) -> list[Path]:
 
     angle_figure, angle_axes = plt.subplots(len(runs), 1, figsize=(10, 3.6 * len(runs)), squeeze=False)
     pressure_figure, pressure_axes = plt.subplots(len(runs), 1, figsize=(10, 3.2 * len(runs)), squeeze=False)
-    for (label, rig, result), axis, pressure_axis in zip(runs, angle_axes[:, 0], pressure_axes[:, 0]):
+    for (label, rig, result), axis, pressure_axis in zip(runs, angle_axes[:, 0], pressure_axes[:, 0], strict=False):
         trace = result["trace"]
         _plot_tracking(axis, trace, "angle", "desired (Table 2 cycle)")
         axis.set_title(f"Apparatus (bang-bang) logic, band 0.02 rad, {label}: IAE {result['iae']:.2f} rad s")
         # Muscle 1's length is affine in the angle: show it on a second axis, as the thesis plots lengths.
         muscle = rig.muscle1
         base, slope = muscle.rest_length * (1 - rig.precontraction), rig.pulley_radius
-        length_axis = axis.secondary_yaxis("right", functions=(lambda a: (base - slope * a) * 100, lambda l: (base - l / 100) / slope))
+        length_axis = axis.secondary_yaxis(
+            "right",
+            # Defaults bind this iteration's base and slope (the axis calls them after the loop).
+            functions=(
+                lambda angle, base=base, slope=slope: (base - slope * angle) * 100,
+                lambda length, base=base, slope=slope: (base - length / 100) / slope,
+            ),
+        )
         length_axis.set_ylabel("muscle 1 length [cm]")
         axis.legend(loc="lower right", fontsize=8)
         axis.grid(alpha=0.3)
-        _plot_pressures(pressure_axis, trace["time"], trace["p1"], trace["p2"], f"Muscle pressures under the apparatus logic, {label}")
+        _plot_pressures(
+            pressure_axis,
+            trace["time"],
+            trace["p1"],
+            trace["p2"],
+            f"Muscle pressures under the apparatus logic, {label}",
+        )
     return [
         _save(angle_figure, out / "fig15_bang_bang_thesis_cycle.png"),
         _save(pressure_figure, out / "fig16_bang_bang_pressures.png"),
@@ -180,7 +208,9 @@ def figure_pid(out: Path, policy: PIDPolicy, step_seconds: float, seed: int = 0)
 
     figure, axis = plt.subplots(figsize=(9, 4.5))
     _plot_tracking(axis, trace, "angle (PID)", "desired")
-    axis.set_title(f"Two-PID control of a {PID_STEP} rad step: rise time {step['rise_time']:.2f} s, overshoot {step['overshoot_percent']:.0f} %")
+    axis.set_title(
+        f"Two-PID control of a {PID_STEP} rad step: rise time {step['rise_time']:.2f} s, overshoot {step['overshoot_percent']:.0f} %"
+    )
     settling = f"{step['settling_time']:.2f} s" if np.isfinite(step["settling_time"]) else "not within the run"
     axis.text(
         0.98,
@@ -199,8 +229,10 @@ def figure_pid(out: Path, policy: PIDPolicy, step_seconds: float, seed: int = 0)
 
     names = ["U1: inlet of muscle 1", "U2: exhaust of muscle 1", "U3: inlet of muscle 2", "U4: exhaust of muscle 2"]
     figure, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
-    for index, (axis, name) in enumerate(zip(axes, names)):
-        axis.fill_between(trace["time"], trace["valves"][:, index], step="pre", color="C1", alpha=0.25, label="valve open (PWM)")
+    for index, (axis, name) in enumerate(zip(axes, names, strict=False)):
+        axis.fill_between(
+            trace["time"], trace["valves"][:, index], step="pre", color="C1", alpha=0.25, label="valve open (PWM)"
+        )
         axis.plot(trace["time"], trace["duties"][:, index], color="C0", label="duty cycle")
         axis.set_ylim(-0.05, 1.05)
         axis.set_ylabel(f"U{index + 1} [duty]")
@@ -235,7 +267,11 @@ def parameter_studies() -> list[tuple[str, str, list[tuple[str, object]]]]:
     separates the radius's effect from the length's."""
     thesis = _core.Muscle()
     return [
-        ("fig22_longer_muscle.png", "25 cm muscle", [("thesis muscle (14 cm)", thesis), ("25 cm muscle", thesis.replace(rest_length=0.25))]),
+        (
+            "fig22_longer_muscle.png",
+            "25 cm muscle",
+            [("thesis muscle (14 cm)", thesis), ("25 cm muscle", thesis.replace(rest_length=0.25))],
+        ),
         (
             "fig23_larger_radius.png",
             "2 cm radius, 10 cm length",
@@ -275,7 +311,9 @@ def figure_parameter_studies(out: Path, duration: float) -> list[Path]:
         left.grid(alpha=0.3)
         # The ramp valve model sets the pressures independently of the muscle, so every case
         # shares this input.
-        _plot_pressures(right, response["time"], response["p1"], response["p2"], "Pressure input (same for every muscle)")
+        _plot_pressures(
+            right, response["time"], response["p1"], response["p2"], "Pressure input (same for every muscle)"
+        )
         figure.text(0.5, 0.005, held, ha="center", fontsize=8)
         paths.append(_save(figure, out / name, rect=(0, 0.04, 1, 1)))
     return paths
@@ -288,7 +326,9 @@ def _pid_policy(gains_path: str | None, quick: bool, out: Path) -> PIDPolicy:
     else:
         size = dict(population=8, iterations=5) if quick else dict(population=32, iterations=40)
         result = tune_pid(**size)
-        print(f"tuned PID in {result.elapsed_seconds:.1f} s: IAE {result.iae_initial:.3f} -> {result.iae_tuned:.3f} rad s")
+        print(
+            f"tuned PID in {result.elapsed_seconds:.1f} s: IAE {result.iae_initial:.3f} -> {result.iae_tuned:.3f} rad s"
+        )
         policy = result.policy()
     policy.gains.to_json(out / "pid_gains.json")
     return policy

@@ -1,6 +1,7 @@
 """Type stubs for the Rust extension ``mckibben_env._core`` (see docs/CORE_API.md)."""
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -106,7 +107,12 @@ class Noise(_Parameters):
     angle_quantum: float
     pressure_quantum: float
     def __init__(
-        self, *, angle_noise: float = 0.003, pressure_noise: float = 2e3, angle_quantum: float = 0.0, pressure_quantum: float = 0.0
+        self,
+        *,
+        angle_noise: float = 0.003,
+        pressure_noise: float = 2e3,
+        angle_quantum: float = 0.0,
+        pressure_quantum: float = 0.0,
     ) -> None: ...
     @staticmethod
     def off() -> Noise: ...
@@ -188,7 +194,9 @@ class BatchCore:
         action_mode: str = "multibinary",
         autoreset_mode: str = "next_step",
     ) -> None: ...
-    def reset(self, seeds: int | Sequence[int | None] | None = None, mask: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.float32]: ...
+    def reset(
+        self, seeds: int | Sequence[int | None] | None = None, mask: npt.NDArray[np.bool_] | None = None
+    ) -> npt.NDArray[np.float32]: ...
     def step(
         self, actions: npt.ArrayLike
     ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]: ...
@@ -205,7 +213,9 @@ class BatchCore:
 
 class BangBangCore:
     def __init__(self, num_envs: int, band: float = 0.02) -> None: ...
-    def act(self, measured_angle: npt.NDArray[np.float64], target: npt.NDArray[np.float64]) -> npt.NDArray[np.uint8]: ...
+    def act(
+        self, measured_angle: npt.NDArray[np.float64], target: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.uint8]: ...
     def reset(self, mask: npt.NDArray[np.bool_] | None = None) -> None: ...
     band: float
     num_envs: int
@@ -222,12 +232,18 @@ class PidCore:
         integral_limit: float = 1.0,
         dead_band: float = 0.0,
     ) -> None: ...
-    def act(self, measured_angle: npt.NDArray[np.float64], target: npt.NDArray[np.float64]) -> npt.NDArray[np.uint8]: ...
+    def act(
+        self, measured_angle: npt.NDArray[np.float64], target: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.uint8]: ...
     def duties(self) -> npt.NDArray[np.float64]: ...
     def reset(self, mask: npt.NDArray[np.bool_] | None = None) -> None: ...
     gains: npt.NDArray[np.float64]
     num_envs: int
 
 def replay_pressures(
-    rig: Rig, time: npt.NDArray[np.float64], p1: npt.NDArray[np.float64], p2: npt.NDArray[np.float64], substep: float = 0.001
+    rig: Rig,
+    time: npt.NDArray[np.float64],
+    p1: npt.NDArray[np.float64],
+    p2: npt.NDArray[np.float64],
+    substep: float = 0.001,
 ) -> dict[str, npt.NDArray[np.float64]]: ...

@@ -71,7 +71,7 @@ class PIDGains:
     kd_b: float = 0.1
 
     def __post_init__(self):
-        for name, value in zip(GAIN_NAMES, self.as_array()):
+        for name, value in zip(GAIN_NAMES, self.as_array(), strict=False):
             if not np.isfinite(value) or value < 0:
                 raise _core.ParameterError(f"PIDGains.{name} = {value} is invalid: must be finite and >= 0")
 
@@ -85,7 +85,7 @@ class PIDGains:
         values = np.asarray(values, dtype=np.float64).reshape(-1)
         if values.shape != (6,):
             raise _core.ParameterError(f"gains has {values.size} entries; must be 6 {list(GAIN_NAMES)}")
-        return cls(**{name: float(value) for name, value in zip(GAIN_NAMES, values)})
+        return cls(**{name: float(value) for name, value in zip(GAIN_NAMES, values, strict=False)})
 
     def to_json(self, path) -> None:
         """Writes the gains to ``path`` as a JSON object keyed by gain name."""
@@ -96,7 +96,9 @@ class PIDGains:
         """Reads gains written by ``to_json``; unknown or missing keys are errors."""
         fields = json.loads(Path(path).read_text())
         if set(fields) != set(GAIN_NAMES):
-            raise _core.ParameterError(f"{path}: gains JSON must have exactly the keys {list(GAIN_NAMES)}; got {sorted(fields)}")
+            raise _core.ParameterError(
+                f"{path}: gains JSON must have exactly the keys {list(GAIN_NAMES)}; got {sorted(fields)}"
+            )
         return cls(**{name: float(fields[name]) for name in GAIN_NAMES})
 
 
@@ -385,7 +387,9 @@ def cma_es(objective, initial, step_size, population, iterations, lower, upper, 
         mean_step = weights @ selected
         mean = mean + sigma * mean_step
         inverse_root = basis @ np.diag(1 / scales) @ basis.T
-        path_sigma = (1 - c_sigma) * path_sigma + np.sqrt(c_sigma * (2 - c_sigma) * mu_effective) * inverse_root @ mean_step
+        path_sigma = (1 - c_sigma) * path_sigma + np.sqrt(
+            c_sigma * (2 - c_sigma) * mu_effective
+        ) * inverse_root @ mean_step
         # Stall the rank-one update while the step-size path is unusually long (hsig).
         path_norm = np.linalg.norm(path_sigma) / np.sqrt(1 - (1 - c_sigma) ** (2 * (generation + 1)))
         stalled = path_norm / expected_norm >= 1.4 + 2 / (dimension + 1)
@@ -437,12 +441,14 @@ def nelder_mead(objective, initial, step_size, iterations, lower, upper):
         centroid = simplex[:-1].mean(axis=0)
         worst = simplex[-1]
         trials = np.clip(
-            np.vstack([
-                centroid + (centroid - worst),  # reflection
-                centroid + 2.0 * (centroid - worst),  # expansion
-                centroid + 0.5 * (centroid - worst),  # outside contraction
-                centroid - 0.5 * (centroid - worst),  # inside contraction
-            ]),
+            np.vstack(
+                [
+                    centroid + (centroid - worst),  # reflection
+                    centroid + 2.0 * (centroid - worst),  # expansion
+                    centroid + 0.5 * (centroid - worst),  # outside contraction
+                    centroid - 0.5 * (centroid - worst),  # inside contraction
+                ]
+            ),
             lower,
             upper,
         )
@@ -646,7 +652,9 @@ def tune_pid(
     iae_initial = float(episode_iae(initial.as_array()[None, :], env_kwargs, seeds, pid_settings)[0])
     if method == "cma":
         rng = np.random.default_rng(seed)
-        best, best_cost, history, evaluations = cma_es(objective, start, step_size, population, iterations, lower, upper, rng)
+        best, best_cost, history, evaluations = cma_es(
+            objective, start, step_size, population, iterations, lower, upper, rng
+        )
     else:
         best, best_cost, history, evaluations = nelder_mead(objective, start, step_size, iterations, lower, upper)
     gains, periods = decode(best[None, :])

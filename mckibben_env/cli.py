@@ -61,38 +61,144 @@ def _non_negative_int(text: str) -> int:
 
 
 def _add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--rigs", type=_non_negative_int, default=DEFAULT_RIG_COUNT, help="held-out randomised rigs (seeds 10_000_000 + i; default %(default)s)")
-    parser.add_argument("--episodes", type=_positive_int, default=DEFAULT_NOMINAL_EPISODES, help="nominal-rig episodes, one per sensor-noise seed (default %(default)s)")
-    parser.add_argument("--valve-model", choices=("ramp", "orifice"), default=None, help="valve model (default: the trained policy's, else ramp)")
+    parser.add_argument(
+        "--rigs",
+        type=_non_negative_int,
+        default=DEFAULT_RIG_COUNT,
+        help="held-out randomised rigs (seeds 10_000_000 + i; default %(default)s)",
+    )
+    parser.add_argument(
+        "--episodes",
+        type=_positive_int,
+        default=DEFAULT_NOMINAL_EPISODES,
+        help="nominal-rig episodes, one per sensor-noise seed (default %(default)s)",
+    )
+    parser.add_argument(
+        "--valve-model",
+        choices=("ramp", "orifice"),
+        default=None,
+        help="valve model (default: the trained policy's, else ramp)",
+    )
 
 
-def _add_training_arguments(parser: argparse.ArgumentParser, default_timesteps: int, default_minutes: float | None) -> None:
+def _add_training_arguments(
+    parser: argparse.ArgumentParser, default_timesteps: int, default_minutes: float | None
+) -> None:
     from mckibben_env.train import DEFAULT_ENV, DEFAULT_PPO, DEFAULT_REWARD_WEIGHTS, TrainSettings
 
     defaults = TrainSettings()
     group = parser.add_argument_group("training")
-    group.add_argument("--timesteps", type=_positive_int, default=default_timesteps, help="env steps to train for (default %(default)s)")
-    group.add_argument("--max-minutes", type=float, default=default_minutes, help="wall-time limit of the training [min] (default %(default)s)")
-    group.add_argument("--num-envs", type=_positive_int, default=defaults.num_envs, help="lanes of the native batch env (default %(default)s)")
-    group.add_argument("--seed", type=int, default=defaults.seed, help="seed of the env lanes and of PPO (default %(default)s)")
-    group.add_argument("--randomize", action=argparse.BooleanOptionalAction, default=DEFAULT_ENV["randomize"], help="draw a random rig every training episode (default on)")
-    group.add_argument("--target", default=DEFAULT_ENV["target"], help="training target (default %(default)s; keep 'steps' for evaluation)")
-    group.add_argument("--valve-model", choices=("ramp", "orifice"), default=DEFAULT_ENV["valve_model"], help="valve model (default %(default)s)")
-    group.add_argument("--action-mode", choices=("multibinary", "discrete"), default=DEFAULT_ENV["action_mode"], help="four valve bits or one of 16 combinations (default %(default)s)")
-    group.add_argument("--preview-steps", type=_non_negative_int, default=DEFAULT_ENV["preview_steps"], help="future targets in the observation (default %(default)s)")
+    group.add_argument(
+        "--timesteps",
+        type=_positive_int,
+        default=default_timesteps,
+        help="env steps to train for (default %(default)s)",
+    )
+    group.add_argument(
+        "--max-minutes",
+        type=float,
+        default=default_minutes,
+        help="wall-time limit of the training [min] (default %(default)s)",
+    )
+    group.add_argument(
+        "--num-envs",
+        type=_positive_int,
+        default=defaults.num_envs,
+        help="lanes of the native batch env (default %(default)s)",
+    )
+    group.add_argument(
+        "--seed", type=int, default=defaults.seed, help="seed of the env lanes and of PPO (default %(default)s)"
+    )
+    group.add_argument(
+        "--randomize",
+        action=argparse.BooleanOptionalAction,
+        default=DEFAULT_ENV["randomize"],
+        help="draw a random rig every training episode (default on)",
+    )
+    group.add_argument(
+        "--target",
+        default=DEFAULT_ENV["target"],
+        help="training target (default %(default)s; keep 'steps' for evaluation)",
+    )
+    group.add_argument(
+        "--valve-model",
+        choices=("ramp", "orifice"),
+        default=DEFAULT_ENV["valve_model"],
+        help="valve model (default %(default)s)",
+    )
+    group.add_argument(
+        "--action-mode",
+        choices=("multibinary", "discrete"),
+        default=DEFAULT_ENV["action_mode"],
+        help="four valve bits or one of 16 combinations (default %(default)s)",
+    )
+    group.add_argument(
+        "--preview-steps",
+        type=_non_negative_int,
+        default=DEFAULT_ENV["preview_steps"],
+        help="future targets in the observation (default %(default)s)",
+    )
     weights = DEFAULT_REWARD_WEIGHTS
-    group.add_argument("--tracking-weight", type=float, default=weights["tracking"], help="reward weight of |error| / stop angle (default %(default)s)")
-    group.add_argument("--air-weight", type=float, default=weights["air"], help="reward weight per standard litre of air, per nominal muscle volume when randomised (default %(default)s)")
-    group.add_argument("--switch-weight", type=float, default=weights["switch"], help="reward weight per valve switch (default %(default)s)")
-    group.add_argument("--learning-rate", type=float, default=DEFAULT_PPO["learning_rate"], help="PPO learning rate (default %(default)s)")
-    group.add_argument("--n-steps", type=_positive_int, default=DEFAULT_PPO["n_steps"], help="PPO rollout length per lane (default %(default)s)")
-    group.add_argument("--batch-size", type=_positive_int, default=DEFAULT_PPO["batch_size"], help="PPO minibatch (default %(default)s)")
-    group.add_argument("--n-epochs", type=_positive_int, default=DEFAULT_PPO["n_epochs"], help="PPO epochs per rollout (default %(default)s)")
+    group.add_argument(
+        "--tracking-weight",
+        type=float,
+        default=weights["tracking"],
+        help="reward weight of |error| / stop angle (default %(default)s)",
+    )
+    group.add_argument(
+        "--air-weight",
+        type=float,
+        default=weights["air"],
+        help="reward weight per standard litre of air, per nominal muscle volume when randomised (default %(default)s)",
+    )
+    group.add_argument(
+        "--switch-weight",
+        type=float,
+        default=weights["switch"],
+        help="reward weight per valve switch (default %(default)s)",
+    )
+    group.add_argument(
+        "--learning-rate",
+        type=float,
+        default=DEFAULT_PPO["learning_rate"],
+        help="PPO learning rate (default %(default)s)",
+    )
+    group.add_argument(
+        "--n-steps",
+        type=_positive_int,
+        default=DEFAULT_PPO["n_steps"],
+        help="PPO rollout length per lane (default %(default)s)",
+    )
+    group.add_argument(
+        "--batch-size",
+        type=_positive_int,
+        default=DEFAULT_PPO["batch_size"],
+        help="PPO minibatch (default %(default)s)",
+    )
+    group.add_argument(
+        "--n-epochs",
+        type=_positive_int,
+        default=DEFAULT_PPO["n_epochs"],
+        help="PPO epochs per rollout (default %(default)s)",
+    )
     group.add_argument("--gamma", type=float, default=DEFAULT_PPO["gamma"], help="discount (default %(default)s)")
-    group.add_argument("--ent-coef", type=float, default=DEFAULT_PPO["ent_coef"], help="entropy bonus (default %(default)s)")
-    group.add_argument("--net-arch", default=",".join(str(size) for size in DEFAULT_PPO["net_arch"]), help="hidden layer sizes (default %(default)s)")
-    group.add_argument("--checkpoint-timesteps", type=_positive_int, default=defaults.checkpoint_timesteps, help="env steps between checkpoints (default %(default)s)")
-    group.add_argument("--threads", type=_positive_int, default=defaults.torch_threads, help="torch threads (default %(default)s)")
+    group.add_argument(
+        "--ent-coef", type=float, default=DEFAULT_PPO["ent_coef"], help="entropy bonus (default %(default)s)"
+    )
+    group.add_argument(
+        "--net-arch",
+        default=",".join(str(size) for size in DEFAULT_PPO["net_arch"]),
+        help="hidden layer sizes (default %(default)s)",
+    )
+    group.add_argument(
+        "--checkpoint-timesteps",
+        type=_positive_int,
+        default=defaults.checkpoint_timesteps,
+        help="env steps between checkpoints (default %(default)s)",
+    )
+    group.add_argument(
+        "--threads", type=_positive_int, default=defaults.torch_threads, help="torch threads (default %(default)s)"
+    )
 
 
 def _training_settings(arguments):
@@ -128,13 +234,26 @@ def _training_settings(arguments):
 
 def _add_tuning_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("PID tuning")
-    group.add_argument("--tune-seeds", type=int, nargs="+", default=[0, 1, 2, 3], help="env (noise) seeds of the tuning episodes (default %(default)s)")
+    group.add_argument(
+        "--tune-seeds",
+        type=int,
+        nargs="+",
+        default=[0, 1, 2, 3],
+        help="env (noise) seeds of the tuning episodes (default %(default)s)",
+    )
     # Measured (4 seeds): 32 x 60 without the PWM period gives IAE 0.63 rad s and 0.30 std L
     # on the evaluation seeds; 64 x 100 with it 0.565 rad s and 0.18 std L (period 20 steps),
     # in about 30 s. The comparison deserves the stronger PID.
-    group.add_argument("--population", type=_positive_int, default=64, help="CMA-ES candidates per generation (default %(default)s)")
+    group.add_argument(
+        "--population", type=_positive_int, default=64, help="CMA-ES candidates per generation (default %(default)s)"
+    )
     group.add_argument("--iterations", type=_positive_int, default=100, help="CMA-ES generations (default %(default)s)")
-    group.add_argument("--tune-modulation", action=argparse.BooleanOptionalAction, default=True, help="also tune the PWM period (default on)")
+    group.add_argument(
+        "--tune-modulation",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also tune the PWM period (default on)",
+    )
 
 
 def _tune_and_save(arguments, path: Path, valve_model: str = "ramp"):
@@ -154,18 +273,27 @@ def _tune_and_save(arguments, path: Path, valve_model: str = "ramp"):
     }
     from tqdm import tqdm
 
-    print(f"tuning the PID (CMA-ES, {arguments.population} x {arguments.iterations} candidates, {len(arguments.tune_seeds)} seeds each) ...", flush=True)
+    print(
+        f"tuning the PID (CMA-ES, {arguments.population} x {arguments.iterations} candidates, {len(arguments.tune_seeds)} seeds each) ...",
+        flush=True,
+    )
     quiet = getattr(arguments, "no_progress", False)
-    with tqdm(total=arguments.population * arguments.iterations, desc="tuning the PID", unit="candidate", disable=quiet) as bar:
+    with tqdm(
+        total=arguments.population * arguments.iterations, desc="tuning the PID", unit="candidate", disable=quiet
+    ) as bar:
         tuning = tune_pid(**settings, progress=bar.update)
     save_pid(path, tuning, tuning_settings={**settings, "rig": "nominal Rig()"})
-    print(f"PID IAE on its tuning episodes: {tuning.iae_initial:.3f} -> {tuning.iae_tuned:.3f} rad s ({tuning.elapsed_seconds:.1f} s); gains in {path}")
+    print(
+        f"PID IAE on its tuning episodes: {tuning.iae_initial:.3f} -> {tuning.iae_tuned:.3f} rad s ({tuning.elapsed_seconds:.1f} s); gains in {path}"
+    )
     return tuning
 
 
 def _print_training(summary) -> None:
     limit = " (stopped by the time limit)" if summary.stopped_by_time_limit else ""
-    print(f"trained {summary.timesteps} steps in {summary.wall_seconds:.1f} s ({summary.steps_per_second:.0f} steps/s){limit}; run folder {summary.run_dir}")
+    print(
+        f"trained {summary.timesteps} steps in {summary.wall_seconds:.1f} s ({summary.steps_per_second:.0f} steps/s){limit}; run folder {summary.run_dir}"
+    )
 
 
 def _write_comparison(out: Path, evaluations, rig_count: int, extra: dict | None = None) -> str:
@@ -185,7 +313,9 @@ def _write_comparison(out: Path, evaluations, rig_count: int, extra: dict | None
     compare.write_rows_csv(out / "comparison.csv", rows)
     compare.write_rows_csv(out / "episodes.csv", compare.episode_rows(evaluations))
     rigsets.save_rigs(out / "rigs.json", rig_count)
-    (out / "summary.json").write_text(json.dumps({"summary": rows, "headline": ratios, **(extra or {})}, indent=2) + "\n")
+    (out / "summary.json").write_text(
+        json.dumps({"summary": rows, "headline": ratios, **(extra or {})}, indent=2) + "\n"
+    )
     compare.plot_tracking(out / "tracking_steps.png", evaluations)
     if rig_count > 0:
         compare.plot_error_distribution(out / "error_distribution.png", evaluations)
@@ -229,11 +359,15 @@ def _evaluate_contenders(contenders, arguments):
     evaluations = []
     for name, policy, env_kwargs in tqdm(contenders, desc="evaluating", unit="controller"):
         evaluations.append(
-            compare.evaluate_policy(name, policy, env_kwargs, nominal_seeds=held_out_seeds(arguments.episodes), rig_count=arguments.rigs)
+            compare.evaluate_policy(
+                name, policy, env_kwargs, nominal_seeds=held_out_seeds(arguments.episodes), rig_count=arguments.rigs
+            )
         )
         if name == "pid" and getattr(arguments, "retune_pid", False) and arguments.rigs > 0:
             progress = lambda pairs: tqdm(pairs, desc="re-tuning the PID per rig", unit="rig")  # noqa: E731
-            evaluations.append(compare.evaluate_retuned_pid(evaluations[-1], policy, env_kwargs, arguments.rigs, progress))
+            evaluations.append(
+                compare.evaluate_retuned_pid(evaluations[-1], policy, env_kwargs, arguments.rigs, progress)
+            )
     return evaluations
 
 
@@ -294,25 +428,45 @@ def command_simulate(arguments) -> int:
     out.mkdir(parents=True, exist_ok=True)
     rig = _core.Rig.from_dict(json.loads(Path(arguments.rig).read_text())) if arguments.rig else None
     if arguments.replay is not None:
-        result = replay.replay_recording(replay.read_recording(arguments.replay), rig=rig, sample_period=arguments.sample_period)
+        result = replay.replay_recording(
+            replay.read_recording(arguments.replay), rig=rig, sample_period=arguments.sample_period
+        )
         replay.write_replay_csv(out / "replay.csv", result)
         replay.plot_replay(out / "replay.png", result)
         summary = result.summary()
         (out / "replay.json").write_text(json.dumps(summary, indent=2) + "\n")
         if "max_error_percent" in summary:
-            print(f"replayed {summary['samples']} samples ({summary['duration_s']:.2f} s): error max {summary['max_error_percent']:.3f}%, RMS {summary['rms_error_percent']:.3f}% of muscle length (thesis: within 5%)")
+            print(
+                f"replayed {summary['samples']} samples ({summary['duration_s']:.2f} s): error max {summary['max_error_percent']:.3f}%, RMS {summary['rms_error_percent']:.3f}% of muscle length (thesis: within 5%)"
+            )
         else:
-            print(f"replayed {summary['samples']} samples ({summary['duration_s']:.2f} s); the file has no measured angle or length to compare with")
+            print(
+                f"replayed {summary['samples']} samples ({summary['duration_s']:.2f} s); the file has no measured angle or length to compare with"
+            )
         print(f"written to {out}")
         return 0
     if arguments.valves is not None:
         valves, title = replay.read_valve_sequence(arguments.valves), str(arguments.valves)
     else:
-        valves, title = replay.valve_pattern(arguments.pattern, seconds=arguments.seconds, control_dt=arguments.control_dt, seed=arguments.seed), f"pattern {arguments.pattern!r}"
-    trace = replay.simulate_valves(valves, rig=rig, valve_model=arguments.valve_model, noise=arguments.noise, control_dt=arguments.control_dt, seed=arguments.seed)
+        valves, title = (
+            replay.valve_pattern(
+                arguments.pattern, seconds=arguments.seconds, control_dt=arguments.control_dt, seed=arguments.seed
+            ),
+            f"pattern {arguments.pattern!r}",
+        )
+    trace = replay.simulate_valves(
+        valves,
+        rig=rig,
+        valve_model=arguments.valve_model,
+        noise=arguments.noise,
+        control_dt=arguments.control_dt,
+        seed=arguments.seed,
+    )
     replay.write_trace_csv(out / "simulation.csv", trace)
     replay.plot_trace(out / "simulation.png", trace, title=title)
-    print(f"simulated {len(valves)} control steps ({trace['time'][-1]:.2f} s) of {title}: final angle {trace['theta'][-1]:.3f} rad, air {trace['air_used'][-1]:.3f} std L")
+    print(
+        f"simulated {len(valves)} control steps ({trace['time'][-1]:.2f} s) of {title}: final angle {trace['theta'][-1]:.3f} rad, air {trace['air_used'][-1]:.3f} std L"
+    )
     print(f"written to {out}")
     return 0
 
@@ -325,7 +479,10 @@ def command_main(arguments) -> int:
     out = Path(arguments.out)
     out.mkdir(parents=True, exist_ok=True)
     settings = _training_settings(arguments)
-    print(f"[1/3] training PPO: up to {settings.timesteps} steps or {settings.max_seconds or float('inf'):.0f} s on {settings.num_envs} lanes", flush=True)
+    print(
+        f"[1/3] training PPO: up to {settings.timesteps} steps or {settings.max_seconds or float('inf'):.0f} s on {settings.num_envs} lanes",
+        flush=True,
+    )
     training = train(settings, out / "ppo", progress=not arguments.no_progress)
     _print_training(training)
     print("[2/3] tuning the PID on the nominal rig's 'steps' target", flush=True)
@@ -333,10 +490,18 @@ def command_main(arguments) -> int:
     print(f"[3/3] comparing on the nominal rig and {arguments.rigs} held-out rigs", flush=True)
     contenders = _contenders(out / "ppo", out / "pid.json", True, None)
     evaluations = _evaluate_contenders(contenders, arguments)
-    extra = {"training": {"timesteps": training.timesteps, "wall_seconds": training.wall_seconds, "steps_per_second": training.steps_per_second}}
+    extra = {
+        "training": {
+            "timesteps": training.timesteps,
+            "wall_seconds": training.wall_seconds,
+            "steps_per_second": training.steps_per_second,
+        }
+    }
     markdown = _write_comparison(out, evaluations, arguments.rigs, extra)
     print(markdown)
-    print(f"PPO: {training.timesteps} steps in {training.wall_seconds:.0f} s. Whole job {time.perf_counter() - started:.0f} s; results in {out}")
+    print(
+        f"PPO: {training.timesteps} steps in {training.wall_seconds:.0f} s. Whole job {time.perf_counter() - started:.0f} s; results in {out}"
+    )
     return 0
 
 
@@ -345,32 +510,66 @@ def command_main(arguments) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="mckibben", description="McKibben muscle pair: train PPO, tune PID, evaluate, compare, simulate.")
+    parser = argparse.ArgumentParser(
+        prog="mckibben", description="McKibben muscle pair: train PPO, tune PID, evaluate, compare, simulate."
+    )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    main = commands.add_parser("main", help="the whole job: train PPO (5 min), tune the PID, compare all three", description=command_main.__doc__)
+    main = commands.add_parser(
+        "main",
+        help="the whole job: train PPO (5 min), tune the PID, compare all three",
+        description=command_main.__doc__,
+    )
     main.add_argument("--out", default="results/main", help="results folder (default %(default)s)")
     main.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_training_arguments(main, default_timesteps=50_000_000, default_minutes=5.0)
     _add_tuning_arguments(main)
-    main.add_argument("--rigs", type=_non_negative_int, default=DEFAULT_RIG_COUNT, help="held-out randomised rigs (default %(default)s)")
-    main.add_argument("--episodes", type=_positive_int, default=DEFAULT_NOMINAL_EPISODES, help="nominal-rig episodes (default %(default)s)")
-    main.add_argument("--retune-pid", action="store_true", help="also re-tune the PID on every held-out rig (an upper bound for classical control; a few seconds per rig)")
+    main.add_argument(
+        "--rigs",
+        type=_non_negative_int,
+        default=DEFAULT_RIG_COUNT,
+        help="held-out randomised rigs (default %(default)s)",
+    )
+    main.add_argument(
+        "--episodes",
+        type=_positive_int,
+        default=DEFAULT_NOMINAL_EPISODES,
+        help="nominal-rig episodes (default %(default)s)",
+    )
+    main.add_argument(
+        "--retune-pid",
+        action="store_true",
+        help="also re-tune the PID on every held-out rig (an upper bound for classical control; a few seconds per rig)",
+    )
     main.set_defaults(handler=command_main)
 
-    train = commands.add_parser("train", help="train PPO into a run folder", description="Train PPO on the native batch env (VecNormalize, checkpoints, TensorBoard).")
+    train = commands.add_parser(
+        "train",
+        help="train PPO into a run folder",
+        description="Train PPO on the native batch env (VecNormalize, checkpoints, TensorBoard).",
+    )
     train.add_argument("--out", default="runs/ppo", help="run folder (default %(default)s)")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_training_arguments(train, default_timesteps=2_000_000, default_minutes=None)
     train.set_defaults(handler=command_train)
 
-    tune = commands.add_parser("tune-pid", help="optimise the PID gains (least IAE on 'steps')", description="Tune the two PIDs' gains by CMA-ES on the nominal rig's 'steps' target.")
+    tune = commands.add_parser(
+        "tune-pid",
+        help="optimise the PID gains (least IAE on 'steps')",
+        description="Tune the two PIDs' gains by CMA-ES on the nominal rig's 'steps' target.",
+    )
     tune.add_argument("--out", default="results/pid.json", help="gains JSON (default %(default)s)")
-    tune.add_argument("--valve-model", choices=("ramp", "orifice"), default="ramp", help="valve model (default %(default)s)")
+    tune.add_argument(
+        "--valve-model", choices=("ramp", "orifice"), default="ramp", help="valve model (default %(default)s)"
+    )
     _add_tuning_arguments(tune)
     tune.set_defaults(handler=command_tune_pid)
 
-    evaluate = commands.add_parser("evaluate", help="evaluate one controller on the nominal and held-out rigs", description="Evaluate a controller on the 'steps' target: nominal rig and held-out rigs.")
+    evaluate = commands.add_parser(
+        "evaluate",
+        help="evaluate one controller on the nominal and held-out rigs",
+        description="Evaluate a controller on the 'steps' target: nominal rig and held-out rigs.",
+    )
     which = evaluate.add_mutually_exclusive_group(required=True)
     which.add_argument("--policy", metavar="RUN_DIR", help="a training run folder")
     which.add_argument("--pid", metavar="GAINS_JSON", help="a tune-pid gains file")
@@ -379,26 +578,60 @@ def build_parser() -> argparse.ArgumentParser:
     _add_evaluation_arguments(evaluate)
     evaluate.set_defaults(handler=command_evaluate)
 
-    compare = commands.add_parser("compare", help="PPO vs optimised PID vs bang-bang: tables and plots", description="Compare PPO, the optimised PID and bang-bang side by side.")
+    compare = commands.add_parser(
+        "compare",
+        help="PPO vs optimised PID vs bang-bang: tables and plots",
+        description="Compare PPO, the optimised PID and bang-bang side by side.",
+    )
     compare.add_argument("--policy", metavar="RUN_DIR", required=True, help="a training run folder")
     compare.add_argument("--pid", metavar="GAINS_JSON", help="a tune-pid gains file (default: tune one now)")
     compare.add_argument("--out", default="results/compare", help="results folder (default %(default)s)")
     _add_evaluation_arguments(compare)
-    compare.add_argument("--retune-pid", action="store_true", help="also re-tune the PID on every held-out rig (an upper bound for classical control)")
+    compare.add_argument(
+        "--retune-pid",
+        action="store_true",
+        help="also re-tune the PID on every held-out rig (an upper bound for classical control)",
+    )
     _add_tuning_arguments(compare)
     compare.set_defaults(handler=command_compare)
 
-    simulate = commands.add_parser("simulate", help="open-loop valve sequences, or replay recorded pressures", description="Open-loop simulation of a valve sequence (CSV or named pattern), or --replay of recorded pressures.")
+    simulate = commands.add_parser(
+        "simulate",
+        help="open-loop valve sequences, or replay recorded pressures",
+        description="Open-loop simulation of a valve sequence (CSV or named pattern), or --replay of recorded pressures.",
+    )
     source = simulate.add_mutually_exclusive_group()
-    source.add_argument("--replay", metavar="CSV", help="recorded pressures: columns time [s], p1, p2 [Pa] (or p1_kpa, p2_kpa), optional theta [rad] or length [m]")
-    source.add_argument("--valves", metavar="CSV", help="valve states per control step: columns inlet1, exhaust1, inlet2, exhaust2")
-    source.add_argument("--pattern", choices=("steps", "square", "random"), default="steps", help="a named valve pattern (default %(default)s)")
-    simulate.add_argument("--seconds", type=float, default=6.0, help="length of a named pattern [s] (default %(default)s)")
+    source.add_argument(
+        "--replay",
+        metavar="CSV",
+        help="recorded pressures: columns time [s], p1, p2 [Pa] (or p1_kpa, p2_kpa), optional theta [rad] or length [m]",
+    )
+    source.add_argument(
+        "--valves", metavar="CSV", help="valve states per control step: columns inlet1, exhaust1, inlet2, exhaust2"
+    )
+    source.add_argument(
+        "--pattern",
+        choices=("steps", "square", "random"),
+        default="steps",
+        help="a named valve pattern (default %(default)s)",
+    )
+    simulate.add_argument(
+        "--seconds", type=float, default=6.0, help="length of a named pattern [s] (default %(default)s)"
+    )
     simulate.add_argument("--rig", metavar="RIG_JSON", help="a rig as Rig.to_dict() JSON (default the nominal rig)")
-    simulate.add_argument("--valve-model", choices=("ramp", "orifice"), default="ramp", help="valve model (default %(default)s)")
-    simulate.add_argument("--noise", action=argparse.BooleanOptionalAction, default=False, help="sensor noise on the measured columns (default off)")
+    simulate.add_argument(
+        "--valve-model", choices=("ramp", "orifice"), default="ramp", help="valve model (default %(default)s)"
+    )
+    simulate.add_argument(
+        "--noise",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="sensor noise on the measured columns (default off)",
+    )
     simulate.add_argument("--control-dt", type=float, default=0.01, help="valve period [s] (default %(default)s)")
-    simulate.add_argument("--sample-period", type=float, default=0.001, help="replay output rate [s] (default %(default)s)")
+    simulate.add_argument(
+        "--sample-period", type=float, default=0.001, help="replay output rate [s] (default %(default)s)"
+    )
     simulate.add_argument("--seed", type=int, default=0, help="noise / random-pattern seed (default %(default)s)")
     simulate.add_argument("--out", default="results/simulate", help="results folder (default %(default)s)")
     simulate.set_defaults(handler=command_simulate)

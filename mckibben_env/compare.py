@@ -40,7 +40,12 @@ METRICS = (
 )
 CONDITIONS = ("nominal", "held_out")
 CONDITION_TITLES = {"nominal": "nominal rig", "held_out": "held-out rigs"}
-POLICY_TITLES = {"ppo": "PPO", "pid": "PID (optimised)", "pid_retuned": "PID re-tuned per rig", "bang_bang": "bang-bang"}
+POLICY_TITLES = {
+    "ppo": "PPO",
+    "pid": "PID (optimised)",
+    "pid_retuned": "PID re-tuned per rig",
+    "bang_bang": "bang-bang",
+}
 # CMA-ES budget of each per-rig re-tuning, warm-started from the nominal PID's gains.
 RETUNE_POPULATION = 24
 RETUNE_ITERATIONS = 30
@@ -55,7 +60,16 @@ def evaluation_env_kwargs(env_settings: dict | None = None) -> dict:
     layout, without its targets, episode length, rig or randomisation."""
     settings = {name: value for name, value in (env_settings or {}).items() if name not in _EPISODE_SETTINGS}
     arguments = core_arguments(**settings)
-    for name in ("target", "target_kwargs", "target_array", "episode_steps", "randomization", "rig", "action_mode", "reward_weights"):
+    for name in (
+        "target",
+        "target_kwargs",
+        "target_array",
+        "episode_steps",
+        "randomization",
+        "rig",
+        "action_mode",
+        "reward_weights",
+    ):
         arguments.pop(name)
     return arguments
 
@@ -68,7 +82,7 @@ def save_pid(path, tuning, tuning_settings: dict | None = None) -> None:
     """Writes a ``tune_pid`` result: gains, the other PID settings, its IAE numbers and how it
     was tuned (``tuning_settings``), as one JSON object that ``load_pid`` reads."""
     document = {
-        "gains": {name: float(value) for name, value in zip(GAIN_NAMES, tuning.gains.as_array())},
+        "gains": {name: float(value) for name, value in zip(GAIN_NAMES, tuning.gains.as_array(), strict=False)},
         "settings": tuning.pid_settings,
         "metrics": {
             "iae_initial": tuning.iae_initial,
@@ -109,7 +123,15 @@ class Evaluation:
         return self.nominal if condition == "nominal" else self.held_out
 
 
-def evaluate_policy(name: str, policy, env_kwargs: dict | None = None, nominal_seeds=None, rig_count: int = 16, rig=None, record: bool = True) -> Evaluation:
+def evaluate_policy(
+    name: str,
+    policy,
+    env_kwargs: dict | None = None,
+    nominal_seeds=None,
+    rig_count: int = 16,
+    rig=None,
+    record: bool = True,
+) -> Evaluation:
     """Runs ``policy`` on the nominal rig (one episode per seed) and on ``rig_count`` held-out rigs.
 
     Parameters
@@ -142,7 +164,9 @@ def evaluate_policy(name: str, policy, env_kwargs: dict | None = None, nominal_s
     return Evaluation(name=name, nominal=nominal, held_out=held_out, trace=trace)
 
 
-def evaluate_retuned_pid(nominal: Evaluation, reference: PIDPolicy, env_kwargs: dict | None = None, rig_count: int = 16, progress=None) -> Evaluation:
+def evaluate_retuned_pid(
+    nominal: Evaluation, reference: PIDPolicy, env_kwargs: dict | None = None, rig_count: int = 16, progress=None
+) -> Evaluation:
     """The PID re-tuned on each held-out rig: an upper bound for classical control.
 
     On held-out rig i the PID's gains are tuned again (CMA-ES, ``RETUNE_POPULATION`` x
@@ -153,9 +177,11 @@ def evaluate_retuned_pid(nominal: Evaluation, reference: PIDPolicy, env_kwargs: 
     controllers' episode on that rig (same noise level, other samples). On the nominal rig
     the re-tuned PID is the nominal PID, so ``nominal``'s episodes are reused.
     """
-    env_kwargs = {key: value for key, value in (env_kwargs or {}).items() if key not in ("rig", "noise", "randomization")}
+    env_kwargs = {
+        key: value for key, value in (env_kwargs or {}).items() if key not in ("rig", "noise", "randomization")
+    }
     held_out = []
-    pairs = list(zip(held_out_rigs(rig_count), held_out_seeds(rig_count)))
+    pairs = list(zip(held_out_rigs(rig_count), held_out_seeds(rig_count), strict=False))
     for (rig, noise), seed in pairs if progress is None else progress(pairs):
         tuning = tune_pid(
             rig=rig,
@@ -167,7 +193,9 @@ def evaluate_retuned_pid(nominal: Evaluation, reference: PIDPolicy, env_kwargs: 
             initial=reference.gains,
             **{key: value for key, value in reference.settings.items()},
         )
-        held_out.extend(run_policy(tuning.policy(), env_kwargs={**env_kwargs, "rig": rig, "noise": noise}, seeds=[seed]))
+        held_out.extend(
+            run_policy(tuning.policy(), env_kwargs={**env_kwargs, "rig": rig, "noise": noise}, seeds=[seed])
+        )
     return Evaluation(name="pid_retuned", nominal=list(nominal.nominal), held_out=held_out, trace=None)
 
 
@@ -232,7 +260,7 @@ def markdown_table(rows: list[dict]) -> str:
         count = lookup[(condition, present[0], METRICS[0][0])]["count"]
         unit = "rigs" if condition == "held_out" else "noise seeds"
         lines = [
-            f"### {CONDITION_TITLES[condition]} (\"steps\" target, median over {count} {unit}{', [p10, p90]' if condition == 'held_out' else ''})",
+            f'### {CONDITION_TITLES[condition]} ("steps" target, median over {count} {unit}{", [p10, p90]" if condition == "held_out" else ""})',
             "",
             "| controller | " + " | ".join(title for _, title, _ in METRICS) + " |",
             "|---|" + "---:|" * len(METRICS),
@@ -272,7 +300,9 @@ def headline_text(ratios: dict) -> str:
         if iae is None or air is None:
             continue
         met = "met" if iae <= 0.7 and air <= 1.0 else "not met"
-        lines.append(f"- {CONDITION_TITLES[condition]}: PPO/PID IAE = {iae:.2f} (goal <= 0.70), air = {air:.2f} (goal <= 1.00): {met}")
+        lines.append(
+            f"- {CONDITION_TITLES[condition]}: PPO/PID IAE = {iae:.2f} (goal <= 0.70), air = {air:.2f} (goal <= 1.00): {met}"
+        )
     return "\n".join(lines) + ("\n" if lines else "")
 
 
@@ -295,14 +325,18 @@ def plot_tracking(path, evaluations) -> None:
     traced = [evaluation for evaluation in evaluations if evaluation.trace is not None]
     figure, axes = plt.subplots(len(traced) + 1, 1, sharex=True, figsize=(9, 2.2 * (len(traced) + 1)))
     axes = np.atleast_1d(axes)
-    for axis, evaluation in zip(axes, traced):
+    for axis, evaluation in zip(axes, traced, strict=False):
         trace = evaluation.trace
         axis.plot(trace["time"], trace["target"], color="black", linewidth=1, label="target")
         axis.plot(trace["time"], trace["theta"], label=POLICY_TITLES.get(evaluation.name, evaluation.name))
         axis.set_ylabel("angle [rad]")
         axis.legend(loc="upper right", fontsize=8)
     for evaluation in traced:
-        axes[-1].plot(evaluation.trace["time"], evaluation.trace["air_used"], label=POLICY_TITLES.get(evaluation.name, evaluation.name))
+        axes[-1].plot(
+            evaluation.trace["time"],
+            evaluation.trace["air_used"],
+            label=POLICY_TITLES.get(evaluation.name, evaluation.name),
+        )
     axes[-1].set_ylabel("air [std L]")
     axes[-1].set_xlabel("time [s]")
     axes[-1].legend(loc="upper left", fontsize=8)

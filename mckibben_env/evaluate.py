@@ -118,7 +118,9 @@ def tracking_metrics(
     theta = np.asarray(theta, dtype=np.float64)
     target = np.asarray(target, dtype=np.float64)
     if not (time.shape == theta.shape == target.shape) or time.ndim != 1 or time.size == 0:
-        raise ValueError(f"time, theta and target must be equal-length 1-D arrays; got {time.shape}, {theta.shape}, {target.shape}")
+        raise ValueError(
+            f"time, theta and target must be equal-length 1-D arrays; got {time.shape}, {theta.shape}, {target.shape}"
+        )
     error = target - theta
     duration = time.size * control_dt
 
@@ -126,7 +128,7 @@ def tracking_metrics(
     starts = np.concatenate([[0], boundaries])
     ends = np.concatenate([boundaries, [target.size]])
     steps = []
-    for index, (start, end) in enumerate(zip(starts, ends)):
+    for index, (start, end) in enumerate(zip(starts, ends, strict=False)):
         previous_level = target[start - 1] if index > 0 else initial_target
         if previous_level is None or previous_level == target[start]:
             continue
@@ -174,7 +176,9 @@ def _episode_settings(env_kwargs: dict | None, rigs, episode_seconds) -> tuple[d
     if episode_seconds is not None:
         kwargs["episode_steps"] = int(round(episode_seconds / control_dt))
     else:
-        kwargs.setdefault("episode_steps", default_episode_steps(kwargs["target"], kwargs.get("target_kwargs"), control_dt))
+        kwargs.setdefault(
+            "episode_steps", default_episode_steps(kwargs["target"], kwargs.get("target_kwargs"), control_dt)
+        )
     rig_list = list(rigs) if rigs is not None else [kwargs.get("rig")]
     kwargs.pop("rig", None)
     return kwargs, rig_list
@@ -233,7 +237,14 @@ def _run_batch(policy, batch, seeds, record: bool):
     return traces, lengths, reasons, initial_theta
 
 
-def run_policy(policy, env_kwargs: dict | None = None, seeds=(0,), rigs=None, episode_seconds: float | None = None, record: bool = False) -> list[dict]:
+def run_policy(
+    policy,
+    env_kwargs: dict | None = None,
+    seeds=(0,),
+    rigs=None,
+    episode_seconds: float | None = None,
+    record: bool = False,
+) -> list[dict]:
     """Runs one episode per (rig, seed) pair and scores each.
 
     Lanes of one ``_core.BatchCore`` (autoreset disabled) run the seeds; one batch per rig,
@@ -317,7 +328,11 @@ def summarize(results: list[dict]) -> dict:
         return summary
     skipped = {"rig_index", "seed"}
     for name, value in results[0].items():
-        if name in skipped or isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        if (
+            name in skipped
+            or isinstance(value, (bool, np.bool_))
+            or not isinstance(value, (int, float, np.integer, np.floating))
+        ):
             continue
         values = np.array([result[name] for result in results], dtype=np.float64)
         finite = values[np.isfinite(values)]

@@ -47,7 +47,9 @@ def draw_frame(
     """One (height, width, 3) uint8 picture of `rig` at angle `theta` [rad] tracking
     `target` [rad] with gauge pressures `pressure1`, `pressure2` [Pa]."""
     # A non-finite state (an episode ended by "numerical_error") is drawn at rest.
-    theta, target, pressure1, pressure2 = (value if math.isfinite(value) else 0.0 for value in (theta, target, pressure1, pressure2))
+    theta, target, pressure1, pressure2 = (
+        value if math.isfinite(value) else 0.0 for value in (theta, target, pressure1, pressure2)
+    )
     canvas = np.empty((height, width, 3), dtype=np.uint8)
     canvas[:] = BACKGROUND
     unit = min(width, height)
@@ -58,12 +60,18 @@ def draw_frame(
     _fill_rectangle(canvas, 0.15 * width, anchor_y, 0.85 * width, anchor_y + 0.03 * height, BASE_COLOUR)
 
     for stop in rig.angle_limits:
-        _fill_segment(canvas, _polar(centre, 0.85 * arm_length, stop), _polar(centre, 1.05 * arm_length, stop), 0.006 * unit, STOP_COLOUR)
+        _fill_segment(
+            canvas,
+            _polar(centre, 0.85 * arm_length, stop),
+            _polar(centre, 1.05 * arm_length, stop),
+            0.006 * unit,
+            STOP_COLOUR,
+        )
 
     # The longer muscle at rest spans half the frame height, so both share one scale.
     metres_to_pixels = 0.5 * height / max(rig.muscle1.rest_length, rig.muscle2.rest_length)
     for muscle, length, pressure, side in zip(
-        (rig.muscle1, rig.muscle2), rig.lengths(theta), (pressure1, pressure2), (-1.0, 1.0)
+        (rig.muscle1, rig.muscle2), rig.lengths(theta), (pressure1, pressure2), (-1.0, 1.0), strict=False
     ):
         x = centre[0] + side * pulley_radius
         top = anchor_y - length * metres_to_pixels
@@ -142,7 +150,9 @@ class Window:
         try:
             import matplotlib.pyplot as pyplot
         except ImportError as error:
-            raise DependencyNotInstalled('render_mode="human" needs matplotlib: pip install "mckibben-env[plot]"') from error
+            raise DependencyNotInstalled(
+                'render_mode="human" needs matplotlib: pip install "mckibben-env[plot]"'
+            ) from error
         if self._figure is None:
             self._figure, axes = pyplot.subplots()
             axes.set_axis_off()

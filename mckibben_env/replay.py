@@ -94,11 +94,13 @@ def _read_table(path) -> _Table:
         if len(fields) != len(header):
             raise ReplayError(f"{path}: line {line_number}: {len(fields)} fields; the header has {len(header)}")
         values = []
-        for name, field in zip(header, fields):
+        for name, field in zip(header, fields, strict=False):
             try:
                 value = float(field)
             except ValueError:
-                raise ReplayError(f"{path}: line {line_number}: column {name!r}: {field.strip()!r} is not a number") from None
+                raise ReplayError(
+                    f"{path}: line {line_number}: column {name!r}: {field.strip()!r} is not a number"
+                ) from None
             if not math.isfinite(value):
                 raise ReplayError(f"{path}: line {line_number}: column {name!r}: {field.strip()!r} is not finite")
             values.append(value)
@@ -114,7 +116,9 @@ def _read_table(path) -> _Table:
 
 
 def _header_error(table: _Table, message: str) -> ReplayError:
-    return ReplayError(f"{table.path}: line {table.header_line} (header): {message}; the columns are {list(table.columns)}")
+    return ReplayError(
+        f"{table.path}: line {table.header_line} (header): {message}; the columns are {list(table.columns)}"
+    )
 
 
 def _pressure_column(table: _Table, name: str) -> np.ndarray:
@@ -123,7 +127,9 @@ def _pressure_column(table: _Table, name: str) -> np.ndarray:
     present = [column for column in (name, in_kilopascal) if column in table.columns]
     if len(present) != 1:
         problem = "both" if present else "neither"
-        raise _header_error(table, f"needs exactly one of the columns {name!r} [Pa] or {in_kilopascal!r} [kPa]; found {problem}")
+        raise _header_error(
+            table, f"needs exactly one of the columns {name!r} [Pa] or {in_kilopascal!r} [kPa]; found {problem}"
+        )
     values = table.columns[present[0]]
     return values * KILOPASCAL if present[0] == in_kilopascal else values.copy()
 
@@ -169,7 +175,10 @@ def read_recording(path) -> Recording:
     backwards = np.flatnonzero(np.diff(time) <= 0)
     if backwards.size:
         row = int(backwards[0]) + 1
-        raise table.error(row, f"time {time[row]} s is not after the previous sample's {time[row - 1]} s (time must increase strictly)")
+        raise table.error(
+            row,
+            f"time {time[row]} s is not after the previous sample's {time[row - 1]} s (time must increase strictly)",
+        )
     p1 = _pressure_column(table, "p1")
     p2 = _pressure_column(table, "p2")
     for name, values in (("p1", p1), ("p2", p2)):
@@ -202,8 +211,10 @@ def write_recording(path, recording: Recording, comments=()) -> None:
         for comment in comments:
             file.write(f"# {comment}\n")
         file.write(",".join(names) + "\n")
-        for row in zip(*columns):
-            file.write(",".join(number_format.format(value) for number_format, value in zip(formats, row)) + "\n")
+        for row in zip(*columns, strict=False):
+            file.write(
+                ",".join(number_format.format(value) for number_format, value in zip(formats, row, strict=False)) + "\n"
+            )
 
 
 @dataclass
@@ -256,7 +267,9 @@ def _muscle1_length_to_angle(rig: _core.Rig, length: np.ndarray) -> np.ndarray:
     return (_muscle1_neutral_length(rig) - length) / rig.pulley_radius
 
 
-def replay_recording(recording: Recording, rig: _core.Rig | None = None, sample_period: float = 0.001, substep: float = 0.001) -> ReplayResult:
+def replay_recording(
+    recording: Recording, rig: _core.Rig | None = None, sample_period: float = 0.001, substep: float = 0.001
+) -> ReplayResult:
     """Drives the mechanics of ``rig`` with the recorded pressures.
 
     Parameters
@@ -295,7 +308,9 @@ def replay_recording(recording: Recording, rig: _core.Rig | None = None, sample_
     if measured is not None:
         simulated = theta[np.searchsorted(time, recording.time)]
         error_percent = 100.0 * rig.pulley_radius * np.abs(simulated - measured) / rig.muscle1.rest_length
-    return ReplayResult(time, p1, p2, theta, omega, length1, recording.time.copy(), measured, simulated, error_percent, rig)
+    return ReplayResult(
+        time, p1, p2, theta, omega, length1, recording.time.copy(), measured, simulated, error_percent, rig
+    )
 
 
 def _nearest_distance(grid: np.ndarray, samples: np.ndarray) -> np.ndarray:
@@ -371,7 +386,13 @@ def valve_pattern(name: str, seconds: float = 6.0, control_dt: float = 0.01, see
     if name == "steps":
         # (start [s], duration [s], valves) pulses; between them every valve is closed (hold).
         # On the nominal rig each 10 ms of pulse moves the arm about 0.05 rad.
-        pulses = ((0.5, 0.03, toward_muscle1), (1.5, 0.03, toward_muscle1), (2.5, 0.06, toward_muscle2), (3.5, 0.04, toward_muscle2), (4.5, 0.04, toward_muscle1))
+        pulses = (
+            (0.5, 0.03, toward_muscle1),
+            (1.5, 0.03, toward_muscle1),
+            (2.5, 0.06, toward_muscle2),
+            (3.5, 0.04, toward_muscle2),
+            (4.5, 0.04, toward_muscle1),
+        )
         for start, duration, state in pulses:
             valves[(time >= start - 1e-9) & (time < start + duration - 1e-9)] = state
     elif name == "square":
@@ -387,12 +408,27 @@ def valve_pattern(name: str, seconds: float = 6.0, control_dt: float = 0.01, see
     return valves
 
 
-def simulate_valves(valves, rig=None, valve_model: str = "ramp", noise=False, control_dt: float = 0.01, substep: float = 0.001, seed: int = 0) -> dict:
+def simulate_valves(
+    valves,
+    rig=None,
+    valve_model: str = "ramp",
+    noise=False,
+    control_dt: float = 0.01,
+    substep: float = 0.001,
+    seed: int = 0,
+) -> dict:
     """Runs a (T, 4) valve sequence open loop; returns ``Simulator.rollout``'s arrays with the
     reset state prepended (length T + 1, starting at time 0): time [s], theta [rad], omega
     [rad/s], p1, p2 [Pa], measured_angle [rad], measured_p1, measured_p2 [Pa], air_used [std L],
     and the valves applied during each interval (zeros on the last row)."""
-    simulator = _core.Simulator(rig=_core.Rig() if rig is None else rig, valve_model=valve_model, noise=noise, control_dt=control_dt, substep=substep, seed=seed)
+    simulator = _core.Simulator(
+        rig=_core.Rig() if rig is None else rig,
+        valve_model=valve_model,
+        noise=noise,
+        control_dt=control_dt,
+        substep=substep,
+        seed=seed,
+    )
     measurement = simulator.reset(seed=seed)
     initial = dict(simulator.state, time=simulator.time, air_used=simulator.air_used)
     initial.update(measured_angle=measurement[0], measured_p1=measurement[1], measured_p2=measurement[2])
@@ -424,7 +460,9 @@ def plot_trace(path, trace: dict, title: str = "") -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, (angle_axis, pressure_axis, valve_axis) = plt.subplots(3, 1, sharex=True, figsize=(8, 7), height_ratios=(2, 2, 1))
+    figure, (angle_axis, pressure_axis, valve_axis) = plt.subplots(
+        3, 1, sharex=True, figsize=(8, 7), height_ratios=(2, 2, 1)
+    )
     angle_axis.plot(trace["time"], trace["theta"], label="true")
     angle_axis.plot(trace["time"], trace["measured_angle"], linewidth=0.6, alpha=0.7, label="measured")
     angle_axis.set_ylabel("joint angle [rad]")

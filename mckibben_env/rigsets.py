@@ -28,17 +28,23 @@ def held_out_seeds(count: int, offset: int = EVALUATION_SEED_OFFSET) -> list[int
     return [offset + index for index in range(count)]
 
 
-def held_out_rigs(count: int, randomization: _core.Randomization | None = None, offset: int = EVALUATION_SEED_OFFSET) -> list[tuple[_core.Rig, _core.Noise]]:
+def held_out_rigs(
+    count: int, randomization: _core.Randomization | None = None, offset: int = EVALUATION_SEED_OFFSET
+) -> list[tuple[_core.Rig, _core.Noise]]:
     """The first ``count`` held-out (rig, noise) pairs."""
     randomization = _core.Randomization() if randomization is None else randomization
     return [randomization.sample(seed) for seed in held_out_seeds(count, offset)]
 
 
-def save_rigs(path, count: int, randomization: _core.Randomization | None = None, offset: int = EVALUATION_SEED_OFFSET) -> None:
+def save_rigs(
+    path, count: int, randomization: _core.Randomization | None = None, offset: int = EVALUATION_SEED_OFFSET
+) -> None:
     """Writes the rig set as JSON: for each rig its seed, ``Rig.to_dict()`` and ``Noise.to_dict()``."""
     entries = [
         {"index": index, "seed": seed, "rig": rig.to_dict(), "noise": noise.to_dict()}
-        for index, (seed, (rig, noise)) in enumerate(zip(held_out_seeds(count, offset), held_out_rigs(count, randomization, offset)))
+        for index, (seed, (rig, noise)) in enumerate(
+            zip(held_out_seeds(count, offset), held_out_rigs(count, randomization, offset), strict=False)
+        )
     ]
     document = {
         "description": f"held-out evaluation rigs: Randomization().sample({offset} + index)",

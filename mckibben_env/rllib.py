@@ -41,9 +41,7 @@ try:
     import ray  # noqa: F401  (imported here so that a missing Ray fails with the hint below)
     from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 except ImportError as error:  # pragma: no cover - exercised only without Ray
-    raise ImportError(
-        "mckibben_env.rllib needs Ray RLlib: pip install 'ray[rllib]' (the 'rllib' extra)"
-    ) from error
+    raise ImportError("mckibben_env.rllib needs Ray RLlib: pip install 'ray[rllib]' (the 'rllib' extra)") from error
 
 from mckibben_env._core import Noise, ParameterError, Randomization, Rig
 
@@ -59,6 +57,7 @@ GYM_ID = "mckibben_env:McKibben-v0"
 # Unsupported action space: `MultiBinary(4)`), so RLlib runs use Discrete(16): action a
 # opens valve i where bit i of a is set -- the same 16 valve patterns.
 RLLIB_ACTION_MODE = "discrete"
+
 
 def env_kwargs(env_config: Mapping[str, Any] | None) -> dict[str, Any]:
     """The `McKibbenVectorEnv` keyword arguments (less `num_envs`) for an RLlib `env_config`.

@@ -91,7 +91,7 @@ class McKibbenVecEnv(VecEnv):
         return [lane_frame(info, rigs, lane) for lane in range(self.num_envs)]
 
     def render(self, mode: str | None = None) -> np.ndarray | None:
-        """"rgb_array": the lanes' frames tiled into one image (SB3's convention); "human":
+        """ "rgb_array": the lanes' frames tiled into one image (SB3's convention); "human":
         lane 0 in a matplotlib window."""
         if self.render_mode == "human" and mode in (None, "human"):
             if self._window is None:
@@ -122,7 +122,9 @@ class McKibbenVecEnv(VecEnv):
             return [lane_frame(info, rigs, lane) for lane in lanes]
         if method_name == "get_wrapper_attr":
             return self.get_attr(*method_args, indices=lanes, **method_kwargs)
-        raise AttributeError(f"McKibbenVecEnv lanes have no method {method_name!r}; they support 'render' and 'get_wrapper_attr'")
+        raise AttributeError(
+            f"McKibbenVecEnv lanes have no method {method_name!r}; they support 'render' and 'get_wrapper_attr'"
+        )
 
     def env_is_wrapped(self, wrapper_class, indices: VecEnvIndices = None) -> list[bool]:
         # The lanes are bare environments in Rust: no gymnasium wrapper (Monitor, ...) wraps them.

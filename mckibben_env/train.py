@@ -126,7 +126,9 @@ class TrainSettings:
     def __post_init__(self):
         unknown = set(self.env) - set(DEFAULT_ENV) - {"rig", "target_kwargs"}
         if unknown:
-            raise ValueError(f"env settings {sorted(unknown)} are unknown: must be among {sorted(DEFAULT_ENV) + ['rig', 'target_kwargs']}")
+            raise ValueError(
+                f"env settings {sorted(unknown)} are unknown: must be among {sorted(DEFAULT_ENV) + ['rig', 'target_kwargs']}"
+            )
         unknown = set(self.ppo) - set(DEFAULT_PPO)
         if unknown:
             raise ValueError(f"PPO settings {sorted(unknown)} are unknown: must be among {sorted(DEFAULT_PPO)}")
@@ -163,7 +165,9 @@ def env_settings_from_json(encoded: dict) -> dict:
     if isinstance(env.get("noise"), dict):
         env["noise"] = _core.Noise.from_dict(env["noise"])
     if isinstance(env.get("randomize"), dict):
-        env["randomize"] = _core.Randomization.from_dict({name: tuple(value) if isinstance(value, list) else value for name, value in env["randomize"].items()})
+        env["randomize"] = _core.Randomization.from_dict(
+            {name: tuple(value) if isinstance(value, list) else value for name, value in env["randomize"].items()}
+        )
     if isinstance(env.get("target"), list):
         env["target"] = np.asarray(env["target"], dtype=np.float64)
     return env
@@ -269,7 +273,9 @@ def make_training_env(settings: TrainSettings):
     env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, **settings.env)
     if settings.air_cost_per_volume and settings.env.get("randomize"):
         env = _air_cost_per_volume_class()(env)
-    return VecNormalize(VecMonitor(env), norm_obs=True, norm_reward=settings.normalize_reward, gamma=settings.ppo["gamma"])
+    return VecNormalize(
+        VecMonitor(env), norm_obs=True, norm_reward=settings.normalize_reward, gamma=settings.ppo["gamma"]
+    )
 
 
 def _time_limit_callback(max_seconds: float):
@@ -355,7 +361,9 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
         callbacks.append(_time_limit_callback(settings.max_seconds))
 
     started = time.perf_counter()
-    model.learn(total_timesteps=settings.timesteps, callback=CallbackList(callbacks), progress_bar=progress, tb_log_name="ppo")
+    model.learn(
+        total_timesteps=settings.timesteps, callback=CallbackList(callbacks), progress_bar=progress, tb_log_name="ppo"
+    )
     wall_seconds = time.perf_counter() - started
 
     model.save(run_dir / MODEL_FILE)
@@ -416,7 +424,9 @@ class TrainedPolicy:
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """Valve states for (D,) or (N, D) observations in the env's layout; SB3's signature."""
         normalized = self.normalization.normalize_obs(np.asarray(observation, dtype=np.float32))
-        actions, state = self.model.predict(normalized, state=state, episode_start=episode_start, deterministic=deterministic)
+        actions, state = self.model.predict(
+            normalized, state=state, episode_start=episode_start, deterministic=deterministic
+        )
         return self._to_valves(actions), state
 
 

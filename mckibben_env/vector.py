@@ -59,8 +59,14 @@ def vector_core_arguments(settings: dict[str, Any], max_episode_steps: int | Non
     passes the registered 1000 steps) and `make` give episodes of the same length."""
     arguments = core_arguments(**settings)
     if max_episode_steps is not None:
-        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1:
-            raise ParameterError(f"max_episode_steps = {max_episode_steps!r} is invalid: must be None or an integer >= 1")
+        if (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or max_episode_steps < 1
+        ):
+            raise ParameterError(
+                f"max_episode_steps = {max_episode_steps!r} is invalid: must be None or an integer >= 1"
+            )
         arguments["episode_steps"] = min(arguments["episode_steps"], int(max_episode_steps))
     return arguments
 
@@ -241,5 +247,7 @@ def _reset_mask(options: dict[str, Any] | None, num_envs: int) -> np.ndarray | N
     if mask.dtype != np.bool_:
         raise TypeError(f"`options['reset_mask']` must have `dtype=np.bool_`, got {mask.dtype}")
     if not mask.any():
-        raise ValueError(f"`options['reset_mask']` must contain a boolean array with at least one True value, got reset_mask={mask}")
+        raise ValueError(
+            f"`options['reset_mask']` must contain a boolean array with at least one True value, got reset_mask={mask}"
+        )
     return mask

@@ -26,7 +26,11 @@ pub enum Error {
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
-    pub fn parameter(field: impl Into<String>, value: impl std::fmt::Display, allowed: impl Into<String>) -> Self {
+    pub fn parameter(
+        field: impl Into<String>,
+        value: impl std::fmt::Display,
+        allowed: impl Into<String>,
+    ) -> Self {
         Error::Parameter {
             field: field.into(),
             value: value.to_string(),
@@ -58,6 +62,10 @@ pub fn check_open_interval(field: &str, value: f64, low: f64, high: f64) -> Resu
     if value.is_finite() && value > low && value < high {
         Ok(())
     } else {
-        Err(Error::parameter(field, value, format!("finite and in ({low}, {high})")))
+        Err(Error::parameter(
+            field,
+            value,
+            format!("finite and in ({low}, {high})"),
+        ))
     }
 }

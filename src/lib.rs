@@ -14,35 +14,17 @@
 //! `reset(seed)`. The same seed gives bit-identical trajectories whatever the batch size,
 //! the lane, or the number of threads.
 //!
-//! Modules, from the physics up:
-//! - [`muscle`]: braid geometry and force laws of one muscle;
-//! - [`rig`]: the pair's parameters and derived constants, and sensor noise parameters;
-//! - [`valve`]: the ramp and ISO 6358 orifice valve models;
-//! - [`lanes`]: one formula for one rig (`f64`) or several in lockstep (SIMD lanes);
-//! - [`integrator`]: fixed-step RK4;
-//! - [`plant`]: the state and its evolution over a control step, with the joint stops;
-//! - [`sensor`]: noisy, quantised measurements;
-//! - [`simulator`]: one apparatus with its clock and generator;
-//! - [`task`]: targets and reward terms; [`env`]: one RL environment; [`batch`]: N of them;
+//! Layers, from the physics up (each uses only those before it):
+//! - [`physics`]: the plant (muscles, rig, gas, valves, lanes, integrator, sensors, simulator,
+//!   replay of recorded pressures);
+//! - [`task`]: targets, reward, domain randomisation, one RL environment and batches of them;
 //! - [`control`]: the thesis's bang-bang and two-PID controllers;
-//! - [`randomize`]: domain randomisation of rigs;
-//! - [`replay`]: the mechanics driven by recorded pressure traces.
+//! - `python` (feature `python`): the pyo3 bindings, which only convert.
 
-pub mod batch;
 pub mod control;
-pub mod env;
 pub mod error;
-pub mod integrator;
-pub mod lanes;
-pub mod muscle;
-pub mod plant;
-pub mod randomize;
-pub mod replay;
-pub mod rig;
-pub mod sensor;
-pub mod simulator;
+pub mod physics;
 pub mod task;
-pub mod valve;
 
 #[cfg(feature = "python")]
 mod python;

@@ -1,11 +1,11 @@
 //! Laws and numbers of the plant (MODEL.md sections 1-2): check values, symmetry,
 //! equilibrium, stops, energy, and RK4 convergence.
 
-use mckibben_env::muscle::{ForceModel, Muscle};
-use mckibben_env::plant::State;
-use mckibben_env::rig::{Noise, Rig};
-use mckibben_env::simulator::Simulator;
-use mckibben_env::valve::{ValveModel, Valves};
+use mckibben_env::physics::muscle::{ForceModel, Muscle};
+use mckibben_env::physics::plant::State;
+use mckibben_env::physics::rig::{Noise, Rig};
+use mckibben_env::physics::simulator::Simulator;
+use mckibben_env::physics::valve::{ValveModel, Valves};
 
 const CLOSED: Valves = Valves([false; 4]);
 
@@ -24,12 +24,41 @@ fn default_muscle_matches_model_check_values() {
     let l0 = 0.14;
     assert_relative("braid length b [m]", geometry.braid_length, 0.148985, 1e-4);
     assert_relative("turns n", geometry.turns, 1.62197, 1e-4);
-    assert_relative("bladder volume [mL]", geometry.bladder_volume * 1e6, 10.996, 1e-4);
-    assert_relative("F(250 kPa, L0) [N]", geometry.thesis_force(250e3, l0), 276.80, 1e-4);
-    assert_relative("F(250 kPa, 0.95 L0) [N]", geometry.thesis_force(250e3, 0.95 * l0), 177.73, 1e-4);
-    assert_relative("F_ideal(250 kPa, 0.95 L0) [N]", geometry.ideal_force(250e3, 0.95 * l0), 233.45, 1e-4);
-    assert_relative("F(0 Pa, 0.95 L0) [N]", geometry.thesis_force(0.0, 0.95 * l0), -55.72, 1e-4);
-    assert_eq!(geometry.cord_force(ForceModel::Thesis, 0.0, 0.95 * l0), 0.0, "a cord cannot push");
+    assert_relative(
+        "bladder volume [mL]",
+        geometry.bladder_volume * 1e6,
+        10.996,
+        1e-4,
+    );
+    assert_relative(
+        "F(250 kPa, L0) [N]",
+        geometry.thesis_force(250e3, l0),
+        276.80,
+        1e-4,
+    );
+    assert_relative(
+        "F(250 kPa, 0.95 L0) [N]",
+        geometry.thesis_force(250e3, 0.95 * l0),
+        177.73,
+        1e-4,
+    );
+    assert_relative(
+        "F_ideal(250 kPa, 0.95 L0) [N]",
+        geometry.ideal_force(250e3, 0.95 * l0),
+        233.45,
+        1e-4,
+    );
+    assert_relative(
+        "F(0 Pa, 0.95 L0) [N]",
+        geometry.thesis_force(0.0, 0.95 * l0),
+        -55.72,
+        1e-4,
+    );
+    assert_eq!(
+        geometry.cord_force(ForceModel::Thesis, 0.0, 0.95 * l0),
+        0.0,
+        "a cord cannot push"
+    );
 }
 
 #[test]
@@ -49,7 +78,12 @@ fn ideal_force_is_pressure_times_volume_slope() {
     // Virtual work: an ideal muscle's tension is P dV/dL with the sign of shortening (Eq. 1).
     let geometry = Muscle::default().geometry();
     for length in [0.10, 0.12, 0.14] {
-        assert_relative("F_ideal = -P dV/dL", geometry.ideal_force(2e5, length), -2e5 * geometry.volume_slope(length), 1e-12);
+        assert_relative(
+            "F_ideal = -P dV/dL",
+            geometry.ideal_force(2e5, length),
+            -2e5 * geometry.volume_slope(length),
+            1e-12,
+        );
     }
 }
 
@@ -58,12 +92,18 @@ fn equal_pressures_in_a_symmetric_rig_give_zero_torque() {
     let geometry = Rig::default().geometry().unwrap();
     for pressure in [0.0, 100e3, 250e3, 500e3] {
         let torque = geometry.joint.muscle_torque(0.0, pressure, pressure);
-        assert!(torque.abs() < 1e-12, "torque at theta=0, P={pressure}: {torque}");
+        assert!(
+            torque.abs() < 1e-12,
+            "torque at theta=0, P={pressure}: {torque}"
+        );
     }
     // Mirror symmetry: swapping the pressures and the angle flips the torque.
     let a = geometry.joint.muscle_torque(0.2, 300e3, 150e3);
     let b = geometry.joint.muscle_torque(-0.2, 150e3, 300e3);
-    assert!((a + b).abs() < 1e-9, "torque(0.2, p1, p2) = {a}, torque(-0.2, p2, p1) = {b}");
+    assert!(
+        (a + b).abs() < 1e-9,
+        "torque(0.2, p1, p2) = {a}, torque(-0.2, p2, p1) = {b}"
+    );
 }
 
 #[test]
@@ -91,8 +131,15 @@ fn arm_settles_where_the_muscle_torques_balance() {
         }
     }
     let equilibrium = 0.5 * (low + high);
-    assert!(equilibrium > 0.01, "filling muscle 1 must move the equilibrium to theta > 0, got {equilibrium}");
-    assert!((s.theta - equilibrium).abs() < 1e-6, "theta = {} after 15 s, equilibrium {equilibrium}", s.theta);
+    assert!(
+        equilibrium > 0.01,
+        "filling muscle 1 must move the equilibrium to theta > 0, got {equilibrium}"
+    );
+    assert!(
+        (s.theta - equilibrium).abs() < 1e-6,
+        "theta = {} after 15 s, equilibrium {equilibrium}",
+        s.theta
+    );
     assert!(s.omega.abs() < 1e-6, "omega = {}", s.omega);
 }
 
@@ -102,12 +149,22 @@ fn closed_valves_hold_pressure_in_the_ramp_model() {
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
     simulator.reset(None);
     simulator.step(Valves([true, false, false, true]));
-    let (p1, p2, air) = (simulator.state.pressure1, simulator.state.pressure2, simulator.state.air_mass);
+    let (p1, p2, air) = (
+        simulator.state.pressure1,
+        simulator.state.pressure2,
+        simulator.state.air_mass,
+    );
     for _ in 0..200 {
         simulator.step(CLOSED);
-        assert_eq!((simulator.state.pressure1, simulator.state.pressure2), (p1, p2));
+        assert_eq!(
+            (simulator.state.pressure1, simulator.state.pressure2),
+            (p1, p2)
+        );
     }
-    assert_eq!(simulator.state.air_mass, air, "no air is drawn with the valves closed");
+    assert_eq!(
+        simulator.state.air_mass, air,
+        "no air is drawn with the valves closed"
+    );
 }
 
 #[test]
@@ -116,8 +173,18 @@ fn ramp_pressures_change_at_the_fill_and_vent_rates_and_stay_within_supply() {
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
     simulator.reset(None);
     simulator.step(Valves([true, false, false, true]));
-    assert_relative("p1 after one step", simulator.state.pressure1, 250e3 + 1e6 * 0.01, 1e-12);
-    assert_relative("p2 after one step", simulator.state.pressure2, 250e3 - 1e6 * 0.01, 1e-12);
+    assert_relative(
+        "p1 after one step",
+        simulator.state.pressure1,
+        250e3 + 1e6 * 0.01,
+        1e-12,
+    );
+    assert_relative(
+        "p2 after one step",
+        simulator.state.pressure2,
+        250e3 - 1e6 * 0.01,
+        1e-12,
+    );
     for _ in 0..100 {
         simulator.step(Valves([true, false, false, true]));
     }
@@ -128,7 +195,10 @@ fn ramp_pressures_change_at_the_fill_and_vent_rates_and_stay_within_supply() {
 #[test]
 fn closed_valves_conserve_air_in_the_orifice_model() {
     // With no flow, each chamber is polytropic: P_abs V^kappa is constant while the arm moves.
-    let rig = Rig { pulley_radius: 0.02, ..Rig::default() };
+    let rig = Rig {
+        pulley_radius: 0.02,
+        ..Rig::default()
+    };
     let geometry = rig.geometry().unwrap();
     let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
     simulator.reset(None);
@@ -140,7 +210,10 @@ fn closed_valves_conserve_air_in_the_orifice_model() {
         let v1 = geometry.joint.muscle1.volume(l1) + rig.dead_volume;
         let v2 = geometry.joint.muscle2.volume(l2) + rig.dead_volume;
         let k = rig.polytropic_index;
-        ((s.pressure1 + rig.atmosphere) * v1.powf(k), (s.pressure2 + rig.atmosphere) * v2.powf(k))
+        (
+            (s.pressure1 + rig.atmosphere) * v1.powf(k),
+            (s.pressure2 + rig.atmosphere) * v2.powf(k),
+        )
     };
     let start = invariant(&simulator.state);
     let (air, theta_start) = (simulator.state.air_mass, simulator.state.theta);
@@ -150,10 +223,16 @@ fn closed_valves_conserve_air_in_the_orifice_model() {
         travel = travel.max((simulator.state.theta - theta_start).abs());
     }
     let end = invariant(&simulator.state);
-    assert!(travel > 0.01, "the arm must move for the test to mean anything (moved {travel} rad)");
+    assert!(
+        travel > 0.01,
+        "the arm must move for the test to mean anything (moved {travel} rad)"
+    );
     assert_relative("P1 V1^kappa", end.0, start.0, 1e-6);
     assert_relative("P2 V2^kappa", end.1, start.1, 1e-6);
-    assert_eq!(simulator.state.air_mass, air, "no air is drawn with the valves closed");
+    assert_eq!(
+        simulator.state.air_mass, air,
+        "no air is drawn with the valves closed"
+    );
 }
 
 #[test]
@@ -166,8 +245,16 @@ fn orifice_pressures_stay_between_atmosphere_and_supply() {
         let bits = (k.wrapping_mul(2_654_435_761) >> 7) as u8 & 0x0f;
         simulator.step(Valves::from_bits(bits));
         let s = simulator.state;
-        assert!((0.0..=rig.supply_pressure).contains(&s.pressure1), "p1 = {} at step {k}", s.pressure1);
-        assert!((0.0..=rig.supply_pressure).contains(&s.pressure2), "p2 = {} at step {k}", s.pressure2);
+        assert!(
+            (0.0..=rig.supply_pressure).contains(&s.pressure1),
+            "p1 = {} at step {k}",
+            s.pressure1
+        );
+        assert!(
+            (0.0..=rig.supply_pressure).contains(&s.pressure2),
+            "p2 = {} at step {k}",
+            s.pressure2
+        );
         assert!(s.air_mass >= air, "air used must never decrease");
         air = s.air_mass;
     }
@@ -183,8 +270,16 @@ fn orifice_filling_approaches_supply_and_venting_approaches_atmosphere() {
         simulator.step(Valves([true, false, false, true]));
     }
     let s = simulator.state;
-    assert!(s.pressure1 > 0.99 * rig.supply_pressure, "p1 = {} after 3 s filling", s.pressure1);
-    assert!(s.pressure2 < 0.01 * rig.supply_pressure, "p2 = {} after 3 s venting", s.pressure2);
+    assert!(
+        s.pressure1 > 0.99 * rig.supply_pressure,
+        "p1 = {} after 3 s filling",
+        s.pressure1
+    );
+    assert!(
+        s.pressure2 < 0.01 * rig.supply_pressure,
+        "p2 = {} after 3 s venting",
+        s.pressure2
+    );
 }
 
 #[test]
@@ -197,15 +292,24 @@ fn stops_clamp_angle_and_zero_velocity_into_the_stop() {
         simulator.step(Valves([true, false, false, true]));
         assert!(simulator.state.theta <= geometry.joint.theta_max);
     }
-    assert_eq!(simulator.state.theta, geometry.joint.theta_max, "the arm rests on the upper stop");
-    assert_eq!(simulator.state.omega, 0.0, "inelastic stop: no velocity into the stop");
+    assert_eq!(
+        simulator.state.theta, geometry.joint.theta_max,
+        "the arm rests on the upper stop"
+    );
+    assert_eq!(
+        simulator.state.omega, 0.0,
+        "inelastic stop: no velocity into the stop"
+    );
     for _ in 0..200 {
         simulator.step(Valves([false, true, true, false]));
         assert!(simulator.state.theta >= geometry.joint.theta_min);
     }
     assert_eq!(simulator.state.theta, geometry.joint.theta_min);
     assert_eq!(simulator.state.omega, 0.0);
-    assert!((geometry.joint.theta_max - 0.56).abs() < 1e-12, "default stop angle e0 L0 / Rp = 0.56 rad");
+    assert!(
+        (geometry.joint.theta_max - 0.56).abs() < 1e-12,
+        "default stop angle e0 L0 / Rp = 0.56 rad"
+    );
 }
 
 /// Mechanical energy of the ideal model with both pressures held: kinetic plus the
@@ -213,14 +317,21 @@ fn stops_clamp_angle_and_zero_velocity_into_the_stop() {
 fn ideal_energy(rig: &Rig, s: &State) -> f64 {
     let geometry = rig.geometry().unwrap();
     let (l1, l2) = geometry.joint.lengths(s.theta);
-    let potential = |m: &mckibben_env::muscle::MuscleGeometry, p: f64, l: f64| {
-        p * (l.powi(3) - m.braid_length.powi(2) * l) / (4.0 * std::f64::consts::PI * m.turns.powi(2))
+    let potential = |m: &mckibben_env::physics::muscle::MuscleGeometry, p: f64, l: f64| {
+        p * (l.powi(3) - m.braid_length.powi(2) * l)
+            / (4.0 * std::f64::consts::PI * m.turns.powi(2))
     };
-    0.5 * rig.inertia * s.omega * s.omega + potential(&geometry.joint.muscle1, s.pressure1, l1) + potential(&geometry.joint.muscle2, s.pressure2, l2)
+    0.5 * rig.inertia * s.omega * s.omega
+        + potential(&geometry.joint.muscle1, s.pressure1, l1)
+        + potential(&geometry.joint.muscle2, s.pressure2, l2)
 }
 
 fn free_response(damping: f64) -> (Rig, Vec<State>) {
-    let rig = Rig { damping, force_model: ForceModel::Ideal, ..Rig::default() };
+    let rig = Rig {
+        damping,
+        force_model: ForceModel::Ideal,
+        ..Rig::default()
+    };
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
     simulator.reset(None);
     simulator.step(Valves([true, false, false, true]));
@@ -237,14 +348,29 @@ fn free_response(damping: f64) -> (Rig, Vec<State>) {
 fn undamped_ideal_free_response_conserves_energy() {
     let (rig, states) = free_response(0.0);
     let geometry = rig.geometry().unwrap();
-    let swing = states.iter().map(|s| s.theta).fold(f64::MIN, f64::max) - states.iter().map(|s| s.theta).fold(f64::MAX, f64::min);
+    let swing = states.iter().map(|s| s.theta).fold(f64::MIN, f64::max)
+        - states.iter().map(|s| s.theta).fold(f64::MAX, f64::min);
     assert!(swing > 0.01, "the arm must oscillate (swing {swing} rad)");
-    assert!(states.iter().all(|s| s.theta < geometry.joint.theta_max && s.theta > geometry.joint.theta_min), "stay off the stops");
+    assert!(
+        states
+            .iter()
+            .all(|s| s.theta < geometry.joint.theta_max && s.theta > geometry.joint.theta_min),
+        "stay off the stops"
+    );
     let start = ideal_energy(&rig, &states[0]);
-    let kinetic_scale = states.iter().map(|s| 0.5 * rig.inertia * s.omega * s.omega).fold(0.0, f64::max);
-    let drift = states.iter().map(|s| (ideal_energy(&rig, s) - start).abs()).fold(0.0, f64::max);
+    let kinetic_scale = states
+        .iter()
+        .map(|s| 0.5 * rig.inertia * s.omega * s.omega)
+        .fold(0.0, f64::max);
+    let drift = states
+        .iter()
+        .map(|s| (ideal_energy(&rig, s) - start).abs())
+        .fold(0.0, f64::max);
     eprintln!("energy drift {drift:e} J, kinetic scale {kinetic_scale:e} J, swing {swing} rad");
-    assert!(drift < 1e-6 * kinetic_scale, "energy drift {drift:e} J vs kinetic energy scale {kinetic_scale:e} J");
+    assert!(
+        drift < 1e-6 * kinetic_scale,
+        "energy drift {drift:e} J vs kinetic energy scale {kinetic_scale:e} J"
+    );
 }
 
 #[test]
@@ -252,10 +378,21 @@ fn damped_free_response_loses_energy() {
     let (rig, states) = free_response(0.8);
     let energies: Vec<f64> = states.iter().map(|s| ideal_energy(&rig, s)).collect();
     for (k, pair) in energies.windows(2).enumerate() {
-        assert!(pair[1] <= pair[0] + 1e-12, "energy rose at step {k}: {} -> {}", pair[0], pair[1]);
+        assert!(
+            pair[1] <= pair[0] + 1e-12,
+            "energy rose at step {k}: {} -> {}",
+            pair[0],
+            pair[1]
+        );
     }
-    let kinetic_scale = states.iter().map(|s| 0.5 * rig.inertia * s.omega * s.omega).fold(0.0, f64::max);
-    assert!(energies[0] - energies.last().unwrap() > 0.5 * kinetic_scale, "damping must dissipate most of the swing");
+    let kinetic_scale = states
+        .iter()
+        .map(|s| 0.5 * rig.inertia * s.omega * s.omega)
+        .fold(0.0, f64::max);
+    assert!(
+        energies[0] - energies.last().unwrap() > 0.5 * kinetic_scale,
+        "damping must dissipate most of the swing"
+    );
 }
 
 fn theta_after(substep: f64, model: ValveModel) -> f64 {
@@ -263,7 +400,13 @@ fn theta_after(substep: f64, model: ValveModel) -> f64 {
     let mut simulator = quiet_simulator(&rig, model, substep);
     simulator.reset(None);
     // Pressures stay well inside [0, Ps] and the arm away from the stops, so the solution is smooth.
-    let pattern = [Valves([true, false, false, true]), CLOSED, Valves([false, true, true, false]), CLOSED, CLOSED];
+    let pattern = [
+        Valves([true, false, false, true]),
+        CLOSED,
+        Valves([false, true, true, false]),
+        CLOSED,
+        CLOSED,
+    ];
     for k in 0..30 {
         simulator.step(pattern[k % pattern.len()]);
     }
@@ -273,11 +416,17 @@ fn theta_after(substep: f64, model: ValveModel) -> f64 {
 #[test]
 fn rk4_error_falls_sixteen_fold_when_the_substep_halves() {
     let reference = theta_after(0.01 / 256.0, ValveModel::Ramp);
-    let errors: Vec<f64> = [0.01 / 2.0, 0.01 / 4.0, 0.01 / 8.0].iter().map(|h| (theta_after(*h, ValveModel::Ramp) - reference).abs()).collect();
+    let errors: Vec<f64> = [0.01 / 2.0, 0.01 / 4.0, 0.01 / 8.0]
+        .iter()
+        .map(|h| (theta_after(*h, ValveModel::Ramp) - reference).abs())
+        .collect();
     eprintln!("RK4 errors at control_dt/2, /4, /8: {errors:?}");
     for pair in errors.windows(2) {
         let ratio = pair[0] / pair[1];
-        assert!((11.0..24.0).contains(&ratio), "error ratio {ratio} (errors {errors:?}); RK4 expects about 16");
+        assert!(
+            (11.0..24.0).contains(&ratio),
+            "error ratio {ratio} (errors {errors:?}); RK4 expects about 16"
+        );
     }
 }
 
@@ -287,25 +436,50 @@ fn orifice_model_converges_as_the_substep_shrinks() {
     let coarse = (theta_after(0.001, ValveModel::Orifice) - reference).abs();
     let fine = (theta_after(0.00025, ValveModel::Orifice) - reference).abs();
     eprintln!("orifice errors: 1 ms {coarse:e}, 0.25 ms {fine:e}");
-    assert!(fine < coarse / 4.0, "orifice errors: 1 ms {coarse:e}, 0.25 ms {fine:e}");
+    assert!(
+        fine < coarse / 4.0,
+        "orifice errors: 1 ms {coarse:e}, 0.25 ms {fine:e}"
+    );
     assert!(coarse < 1e-4, "1 ms sub-step error {coarse:e} rad");
 }
 
 #[test]
 fn orifice_flow_is_choked_below_the_critical_ratio_and_continuous_to_zero_at_equal_pressures() {
-    use mckibben_env::valve::{orifice_mass_flow, OrificeConstants};
+    use mckibben_env::physics::valve::{orifice_mass_flow, OrificeConstants};
     let rig = Rig::default();
-    let constants = OrificeConstants::new(&rig);
+    let constants = OrificeConstants::new(
+        rig.sonic_conductance,
+        rig.critical_ratio,
+        rig.laminar_ratio,
+        rig.temperature,
+    );
     let upstream = 600e3;
     let choked = rig.sonic_conductance * 1.185 * upstream * (293.15 / rig.temperature).sqrt();
-    assert_relative("choked flow [kg/s]", orifice_mass_flow(&constants, upstream, 0.2 * upstream), choked, 1e-12);
+    assert_relative(
+        "choked flow [kg/s]",
+        orifice_mass_flow(&constants, upstream, 0.2 * upstream),
+        choked,
+        1e-12,
+    );
     // ISO 6358 subsonic law at r = 0.65: sqrt(1 - ((r - b) / (1 - b))^2).
-    assert_relative("subsonic flow", orifice_mass_flow(&constants, upstream, 0.65 * upstream), choked * (1.0 - 0.25f64).sqrt(), 1e-12);
+    assert_relative(
+        "subsonic flow",
+        orifice_mass_flow(&constants, upstream, 0.65 * upstream),
+        choked * (1.0 - 0.25f64).sqrt(),
+        1e-12,
+    );
     for ratio in [rig.critical_ratio, rig.laminar_ratio] {
         let below = orifice_mass_flow(&constants, upstream, (ratio - 1e-9) * upstream);
         let above = orifice_mass_flow(&constants, upstream, (ratio + 1e-9) * upstream);
-        assert!((below - above).abs() < 1e-6 * choked, "flow jumps at r = {ratio}: {below} vs {above}");
+        assert!(
+            (below - above).abs() < 1e-6 * choked,
+            "flow jumps at r = {ratio}: {below} vs {above}"
+        );
     }
     assert_eq!(orifice_mass_flow(&constants, upstream, upstream), 0.0);
-    assert_eq!(orifice_mass_flow(&constants, upstream, 1.1 * upstream), 0.0, "no reverse flow");
+    assert_eq!(
+        orifice_mass_flow(&constants, upstream, 1.1 * upstream),
+        0.0,
+        "no reverse flow"
+    );
 }

@@ -8,12 +8,12 @@
 //! number of steps, so that muscles saturate at the supply, empty to the room and drive
 //! the arm into its stops. Both valve models run; the orifice one at a 0.5 ms sub-step.
 
-use mckibben_env::env::{EndReason, Env, EnvConfig};
-use mckibben_env::muscle::ForceModel;
-use mckibben_env::randomize::Randomization;
-use mckibben_env::rig::{Noise, Rig};
-use mckibben_env::simulator::generator;
-use mckibben_env::valve::{ValveModel, Valves};
+use mckibben_env::physics::muscle::ForceModel;
+use mckibben_env::physics::rig::{Noise, Rig};
+use mckibben_env::physics::simulator::generator;
+use mckibben_env::physics::valve::{ValveModel, Valves};
+use mckibben_env::task::env::{EndReason, Env, EnvConfig};
+use mckibben_env::task::randomize::Randomization;
 use proptest::prelude::*;
 use proptest::test_runner::TestCaseError;
 use std::sync::Arc;
@@ -26,21 +26,32 @@ const ORIFICE_SUBSTEP: f64 = 0.0005;
 /// regressions file: proptest prints the minimal failing input, and the seed inside it
 /// reproduces the case.
 fn config() -> ProptestConfig {
-    ProptestConfig { cases: 64, failure_persistence: None, ..ProptestConfig::default() }
+    ProptestConfig {
+        cases: 64,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    }
 }
 
 /// Random commands, each held for 1 to 40 control steps (up to 0.4 s: long enough to fill
 /// or empty a muscle and to reach a stop).
 fn valve_schedule() -> impl Strategy<Value = Vec<Valves>> {
     prop::collection::vec((0u8..16, 1usize..=40), 1..=15).prop_map(|segments| {
-        segments.into_iter().flat_map(|(bits, hold)| std::iter::repeat_n(Valves::from_bits(bits), hold)).collect()
+        segments
+            .into_iter()
+            .flat_map(|(bits, hold)| std::iter::repeat_n(Valves::from_bits(bits), hold))
+            .collect()
     })
 }
 
 fn randomized_rig() -> impl Strategy<Value = (Rig, Noise)> {
     any::<u64>().prop_map(|seed| {
         Randomization::default()
-            .sample(&Rig::default(), &Noise::default(), &mut generator(Some(seed)))
+            .sample(
+                &Rig::default(),
+                &Noise::default(),
+                &mut generator(Some(seed)),
+            )
             .expect("the default randomisation always yields a valid rig")
     })
 }
@@ -49,8 +60,20 @@ fn randomized_rig() -> impl Strategy<Value = (Rig, Noise)> {
 /// of) their valid ranges, and sensor quantisation on.
 fn perturbed_rig() -> impl Strategy<Value = (Rig, Noise)> {
     (
-        (0.01f64..1.0, 0.0f64..3.0, 0.02f64..0.15, 1e5f64..1e6, 0.0f64..=1.0),
-        (1e5f64..1e7, 1e5f64..1e7, 2e-10f64..5e-9, 0.0f64..=CONTROL_DT, 1.0f64..=1.4),
+        (
+            0.01f64..1.0,
+            0.0f64..3.0,
+            0.02f64..0.15,
+            1e5f64..1e6,
+            0.0f64..=1.0,
+        ),
+        (
+            1e5f64..1e7,
+            1e5f64..1e7,
+            2e-10f64..5e-9,
+            0.0f64..=CONTROL_DT,
+            1.0f64..=1.4,
+        ),
         (0.0f64..5e-5, prop::bool::ANY, 0.0f64..0.01, 0.0f64..5e3),
     )
         .prop_map(
@@ -71,10 +94,18 @@ fn perturbed_rig() -> impl Strategy<Value = (Rig, Noise)> {
                     valve_delay,
                     polytropic_index,
                     dead_volume,
-                    force_model: if ideal { ForceModel::Ideal } else { ForceModel::Thesis },
+                    force_model: if ideal {
+                        ForceModel::Ideal
+                    } else {
+                        ForceModel::Thesis
+                    },
                     ..Rig::default()
                 };
-                let noise = Noise { angle_quantum, pressure_quantum, ..Noise::default() };
+                let noise = Noise {
+                    angle_quantum,
+                    pressure_quantum,
+                    ..Noise::default()
+                };
                 (rig, noise)
             },
         )
@@ -85,8 +116,18 @@ fn valve_model() -> impl Strategy<Value = ValveModel> {
 }
 
 /// Runs one episode of `schedule` on `rig` and checks every invariant after every step.
-fn check_episode(rig: Rig, noise: Noise, valve_model: ValveModel, seed: u64, schedule: &[Valves]) -> Result<(), TestCaseError> {
-    let substep = if valve_model == ValveModel::Orifice { ORIFICE_SUBSTEP } else { RAMP_SUBSTEP };
+fn check_episode(
+    rig: Rig,
+    noise: Noise,
+    valve_model: ValveModel,
+    seed: u64,
+    schedule: &[Valves],
+) -> Result<(), TestCaseError> {
+    let substep = if valve_model == ValveModel::Orifice {
+        ORIFICE_SUBSTEP
+    } else {
+        RAMP_SUBSTEP
+    };
     let config = EnvConfig {
         rig,
         valve_model,
@@ -97,27 +138,56 @@ fn check_episode(rig: Rig, noise: Noise, valve_model: ValveModel, seed: u64, sch
         ..EnvConfig::default()
     };
     let size = config.observation_size();
-    let mut env = Env::new(Arc::new(config)).map_err(|error| TestCaseError::fail(format!("rig rejected: {error}; {rig:?}")))?;
+    let mut env = Env::new(Arc::new(config))
+        .map_err(|error| TestCaseError::fail(format!("rig rejected: {error}; {rig:?}")))?;
     let mut observation = vec![0.0f32; size];
-    env.reset(Some(seed), &mut observation).expect("a valid env resets");
-    prop_assert!(observation.iter().all(|x| x.is_finite()), "reset observation {observation:?}");
-    let (theta_min, theta_max) = (env.simulator().geometry.joint.theta_min, env.simulator().geometry.joint.theta_max);
+    env.reset(Some(seed), &mut observation)
+        .expect("a valid env resets");
+    prop_assert!(
+        observation.iter().all(|x| x.is_finite()),
+        "reset observation {observation:?}"
+    );
+    let (theta_min, theta_max) = (
+        env.simulator().geometry.joint.theta_min,
+        env.simulator().geometry.joint.theta_max,
+    );
     let supply = rig.supply_pressure;
     let mut air_used = env.simulator().air_used();
     for (step, valves) in schedule.iter().enumerate() {
-        let outcome = env.step(*valves, &mut observation).expect("step within the episode");
+        let outcome = env
+            .step(*valves, &mut observation)
+            .expect("step within the episode");
         let state = env.simulator().state;
         let context = format!("step {step}, valves {valves:?}, state {state:?}");
         prop_assert!(state.is_finite(), "non-finite state at {context}");
-        prop_assert!(outcome.reason != EndReason::NumericalError, "numerical error at {context}");
-        prop_assert!(outcome.reward.is_finite(), "reward {} at {context}", outcome.reward);
-        prop_assert!(observation.iter().all(|x| x.is_finite()), "observation {observation:?} at {context}");
+        prop_assert!(
+            outcome.reason != EndReason::NumericalError,
+            "numerical error at {context}"
+        );
+        prop_assert!(
+            outcome.reward.is_finite(),
+            "reward {} at {context}",
+            outcome.reward
+        );
+        prop_assert!(
+            observation.iter().all(|x| x.is_finite()),
+            "observation {observation:?} at {context}"
+        );
         for (name, pressure) in [("p1", state.pressure1), ("p2", state.pressure2)] {
-            prop_assert!((0.0..=supply).contains(&pressure), "{name} = {pressure} Pa outside [0, {supply}] at {context}");
+            prop_assert!(
+                (0.0..=supply).contains(&pressure),
+                "{name} = {pressure} Pa outside [0, {supply}] at {context}"
+            );
         }
-        prop_assert!((theta_min..=theta_max).contains(&state.theta), "theta outside the stops [{theta_min}, {theta_max}] at {context}");
+        prop_assert!(
+            (theta_min..=theta_max).contains(&state.theta),
+            "theta outside the stops [{theta_min}, {theta_max}] at {context}"
+        );
         let used = env.simulator().air_used();
-        prop_assert!(used.is_finite() && used >= air_used, "air used went from {air_used} to {used} standard litres at {context}");
+        prop_assert!(
+            used.is_finite() && used >= air_used,
+            "air used went from {air_used} to {used} standard litres at {context}"
+        );
         air_used = used;
     }
     Ok(())

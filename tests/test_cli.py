@@ -10,7 +10,21 @@ from mckibben_env.cli import build_parser, main
 from mckibben_env.compare import METRICS
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "data" / "synthetic_recording.csv"
-TINY_TRAINING = ["--timesteps", "2048", "--num-envs", "8", "--n-steps", "64", "--batch-size", "256", "--n-epochs", "1", "--net-arch", "16,16", "--no-progress"]
+TINY_TRAINING = [
+    "--timesteps",
+    "2048",
+    "--num-envs",
+    "8",
+    "--n-steps",
+    "64",
+    "--batch-size",
+    "256",
+    "--n-epochs",
+    "1",
+    "--net-arch",
+    "16,16",
+    "--no-progress",
+]
 TINY_TUNING = ["--population", "4", "--iterations", "2", "--tune-seeds", "0"]
 TINY_EVALUATION = ["--rigs", "3", "--episodes", "2"]
 SUBCOMMANDS = ("main", "train", "tune-pid", "evaluate", "compare", "simulate")
@@ -75,19 +89,31 @@ def test_tune_pid_writes_gains_settings_and_metrics(pid_file):
 
 @pytest.mark.parametrize("which", ["policy", "pid", "bang-bang"])
 def test_evaluate_writes_tables_for_each_kind_of_controller(which, run_dir, pid_file, tmp_path, capsys):
-    source = {"policy": ["--policy", str(run_dir)], "pid": ["--pid", str(pid_file)], "bang-bang": ["--bang-bang"]}[which]
+    source = {"policy": ["--policy", str(run_dir)], "pid": ["--pid", str(pid_file)], "bang-bang": ["--bang-bang"]}[
+        which
+    ]
     assert main(["evaluate", *source, *TINY_EVALUATION, "--out", str(tmp_path)]) == 0
     rows = read_csv(tmp_path / "evaluation.csv")
-    assert {(row["condition"], row["metric"]) for row in rows} == {(condition, metric) for condition in ("nominal", "held_out") for metric, _, _ in METRICS}
+    assert {(row["condition"], row["metric"]) for row in rows} == {
+        (condition, metric) for condition in ("nominal", "held_out") for metric, _, _ in METRICS
+    }
     assert len(read_csv(tmp_path / "episodes.csv")) == 2 + 3
     assert len(json.loads((tmp_path / "rigs.json").read_text())["rigs"]) == 3
     assert "held-out rigs" in capsys.readouterr().out
 
 
 def test_compare_holds_all_three_controllers_and_every_metric(run_dir, pid_file, tmp_path, capsys):
-    assert main(["compare", "--policy", str(run_dir), "--pid", str(pid_file), *TINY_EVALUATION, "--out", str(tmp_path)]) == 0
+    assert (
+        main(["compare", "--policy", str(run_dir), "--pid", str(pid_file), *TINY_EVALUATION, "--out", str(tmp_path)])
+        == 0
+    )
     rows = read_csv(tmp_path / "comparison.csv")
-    expected = {(condition, policy, metric) for condition in ("nominal", "held_out") for policy in ("ppo", "pid", "bang_bang") for metric, _, _ in METRICS}
+    expected = {
+        (condition, policy, metric)
+        for condition in ("nominal", "held_out")
+        for policy in ("ppo", "pid", "bang_bang")
+        for metric, _, _ in METRICS
+    }
     assert {(row["condition"], row["policy"], row["metric"]) for row in rows} == expected
     iae = {(row["condition"], row["policy"]): float(row["median"]) for row in rows if row["metric"] == "iae"}
     assert all(value > 0 for value in iae.values())
@@ -102,11 +128,22 @@ def test_compare_holds_all_three_controllers_and_every_metric(run_dir, pid_file,
 def test_main_job_runs_the_whole_pipeline_into_one_folder(tmp_path, capsys):
     out = tmp_path / "main"
     assert main(["main", "--out", str(out), *TINY_TRAINING, *TINY_TUNING, "--rigs", "2", "--episodes", "1"]) == 0
-    for name in ("ppo/model.zip", "pid.json", "rigs.json", "comparison.md", "comparison.csv", "episodes.csv", "summary.json", "tracking_steps.png"):
+    for name in (
+        "ppo/model.zip",
+        "pid.json",
+        "rigs.json",
+        "comparison.md",
+        "comparison.csv",
+        "episodes.csv",
+        "summary.json",
+        "tracking_steps.png",
+    ):
         assert (out / name).is_file(), name
     summary = json.loads((out / "summary.json").read_text())
     assert summary["training"]["timesteps"] == 2048
-    assert set(summary["headline"]) == {f"{condition}_{metric}_ratio" for condition in ("nominal", "held_out") for metric in ("iae", "air_used")}
+    assert set(summary["headline"]) == {
+        f"{condition}_{metric}_ratio" for condition in ("nominal", "held_out") for metric in ("iae", "air_used")
+    }
     assert "| PPO |" in capsys.readouterr().out
 
 
@@ -157,10 +194,32 @@ def test_compare_can_retune_the_pid_on_every_held_out_rig(run_dir, pid_file, tmp
     # A tiny re-tuning budget: the test checks the plumbing, not the optimum.
     monkeypatch.setattr(compare, "RETUNE_POPULATION", 4)
     monkeypatch.setattr(compare, "RETUNE_ITERATIONS", 2)
-    assert main(["compare", "--policy", str(run_dir), "--pid", str(pid_file), "--rigs", "2", "--episodes", "1", "--retune-pid", "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "--policy",
+                str(run_dir),
+                "--pid",
+                str(pid_file),
+                "--rigs",
+                "2",
+                "--episodes",
+                "1",
+                "--retune-pid",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     episodes = [row for row in read_csv(tmp_path / "episodes.csv") if row["policy"] == "pid_retuned"]
     assert [row["condition"] for row in episodes] == ["nominal", "held_out", "held_out"]
-    pid_held_out = {row["rig_index"]: float(row["iae"]) for row in read_csv(tmp_path / "episodes.csv") if row["policy"] == "pid" and row["condition"] == "held_out"}
+    pid_held_out = {
+        row["rig_index"]: float(row["iae"])
+        for row in read_csv(tmp_path / "episodes.csv")
+        if row["policy"] == "pid" and row["condition"] == "held_out"
+    }
     assert all(float(row["iae"]) > 0 for row in episodes)
     assert set(pid_held_out) == {"0", "1"}
     markdown = (tmp_path / "comparison.md").read_text()

@@ -44,7 +44,12 @@ def test_replace_copies_and_validates():
 
 
 def test_parameter_objects_round_trip_through_pickle_copy_and_json():
-    for value in [me.Rig(damping=0.5), me.Muscle(rest_radius=0.006), me.Noise(angle_quantum=0.001), me.Randomization(inertia=(0.1, 0.15))]:
+    for value in [
+        me.Rig(damping=0.5),
+        me.Muscle(rest_radius=0.006),
+        me.Noise(angle_quantum=0.001),
+        me.Randomization(inertia=(0.1, 0.15)),
+    ]:
         assert pickle.loads(pickle.dumps(value)) == value
         assert copy.deepcopy(value) == value
         restored = type(value).from_dict(json.loads(json.dumps(value.to_dict())))
@@ -92,7 +97,10 @@ def test_simulator_steps_with_valves_and_reports_state():
     assert simulator.air_used > 0.0
 
 
-@pytest.mark.parametrize("valves", [[1, 0, 0], [1, 0, 0, 2], [1, 0, 0, -1], [0.5, 0, 0, 0], [float("nan"), 0, 0, 0], "1001", np.ones((2, 4)), None])
+@pytest.mark.parametrize(
+    "valves",
+    [[1, 0, 0], [1, 0, 0, 2], [1, 0, 0, -1], [0.5, 0, 0, 0], [float("nan"), 0, 0, 0], "1001", np.ones((2, 4)), None],
+)
 def test_invalid_valves_raise_action_error_saying_what_is_expected(valves):
     simulator = me.Simulator()
     with pytest.raises(me.ActionError, match=r"4 valve states in \{0, 1\}"):
@@ -126,8 +134,15 @@ def test_rollout_equals_repeated_step(valve_model):
 
 
 def test_noise_free_rollout_follows_the_ramp_law_for_a_non_default_rig():
-    rig = me.Rig(muscle1=me.Muscle(rest_length=0.2, rest_radius=0.008), muscle2=me.Muscle(rest_length=0.2, rest_radius=0.008),
-                 supply_pressure=600e3, initial_pressure=200e3, fill_rate=0.8e6, vent_rate=1.2e6, pulley_radius=0.03)
+    rig = me.Rig(
+        muscle1=me.Muscle(rest_length=0.2, rest_radius=0.008),
+        muscle2=me.Muscle(rest_length=0.2, rest_radius=0.008),
+        supply_pressure=600e3,
+        initial_pressure=200e3,
+        fill_rate=0.8e6,
+        vent_rate=1.2e6,
+        pulley_radius=0.03,
+    )
     simulator = me.Simulator(rig=rig, noise=False)
     simulator.reset(seed=0)
     trace = simulator.rollout(np.tile([1, 0, 0, 1], (20, 1)))

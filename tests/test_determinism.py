@@ -25,7 +25,9 @@ print(digest.hexdigest())
 
 def _digest_in_subprocess(threads):
     environment = dict(os.environ, RAYON_NUM_THREADS=str(threads))
-    result = subprocess.run([sys.executable, "-c", TRAJECTORY_SCRIPT], capture_output=True, text=True, env=environment, check=True)
+    result = subprocess.run(
+        [sys.executable, "-c", TRAJECTORY_SCRIPT], capture_output=True, text=True, env=environment, check=True
+    )
     return result.stdout.strip()
 
 

@@ -131,7 +131,9 @@ def test_invalid_action_raises_value_error_saying_what_was_expected(action):
         env.step(action)
 
 
-@pytest.mark.parametrize("action", [16, -1, 2.5, "3", np.array([1, 2])], ids=["16", "minus_1", "fraction", "string", "pair"])
+@pytest.mark.parametrize(
+    "action", [16, -1, 2.5, "3", np.array([1, 2])], ids=["16", "minus_1", "fraction", "string", "pair"]
+)
 def test_invalid_discrete_action_raises_value_error_saying_what_was_expected(action):
     env = McKibbenEnv(action_mode="discrete")
     env.reset(seed=0)
@@ -206,7 +208,9 @@ def test_thesis_cycle_target_steps_small_large_then_neutral():
 
 
 def test_sine_target_follows_its_amplitude_and_frequency():
-    targets = targets_over_episode(target="sine", target_kwargs={"amplitude": 0.1, "frequency": 2.0}, episode_seconds=1.0)
+    targets = targets_over_episode(
+        target="sine", target_kwargs={"amplitude": 0.1, "frequency": 2.0}, episode_seconds=1.0
+    )
     times = np.arange(100) * 0.01  # [s]
     np.testing.assert_allclose(targets, 0.1 * np.sin(2 * np.pi * 2.0 * times), atol=1e-12)
 
@@ -241,7 +245,10 @@ def test_randomize_draws_a_new_rig_each_reset():
     first = env.rig
     env.reset()
     assert env.rig != first and env.rig != mckibben_env.Rig()
-    assert McKibbenEnv(randomize=mckibben_env.Randomization()).reset(seed=0)[0].tolist() == McKibbenEnv(randomize=True).reset(seed=0)[0].tolist()
+    assert (
+        McKibbenEnv(randomize=mckibben_env.Randomization()).reset(seed=0)[0].tolist()
+        == McKibbenEnv(randomize=True).reset(seed=0)[0].tolist()
+    )
 
 
 def test_reward_weights_scale_the_terms():

@@ -164,7 +164,9 @@ def test_run_policy_rejects_arguments_it_sets_itself():
 
 
 def test_summarize_gives_median_and_10_90_percentiles_ignoring_nan():
-    results = [{"seed": i, "iae": float(i + 1), "mean_settling_time": np.nan if i < 2 else 1.0, "steps": []} for i in range(11)]
+    results = [
+        {"seed": i, "iae": float(i + 1), "mean_settling_time": np.nan if i < 2 else 1.0, "steps": []} for i in range(11)
+    ]
     summary = summarize(results)
     assert summary["iae"] == {"median": 6.0, "p10": 2.0, "p90": 10.0, "count": 11}
     assert summary["mean_settling_time"]["count"] == 9

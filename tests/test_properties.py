@@ -166,7 +166,9 @@ def test_invalid_configurations_raise_mckibben_error(arguments, change):
 
 
 @SETTINGS
-@given(arguments=core_arguments(), change=st.sampled_from(sorted(set(INVALID_CHANGES) - {"array target without array"})))
+@given(
+    arguments=core_arguments(), change=st.sampled_from(sorted(set(INVALID_CHANGES) - {"array target without array"}))
+)
 def test_invalid_configurations_raise_mckibben_error_in_mckibben_env(arguments, change):
     # McKibbenEnv takes a target array as the target itself, so it has no "array without array" case.
     invalid = {**arguments, **INVALID_CHANGES[change]}
@@ -174,11 +176,15 @@ def test_invalid_configurations_raise_mckibben_error_in_mckibben_env(arguments, 
         mckibben_env.McKibbenEnv(**env_arguments(invalid))
 
 
-invalid_valve_values = st.one_of(st.sampled_from([2, -1, 0.5, math.nan, math.inf]), st.floats().filter(lambda x: x not in (0.0, 1.0)))
+invalid_valve_values = st.one_of(
+    st.sampled_from([2, -1, 0.5, math.nan, math.inf]), st.floats().filter(lambda x: x not in (0.0, 1.0))
+)
 invalid_single_actions = st.one_of(
     st.lists(st.integers(0, 1), min_size=0, max_size=3),
     st.lists(st.integers(0, 1), min_size=5, max_size=8),
-    st.tuples(valve_rows, st.integers(0, 3), invalid_valve_values).map(lambda t: [t[2] if i == t[1] else v for i, v in enumerate(t[0])]),
+    st.tuples(valve_rows, st.integers(0, 3), invalid_valve_values).map(
+        lambda t: [t[2] if i == t[1] else v for i, v in enumerate(t[0])]
+    ),
     st.just("1010"),
     st.just(None),
 )

@@ -17,9 +17,9 @@ from mckibben_env import McKibbenEnv, McKibbenVectorEnv, Rig
 from mckibben_env.render import (
     ARM_COLOUR,
     EMPTY_MUSCLE_COLOUR,
-    FULL_MUSCLE_COLOUR,
     FRAME_HEIGHT,
     FRAME_WIDTH,
+    FULL_MUSCLE_COLOUR,
     TARGET_COLOUR,
     draw_frame,
 )
@@ -144,7 +144,7 @@ def test_vector_env_frames_match_the_single_env_frames():
             single.step(action[lane])
     frames = envs.render()
     assert isinstance(frames, tuple) and len(frames) == 2
-    for frame, single in zip(frames, singles):
+    for frame, single in zip(frames, singles, strict=False):
         np.testing.assert_array_equal(frame, single.render())
 
 

@@ -66,7 +66,9 @@ def test_kilopascal_columns_equal_pascal_columns(tmp_path):
 
 def test_replay_runs_at_the_sample_period_and_keeps_recorded_times(tmp_path):
     # Irregular sampling, as the thesis's Arduino had.
-    recording = replay.read_recording(write(tmp_path, "time,p1,p2,theta\n0,250000,250000,0\n0.0137,260000,240000,0\n0.05,280000,220000,0\n"))
+    recording = replay.read_recording(
+        write(tmp_path, "time,p1,p2,theta\n0,250000,250000,0\n0.0137,260000,240000,0\n0.05,280000,220000,0\n")
+    )
     result = replay.replay_recording(recording, sample_period=0.001)
     assert np.all(np.isin(recording.time, result.time))
     assert result.time.size == 51 + 1  # the 1 ms grid plus the off-grid 0.0137 s sample

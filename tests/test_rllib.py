@@ -112,10 +112,14 @@ def test_gym_id_resolves_in_a_process_that_never_imported_mckibben_env():
 
 
 def test_sampling_throughput_adds_the_runners_rates():
-    result = {"env_runners": {"mckibben_sampling": {
-        "runner_1": {"seconds": 2.0, "env_steps": 1000},
-        "runner_2": {"seconds": 1.0, "env_steps": 1000},
-    }}}
+    result = {
+        "env_runners": {
+            "mckibben_sampling": {
+                "runner_1": {"seconds": 2.0, "env_steps": 1000},
+                "runner_2": {"seconds": 1.0, "env_steps": 1000},
+            }
+        }
+    }
     assert sampling_throughput(result) == pytest.approx(1500.0)
     assert math.isnan(sampling_throughput({"env_runners": {}}))
 
@@ -152,8 +156,12 @@ def test_ppo_trains_on_two_env_runners_each_stepping_a_native_vector_env(local_r
     algo = tiny_ppo(JSON_CONFIG).build_algo()
     try:
         runners = algo.env_runner_group.foreach_env_runner(
-            lambda runner: (type(runner.env.unwrapped).__name__, runner.env.num_envs, runner.env.unwrapped.episode_steps,
-                            all(0.08 <= rig.inertia <= 0.16 for rig in runner.env.unwrapped._core.rigs())),
+            lambda runner: (
+                type(runner.env.unwrapped).__name__,
+                runner.env.num_envs,
+                runner.env.unwrapped.episode_steps,
+                all(0.08 <= rig.inertia <= 0.16 for rig in runner.env.unwrapped._core.rigs()),
+            ),
             local_env_runner=False,
         )
         # env_config reached each runner's McKibbenVectorEnv: 4 lanes, 50-step episodes, rigs

@@ -53,7 +53,7 @@ def test_lanes_match_a_dummy_vec_env_of_single_envs_including_terminal_observati
         np.testing.assert_array_equal(observations, expected_observations)
         np.testing.assert_array_equal(rewards, expected_rewards)
         np.testing.assert_array_equal(dones, expected_dones)
-        for info, expected in zip(infos, expected_infos):
+        for info, expected in zip(infos, expected_infos, strict=False):
             assert ("terminal_observation" in info) == ("terminal_observation" in expected)
             if "terminal_observation" in info:
                 ends += 1

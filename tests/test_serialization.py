@@ -10,7 +10,12 @@ from mckibben_env.serialization import load_json, save_json
 
 @pytest.mark.parametrize(
     "value",
-    [me.Rig(damping=0.4, muscle2=me.Muscle(rest_length=0.15)), me.Muscle(rest_radius=0.007), me.Noise(pressure_quantum=500.0), me.Randomization(damping=(0.5, 0.9))],
+    [
+        me.Rig(damping=0.4, muscle2=me.Muscle(rest_length=0.15)),
+        me.Muscle(rest_radius=0.007),
+        me.Noise(pressure_quantum=500.0),
+        me.Randomization(damping=(0.5, 0.9)),
+    ],
 )
 def test_parameter_objects_round_trip_through_json_files(tmp_path, value):
     path = tmp_path / "value.json"

@@ -19,7 +19,18 @@ def load_soak():
 
 def test_reduced_soak_passes():
     # Episodes of 2 steps make 10^5 resets (the memory window) cost only ~4 x 10^5 env-steps.
-    arguments = ["--steps", "500000", "--lanes", "128", "--episode-steps", "2", "--warmup-resets", "5000", "--memory-resets", "100000"]
+    arguments = [
+        "--steps",
+        "500000",
+        "--lanes",
+        "128",
+        "--episode-steps",
+        "2",
+        "--warmup-resets",
+        "5000",
+        "--memory-resets",
+        "100000",
+    ]
     result = subprocess.run([sys.executable, str(SOAK), *arguments], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr
     assert result.stdout.strip().endswith("PASSED"), result.stdout
@@ -27,7 +38,9 @@ def test_reduced_soak_passes():
 
 
 def test_soak_refuses_a_run_too_short_to_check_memory():
-    result = subprocess.run([sys.executable, str(SOAK), "--steps", "1000", "--lanes", "16"], capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, str(SOAK), "--steps", "1000", "--lanes", "16"], capture_output=True, text=True, timeout=60
+    )
     assert result.returncode == 1, result.stdout + result.stderr
     assert "too short to check memory" in result.stdout
 

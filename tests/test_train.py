@@ -10,7 +10,7 @@ from mckibben_env import _core, rigsets
 from mckibben_env.compare import evaluation_env_kwargs
 from mckibben_env.evaluate import run_policy
 from mckibben_env.rigsets import EVALUATION_SEED_OFFSET, held_out_rigs, held_out_seeds
-from mckibben_env.train import TrainSettings, valves_from_discrete, load_policy, read_config, train
+from mckibben_env.train import TrainSettings, load_policy, read_config, train, valves_from_discrete
 
 TINY_PPO = {"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16, 16]}
 
@@ -18,7 +18,9 @@ TINY_PPO = {"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16, 16
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("run")
-    settings = TrainSettings(timesteps=2048, num_envs=8, seed=3, env={"preview_steps": 2}, ppo=TINY_PPO, checkpoint_timesteps=1024)
+    settings = TrainSettings(
+        timesteps=2048, num_envs=8, seed=3, env={"preview_steps": 2}, ppo=TINY_PPO, checkpoint_timesteps=1024
+    )
     return train(settings, run_dir, progress=False)
 
 
@@ -49,7 +51,7 @@ def test_saved_policy_reproduces_the_in_memory_evaluation_exactly(trained):
     in_memory = run_policy(trained.policy, env_kwargs=env_kwargs, seeds=seeds)
     reloaded = run_policy(load_policy(trained.run_dir), env_kwargs=env_kwargs, seeds=seeds)
     again = run_policy(load_policy(trained.run_dir), env_kwargs=env_kwargs, seeds=seeds)
-    for first, second, third in zip(in_memory, reloaded, again):
+    for first, second, third in zip(in_memory, reloaded, again, strict=False):
         assert first["iae"] == second["iae"] == third["iae"]
         assert first["air_used"] == second["air_used"] == third["air_used"]
         assert first["switches_per_second"] == second["switches_per_second"]
@@ -82,14 +84,18 @@ def test_load_policy_rejects_a_folder_without_a_run(tmp_path):
 
 
 def test_time_limit_stops_training_early(tmp_path):
-    settings = TrainSettings(timesteps=10_000_000, num_envs=8, ppo=TINY_PPO, max_seconds=0.0, checkpoint_timesteps=10**9)
+    settings = TrainSettings(
+        timesteps=10_000_000, num_envs=8, ppo=TINY_PPO, max_seconds=0.0, checkpoint_timesteps=10**9
+    )
     summary = train(settings, tmp_path, progress=False)
     assert summary.stopped_by_time_limit
     assert summary.timesteps < 10_000  # one step past the limit, within the first rollout
 
 
 def test_discrete_actions_decode_to_valve_bits():
-    np.testing.assert_array_equal(valves_from_discrete(np.array([0, 1, 9, 15])), [[0, 0, 0, 0], [1, 0, 0, 0], [1, 0, 0, 1], [1, 1, 1, 1]])
+    np.testing.assert_array_equal(
+        valves_from_discrete(np.array([0, 1, 9, 15])), [[0, 0, 0, 0], [1, 0, 0, 0], [1, 0, 0, 1], [1, 1, 1, 1]]
+    )
     np.testing.assert_array_equal(valves_from_discrete(6), [0, 1, 1, 0])
 
 
@@ -120,7 +126,15 @@ def test_rig_set_json_round_trips(tmp_path):
 
 
 def test_evaluation_settings_keep_the_observation_layout_and_drop_the_training_task():
-    kwargs = evaluation_env_kwargs({"preview_steps": 5, "valve_model": "orifice", "randomize": True, "target": "random_steps", "action_mode": "discrete"})
+    kwargs = evaluation_env_kwargs(
+        {
+            "preview_steps": 5,
+            "valve_model": "orifice",
+            "randomize": True,
+            "target": "random_steps",
+            "action_mode": "discrete",
+        }
+    )
     assert kwargs["preview_steps"] == 5 and kwargs["valve_model"] == "orifice"
     assert not {"target", "randomization", "action_mode", "episode_steps", "rig"} & set(kwargs)
     batch = _core.BatchCore(1, **kwargs)

@@ -74,7 +74,7 @@ def test_next_step_autoreset_ignores_the_action_and_returns_the_reset_observatio
         for _ in range(5):
             single.step(np.zeros(4, dtype=np.int8))
         np.testing.assert_array_equal(observations[lane], single.reset()[0])
-    _, rewards, *_ , infos = envs.step(np.ones((2, 4), dtype=np.int8))
+    _, rewards, *_, infos = envs.step(np.ones((2, 4), dtype=np.int8))
     assert not infos["autoreset"].any() and np.all(rewards < 0)
 
 
@@ -90,7 +90,9 @@ def test_lanes_match_single_envs_seeded_s_plus_i_bit_for_bit_across_autoresets()
         rewards.append(reward)
     observations, rewards = np.array(observations), np.array(rewards)
     for lane in range(num_envs):
-        expected_observations, expected_rewards = single_env_next_step_rollout(seed + lane, actions[:, lane], randomize=True, **SHORT)
+        expected_observations, expected_rewards = single_env_next_step_rollout(
+            seed + lane, actions[:, lane], randomize=True, **SHORT
+        )
         np.testing.assert_array_equal(observations[:, lane], expected_observations)
         np.testing.assert_array_equal(rewards[:, lane], expected_rewards)
 
@@ -249,7 +251,7 @@ def test_async_vector_env_of_single_envs_matches_the_rust_batch():
         np.testing.assert_array_equal(asynchronous.reset(seed=2)[0], batch.reset(seed=2)[0])
         for action in actions:
             from_processes, from_batch = asynchronous.step(action), batch.step(action)
-            for got, expected in zip(from_processes[:4], from_batch[:4]):
+            for got, expected in zip(from_processes[:4], from_batch[:4], strict=False):
                 np.testing.assert_array_equal(got, expected)
     finally:
         asynchronous.close()

@@ -2,12 +2,12 @@
 //! the value and the allowed range.
 
 use mckibben_env::error::Error;
-use mckibben_env::muscle::Muscle;
-use mckibben_env::randomize::Randomization;
-use mckibben_env::rig::{Noise, Rig};
-use mckibben_env::simulator::Simulator;
-use mckibben_env::task::Target;
-use mckibben_env::valve::ValveModel;
+use mckibben_env::physics::muscle::Muscle;
+use mckibben_env::physics::rig::{Noise, Rig};
+use mckibben_env::physics::simulator::Simulator;
+use mckibben_env::physics::valve::ValveModel;
+use mckibben_env::task::randomize::Randomization;
+use mckibben_env::task::target::Target;
 
 fn message_of(result: Result<impl std::fmt::Debug, Error>) -> String {
     result.expect_err("must be rejected").to_string()
@@ -15,21 +15,60 @@ fn message_of(result: Result<impl std::fmt::Debug, Error>) -> String {
 
 fn assert_names(message: &str, parts: &[&str]) {
     for part in parts {
-        assert!(message.contains(part), "message {message:?} should mention {part:?}");
+        assert!(
+            message.contains(part),
+            "message {message:?} should mention {part:?}"
+        );
     }
 }
 
 #[test]
 fn muscle_fields_out_of_range_are_named() {
     let cases = [
-        (Muscle { rest_length: -0.1, ..Muscle::default() }, "Rig.muscle1.rest_length"),
-        (Muscle { rest_radius: f64::NAN, ..Muscle::default() }, "Rig.muscle1.rest_radius"),
-        (Muscle { wall_thickness: 0.005, ..Muscle::default() }, "Rig.muscle1.wall_thickness"),
-        (Muscle { rest_braid_angle: 54.7357_f64.to_radians(), ..Muscle::default() }, "Rig.muscle1.rest_braid_angle"),
-        (Muscle { bladder_modulus: 0.0, ..Muscle::default() }, "Rig.muscle1.bladder_modulus"),
+        (
+            Muscle {
+                rest_length: -0.1,
+                ..Muscle::default()
+            },
+            "Rig.muscle1.rest_length",
+        ),
+        (
+            Muscle {
+                rest_radius: f64::NAN,
+                ..Muscle::default()
+            },
+            "Rig.muscle1.rest_radius",
+        ),
+        (
+            Muscle {
+                wall_thickness: 0.005,
+                ..Muscle::default()
+            },
+            "Rig.muscle1.wall_thickness",
+        ),
+        (
+            Muscle {
+                rest_braid_angle: 54.7357_f64.to_radians(),
+                ..Muscle::default()
+            },
+            "Rig.muscle1.rest_braid_angle",
+        ),
+        (
+            Muscle {
+                bladder_modulus: 0.0,
+                ..Muscle::default()
+            },
+            "Rig.muscle1.bladder_modulus",
+        ),
     ];
     for (muscle, field) in cases {
-        let message = message_of(Rig { muscle1: muscle, ..Rig::default() }.geometry());
+        let message = message_of(
+            Rig {
+                muscle1: muscle,
+                ..Rig::default()
+            }
+            .geometry(),
+        );
         assert_names(&message, &[field, "must be"]);
     }
 }
@@ -37,12 +76,54 @@ fn muscle_fields_out_of_range_are_named() {
 #[test]
 fn rig_fields_out_of_range_are_named() {
     let cases = [
-        (Rig { inertia: 0.0, ..Rig::default() }, "Rig.inertia", "> 0"),
-        (Rig { damping: -1.0, ..Rig::default() }, "Rig.damping", ">= 0"),
-        (Rig { initial_pressure: 600e3, ..Rig::default() }, "Rig.initial_pressure", "supply_pressure"),
-        (Rig { supply_pressure: f64::INFINITY, ..Rig::default() }, "Rig.supply_pressure", "finite"),
-        (Rig { polytropic_index: 2.0, ..Rig::default() }, "Rig.polytropic_index", "[1.0, 1.4]"),
-        (Rig { laminar_ratio: 0.2, ..Rig::default() }, "Rig.laminar_ratio", "0.3"),
+        (
+            Rig {
+                inertia: 0.0,
+                ..Rig::default()
+            },
+            "Rig.inertia",
+            "> 0",
+        ),
+        (
+            Rig {
+                damping: -1.0,
+                ..Rig::default()
+            },
+            "Rig.damping",
+            ">= 0",
+        ),
+        (
+            Rig {
+                initial_pressure: 600e3,
+                ..Rig::default()
+            },
+            "Rig.initial_pressure",
+            "supply_pressure",
+        ),
+        (
+            Rig {
+                supply_pressure: f64::INFINITY,
+                ..Rig::default()
+            },
+            "Rig.supply_pressure",
+            "finite",
+        ),
+        (
+            Rig {
+                polytropic_index: 2.0,
+                ..Rig::default()
+            },
+            "Rig.polytropic_index",
+            "[1.0, 1.4]",
+        ),
+        (
+            Rig {
+                laminar_ratio: 0.2,
+                ..Rig::default()
+            },
+            "Rig.laminar_ratio",
+            "0.3",
+        ),
     ];
     for (rig, field, range) in cases {
         assert_names(&message_of(rig.geometry()), &[field, range]);
@@ -52,43 +133,113 @@ fn rig_fields_out_of_range_are_named() {
 #[test]
 fn a_range_of_motion_past_the_braid_limit_is_rejected() {
     // e0 = 0.25 with Rp = 0.02 would shorten muscle 1 to 0.07 m < b / sqrt(3) = 0.086 m at the stop.
-    let message = message_of(Rig { precontraction: 0.25, ..Rig::default() }.geometry());
+    let message = message_of(
+        Rig {
+            precontraction: 0.25,
+            ..Rig::default()
+        }
+        .geometry(),
+    );
     assert_names(&message, &["muscle1", "b/sqrt(3)"]);
 }
 
 #[test]
 fn substeps_that_do_not_divide_the_control_period_are_rejected() {
-    let message = message_of(Simulator::new(&Rig::default(), ValveModel::Ramp, Noise::off(), 0.01, 0.003, None));
+    let message = message_of(Simulator::new(
+        &Rig::default(),
+        ValveModel::Ramp,
+        Noise::off(),
+        0.01,
+        0.003,
+        None,
+    ));
     assert_names(&message, &["substep", "0.003", "whole fraction"]);
-    let message = message_of(Simulator::new(&Rig::default(), ValveModel::Ramp, Noise::off(), 0.01, 0.02, None));
+    let message = message_of(Simulator::new(
+        &Rig::default(),
+        ValveModel::Ramp,
+        Noise::off(),
+        0.01,
+        0.02,
+        None,
+    ));
     assert_names(&message, &["substep", "<= control_dt"]);
-    assert!(Simulator::new(&Rig::default(), ValveModel::Ramp, Noise::off(), 0.01, 0.0025, None).is_ok());
+    assert!(Simulator::new(
+        &Rig::default(),
+        ValveModel::Ramp,
+        Noise::off(),
+        0.01,
+        0.0025,
+        None
+    )
+    .is_ok());
 }
 
 #[test]
 fn noise_and_randomization_ranges_are_checked() {
-    assert_names(&Noise { angle_noise: -1.0, ..Noise::default() }.validate().unwrap_err().to_string(), &["Noise.angle_noise", ">= 0"]);
-    let inverted = Randomization { inertia: (0.2, 0.05), ..Randomization::default() };
-    assert_names(&inverted.validate().unwrap_err().to_string(), &["Randomization.inertia", "low <= high"]);
-    let non_finite = Randomization { damping: (0.1, f64::NAN), ..Randomization::default() };
-    assert_names(&non_finite.validate().unwrap_err().to_string(), &["Randomization.damping", "finite"]);
+    assert_names(
+        &Noise {
+            angle_noise: -1.0,
+            ..Noise::default()
+        }
+        .validate()
+        .unwrap_err()
+        .to_string(),
+        &["Noise.angle_noise", ">= 0"],
+    );
+    let inverted = Randomization {
+        inertia: (0.2, 0.05),
+        ..Randomization::default()
+    };
+    assert_names(
+        &inverted.validate().unwrap_err().to_string(),
+        &["Randomization.inertia", "low <= high"],
+    );
+    let non_finite = Randomization {
+        damping: (0.1, f64::NAN),
+        ..Randomization::default()
+    };
+    assert_names(
+        &non_finite.validate().unwrap_err().to_string(),
+        &["Randomization.damping", "finite"],
+    );
 }
 
 #[test]
 fn targets_reject_unknown_names_keys_and_bad_arrays() {
-    assert_names(&Target::named("spiral", &[], None).unwrap_err().to_string(), &["spiral", "steps"]);
-    assert_names(&Target::named("sine", &[("speed".into(), 1.0)], None).unwrap_err().to_string(), &["speed", "amplitude"]);
-    assert_names(&Target::named("array", &[], Some(vec![0.0, f64::NAN])).unwrap_err().to_string(), &["target_array[1]"]);
-    assert_names(&Target::named("random_steps", &[("hold".into(), 0.0)], None).unwrap_err().to_string(), &["hold", "> 0"]);
+    assert_names(
+        &Target::named("spiral", &[], None).unwrap_err().to_string(),
+        &["spiral", "steps"],
+    );
+    assert_names(
+        &Target::named("sine", &[("speed".into(), 1.0)], None)
+            .unwrap_err()
+            .to_string(),
+        &["speed", "amplitude"],
+    );
+    assert_names(
+        &Target::named("array", &[], Some(vec![0.0, f64::NAN]))
+            .unwrap_err()
+            .to_string(),
+        &["target_array[1]"],
+    );
+    assert_names(
+        &Target::named("random_steps", &[("hold".into(), 0.0)], None)
+            .unwrap_err()
+            .to_string(),
+        &["hold", "> 0"],
+    );
 }
 
 #[test]
 fn stepping_ended_lanes_without_autoreset_is_an_error_in_parallel_batches_too() {
-    use mckibben_env::batch::{Autoreset, Batch, PARALLEL_THRESHOLD};
-    use mckibben_env::env::EnvConfig;
-    use mckibben_env::valve::Valves;
+    use mckibben_env::physics::valve::Valves;
+    use mckibben_env::task::batch::{Autoreset, Batch, PARALLEL_THRESHOLD};
+    use mckibben_env::task::env::EnvConfig;
     for lanes in [3, PARALLEL_THRESHOLD + 44] {
-        let config = EnvConfig { episode_steps: 2, ..EnvConfig::default() };
+        let config = EnvConfig {
+            episode_steps: 2,
+            ..EnvConfig::default()
+        };
         let mut batch = Batch::new(lanes, config, Autoreset::Disabled).expect("valid");
         batch.reset(&vec![Some(1); lanes], None).expect("reset");
         let actions = vec![Valves::default(); lanes];
@@ -96,7 +247,11 @@ fn stepping_ended_lanes_without_autoreset_is_an_error_in_parallel_batches_too() 
         batch.step(&actions).expect("second step ends the episodes");
         let message = message_of(batch.step(&actions));
         assert_names(&message, &["ended", "reset()"]);
-        batch.reset(&vec![None; lanes], None).expect("reset after the error");
-        batch.step(&actions).expect("the batch steps again after a reset");
+        batch
+            .reset(&vec![None; lanes], None)
+            .expect("reset after the error");
+        batch
+            .step(&actions)
+            .expect("the batch steps again after a reset");
     }
 }

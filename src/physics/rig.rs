@@ -3,17 +3,9 @@
 //! once here; the derived constants in `RigGeometry` are what the integrator uses.
 
 use crate::error::{check_non_negative, check_open_interval, check_positive, Error, Result};
-use crate::lanes::{Lanes, Real};
-use crate::muscle::{ForceModel, Muscle, MuscleGeometry};
+use crate::physics::lanes::{Lanes, Real};
+use crate::physics::muscle::{ForceModel, Muscle, MuscleGeometry};
 use serde::{Deserialize, Serialize};
-
-/// Gas constant of dry air R_air [J/(kg K)].
-pub const AIR_GAS_CONSTANT: f64 = 287.05;
-/// Reference density of air at standard conditions rho0 [kg/m^3] (ISO 6358); one standard
-/// litre of air has mass rho0 / 1000 kg.
-pub const REFERENCE_DENSITY: f64 = 1.185;
-/// Reference temperature T0 [K] (ISO 6358).
-pub const REFERENCE_TEMPERATURE: f64 = 293.15;
 
 /// Parameters of the muscle pair on its pulley, the supply and the valves.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -87,7 +79,7 @@ impl Default for Rig {
 pub struct RigGeometry {
     pub rig: Rig,
     pub joint: Joint,
-    pub orifice: crate::valve::OrificeConstants,
+    pub orifice: crate::physics::valve::OrificeConstants,
 }
 
 /// What the joint's mechanics need: the pulley, its stops and the two muscles. `T` is `f64`
@@ -137,9 +129,18 @@ impl Rig {
         check_positive("Rig.vent_rate", self.vent_rate)?;
         check_positive("Rig.sonic_conductance", self.sonic_conductance)?;
         check_open_interval("Rig.critical_ratio", self.critical_ratio, 0.0, 1.0)?;
-        check_open_interval("Rig.laminar_ratio", self.laminar_ratio, self.critical_ratio, 1.0)?;
+        check_open_interval(
+            "Rig.laminar_ratio",
+            self.laminar_ratio,
+            self.critical_ratio,
+            1.0,
+        )?;
         if !(self.polytropic_index.is_finite() && (1.0..=1.4).contains(&self.polytropic_index)) {
-            return Err(Error::parameter("Rig.polytropic_index", self.polytropic_index, "in [1.0, 1.4]"));
+            return Err(Error::parameter(
+                "Rig.polytropic_index",
+                self.polytropic_index,
+                "in [1.0, 1.4]",
+            ));
         }
         check_non_negative("Rig.dead_volume", self.dead_volume)?;
         check_positive("Rig.temperature", self.temperature)?;
@@ -160,7 +161,12 @@ impl Rig {
                 neutral_length2: self.muscle2.rest_length * (1.0 - self.precontraction),
                 force_model: self.force_model,
             },
-            orifice: crate::valve::OrificeConstants::new(self),
+            orifice: crate::physics::valve::OrificeConstants::new(
+                self.sonic_conductance,
+                self.critical_ratio,
+                self.laminar_ratio,
+                self.temperature,
+            ),
         };
         let joint = &geometry.joint;
         // Lengths are monotonic in theta, so the extremes of the stop range bound them.
@@ -189,8 +195,10 @@ impl Joint {
     /// The joints of `L` rigs side by side, lane j from `joints[j]`; all must share one
     /// force model (a batch's lanes do: randomisation leaves it alone).
     pub fn gather<const L: usize>(joints: [&Joint; L]) -> Joint<Lanes<L>> {
-        debug_assert!(joints.iter().all(|joint| joint.force_model == joints[0].force_model));
-                Joint {
+        debug_assert!(joints
+            .iter()
+            .all(|joint| joint.force_model == joints[0].force_model));
+        Joint {
             muscle1: MuscleGeometry::gather(joints.map(|joint| &joint.muscle1)),
             muscle2: MuscleGeometry::gather(joints.map(|joint| &joint.muscle2)),
             pulley_radius: Lanes::gather(joints, |joint| joint.pulley_radius),
@@ -218,13 +226,16 @@ impl<T: Real> Joint<T> {
     pub fn muscle_torque(&self, theta: T, pressure1: T, pressure2: T) -> T {
         let (length1, length2) = self.lengths(theta);
         let model = self.force_model;
-        self.pulley_radius * (self.muscle1.cord_force(model, pressure1, length1) - self.muscle2.cord_force(model, pressure2, length2))
+        self.pulley_radius
+            * (self.muscle1.cord_force(model, pressure1, length1)
+                - self.muscle2.cord_force(model, pressure2, length2))
     }
 
     /// Angular acceleration J^-1 (torque - B omega) [rad/s^2].
     #[inline(always)]
     pub fn angular_acceleration(&self, theta: T, omega: T, pressure1: T, pressure2: T) -> T {
-        (self.muscle_torque(theta, pressure1, pressure2) - self.damping * omega) * self.inverse_inertia
+        (self.muscle_torque(theta, pressure1, pressure2) - self.damping * omega)
+            * self.inverse_inertia
     }
 
     /// Inelastic joint stops: theta clamped to [theta_min, theta_max], and the velocity
@@ -235,8 +246,16 @@ impl<T: Real> Joint<T> {
         let upper = theta.greater_equal(self.theta_max);
         let lower = theta.less_equal(self.theta_min);
         (
-            T::select(upper, self.theta_max, T::select(lower, self.theta_min, theta)),
-            T::select(upper, omega.min(zero), T::select(lower, omega.max(zero), omega)),
+            T::select(
+                upper,
+                self.theta_max,
+                T::select(lower, self.theta_min, theta),
+            ),
+            T::select(
+                upper,
+                omega.min(zero),
+                T::select(lower, omega.max(zero), omega),
+            ),
         )
     }
 }

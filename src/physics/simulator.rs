@@ -2,10 +2,11 @@
 //! sensors, with its own random number generator.
 
 use crate::error::{Error, Result};
-use crate::plant::{advance, State, Stepping};
-use crate::rig::{Noise, Rig, RigGeometry, REFERENCE_DENSITY};
-use crate::sensor::{measure, Measurement};
-use crate::valve::{ValveModel, Valves};
+use crate::physics::gas::standard_litres;
+use crate::physics::plant::{advance, State, Stepping};
+use crate::physics::rig::{Noise, Rig, RigGeometry};
+use crate::physics::sensor::{measure, Measurement};
+use crate::physics::valve::{ValveModel, Valves};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -26,7 +27,11 @@ pub fn stepping(valve_model: ValveModel, control_dt: f64, substep: f64) -> Resul
     crate::error::check_positive("control_dt", control_dt)?;
     crate::error::check_positive("substep", substep)?;
     if substep > control_dt {
-        return Err(Error::parameter("substep", substep, format!("<= control_dt = {control_dt}")));
+        return Err(Error::parameter(
+            "substep",
+            substep,
+            format!("<= control_dt = {control_dt}"),
+        ));
     }
     let ratio = control_dt / substep;
     let substeps = ratio.round();
@@ -44,11 +49,6 @@ pub fn stepping(valve_model: ValveModel, control_dt: f64, substep: f64) -> Resul
     })
 }
 
-/// Kilograms of air to standard litres.
-pub fn standard_litres(mass: f64) -> f64 {
-    mass / REFERENCE_DENSITY * 1000.0
-}
-
 #[derive(Debug, Clone)]
 pub struct Simulator {
     pub geometry: RigGeometry,
@@ -63,12 +63,23 @@ pub struct Simulator {
 }
 
 impl Simulator {
-    pub fn new(rig: &Rig, valve_model: ValveModel, noise: Noise, control_dt: f64, substep: f64, seed: Option<u64>) -> Result<Self> {
+    pub fn new(
+        rig: &Rig,
+        valve_model: ValveModel,
+        noise: Noise,
+        control_dt: f64,
+        substep: f64,
+        seed: Option<u64>,
+    ) -> Result<Self> {
         let geometry = rig.geometry()?;
         noise.validate()?;
         let stepping = stepping(valve_model, control_dt, substep)?;
         if valve_model == ValveModel::Orifice && rig.valve_delay > control_dt {
-            return Err(Error::parameter("Rig.valve_delay", rig.valve_delay, format!("in [0, control_dt = {control_dt}]")));
+            return Err(Error::parameter(
+                "Rig.valve_delay",
+                rig.valve_delay,
+                format!("in [0, control_dt = {control_dt}]"),
+            ));
         }
         Ok(Simulator {
             state: State::at_rest(&geometry),
@@ -119,7 +130,13 @@ impl Simulator {
 
     /// Applies `valves` for one control step and returns the measurement at its end.
     pub fn step(&mut self, valves: Valves) -> Measurement {
-        advance(&self.geometry, &self.stepping, &mut self.state, self.valves, valves);
+        advance(
+            &self.geometry,
+            &self.stepping,
+            &mut self.state,
+            self.valves,
+            valves,
+        );
         self.complete_step(valves)
     }
 

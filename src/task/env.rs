@@ -3,12 +3,14 @@
 //! single env and every lane of a batch run exactly this code.
 
 use crate::error::{Error, Result};
-use crate::randomize::Randomization;
-use crate::rig::{Noise, Rig};
-use crate::sensor::Measurement;
-use crate::simulator::{generator, standard_litres, Generator, Simulator};
-use crate::task::{RewardTerms, RewardWeights, Target};
-use crate::valve::{ValveModel, Valves};
+use crate::physics::gas::standard_litres;
+use crate::physics::rig::{Noise, Rig};
+use crate::physics::sensor::Measurement;
+use crate::physics::simulator::{generator, Generator, Simulator};
+use crate::physics::valve::{ValveModel, Valves};
+use crate::task::randomize::Randomization;
+use crate::task::reward::{RewardTerms, RewardWeights};
+use crate::task::target::Target;
 use rand::RngCore;
 use std::sync::Arc;
 
@@ -45,7 +47,10 @@ impl Default for EnvConfig {
             control_dt: 0.01,
             substep: 0.001,
             episode_steps: 1000,
-            target: Target::RandomSteps { hold: 1.0, fraction: 0.625 },
+            target: Target::RandomSteps {
+                hold: 1.0,
+                fraction: 0.625,
+            },
             reward: RewardWeights::default(),
             randomization: None,
             preview_steps: 0,
@@ -136,7 +141,14 @@ impl Env {
         if let Some(randomization) = &config.randomization {
             randomization.validate()?;
         }
-        let simulator = Simulator::new(&config.rig, config.valve_model, config.noise, config.control_dt, config.substep, Some(0))?;
+        let simulator = Simulator::new(
+            &config.rig,
+            config.valve_model,
+            config.noise,
+            config.control_dt,
+            config.substep,
+            Some(0),
+        )?;
         Ok(Env {
             config,
             simulator,
@@ -169,7 +181,11 @@ impl Env {
     }
     /// The smaller stop magnitude of the current rig [rad]; scales the tracking reward.
     pub fn stop_angle(&self) -> f64 {
-        self.simulator.geometry.joint.theta_max.min(-self.simulator.geometry.joint.theta_min)
+        self.simulator
+            .geometry
+            .joint
+            .theta_max
+            .min(-self.simulator.geometry.joint.theta_min)
     }
 
     /// Starts an episode. A seed restarts the episode generator; without one it continues,
@@ -183,13 +199,23 @@ impl Env {
             let (rig, noise) = randomization.sample(&config.rig, &config.noise, &mut self.rng)?;
             let geometry = rig.geometry()?;
             if config.valve_model == ValveModel::Orifice && rig.valve_delay > config.control_dt {
-                return Err(Error::parameter("Rig.valve_delay", rig.valve_delay, "<= control_dt"));
+                return Err(Error::parameter(
+                    "Rig.valve_delay",
+                    rig.valve_delay,
+                    "<= control_dt",
+                ));
             }
             self.simulator.set_rig(geometry, noise);
         }
         let stop_angle = self.stop_angle();
         let count = config.episode_steps + config.preview_steps + 1;
-        config.target.generate(count, config.control_dt, stop_angle, &mut self.rng, &mut self.targets);
+        config.target.generate(
+            count,
+            config.control_dt,
+            stop_angle,
+            &mut self.rng,
+            &mut self.targets,
+        );
         let noise_seed = self.rng.next_u64();
         self.measurement = self.simulator.reset(Some(noise_seed));
         self.step_index = 0;
@@ -220,7 +246,10 @@ impl Env {
     /// First part of a step: checks the episode is running and notes what the reward needs.
     pub(crate) fn begin_step(&self) -> Result<StepStart> {
         if self.done {
-            return Err(Error::Usage("step() called on an episode that has ended (or never started); call reset() first".into()));
+            return Err(Error::Usage(
+                "step() called on an episode that has ended (or never started); call reset() first"
+                    .into(),
+            ));
         }
         Ok(StepStart {
             previous_valves: self.simulator.valves,
@@ -231,29 +260,51 @@ impl Env {
     /// The physics of a step, between `begin_step` and `finish_step`.
     pub(crate) fn advance_physics(&mut self, valves: Valves) {
         let simulator = &mut self.simulator;
-        crate::plant::advance(&simulator.geometry, &simulator.stepping, &mut simulator.state, simulator.valves, valves);
+        crate::physics::plant::advance(
+            &simulator.geometry,
+            &simulator.stepping,
+            &mut simulator.state,
+            simulator.valves,
+            valves,
+        );
     }
 
     /// Replaces the plant state, for a batch that ran several lanes' physics at once
     /// between `begin_step` and `finish_step`.
-    pub(crate) fn set_plant_state(&mut self, state: crate::plant::State) {
+    pub(crate) fn set_plant_state(&mut self, state: crate::physics::plant::State) {
         self.simulator.state = state;
     }
 
     /// Last part of a step, after the physics: sensors, observation, reward, episode end.
-    pub(crate) fn finish_step(&mut self, start: StepStart, valves: Valves, observation: &mut [f32]) -> StepOutcome {
+    pub(crate) fn finish_step(
+        &mut self,
+        start: StepStart,
+        valves: Valves,
+        observation: &mut [f32],
+    ) -> StepOutcome {
         self.measurement = self.simulator.complete_step(valves);
         let target = self.targets[self.step_index];
         self.step_index += 1;
         let state = self.simulator.state;
         let switches = valves.switches_from(&start.previous_valves);
         let (reward, terms, reason) = if state.is_finite() {
-            let raw_velocity = (self.measurement.angle - self.previous_angle) / self.config.control_dt;
+            let raw_velocity =
+                (self.measurement.angle - self.previous_angle) / self.config.control_dt;
             self.velocity += VELOCITY_SMOOTHING * (raw_velocity - self.velocity);
             self.previous_angle = self.measurement.angle;
             let air_litres = standard_litres(state.air_mass - start.air_before);
-            let terms = RewardTerms::compute(&self.config.reward, (target - state.theta).abs(), self.stop_angle(), switches, air_litres);
-            let reason = if self.step_index >= self.config.episode_steps { EndReason::TimeLimit } else { EndReason::None };
+            let terms = RewardTerms::compute(
+                &self.config.reward,
+                (target - state.theta).abs(),
+                self.stop_angle(),
+                switches,
+                air_litres,
+            );
+            let reason = if self.step_index >= self.config.episode_steps {
+                EndReason::TimeLimit
+            } else {
+                EndReason::None
+            };
             (terms.total(), terms, reason)
         } else {
             // A non-finite state must not leak into a training batch: end the episode with a
@@ -303,7 +354,8 @@ impl Env {
             observation[6 + i] = if *open { 1.0 } else { 0.0 };
         }
         for k in 0..self.config.preview_steps {
-            observation[OBSERVATION_BASE_SIZE + k] = (self.targets[self.step_index + 1 + k] * angle) as f32;
+            observation[OBSERVATION_BASE_SIZE + k] =
+                (self.targets[self.step_index + 1 + k] * angle) as f32;
         }
     }
 

@@ -4,11 +4,12 @@
 //! pressures are exact piecewise-linear functions of time inside a control step and enter the
 //! mechanics as known inputs; with the orifice model they are states of the same RK4.
 
-use crate::integrator::rk4_step;
-use crate::lanes::{LaneMask, Lanes, Real};
-use crate::muscle::MuscleGeometry;
-use crate::rig::{Joint, Rig, RigGeometry, AIR_GAS_CONSTANT};
-use crate::valve::{orifice_mass_flow, ramp_rate, OrificeConstants, ValveModel, Valves};
+use crate::physics::gas::AIR_GAS_CONSTANT;
+use crate::physics::integrator::rk4_step;
+use crate::physics::lanes::{LaneMask, Lanes, Real};
+use crate::physics::muscle::MuscleGeometry;
+use crate::physics::rig::{Joint, Rig, RigGeometry};
+use crate::physics::valve::{orifice_mass_flow, ramp_rate, OrificeConstants, ValveModel, Valves};
 
 /// True state of the plant. Pressures are gauge [Pa].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -62,8 +63,20 @@ impl Stepping {
 
 /// Advances `state` by one control step with `command` applied; `previous` are the valve
 /// states of the last step (used only for the orifice model's `valve_delay`).
-pub fn advance(geometry: &RigGeometry, stepping: &Stepping, state: &mut State, previous: Valves, command: Valves) {
-    advance_lanes::<1>([geometry], stepping, std::array::from_mut(state), &[previous], &[command]);
+pub fn advance(
+    geometry: &RigGeometry,
+    stepping: &Stepping,
+    state: &mut State,
+    previous: Valves,
+    command: Valves,
+) {
+    advance_lanes::<1>(
+        [geometry],
+        stepping,
+        std::array::from_mut(state),
+        &[previous],
+        &[command],
+    );
 }
 
 /// Advances `L` independent lanes (rigs) by one control step, in lockstep.
@@ -74,7 +87,13 @@ pub fn advance(geometry: &RigGeometry, stepping: &Stepping, state: &mut State, p
 /// lane sees exactly the arithmetic it would see alone, so the results are bit-identical to
 /// `L = 1` (tests below, and tests/determinism.rs against single envs). All lanes share one
 /// `Stepping` and one force model.
-pub fn advance_lanes<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], previous: &[Valves; L], command: &[Valves; L]) {
+pub fn advance_lanes<const L: usize>(
+    geometries: [&RigGeometry; L],
+    stepping: &Stepping,
+    states: &mut [State; L],
+    previous: &[Valves; L],
+    command: &[Valves; L],
+) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor has AVX2, just checked.
@@ -89,15 +108,29 @@ pub fn advance_lanes<const L: usize>(geometries: [&RigGeometry; L], stepping: &S
 /// the portable build (711 against 783 ns per env-step in a 1-lane batch, best of 2 runs each).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn advance_lanes_avx2<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], previous: &[Valves; L], command: &[Valves; L]) {
+fn advance_lanes_avx2<const L: usize>(
+    geometries: [&RigGeometry; L],
+    stepping: &Stepping,
+    states: &mut [State; L],
+    previous: &[Valves; L],
+    command: &[Valves; L],
+) {
     advance_lanes_portable(geometries, stepping, states, previous, command)
 }
 
 #[inline(always)]
-fn advance_lanes_portable<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], previous: &[Valves; L], command: &[Valves; L]) {
+fn advance_lanes_portable<const L: usize>(
+    geometries: [&RigGeometry; L],
+    stepping: &Stepping,
+    states: &mut [State; L],
+    previous: &[Valves; L],
+    command: &[Valves; L],
+) {
     match stepping.valve_model {
         ValveModel::Ramp => advance_ramp_kernel(geometries, stepping, states, command),
-        ValveModel::Orifice => advance_orifice_kernel(geometries, stepping, states, previous, command),
+        ValveModel::Orifice => {
+            advance_orifice_kernel(geometries, stepping, states, previous, command)
+        }
     }
 }
 
@@ -117,21 +150,41 @@ impl<T: Real> PressureRamp<T> {
 }
 
 #[inline(always)]
-fn advance_ramp_kernel<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], valves: &[Valves; L]) {
+fn advance_ramp_kernel<const L: usize>(
+    geometries: [&RigGeometry; L],
+    stepping: &Stepping,
+    states: &mut [State; L],
+    valves: &[Valves; L],
+) {
     let h = stepping.substep();
     let joint = Joint::gather(geometries.map(|geometry| &geometry.joint));
     let rigs = geometries.map(|geometry| &geometry.rig);
     let supply = Lanes::gather(rigs, |rig| rig.supply_pressure);
     // Air mass per unit of volume and pressure rise, 1 / (R T) [kg/(m^3 Pa)].
-    let mass_per_pascal_volume = Lanes::gather(rigs, |rig| 1.0 / (AIR_GAS_CONSTANT * rig.temperature));
+    let mass_per_pascal_volume =
+        Lanes::gather(rigs, |rig| 1.0 / (AIR_GAS_CONSTANT * rig.temperature));
     let ramp1 = PressureRamp {
         start: Lanes::from_fn(|j| states[j].pressure1),
-        rate: Lanes::from_fn(|j| ramp_rate(rigs[j], valves[j].inlet(0), valves[j].exhaust(0))),
+        rate: Lanes::from_fn(|j| {
+            ramp_rate(
+                rigs[j].fill_rate,
+                rigs[j].vent_rate,
+                valves[j].inlet(0),
+                valves[j].exhaust(0),
+            )
+        }),
         supply,
     };
     let ramp2 = PressureRamp {
         start: Lanes::from_fn(|j| states[j].pressure2),
-        rate: Lanes::from_fn(|j| ramp_rate(rigs[j], valves[j].inlet(1), valves[j].exhaust(1))),
+        rate: Lanes::from_fn(|j| {
+            ramp_rate(
+                rigs[j].fill_rate,
+                rigs[j].vent_rate,
+                valves[j].inlet(1),
+                valves[j].exhaust(1),
+            )
+        }),
         supply,
     };
     let inlet1 = LaneMask::from_fn(|j| valves[j].inlet(0));
@@ -142,23 +195,43 @@ fn advance_ramp_kernel<const L: usize>(geometries: [&RigGeometry; L], stepping: 
     let pressures = |t: f64| (ramp1.at(t), ramp2.at(t));
     for k in 0..stepping.substeps {
         let t = k as f64 * h;
-        let [theta_next, omega_next] = rk4_step(t, &[theta, omega], h, #[inline(always)] |time, s| {
-            let (pressure1, pressure2) = pressures(time);
-            [s[1], joint.angular_acceleration(s[0], s[1], pressure1, pressure2)]
-        });
+        let [theta_next, omega_next] = rk4_step(
+            t,
+            &[theta, omega],
+            h,
+            #[inline(always)]
+            |time, s| {
+                let (pressure1, pressure2) = pressures(time);
+                [
+                    s[1],
+                    joint.angular_acceleration(s[0], s[1], pressure1, pressure2),
+                ]
+            },
+        );
         // Air used (MODEL.md 3a): V(L) / (R T) times the pressure rise while the inlet is
         // open, with V at the mean length over the sub-step.
         let (before, after) = (pressures(t), pressures(t + h));
-        let theta_mean = Lanes::splat(0.5) * (theta + theta_next.clamp(joint.theta_min, joint.theta_max));
+        let theta_mean =
+            Lanes::splat(0.5) * (theta + theta_next.clamp(joint.theta_min, joint.theta_max));
         let (length1, length2) = joint.lengths(theta_mean);
         // (Skipped when no lane's inlet is open, which for a single env is half the time.)
         if inlet1.any() {
-            let drawn1 = joint.muscle1.volume(length1) * (after.0 - before.0) * mass_per_pascal_volume;
-            air_mass = Lanes::select(inlet1 & after.0.greater(before.0), air_mass + drawn1, air_mass);
+            let drawn1 =
+                joint.muscle1.volume(length1) * (after.0 - before.0) * mass_per_pascal_volume;
+            air_mass = Lanes::select(
+                inlet1 & after.0.greater(before.0),
+                air_mass + drawn1,
+                air_mass,
+            );
         }
         if inlet2.any() {
-            let drawn2 = joint.muscle2.volume(length2) * (after.1 - before.1) * mass_per_pascal_volume;
-            air_mass = Lanes::select(inlet2 & after.1.greater(before.1), air_mass + drawn2, air_mass);
+            let drawn2 =
+                joint.muscle2.volume(length2) * (after.1 - before.1) * mass_per_pascal_volume;
+            air_mass = Lanes::select(
+                inlet2 & after.1.greater(before.1),
+                air_mass + drawn2,
+                air_mass,
+            );
         }
         (theta, omega) = joint.apply_stops(theta_next, omega_next);
     }
@@ -200,8 +273,14 @@ impl<const L: usize> ValveLanes<L> {
     #[inline(always)]
     fn new(valves: [Valves; L]) -> Self {
         ValveLanes {
-            inlet: [LaneMask::from_fn(|j| valves[j].inlet(0)), LaneMask::from_fn(|j| valves[j].inlet(1))],
-            exhaust: [LaneMask::from_fn(|j| valves[j].exhaust(0)), LaneMask::from_fn(|j| valves[j].exhaust(1))],
+            inlet: [
+                LaneMask::from_fn(|j| valves[j].inlet(0)),
+                LaneMask::from_fn(|j| valves[j].inlet(1)),
+            ],
+            exhaust: [
+                LaneMask::from_fn(|j| valves[j].exhaust(0)),
+                LaneMask::from_fn(|j| valves[j].exhaust(1)),
+            ],
         }
     }
 }
@@ -209,7 +288,12 @@ impl<const L: usize> ValveLanes<L> {
 /// Mass flow through the valves of one chamber where they are open, else 0 [kg/s]; skipped
 /// when closed in every lane (a single env's closed valves cost nothing).
 #[inline(always)]
-fn valve_flow<const L: usize>(open: LaneMask<L>, orifice: &OrificeConstants<Lanes<L>>, upstream: Lanes<L>, downstream: Lanes<L>) -> Lanes<L> {
+fn valve_flow<const L: usize>(
+    open: LaneMask<L>,
+    orifice: &OrificeConstants<Lanes<L>>,
+    upstream: Lanes<L>,
+    downstream: Lanes<L>,
+) -> Lanes<L> {
     let zero = Lanes::splat(0.0);
     if open.any() {
         Lanes::select(open, orifice_mass_flow(orifice, upstream, downstream), zero)
@@ -233,27 +317,56 @@ fn chamber_rates<const L: usize>(
     let volume_rate = muscle.volume_slope(length) * length_rate;
     let inflow = valve_flow(inlet, &chambers.orifice, chambers.supply_absolute, pressure);
     let outflow = valve_flow(exhaust, &chambers.orifice, pressure, chambers.atmosphere);
-    let pressure_rate = chambers.kappa / volume * (chambers.gas * (inflow - outflow) - pressure * volume_rate);
+    let pressure_rate =
+        chambers.kappa / volume * (chambers.gas * (inflow - outflow) - pressure * volume_rate);
     (pressure_rate, inflow)
 }
 
 /// Right-hand side of the orifice model: y = [theta, omega, P1_abs, P2_abs, air_mass].
 #[inline(always)]
-fn orifice_derivative<const L: usize>(joint: &Joint<Lanes<L>>, chambers: &Chambers<L>, valves: &ValveLanes<L>, y: &[Lanes<L>; 5]) -> [Lanes<L>; 5] {
+fn orifice_derivative<const L: usize>(
+    joint: &Joint<Lanes<L>>,
+    chambers: &Chambers<L>,
+    valves: &ValveLanes<L>,
+    y: &[Lanes<L>; 5],
+) -> [Lanes<L>; 5] {
     let (theta, omega) = (y[0], y[1]);
     let (length1, length2) = joint.lengths(theta);
     let travel_rate = joint.pulley_radius * omega;
-    let (rate1, inflow1) = chamber_rates(chambers, &joint.muscle1, valves.inlet[0], valves.exhaust[0], length1, -travel_rate, y[2]);
-    let (rate2, inflow2) = chamber_rates(chambers, &joint.muscle2, valves.inlet[1], valves.exhaust[1], length2, travel_rate, y[3]);
+    let (rate1, inflow1) = chamber_rates(
+        chambers,
+        &joint.muscle1,
+        valves.inlet[0],
+        valves.exhaust[0],
+        length1,
+        -travel_rate,
+        y[2],
+    );
+    let (rate2, inflow2) = chamber_rates(
+        chambers,
+        &joint.muscle2,
+        valves.inlet[1],
+        valves.exhaust[1],
+        length2,
+        travel_rate,
+        y[3],
+    );
     let atmosphere = chambers.atmosphere;
-    let acceleration = joint.angular_acceleration(theta, omega, y[2] - atmosphere, y[3] - atmosphere);
+    let acceleration =
+        joint.angular_acceleration(theta, omega, y[2] - atmosphere, y[3] - atmosphere);
     [omega, acceleration, rate1, rate2, inflow1 + inflow2]
 }
 
 /// Orifice model: pressures are states of the RK4, with the valves switching `valve_delay`
 /// after the command (rounded to the sub-step grid, per lane).
 #[inline(always)]
-fn advance_orifice_kernel<const L: usize>(geometries: [&RigGeometry; L], stepping: &Stepping, states: &mut [State; L], previous: &[Valves; L], command: &[Valves; L]) {
+fn advance_orifice_kernel<const L: usize>(
+    geometries: [&RigGeometry; L],
+    stepping: &Stepping,
+    states: &mut [State; L],
+    previous: &[Valves; L],
+    command: &[Valves; L],
+) {
     let h = stepping.substep();
     let joint = Joint::gather(geometries.map(|geometry| &geometry.joint));
     let rigs = geometries.map(|geometry| &geometry.rig);
@@ -276,8 +389,20 @@ fn advance_orifice_kernel<const L: usize>(geometries: [&RigGeometry; L], steppin
     ];
     for k in 0..stepping.substeps {
         let t = k as f64 * h;
-        let valves = ValveLanes::new(std::array::from_fn(|j| if t + 0.5 * h < rigs[j].valve_delay { previous[j] } else { command[j] }));
-        y = rk4_step(t, &y, h, #[inline(always)] |_, s| orifice_derivative(&joint, &chambers, &valves, s));
+        let valves = ValveLanes::new(std::array::from_fn(|j| {
+            if t + 0.5 * h < rigs[j].valve_delay {
+                previous[j]
+            } else {
+                command[j]
+            }
+        }));
+        y = rk4_step(
+            t,
+            &y,
+            h,
+            #[inline(always)]
+            |_, s| orifice_derivative(&joint, &chambers, &valves, s),
+        );
         (y[0], y[1]) = joint.apply_stops(y[0], y[1]);
         y[2] = y[2].clamp(atmosphere, supply_absolute);
         y[3] = y[3].clamp(atmosphere, supply_absolute);
@@ -285,7 +410,10 @@ fn advance_orifice_kernel<const L: usize>(geometries: [&RigGeometry; L], steppin
     // Clamped again as gauge values: subtracting the atmosphere can round 1 ulp past the supply.
     let zero = Lanes::splat(0.0);
     let supply = rig_lanes(|rig| rig.supply_pressure);
-    let (pressure1, pressure2) = ((y[2] - atmosphere).clamp(zero, supply), (y[3] - atmosphere).clamp(zero, supply));
+    let (pressure1, pressure2) = (
+        (y[2] - atmosphere).clamp(zero, supply),
+        (y[3] - atmosphere).clamp(zero, supply),
+    );
     for (j, state) in states.iter_mut().enumerate() {
         *state = State {
             theta: y[0].0[j],
@@ -300,12 +428,13 @@ fn advance_orifice_kernel<const L: usize>(geometries: [&RigGeometry; L], steppin
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::randomize::Randomization;
-    use crate::rig::{Noise, Rig};
-    use crate::simulator::generator;
+    use crate::physics::rig::{Noise, Rig};
+    use crate::physics::simulator::generator;
+    use crate::task::randomize::Randomization;
     use rand::Rng;
 
-    type Kernel<'a> = &'a dyn Fn([&RigGeometry; 4], &Stepping, &mut [State; 4], &[Valves; 4], &[Valves; 4]);
+    type Kernel<'a> =
+        &'a dyn Fn([&RigGeometry; 4], &Stepping, &mut [State; 4], &[Valves; 4], &[Valves; 4]);
 
     /// Four randomised rigs (with valve delays) from random states, stepped with random
     /// valves for 300 control steps; returns each lane's state after every step, as bits.
@@ -313,13 +442,27 @@ mod tests {
         let mut rng = generator(Some(11));
         let geometries: Vec<RigGeometry> = (0..4)
             .map(|j| {
-                let (rig, _) = Randomization::default().sample(&Rig::default(), &Noise::default(), &mut rng).expect("valid");
-                Rig { valve_delay: [0.0, 0.002, 0.0045, 0.01][j], ..rig }.geometry().expect("valid")
+                let (rig, _) = Randomization::default()
+                    .sample(&Rig::default(), &Noise::default(), &mut rng)
+                    .expect("valid");
+                Rig {
+                    valve_delay: [0.0, 0.002, 0.0045, 0.01][j],
+                    ..rig
+                }
+                .geometry()
+                .expect("valid")
             })
             .collect();
         let geometries: [&RigGeometry; 4] = std::array::from_fn(|j| &geometries[j]);
-        let stepping = Stepping { valve_model, control_dt: 0.01, substeps: 10 };
-        let mut states = geometries.map(|g| State { theta: rng.random_range(g.joint.theta_min..g.joint.theta_max), ..State::at_rest(g) });
+        let stepping = Stepping {
+            valve_model,
+            control_dt: 0.01,
+            substeps: 10,
+        };
+        let mut states = geometries.map(|g| State {
+            theta: rng.random_range(g.joint.theta_min..g.joint.theta_max),
+            ..State::at_rest(g)
+        });
         let mut previous = [Valves::default(); 4];
         (0..300)
             .map(|_| {
@@ -328,7 +471,9 @@ mod tests {
                 previous = command;
                 let mut bits = [0; 20];
                 for (j, s) in states.iter().enumerate() {
-                    bits[5 * j..5 * j + 5].copy_from_slice(&[s.theta, s.omega, s.pressure1, s.pressure2, s.air_mass].map(f64::to_bits));
+                    bits[5 * j..5 * j + 5].copy_from_slice(
+                        &[s.theta, s.omega, s.pressure1, s.pressure2, s.air_mass].map(f64::to_bits),
+                    );
                 }
                 bits
             })
@@ -338,21 +483,49 @@ mod tests {
     #[test]
     fn lockstep_lanes_equal_single_lanes_and_the_portable_build_bit_for_bit() {
         for valve_model in [ValveModel::Ramp, ValveModel::Orifice] {
-            let single = trajectories(valve_model, &|geometries, stepping, states, previous, command| {
-                for j in 0..4 {
-                    advance_lanes_portable([geometries[j]], stepping, std::array::from_mut(&mut states[j]), &[previous[j]], &[command[j]]);
-                }
+            let single = trajectories(
+                valve_model,
+                &|geometries, stepping, states, previous, command| {
+                    for j in 0..4 {
+                        advance_lanes_portable(
+                            [geometries[j]],
+                            stepping,
+                            std::array::from_mut(&mut states[j]),
+                            &[previous[j]],
+                            &[command[j]],
+                        );
+                    }
+                },
+            );
+            let portable = trajectories(valve_model, &|g, stepping, states, previous, command| {
+                advance_lanes_portable(g, stepping, states, previous, command)
             });
-            let portable = trajectories(valve_model, &|g, stepping, states, previous, command| advance_lanes_portable(g, stepping, states, previous, command));
-            let dispatched = trajectories(valve_model, &|g, stepping, states, previous, command| advance_lanes(g, stepping, states, previous, command));
-            assert!(single.last() != single.first(), "{valve_model:?}: the lanes move");
+            let dispatched =
+                trajectories(valve_model, &|g, stepping, states, previous, command| {
+                    advance_lanes(g, stepping, states, previous, command)
+                });
+            assert!(
+                single.last() != single.first(),
+                "{valve_model:?}: the lanes move"
+            );
             assert_eq!(portable, single, "{valve_model:?}: 4 lanes in lockstep (portable build) differ from one lane at a time");
-            assert_eq!(dispatched, single, "{valve_model:?}: the run-time dispatched kernel (AVX2 where available) differs");
+            assert_eq!(
+                dispatched, single,
+                "{valve_model:?}: the run-time dispatched kernel (AVX2 where available) differs"
+            );
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: AVX2 is present.
-                let avx2 = trajectories(valve_model, &|g, stepping, states, previous, command| unsafe { advance_lanes_avx2(g, stepping, states, previous, command) });
-                assert_eq!(avx2, single, "{valve_model:?}: the AVX2 build differs from the portable one");
+                let avx2 = trajectories(
+                    valve_model,
+                    &|g, stepping, states, previous, command| unsafe {
+                        advance_lanes_avx2(g, stepping, states, previous, command)
+                    },
+                );
+                assert_eq!(
+                    avx2, single,
+                    "{valve_model:?}: the AVX2 build differs from the portable one"
+                );
             }
         }
     }

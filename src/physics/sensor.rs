@@ -1,8 +1,8 @@
 //! Sensors (MODEL.md section 4): what a controller sees is truth plus Gaussian noise,
 //! optionally quantised like an ADC reading.
 
-use crate::plant::State;
-use crate::rig::Noise;
+use crate::physics::plant::State;
+use crate::physics::rig::Noise;
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -34,7 +34,17 @@ fn read(truth: f64, deviation: f64, quantum: f64, rng: &mut impl Rng) -> f64 {
 pub fn measure(state: &State, noise: &Noise, rng: &mut impl Rng) -> Measurement {
     Measurement {
         angle: read(state.theta, noise.angle_noise, noise.angle_quantum, rng),
-        pressure1: read(state.pressure1, noise.pressure_noise, noise.pressure_quantum, rng),
-        pressure2: read(state.pressure2, noise.pressure_noise, noise.pressure_quantum, rng),
+        pressure1: read(
+            state.pressure1,
+            noise.pressure_noise,
+            noise.pressure_quantum,
+            rng,
+        ),
+        pressure2: read(
+            state.pressure2,
+            noise.pressure_noise,
+            noise.pressure_quantum,
+            rng,
+        ),
     }
 }

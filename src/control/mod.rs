@@ -2,7 +2,7 @@
 //! a real controller sees: the measured angle and the target, plus their own memory.
 
 use crate::error::{check_non_negative, check_positive, Error, Result};
-use crate::valve::Valves;
+use crate::physics::valve::Valves;
 
 /// Apparatus logic: outside a band around the target, inflate the muscle that moves the arm
 /// toward the target and vent the other; inside the band, close every valve (hold).
@@ -50,7 +50,11 @@ impl Modulation {
                 Ok(Modulation::Pwm { period })
             }
             "sigma_delta" => Ok(Modulation::SigmaDelta),
-            other => Err(Error::parameter("modulation", format!("{other:?}"), "\"pwm\" or \"sigma_delta\"")),
+            other => Err(Error::parameter(
+                "modulation",
+                format!("{other:?}"),
+                "\"pwm\" or \"sigma_delta\"",
+            )),
         }
     }
 }
@@ -100,7 +104,12 @@ pub struct PidMemory {
 
 /// Thesis Fig. 20 signal mixing: U = [clip(uA), clip(-uB), clip(-uA), clip(uB)] in action order.
 pub fn mix(u_a: f64, u_b: f64) -> [f64; 4] {
-    [u_a.clamp(0.0, 1.0), (-u_b).clamp(0.0, 1.0), (-u_a).clamp(0.0, 1.0), u_b.clamp(0.0, 1.0)]
+    [
+        u_a.clamp(0.0, 1.0),
+        (-u_b).clamp(0.0, 1.0),
+        (-u_a).clamp(0.0, 1.0),
+        u_b.clamp(0.0, 1.0),
+    ]
 }
 
 /// Validates gains: each finite and >= 0 (the mixing already assigns the signs).
@@ -114,7 +123,13 @@ pub fn validate_gains(gains: &Gains) -> Result<()> {
 
 impl PidMemory {
     /// One controller period: the duties from the error, then the valve states.
-    pub fn act(&mut self, gains: &Gains, settings: &PidSettings, measured_angle: f64, target: f64) -> Valves {
+    pub fn act(
+        &mut self,
+        gains: &Gains,
+        settings: &PidSettings,
+        measured_angle: f64,
+        target: f64,
+    ) -> Valves {
         let dt = settings.control_dt;
         let mut error = target - measured_angle;
         if error.abs() < settings.dead_band {
@@ -130,11 +145,14 @@ impl PidMemory {
         self.derivative += smoothing * (raw - self.derivative);
 
         let limit = settings.integral_limit;
-        let output = |kp: f64, ki: f64, kd: f64, integral: f64| kp * error + ki * integral + kd * self.derivative;
+        let output = |kp: f64, ki: f64, kd: f64, integral: f64| {
+            kp * error + ki * integral + kd * self.derivative
+        };
         let integrate = |integral: &mut f64, kp: f64, ki: f64, kd: f64| {
             let candidate = (*integral + error * dt).clamp(-limit, limit);
             // Conditional integration: do not wind further into a saturated output.
-            let saturated = output(kp, ki, kd, candidate).abs() > 1.0 && error * output(kp, ki, kd, candidate) > 0.0;
+            let saturated = output(kp, ki, kd, candidate).abs() > 1.0
+                && error * output(kp, ki, kd, candidate) > 0.0;
             if !saturated {
                 *integral = candidate;
             }

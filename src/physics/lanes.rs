@@ -11,7 +11,14 @@
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
 
 /// A real number, or several of them in lanes, with the operations the physics needs.
-pub trait Real: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> + Neg<Output = Self> {
+pub trait Real:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
     /// Result of a comparison: `bool` for one value, one `bool` per lane for `Lanes`.
     type Mask: Copy + BitAnd<Output = Self::Mask> + BitOr<Output = Self::Mask>;
     /// The same value in every lane.
@@ -31,7 +38,11 @@ pub trait Real: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Se
     fn select(mask: Self::Mask, if_true: Self, if_false: Self) -> Self;
     /// `select` of two computed sides, where one value (or one lane) computes only the side
     /// it needs (the same result, bit for bit, either way).
-    fn select_lazy(mask: Self::Mask, if_true: impl FnOnce() -> Self, if_false: impl FnOnce() -> Self) -> Self;
+    fn select_lazy(
+        mask: Self::Mask,
+        if_true: impl FnOnce() -> Self,
+        if_false: impl FnOnce() -> Self,
+    ) -> Self;
 }
 
 impl Real for f64 {
@@ -89,7 +100,11 @@ impl Real for f64 {
         }
     }
     #[inline(always)]
-    fn select_lazy(mask: bool, if_true: impl FnOnce() -> Self, if_false: impl FnOnce() -> Self) -> Self {
+    fn select_lazy(
+        mask: bool,
+        if_true: impl FnOnce() -> Self,
+        if_false: impl FnOnce() -> Self,
+    ) -> Self {
         if mask {
             if_true()
         } else {
@@ -257,7 +272,11 @@ impl<const L: usize> Real for Lanes<L> {
         Lanes(out)
     }
     #[inline(always)]
-    fn select_lazy(mask: LaneMask<L>, if_true: impl FnOnce() -> Self, if_false: impl FnOnce() -> Self) -> Self {
+    fn select_lazy(
+        mask: LaneMask<L>,
+        if_true: impl FnOnce() -> Self,
+        if_false: impl FnOnce() -> Self,
+    ) -> Self {
         // Several lanes: both sides, without branches (lanes often disagree, and a
         // mispredicted branch costs more than the vector arithmetic). One lane: a branch.
         if L > 1 {
@@ -275,18 +294,37 @@ mod tests {
     use super::*;
 
     /// Awkward inputs: signed zeros, NaN, infinities, subnormals, ordinary values.
-    const VALUES: [f64; 8] = [0.0, -0.0, f64::NAN, f64::INFINITY, -1.5, 2.0e-310, 3.25, 1.0e300];
+    const VALUES: [f64; 8] = [
+        0.0,
+        -0.0,
+        f64::NAN,
+        f64::INFINITY,
+        -1.5,
+        2.0e-310,
+        3.25,
+        1.0e300,
+    ];
 
     #[test]
+    #[allow(clippy::double_comparisons)] // see the comparison check below
     fn every_lane_operation_matches_the_scalar_bit_for_bit() {
         let same = |lanes: Lanes<4>, scalar: [f64; 4]| {
-            for j in 0..4 {
-                assert_eq!(lanes.0[j].to_bits(), scalar[j].to_bits(), "lane {j}: {} vs {}", lanes.0[j], scalar[j]);
+            for (j, expected) in scalar.iter().enumerate() {
+                assert_eq!(
+                    lanes.0[j].to_bits(),
+                    expected.to_bits(),
+                    "lane {j}: {} vs {}",
+                    lanes.0[j],
+                    scalar[j]
+                );
             }
         };
         for a in VALUES.windows(4) {
             for b in VALUES.windows(4).rev() {
-                let (x, y) = (Lanes([a[0], a[1], a[2], a[3]]), Lanes([b[0], b[1], b[2], b[3]]));
+                let (x, y) = (
+                    Lanes([a[0], a[1], a[2], a[3]]),
+                    Lanes([b[0], b[1], b[2], b[3]]),
+                );
                 let each = |f: fn(f64, f64) -> f64| std::array::from_fn(|j| f(x.0[j], y.0[j]));
                 same(x + y, each(|p, q| p + q));
                 same(x - y, each(|p, q| p - q));
@@ -299,10 +337,22 @@ mod tests {
                 let (low, high) = (Lanes::splat(-1.0), Lanes::splat(2.5));
                 same(x.clamp(low, high), each(|p, _| p.clamp(-1.0, 2.5)));
                 let mask = x.greater(y) & x.less_equal(Lanes::splat(3.25));
-                same(Lanes::select(mask, x, y), each(|p, q| if p > q && p <= 3.25 { p } else { q }));
-                same(Lanes::select_lazy(mask, || x, || y), each(|p, q| if p > q && p <= 3.25 { p } else { q }));
-                assert_eq!(x.greater_equal(y).0, std::array::from_fn(|j| x.0[j] >= y.0[j]));
-                assert_eq!((x.less(y) | x.greater(y)).0, std::array::from_fn(|j| x.0[j] < y.0[j] || x.0[j] > y.0[j]));
+                same(
+                    Lanes::select(mask, x, y),
+                    each(|p, q| if p > q && p <= 3.25 { p } else { q }),
+                );
+                same(
+                    Lanes::select_lazy(mask, || x, || y),
+                    each(|p, q| if p > q && p <= 3.25 { p } else { q }),
+                );
+                assert_eq!(
+                    x.greater_equal(y).0,
+                    std::array::from_fn(|j| x.0[j] >= y.0[j])
+                );
+                // Not `!=`: with a NaN both comparisons are false, which is what is checked.
+                let expected: [bool; 4] =
+                    std::array::from_fn(|j| x.0[j] < y.0[j] || x.0[j] > y.0[j]);
+                assert_eq!((x.less(y) | x.greater(y)).0, expected);
             }
         }
     }

@@ -1,12 +1,17 @@
 //! Fixed-step classical Runge-Kutta (RK4) over a fixed-size state, allocation-free.
 //! The state's entries are `f64`, or `Lanes` to step several systems in lockstep.
 
-use crate::lanes::Real;
+use crate::physics::lanes::Real;
 
 /// One RK4 step of `dy/dt = f(t, y)` from `(t, y)` over `h`.
 /// Always inlined so that it takes on the caller's instruction set (see plant.rs).
 #[inline(always)]
-pub fn rk4_step<T: Real, const N: usize>(t: f64, y: &[T; N], h: f64, f: impl Fn(f64, &[T; N]) -> [T; N]) -> [T; N] {
+pub fn rk4_step<T: Real, const N: usize>(
+    t: f64,
+    y: &[T; N],
+    h: f64,
+    f: impl Fn(f64, &[T; N]) -> [T; N],
+) -> [T; N] {
     let k1 = f(t, y);
     let k2 = f(t + 0.5 * h, &shifted(y, &k1, 0.5 * h));
     let k3 = f(t + 0.5 * h, &shifted(y, &k2, 0.5 * h));

@@ -1,4 +1,4 @@
-//! The tracking task: reference trajectories (targets) and reward terms.
+//! Reference trajectories (targets) for the joint angle.
 
 use crate::error::{check_non_negative, check_positive, Error, Result};
 use rand::Rng;
@@ -15,11 +15,25 @@ pub enum Target {
     /// A new level every `hold` seconds, uniform in +-`fraction` of the smaller stop angle.
     RandomSteps { hold: f64, fraction: f64 },
     /// The thesis's work cycle (Table 2): a small step, a large step, back to neutral.
-    ThesisCycle { small: f64, large: f64, small_hold: f64, large_hold: f64, neutral_hold: f64 },
+    ThesisCycle {
+        small: f64,
+        large: f64,
+        small_hold: f64,
+        large_hold: f64,
+        neutral_hold: f64,
+    },
     /// `offset + amplitude sin(2 pi frequency t)`.
-    Sine { amplitude: f64, frequency: f64, offset: f64 },
+    Sine {
+        amplitude: f64,
+        frequency: f64,
+        offset: f64,
+    },
     /// A linear chirp from `start_frequency` to `end_frequency` over the episode.
-    Chirp { amplitude: f64, start_frequency: f64, end_frequency: f64 },
+    Chirp {
+        amplitude: f64,
+        start_frequency: f64,
+        end_frequency: f64,
+    },
     /// User-given angles, one per control step; the last value is held past the end.
     Array(Vec<f64>),
 }
@@ -29,45 +43,81 @@ fn target_defaults(name: &str) -> Option<&'static [(&'static str, f64)]> {
     Some(match name {
         "steps" => &[("hold", 1.0)],
         "random_steps" => &[("hold", 1.0), ("fraction", 0.625)],
-        "thesis_cycle" => &[("small", 0.1), ("large", 0.3), ("small_hold", 0.7), ("large_hold", 1.4), ("neutral_hold", 0.7)],
+        "thesis_cycle" => &[
+            ("small", 0.1),
+            ("large", 0.3),
+            ("small_hold", 0.7),
+            ("large_hold", 1.4),
+            ("neutral_hold", 0.7),
+        ],
         "sine" => &[("amplitude", 0.2), ("frequency", 0.5), ("offset", 0.0)],
-        "chirp" => &[("amplitude", 0.2), ("start_frequency", 0.1), ("end_frequency", 2.0)],
+        "chirp" => &[
+            ("amplitude", 0.2),
+            ("start_frequency", 0.1),
+            ("end_frequency", 2.0),
+        ],
         _ => return None,
     })
 }
 
-pub const TARGET_NAMES: [&str; 6] = ["steps", "random_steps", "thesis_cycle", "sine", "chirp", "array"];
+pub const TARGET_NAMES: [&str; 6] = [
+    "steps",
+    "random_steps",
+    "thesis_cycle",
+    "sine",
+    "chirp",
+    "array",
+];
 
 impl Target {
     /// Builds a named target from keyword arguments; unknown names or keys are errors.
     pub fn named(name: &str, kwargs: &[(String, f64)], array: Option<Vec<f64>>) -> Result<Target> {
         if name == "array" {
-            let values = array.ok_or_else(|| Error::Target("target=\"array\" needs target_array, a 1-D array of angles [rad]".into()))?;
+            let values = array.ok_or_else(|| {
+                Error::Target(
+                    "target=\"array\" needs target_array, a 1-D array of angles [rad]".into(),
+                )
+            })?;
             if values.is_empty() {
-                return Err(Error::Target("target_array is empty; give at least one angle [rad]".into()));
+                return Err(Error::Target(
+                    "target_array is empty; give at least one angle [rad]".into(),
+                ));
             }
             if let Some((index, value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(Error::Target(format!("target_array[{index}] = {value} is not finite")));
+                return Err(Error::Target(format!(
+                    "target_array[{index}] = {value} is not finite"
+                )));
             }
             return Ok(Target::Array(values));
         }
         let defaults = target_defaults(name).ok_or_else(|| {
-            Error::Target(format!("unknown target name {name:?}; expected one of {TARGET_NAMES:?}"))
+            Error::Target(format!(
+                "unknown target name {name:?}; expected one of {TARGET_NAMES:?}"
+            ))
         })?;
         let mut values: Vec<f64> = defaults.iter().map(|(_, v)| *v).collect();
         for (key, value) in kwargs {
             let index = defaults.iter().position(|(k, _)| k == key).ok_or_else(|| {
                 let keys: Vec<&str> = defaults.iter().map(|(k, _)| *k).collect();
-                Error::Target(format!("target {name:?} has no argument {key:?}; it takes {keys:?}"))
+                Error::Target(format!(
+                    "target {name:?} has no argument {key:?}; it takes {keys:?}"
+                ))
             })?;
             if !value.is_finite() {
-                return Err(Error::parameter(format!("target_kwargs.{key}"), value, "finite"));
+                return Err(Error::parameter(
+                    format!("target_kwargs.{key}"),
+                    value,
+                    "finite",
+                ));
             }
             values[index] = *value;
         }
         let target = match name {
             "steps" => Target::Steps { hold: values[0] },
-            "random_steps" => Target::RandomSteps { hold: values[0], fraction: values[1] },
+            "random_steps" => Target::RandomSteps {
+                hold: values[0],
+                fraction: values[1],
+            },
             "thesis_cycle" => Target::ThesisCycle {
                 small: values[0],
                 large: values[1],
@@ -75,8 +125,16 @@ impl Target {
                 large_hold: values[3],
                 neutral_hold: values[4],
             },
-            "sine" => Target::Sine { amplitude: values[0], frequency: values[1], offset: values[2] },
-            _ => Target::Chirp { amplitude: values[0], start_frequency: values[1], end_frequency: values[2] },
+            "sine" => Target::Sine {
+                amplitude: values[0],
+                frequency: values[1],
+                offset: values[2],
+            },
+            _ => Target::Chirp {
+                amplitude: values[0],
+                start_frequency: values[1],
+                end_frequency: values[2],
+            },
         };
         target.validate()?;
         Ok(target)
@@ -88,17 +146,32 @@ impl Target {
             Target::RandomSteps { hold, fraction } => {
                 check_positive("target_kwargs.hold", hold)?;
                 if !(0.0..=1.0).contains(&fraction) {
-                    return Err(Error::parameter("target_kwargs.fraction", fraction, "in [0, 1]"));
+                    return Err(Error::parameter(
+                        "target_kwargs.fraction",
+                        fraction,
+                        "in [0, 1]",
+                    ));
                 }
                 Ok(())
             }
-            Target::ThesisCycle { small_hold, large_hold, neutral_hold, .. } => {
+            Target::ThesisCycle {
+                small_hold,
+                large_hold,
+                neutral_hold,
+                ..
+            } => {
                 check_positive("target_kwargs.small_hold", small_hold)?;
                 check_positive("target_kwargs.large_hold", large_hold)?;
                 check_positive("target_kwargs.neutral_hold", neutral_hold)
             }
-            Target::Sine { frequency, .. } => check_non_negative("target_kwargs.frequency", frequency),
-            Target::Chirp { start_frequency, end_frequency, .. } => {
+            Target::Sine { frequency, .. } => {
+                check_non_negative("target_kwargs.frequency", frequency)
+            }
+            Target::Chirp {
+                start_frequency,
+                end_frequency,
+                ..
+            } => {
                 check_non_negative("target_kwargs.start_frequency", start_frequency)?;
                 check_non_negative("target_kwargs.end_frequency", end_frequency)
             }
@@ -113,14 +186,22 @@ impl Target {
 
     /// Angles [rad] for control steps 0..count, where step k's target is judged at time
     /// (k + 1) * control_dt. `stop_angle` is the smaller of the two stop magnitudes.
-    pub fn generate(&self, count: usize, control_dt: f64, stop_angle: f64, rng: &mut impl Rng, out: &mut Vec<f64>) {
+    pub fn generate(
+        &self,
+        count: usize,
+        control_dt: f64,
+        stop_angle: f64,
+        rng: &mut impl Rng,
+        out: &mut Vec<f64>,
+    ) {
         out.clear();
         out.reserve(count);
         let time = |k: usize| k as f64 * control_dt;
         match self {
             Target::Steps { hold } => {
                 for k in 0..count {
-                    let index = ((time(k) / hold + 1e-9).floor() as usize).min(STEP_LEVELS.len() - 1);
+                    let index =
+                        ((time(k) / hold + 1e-9).floor() as usize).min(STEP_LEVELS.len() - 1);
                     out.push(STEP_LEVELS[index]);
                 }
             }
@@ -132,12 +213,22 @@ impl Target {
                     let current = (time(k) / hold + 1e-9).floor() as usize;
                     if current != segment {
                         segment = current;
-                        level = if bound > 0.0 { rng.random_range(-bound..=bound) } else { 0.0 };
+                        level = if bound > 0.0 {
+                            rng.random_range(-bound..=bound)
+                        } else {
+                            0.0
+                        };
                     }
                     out.push(level);
                 }
             }
-            Target::ThesisCycle { small, large, small_hold, large_hold, neutral_hold } => {
+            Target::ThesisCycle {
+                small,
+                large,
+                small_hold,
+                large_hold,
+                neutral_hold,
+            } => {
                 let period = small_hold + large_hold + neutral_hold;
                 for k in 0..count {
                     let phase = (time(k) + 1e-9) % period;
@@ -150,17 +241,27 @@ impl Target {
                     });
                 }
             }
-            Target::Sine { amplitude, frequency, offset } => {
+            Target::Sine {
+                amplitude,
+                frequency,
+                offset,
+            } => {
                 for k in 0..count {
                     out.push(offset + amplitude * (2.0 * PI * frequency * time(k)).sin());
                 }
             }
-            Target::Chirp { amplitude, start_frequency, end_frequency } => {
+            Target::Chirp {
+                amplitude,
+                start_frequency,
+                end_frequency,
+            } => {
                 let duration = (count as f64 * control_dt).max(control_dt);
                 let sweep = (end_frequency - start_frequency) / duration;
                 for k in 0..count {
                     let t = time(k);
-                    out.push(amplitude * (2.0 * PI * (start_frequency * t + 0.5 * sweep * t * t)).sin());
+                    out.push(
+                        amplitude * (2.0 * PI * (start_frequency * t + 0.5 * sweep * t * t)).sin(),
+                    );
                 }
             }
             Target::Array(values) => {
@@ -168,60 +269,5 @@ impl Target {
                 out.extend((0..count).map(|k| values.get(k).copied().unwrap_or(last)));
             }
         }
-    }
-}
-
-/// Weights of the reward's terms (MODEL.md has none; documented in the env's docstring).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RewardWeights {
-    /// Per step, times |target - theta| / theta_max.
-    pub tracking: f64,
-    /// Per valve that changes state.
-    pub switch: f64,
-    /// Per standard litre of air drawn from the supply.
-    pub air: f64,
-}
-
-impl Default for RewardWeights {
-    fn default() -> Self {
-        RewardWeights { tracking: 1.0, switch: 0.002, air: 0.5 }
-    }
-}
-
-impl RewardWeights {
-    pub fn from_pairs(pairs: &[(String, f64)]) -> Result<Self> {
-        let mut weights = RewardWeights::default();
-        for (key, value) in pairs {
-            let slot = match key.as_str() {
-                "tracking" => &mut weights.tracking,
-                "switch" => &mut weights.switch,
-                "air" => &mut weights.air,
-                other => return Err(Error::parameter(format!("reward_weights.{other}"), value, "one of the keys \"tracking\", \"switch\", \"air\"")),
-            };
-            check_non_negative(&format!("reward_weights.{key}"), *value)?;
-            *slot = *value;
-        }
-        Ok(weights)
-    }
-}
-
-/// The reward's components for one step (each <= 0).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct RewardTerms {
-    pub tracking: f64,
-    pub switch: f64,
-    pub air: f64,
-}
-
-impl RewardTerms {
-    pub fn compute(weights: &RewardWeights, abs_error: f64, stop_angle: f64, switches: u32, air_litres: f64) -> Self {
-        RewardTerms {
-            tracking: -weights.tracking * abs_error / stop_angle,
-            switch: -weights.switch * switches as f64,
-            air: -weights.air * air_litres,
-        }
-    }
-    pub fn total(&self) -> f64 {
-        self.tracking + self.switch + self.air
     }
 }

@@ -5,7 +5,7 @@
 //! are constants of the muscle; everything else follows from them.
 
 use crate::error::{check_open_interval, check_positive, Error, Result};
-use crate::lanes::{Lanes, Real};
+use crate::physics::lanes::{Lanes, Real};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -28,7 +28,11 @@ impl ForceModel {
         match name {
             "thesis" => Ok(ForceModel::Thesis),
             "ideal" => Ok(ForceModel::Ideal),
-            other => Err(Error::parameter("Rig.force_model", format!("{other:?}"), "\"thesis\" or \"ideal\"")),
+            other => Err(Error::parameter(
+                "Rig.force_model",
+                format!("{other:?}"),
+                "\"thesis\" or \"ideal\"",
+            )),
         }
     }
     pub fn name(self) -> &'static str {
@@ -99,8 +103,18 @@ impl Muscle {
     pub fn validate(&self, name: &str) -> Result<()> {
         check_positive(&format!("{name}.rest_length"), self.rest_length)?;
         check_positive(&format!("{name}.rest_radius"), self.rest_radius)?;
-        check_open_interval(&format!("{name}.wall_thickness"), self.wall_thickness, 0.0, self.rest_radius)?;
-        check_open_interval(&format!("{name}.rest_braid_angle"), self.rest_braid_angle, 0.0, MAX_BRAID_ANGLE)?;
+        check_open_interval(
+            &format!("{name}.wall_thickness"),
+            self.wall_thickness,
+            0.0,
+            self.rest_radius,
+        )?;
+        check_open_interval(
+            &format!("{name}.rest_braid_angle"),
+            self.rest_braid_angle,
+            0.0,
+            MAX_BRAID_ANGLE,
+        )?;
         check_positive(&format!("{name}.bladder_modulus"), self.bladder_modulus)?;
         Ok(())
     }
@@ -117,7 +131,8 @@ impl Muscle {
             bladder_volume,
             braid_length_squared: braid_length * braid_length,
             inverse_four_pi_n2: 1.0 / (4.0 * PI * turns * turns),
-            hoop_coefficient: self.bladder_modulus * self.wall_thickness / (2.0 * PI * turns * turns),
+            hoop_coefficient: self.bladder_modulus * self.wall_thickness
+                / (2.0 * PI * turns * turns),
             axial_coefficient: self.bladder_modulus * bladder_volume,
             bladder_modulus: self.bladder_modulus,
             inverse_rest_radius: 1.0 / self.rest_radius,
@@ -144,7 +159,7 @@ impl MuscleGeometry {
 
     /// The same muscle of `L` rigs side by side, lane j from `muscles[j]`.
     pub fn gather<const L: usize>(muscles: [&MuscleGeometry; L]) -> MuscleGeometry<Lanes<L>> {
-                MuscleGeometry {
+        MuscleGeometry {
             rest_length: Lanes::gather(muscles, |m| m.rest_length),
             rest_radius: Lanes::gather(muscles, |m| m.rest_radius),
             braid_length: Lanes::gather(muscles, |m| m.braid_length),
@@ -178,7 +193,9 @@ impl<T: Real> MuscleGeometry<T> {
     /// Ideal tension, Eq. 1: P (3 L^2 - b^2) / (4 pi n^2) [N].
     #[inline(always)]
     pub fn ideal_force(&self, pressure: T, length: T) -> T {
-        pressure * (T::splat(3.0) * length * length - self.braid_length_squared) * self.inverse_four_pi_n2
+        pressure
+            * (T::splat(3.0) * length * length - self.braid_length_squared)
+            * self.inverse_four_pi_n2
     }
 
     /// Tension of the thesis model, Eq. 10 [N]; may be negative (the muscle would push).
@@ -190,7 +207,8 @@ impl<T: Real> MuscleGeometry<T> {
         let reciprocal = T::splat(1.0) / (length * root);
         let inverse_radius = self.two_pi_turns * length * reciprocal;
         let inverse_length = root * reciprocal;
-        let hoop = self.hoop_coefficient * length * length * (self.inverse_rest_radius - inverse_radius);
+        let hoop =
+            self.hoop_coefficient * length * length * (self.inverse_rest_radius - inverse_radius);
         let axial = self.axial_coefficient * (self.inverse_rest_length - inverse_length);
         self.ideal_force(pressure, length) - hoop + axial
     }

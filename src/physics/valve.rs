@@ -2,8 +2,8 @@
 //! compressible flow through an orifice. Pure functions.
 
 use crate::error::{Error, Result};
-use crate::lanes::{Lanes, Real};
-use crate::rig::{Rig, REFERENCE_DENSITY, REFERENCE_TEMPERATURE};
+use crate::physics::gas::{REFERENCE_DENSITY, REFERENCE_TEMPERATURE};
+use crate::physics::lanes::{Lanes, Real};
 
 /// Which valve model drives the muscle pressures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -19,7 +19,11 @@ impl ValveModel {
         match name {
             "ramp" => Ok(ValveModel::Ramp),
             "orifice" => Ok(ValveModel::Orifice),
-            other => Err(Error::parameter("valve_model", format!("{other:?}"), "\"ramp\" or \"orifice\"")),
+            other => Err(Error::parameter(
+                "valve_model",
+                format!("{other:?}"),
+                "\"ramp\" or \"orifice\"",
+            )),
         }
     }
     pub fn name(self) -> &'static str {
@@ -48,7 +52,11 @@ impl Valves {
     }
     /// Number of valves whose state differs from `other`.
     pub fn switches_from(&self, other: &Valves) -> u32 {
-        self.0.iter().zip(other.0.iter()).filter(|(a, b)| a != b).count() as u32
+        self.0
+            .iter()
+            .zip(other.0.iter())
+            .filter(|(a, b)| a != b)
+            .count() as u32
     }
     /// Bit i = valve i, the `Discrete(16)` action encoding.
     pub fn from_bits(bits: u8) -> Valves {
@@ -58,13 +66,13 @@ impl Valves {
 
 /// Ramp model: the pressure rate of one muscle [Pa/s].
 #[inline]
-pub fn ramp_rate(rig: &Rig, inlet: bool, exhaust: bool) -> f64 {
+pub fn ramp_rate(fill_rate: f64, vent_rate: f64, inlet: bool, exhaust: bool) -> f64 {
     let mut rate = 0.0;
     if inlet {
-        rate += rig.fill_rate;
+        rate += fill_rate;
     }
     if exhaust {
-        rate -= rig.vent_rate;
+        rate -= vent_rate;
     }
     rate
 }
@@ -81,15 +89,24 @@ pub struct OrificeConstants<T = f64> {
 }
 
 impl OrificeConstants {
-    pub fn new(rig: &Rig) -> Self {
-        let inverse_subsonic_span = 1.0 / (1.0 - rig.critical_ratio);
-        let x = (rig.laminar_ratio - rig.critical_ratio) * inverse_subsonic_span;
+    /// From the valve's sonic conductance C [m^3/(s Pa)], critical and laminar pressure
+    /// ratios, and the air temperature [K] (the `Rig` fields of the same names).
+    pub fn new(
+        sonic_conductance: f64,
+        critical_ratio: f64,
+        laminar_ratio: f64,
+        temperature: f64,
+    ) -> Self {
+        let inverse_subsonic_span = 1.0 / (1.0 - critical_ratio);
+        let x = (laminar_ratio - critical_ratio) * inverse_subsonic_span;
         OrificeConstants {
-            choked_per_pascal: rig.sonic_conductance * REFERENCE_DENSITY * (REFERENCE_TEMPERATURE / rig.temperature).sqrt(),
-            critical_ratio: rig.critical_ratio,
+            choked_per_pascal: sonic_conductance
+                * REFERENCE_DENSITY
+                * (REFERENCE_TEMPERATURE / temperature).sqrt(),
+            critical_ratio,
             inverse_subsonic_span,
-            laminar_ratio: rig.laminar_ratio,
-            laminar_slope: (1.0 - x * x).max(0.0).sqrt() / (1.0 - rig.laminar_ratio),
+            laminar_ratio,
+            laminar_slope: (1.0 - x * x).max(0.0).sqrt() / (1.0 - laminar_ratio),
         }
     }
 
@@ -115,22 +132,41 @@ impl OrificeConstants {
 /// Written with selects so that lanes need no branches (`select_lazy`: a single rig computes
 /// only its regime); a NaN pressure gives NaN, as branches would.
 #[inline(always)]
-pub fn orifice_mass_flow<T: Real>(constants: &OrificeConstants<T>, upstream: T, downstream: T) -> T {
+pub fn orifice_mass_flow<T: Real>(
+    constants: &OrificeConstants<T>,
+    upstream: T,
+    downstream: T,
+) -> T {
     // The closures are always inlined: an outlined one loses the caller's AVX2 (plant.rs).
     let blocked = downstream.greater_equal(upstream) | upstream.less_equal(T::splat(0.0));
-    T::select_lazy(blocked, #[inline(always)] || T::splat(0.0), #[inline(always)] || {
-        let one = T::splat(1.0);
-        let choked = constants.choked_per_pascal * upstream;
-        let ratio = downstream / upstream;
-        T::select_lazy(ratio.less_equal(constants.critical_ratio), #[inline(always)] || choked, #[inline(always)] || {
+    T::select_lazy(
+        blocked,
+        #[inline(always)]
+        || T::splat(0.0),
+        #[inline(always)]
+        || {
+            let one = T::splat(1.0);
+            let choked = constants.choked_per_pascal * upstream;
+            let ratio = downstream / upstream;
             T::select_lazy(
-                ratio.less(constants.laminar_ratio),
-                #[inline(always)] || {
-                    let x = (ratio - constants.critical_ratio) * constants.inverse_subsonic_span;
-                    choked * (one - x * x).max(T::splat(0.0)).sqrt()
+                ratio.less_equal(constants.critical_ratio),
+                #[inline(always)]
+                || choked,
+                #[inline(always)]
+                || {
+                    T::select_lazy(
+                        ratio.less(constants.laminar_ratio),
+                        #[inline(always)]
+                        || {
+                            let x = (ratio - constants.critical_ratio)
+                                * constants.inverse_subsonic_span;
+                            choked * (one - x * x).max(T::splat(0.0)).sqrt()
+                        },
+                        #[inline(always)]
+                        || choked * constants.laminar_slope * (one - ratio),
+                    )
                 },
-                #[inline(always)] || choked * constants.laminar_slope * (one - ratio),
             )
-        })
-    })
+        },
+    )
 }

@@ -1,8 +1,8 @@
 //! Domain randomisation (MODEL.md section 8): distributions of rigs and sensor noise.
 
 use crate::error::{Error, Result};
-use crate::muscle::Muscle;
-use crate::rig::{Noise, Rig};
+use crate::physics::muscle::Muscle;
+use crate::physics::rig::{Noise, Rig};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -97,28 +97,49 @@ impl Randomization {
     pub fn validate(&self) -> Result<()> {
         for (name, (low, high)) in self.ranges() {
             if !(low.is_finite() && high.is_finite()) {
-                return Err(Error::parameter(format!("Randomization.{name}"), format!("({low}, {high})"), "finite bounds"));
+                return Err(Error::parameter(
+                    format!("Randomization.{name}"),
+                    format!("({low}, {high})"),
+                    "finite bounds",
+                ));
             }
             if low > high {
-                return Err(Error::parameter(format!("Randomization.{name}"), format!("({low}, {high})"), "low <= high"));
+                return Err(Error::parameter(
+                    format!("Randomization.{name}"),
+                    format!("({low}, {high})"),
+                    "low <= high",
+                ));
             }
             let allows_zero = matches!(name, "damping" | "noise_scale");
             if low < 0.0 || (low == 0.0 && !allows_zero) {
                 return Err(Error::parameter(
                     format!("Randomization.{name}"),
                     format!("({low}, {high})"),
-                    if allows_zero { "bounds >= 0" } else { "bounds > 0" },
+                    if allows_zero {
+                        "bounds >= 0"
+                    } else {
+                        "bounds > 0"
+                    },
                 ));
             }
         }
         if !(self.mismatch.is_finite() && (0.0..0.5).contains(&self.mismatch)) {
-            return Err(Error::parameter("Randomization.mismatch", self.mismatch, "in [0, 0.5)"));
+            return Err(Error::parameter(
+                "Randomization.mismatch",
+                self.mismatch,
+                "in [0, 0.5)",
+            ));
         }
         Ok(())
     }
 
     /// One rig and noise; `base` supplies every field not randomised (force model, orifice constants...).
-    pub fn sample(&self, base: &Rig, base_noise: &Noise, rng: &mut impl Rng) -> Result<(Rig, Noise)> {
+    pub fn sample(
+        &self,
+        base: &Rig,
+        base_noise: &Noise,
+        rng: &mut impl Rng,
+    ) -> Result<(Rig, Noise)> {
         for _ in 0..MAX_DRAWS {
             let rig = self.draw_rig(base, rng);
             let scale = draw(rng, self.noise_scale);
@@ -162,7 +183,8 @@ impl Randomization {
         Rig {
             muscle1,
             muscle2,
-            pulley_radius: precontraction * muscle1.rest_length.min(muscle2.rest_length) / stop_angle,
+            pulley_radius: precontraction * muscle1.rest_length.min(muscle2.rest_length)
+                / stop_angle,
             inertia: draw(rng, self.inertia),
             damping: draw(rng, self.damping),
             precontraction,

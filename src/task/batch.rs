@@ -3,11 +3,11 @@
 //! (rayon); each lane owns its generator,
 //! so results do not depend on the thread count or on the batch size.
 
-use crate::env::{EndReason, Env, EnvConfig, StepOutcome};
-use crate::plant::{advance_lanes, State};
-use crate::rig::RigGeometry;
 use crate::error::{Error, Result};
-use crate::valve::Valves;
+use crate::physics::plant::{advance_lanes, State};
+use crate::physics::rig::RigGeometry;
+use crate::physics::valve::Valves;
+use crate::task::env::{EndReason, Env, EnvConfig, StepOutcome};
 use std::sync::{Arc, Mutex, OnceLock};
 
 /// Below this many lanes a helper thread's wake-up costs more than it saves: on the 2-core
@@ -22,7 +22,10 @@ const LOCKSTEP_LANES: usize = 4;
 const LANES_PER_CLAIM: usize = 64;
 
 /// Consecutive lanes with their actions and output slices, as the iterators zip them.
-type LaneSlices<'a> = ((&'a mut [Env], &'a [Valves]), ((&'a mut [f32], &'a mut [f32]), &'a mut [LaneOutcome]));
+type LaneSlices<'a> = (
+    (&'a mut [Env], &'a [Valves]),
+    ((&'a mut [f32], &'a mut [f32]), &'a mut [LaneOutcome]),
+);
 
 /// What happens when a lane's episode ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,7 +44,11 @@ impl Autoreset {
             "next_step" => Ok(Autoreset::NextStep),
             "same_step" => Ok(Autoreset::SameStep),
             "disabled" => Ok(Autoreset::Disabled),
-            other => Err(Error::parameter("autoreset_mode", format!("{other:?}"), "\"next_step\", \"same_step\" or \"disabled\"")),
+            other => Err(Error::parameter(
+                "autoreset_mode",
+                format!("{other:?}"),
+                "\"next_step\", \"same_step\" or \"disabled\"",
+            )),
         }
     }
 }
@@ -100,14 +107,26 @@ impl Batch {
     /// `mask[i] == false` are left alone.
     pub fn reset(&mut self, seeds: &[Option<u64>], mask: Option<&[bool]>) -> Result<()> {
         if seeds.len() != self.lanes.len() {
-            return Err(Error::parameter("seeds", seeds.len(), format!("one per lane ({})", self.lanes.len())));
+            return Err(Error::parameter(
+                "seeds",
+                seeds.len(),
+                format!("one per lane ({})", self.lanes.len()),
+            ));
         }
         let size = self.observation_size;
-        for (index, (lane, observation)) in self.lanes.iter_mut().zip(self.observations.chunks_mut(size)).enumerate() {
+        for (index, (lane, observation)) in self
+            .lanes
+            .iter_mut()
+            .zip(self.observations.chunks_mut(size))
+            .enumerate()
+        {
             if mask.is_none_or(|m| m[index]) {
                 let info = lane.reset(seeds[index], observation)?;
                 self.outcomes[index] = LaneOutcome {
-                    outcome: StepOutcome { info, ..StepOutcome::default() },
+                    outcome: StepOutcome {
+                        info,
+                        ..StepOutcome::default()
+                    },
                     autoreset: false,
                 };
             }
@@ -121,7 +140,12 @@ impl Batch {
         let mut observations = std::mem::take(&mut self.observations);
         let mut final_observations = std::mem::take(&mut self.final_observations);
         let mut outcomes = std::mem::take(&mut self.outcomes);
-        let result = self.step_into(actions, &mut observations, &mut final_observations, &mut outcomes);
+        let result = self.step_into(
+            actions,
+            &mut observations,
+            &mut final_observations,
+            &mut outcomes,
+        );
         self.observations = observations;
         self.final_observations = final_observations;
         self.outcomes = outcomes;
@@ -130,13 +154,25 @@ impl Batch {
 
     /// Steps every lane, writing into caller-provided buffers: `observations` and
     /// `final_observations` of `num_envs * observation_size`, `outcomes` of `num_envs`.
-    pub fn step_into(&mut self, actions: &[Valves], observations: &mut [f32], final_observations: &mut [f32], outcomes: &mut [LaneOutcome]) -> Result<()> {
+    pub fn step_into(
+        &mut self,
+        actions: &[Valves],
+        observations: &mut [f32],
+        final_observations: &mut [f32],
+        outcomes: &mut [LaneOutcome],
+    ) -> Result<()> {
         let lanes = self.lanes.len();
         let size = self.observation_size;
         if actions.len() != lanes {
-            return Err(Error::Action(format!("expected {lanes} valve commands (one per lane), got {}", actions.len())));
+            return Err(Error::Action(format!(
+                "expected {lanes} valve commands (one per lane), got {}",
+                actions.len()
+            )));
         }
-        if observations.len() != lanes * size || final_observations.len() != lanes * size || outcomes.len() != lanes {
+        if observations.len() != lanes * size
+            || final_observations.len() != lanes * size
+            || outcomes.len() != lanes
+        {
             return Err(Error::Usage(format!(
                 "output buffers must hold {lanes} x {size} observations and {lanes} outcomes; got {}, {} and {}",
                 observations.len(),
@@ -148,34 +184,58 @@ impl Batch {
         let work = |slices: LaneSlices<'_>| step_lanes(slices, mode, size);
         if lanes >= PARALLEL_THRESHOLD && rayon::current_num_threads() > 1 {
             let claim = LANES_PER_CLAIM;
-            let claims = self
-                .lanes
-                .chunks_mut(claim)
-                .zip(actions.chunks(claim))
-                .zip(observations.chunks_mut(claim * size).zip(final_observations.chunks_mut(claim * size)).zip(outcomes.chunks_mut(claim)));
+            let claims = self.lanes.chunks_mut(claim).zip(actions.chunks(claim)).zip(
+                observations
+                    .chunks_mut(claim * size)
+                    .zip(final_observations.chunks_mut(claim * size))
+                    .zip(outcomes.chunks_mut(claim)),
+            );
             share_out(claims, work)
         } else {
-            work(((&mut self.lanes, actions), ((observations, final_observations), outcomes)))
+            work((
+                (&mut self.lanes, actions),
+                ((observations, final_observations), outcomes),
+            ))
         }
     }
 }
 
 /// Steps consecutive lanes, `LOCKSTEP_LANES` at a time.
-fn step_lanes(((lanes, actions), ((observations, final_observations), outcomes)): LaneSlices<'_>, mode: Autoreset, size: usize) -> Result<()> {
+fn step_lanes(
+    ((lanes, actions), ((observations, final_observations), outcomes)): LaneSlices<'_>,
+    mode: Autoreset,
+    size: usize,
+) -> Result<()> {
     let group = LOCKSTEP_LANES;
     for (((lanes, actions), (observations, final_observations)), outcomes) in lanes
         .chunks_mut(group)
         .zip(actions.chunks(group))
-        .zip(observations.chunks_mut(group * size).zip(final_observations.chunks_mut(group * size)))
+        .zip(
+            observations
+                .chunks_mut(group * size)
+                .zip(final_observations.chunks_mut(group * size)),
+        )
         .zip(outcomes.chunks_mut(group))
     {
-        step_group(lanes, actions, observations, final_observations, outcomes, mode, size)?;
+        step_group(
+            lanes,
+            actions,
+            observations,
+            final_observations,
+            outcomes,
+            mode,
+            size,
+        )?;
     }
     Ok(())
 }
 
 /// Runs `drain` on this thread and on `helpers` tasks of `scope`'s pool.
-fn drain_with_helpers<'scope>(scope: &rayon::Scope<'scope>, helpers: usize, drain: &'scope (impl Fn() + Sync)) {
+fn drain_with_helpers<'scope>(
+    scope: &rayon::Scope<'scope>,
+    helpers: usize,
+    drain: &'scope (impl Fn() + Sync),
+) {
     for _ in 0..helpers {
         scope.spawn(move |_| drain());
     }
@@ -203,26 +263,41 @@ fn helper_pool() -> &'static rayon::ThreadPool {
 /// `par_iter`), this spares the caller's sleep and wake-up on every step, which cost about
 /// 80 us per batch step here (a third of a 1024-lane step), and a helper that wakes late
 /// only finds less left to do.
-fn share_out<T: Send>(items: impl Iterator<Item = T> + Send, work: impl Fn(T) -> Result<()> + Sync) -> Result<()> {
+fn share_out<T: Send>(
+    items: impl Iterator<Item = T> + Send,
+    work: impl Fn(T) -> Result<()> + Sync,
+) -> Result<()> {
     let queue = Mutex::new(items.fuse());
     let failure: Mutex<Option<Error>> = Mutex::new(None);
-    let drain = || {
-        loop {
-            let Some(item) = queue.lock().expect("no panic while holding the queue").next() else { return };
-            if let Err(error) = work(item) {
-                failure.lock().expect("no panic while holding the error").get_or_insert(error);
-                return;
-            }
+    let drain = || loop {
+        let Some(item) = queue
+            .lock()
+            .expect("no panic while holding the queue")
+            .next()
+        else {
+            return;
+        };
+        if let Err(error) = work(item) {
+            failure
+                .lock()
+                .expect("no panic while holding the error")
+                .get_or_insert(error);
+            return;
         }
     };
     if rayon::current_thread_index().is_some() {
         // Already on a pool's thread (a caller's `ThreadPool::install`): share with its others.
-        rayon::in_place_scope(|scope| drain_with_helpers(scope, rayon::current_num_threads() - 1, &drain));
+        rayon::in_place_scope(|scope| {
+            drain_with_helpers(scope, rayon::current_num_threads() - 1, &drain)
+        });
     } else {
         let pool = helper_pool();
         pool.in_place_scope(|scope| drain_with_helpers(scope, pool.current_num_threads(), &drain));
     }
-    match failure.into_inner().expect("no panic while holding the error") {
+    match failure
+        .into_inner()
+        .expect("no panic while holding the error")
+    {
         Some(error) => Err(error),
         None => Ok(()),
     }
@@ -246,7 +321,10 @@ fn step_group(
         if lane.is_done() && mode == Autoreset::NextStep {
             let info = lane.reset(None, &mut observations[j * size..(j + 1) * size])?;
             outcomes[j] = LaneOutcome {
-                outcome: StepOutcome { info, ..StepOutcome::default() },
+                outcome: StepOutcome {
+                    info,
+                    ..StepOutcome::default()
+                },
                 autoreset: true,
             };
         } else {
@@ -255,11 +333,20 @@ fn step_group(
     }
     let all_step = lanes.len() == LOCKSTEP_LANES && starts.iter().all(Option::is_some);
     if all_step {
-        let mut states: [State; LOCKSTEP_LANES] = std::array::from_fn(|j| lanes[j].simulator().state);
-        let geometries: [&RigGeometry; LOCKSTEP_LANES] = std::array::from_fn(|j| &lanes[j].simulator().geometry);
-        let previous: [Valves; LOCKSTEP_LANES] = std::array::from_fn(|j| lanes[j].simulator().valves);
+        let mut states: [State; LOCKSTEP_LANES] =
+            std::array::from_fn(|j| lanes[j].simulator().state);
+        let geometries: [&RigGeometry; LOCKSTEP_LANES] =
+            std::array::from_fn(|j| &lanes[j].simulator().geometry);
+        let previous: [Valves; LOCKSTEP_LANES] =
+            std::array::from_fn(|j| lanes[j].simulator().valves);
         let actions: &[Valves; LOCKSTEP_LANES] = actions.try_into().expect("a full group");
-        advance_lanes(geometries, &lanes[0].simulator().stepping, &mut states, &previous, actions);
+        advance_lanes(
+            geometries,
+            &lanes[0].simulator().stepping,
+            &mut states,
+            &previous,
+            actions,
+        );
         for (lane, state) in lanes.iter_mut().zip(states) {
             lane.set_plant_state(state);
         }
@@ -278,7 +365,10 @@ fn step_group(
             final_observations[j * size..(j + 1) * size].copy_from_slice(observation);
             lane.reset(None, observation)?;
         }
-        outcomes[j] = LaneOutcome { outcome, autoreset: false };
+        outcomes[j] = LaneOutcome {
+            outcome,
+            autoreset: false,
+        };
     }
     Ok(())
 }

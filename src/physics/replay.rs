@@ -1,0 +1,86 @@
+//! Replay of recorded pressures (thesis Figs. 17-18): the mechanics driven by measured
+//! P1/P2 traces instead of valves, the pressures linearly interpolated between samples.
+
+use crate::error::{Error, Result};
+use crate::physics::integrator::rk4_step;
+use crate::physics::rig::RigGeometry;
+
+/// Joint angle [rad] and velocity [rad/s] at each sample time, starting at rest (theta = 0)
+/// at `times[0]`. Each interval is split into equal RK4 sub-steps of at most `max_substep` [s].
+pub fn replay_pressures(
+    geometry: &RigGeometry,
+    times: &[f64],
+    pressure1: &[f64],
+    pressure2: &[f64],
+    max_substep: f64,
+) -> Result<Vec<(f64, f64)>> {
+    crate::error::check_positive("substep", max_substep)?;
+    if times.len() != pressure1.len() || times.len() != pressure2.len() {
+        return Err(Error::parameter(
+            "replay lengths",
+            format!(
+                "time {}, p1 {}, p2 {}",
+                times.len(),
+                pressure1.len(),
+                pressure2.len()
+            ),
+            "equal lengths",
+        ));
+    }
+    if times.is_empty() {
+        return Err(Error::parameter(
+            "replay time",
+            "an empty trace",
+            "at least one sample",
+        ));
+    }
+    for (index, ((t, p), q)) in times.iter().zip(pressure1).zip(pressure2).enumerate() {
+        if !(t.is_finite() && p.is_finite() && q.is_finite()) {
+            return Err(Error::parameter(
+                format!("replay sample {index}"),
+                format!("(t={t}, p1={p}, p2={q})"),
+                "finite values",
+            ));
+        }
+        if index > 0 && *t <= times[index - 1] {
+            return Err(Error::parameter(
+                format!("replay time[{index}]"),
+                t,
+                format!(
+                    "> time[{}] = {} (strictly increasing)",
+                    index - 1,
+                    times[index - 1]
+                ),
+            ));
+        }
+    }
+    let mut y = [0.0, 0.0];
+    let mut out = Vec::with_capacity(times.len());
+    out.push((y[0], y[1]));
+    for k in 1..times.len() {
+        let (start, end) = (times[k - 1], times[k]);
+        let span = end - start;
+        let substeps = (span / max_substep).ceil().max(1.0) as usize;
+        let h = span / substeps as f64;
+        let interpolate = |values: &[f64], t: f64| {
+            values[k - 1] + (values[k] - values[k - 1]) * (t - start) / span
+        };
+        for s in 0..substeps {
+            let t = start + s as f64 * h;
+            y = rk4_step(t, &y, h, |time, state| {
+                [
+                    state[1],
+                    geometry.joint.angular_acceleration(
+                        state[0],
+                        state[1],
+                        interpolate(pressure1, time),
+                        interpolate(pressure2, time),
+                    ),
+                ]
+            });
+            (y[0], y[1]) = geometry.joint.apply_stops(y[0], y[1]);
+        }
+        out.push((y[0], y[1]));
+    }
+    Ok(out)
+}

@@ -1,0 +1,307 @@
+//! The `BatchCore` class: N environments stepped in Rust with the GIL released.
+
+use super::actions::{batch_actions, ActionMode};
+use super::convert::{describe, seed_argument};
+use super::env::{env_config, info_dict};
+use super::parameters::{PyRandomization, PyRig};
+use super::{IntoPy, ParameterError};
+use crate::task::batch::{Autoreset, Batch, LaneOutcome};
+use numpy::ndarray::{Array1, Array2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyInt, PyList};
+
+/// N environments stepped in Rust (the engine behind the vector envs).
+#[pyclass(module = "mckibben_env._core", name = "BatchCore")]
+pub struct PyBatchCore {
+    pub(crate) inner: Batch,
+    action_mode: ActionMode,
+}
+
+pub(crate) fn observations_array<'py>(
+    py: Python<'py>,
+    data: &[f32],
+    rows: usize,
+    columns: usize,
+) -> Bound<'py, PyArray2<f32>> {
+    Array2::from_shape_vec((rows, columns), data.to_vec())
+        .expect("shape matches")
+        .into_pyarray(py)
+}
+
+pub(crate) fn lane_column<'py, T: numpy::Element>(
+    py: Python<'py>,
+    outcomes: &[LaneOutcome],
+    pick: impl Fn(&LaneOutcome) -> T,
+) -> Bound<'py, PyArray1<T>> {
+    Array1::from_iter(outcomes.iter().map(pick)).into_pyarray(py)
+}
+
+#[pymethods]
+impl PyBatchCore {
+    #[new]
+    #[pyo3(signature = (num_envs, rig = None, valve_model = "ramp", noise = None, control_dt = 0.01, substep = 0.001, episode_steps = 1000,
+        target = "random_steps", target_kwargs = None, target_array = None, reward_weights = None, randomization = None,
+        preview_steps = 0, action_mode = "multibinary", autoreset_mode = "next_step"))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        num_envs: i64,
+        rig: Option<PyRef<'_, PyRig>>,
+        valve_model: &str,
+        noise: Option<&Bound<'_, PyAny>>,
+        control_dt: f64,
+        substep: f64,
+        episode_steps: i64,
+        target: &str,
+        target_kwargs: Option<&Bound<'_, PyDict>>,
+        target_array: Option<&Bound<'_, PyAny>>,
+        reward_weights: Option<&Bound<'_, PyDict>>,
+        randomization: Option<PyRef<'_, PyRandomization>>,
+        preview_steps: i64,
+        action_mode: &str,
+        autoreset_mode: &str,
+    ) -> PyResult<Self> {
+        if !(1..=1 << 24).contains(&num_envs) {
+            return Err(ParameterError::new_err(format!(
+                "num_envs = {num_envs} is invalid: must be in [1, 16777216]"
+            )));
+        }
+        let config = env_config(
+            rig,
+            valve_model,
+            noise,
+            control_dt,
+            substep,
+            episode_steps,
+            target,
+            target_kwargs,
+            target_array,
+            reward_weights,
+            randomization,
+            preview_steps,
+        )?;
+        let autoreset = Autoreset::parse(autoreset_mode).py_err()?;
+        Ok(PyBatchCore {
+            inner: Batch::new(num_envs as usize, config, autoreset).py_err()?,
+            action_mode: ActionMode::parse(action_mode)?,
+        })
+    }
+
+    /// Resets lanes: `seeds` None (unseeded), an int s (lane i gets s + i), or a list of N
+    /// ints/None; `mask` (N,) bools restricts the reset to some lanes. Returns observations (N, D).
+    #[pyo3(signature = (seeds = None, mask = None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seeds: Option<&Bound<'_, PyAny>>,
+        mask: Option<PyReadonlyArray1<'_, bool>>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let n = self.inner.num_envs();
+        let seeds: Vec<Option<u64>> = match seeds {
+            None => vec![None; n],
+            Some(object) if object.is_none() => vec![None; n],
+            Some(object) if object.is_instance_of::<PyInt>() => {
+                let base = seed_argument(Some(object))?.expect("an int");
+                (0..n as u64).map(|i| Some(base.wrapping_add(i))).collect()
+            }
+            Some(object) => {
+                let items: Vec<Bound<'_, PyAny>> = object
+                    .try_iter()
+                    .and_then(|it| it.collect())
+                    .map_err(|_| ParameterError::new_err(format!("seeds = {} is invalid: must be None, an int, or a list of {n} ints/None", describe(object))))?;
+                if items.len() != n {
+                    return Err(ParameterError::new_err(format!(
+                        "seeds has {} entries; must have one per lane ({n})",
+                        items.len()
+                    )));
+                }
+                items
+                    .iter()
+                    .map(|item| seed_argument(Some(item)))
+                    .collect::<PyResult<_>>()?
+            }
+        };
+        let mask = match &mask {
+            Some(m) => {
+                let values = m.as_slice()?.to_vec();
+                if values.len() != n {
+                    return Err(ParameterError::new_err(format!(
+                        "mask has {} entries; must have one per lane ({n})",
+                        values.len()
+                    )));
+                }
+                Some(values)
+            }
+            None => None,
+        };
+        self.inner.reset(&seeds, mask.as_deref()).py_err()?;
+        Ok(observations_array(
+            py,
+            &self.inner.observations,
+            n,
+            self.inner.observation_size(),
+        ))
+    }
+
+    /// Steps every lane (GIL released); returns fresh arrays (obs (N, D) f32, reward (N,) f64,
+    /// terminated (N,) bool, truncated (N,) bool).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'_, PyAny>,
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<bool>>,
+    )> {
+        let n = self.inner.num_envs();
+        let actions = batch_actions(actions, n, self.action_mode)?;
+        let batch = &mut self.inner;
+        py.detach(|| batch.step(&actions)).py_err()?;
+        let outcomes = &self.inner.outcomes;
+        Ok((
+            observations_array(
+                py,
+                &self.inner.observations,
+                n,
+                self.inner.observation_size(),
+            ),
+            lane_column(py, outcomes, |o| o.outcome.reward),
+            lane_column(py, outcomes, |o| o.outcome.terminated),
+            lane_column(py, outcomes, |o| o.outcome.truncated),
+        ))
+    }
+
+    /// Per-lane details of the last step (or reset) as (N,) arrays; see docs/CORE_API.md.
+    fn last_info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let o = &self.inner.outcomes;
+        let dict = PyDict::new(py);
+        dict.set_item("theta", lane_column(py, o, |l| l.outcome.info.theta))?;
+        dict.set_item("omega", lane_column(py, o, |l| l.outcome.info.omega))?;
+        dict.set_item("p1", lane_column(py, o, |l| l.outcome.info.pressure1))?;
+        dict.set_item("p2", lane_column(py, o, |l| l.outcome.info.pressure2))?;
+        dict.set_item("target", lane_column(py, o, |l| l.outcome.info.target))?;
+        dict.set_item(
+            "abs_error",
+            lane_column(py, o, |l| l.outcome.info.abs_error),
+        )?;
+        dict.set_item("air_used", lane_column(py, o, |l| l.outcome.info.air_used))?;
+        dict.set_item(
+            "valve_switches",
+            lane_column(py, o, |l| l.outcome.info.valve_switches as i64),
+        )?;
+        dict.set_item(
+            "reward_tracking",
+            lane_column(py, o, |l| l.outcome.info.terms.tracking),
+        )?;
+        dict.set_item(
+            "reward_switch",
+            lane_column(py, o, |l| l.outcome.info.terms.switch),
+        )?;
+        dict.set_item(
+            "reward_air",
+            lane_column(py, o, |l| l.outcome.info.terms.air),
+        )?;
+        dict.set_item(
+            "episode_return",
+            lane_column(py, o, |l| l.outcome.info.episode_return),
+        )?;
+        dict.set_item(
+            "episode_length",
+            lane_column(py, o, |l| l.outcome.info.episode_length as i64),
+        )?;
+        dict.set_item(
+            "termination_code",
+            lane_column(py, o, |l| l.outcome.reason as i8),
+        )?;
+        dict.set_item("autoreset", lane_column(py, o, |l| l.autoreset))?;
+        let n = self.inner.num_envs();
+        dict.set_item(
+            "final_obs",
+            observations_array(
+                py,
+                &self.inner.final_observations,
+                n,
+                self.inner.observation_size(),
+            ),
+        )?;
+        Ok(dict)
+    }
+
+    /// One dict per lane of the last step's per-step info, with exactly the single env's
+    /// per-step keys (what stable-baselines3 wants as `infos`); built here because a Python
+    /// loop over lanes cost as much as the physics.
+    fn lane_infos<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let dicts: PyResult<Vec<_>> = self
+            .inner
+            .outcomes
+            .iter()
+            .map(|lane| info_dict(py, &lane.outcome.info, None))
+            .collect();
+        PyList::new(py, dicts?)
+    }
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.inner.num_envs()
+    }
+    #[getter]
+    fn observation_size(&self) -> usize {
+        self.inner.observation_size()
+    }
+    #[getter]
+    fn episode_steps(&self) -> usize {
+        self.inner.lanes()[0].config().episode_steps
+    }
+    #[getter]
+    fn control_dt(&self) -> f64 {
+        self.inner.lanes()[0].config().control_dt
+    }
+    #[getter]
+    fn autoreset_mode(&self) -> &'static str {
+        match self.inner.autoreset {
+            Autoreset::NextStep => "next_step",
+            Autoreset::SameStep => "same_step",
+            Autoreset::Disabled => "disabled",
+        }
+    }
+    /// Changes the autoreset mode ("next_step", "same_step" or "disabled").
+    #[setter]
+    fn set_autoreset_mode(&mut self, mode: &str) -> PyResult<()> {
+        self.inner.autoreset = Autoreset::parse(mode).py_err()?;
+        Ok(())
+    }
+    /// The rig of every lane's current episode.
+    fn rigs(&self) -> Vec<PyRig> {
+        self.inner
+            .lanes()
+            .iter()
+            .map(|l| PyRig {
+                inner: l.simulator().geometry.rig,
+            })
+            .collect()
+    }
+    /// Target angles of one lane's current episode [rad].
+    fn targets<'py>(&self, py: Python<'py>, lane: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let lanes = self.inner.lanes();
+        let env = lanes.get(lane).ok_or_else(|| {
+            ParameterError::new_err(format!(
+                "lane = {lane} is invalid: must be in [0, {})",
+                lanes.len()
+            ))
+        })?;
+        Ok(PyArray1::from_slice(py, env.targets()))
+    }
+    /// Test hook: poisons one lane's state (see EnvCore.force_nonfinite).
+    fn force_nonfinite(&mut self, lane: usize) -> PyResult<()> {
+        if lane >= self.inner.num_envs() {
+            return Err(ParameterError::new_err(format!(
+                "lane = {lane} is invalid: must be in [0, {})",
+                self.inner.num_envs()
+            )));
+        }
+        self.inner.lane_mut(lane).force_nonfinite();
+        Ok(())
+    }
+}

@@ -1,0 +1,314 @@
+//! Conversion between Python values and the core's serde types: parameter objects are
+//! built from keyword arguments over the Rust defaults, so every field is named once (in the
+//! Rust struct) and errors name the field.
+
+use super::parameters::{PyMuscle, PyNoise};
+use super::ParameterError;
+use crate::physics::muscle::Muscle;
+use crate::physics::rig::Noise;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString, PyTuple};
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use serde_json::Value;
+
+pub(crate) fn value_to_python<'py>(py: Python<'py>, value: &Value) -> PyResult<Bound<'py, PyAny>> {
+    Ok(match value {
+        Value::Null => py.None().into_bound(py),
+        Value::Bool(b) => PyBool::new(py, *b).to_owned().into_any(),
+        Value::Number(n) => PyFloat::new(py, n.as_f64().unwrap_or(f64::NAN)).into_any(),
+        Value::String(s) => PyString::new(py, s).into_any(),
+        Value::Array(items) => {
+            let converted: PyResult<Vec<_>> =
+                items.iter().map(|v| value_to_python(py, v)).collect();
+            PyTuple::new(py, converted?)?.into_any()
+        }
+        Value::Object(map) => {
+            let dict = PyDict::new(py);
+            for (key, item) in map {
+                dict.set_item(key, value_to_python(py, item)?)?;
+            }
+            dict.into_any()
+        }
+    })
+}
+
+pub(crate) fn float_field(field: &str, object: &Bound<'_, PyAny>) -> PyResult<f64> {
+    if object.is_instance_of::<PyBool>()
+        || !(object.is_instance_of::<PyFloat>()
+            || object.is_instance_of::<PyInt>()
+            || object.hasattr("__float__")?)
+    {
+        return Err(ParameterError::new_err(format!(
+            "{field} = {} is invalid: must be a real number",
+            object.repr()?
+        )));
+    }
+    object.extract::<f64>().map_err(|_| {
+        ParameterError::new_err(format!(
+            "{field} = {} is invalid: must be a real number",
+            describe(object)
+        ))
+    })
+}
+
+/// Converts a Python value to JSON shaped like `template` (the default of that field).
+pub(crate) fn python_to_value(
+    field: &str,
+    object: &Bound<'_, PyAny>,
+    template: &Value,
+) -> PyResult<Value> {
+    match template {
+        Value::Number(_) => {
+            let number = float_field(field, object)?;
+            // JSON has no NaN or infinity: carry them as strings, rejected below by validation.
+            Ok(serde_json::Number::from_f64(number)
+                .map(Value::Number)
+                .unwrap_or_else(|| Value::String(format!("{number}"))))
+        }
+        Value::String(_) => object.extract::<String>().map(Value::String).map_err(|_| {
+            ParameterError::new_err(format!(
+                "{field} = {} is invalid: must be a string",
+                object.repr().map(|r| r.to_string()).unwrap_or_default()
+            ))
+        }),
+        Value::Array(items) => {
+            let sequence: Vec<Bound<'_, PyAny>> = object
+                .try_iter()
+                .and_then(|it| it.collect::<PyResult<Vec<_>>>())
+                .map_err(|_| {
+                    ParameterError::new_err(format!(
+                        "{field} is invalid: must be a (low, high) pair"
+                    ))
+                })?;
+            if sequence.len() != items.len() || object.is_instance_of::<PyString>() {
+                return Err(ParameterError::new_err(format!(
+                    "{field} = {} is invalid: must be a (low, high) pair",
+                    object.repr()?
+                )));
+            }
+            let converted: PyResult<Vec<Value>> = sequence
+                .iter()
+                .zip(items)
+                .map(|(o, t)| python_to_value(field, o, t))
+                .collect();
+            Ok(Value::Array(converted?))
+        }
+        Value::Object(_) => {
+            // A nested parameter object (Rig.muscle1): a Muscle or a dict of its fields.
+            if let Ok(muscle) = object.cast::<PyMuscle>() {
+                return serde_json::to_value(muscle.get().inner)
+                    .map_err(|e| PyValueError::new_err(e.to_string()));
+            }
+            let dict = object.cast::<PyDict>().map_err(|_| {
+                ParameterError::new_err(format!(
+                    "{field} is invalid: must be a Muscle or a dict of its fields"
+                ))
+            })?;
+            merge_fields(field, template, Some(dict))
+        }
+        _ => Err(PyValueError::new_err(format!(
+            "{field}: unsupported field type"
+        ))),
+    }
+}
+
+/// Overlays `fields` on `defaults` (a JSON object), checking names and types.
+pub(crate) fn merge_fields(
+    owner: &str,
+    defaults: &Value,
+    fields: Option<&Bound<'_, PyDict>>,
+) -> PyResult<Value> {
+    let mut map = defaults.as_object().cloned().unwrap_or_default();
+    if let Some(fields) = fields {
+        for (key, object) in fields.iter() {
+            let key: String = key.extract()?;
+            let template = map.get(&key).cloned().ok_or_else(|| {
+                let names: Vec<&String> = defaults
+                    .as_object()
+                    .map(|m| m.keys().collect())
+                    .unwrap_or_default();
+                ParameterError::new_err(format!(
+                    "{owner} has no field {key:?}; its fields are {names:?}"
+                ))
+            })?;
+            let value = python_to_value(&format!("{owner}.{key}"), &object, &template)?;
+            map.insert(key, value);
+        }
+    }
+    Ok(Value::Object(map))
+}
+
+pub(crate) fn build<T: Serialize + DeserializeOwned + Default>(
+    owner: &str,
+    fields: Option<&Bound<'_, PyDict>>,
+) -> PyResult<T> {
+    let defaults =
+        serde_json::to_value(T::default()).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let merged = merge_fields(owner, &defaults, fields)?;
+    serde_json::from_value(merged.clone())
+        .map_err(|error| ParameterError::new_err(culprit::<T>(owner, &defaults, &merged, &error)))
+}
+
+/// Names the field that made deserialisation fail: the non-finite numbers carried as
+/// strings, or an unknown enum variant (force_model).
+pub(crate) fn culprit<T: DeserializeOwned>(
+    owner: &str,
+    defaults: &Value,
+    merged: &Value,
+    error: &serde_json::Error,
+) -> String {
+    let Some(map) = merged.as_object() else {
+        return format!("{owner}: {error}");
+    };
+    for (key, value) in map {
+        let mut single = defaults.clone();
+        single[key.as_str()] = value.clone();
+        if serde_json::from_value::<T>(single).is_ok() {
+            continue;
+        }
+        return match value {
+            Value::String(text) if text.parse::<f64>().is_ok() => {
+                format!("{owner}.{key} = {text} is invalid: must be finite")
+            }
+            Value::Object(_) => culprit::<Muscle>(
+                &format!("{owner}.{key}"),
+                &defaults[key.as_str()],
+                value,
+                error,
+            ),
+            Value::Array(items) => format!(
+                "{owner}.{key} = ({}) is invalid: bounds must be finite",
+                items
+                    .iter()
+                    .map(|i| i.to_string().replace('"', ""))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            other => format!(
+                "{owner}.{key} = {other} is invalid: {}",
+                error.to_string().split(" at line").next().unwrap_or("")
+            ),
+        };
+    }
+    format!("{owner}: {error}")
+}
+
+pub(crate) fn to_dict<'py, T: Serialize>(
+    py: Python<'py>,
+    value: &T,
+) -> PyResult<Bound<'py, PyDict>> {
+    let json = serde_json::to_value(value).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(value_to_python(py, &json)?.cast_into::<PyDict>()?)
+}
+
+pub(crate) fn repr_of<T: Serialize>(name: &str, value: &T) -> String {
+    let json = serde_json::to_value(value).unwrap_or(Value::Null);
+    let fields: Vec<String> = json
+        .as_object()
+        .map(|m| {
+            m.iter()
+                .map(|(k, v)| match v {
+                    Value::Object(_) => format!("{k}=Muscle({})", repr_of_object(v)),
+                    Value::Array(items) => format!(
+                        "{k}=({})",
+                        items
+                            .iter()
+                            .map(|i| i.to_string())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                    _ => format!("{k}={v}"),
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    format!("{name}({})", fields.join(", "))
+}
+
+pub(crate) fn repr_of_object(value: &Value) -> String {
+    value
+        .as_object()
+        .map(|m| {
+            m.iter()
+                .map(|(k, v)| format!("{k}={v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .unwrap_or_default()
+}
+
+pub(crate) fn field_of<'py, T: Serialize>(
+    py: Python<'py>,
+    owner: &str,
+    value: &T,
+    name: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    let json = serde_json::to_value(value).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    match json.get(name) {
+        Some(Value::Object(_)) => {
+            let muscle: Muscle = serde_json::from_value(json[name].clone())
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+            Ok(Bound::new(py, PyMuscle { inner: muscle })?.into_any())
+        }
+        Some(field) => value_to_python(py, field),
+        None => Err(pyo3::exceptions::PyAttributeError::new_err(format!(
+            "{owner} has no attribute {name:?}"
+        ))),
+    }
+}
+
+pub(crate) fn describe(object: &Bound<'_, PyAny>) -> String {
+    if let Ok(shape) = object.getattr("shape") {
+        let dtype = object
+            .getattr("dtype")
+            .map(|d| d.to_string())
+            .unwrap_or_default();
+        return format!(
+            "an array of shape {} and dtype {dtype}",
+            shape.repr().map(|r| r.to_string()).unwrap_or_default()
+        );
+    }
+    object
+        .repr()
+        .map(|r| r.to_string())
+        .unwrap_or_else(|_| "an unprintable object".into())
+}
+
+pub(crate) fn noise_argument(noise: &Bound<'_, PyAny>) -> PyResult<Noise> {
+    if let Ok(flag) = noise.cast::<PyBool>() {
+        return Ok(if flag.is_true() {
+            Noise::default()
+        } else {
+            Noise::off()
+        });
+    }
+    if let Ok(noise) = noise.cast::<PyNoise>() {
+        return Ok(noise.get().inner);
+    }
+    Err(ParameterError::new_err(format!(
+        "noise = {} is invalid: must be True, False or a Noise",
+        noise.repr()?
+    )))
+}
+
+pub(crate) fn seed_argument(seed: Option<&Bound<'_, PyAny>>) -> PyResult<Option<u64>> {
+    match seed {
+        None => Ok(None),
+        Some(object) if object.is_none() => Ok(None),
+        Some(object) => {
+            if object.is_instance_of::<PyBool>() {
+                return Err(ParameterError::new_err(
+                    "seed = True/False is invalid: must be None or an integer in [0, 2**64)",
+                ));
+            }
+            object.extract::<u64>().map(Some).map_err(|_| {
+                ParameterError::new_err(format!(
+                    "seed = {} is invalid: must be None or an integer in [0, 2**64)",
+                    object.repr().map(|r| r.to_string()).unwrap_or_default()
+                ))
+            })
+        }
+    }
+}

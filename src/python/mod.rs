@@ -1,0 +1,109 @@
+//! The pyo3 bindings of the `mckibben_env._core` extension, one file per concern. The
+//! bindings only convert: every check lives in the core. Rust errors become Python
+//! exceptions in one place (`to_python_error`); the contract is docs/CORE_API.md.
+
+mod actions;
+mod batch;
+mod controllers;
+mod convert;
+mod env;
+mod parameters;
+mod replay;
+mod simulator;
+
+use batch::PyBatchCore;
+use controllers::{PyBangBangCore, PyPidCore};
+use env::PyEnvCore;
+use parameters::{PyMuscle, PyNoise, PyRandomization, PyRig};
+use replay::replay_pressures;
+use simulator::PySimulator;
+
+use crate::error::Error;
+use crate::task::env::{ANGLE_SCALE, OBSERVATION_BASE_SIZE, PRESSURE_SCALE, VELOCITY_SCALE};
+use pyo3::create_exception;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyList;
+
+create_exception!(
+    _core,
+    McKibbenError,
+    PyValueError,
+    "Base of every mckibben_env error; a ValueError."
+);
+create_exception!(
+    _core,
+    ParameterError,
+    McKibbenError,
+    "A parameter is missing, of the wrong type, or out of range."
+);
+create_exception!(
+    _core,
+    ActionError,
+    McKibbenError,
+    "An action (valve command) is malformed."
+);
+create_exception!(
+    _core,
+    TargetError,
+    McKibbenError,
+    "A target specification is malformed."
+);
+create_exception!(
+    _core,
+    UsageError,
+    McKibbenError,
+    "The environment was used out of order."
+);
+
+pub(crate) fn to_python_error(error: Error) -> PyErr {
+    let message = error.to_string();
+    match error {
+        Error::Parameter { .. } => ParameterError::new_err(message),
+        Error::Action(_) => ActionError::new_err(message),
+        Error::Target(_) => TargetError::new_err(message),
+        Error::Usage(_) => UsageError::new_err(message),
+    }
+}
+
+pub(crate) trait IntoPy<T> {
+    fn py_err(self) -> PyResult<T>;
+}
+impl<T> IntoPy<T> for crate::error::Result<T> {
+    fn py_err(self) -> PyResult<T> {
+        self.map_err(to_python_error)
+    }
+}
+
+#[pymodule]
+pub(crate) fn _core(module: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = module.py();
+    module.add_class::<PyMuscle>()?;
+    module.add_class::<PyRig>()?;
+    module.add_class::<PyNoise>()?;
+    module.add_class::<PyRandomization>()?;
+    module.add_class::<PySimulator>()?;
+    module.add_class::<PyEnvCore>()?;
+    module.add_class::<PyBatchCore>()?;
+    module.add_class::<PyBangBangCore>()?;
+    module.add_class::<PyPidCore>()?;
+    module.add_function(wrap_pyfunction!(replay_pressures, module)?)?;
+    module.add("McKibbenError", py.get_type::<McKibbenError>())?;
+    module.add("ParameterError", py.get_type::<ParameterError>())?;
+    module.add("ActionError", py.get_type::<ActionError>())?;
+    module.add("TargetError", py.get_type::<TargetError>())?;
+    module.add("UsageError", py.get_type::<UsageError>())?;
+    module.add("ANGLE_SCALE", ANGLE_SCALE)?;
+    module.add("VELOCITY_SCALE", VELOCITY_SCALE)?;
+    module.add("PRESSURE_SCALE", PRESSURE_SCALE)?;
+    module.add("OBSERVATION_BASE_SIZE", OBSERVATION_BASE_SIZE)?;
+    module.add(
+        "TARGET_NAMES",
+        PyList::new(py, crate::task::target::TARGET_NAMES)?,
+    )?;
+    module.add(
+        "STEP_LEVELS",
+        PyList::new(py, crate::task::target::STEP_LEVELS)?,
+    )?;
+    Ok(())
+}

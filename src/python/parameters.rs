@@ -1,0 +1,217 @@
+//! The parameter classes (Muscle, Rig, Noise, Randomization): frozen wrappers of the core's
+//! serde structs with the same fields.
+
+use super::convert::{build, field_of, repr_of, to_dict};
+use super::IntoPy;
+use crate::physics::muscle::{ForceModel, Muscle};
+use crate::physics::rig::{Noise, Rig};
+use crate::physics::simulator::generator;
+use crate::task::randomize::Randomization;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+
+/// The methods every parameter class shares: attribute access to fields, `replace`,
+/// `to_dict`, `from_dict`, `repr`, `==` and pickling by keyword arguments.
+macro_rules! parameter_methods {
+    ($class:ident, $name:literal) => {
+        #[pymethods]
+        impl $class {
+            fn __getattr__<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
+                field_of(py, $name, &self.inner, name)
+            }
+            /// A copy with the given fields changed (validated like the constructor).
+            #[pyo3(signature = (**changes))]
+            fn replace(
+                slf: &Bound<'_, Self>,
+                changes: Option<&Bound<'_, PyDict>>,
+            ) -> PyResult<Py<PyAny>> {
+                let fields = to_dict(slf.py(), &slf.get().inner)?;
+                if let Some(changes) = changes {
+                    fields.update(changes.as_mapping())?;
+                }
+                Ok(slf.get_type().call((), Some(&fields))?.unbind())
+            }
+            /// The fields as a dict of plain Python values (JSON-ready).
+            fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+                to_dict(py, &self.inner)
+            }
+            #[classmethod]
+            fn from_dict(
+                cls: &Bound<'_, pyo3::types::PyType>,
+                fields: &Bound<'_, PyDict>,
+            ) -> PyResult<Py<PyAny>> {
+                Ok(cls.call((), Some(fields))?.unbind())
+            }
+            fn __repr__(&self) -> String {
+                repr_of($name, &self.inner)
+            }
+            fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+                other
+                    .cast::<$class>()
+                    .map(|o| o.get().inner == self.inner)
+                    .unwrap_or(false)
+            }
+            fn __getnewargs_ex__<'py>(
+                &self,
+                py: Python<'py>,
+            ) -> PyResult<(Bound<'py, PyTuple>, Bound<'py, PyDict>)> {
+                Ok((PyTuple::empty(py), to_dict(py, &self.inner)?))
+            }
+            fn __copy__(slf: Py<Self>) -> Py<Self> {
+                slf
+            }
+            fn __deepcopy__(slf: Py<Self>, _memo: &Bound<'_, PyAny>) -> Py<Self> {
+                slf
+            }
+        }
+    };
+}
+
+/// One McKibben muscle's parameters; see MODEL.md section 1 for fields and ranges.
+#[pyclass(frozen, module = "mckibben_env._core", name = "Muscle")]
+pub struct PyMuscle {
+    pub(crate) inner: Muscle,
+}
+
+#[pymethods]
+impl PyMuscle {
+    #[new]
+    #[pyo3(signature = (**fields))]
+    fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let inner: Muscle = build("Muscle", fields)?;
+        inner.validate("Muscle").py_err()?;
+        Ok(PyMuscle { inner })
+    }
+    /// Braid length b = L0 / cos(a0) [m].
+    #[getter]
+    fn braid_length(&self) -> f64 {
+        self.inner.geometry().braid_length
+    }
+    /// Braid turns n.
+    #[getter]
+    fn turns(&self) -> f64 {
+        self.inner.geometry().turns
+    }
+    /// Bladder volume V_b = pi R0^2 L0 [m^3].
+    #[getter]
+    fn bladder_volume(&self) -> f64 {
+        self.inner.geometry().bladder_volume
+    }
+    /// Shortest admissible length b / sqrt(3) [m].
+    #[getter]
+    fn min_length(&self) -> f64 {
+        self.inner.geometry().min_length()
+    }
+    /// Tension at gauge pressure [Pa] and length [m], unclamped [N].
+    #[pyo3(signature = (pressure, length, force_model = "thesis"))]
+    fn force(&self, pressure: f64, length: f64, force_model: &str) -> PyResult<f64> {
+        let model = ForceModel::parse(force_model).py_err()?;
+        Ok(self.inner.geometry().force(model, pressure, length))
+    }
+    /// Radius at length [m].
+    fn radius(&self, length: f64) -> f64 {
+        self.inner.geometry().radius(length)
+    }
+    /// Enclosed volume at length [m^3].
+    fn volume(&self, length: f64) -> f64 {
+        self.inner.geometry().volume(length)
+    }
+}
+parameter_methods!(PyMuscle, "Muscle");
+
+/// The muscle pair on its pulley, supply and valves; MODEL.md sections 2-3.
+#[pyclass(frozen, module = "mckibben_env._core", name = "Rig")]
+pub struct PyRig {
+    pub(crate) inner: Rig,
+}
+
+#[pymethods]
+impl PyRig {
+    #[new]
+    #[pyo3(signature = (**fields))]
+    fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let inner: Rig = build("Rig", fields)?;
+        inner.geometry().py_err()?;
+        Ok(PyRig { inner })
+    }
+    /// (theta_min, theta_max): the joint stops [rad].
+    #[getter]
+    fn angle_limits(&self) -> (f64, f64) {
+        let joint = self.inner.geometry().expect("validated").joint;
+        (joint.theta_min, joint.theta_max)
+    }
+    /// Muscle lengths (L1, L2) at joint angle theta [m].
+    fn lengths(&self, theta: f64) -> (f64, f64) {
+        self.inner
+            .geometry()
+            .expect("validated")
+            .joint
+            .lengths(theta)
+    }
+    /// Net muscle torque on the pulley at theta [rad] and gauge pressures [Pa] [N m].
+    fn torque(&self, theta: f64, pressure1: f64, pressure2: f64) -> f64 {
+        self.inner
+            .geometry()
+            .expect("validated")
+            .joint
+            .muscle_torque(theta, pressure1, pressure2)
+    }
+}
+parameter_methods!(PyRig, "Rig");
+
+/// Sensor noise standard deviations and quantisation; MODEL.md section 4.
+#[pyclass(frozen, module = "mckibben_env._core", name = "Noise")]
+pub struct PyNoise {
+    pub(crate) inner: Noise,
+}
+
+#[pymethods]
+impl PyNoise {
+    #[new]
+    #[pyo3(signature = (**fields))]
+    fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let inner: Noise = build("Noise", fields)?;
+        inner.validate().py_err()?;
+        Ok(PyNoise { inner })
+    }
+    /// No noise and no quantisation: measurements equal the truth.
+    #[staticmethod]
+    fn off() -> Self {
+        PyNoise {
+            inner: Noise::off(),
+        }
+    }
+}
+parameter_methods!(PyNoise, "Noise");
+
+/// Ranges of domain randomisation (low, high); MODEL.md section 8.
+#[pyclass(frozen, module = "mckibben_env._core", name = "Randomization")]
+pub struct PyRandomization {
+    pub(crate) inner: Randomization,
+}
+
+#[pymethods]
+impl PyRandomization {
+    #[new]
+    #[pyo3(signature = (**fields))]
+    fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let inner: Randomization = build("Randomization", fields)?;
+        inner.validate().py_err()?;
+        Ok(PyRandomization { inner })
+    }
+    /// One valid (Rig, Noise) drawn with `seed`, other fields from `rig` and `noise`.
+    #[pyo3(signature = (seed, rig = None, noise = None))]
+    fn sample(
+        &self,
+        seed: u64,
+        rig: Option<PyRef<'_, PyRig>>,
+        noise: Option<PyRef<'_, PyNoise>>,
+    ) -> PyResult<(PyRig, PyNoise)> {
+        let base = rig.map(|r| r.inner).unwrap_or_default();
+        let base_noise = noise.map(|n| n.inner).unwrap_or_default();
+        let mut rng = generator(Some(seed));
+        let (rig, noise) = self.inner.sample(&base, &base_noise, &mut rng).py_err()?;
+        Ok((PyRig { inner: rig }, PyNoise { inner: noise }))
+    }
+}
+parameter_methods!(PyRandomization, "Randomization");

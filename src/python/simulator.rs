@@ -1,0 +1,178 @@
+//! The `Simulator` class: one apparatus stepped by valve commands.
+
+use super::actions::{batch_actions, single_action, ActionMode};
+use super::convert::{describe, noise_argument, seed_argument};
+use super::parameters::{PyNoise, PyRig};
+use super::{ActionError, IntoPy};
+use crate::physics::sensor::Measurement;
+use crate::physics::simulator::Simulator;
+use crate::physics::valve::ValveModel;
+use numpy::{IntoPyArray, PyArray1, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// The true state as dict(theta [rad], omega [rad/s], p1, p2 [Pa gauge]).
+pub(crate) fn state_dict<'py>(
+    py: Python<'py>,
+    state: &crate::physics::plant::State,
+) -> PyResult<Bound<'py, PyDict>> {
+    let dict = PyDict::new(py);
+    dict.set_item("theta", state.theta)?;
+    dict.set_item("omega", state.omega)?;
+    dict.set_item("p1", state.pressure1)?;
+    dict.set_item("p2", state.pressure2)?;
+    Ok(dict)
+}
+
+pub(crate) fn measurement_array<'py>(
+    py: Python<'py>,
+    m: &Measurement,
+) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, &[m.angle, m.pressure1, m.pressure2])
+}
+
+/// One apparatus, stepped by valve commands; see docs/CORE_API.md.
+#[pyclass(module = "mckibben_env._core", name = "Simulator")]
+pub struct PySimulator {
+    pub(crate) inner: Simulator,
+}
+
+#[pymethods]
+impl PySimulator {
+    #[new]
+    #[pyo3(signature = (rig = None, valve_model = "ramp", noise = None, control_dt = 0.01, substep = 0.001, seed = None))]
+    fn new(
+        rig: Option<PyRef<'_, PyRig>>,
+        valve_model: &str,
+        noise: Option<&Bound<'_, PyAny>>,
+        control_dt: f64,
+        substep: f64,
+        seed: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let rig = rig.map(|r| r.inner).unwrap_or_default();
+        let noise = noise.map(noise_argument).transpose()?.unwrap_or_default();
+        let model = ValveModel::parse(valve_model).py_err()?;
+        let seed = seed_argument(seed)?;
+        let inner = Simulator::new(&rig, model, noise, control_dt, substep, seed).py_err()?;
+        Ok(PySimulator { inner })
+    }
+    /// Back to rest; returns the measurement [angle rad, p1 Pa, p2 Pa].
+    #[pyo3(signature = (seed = None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let seed = seed_argument(seed)?;
+        Ok(measurement_array(py, &self.inner.reset(seed)))
+    }
+    /// One control step with `valves` held; returns the measurement.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        valves: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let valves = single_action(valves, ActionMode::MultiBinary)?;
+        Ok(measurement_array(py, &self.inner.step(valves)))
+    }
+    /// True state: dict(theta [rad], omega [rad/s], p1, p2 [Pa gauge]).
+    #[getter]
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        state_dict(py, &self.inner.state)
+    }
+    #[getter]
+    fn time(&self) -> f64 {
+        self.inner.time()
+    }
+    /// Air drawn from the supply since reset [standard litres].
+    #[getter]
+    fn air_used(&self) -> f64 {
+        self.inner.air_used()
+    }
+    #[getter]
+    fn rig(&self) -> PyRig {
+        PyRig {
+            inner: self.inner.geometry.rig,
+        }
+    }
+    #[getter]
+    fn noise(&self) -> PyNoise {
+        PyNoise {
+            inner: self.inner.noise,
+        }
+    }
+    #[getter]
+    fn control_dt(&self) -> f64 {
+        self.inner.stepping.control_dt
+    }
+    #[getter]
+    fn substep(&self) -> f64 {
+        self.inner.stepping.substep()
+    }
+    #[getter]
+    fn valve_model(&self) -> &'static str {
+        self.inner.stepping.valve_model.name()
+    }
+    /// Steps through a (T, 4) array of valve states in one call (GIL released); returns a
+    /// dict of length-T arrays recorded after each step.
+    fn rollout<'py>(
+        &mut self,
+        py: Python<'py>,
+        valves: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let count = match valves.cast::<numpy::PyUntypedArray>() {
+            Ok(a) if a.ndim() == 2 => a.shape()[0],
+            _ => {
+                let numpy = py.import("numpy")?;
+                let array = numpy.call_method1("asarray", (valves,))?;
+                let untyped = array.cast::<numpy::PyUntypedArray>()?;
+                if untyped.ndim() != 2 {
+                    return Err(ActionError::new_err(format!(
+                        "invalid action: rollout expects a (T, 4) array of valve states; got {}",
+                        describe(valves)
+                    )));
+                }
+                untyped.shape()[0]
+            }
+        };
+        let commands = batch_actions(valves, count, ActionMode::MultiBinary)?;
+        let simulator = &mut self.inner;
+        let columns = py.detach(|| {
+            let mut columns: Vec<Vec<f64>> = (0..9).map(|_| Vec::with_capacity(count)).collect();
+            for command in &commands {
+                let m = simulator.step(*command);
+                let s = simulator.state;
+                for (column, value) in columns.iter_mut().zip([
+                    simulator.time(),
+                    s.theta,
+                    s.omega,
+                    s.pressure1,
+                    s.pressure2,
+                    m.angle,
+                    m.pressure1,
+                    m.pressure2,
+                    simulator.air_used(),
+                ]) {
+                    column.push(value);
+                }
+            }
+            columns
+        });
+        let dict = PyDict::new(py);
+        let names = [
+            "time",
+            "theta",
+            "omega",
+            "p1",
+            "p2",
+            "measured_angle",
+            "measured_p1",
+            "measured_p2",
+            "air_used",
+        ];
+        for (name, column) in names.iter().zip(columns) {
+            dict.set_item(name, column.into_pyarray(py))?;
+        }
+        Ok(dict)
+    }
+}

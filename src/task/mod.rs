@@ -1,0 +1,14 @@
+//! The reinforcement-learning task over the plant: what to track, how it is scored, one
+//! environment and batches of them.
+//!
+//! - [`target`]: reference trajectories;
+//! - [`reward`]: reward weights and terms;
+//! - [`randomize`]: domain randomisation of rigs;
+//! - [`env`]: one environment (observation, reward, episode end);
+//! - [`batch`]: N environments stepped together.
+
+pub mod batch;
+pub mod env;
+pub mod randomize;
+pub mod reward;
+pub mod target;
