@@ -1,8 +1,8 @@
 """The thesis's classical controllers as stable-baselines3-style policies, and PID gain tuning.
 
 Both policies read only what the real controller read: the measured angle and the target,
-taken from the environment's observation (``obs[..., 0]`` and ``obs[..., 1]``, each scaled by
-``ANGLE_SCALE``). The control laws themselves run in Rust (``_core.BangBangCore`` and
+taken from the environment's observation (its ``"measured_angle"`` and ``"target"`` entries,
+see ``mckibben_env.observation``). The control laws themselves run in Rust (``_core.BangBangCore`` and
 ``_core.PidCore``, see ``src/control.rs``); this module adapts them to SB3's
 ``predict(observation, state, episode_start, deterministic)`` and tunes the PID's gains.
 
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mckibben_env import _core
+from mckibben_env import _core, observation
 
 GAIN_NAMES = ("kp_a", "ki_a", "kd_a", "kp_b", "ki_b", "kd_b")
 
@@ -108,9 +108,8 @@ class PIDGains:
 
 def _measured_angle_and_target(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Measured angles and targets [rad] from (N, D) observations in the env's layout."""
-    scale = _core.ANGLE_SCALE
-    angle = np.ascontiguousarray(observations[:, 0], dtype=np.float64) * scale
-    target = np.ascontiguousarray(observations[:, 1], dtype=np.float64) * scale
+    angle = np.ascontiguousarray(observation.quantity(observations, "measured_angle"))
+    target = np.ascontiguousarray(observation.quantity(observations, "target"))
     return angle, target
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mckibben_env import _core
+from mckibben_env import _core, observation
 from mckibben_env.baselines import default_episode_steps
 
 # Settling band: this fraction of the step size, but never narrower than the floor [rad], so
@@ -187,7 +187,6 @@ def _episode_settings(env_kwargs: dict | None, rigs, episode_seconds) -> tuple[d
 def _run_batch(policy, batch, seeds, record: bool):
     """One episode per lane; returns per-lane (N, T) traces and each lane's valid length."""
     lanes, steps = batch.num_envs, batch.episode_steps
-    scale = _core.ANGLE_SCALE
     observations = batch.reset(seeds=list(seeds))
     initial_theta = batch.last_info()["theta"].copy()
     names = ["theta", "target", "air_used", "valve_switches"]
@@ -218,12 +217,12 @@ def _run_batch(policy, batch, seeds, record: bool):
         for name in names:
             traces[name][:, k] = info[name]
         if record:
-            traces["measured_angle"][:, k] = observations[:, 0] * scale
-            traces["measured_p1"][:, k] = observations[:, 4] * _core.PRESSURE_SCALE
-            traces["measured_p2"][:, k] = observations[:, 5] * _core.PRESSURE_SCALE
+            traces["measured_angle"][:, k] = observation.quantity(observations, "measured_angle")
+            traces["measured_p1"][:, k] = observation.quantity(observations, "measured_pressure1")
+            traces["measured_p2"][:, k] = observation.quantity(observations, "measured_pressure2")
             # The observation's previous-valve entries are the valves just applied, whatever
             # the action encoding.
-            traces["valves"][:, k] = observations[:, 6:10]
+            traces["valves"][:, k] = observation.valves(observations)
         episode_start = np.zeros(lanes, dtype=bool)
         failed = terminated & ~ended
         if failed.any():

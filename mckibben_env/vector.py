@@ -13,25 +13,11 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from mckibben_env._core import BatchCore, ParameterError
+from mckibben_env._core import STEP_INFO_KEYS, BatchCore, ParameterError
 from mckibben_env._spaces import action_space, observation_space
 from mckibben_env.env import check_reset_options, core_arguments
 from mckibben_env.render import RENDER_MODES, Window, check_render_mode, draw_frame, warn_no_render_mode
 
-# The per-step entries of a single env's info, one (N,) array each in the vector info.
-STEP_INFO_KEYS = (
-    "theta",
-    "omega",
-    "p1",
-    "p2",
-    "target",
-    "abs_error",
-    "air_used",
-    "valve_switches",
-    "reward_tracking",
-    "reward_switch",
-    "reward_air",
-)
 # BatchCore's termination_code, decoded; None where an episode did not end.
 TERMINATION_REASONS = np.array([None, "time_limit", "numerical_error"], dtype=object)
 

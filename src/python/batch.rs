@@ -6,6 +6,7 @@ use super::env::{env_config, info_dict};
 use super::parameters::{PyRandomization, PyRig};
 use super::{IntoPy, ParameterError};
 use crate::task::batch::{Autoreset, Batch, LaneOutcome};
+use crate::task::env::{InfoValue, STEP_INFO_KEYS};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -178,32 +179,26 @@ impl PyBatchCore {
     fn last_info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let o = &self.inner.outcomes;
         let dict = PyDict::new(py);
-        dict.set_item("theta", lane_column(py, o, |l| l.outcome.info.theta))?;
-        dict.set_item("omega", lane_column(py, o, |l| l.outcome.info.omega))?;
-        dict.set_item("p1", lane_column(py, o, |l| l.outcome.info.pressure1))?;
-        dict.set_item("p2", lane_column(py, o, |l| l.outcome.info.pressure2))?;
-        dict.set_item("target", lane_column(py, o, |l| l.outcome.info.target))?;
-        dict.set_item(
-            "abs_error",
-            lane_column(py, o, |l| l.outcome.info.abs_error),
-        )?;
-        dict.set_item("air_used", lane_column(py, o, |l| l.outcome.info.air_used))?;
-        dict.set_item(
-            "valve_switches",
-            lane_column(py, o, |l| l.outcome.info.valve_switches as i64),
-        )?;
-        dict.set_item(
-            "reward_tracking",
-            lane_column(py, o, |l| l.outcome.info.terms.tracking),
-        )?;
-        dict.set_item(
-            "reward_switch",
-            lane_column(py, o, |l| l.outcome.info.terms.switch),
-        )?;
-        dict.set_item(
-            "reward_air",
-            lane_column(py, o, |l| l.outcome.info.terms.air),
-        )?;
+        // One column per per-step key, floats or counts as the key's values are.
+        for (position, key) in STEP_INFO_KEYS.iter().enumerate() {
+            let value_of = |lane: &LaneOutcome| lane.outcome.info.step_entries()[position].1;
+            match o.first().map(value_of) {
+                Some(InfoValue::Count(_)) => dict.set_item(
+                    key,
+                    lane_column(py, o, |lane| match value_of(lane) {
+                        InfoValue::Count(n) => n,
+                        InfoValue::Float(x) => x as i64,
+                    }),
+                )?,
+                _ => dict.set_item(
+                    key,
+                    lane_column(py, o, |lane| match value_of(lane) {
+                        InfoValue::Float(x) => x,
+                        InfoValue::Count(n) => n as f64,
+                    }),
+                )?,
+            }
+        }
         dict.set_item(
             "episode_return",
             lane_column(py, o, |l| l.outcome.info.episode_return),

@@ -6,12 +6,13 @@ use super::parameters::{PyNoise, PyRandomization, PyRig};
 use super::simulator::state_dict;
 use super::{IntoPy, ParameterError, TargetError};
 use crate::physics::valve::ValveModel;
-use crate::task::env::{Env, EnvConfig, StepInfo, StepOutcome};
+use crate::task::env::{Env, EnvConfig, InfoValue, StepInfo, StepOutcome, STEP_INFO_KEYS};
 use crate::task::reward::RewardWeights;
 use crate::task::target::Target;
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyFloat, PyString};
 use std::sync::Arc;
 
 pub(crate) fn float_pairs(
@@ -97,23 +98,32 @@ pub(crate) fn env_config(
     })
 }
 
+/// The per-step info keys as interned Python strings, made once.
+fn info_keys(py: Python<'_>) -> &[Py<PyString>; STEP_INFO_KEYS.len()] {
+    static KEYS: PyOnceLock<[Py<PyString>; STEP_INFO_KEYS.len()]> = PyOnceLock::new();
+    KEYS.get_or_init(py, || {
+        std::array::from_fn(|i| PyString::intern(py, STEP_INFO_KEYS[i]).unbind())
+    })
+}
+
+pub(crate) fn info_value<'py>(py: Python<'py>, value: InfoValue) -> PyResult<Bound<'py, PyAny>> {
+    Ok(match value {
+        InfoValue::Float(x) => PyFloat::new(py, x).into_any(),
+        InfoValue::Count(n) => n.into_pyobject(py)?.into_any(),
+    })
+}
+
+/// The info of one step: the per-step entries, plus the episode-end entries when `outcome`
+/// ended the episode.
 pub(crate) fn info_dict<'py>(
     py: Python<'py>,
     info: &StepInfo,
     outcome: Option<&StepOutcome>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let dict = PyDict::new(py);
-    dict.set_item(pyo3::intern!(py, "theta"), info.theta)?;
-    dict.set_item(pyo3::intern!(py, "omega"), info.omega)?;
-    dict.set_item(pyo3::intern!(py, "p1"), info.pressure1)?;
-    dict.set_item(pyo3::intern!(py, "p2"), info.pressure2)?;
-    dict.set_item(pyo3::intern!(py, "target"), info.target)?;
-    dict.set_item(pyo3::intern!(py, "abs_error"), info.abs_error)?;
-    dict.set_item(pyo3::intern!(py, "air_used"), info.air_used)?;
-    dict.set_item(pyo3::intern!(py, "valve_switches"), info.valve_switches)?;
-    dict.set_item(pyo3::intern!(py, "reward_tracking"), info.terms.tracking)?;
-    dict.set_item(pyo3::intern!(py, "reward_switch"), info.terms.switch)?;
-    dict.set_item(pyo3::intern!(py, "reward_air"), info.terms.air)?;
+    for (key, (_, value)) in info_keys(py).iter().zip(info.step_entries()) {
+        dict.set_item(key.bind(py), info_value(py, value)?)?;
+    }
     if let Some(reason) = outcome.and_then(|o| o.reason.name()) {
         dict.set_item(pyo3::intern!(py, "termination_reason"), reason)?;
         dict.set_item(pyo3::intern!(py, "episode_return"), info.episode_return)?;

@@ -7,6 +7,7 @@ mod batch;
 mod controllers;
 mod convert;
 mod env;
+mod layout;
 mod parameters;
 mod replay;
 mod simulator;
@@ -14,16 +15,20 @@ mod simulator;
 use batch::PyBatchCore;
 use controllers::{PyBangBangCore, PyPidCore};
 use env::PyEnvCore;
+use layout::observation_layout;
 use parameters::{PyMuscle, PyNoise, PyRandomization, PyRig};
 use replay::replay_pressures;
 use simulator::PySimulator;
 
 use crate::error::Error;
-use crate::task::env::{ANGLE_SCALE, OBSERVATION_BASE_SIZE, PRESSURE_SCALE, VELOCITY_SCALE};
+use crate::task::env::STEP_INFO_KEYS;
+use crate::task::observation::{
+    ANGLE_SCALE, OBSERVATION_BASE_SIZE, PRESSURE_SCALE, VELOCITY_SCALE, VELOCITY_SMOOTHING,
+};
 use pyo3::create_exception;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyList;
+use pyo3::types::{PyList, PyTuple};
 
 create_exception!(
     _core,
@@ -88,6 +93,7 @@ pub(crate) fn _core(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PyBangBangCore>()?;
     module.add_class::<PyPidCore>()?;
     module.add_function(wrap_pyfunction!(replay_pressures, module)?)?;
+    module.add_function(wrap_pyfunction!(observation_layout, module)?)?;
     module.add("McKibbenError", py.get_type::<McKibbenError>())?;
     module.add("ParameterError", py.get_type::<ParameterError>())?;
     module.add("ActionError", py.get_type::<ActionError>())?;
@@ -97,6 +103,8 @@ pub(crate) fn _core(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add("VELOCITY_SCALE", VELOCITY_SCALE)?;
     module.add("PRESSURE_SCALE", PRESSURE_SCALE)?;
     module.add("OBSERVATION_BASE_SIZE", OBSERVATION_BASE_SIZE)?;
+    module.add("VELOCITY_SMOOTHING", VELOCITY_SMOOTHING)?;
+    module.add("STEP_INFO_KEYS", PyTuple::new(py, STEP_INFO_KEYS)?)?;
     module.add(
         "TARGET_NAMES",
         PyList::new(py, crate::task::target::TARGET_NAMES)?,

@@ -8,20 +8,14 @@ use crate::physics::rig::{Noise, Rig};
 use crate::physics::sensor::Measurement;
 use crate::physics::simulator::{generator, Generator, Simulator};
 use crate::physics::valve::{ValveModel, Valves};
+use crate::task::observation::{
+    index, ANGLE_SCALE, OBSERVATION_BASE_SIZE, PRESSURE_SCALE, VELOCITY_SCALE, VELOCITY_SMOOTHING,
+};
 use crate::task::randomize::Randomization;
 use crate::task::reward::{RewardTerms, RewardWeights};
 use crate::task::target::Target;
 use rand::RngCore;
 use std::sync::Arc;
-
-/// Observation scales, fixed so that one policy reads every rig alike.
-pub const ANGLE_SCALE: f64 = 0.5; // [rad]
-pub const VELOCITY_SCALE: f64 = 5.0; // [rad/s]
-pub const PRESSURE_SCALE: f64 = 500e3; // [Pa]
-/// Entries before the optional target preview.
-pub const OBSERVATION_BASE_SIZE: usize = 10;
-/// Weight of the newest finite difference in the velocity estimate (first-order low-pass).
-const VELOCITY_SMOOTHING: f64 = 0.5;
 
 /// Everything that is the same for every lane of a batch.
 #[derive(Debug, Clone)]
@@ -99,6 +93,51 @@ pub struct StepInfo {
     pub terms: RewardTerms,
     pub episode_return: f64,
     pub episode_length: usize,
+}
+
+/// One value of the env's info: a quantity or a count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum InfoValue {
+    Float(f64),
+    Count(i64),
+}
+
+/// The per-step info keys, in the order `StepInfo::step_entries` gives them.
+pub const STEP_INFO_KEYS: [&str; 11] = [
+    "theta",
+    "omega",
+    "p1",
+    "p2",
+    "target",
+    "abs_error",
+    "air_used",
+    "valve_switches",
+    "reward_tracking",
+    "reward_switch",
+    "reward_air",
+];
+
+impl StepInfo {
+    /// The per-step info as (key, value) pairs: the truth [rad, rad/s, Pa gauge], the step's
+    /// target and |error| [rad], air used this episode [standard litres], valves switched this
+    /// step, and the reward terms. Episode-end keys come from `StepOutcome`.
+    pub fn step_entries(&self) -> [(&'static str, InfoValue); STEP_INFO_KEYS.len()] {
+        use InfoValue::{Count, Float};
+        let values = [
+            Float(self.theta),
+            Float(self.omega),
+            Float(self.pressure1),
+            Float(self.pressure2),
+            Float(self.target),
+            Float(self.abs_error),
+            Float(self.air_used),
+            Count(i64::from(self.valve_switches)),
+            Float(self.terms.tracking),
+            Float(self.terms.switch),
+            Float(self.terms.air),
+        ];
+        std::array::from_fn(|i| (STEP_INFO_KEYS[i], values[i]))
+    }
 }
 
 /// What a step remembers from before its physics.
@@ -335,26 +374,24 @@ impl Env {
         }
     }
 
+    /// Writes the observation in the layout of `task::observation`.
     fn write_observation(&self, observation: &mut [f32]) {
         let m = &self.measurement;
         let next_target = self.targets[self.step_index];
         let angle = ANGLE_SCALE.recip();
-        let entries = [
-            m.angle * angle,
-            next_target * angle,
-            (next_target - m.angle) * angle,
-            self.velocity / VELOCITY_SCALE,
-            m.pressure1 / PRESSURE_SCALE,
-            m.pressure2 / PRESSURE_SCALE,
-        ];
-        for (slot, value) in observation.iter_mut().zip(entries) {
-            *slot = if value.is_finite() { value as f32 } else { 0.0 };
-        }
+        // A non-finite measurement is written as 0 so that no NaN reaches a learner.
+        let finite = |value: f64| if value.is_finite() { value as f32 } else { 0.0 };
+        observation[index::MEASURED_ANGLE] = finite(m.angle * angle);
+        observation[index::TARGET] = finite(next_target * angle);
+        observation[index::ERROR] = finite((next_target - m.angle) * angle);
+        observation[index::VELOCITY] = finite(self.velocity / VELOCITY_SCALE);
+        observation[index::MEASURED_PRESSURE1] = finite(m.pressure1 / PRESSURE_SCALE);
+        observation[index::MEASURED_PRESSURE2] = finite(m.pressure2 / PRESSURE_SCALE);
         for (i, open) in self.simulator.valves.0.iter().enumerate() {
-            observation[6 + i] = if *open { 1.0 } else { 0.0 };
+            observation[index::VALVES + i] = if *open { 1.0 } else { 0.0 };
         }
         for k in 0..self.config.preview_steps {
-            observation[OBSERVATION_BASE_SIZE + k] =
+            observation[index::PREVIEW + k] =
                 (self.targets[self.step_index + 1 + k] * angle) as f32;
         }
     }

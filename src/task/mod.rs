@@ -4,11 +4,13 @@
 //! - [`target`]: reference trajectories;
 //! - [`reward`]: reward weights and terms;
 //! - [`randomize`]: domain randomisation of rigs;
+//! - [`observation`]: the observation's layout;
 //! - [`env`]: one environment (observation, reward, episode end);
 //! - [`batch`]: N environments stepped together.
 
 pub mod batch;
 pub mod env;
+pub mod observation;
 pub mod randomize;
 pub mod reward;
 pub mod target;
