@@ -37,8 +37,8 @@ import gymnasium
 import numpy as np
 
 import mckibben_env
+from mckibben_env import EnvConfig
 from mckibben_env._core import EnvCore
-from mckibben_env.env import core_arguments
 
 # Distinct pre-sampled actions (or action batches) cycled through while timing.
 ACTION_POOL = 1024
@@ -377,8 +377,8 @@ def run(sizes: Sizes) -> tuple[list[tuple[str, str, str, str, str]], list[str]]:
 
     cores = usable_cores()
     batch = results["vector 1024"]
-    arguments = core_arguments()
-    substeps = round(arguments["control_dt"] / arguments["substep"])
+    defaults = EnvConfig()
+    substeps = round(defaults.control_dt / defaults.substep)
     evaluations = substeps * RK4_STAGES * MUSCLES
     per_evaluation = batch.cpu_nanoseconds / evaluations
     rows.append(
@@ -403,7 +403,7 @@ def run(sizes: Sizes) -> tuple[list[tuple[str, str, str, str, str]], list[str]]:
     )
     rows.append(
         (
-            f"RK4 sub-steps per control step (control_dt {arguments['control_dt']} s / substep {arguments['substep']} s)",
+            f"RK4 sub-steps per control step (control_dt {defaults.control_dt} s / substep {defaults.substep} s)",
             f"{substeps}",
             "",
             "",

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mckibben_env import Randomization
+from mckibben_env import EnvConfig, Randomization
 from mckibben_env._core import BatchCore
 
 VALVE_MODELS = ("ramp", "orifice")
@@ -103,7 +103,10 @@ def soak(
     rng = np.random.default_rng(seed)
     batches = {
         model: BatchCore(
-            lanes, valve_model=model, randomization=Randomization(), episode_steps=episode_steps, preview_steps=3
+            lanes,
+            EnvConfig(valve_model=model, randomize=Randomization(), preview_steps=3).replace(
+                episode_seconds=episode_steps * EnvConfig().control_dt
+            ),
         )
         for model in VALVE_MODELS
     }

@@ -202,7 +202,7 @@ def figure_pid(out: Path, policy: PIDPolicy, step_seconds: float, seed: int = 0)
     Returns the paths and the step's metrics (``rise_time``, ``overshoot``, ... of ``tracking_metrics``).
     """
     steps = int(round(step_seconds / CONTROL_DT))
-    env_kwargs = dict(target="array", target_array=np.full(steps, PID_STEP), noise=True, control_dt=CONTROL_DT)
+    env_kwargs = dict(target=np.full(steps, PID_STEP), noise=True, control_dt=CONTROL_DT)
     result = run_policy(policy, env_kwargs, seeds=(seed,), episode_seconds=step_seconds, record=True)[0]
     trace, step = result["trace"], result["steps"][0]
 

@@ -1,15 +1,18 @@
 """Type stubs for the Rust extension ``mckibben_env._core`` (see docs/CORE_API.md)."""
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Literal, TypedDict, final
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import Self
 
 ANGLE_SCALE: float
 VELOCITY_SCALE: float
 PRESSURE_SCALE: float
 OBSERVATION_BASE_SIZE: int
+VELOCITY_SMOOTHING: float
+STEP_INFO_KEYS: tuple[str, ...]
 TARGET_NAMES: list[str]
 STEP_LEVELS: list[float]
 
@@ -25,22 +28,26 @@ class _Parameters:
     @classmethod
     def from_dict(cls, fields: dict[str, Any]) -> Any: ...
     def __getattr__(self, name: str) -> Any: ...
+    def __copy__(self) -> Self: ...
+    def __deepcopy__(self, memo: Any) -> Self: ...
+    def __getnewargs_ex__(self) -> tuple[tuple[()], dict[str, Any]]: ...
 
+@final
 class Muscle(_Parameters):
     rest_length: float  # L0 [m]
     rest_radius: float  # R0 [m]
     wall_thickness: float  # t [m]
     rest_braid_angle: float  # [rad]
     bladder_modulus: float  # E_R [Pa]
-    def __init__(
-        self,
+    def __new__(
+        cls,
         *,
         rest_length: float = 0.14,
         rest_radius: float = 0.005,
         wall_thickness: float = 0.001,
         rest_braid_angle: float = 0.3490658503988659,
         bladder_modulus: float = 1.0e6,
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def braid_length(self) -> float: ...
     @property
@@ -53,6 +60,7 @@ class Muscle(_Parameters):
     def radius(self, length: float) -> float: ...
     def volume(self, length: float) -> float: ...
 
+@final
 class Rig(_Parameters):
     muscle1: Muscle
     muscle2: Muscle
@@ -73,8 +81,8 @@ class Rig(_Parameters):
     temperature: float
     atmosphere: float
     valve_delay: float
-    def __init__(
-        self,
+    def __new__(
+        cls,
         *,
         muscle1: Muscle | dict[str, float] = ...,
         muscle2: Muscle | dict[str, float] = ...,
@@ -95,42 +103,45 @@ class Rig(_Parameters):
         temperature: float = 293.15,
         atmosphere: float = 101325.0,
         valve_delay: float = 0.0,
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def angle_limits(self) -> tuple[float, float]: ...
     def lengths(self, theta: float) -> tuple[float, float]: ...
     def torque(self, theta: float, pressure1: float, pressure2: float) -> float: ...
 
+@final
 class Noise(_Parameters):
     angle_noise: float
     pressure_noise: float
     angle_quantum: float
     pressure_quantum: float
-    def __init__(
-        self,
+    def __new__(
+        cls,
         *,
         angle_noise: float = 0.003,
         pressure_noise: float = 2e3,
         angle_quantum: float = 0.0,
         pressure_quantum: float = 0.0,
-    ) -> None: ...
+    ) -> Self: ...
     @staticmethod
     def off() -> Noise: ...
 
+@final
 class Randomization(_Parameters):
-    def __init__(self, **ranges: tuple[float, float] | float) -> None: ...
+    def __new__(cls, **ranges: tuple[float, float] | float) -> Self: ...
     def sample(self, seed: int, rig: Rig | None = None, noise: Noise | None = None) -> tuple[Rig, Noise]: ...
 
+@final
 class Simulator:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         rig: Rig | None = None,
         valve_model: str = "ramp",
         noise: bool | Noise | None = None,
         control_dt: float = 0.01,
         substep: float = 0.001,
         seed: int | None = None,
-    ) -> None: ...
+    ) -> Self: ...
     def reset(self, seed: int | None = None) -> npt.NDArray[np.float64]: ...
     def step(self, valves: Sequence[float] | npt.ArrayLike) -> npt.NDArray[np.float64]: ...
     def rollout(self, valves: npt.ArrayLike) -> dict[str, npt.NDArray[np.float64]]: ...
@@ -144,23 +155,53 @@ class Simulator:
     substep: float
     valve_model: str
 
+class EnvSettings(TypedDict, total=False):
+    """The keyword arguments of `EnvConfig` (and of every env class): its fields. Stub only;
+    tests/test_stubs.py checks that it names exactly `EnvConfig.field_docs()`."""
+
+    rig: Rig | dict[str, Any] | None
+    valve_model: Literal["ramp", "orifice"]
+    noise: bool | Noise | dict[str, float]
+    control_dt: float
+    substep: float
+    episode_seconds: float
+    target: str | dict[str, Any] | Sequence[float] | npt.NDArray[np.float64]
+    reward_weights: dict[str, float | bool]
+    randomize: bool | Randomization | dict[str, Any] | None
+    preview_steps: int
+    action_mode: Literal["multibinary", "discrete"]
+
+@final
+class EnvConfig:
+    def __new__(cls, **settings: Any) -> Self: ...
+    def replace(self, **changes: Any) -> EnvConfig: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    @classmethod
+    def from_dict(cls, settings: dict[str, Any]) -> EnvConfig: ...
+    @staticmethod
+    def field_docs() -> list[tuple[str, str]]: ...
+    def __getattr__(self, name: str) -> Any: ...
+    def __copy__(self) -> Self: ...
+    def __deepcopy__(self, memo: Any) -> Self: ...
+    def __getnewargs_ex__(self) -> tuple[tuple[()], dict[str, Any]]: ...
+    @property
+    def rig(self) -> Rig: ...
+    @property
+    def noise(self) -> Noise: ...
+    @property
+    def randomize(self) -> Randomization | None: ...
+    @property
+    def episode_steps(self) -> int: ...
+    @property
+    def observation_size(self) -> int: ...
+
+def observation_layout(preview_steps: int = 0) -> list[dict[str, Any]]: ...
+
+@final
 class EnvCore:
-    def __init__(
-        self,
-        rig: Rig | None = None,
-        valve_model: str = "ramp",
-        noise: bool | Noise | None = None,
-        control_dt: float = 0.01,
-        substep: float = 0.001,
-        episode_steps: int = 1000,
-        target: str = "random_steps",
-        target_kwargs: dict[str, float] | None = None,
-        target_array: npt.ArrayLike | None = None,
-        reward_weights: dict[str, float] | None = None,
-        randomization: Randomization | None = None,
-        preview_steps: int = 0,
-        action_mode: str = "multibinary",
-    ) -> None: ...
+    def __new__(cls, config: EnvConfig | None = None, **settings: Any) -> Self: ...
+    @property
+    def config(self) -> EnvConfig: ...
     def reset(self, seed: int | None = None) -> tuple[npt.NDArray[np.float32], dict[str, Any]]: ...
     def step(self, action: Any) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]: ...
     def force_nonfinite(self) -> None: ...
@@ -175,25 +216,13 @@ class EnvCore:
     state: dict[str, float]
     valves: list[bool]
 
+@final
 class BatchCore:
-    def __init__(
-        self,
-        num_envs: int,
-        rig: Rig | None = None,
-        valve_model: str = "ramp",
-        noise: bool | Noise | None = None,
-        control_dt: float = 0.01,
-        substep: float = 0.001,
-        episode_steps: int = 1000,
-        target: str = "random_steps",
-        target_kwargs: dict[str, float] | None = None,
-        target_array: npt.ArrayLike | None = None,
-        reward_weights: dict[str, float] | None = None,
-        randomization: Randomization | None = None,
-        preview_steps: int = 0,
-        action_mode: str = "multibinary",
-        autoreset_mode: str = "next_step",
-    ) -> None: ...
+    def __new__(
+        cls, num_envs: int, config: EnvConfig | None = None, autoreset_mode: str = "next_step", **settings: Any
+    ) -> Self: ...
+    @property
+    def config(self) -> EnvConfig: ...
     def reset(
         self, seeds: int | Sequence[int | None] | None = None, mask: npt.NDArray[np.bool_] | None = None
     ) -> npt.NDArray[np.float32]: ...
@@ -211,8 +240,9 @@ class BatchCore:
     control_dt: float
     autoreset_mode: str
 
+@final
 class BangBangCore:
-    def __init__(self, num_envs: int, band: float = 0.02) -> None: ...
+    def __new__(cls, num_envs: int, band: float = 0.02) -> Self: ...
     def act(
         self, measured_angle: npt.NDArray[np.float64], target: npt.NDArray[np.float64]
     ) -> npt.NDArray[np.uint8]: ...
@@ -220,9 +250,10 @@ class BangBangCore:
     band: float
     num_envs: int
 
+@final
 class PidCore:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         num_envs: int,
         gains: npt.ArrayLike,
         control_dt: float = 0.01,
@@ -231,7 +262,7 @@ class PidCore:
         derivative_filter: float = 0.02,
         integral_limit: float = 1.0,
         dead_band: float = 0.0,
-    ) -> None: ...
+    ) -> Self: ...
     def act(
         self, measured_angle: npt.NDArray[np.float64], target: npt.NDArray[np.float64]
     ) -> npt.NDArray[np.uint8]: ...

@@ -269,7 +269,7 @@ def episode_iae(gains, env_kwargs: dict, seeds, pid_settings: dict, pwm_periods=
     gains : array_like
         (P, 6) gains, one row per candidate.
     env_kwargs : dict
-        ``BatchCore`` keyword arguments (``episode_steps`` included).
+        ``BatchCore`` keyword arguments (``episode_seconds`` included).
     seeds : sequence of int
         Env seeds; every candidate runs on all of them.
     pid_settings : dict
@@ -609,7 +609,7 @@ def tune_pid(
         rig=rig if rig is not None else _core.Rig(),
         valve_model=valve_model,
         noise=noise,
-        episode_steps=episode_steps,
+        episode_seconds=episode_steps * control_dt,
         target=target,
         target_kwargs=target_kwargs,
     )

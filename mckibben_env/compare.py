@@ -24,7 +24,7 @@ import numpy as np
 
 from mckibben_env import _core
 from mckibben_env.baselines import GAIN_NAMES, PIDGains, PIDPolicy, tune_pid
-from mckibben_env.env import core_arguments
+from mckibben_env.env import make_config
 from mckibben_env.evaluate import run_policy, summarize
 from mckibben_env.rigsets import held_out_rigs, held_out_seeds
 
@@ -59,19 +59,8 @@ def evaluation_env_kwargs(env_settings: dict | None = None) -> dict:
     (``McKibbenEnv`` keyword arguments): the same sensors, valves, timing and observation
     layout, without its targets, episode length, rig or randomisation."""
     settings = {name: value for name, value in (env_settings or {}).items() if name not in _EPISODE_SETTINGS}
-    arguments = core_arguments(**settings)
-    for name in (
-        "target",
-        "target_kwargs",
-        "target_array",
-        "episode_steps",
-        "randomization",
-        "rig",
-        "action_mode",
-        "reward_weights",
-    ):
-        arguments.pop(name)
-    return arguments
+    config = make_config(**settings).to_dict()
+    return {name: config[name] for name in config if name not in _EPISODE_SETTINGS}
 
 
 # ---------------------------------------------------------------------------------------
@@ -159,7 +148,7 @@ def evaluate_policy(
         episode.pop("trace", None)
     held_out = []
     if rig_count > 0:
-        randomized = {**env_kwargs, "rig": rig, "randomization": _core.Randomization()}
+        randomized = {**env_kwargs, "rig": rig, "randomize": _core.Randomization()}
         held_out = run_policy(policy, env_kwargs=randomized, seeds=held_out_seeds(rig_count))
     return Evaluation(name=name, nominal=nominal, held_out=held_out, trace=trace)
 
@@ -177,9 +166,7 @@ def evaluate_retuned_pid(
     controllers' episode on that rig (same noise level, other samples). On the nominal rig
     the re-tuned PID is the nominal PID, so ``nominal``'s episodes are reused.
     """
-    env_kwargs = {
-        key: value for key, value in (env_kwargs or {}).items() if key not in ("rig", "noise", "randomization")
-    }
+    env_kwargs = {key: value for key, value in (env_kwargs or {}).items() if key not in ("rig", "noise", "randomize")}
     held_out = []
     pairs = list(zip(held_out_rigs(rig_count), held_out_seeds(rig_count), strict=False))
     for (rig, noise), seed in pairs if progress is None else progress(pairs):

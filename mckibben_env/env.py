@@ -1,69 +1,29 @@
 """The single environment: a gymnasium.Env over the Rust `EnvCore`.
 
-`core_arguments` turns the environment's keyword arguments into the core's; the vector
-and stable-baselines3 environments share it, so all three are configured alike.
+`make_config` turns the environment's keyword arguments into its `EnvConfig` (defined in
+Rust, src/task/config.rs); the vector and stable-baselines3 environments share it, so all
+three are configured alike and a new setting needs no Python change.
 """
 
-import math
 from collections.abc import Collection
 from typing import Any
 
 import gymnasium
 
-from mckibben_env._core import EnvCore, ParameterError, Randomization
+from mckibben_env._core import EnvConfig, EnvCore, Noise, ParameterError, Rig
 from mckibben_env._spaces import action_space, observation_space
 from mckibben_env.render import RENDER_MODES, Window, check_render_mode, draw_frame, warn_no_render_mode
 
 
-def core_arguments(
-    *,
-    rig=None,
-    valve_model: str = "ramp",
-    noise=True,
-    control_dt: float = 0.01,
-    substep: float = 0.001,
-    episode_seconds: float = 10.0,
-    target="random_steps",
-    target_kwargs: dict[str, float] | None = None,
-    reward_weights: dict[str, float] | None = None,
-    action_mode: str = "multibinary",
-    randomize=None,
-    preview_steps: int = 0,
-) -> dict[str, Any]:
-    """The keyword arguments of `EnvCore` / `BatchCore` for an environment configured with
-    these arguments (documented on `McKibbenEnv`). The core validates everything it
-    receives; this checks only what it derives here."""
-    if isinstance(target, str):
-        target_name, target_array = target, None
-    else:
-        target_name, target_array = "array", target
-    return {
-        "rig": rig,
-        "valve_model": valve_model,
-        "noise": noise,
-        "control_dt": control_dt,
-        "substep": substep,
-        "episode_steps": episode_steps(episode_seconds, control_dt),
-        "target": target_name,
-        "target_kwargs": target_kwargs,
-        "target_array": target_array,
-        "reward_weights": reward_weights,
-        "randomization": _randomization(randomize),
-        "preview_steps": preview_steps,
-        "action_mode": action_mode,
-    }
-
-
-def episode_steps(episode_seconds: float, control_dt: float) -> int:
-    """Control steps in an episode of `episode_seconds` [s], rounded to a whole step."""
-    seconds, step = _number(episode_seconds), _number(control_dt)
-    if not (math.isfinite(step) and step > 0):
-        raise ParameterError(f"control_dt = {control_dt!r} is invalid: must be finite and > 0")
-    if not math.isfinite(seconds) or round(seconds / step) < 1:
-        raise ParameterError(
-            f"episode_seconds = {episode_seconds!r} is invalid: must be finite and last at least one control step ({step} s)"
-        )
-    return round(seconds / step)
+def make_config(config: EnvConfig | None = None, **settings) -> EnvConfig:
+    """The one conversion from an environment's keyword arguments to its `EnvConfig`:
+    `config` (default `EnvConfig()`) with `settings` laid over it. Every env class, RLlib's
+    creator, training and the CLI go through it; the core validates every field."""
+    if config is not None and not isinstance(config, EnvConfig):
+        raise ParameterError(f"config = {config!r} is invalid: must be None or an EnvConfig")
+    if config is None:
+        return EnvConfig(**settings)
+    return config.replace(**settings) if settings else config
 
 
 def check_reset_options(options: dict[str, Any] | None, allowed: Collection[str] = ()) -> None:
@@ -75,21 +35,17 @@ def check_reset_options(options: dict[str, Any] | None, allowed: Collection[str]
         raise ParameterError(f"reset options {unknown} are invalid: this environment accepts {accepted}")
 
 
-def _number(value) -> float:
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        return math.nan
-
-
-def _randomization(randomize) -> Randomization | None:
-    if randomize is None or randomize is False:
-        return None
-    if randomize is True:
-        return Randomization()
-    if isinstance(randomize, Randomization):
-        return randomize
-    raise ParameterError(f"randomize = {randomize!r} is invalid: must be None, a bool or a Randomization")
+def settings_table() -> str:
+    """The Markdown table of `EnvConfig`'s fields (meaning, unit, default), generated from the
+    core so that the docstring cannot drift from the settings."""
+    defaults = EnvConfig()
+    rows = ["| argument | meaning | default |", "|----------|---------|---------|"]
+    for name, meaning in EnvConfig.field_docs():
+        default = getattr(defaults, name)
+        # Parameter objects show as their constructor, plain values as themselves.
+        shown = f"{type(default).__name__}()" if isinstance(default, (Rig, Noise)) else repr(default)
+        rows.append(f"| `{name}` | {meaning} | `{shown}` |")
+    return "\n".join(rows)
 
 
 class McKibbenEnv(gymnasium.Env):
@@ -177,21 +133,12 @@ class McKibbenEnv(gymnasium.Env):
 
     ## Arguments
 
-    | argument | meaning | default |
-    |----------|---------|---------|
-    | `rig` | the apparatus, a `mckibben_env.Rig` (muscles, pulley, supply, valves) | `Rig()` |
-    | `valve_model` | `"ramp"` (the thesis's pressure ramps) or `"orifice"` (compressible flow) | `"ramp"` |
-    | `noise` | sensor noise: `True` (defaults), `False` (measurement = truth) or a `Noise` | `True` |
-    | `control_dt` | seconds between valve switchings [s] | 0.01 |
-    | `substep` | RK4 step, at most `control_dt` [s] | 0.001 |
-    | `episode_seconds` | episode duration [s], rounded to whole control steps | 10.0 |
-    | `target` | `"steps"`, `"random_steps"`, `"thesis_cycle"`, `"sine"`, `"chirp"`, or a 1-D array of angles [rad], one per step (the last is held) | `"random_steps"` |
-    | `target_kwargs` | the named target's parameters: steps `hold` [s]; random_steps `hold` [s], `fraction` (of the stop angle); thesis_cycle `small`, `large` [rad], `small_hold`, `large_hold`, `neutral_hold` [s]; sine `amplitude` [rad], `frequency` [Hz], `offset` [rad]; chirp `amplitude` [rad], `start_frequency`, `end_frequency` [Hz] | `None` |
-    | `reward_weights` | dict with any of `tracking`, `switch`, `air` (each >= 0) | `None` |
-    | `action_mode` | `"multibinary"` or `"discrete"` | `"multibinary"` |
-    | `randomize` | domain randomisation per episode: `None`/`False`, `True` (MODEL.md section 8 ranges) or a `Randomization` | `None` |
-    | `preview_steps` | future targets appended to the observation, 0 to 1000 | 0 |
-    | `render_mode` | `None`, `"rgb_array"` (a 400x400x3 uint8 frame) or `"human"` (a matplotlib window) | `None` |
+    `McKibbenEnv(config=None, *, render_mode=None, **settings)`: an `EnvConfig`, and/or its
+    fields as keyword arguments (laid over `config`); `render_mode` is `None`,
+    `"rgb_array"` (a 400x400x3 uint8 frame) or `"human"` (a matplotlib window). The
+    settings (generated from the core's `EnvConfig`):
+
+    {settings}
 
     Invalid arguments raise `mckibben_env.ParameterError` (a `ValueError`) naming the
     argument, its value and the valid range.
@@ -203,16 +150,15 @@ class McKibbenEnv(gymnasium.Env):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 100}
 
-    def __init__(self, *, render_mode: str | None = None, **settings):
+    def __init__(self, config: EnvConfig | None = None, *, render_mode: str | None = None, **settings):
         # First, so that close() (called by __del__) works even if the arguments are rejected.
         self._window = None
         check_render_mode(render_mode)
-        arguments = core_arguments(**settings)
-        self._settings = settings
-        self._core = EnvCore(**arguments)
+        self.config = make_config(config, **settings)
+        self._core = EnvCore(self.config)
         self._step_core = self._core.step
         self.observation_space = observation_space(self._core.observation_size)
-        self.action_space = action_space(arguments["action_mode"])
+        self.action_space = action_space(self.config.action_mode)
         self.render_mode = render_mode
         self.metadata = {**McKibbenEnv.metadata, "render_fps": 1.0 / self._core.control_dt}
         self._human = render_mode == "human"
@@ -268,8 +214,11 @@ class McKibbenEnv(gymnasium.Env):
     # The Rust core does not pickle; an env pickles as its arguments (and spec) and comes
     # back freshly constructed, needing a reset like a new env.
     def __getstate__(self) -> dict[str, Any]:
-        return {"render_mode": self.render_mode, "settings": self._settings, "spec": self.spec}
+        return {"render_mode": self.render_mode, "config": self.config, "spec": self.spec}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(render_mode=state["render_mode"], **state["settings"])
+        self.__init__(state["config"], render_mode=state["render_mode"])
         self.spec = state["spec"]
+
+
+McKibbenEnv.__doc__ = McKibbenEnv.__doc__.replace("{settings}", settings_table().replace("\n", "\n    "))

@@ -174,11 +174,10 @@ def _episode_settings(env_kwargs: dict | None, rigs, episode_seconds) -> tuple[d
     kwargs.setdefault("target", "steps")
     control_dt = kwargs.setdefault("control_dt", 0.01)
     if episode_seconds is not None:
-        kwargs["episode_steps"] = int(round(episode_seconds / control_dt))
+        kwargs["episode_seconds"] = episode_seconds
     else:
-        kwargs.setdefault(
-            "episode_steps", default_episode_steps(kwargs["target"], kwargs.get("target_kwargs"), control_dt)
-        )
+        steps = default_episode_steps(kwargs["target"], kwargs.get("target_kwargs"), control_dt)
+        kwargs.setdefault("episode_seconds", steps * control_dt)
     rig_list = list(rigs) if rigs is not None else [kwargs.get("rig")]
     kwargs.pop("rig", None)
     return kwargs, rig_list
@@ -258,14 +257,14 @@ def run_policy(
         ``duties()`` (``PIDPolicy``), duty cycles are recorded.
     env_kwargs : dict, optional
         ``BatchCore`` keyword arguments (rig, valve_model, noise, control_dt, target,
-        target_kwargs, reward_weights, randomization, ...); target defaults to ``"steps"``,
+        target_kwargs, reward_weights, randomize, ...); target defaults to ``"steps"``,
         with its whole 10 s schedule as the episode.
     seeds : sequence of int
         Env seeds, one lane each.
     rigs : sequence of Rig, optional
         Rigs to run every seed on (instead of ``env_kwargs["rig"]``).
     episode_seconds : float, optional
-        Episode length [s]; overrides ``env_kwargs["episode_steps"]``.
+        Episode length [s]; overrides ``env_kwargs["episode_seconds"]``.
     record : bool
         Also return each episode's traces.
 

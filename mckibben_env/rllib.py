@@ -43,7 +43,7 @@ try:
 except ImportError as error:  # pragma: no cover - exercised only without Ray
     raise ImportError("mckibben_env.rllib needs Ray RLlib: pip install 'ray[rllib]' (the 'rllib' extra)") from error
 
-from mckibben_env._core import Noise, ParameterError, Randomization, Rig
+from mckibben_env._core import ParameterError
 
 # The name `register()` gives the environment in Tune's registry (what `config.environment`
 # names). It is not a gymnasium id: RLlib registers its own gymnasium wrapper around it.
@@ -80,14 +80,7 @@ def env_kwargs(env_config: Mapping[str, Any] | None) -> dict[str, Any]:
     """
     kwargs = dict(env_config or {})  # also turns RLlib's EnvContext into a plain dict
     kwargs.pop("num_envs", None)
-    if isinstance(kwargs.get("rig"), Mapping):
-        kwargs["rig"] = Rig.from_dict(dict(kwargs["rig"]))
-    if isinstance(kwargs.get("noise"), Mapping):
-        kwargs["noise"] = Noise.from_dict(dict(kwargs["noise"]))
-    if isinstance(kwargs.get("randomize"), Mapping):
-        kwargs["randomize"] = Randomization.from_dict(dict(kwargs["randomize"]))
-    if isinstance(kwargs.get("target"), (list, tuple)):
-        kwargs["target"] = np.asarray(kwargs["target"], dtype=np.float64)
+    # Dicts and lists (rig, noise, randomize, target) need no conversion: EnvConfig reads them.
     action_mode = kwargs.setdefault("action_mode", RLLIB_ACTION_MODE)
     if action_mode == "multibinary":
         raise ParameterError(

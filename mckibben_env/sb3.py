@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from mckibben_env._core import BatchCore
+from mckibben_env._core import BatchCore, EnvConfig
 from mckibben_env._spaces import action_space, observation_space
-from mckibben_env.env import check_reset_options, core_arguments
+from mckibben_env.env import check_reset_options, make_config
 from mckibben_env.render import Window, check_render_mode
 from mckibben_env.vector import TERMINATION_REASONS, lane_frame
 
@@ -36,16 +36,24 @@ class McKibbenVecEnv(VecEnv):
     fresh, since SB3 keeps references to them.
     """
 
-    def __init__(self, num_envs: int = 8, seed: int | None = None, *, render_mode: str | None = None, **settings):
+    def __init__(
+        self,
+        num_envs: int = 8,
+        seed: int | None = None,
+        *,
+        render_mode: str | None = None,
+        config: EnvConfig | None = None,
+        **settings,
+    ):
         check_render_mode(render_mode)
-        arguments = core_arguments(**settings)
-        self._core = BatchCore(num_envs, autoreset_mode="same_step", **arguments)
+        self.config = make_config(config, **settings)
+        self._core = BatchCore(num_envs, self.config, autoreset_mode="same_step")
         # Set before VecEnv.__init__, which reads it through get_attr("render_mode").
         self.render_mode = render_mode
         super().__init__(
             self._core.num_envs,
             observation_space(self._core.observation_size),
-            action_space(arguments["action_mode"]),
+            action_space(self.config.action_mode),
         )
         self._actions = None
         self._window = None

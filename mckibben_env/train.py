@@ -23,7 +23,6 @@ stream; held-out evaluation rigs use seeds that training never uses (``rigsets``
 
 from __future__ import annotations
 
-import functools
 import json
 import platform
 import time
@@ -32,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mckibben_env import _core
+from mckibben_env.env import make_config
 
 MODEL_FILE = "model.zip"
 NORMALIZATION_FILE = "vecnormalize.pkl"
@@ -48,7 +47,9 @@ CHECKPOINT_PREFIX = "ppo"
 # 0.02 stops the chatter, which is where most of the air went; air 10-20 (per muscle volume,
 # see AirCostPerVolume) prices the rest. Air 30 without the switch price, or an air price
 # ramped up during training, made the policy stop moving; air 40 saved no more air than 20.
-DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "switch": 0.04, "air": 20.0}
+# Air is priced per muscle volume (see RewardWeights.air_per_muscle_volume in
+# src/task/reward.rs): randomised rigs hold up to ~12x the default rig's air.
+DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "switch": 0.04, "air": 20.0, "air_per_muscle_volume": True}
 
 # The env the policy is trained on (``McKibbenEnv`` keyword arguments). ``preview_steps`` = 10
 # shows the policy the next 0.1 s of the target (the PID does not use it): in 150 s trials it
@@ -108,8 +109,6 @@ class TrainSettings:
         1 thread 52k env steps/s, 2 threads 13k (they contend with the env and each other).
     normalize_reward : bool
         Scale rewards by a running estimate of the return's spread (VecNormalize).
-    air_cost_per_volume : bool
-        With randomised rigs, charge air per muscle volume (``AirCostPerVolume``).
     """
 
     timesteps: int = 2_000_000
@@ -121,18 +120,14 @@ class TrainSettings:
     checkpoint_timesteps: int = 1_000_000
     torch_threads: int = 1
     normalize_reward: bool = True
-    air_cost_per_volume: bool = True
 
     def __post_init__(self):
-        unknown = set(self.env) - set(DEFAULT_ENV) - {"rig", "target_kwargs"}
-        if unknown:
-            raise ValueError(
-                f"env settings {sorted(unknown)} are unknown: must be among {sorted(DEFAULT_ENV) + ['rig', 'target_kwargs']}"
-            )
         unknown = set(self.ppo) - set(DEFAULT_PPO)
         if unknown:
             raise ValueError(f"PPO settings {sorted(unknown)} are unknown: must be among {sorted(DEFAULT_PPO)}")
         self.env = {**DEFAULT_ENV, **self.env}
+        # The core checks every setting here, naming the field, rather than at the first step.
+        make_config(**self.env)
         self.ppo = {**DEFAULT_PPO, **self.ppo}
         for name in ("timesteps", "num_envs", "checkpoint_timesteps", "torch_threads"):
             if int(getattr(self, name)) < 1:
@@ -144,33 +139,15 @@ class TrainSettings:
 
 
 def env_settings_to_json(env: dict) -> dict:
-    """``McKibbenEnv`` keyword arguments as JSON-ready values (objects as their ``to_dict``)."""
+    """``McKibbenEnv`` keyword arguments as JSON-ready values (parameter objects as their
+    ``to_dict``, arrays as lists); ``EnvConfig`` reads them back as they are."""
     encoded = dict(env)
-    if isinstance(encoded.get("rig"), _core.Rig):
-        encoded["rig"] = encoded["rig"].to_dict()
-    if isinstance(encoded.get("noise"), _core.Noise):
-        encoded["noise"] = encoded["noise"].to_dict()
-    if isinstance(encoded.get("randomize"), _core.Randomization):
-        encoded["randomize"] = encoded["randomize"].to_dict()
-    if isinstance(encoded.get("target"), np.ndarray):
-        encoded["target"] = encoded["target"].tolist()
+    for name, value in encoded.items():
+        if hasattr(value, "to_dict"):
+            encoded[name] = value.to_dict()
+        elif isinstance(value, np.ndarray):
+            encoded[name] = value.tolist()
     return encoded
-
-
-def env_settings_from_json(encoded: dict) -> dict:
-    """Inverse of ``env_settings_to_json``."""
-    env = dict(encoded)
-    if isinstance(env.get("rig"), dict):
-        env["rig"] = _core.Rig.from_dict(env["rig"])
-    if isinstance(env.get("noise"), dict):
-        env["noise"] = _core.Noise.from_dict(env["noise"])
-    if isinstance(env.get("randomize"), dict):
-        env["randomize"] = _core.Randomization.from_dict(
-            {name: tuple(value) if isinstance(value, list) else value for name, value in env["randomize"].items()}
-        )
-    if isinstance(env.get("target"), list):
-        env["target"] = np.asarray(env["target"], dtype=np.float64)
-    return env
 
 
 def _library_versions() -> dict:
@@ -193,86 +170,33 @@ def _library_versions() -> dict:
 def write_config(run_dir: Path, settings: TrainSettings) -> dict:
     config = asdict(settings)
     config["env"] = env_settings_to_json(settings.env)
+    # Every setting resolved, defaults included, so the run is reproducible even if a default changes.
+    config["env_config"] = make_config(**settings.env).to_dict()
     config["versions"] = _library_versions()
     (run_dir / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
     return config
 
 
 def read_config(run_dir) -> dict:
-    """The ``config.json`` of a run folder, env settings decoded."""
+    """The ``config.json`` of a run folder; its ``env`` holds ``McKibbenEnv`` keyword arguments."""
     path = Path(run_dir) / CONFIG_FILE
     if not path.is_file():
         raise FileNotFoundError(f"{path} not found: {run_dir} is not a training run folder")
-    config = json.loads(path.read_text())
-    config["env"] = env_settings_from_json(config["env"])
-    return config
+    return json.loads(path.read_text())
 
 
 # ---------------------------------------------------------------------------------------
 # Training.
 
 
-def _muscle_volume(rig: _core.Rig) -> float:
-    """Rest volume of both muscles [m^3] (thesis's bladder volume pi R0^2 L0, summed)."""
-    return rig.muscle1.bladder_volume + rig.muscle2.bladder_volume
-
-
-@functools.cache
-def _air_cost_per_volume_class():
-    """``AirCostPerVolume``, built on first use so that importing this module needs no torch."""
-    from stable_baselines3.common.vec_env import VecEnvWrapper
-
-    class AirCostPerVolume(VecEnvWrapper):
-        """Rebuilds the reward from the env's weighted terms (``info``) with each lane's air
-        term scaled by (nominal muscle volume / the lane's muscle volume).
-
-        Why: the air a move takes grows with the muscles' volume, which randomisation spreads
-        over a factor of about 12 (10th to 90th percentile; the median rig holds 6.5 times
-        the nominal rig's). Charged in litres, the large rigs' air dominates the return and
-        the policy learns to leave the valves shut; charged per volume, every rig asks for
-        the same economy, and the nominal rig pays the env's own price.
-        """
-
-        def __init__(self, venv):
-            super().__init__(venv)
-            self.reference_volume = _muscle_volume(_core.Rig())
-            self.scale = np.ones(venv.num_envs)
-
-        def _refresh(self, lanes) -> None:
-            rigs = self.venv.get_attr("rig", lanes)
-            self.scale[lanes] = [self.reference_volume / _muscle_volume(rig) for rig in rigs]
-
-        def reset(self):
-            observations = self.venv.reset()
-            self._refresh(list(range(self.num_envs)))
-            return observations
-
-        def step_wait(self):
-            observations, rewards, dones, infos = self.venv.step_wait()
-            tracking = np.array([info["reward_tracking"] for info in infos])
-            switch = np.array([info["reward_switch"] for info in infos])
-            air = np.array([info["reward_air"] for info in infos])
-            # A lane that ended was reset within the step: its last reward belongs to the
-            # old rig, so the scale is refreshed only after the reward is computed.
-            rewards = (tracking + switch + air * self.scale).astype(np.float32)
-            ended = np.flatnonzero(dones)
-            if ended.size:
-                self._refresh(ended.tolist())
-            return observations, rewards, dones, infos
-
-    return AirCostPerVolume
-
-
 def make_training_env(settings: TrainSettings):
-    """The native batch env of ``settings`` (air charged per muscle volume when randomised),
+    """The native batch env of ``settings`` (its reward is the env's own, computed in Rust),
     VecMonitor (returns for the logs) and VecNormalize."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from mckibben_env.sb3 import McKibbenVecEnv
 
     env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, **settings.env)
-    if settings.air_cost_per_volume and settings.env.get("randomize"):
-        env = _air_cost_per_volume_class()(env)
     return VecNormalize(
         VecMonitor(env), norm_obs=True, norm_reward=settings.normalize_reward, gamma=settings.ppo["gamma"]
     )

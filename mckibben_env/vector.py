@@ -13,9 +13,9 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from mckibben_env._core import STEP_INFO_KEYS, BatchCore, ParameterError
+from mckibben_env._core import STEP_INFO_KEYS, BatchCore, EnvConfig, ParameterError
 from mckibben_env._spaces import action_space, observation_space
-from mckibben_env.env import check_reset_options, core_arguments
+from mckibben_env.env import check_reset_options, make_config
 from mckibben_env.render import RENDER_MODES, Window, check_render_mode, draw_frame, warn_no_render_mode
 
 # BatchCore's termination_code, decoded; None where an episode did not end.
@@ -39,22 +39,21 @@ def autoreset_mode_from(mode: AutoresetMode | str) -> AutoresetMode:
     raise ParameterError(f"autoreset_mode = {mode!r} is invalid: must be an AutoresetMode or one of {accepted}")
 
 
-def vector_core_arguments(settings: dict[str, Any], max_episode_steps: int | None) -> dict[str, Any]:
-    """Core arguments for `settings` with the episode cut to `max_episode_steps`. The cap
-    acts as the TimeLimit that `gymnasium.make` puts on a single env, so `make_vec` (which
-    passes the registered 1000 steps) and `make` give episodes of the same length."""
-    arguments = core_arguments(**settings)
-    if max_episode_steps is not None:
-        if (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer))
-            or max_episode_steps < 1
-        ):
-            raise ParameterError(
-                f"max_episode_steps = {max_episode_steps!r} is invalid: must be None or an integer >= 1"
-            )
-        arguments["episode_steps"] = min(arguments["episode_steps"], int(max_episode_steps))
-    return arguments
+def vector_config(config: EnvConfig, max_episode_steps: int | None) -> EnvConfig:
+    """`config` with the episode cut to `max_episode_steps`. The cap acts as the TimeLimit
+    that `gymnasium.make` puts on a single env, so `make_vec` (which passes the registered
+    1000 steps) and `make` give episodes of the same length."""
+    if max_episode_steps is None:
+        return config
+    if (
+        isinstance(max_episode_steps, bool)
+        or not isinstance(max_episode_steps, (int, np.integer))
+        or max_episode_steps < 1
+    ):
+        raise ParameterError(f"max_episode_steps = {max_episode_steps!r} is invalid: must be None or an integer >= 1")
+    if max_episode_steps >= config.episode_steps:
+        return config
+    return config.replace(episode_seconds=int(max_episode_steps) * config.control_dt)
 
 
 def lane_frame(info: dict[str, np.ndarray], rigs: list, lane: int) -> np.ndarray:
@@ -102,17 +101,18 @@ class McKibbenVectorEnv(gymnasium.vector.VectorEnv):
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        config: EnvConfig | None = None,
         **settings,
     ):
         # First, so that close() (called by __del__) works even if the arguments are rejected.
         self._window = None
         check_render_mode(render_mode)
         self.autoreset_mode = autoreset_mode_from(autoreset_mode)
-        arguments = vector_core_arguments(settings, max_episode_steps)
-        self._core = BatchCore(num_envs, autoreset_mode=_CORE_AUTORESET_NAMES[self.autoreset_mode], **arguments)
+        self.config = vector_config(make_config(config, **settings), max_episode_steps)
+        self._core = BatchCore(num_envs, self.config, autoreset_mode=_CORE_AUTORESET_NAMES[self.autoreset_mode])
         self.num_envs = self._core.num_envs
         self.single_observation_space = observation_space(self._core.observation_size)
-        self.single_action_space = action_space(arguments["action_mode"])
+        self.single_action_space = action_space(self.config.action_mode)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = render_mode

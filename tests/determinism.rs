@@ -121,10 +121,10 @@ fn same_seed_gives_identical_trajectory_and_different_seeds_different_noise() {
 fn config(target: Target, randomization: Option<Randomization>, episode_steps: usize) -> EnvConfig {
     EnvConfig {
         target,
-        randomization,
-        episode_steps,
+        randomize: randomization,
         ..EnvConfig::default()
     }
+    .with_episode_steps(episode_steps)
 }
 
 fn run_single(config: &EnvConfig, seed: u64, actions: &[Valves]) -> Vec<(Vec<f32>, f64)> {

@@ -134,9 +134,9 @@ fn check_episode(
         noise,
         control_dt: CONTROL_DT,
         substep,
-        episode_steps: schedule.len(),
         ..EnvConfig::default()
-    };
+    }
+    .with_episode_steps(schedule.len());
     let size = config.observation_size();
     let mut env = Env::new(Arc::new(config))
         .map_err(|error| TestCaseError::fail(format!("rig rejected: {error}; {rig:?}")))?;

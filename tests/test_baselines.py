@@ -140,7 +140,7 @@ def test_bang_bang_ends_inside_its_band_on_a_held_step():
     # before the arm overshoots the band, so the logic settles (see the fast-valve test).
     band, level = 0.02, 0.2
     rig = Rig(fill_rate=5e4, vent_rate=5e4)
-    env_kwargs = dict(rig=rig, target="array", target_array=[level], noise=False)
+    env_kwargs = dict(rig=rig, target=[level], noise=False)
     trace = run_policy(BangBangPolicy(band), env_kwargs, episode_seconds=8.0, record=True)[0]["trace"]
     assert abs(level - trace["theta"][-1]) <= band
     last_second = trace["theta"][-100:]
@@ -151,7 +151,7 @@ def test_bang_bang_ends_inside_its_band_on_a_held_step():
 def test_bang_bang_limit_cycles_with_the_default_fast_valves():
     # At 1 MPa/s the pressure difference built while the arm lags is far more than the
     # target needs: the arm swings past the band and the logic never holds.
-    env_kwargs = dict(target="array", target_array=[0.2], noise=False)
+    env_kwargs = dict(target=[0.2], noise=False)
     theta = run_policy(BangBangPolicy(0.02), env_kwargs, episode_seconds=8.0, record=True)[0]["trace"]["theta"]
     assert theta[-200:].max() - theta[-200:].min() > 0.2
 

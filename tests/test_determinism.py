@@ -13,7 +13,7 @@ TRAJECTORY_SCRIPT = """
 import hashlib, sys
 import numpy as np
 from mckibben_env import Randomization, _core
-batch = _core.BatchCore(500, randomization=Randomization(), episode_steps=40, target="random_steps")
+batch = _core.BatchCore(500, randomize=Randomization(), episode_seconds=0.4, target="random_steps")
 digest = hashlib.sha256(batch.reset(seeds=123).tobytes())
 rng = np.random.default_rng(0)
 for _ in range(100):
@@ -40,7 +40,7 @@ def test_trajectories_are_identical_across_processes_and_thread_counts():
 
 
 def test_a_different_seed_gives_a_different_trajectory():
-    batch = _core.BatchCore(4, randomization=Randomization(), episode_steps=40)
+    batch = _core.BatchCore(4, randomize=Randomization(), episode_seconds=0.4)
     first = batch.reset(seeds=1)
     second = batch.reset(seeds=2)
     assert not np.array_equal(first, second)

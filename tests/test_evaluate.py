@@ -147,7 +147,7 @@ def test_bang_bang_traces_have_no_duties():
 def test_run_policy_measures_the_tuning_objective():
     # Two independent evaluation paths (policy.predict vs PidCore lanes) give the same IAE.
     policy = PIDPolicy()
-    env_kwargs = dict(noise=True, target="steps", episode_steps=1000)
+    env_kwargs = dict(noise=True, target="steps", episode_seconds=10.0)
     objective = episode_iae(policy.gains.as_array()[None, :], env_kwargs, (0, 1), policy.settings)[0]
     iae = np.mean([r["iae"] for r in run_policy(policy, env_kwargs, seeds=(0, 1))])
     assert iae == pytest.approx(objective, rel=1e-12)

@@ -37,14 +37,14 @@ TARGET_KWARGS = {
 def target_arguments(draw) -> dict:
     name = draw(st.sampled_from([*TARGET_KWARGS, "array"]))
     if name == "array":
-        return {"target": "array", "target_array": draw(st.lists(angles, min_size=1, max_size=30))}
+        return {"target": draw(st.lists(angles, min_size=1, max_size=30))}
     # Any subset of the target's keyword arguments; the rest keep their defaults.
     return {"target": name, "target_kwargs": draw(st.fixed_dictionaries({}, optional=TARGET_KWARGS[name]))}
 
 
 @st.composite
 def core_arguments(draw) -> dict:
-    """Valid keyword arguments of EnvCore / BatchCore."""
+    """Valid keyword arguments of EnvConfig (and so of EnvCore, BatchCore and McKibbenEnv)."""
     control_dt = draw(st.sampled_from([0.005, 0.01, 0.02]))
     # Sub-steps that divide the control period, from control_dt itself down to 0.5 ms.
     divisor = draw(st.integers(math.ceil(control_dt / 0.002), round(control_dt / 0.0005)))
@@ -53,7 +53,7 @@ def core_arguments(draw) -> dict:
         "noise": draw(st.booleans()),
         "control_dt": control_dt,
         "substep": control_dt / divisor,
-        "episode_steps": draw(st.integers(1, 40)),
+        "episode_seconds": draw(st.integers(1, 40)) * control_dt,
         "preview_steps": draw(st.integers(0, 20)),
         **draw(target_arguments()),
     }
@@ -61,15 +61,6 @@ def core_arguments(draw) -> dict:
 
 valve_rows = st.lists(st.integers(0, 1), min_size=4, max_size=4)
 action_sequences = st.lists(valve_rows, min_size=1, max_size=60)
-
-
-def env_arguments(core: dict) -> dict:
-    """The McKibbenEnv equivalent of EnvCore arguments (episode length in seconds, a
-    target array passed as the target itself)."""
-    arguments = {key: value for key, value in core.items() if key not in ("episode_steps", "target", "target_array")}
-    arguments["episode_seconds"] = core["episode_steps"] * core["control_dt"]
-    arguments["target"] = core["target_array"] if core["target"] == "array" else core["target"]
-    return arguments
 
 
 def assert_finite_observation(observation: np.ndarray, arguments: dict) -> None:
@@ -119,7 +110,7 @@ def test_batch_core_gives_finite_observations_and_rewards(arguments, num_envs, s
 @SETTINGS
 @given(arguments=core_arguments(), actions=action_sequences, seed=st.integers(0, 2**32))
 def test_mckibben_env_observations_lie_in_its_space(arguments, actions, seed):
-    env = mckibben_env.McKibbenEnv(**env_arguments(arguments))
+    env = mckibben_env.McKibbenEnv(**arguments)
     observation, _ = env.reset(seed=seed)
     assert env.observation_space.contains(observation)
     for action in actions:
@@ -138,9 +129,11 @@ INVALID_CHANGES = {
     "non-finite target argument": {"target": "sine", "target_kwargs": {"amplitude": math.nan}},
     "zero hold": {"target": "steps", "target_kwargs": {"hold": 0.0}},
     "fraction above one": {"target": "random_steps", "target_kwargs": {"fraction": 1.5}},
-    "array target without array": {"target": "array", "target_array": None},
-    "empty target array": {"target": "array", "target_array": []},
-    "non-finite target array": {"target": "array", "target_array": [0.1, math.inf]},
+    "array target given by name": {"target": "array", "target_kwargs": None},
+    "empty target array": {"target": [], "target_kwargs": None},
+    "non-finite target array": {"target": [0.1, math.inf], "target_kwargs": None},
+    "target dict without name": {"target": {"hold": 1.0}, "target_kwargs": None},
+    "target_kwargs on an array": {"target": [0.1], "target_kwargs": {"hold": 1.0}},
     "zero control_dt": {"control_dt": 0.0},
     "non-finite control_dt": {"control_dt": math.nan},
     "negative substep": {"substep": -0.001},
@@ -148,7 +141,10 @@ INVALID_CHANGES = {
     "substep that does not divide control_dt": {"control_dt": 0.01, "substep": 0.0037},
     "negative preview": {"preview_steps": -1},
     "preview too long": {"preview_steps": 1001},
-    "empty episode": {"episode_steps": 0},
+    "empty episode": {"episode_seconds": 0.0},
+    "non-finite episode": {"episode_seconds": math.inf},
+    "unknown setting": {"episode_steps": 10},
+    "number given as a string": {"control_dt": "0.01"},
     "noise of the wrong kind": {"noise": "loud"},
     "negative reward weight": {"reward_weights": {"tracking": -1.0}},
     "unknown reward weight": {"reward_weights": {"speed": 1.0}},
@@ -166,14 +162,11 @@ def test_invalid_configurations_raise_mckibben_error(arguments, change):
 
 
 @SETTINGS
-@given(
-    arguments=core_arguments(), change=st.sampled_from(sorted(set(INVALID_CHANGES) - {"array target without array"}))
-)
+@given(arguments=core_arguments(), change=st.sampled_from(sorted(INVALID_CHANGES)))
 def test_invalid_configurations_raise_mckibben_error_in_mckibben_env(arguments, change):
-    # McKibbenEnv takes a target array as the target itself, so it has no "array without array" case.
     invalid = {**arguments, **INVALID_CHANGES[change]}
     with pytest.raises(McKibbenError):
-        mckibben_env.McKibbenEnv(**env_arguments(invalid))
+        mckibben_env.McKibbenEnv(**invalid)
 
 
 invalid_valve_values = st.one_of(

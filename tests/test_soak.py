@@ -65,7 +65,7 @@ def test_a_poisoned_lane_fails_the_step_check():
     from mckibben_env._core import BatchCore
 
     soak = load_soak()
-    batch = BatchCore(4, episode_steps=50)
+    batch = BatchCore(4, episode_seconds=0.5)
     batch.reset(seeds=0)
     batch.force_nonfinite(2)
     observations, rewards, terminated, _ = batch.step(np.zeros((4, 4), dtype=np.int8))

@@ -100,7 +100,7 @@ def test_discrete_actions_decode_to_valve_bits():
 
 
 def test_train_settings_reject_unknown_names():
-    with pytest.raises(ValueError, match="env settings"):
+    with pytest.raises(ValueError, match="episode_length"):
         TrainSettings(env={"episode_length": 5})
     with pytest.raises(ValueError, match="PPO settings"):
         TrainSettings(ppo={"lr": 1e-3})
@@ -111,7 +111,7 @@ def test_train_settings_reject_unknown_names():
 def test_held_out_rigs_are_what_randomised_batch_lanes_draw():
     seeds = held_out_seeds(4)
     assert seeds == [EVALUATION_SEED_OFFSET + index for index in range(4)]
-    batch = _core.BatchCore(4, randomization=_core.Randomization())
+    batch = _core.BatchCore(4, randomize=_core.Randomization())
     batch.reset(seeds=seeds)
     assert batch.rigs() == [rig for rig, _ in held_out_rigs(4)]
     assert len(set(map(repr, batch.rigs()))) == 4
@@ -136,6 +136,6 @@ def test_evaluation_settings_keep_the_observation_layout_and_drop_the_training_t
         }
     )
     assert kwargs["preview_steps"] == 5 and kwargs["valve_model"] == "orifice"
-    assert not {"target", "randomization", "action_mode", "episode_steps", "rig"} & set(kwargs)
+    assert not {"target", "randomize", "action_mode", "episode_seconds", "rig"} & set(kwargs)
     batch = _core.BatchCore(1, **kwargs)
     assert batch.observation_size == 15

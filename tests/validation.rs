@@ -220,7 +220,7 @@ fn targets_reject_unknown_names_keys_and_bad_arrays() {
         &Target::named("array", &[], Some(vec![0.0, f64::NAN]))
             .unwrap_err()
             .to_string(),
-        &["target_array[1]"],
+        &["target[1]", "not finite"],
     );
     assert_names(
         &Target::named("random_steps", &[("hold".into(), 0.0)], None)
@@ -236,10 +236,7 @@ fn stepping_ended_lanes_without_autoreset_is_an_error_in_parallel_batches_too() 
     use mckibben_env::task::batch::{Autoreset, Batch, PARALLEL_THRESHOLD};
     use mckibben_env::task::env::EnvConfig;
     for lanes in [3, PARALLEL_THRESHOLD + 44] {
-        let config = EnvConfig {
-            episode_steps: 2,
-            ..EnvConfig::default()
-        };
+        let config = EnvConfig::default().with_episode_steps(2);
         let mut batch = Batch::new(lanes, config, Autoreset::Disabled).expect("valid");
         batch.reset(&vec![Some(1); lanes], None).expect("reset");
         let actions = vec![Valves::default(); lanes];

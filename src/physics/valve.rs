@@ -4,9 +4,11 @@
 use crate::error::{Error, Result};
 use crate::physics::gas::{REFERENCE_DENSITY, REFERENCE_TEMPERATURE};
 use crate::physics::lanes::{Lanes, Real};
+use serde::{Deserialize, Serialize};
 
 /// Which valve model drives the muscle pressures.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum ValveModel {
     /// Section 3a: dP/dt = fill_rate * inlet - vent_rate * exhaust, clamped to [0, Ps].
     Ramp,

@@ -1,8 +1,9 @@
 //! Parsing actions (valve commands) from the shapes and dtypes RL libraries hand over.
 
 use super::convert::describe;
-use super::{ActionError, ParameterError};
+use super::ActionError;
 use crate::physics::valve::Valves;
+pub(crate) use crate::task::config::ActionMode;
 use numpy::{PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyInt, PyString};
@@ -55,27 +56,6 @@ macro_rules! with_numeric_slice {
             $other
         }
     };
-}
-
-/// The action space of an environment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum ActionMode {
-    /// Four valve states.
-    MultiBinary,
-    /// One integer in [0, 16): bit i = valve i.
-    Discrete,
-}
-
-impl ActionMode {
-    pub(crate) fn parse(name: &str) -> PyResult<Self> {
-        match name {
-            "multibinary" => Ok(ActionMode::MultiBinary),
-            "discrete" => Ok(ActionMode::Discrete),
-            other => Err(ParameterError::new_err(format!(
-                "action_mode = {other:?} is invalid: must be \"multibinary\" or \"discrete\""
-            ))),
-        }
-    }
 }
 
 pub(crate) fn discrete_value(value: f64, index: Option<usize>) -> PyResult<Valves> {

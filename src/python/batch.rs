@@ -1,9 +1,10 @@
 //! The `BatchCore` class: N environments stepped in Rust with the GIL released.
 
 use super::actions::{batch_actions, ActionMode};
-use super::convert::{describe, seed_argument};
-use super::env::{env_config, info_dict};
-use super::parameters::{PyRandomization, PyRig};
+use super::config::PyEnvConfig;
+use super::convert::{count_argument, describe, seed_argument};
+use super::env::{info_dict, resolve_config};
+use super::parameters::PyRig;
 use super::{IntoPy, ParameterError};
 use crate::task::batch::{Autoreset, Batch, LaneOutcome};
 use crate::task::env::{InfoValue, STEP_INFO_KEYS};
@@ -40,52 +41,32 @@ pub(crate) fn lane_column<'py, T: numpy::Element>(
 
 #[pymethods]
 impl PyBatchCore {
+    /// `num_envs` environments of `config` (default `EnvConfig()`), with `settings`
+    /// (EnvConfig's field names) laid over it.
     #[new]
-    #[pyo3(signature = (num_envs, rig = None, valve_model = "ramp", noise = None, control_dt = 0.01, substep = 0.001, episode_steps = 1000,
-        target = "random_steps", target_kwargs = None, target_array = None, reward_weights = None, randomization = None,
-        preview_steps = 0, action_mode = "multibinary", autoreset_mode = "next_step"))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (num_envs, config = None, autoreset_mode = "next_step", **settings))]
     fn new(
-        num_envs: i64,
-        rig: Option<PyRef<'_, PyRig>>,
-        valve_model: &str,
-        noise: Option<&Bound<'_, PyAny>>,
-        control_dt: f64,
-        substep: f64,
-        episode_steps: i64,
-        target: &str,
-        target_kwargs: Option<&Bound<'_, PyDict>>,
-        target_array: Option<&Bound<'_, PyAny>>,
-        reward_weights: Option<&Bound<'_, PyDict>>,
-        randomization: Option<PyRef<'_, PyRandomization>>,
-        preview_steps: i64,
-        action_mode: &str,
+        py: Python<'_>,
+        num_envs: &Bound<'_, PyAny>,
+        config: Option<&Bound<'_, PyEnvConfig>>,
         autoreset_mode: &str,
+        settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        if !(1..=1 << 24).contains(&num_envs) {
-            return Err(ParameterError::new_err(format!(
-                "num_envs = {num_envs} is invalid: must be in [1, 16777216]"
-            )));
-        }
-        let config = env_config(
-            rig,
-            valve_model,
-            noise,
-            control_dt,
-            substep,
-            episode_steps,
-            target,
-            target_kwargs,
-            target_array,
-            reward_weights,
-            randomization,
-            preview_steps,
-        )?;
+        let num_envs = count_argument("num_envs", num_envs)?;
+        let config = resolve_config(py, config, settings)?;
+        let action_mode = config.action_mode;
         let autoreset = Autoreset::parse(autoreset_mode).py_err()?;
         Ok(PyBatchCore {
-            inner: Batch::new(num_envs as usize, config, autoreset).py_err()?,
-            action_mode: ActionMode::parse(action_mode)?,
+            inner: Batch::new(num_envs, config, autoreset).py_err()?,
+            action_mode,
         })
+    }
+    /// The settings every lane shares.
+    #[getter]
+    fn config(&self) -> PyEnvConfig {
+        PyEnvConfig {
+            inner: self.inner.lanes()[0].config().clone(),
+        }
     }
 
     /// Resets lanes: `seeds` None (unseeded), an int s (lane i gets s + i), or a list of N
@@ -179,24 +160,22 @@ impl PyBatchCore {
     fn last_info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let o = &self.inner.outcomes;
         let dict = PyDict::new(py);
-        // One column per per-step key, floats or counts as the key's values are.
-        for (position, key) in STEP_INFO_KEYS.iter().enumerate() {
-            let value_of = |lane: &LaneOutcome| lane.outcome.info.step_entries()[position].1;
-            match o.first().map(value_of) {
-                Some(InfoValue::Count(_)) => dict.set_item(
-                    key,
-                    lane_column(py, o, |lane| match value_of(lane) {
-                        InfoValue::Count(n) => n,
-                        InfoValue::Float(x) => x as i64,
-                    }),
-                )?,
-                _ => dict.set_item(
-                    key,
-                    lane_column(py, o, |lane| match value_of(lane) {
-                        InfoValue::Float(x) => x,
-                        InfoValue::Count(n) => n as f64,
-                    }),
-                )?,
+        // One pass over the lanes fills a column per per-step key (floats, or counts).
+        let mut floats: Vec<Vec<f64>> = vec![Vec::with_capacity(o.len()); STEP_INFO_KEYS.len()];
+        let mut counts: Vec<Vec<i64>> = vec![Vec::new(); STEP_INFO_KEYS.len()];
+        for lane in o {
+            for (position, (_, value)) in lane.outcome.info.step_entries().into_iter().enumerate() {
+                match value {
+                    InfoValue::Float(x) => floats[position].push(x),
+                    InfoValue::Count(n) => counts[position].push(n),
+                }
+            }
+        }
+        for ((key, float_column), count_column) in STEP_INFO_KEYS.iter().zip(floats).zip(counts) {
+            if count_column.is_empty() {
+                dict.set_item(key, float_column.into_pyarray(py))?;
+            } else {
+                dict.set_item(key, count_column.into_pyarray(py))?;
             }
         }
         dict.set_item(
@@ -247,7 +226,7 @@ impl PyBatchCore {
     }
     #[getter]
     fn episode_steps(&self) -> usize {
-        self.inner.lanes()[0].config().episode_steps
+        self.inner.lanes()[0].config().episode_steps()
     }
     #[getter]
     fn control_dt(&self) -> f64 {

@@ -312,3 +312,19 @@ pub(crate) fn seed_argument(seed: Option<&Bound<'_, PyAny>>) -> PyResult<Option<
         }
     }
 }
+
+/// A count (lanes, steps): a Python or numpy integer >= 0, not a bool; checked before any
+/// narrowing so that 2**70 is an error, not a wrap.
+pub(crate) fn count_argument(field: &str, object: &Bound<'_, PyAny>) -> PyResult<usize> {
+    let invalid = || {
+        ParameterError::new_err(format!(
+            "{field} = {} is invalid: must be a non-negative integer",
+            object.repr().map(|r| r.to_string()).unwrap_or_default()
+        ))
+    };
+    if object.is_instance_of::<PyBool>() {
+        return Err(invalid());
+    }
+    let integer = object.call_method0("__index__").map_err(|_| invalid())?;
+    integer.extract::<usize>().map_err(|_| invalid())
+}

@@ -1,101 +1,29 @@
 //! The `EnvCore` class: one RL environment.
 
 use super::actions::{single_action, ActionMode};
-use super::convert::{describe, float_field, noise_argument, seed_argument};
-use super::parameters::{PyNoise, PyRandomization, PyRig};
+use super::config::{config_from_settings, PyEnvConfig};
+use super::convert::seed_argument;
+use super::parameters::{PyNoise, PyRig};
 use super::simulator::state_dict;
-use super::{IntoPy, ParameterError, TargetError};
-use crate::physics::valve::ValveModel;
+use super::IntoPy;
 use crate::task::env::{Env, EnvConfig, InfoValue, StepInfo, StepOutcome, STEP_INFO_KEYS};
-use crate::task::reward::RewardWeights;
-use crate::task::target::Target;
-use numpy::{PyArray1, PyArrayMethods};
+use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyFloat, PyString};
 use std::sync::Arc;
 
-pub(crate) fn float_pairs(
-    owner: &str,
-    dict: Option<&Bound<'_, PyDict>>,
-) -> PyResult<Vec<(String, f64)>> {
-    let mut pairs = Vec::new();
-    if let Some(dict) = dict {
-        for (key, value) in dict.iter() {
-            let key: String = key.extract().map_err(|_| {
-                ParameterError::new_err(format!(
-                    "{owner} keys must be strings; got {}",
-                    key.repr().map(|r| r.to_string()).unwrap_or_default()
-                ))
-            })?;
-            let number = float_field(&format!("{owner}.{key}"), &value)?;
-            pairs.push((key, number));
-        }
-    }
-    Ok(pairs)
-}
-
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn env_config(
-    rig: Option<PyRef<'_, PyRig>>,
-    valve_model: &str,
-    noise: Option<&Bound<'_, PyAny>>,
-    control_dt: f64,
-    substep: f64,
-    episode_steps: i64,
-    target: &str,
-    target_kwargs: Option<&Bound<'_, PyDict>>,
-    target_array: Option<&Bound<'_, PyAny>>,
-    reward_weights: Option<&Bound<'_, PyDict>>,
-    randomization: Option<PyRef<'_, PyRandomization>>,
-    preview_steps: i64,
+/// The config of a core: `config` (default `EnvConfig()`) with `settings` laid over it.
+pub(crate) fn resolve_config(
+    py: Python<'_>,
+    config: Option<&Bound<'_, PyEnvConfig>>,
+    settings: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<EnvConfig> {
-    if episode_steps < 1 {
-        return Err(ParameterError::new_err(format!(
-            "episode_steps = {episode_steps} is invalid: must be >= 1"
-        )));
+    let base = config.map(|c| c.get().inner.clone());
+    match (base, settings) {
+        (Some(base), None) => Ok(base),
+        (base, settings) => config_from_settings(py, base.as_ref(), settings),
     }
-    if !(0..=1000).contains(&preview_steps) {
-        return Err(ParameterError::new_err(format!(
-            "preview_steps = {preview_steps} is invalid: must be in [0, 1000]"
-        )));
-    }
-    let array = match target_array {
-        Some(object) if !object.is_none() => {
-            let numpy = object.py().import("numpy")?;
-            let converted = numpy
-                .call_method1("asarray", (object, "float64"))
-                .map_err(|_| {
-                    TargetError::new_err(format!(
-                        "invalid target: target_array must be a 1-D array of angles [rad]; got {}",
-                        describe(object)
-                    ))
-                })?;
-            let array = converted.cast::<PyArray1<f64>>().map_err(|_| {
-                TargetError::new_err(format!(
-                    "invalid target: target_array must be 1-D; got {}",
-                    describe(&converted)
-                ))
-            })?;
-            Some(array.to_vec()?)
-        }
-        _ => None,
-    };
-    let target =
-        Target::named(target, &float_pairs("target_kwargs", target_kwargs)?, array).py_err()?;
-    Ok(EnvConfig {
-        rig: rig.map(|r| r.inner).unwrap_or_default(),
-        valve_model: ValveModel::parse(valve_model).py_err()?,
-        noise: noise.map(noise_argument).transpose()?.unwrap_or_default(),
-        control_dt,
-        substep,
-        episode_steps: episode_steps as usize,
-        target,
-        reward: RewardWeights::from_pairs(&float_pairs("reward_weights", reward_weights)?)
-            .py_err()?,
-        randomization: randomization.map(|r| r.inner),
-        preview_steps: preview_steps as usize,
-    })
 }
 
 /// The per-step info keys as interned Python strings, made once.
@@ -142,46 +70,30 @@ pub struct PyEnvCore {
 
 #[pymethods]
 impl PyEnvCore {
+    /// An environment of `config` (default `EnvConfig()`), with `settings` (EnvConfig's
+    /// field names) laid over it.
     #[new]
-    #[pyo3(signature = (rig = None, valve_model = "ramp", noise = None, control_dt = 0.01, substep = 0.001, episode_steps = 1000,
-        target = "random_steps", target_kwargs = None, target_array = None, reward_weights = None, randomization = None,
-        preview_steps = 0, action_mode = "multibinary"))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (config = None, **settings))]
     fn new(
-        rig: Option<PyRef<'_, PyRig>>,
-        valve_model: &str,
-        noise: Option<&Bound<'_, PyAny>>,
-        control_dt: f64,
-        substep: f64,
-        episode_steps: i64,
-        target: &str,
-        target_kwargs: Option<&Bound<'_, PyDict>>,
-        target_array: Option<&Bound<'_, PyAny>>,
-        reward_weights: Option<&Bound<'_, PyDict>>,
-        randomization: Option<PyRef<'_, PyRandomization>>,
-        preview_steps: i64,
-        action_mode: &str,
+        py: Python<'_>,
+        config: Option<&Bound<'_, PyEnvConfig>>,
+        settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let config = env_config(
-            rig,
-            valve_model,
-            noise,
-            control_dt,
-            substep,
-            episode_steps,
-            target,
-            target_kwargs,
-            target_array,
-            reward_weights,
-            randomization,
-            preview_steps,
-        )?;
+        let config = resolve_config(py, config, settings)?;
         let size = config.observation_size();
+        let action_mode = config.action_mode;
         Ok(PyEnvCore {
             inner: Env::new(Arc::new(config)).py_err()?,
             observation: vec![0.0; size],
-            action_mode: ActionMode::parse(action_mode)?,
+            action_mode,
         })
+    }
+    /// The environment's settings.
+    #[getter]
+    fn config(&self) -> PyEnvConfig {
+        PyEnvConfig {
+            inner: self.inner.config().clone(),
+        }
     }
     /// Starts an episode; returns (observation, info).
     #[pyo3(signature = (seed = None))]
@@ -226,7 +138,7 @@ impl PyEnvCore {
     }
     #[getter]
     fn episode_steps(&self) -> usize {
-        self.inner.config().episode_steps
+        self.inner.config().episode_steps()
     }
     #[getter]
     fn control_dt(&self) -> f64 {

@@ -4,6 +4,7 @@
 
 mod actions;
 mod batch;
+mod config;
 mod controllers;
 mod convert;
 mod env;
@@ -13,6 +14,7 @@ mod replay;
 mod simulator;
 
 use batch::PyBatchCore;
+use config::PyEnvConfig;
 use controllers::{PyBangBangCore, PyPidCore};
 use env::PyEnvCore;
 use layout::observation_layout;
@@ -88,6 +90,7 @@ pub(crate) fn _core(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PyNoise>()?;
     module.add_class::<PyRandomization>()?;
     module.add_class::<PySimulator>()?;
+    module.add_class::<PyEnvConfig>()?;
     module.add_class::<PyEnvCore>()?;
     module.add_class::<PyBatchCore>()?;
     module.add_class::<PyBangBangCore>()?;

@@ -28,6 +28,9 @@ type LaneSlices<'a> = (
 );
 
 /// What happens when a lane's episode ends.
+/// Most lanes in one batch.
+pub const MAX_LANES: usize = 1 << 24;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Autoreset {
     /// Gymnasium's default: the next step resets the lane and ignores its action.
@@ -73,9 +76,14 @@ pub struct Batch {
 }
 
 impl Batch {
+    /// `num_envs` lanes of `config`; every lane is checked before any memory is reserved.
     pub fn new(num_envs: usize, config: EnvConfig, autoreset: Autoreset) -> Result<Self> {
-        if num_envs == 0 {
-            return Err(Error::parameter("num_envs", 0, ">= 1"));
+        if !(1..=MAX_LANES).contains(&num_envs) {
+            return Err(Error::parameter(
+                "num_envs",
+                num_envs,
+                format!("in [1, {MAX_LANES}]"),
+            ));
         }
         let observation_size = config.observation_size();
         let config = Arc::new(config);

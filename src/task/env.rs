@@ -4,59 +4,16 @@
 
 use crate::error::{Error, Result};
 use crate::physics::gas::standard_litres;
-use crate::physics::rig::{Noise, Rig};
 use crate::physics::sensor::Measurement;
 use crate::physics::simulator::{generator, Generator, Simulator};
 use crate::physics::valve::{ValveModel, Valves};
+pub use crate::task::config::EnvConfig;
 use crate::task::observation::{
-    index, ANGLE_SCALE, OBSERVATION_BASE_SIZE, PRESSURE_SCALE, VELOCITY_SCALE, VELOCITY_SMOOTHING,
+    index, ANGLE_SCALE, PRESSURE_SCALE, VELOCITY_SCALE, VELOCITY_SMOOTHING,
 };
-use crate::task::randomize::Randomization;
-use crate::task::reward::{RewardTerms, RewardWeights};
-use crate::task::target::Target;
+use crate::task::reward::RewardTerms;
 use rand::RngCore;
 use std::sync::Arc;
-
-/// Everything that is the same for every lane of a batch.
-#[derive(Debug, Clone)]
-pub struct EnvConfig {
-    pub rig: Rig,
-    pub valve_model: ValveModel,
-    pub noise: Noise,
-    pub control_dt: f64,
-    pub substep: f64,
-    pub episode_steps: usize,
-    pub target: Target,
-    pub reward: RewardWeights,
-    pub randomization: Option<Randomization>,
-    pub preview_steps: usize,
-}
-
-impl Default for EnvConfig {
-    fn default() -> Self {
-        EnvConfig {
-            rig: Rig::default(),
-            valve_model: ValveModel::Ramp,
-            noise: Noise::default(),
-            control_dt: 0.01,
-            substep: 0.001,
-            episode_steps: 1000,
-            target: Target::RandomSteps {
-                hold: 1.0,
-                fraction: 0.625,
-            },
-            reward: RewardWeights::default(),
-            randomization: None,
-            preview_steps: 0,
-        }
-    }
-}
-
-impl EnvConfig {
-    pub fn observation_size(&self) -> usize {
-        OBSERVATION_BASE_SIZE + self.preview_steps
-    }
-}
 
 /// Why an episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -170,16 +127,15 @@ pub struct Env {
     velocity: f64,
     episode_return: f64,
     done: bool,
+    /// `config.episode_steps()`, computed once.
+    episode_steps: usize,
+    /// Price of a standard litre of air on the current episode's rig.
+    air_price: f64,
 }
 
 impl Env {
     pub fn new(config: Arc<EnvConfig>) -> Result<Self> {
-        if config.episode_steps == 0 {
-            return Err(Error::parameter("episode_steps", 0, ">= 1"));
-        }
-        if let Some(randomization) = &config.randomization {
-            randomization.validate()?;
-        }
+        config.validate()?;
         let simulator = Simulator::new(
             &config.rig,
             config.valve_model,
@@ -189,7 +145,6 @@ impl Env {
             Some(0),
         )?;
         Ok(Env {
-            config,
             simulator,
             rng: generator(None),
             targets: Vec::new(),
@@ -199,6 +154,9 @@ impl Env {
             velocity: 0.0,
             episode_return: 0.0,
             done: true,
+            episode_steps: config.episode_steps(),
+            air_price: config.reward_weights.air_price(&config.rig),
+            config,
         })
     }
 
@@ -216,7 +174,7 @@ impl Env {
     }
     /// The current episode's targets, one per control step; empty before the first reset.
     pub fn targets(&self) -> &[f64] {
-        &self.targets[..self.config.episode_steps.min(self.targets.len())]
+        &self.targets[..self.episode_steps.min(self.targets.len())]
     }
     /// The smaller stop magnitude of the current rig [rad]; scales the tracking reward.
     pub fn stop_angle(&self) -> f64 {
@@ -234,7 +192,7 @@ impl Env {
             self.rng = generator(Some(seed));
         }
         let config = Arc::clone(&self.config);
-        if let Some(randomization) = &config.randomization {
+        if let Some(randomization) = &config.randomize {
             let (rig, noise) = randomization.sample(&config.rig, &config.noise, &mut self.rng)?;
             let geometry = rig.geometry()?;
             if config.valve_model == ValveModel::Orifice && rig.valve_delay > config.control_dt {
@@ -244,10 +202,11 @@ impl Env {
                     "<= control_dt",
                 ));
             }
+            self.air_price = config.reward_weights.air_price(&rig);
             self.simulator.set_rig(geometry, noise);
         }
         let stop_angle = self.stop_angle();
-        let count = config.episode_steps + config.preview_steps + 1;
+        let count = self.episode_steps + config.preview_steps + 1;
         config.target.generate(
             count,
             config.control_dt,
@@ -333,13 +292,14 @@ impl Env {
             self.previous_angle = self.measurement.angle;
             let air_litres = standard_litres(state.air_mass - start.air_before);
             let terms = RewardTerms::compute(
-                &self.config.reward,
+                &self.config.reward_weights,
                 (target - state.theta).abs(),
                 self.stop_angle(),
                 switches,
                 air_litres,
+                self.air_price,
             );
-            let reason = if self.step_index >= self.config.episode_steps {
+            let reason = if self.step_index >= self.episode_steps {
                 EndReason::TimeLimit
             } else {
                 EndReason::None

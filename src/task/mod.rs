@@ -1,6 +1,7 @@
 //! The reinforcement-learning task over the plant: what to track, how it is scored, one
 //! environment and batches of them.
 //!
+//! - [`config`]: `EnvConfig`, every setting of an environment, defined once;
 //! - [`target`]: reference trajectories;
 //! - [`reward`]: reward weights and terms;
 //! - [`randomize`]: domain randomisation of rigs;
@@ -9,6 +10,7 @@
 //! - [`batch`]: N environments stepped together.
 
 pub mod batch;
+pub mod config;
 pub mod env;
 pub mod observation;
 pub mod randomize;

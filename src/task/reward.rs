@@ -1,16 +1,25 @@
 //! The reward: weights and the terms of one step.
 
-use crate::error::{check_non_negative, Error, Result};
+use crate::error::{check_non_negative, Result};
+use crate::physics::rig::Rig;
+use serde::{Deserialize, Serialize};
 
 /// Weights of the reward's terms (MODEL.md has none; documented in the env's docstring).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct RewardWeights {
-    /// Per step, times |target - theta| / theta_max.
+    /// Per step, times |target - theta| / stop angle; >= 0.
     pub tracking: f64,
-    /// Per valve that changes state.
+    /// Per valve that changes state; >= 0.
     pub switch: f64,
-    /// Per standard litre of air drawn from the supply.
+    /// Per standard litre of air drawn from the supply; >= 0.
     pub air: f64,
+    /// Charge air per muscle volume: the air term is scaled by (the default rig's muscle
+    /// volume / this rig's), so that every randomised rig is asked for the same economy
+    /// relative to its size, and the default rig pays `air` per standard litre. Why: the air
+    /// a move takes grows with the muscles' volume, which randomisation spreads over a factor
+    /// of about 12; charged in litres, large rigs' air dominates the return.
+    pub air_per_muscle_volume: bool,
 }
 
 impl Default for RewardWeights {
@@ -19,31 +28,31 @@ impl Default for RewardWeights {
             tracking: 1.0,
             switch: 0.002,
             air: 0.5,
+            air_per_muscle_volume: false,
         }
     }
 }
 
 impl RewardWeights {
-    pub fn from_pairs(pairs: &[(String, f64)]) -> Result<Self> {
-        let mut weights = RewardWeights::default();
-        for (key, value) in pairs {
-            let slot = match key.as_str() {
-                "tracking" => &mut weights.tracking,
-                "switch" => &mut weights.switch,
-                "air" => &mut weights.air,
-                other => {
-                    return Err(Error::parameter(
-                        format!("reward_weights.{other}"),
-                        value,
-                        "one of the keys \"tracking\", \"switch\", \"air\"",
-                    ))
-                }
-            };
-            check_non_negative(&format!("reward_weights.{key}"), *value)?;
-            *slot = *value;
-        }
-        Ok(weights)
+    pub fn validate(&self) -> Result<()> {
+        check_non_negative("reward_weights.tracking", self.tracking)?;
+        check_non_negative("reward_weights.switch", self.switch)?;
+        check_non_negative("reward_weights.air", self.air)
     }
+
+    /// The price of one standard litre of air on `rig`.
+    pub fn air_price(&self, rig: &Rig) -> f64 {
+        if self.air_per_muscle_volume {
+            self.air * (muscle_volume(&Rig::default()) / muscle_volume(rig))
+        } else {
+            self.air
+        }
+    }
+}
+
+/// Rest volume of both muscles [m^3] (the thesis's bladder volume pi R0^2 L0, summed).
+pub fn muscle_volume(rig: &Rig) -> f64 {
+    rig.muscle1.geometry().bladder_volume + rig.muscle2.geometry().bladder_volume
 }
 
 /// The reward's components for one step (each <= 0).
@@ -55,17 +64,21 @@ pub struct RewardTerms {
 }
 
 impl RewardTerms {
+    /// The terms for a step with tracking error `abs_error` [rad] on a rig whose smaller stop
+    /// is `stop_angle` [rad], `switches` valve changes, and `air_litres` standard litres drawn
+    /// at `air_price` per litre (`RewardWeights::air_price`).
     pub fn compute(
         weights: &RewardWeights,
         abs_error: f64,
         stop_angle: f64,
         switches: u32,
         air_litres: f64,
+        air_price: f64,
     ) -> Self {
         RewardTerms {
             tracking: -weights.tracking * abs_error / stop_angle,
             switch: -weights.switch * switches as f64,
-            air: -weights.air * air_litres,
+            air: -air_price * air_litres,
         }
     }
     pub fn total(&self) -> f64 {

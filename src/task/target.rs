@@ -2,6 +2,9 @@
 
 use crate::error::{check_non_negative, check_positive, Error, Result};
 use rand::Rng;
+use serde::de::{self, Visitor};
+use serde::ser::SerializeMap;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::f64::consts::PI;
 
 /// The fixed evaluation schedule: each level [rad] is held for `hold` seconds.
@@ -74,21 +77,11 @@ impl Target {
     pub fn named(name: &str, kwargs: &[(String, f64)], array: Option<Vec<f64>>) -> Result<Target> {
         if name == "array" {
             let values = array.ok_or_else(|| {
-                Error::Target(
-                    "target=\"array\" needs target_array, a 1-D array of angles [rad]".into(),
-                )
+                Error::Target("target \"array\" needs its angles [rad], a 1-D sequence".into())
             })?;
-            if values.is_empty() {
-                return Err(Error::Target(
-                    "target_array is empty; give at least one angle [rad]".into(),
-                ));
-            }
-            if let Some((index, value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(Error::Target(format!(
-                    "target_array[{index}] = {value} is not finite"
-                )));
-            }
-            return Ok(Target::Array(values));
+            let target = Target::Array(values);
+            target.validate()?;
+            return Ok(target);
         }
         let defaults = target_defaults(name).ok_or_else(|| {
             Error::Target(format!(
@@ -104,11 +97,7 @@ impl Target {
                 ))
             })?;
             if !value.is_finite() {
-                return Err(Error::parameter(
-                    format!("target_kwargs.{key}"),
-                    value,
-                    "finite",
-                ));
+                return Err(Error::parameter(format!("target.{key}"), value, "finite"));
             }
             values[index] = *value;
         }
@@ -140,17 +129,14 @@ impl Target {
         Ok(target)
     }
 
-    fn validate(&self) -> Result<()> {
+    /// Checks the parameters (holds > 0, frequencies >= 0, fraction in [0, 1], angles finite).
+    pub fn validate(&self) -> Result<()> {
         match *self {
-            Target::Steps { hold } => check_positive("target_kwargs.hold", hold),
+            Target::Steps { hold } => check_positive("target.hold", hold),
             Target::RandomSteps { hold, fraction } => {
-                check_positive("target_kwargs.hold", hold)?;
+                check_positive("target.hold", hold)?;
                 if !(0.0..=1.0).contains(&fraction) {
-                    return Err(Error::parameter(
-                        "target_kwargs.fraction",
-                        fraction,
-                        "in [0, 1]",
-                    ));
+                    return Err(Error::parameter("target.fraction", fraction, "in [0, 1]"));
                 }
                 Ok(())
             }
@@ -160,23 +146,62 @@ impl Target {
                 neutral_hold,
                 ..
             } => {
-                check_positive("target_kwargs.small_hold", small_hold)?;
-                check_positive("target_kwargs.large_hold", large_hold)?;
-                check_positive("target_kwargs.neutral_hold", neutral_hold)
+                check_positive("target.small_hold", small_hold)?;
+                check_positive("target.large_hold", large_hold)?;
+                check_positive("target.neutral_hold", neutral_hold)
             }
-            Target::Sine { frequency, .. } => {
-                check_non_negative("target_kwargs.frequency", frequency)
-            }
+            Target::Sine { frequency, .. } => check_non_negative("target.frequency", frequency),
             Target::Chirp {
                 start_frequency,
                 end_frequency,
                 ..
             } => {
-                check_non_negative("target_kwargs.start_frequency", start_frequency)?;
-                check_non_negative("target_kwargs.end_frequency", end_frequency)
+                check_non_negative("target.start_frequency", start_frequency)?;
+                check_non_negative("target.end_frequency", end_frequency)
             }
-            Target::Array(_) => Ok(()),
+            Target::Array(ref values) => match values.iter().position(|v| !v.is_finite()) {
+                _ if values.is_empty() => Err(Error::Target(
+                    "the target array is empty; give at least one angle [rad]".into(),
+                )),
+                Some(index) => Err(Error::Target(format!(
+                    "target[{index}] = {} is not finite",
+                    values[index]
+                ))),
+                None => Ok(()),
+            },
         }
+    }
+
+    /// The target's name (one of `TARGET_NAMES`) and its parameters in documented order;
+    /// no parameters for an array.
+    pub fn name_and_parameters(&self) -> (&'static str, Vec<(&'static str, f64)>) {
+        let (name, values): (&'static str, Vec<f64>) = match self {
+            Target::Steps { hold } => ("steps", vec![*hold]),
+            Target::RandomSteps { hold, fraction } => ("random_steps", vec![*hold, *fraction]),
+            Target::ThesisCycle {
+                small,
+                large,
+                small_hold,
+                large_hold,
+                neutral_hold,
+            } => (
+                "thesis_cycle",
+                vec![*small, *large, *small_hold, *large_hold, *neutral_hold],
+            ),
+            Target::Sine {
+                amplitude,
+                frequency,
+                offset,
+            } => ("sine", vec![*amplitude, *frequency, *offset]),
+            Target::Chirp {
+                amplitude,
+                start_frequency,
+                end_frequency,
+            } => ("chirp", vec![*amplitude, *start_frequency, *end_frequency]),
+            Target::Array(_) => return ("array", Vec::new()),
+        };
+        let keys = target_defaults(name).expect("every named target has defaults");
+        (name, keys.iter().map(|(key, _)| *key).zip(values).collect())
     }
 
     /// Whether generating this target draws random numbers.
@@ -269,5 +294,74 @@ impl Target {
                 out.extend((0..count).map(|k| values.get(k).copied().unwrap_or(last)));
             }
         }
+    }
+}
+
+/// A named target serialises as `{"name": ..., parameter: value, ...}`, an array as its angles.
+impl Serialize for Target {
+    fn serialize<S: Serializer>(&self, serializer: S) -> std::result::Result<S::Ok, S::Error> {
+        if let Target::Array(values) = self {
+            return values.serialize(serializer);
+        }
+        let (name, parameters) = self.name_and_parameters();
+        let mut map = serializer.serialize_map(Some(parameters.len() + 1))?;
+        map.serialize_entry("name", name)?;
+        for (key, value) in parameters {
+            map.serialize_entry(key, &value)?;
+        }
+        map.end()
+    }
+}
+
+/// Reads a target name (`"sine"`), a name with parameters (`{"name": "sine", "frequency": 1}`)
+/// or a sequence of angles [rad]; validated as `Target::named` does.
+impl<'de> Deserialize<'de> for Target {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> std::result::Result<Self, D::Error> {
+        struct TargetVisitor;
+        impl<'de> Visitor<'de> for TargetVisitor {
+            type Value = Target;
+            fn expecting(&self, formatter: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(
+                    formatter,
+                    "a target name (one of {TARGET_NAMES:?}), a dict with \"name\" and its \
+                     parameters, or a 1-D sequence of angles [rad]"
+                )
+            }
+            fn visit_str<E: de::Error>(self, name: &str) -> std::result::Result<Target, E> {
+                Target::named(name, &[], None).map_err(E::custom)
+            }
+            fn visit_seq<A: de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> std::result::Result<Target, A::Error> {
+                let mut values = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 20));
+                while let Some(value) = seq.next_element::<f64>()? {
+                    values.push(value);
+                }
+                Target::named("array", &[], Some(values)).map_err(de::Error::custom)
+            }
+            fn visit_map<M: de::MapAccess<'de>>(
+                self,
+                mut map: M,
+            ) -> std::result::Result<Target, M::Error> {
+                let mut name: Option<String> = None;
+                let mut parameters = Vec::new();
+                while let Some(key) = map.next_key::<String>()? {
+                    if key == "name" {
+                        name = Some(map.next_value()?);
+                    } else {
+                        let value: f64 = map.next_value()?;
+                        parameters.push((key, value));
+                    }
+                }
+                let name = name.ok_or_else(|| {
+                    de::Error::custom(format!(
+                        "a target dict needs \"name\" (one of {TARGET_NAMES:?})"
+                    ))
+                })?;
+                Target::named(&name, &parameters, None).map_err(de::Error::custom)
+            }
+        }
+        deserializer.deserialize_any(TargetVisitor)
     }
 }

@@ -1,0 +1,306 @@
+//! The environment's settings, defined once: `EnvConfig`. Every front end (the Rust API, the
+//! Python single, vector and stable-baselines3 envs, RLlib, training run folders, the CLI)
+//! builds this struct, through serde, so adding a setting is adding a field here: its doc
+//! comment, its default, and its check in `validate`.
+
+use crate::error::{Error, Result};
+use crate::physics::rig::{Noise, Rig};
+use crate::physics::simulator::stepping;
+use crate::physics::valve::ValveModel;
+use crate::task::observation::OBSERVATION_BASE_SIZE;
+use crate::task::randomize::Randomization;
+use crate::task::reward::RewardWeights;
+use crate::task::target::Target;
+use serde::de::{self, Visitor};
+use serde::{Deserialize, Deserializer, Serialize};
+
+/// Largest target preview [control steps].
+pub const MAX_PREVIEW_STEPS: usize = 1000;
+
+/// (field, meaning with unit) for every field of `EnvConfig`, in order, for generated docs
+/// (the Python env's docstring). A test checks that it names exactly the struct's fields.
+pub const FIELD_DOCS: [(&str, &str); 11] = [
+    (
+        "rig",
+        "the apparatus, a `Rig` (muscles, pulley, supply, valves) or a dict of its fields",
+    ),
+    (
+        "valve_model",
+        "`\"ramp\"` (the thesis's pressure ramps) or `\"orifice\"` (compressible flow)",
+    ),
+    (
+        "noise",
+        "sensor noise: `True` (the defaults), `False` (measurement = truth) or a `Noise`",
+    ),
+    ("control_dt", "seconds between valve switchings [s], > 0"),
+    ("substep", "RK4 step [s], a whole fraction of `control_dt`"),
+    (
+        "episode_seconds",
+        "episode duration [s], rounded to whole control steps",
+    ),
+    (
+        "target",
+        "`\"steps\"`, `\"random_steps\"`, `\"thesis_cycle\"`, `\"sine\"`, `\"chirp\"`, a dict \
+         `{\"name\": ..., parameter: value}`, or a 1-D array of angles [rad], one per step (the \
+         last is held); parameters: steps `hold` [s]; random_steps `hold` [s], `fraction` (of \
+         the stop angle); thesis_cycle `small`, `large` [rad], `small_hold`, `large_hold`, \
+         `neutral_hold` [s]; sine `amplitude` [rad], `frequency` [Hz], `offset` [rad]; chirp \
+         `amplitude` [rad], `start_frequency`, `end_frequency` [Hz] (`target_kwargs=` is \
+         accepted too and merged into a named target)",
+    ),
+    (
+        "reward_weights",
+        "dict with any of `tracking`, `switch`, `air` (each >= 0) and \
+         `air_per_muscle_volume` (bool: price air relative to the rig's muscle volume)",
+    ),
+    (
+        "randomize",
+        "domain randomisation per episode: `None`/`False`, `True` (MODEL.md section 8 ranges) \
+         or a `Randomization`",
+    ),
+    (
+        "preview_steps",
+        "future targets appended to the observation, 0 to 1000",
+    ),
+    (
+        "action_mode",
+        "`\"multibinary\"` (four valve states) or `\"discrete\"` (one integer, bit i = valve i)",
+    ),
+];
+
+/// How an agent's action encodes the four valves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionMode {
+    /// Four valve states in {0, 1}: inlet 1, exhaust 1, inlet 2, exhaust 2.
+    #[default]
+    MultiBinary,
+    /// One integer in [0, 16) whose bit i is valve i.
+    Discrete,
+}
+
+impl ActionMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            ActionMode::MultiBinary => "multibinary",
+            ActionMode::Discrete => "discrete",
+        }
+    }
+}
+
+/// Everything that configures an environment (and is the same for every lane of a batch).
+/// Python builds it from keyword arguments with the same names (`EnvConfig(**settings)`,
+/// `McKibbenEnv(**settings)`); `to_dict` gives them back.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnvConfig {
+    /// The apparatus: muscles, pulley, supply and valves (MODEL.md sections 1-3).
+    pub rig: Rig,
+    /// `"ramp"` (the thesis's pressure ramps) or `"orifice"` (ISO 6358 compressible flow).
+    pub valve_model: ValveModel,
+    /// Sensor noise; `true` = the defaults, `false` = measurements equal the truth.
+    #[serde(deserialize_with = "noise_or_flag")]
+    pub noise: Noise,
+    /// Seconds between valve switchings [s]; > 0.
+    pub control_dt: f64,
+    /// RK4 step [s]; a whole fraction of `control_dt`.
+    pub substep: f64,
+    /// Episode duration [s], rounded to whole control steps (at least one).
+    pub episode_seconds: f64,
+    /// What the angle must follow: a target name (`"steps"`, `"random_steps"`,
+    /// `"thesis_cycle"`, `"sine"`, `"chirp"`), a name with parameters
+    /// (`{"name": "sine", "frequency": 1.0}`), or angles [rad], one per control step.
+    pub target: Target,
+    /// Weights of the reward's terms (see `RewardWeights`).
+    pub reward_weights: RewardWeights,
+    /// Domain randomisation per episode: `None` = the fixed rig, `true` = MODEL.md section 8's
+    /// ranges, or a `Randomization`.
+    #[serde(deserialize_with = "randomization_or_flag")]
+    pub randomize: Option<Randomization>,
+    /// Future targets appended to the observation [control steps]; 0 to `MAX_PREVIEW_STEPS`.
+    pub preview_steps: usize,
+    /// `"multibinary"` (four valve states) or `"discrete"` (one integer, bit i = valve i).
+    pub action_mode: ActionMode,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig {
+            rig: Rig::default(),
+            valve_model: ValveModel::Ramp,
+            noise: Noise::default(),
+            control_dt: 0.01,
+            substep: 0.001,
+            episode_seconds: 10.0,
+            target: Target::RandomSteps {
+                hold: 1.0,
+                fraction: 0.625,
+            },
+            reward_weights: RewardWeights::default(),
+            randomize: None,
+            preview_steps: 0,
+            action_mode: ActionMode::MultiBinary,
+        }
+    }
+}
+
+impl EnvConfig {
+    /// Checks every field (the rig's geometry, noise, time steps, episode length, target,
+    /// weights, randomisation ranges, preview) and returns the first problem.
+    pub fn validate(&self) -> Result<()> {
+        self.rig.geometry()?;
+        self.noise.validate()?;
+        stepping(self.valve_model, self.control_dt, self.substep)?;
+        self.episode_steps_checked()?;
+        self.target.validate()?;
+        self.reward_weights.validate()?;
+        if let Some(randomization) = &self.randomize {
+            randomization.validate()?;
+        }
+        if self.preview_steps > MAX_PREVIEW_STEPS {
+            return Err(Error::parameter(
+                "preview_steps",
+                self.preview_steps,
+                format!("in [0, {MAX_PREVIEW_STEPS}]"),
+            ));
+        }
+        if self.valve_model == ValveModel::Orifice && self.rig.valve_delay > self.control_dt {
+            return Err(Error::parameter(
+                "Rig.valve_delay",
+                self.rig.valve_delay,
+                format!("<= control_dt = {}", self.control_dt),
+            ));
+        }
+        Ok(())
+    }
+
+    fn episode_steps_checked(&self) -> Result<usize> {
+        let steps = (self.episode_seconds / self.control_dt).round();
+        if !(self.episode_seconds.is_finite() && steps >= 1.0) {
+            return Err(Error::parameter(
+                "episode_seconds",
+                self.episode_seconds,
+                format!(
+                    "finite and at least one control step ({} s)",
+                    self.control_dt
+                ),
+            ));
+        }
+        Ok(steps as usize)
+    }
+
+    /// Control steps per episode: `round(episode_seconds / control_dt)`.
+    pub fn episode_steps(&self) -> usize {
+        self.episode_steps_checked().unwrap_or(1)
+    }
+
+    /// A copy lasting `steps` control steps.
+    pub fn with_episode_steps(mut self, steps: usize) -> Self {
+        self.episode_seconds = steps as f64 * self.control_dt;
+        self
+    }
+
+    pub fn observation_size(&self) -> usize {
+        OBSERVATION_BASE_SIZE + self.preview_steps
+    }
+}
+
+/// A setting given as a flag or as a parameter struct.
+enum FlagOr<T> {
+    Flag(bool),
+    Struct(T),
+}
+
+/// Reads a flag or a struct `T` (a map). A visitor rather than an untagged enum, so that an
+/// error inside the struct names its field.
+fn flag_or_struct<'de, D, T>(
+    deserializer: D,
+    expecting: &'static str,
+) -> std::result::Result<FlagOr<T>, D::Error>
+where
+    D: Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    struct FlagOrStruct<T> {
+        expecting: &'static str,
+        marker: std::marker::PhantomData<T>,
+    }
+    impl<'de, T: Deserialize<'de>> Visitor<'de> for FlagOrStruct<T> {
+        type Value = FlagOr<T>;
+        fn expecting(&self, formatter: &mut std::fmt::Formatter) -> std::fmt::Result {
+            formatter.write_str(self.expecting)
+        }
+        fn visit_bool<E: de::Error>(self, flag: bool) -> std::result::Result<Self::Value, E> {
+            Ok(FlagOr::Flag(flag))
+        }
+        fn visit_map<M: de::MapAccess<'de>>(
+            self,
+            map: M,
+        ) -> std::result::Result<Self::Value, M::Error> {
+            T::deserialize(de::value::MapAccessDeserializer::new(map)).map(FlagOr::Struct)
+        }
+    }
+    deserializer.deserialize_any(FlagOrStruct {
+        expecting,
+        marker: std::marker::PhantomData,
+    })
+}
+
+/// `noise`: a flag (`true` = the default noise, `false` = none) or a `Noise`.
+fn noise_or_flag<'de, D: Deserializer<'de>>(
+    deserializer: D,
+) -> std::result::Result<Noise, D::Error> {
+    Ok(
+        match flag_or_struct(deserializer, "true, false or a Noise")? {
+            FlagOr::Flag(true) => Noise::default(),
+            FlagOr::Flag(false) => Noise::off(),
+            FlagOr::Struct(noise) => noise,
+        },
+    )
+}
+
+/// `randomize`: `None`/`false` (off), `true` (the default ranges) or a `Randomization`.
+fn randomization_or_flag<'de, D: Deserializer<'de>>(
+    deserializer: D,
+) -> std::result::Result<Option<Randomization>, D::Error> {
+    let spec: Option<FlagOrRandomization> = Option::deserialize(deserializer)?;
+    Ok(spec.and_then(|spec| match spec.0 {
+        FlagOr::Flag(on) => on.then(Randomization::default),
+        FlagOr::Struct(ranges) => Some(ranges),
+    }))
+}
+
+/// `Option` needs a `Deserialize` inner type: this one reads a flag or ranges.
+struct FlagOrRandomization(FlagOr<Randomization>);
+
+impl<'de> Deserialize<'de> for FlagOrRandomization {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> std::result::Result<Self, D::Error> {
+        flag_or_struct(deserializer, "None, a bool or a Randomization").map(FlagOrRandomization)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn field_docs_name_exactly_the_fields_in_order() {
+        let json = serde_json::to_value(EnvConfig::default()).expect("serialises");
+        let fields: Vec<&str> = json
+            .as_object()
+            .expect("a struct")
+            .keys()
+            .map(String::as_str)
+            .collect();
+        let documented: Vec<&str> = FIELD_DOCS.iter().map(|(name, _)| *name).collect();
+        assert_eq!(documented, fields);
+    }
+
+    #[test]
+    fn the_default_config_round_trips_through_serde() {
+        let config = EnvConfig::default();
+        let json = serde_json::to_value(&config).expect("serialises");
+        let back: EnvConfig = serde_json::from_value(json).expect("deserialises");
+        assert_eq!(back, config);
+    }
+}
