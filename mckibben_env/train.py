@@ -8,6 +8,9 @@ A run folder holds everything needed to use or rebuild a policy:
 ``model.zip``          the final PPO model (stable-baselines3)
 ``vecnormalize.pkl``   the observation (and reward) normalisation statistics of ``model.zip``
 ``training.json``      what happened: timesteps done, wall time [s], env steps per second
+``eval.csv``           the learning curve (``learning_curve``): IAE and air of the deterministic
+                       policy on the nominal benchmark and validation rigs, every
+                       ``eval_timesteps`` env steps
 ``checkpoints/``       ``ppo_<steps>_steps.zip`` with ``ppo_vecnormalize_<steps>_steps.pkl``
 ``tensorboard/``       TensorBoard logs (``tensorboard --logdir RUN_DIR/tensorboard``)
 =====================  ==================================================================
@@ -109,6 +112,11 @@ class TrainSettings:
         1 thread 52k env steps/s, 2 threads 13k (they contend with the env and each other).
     normalize_reward : bool
         Scale rewards by a running estimate of the return's spread (VecNormalize).
+    eval_timesteps : int
+        Env steps between learning-curve points (``learning_curve``: the deterministic policy
+        on the nominal "steps" benchmark and ``eval_rigs`` validation rigs); 0 = none.
+    eval_rigs : int
+        Validation rigs per learning-curve point.
     """
 
     timesteps: int = 2_000_000
@@ -120,6 +128,8 @@ class TrainSettings:
     checkpoint_timesteps: int = 1_000_000
     torch_threads: int = 1
     normalize_reward: bool = True
+    eval_timesteps: int = 500_000
+    eval_rigs: int = 8
 
     def __post_init__(self):
         unknown = set(self.ppo) - set(DEFAULT_PPO)
@@ -283,6 +293,10 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     ]
     if settings.max_seconds is not None:
         callbacks.append(_time_limit_callback(settings.max_seconds))
+    if settings.eval_timesteps > 0:
+        from mckibben_env.learning_curve import evaluation_callback
+
+        callbacks.append(evaluation_callback(run_dir, settings.env, settings.eval_timesteps, settings.eval_rigs))
 
     started = time.perf_counter()
     model.learn(

@@ -1,0 +1,148 @@
+"""The learning curve: the deterministic policy evaluated while it trains.
+
+Every ``eval_timesteps`` env steps the policy runs the fixed ``"steps"`` benchmark on the
+nominal rig (``NOMINAL_EPISODES`` sensor-noise seeds) and on ``VALIDATION_RIGS`` validation
+rigs. Validation rigs are ``Randomization().sample(VALIDATION_SEED_OFFSET + i)``: neither
+training rigs (training lanes start from small seeds and continue their own streams) nor the
+held-out test rigs (``rigsets.EVALUATION_SEED_OFFSET + i``), which are used only by the final
+evaluation. The nominal episodes use the validation seeds for their noise too.
+
+Each evaluation is a row of ``eval.csv`` in the run folder and ``eval/...`` scalars in
+TensorBoard: ``timesteps``, ``wall_seconds`` (since training started, these evaluations included),
+``nominal_iae`` [rad s], ``nominal_air_used`` [standard litres] (means over the noise seeds),
+``validation_iae``, ``validation_air_used`` (medians over the validation rigs).
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mckibben_env import _core
+from mckibben_env.evaluate import run_policy
+from mckibben_env.rigsets import held_out_seeds
+
+EVAL_FILE = "eval.csv"
+VALIDATION_SEED_OFFSET = 20_000_000
+VALIDATION_RIGS = 8
+NOMINAL_EPISODES = 2
+COLUMNS = (
+    "timesteps",
+    "wall_seconds",
+    "nominal_iae",
+    "nominal_air_used",
+    "validation_iae",
+    "validation_air_used",
+)
+
+
+def validation_seeds(count: int = VALIDATION_RIGS) -> list[int]:
+    """Reset seeds of the validation rigs (and of the nominal episodes' noise)."""
+    return held_out_seeds(count, VALIDATION_SEED_OFFSET)
+
+
+def score(policy, env_kwargs: dict, rigs: int = VALIDATION_RIGS, nominal_episodes: int = NOMINAL_EPISODES) -> dict:
+    """One learning-curve point for ``policy`` (SB3's ``predict``) on ``env_kwargs``
+    (``BatchCore`` keyword arguments as ``compare.evaluation_env_kwargs`` gives them)."""
+    nominal = run_policy(policy, env_kwargs={**env_kwargs, "rig": None}, seeds=validation_seeds(nominal_episodes))
+    point = {
+        "nominal_iae": float(np.mean([episode["iae"] for episode in nominal])),
+        "nominal_air_used": float(np.mean([episode["air_used"] for episode in nominal])),
+    }
+    if rigs > 0:
+        randomized = {**env_kwargs, "rig": None, "randomize": _core.Randomization()}
+        validation = run_policy(policy, env_kwargs=randomized, seeds=validation_seeds(rigs))
+        point["validation_iae"] = float(np.median([episode["iae"] for episode in validation]))
+        point["validation_air_used"] = float(np.median([episode["air_used"] for episode in validation]))
+    return point
+
+
+def read_curve(run_dir) -> list[dict]:
+    """The rows of a run folder's ``eval.csv``, as floats; empty if there is none."""
+    path = Path(run_dir) / EVAL_FILE
+    if not path.is_file():
+        return []
+    with path.open(newline="") as file:
+        return [{key: float(value) for key, value in row.items() if value != ""} for row in csv.DictReader(file)]
+
+
+def first_beating(curve: list[dict], reference_iae: float, key: str = "nominal_iae") -> dict | None:
+    """The first row whose ``key`` is below ``reference_iae``, or None."""
+    return next((row for row in curve if row.get(key, np.inf) < reference_iae), None)
+
+
+def evaluation_callback(run_dir, env_settings: dict, eval_timesteps: int, rigs: int = VALIDATION_RIGS):
+    """An SB3 callback that adds a learning-curve point every ``eval_timesteps`` env steps
+    (and one at the end of training), built on first use so that importing needs no torch."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from mckibben_env.compare import evaluation_env_kwargs
+    from mckibben_env.train import TrainedPolicy
+
+    path = Path(run_dir) / EVAL_FILE
+    env_kwargs = evaluation_env_kwargs(env_settings)
+    config = {"env": dict(env_settings)}
+
+    class LearningCurve(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.started = time.perf_counter()
+            self.next_evaluation = 0
+            with path.open("w", newline="") as file:
+                csv.writer(file).writerow(COLUMNS)
+
+        def _evaluate(self) -> None:
+            wall_seconds = time.perf_counter() - self.started
+            # The live normalisation statistics; predict only reads them.
+            policy = TrainedPolicy(self.model, self.model.get_vec_normalize_env(), config)
+            point = {"timesteps": self.num_timesteps, "wall_seconds": wall_seconds, **score(policy, env_kwargs, rigs)}
+            for key, value in point.items():
+                if key not in ("timesteps", "wall_seconds"):
+                    self.logger.record(f"eval/{key}", value)
+            with path.open("a", newline="") as file:
+                csv.writer(file).writerow([point.get(column, "") for column in COLUMNS])
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next_evaluation:
+                self._evaluate()
+                self.next_evaluation = self.num_timesteps + eval_timesteps
+            return True
+
+        def _on_training_end(self) -> None:
+            self._evaluate()
+
+    return LearningCurve()
+
+
+def plot_curve(path, curve: list[dict], references: dict[str, dict] | None = None) -> None:
+    """IAE and air on the nominal benchmark (and the validation rigs' medians) against wall
+    time and env steps, with each reference controller (name -> its ``score``) as a
+    horizontal line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
+    references = references or {}
+    for column, (x_key, x_label) in enumerate((("wall_seconds", "training wall time [s]"), ("timesteps", "env steps"))):
+        x = [row[x_key] for row in curve]
+        for row_index, (metric, label) in enumerate((("iae", "IAE [rad s]"), ("air_used", "air [std L]"))):
+            axis = axes[row_index, column]
+            for scope, style in (("nominal", "-"), ("validation", "--")):
+                values = [row.get(f"{scope}_{metric}", np.nan) for row in curve]
+                axis.plot(x, values, style, marker=".", label=f"PPO, {scope}")
+            for index, (name, reference) in enumerate(references.items()):
+                value = reference.get(f"nominal_{metric}")
+                if value is not None:
+                    axis.axhline(value, color=f"C{index + 2}", linestyle=":", label=f"{name}, nominal")
+            axis.set_xlabel(x_label)
+            axis.set_ylabel(label)
+            axis.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    figure.suptitle("Learning curve: deterministic PPO on the 'steps' benchmark")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)

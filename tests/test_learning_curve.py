@@ -1,0 +1,56 @@
+"""The learning curve written while PPO trains (eval.csv, TensorBoard eval/ scalars)."""
+
+import math
+
+import pytest
+
+from mckibben_env import learning_curve, rigsets
+from mckibben_env.learning_curve import COLUMNS, first_beating, read_curve, validation_seeds
+from mckibben_env.train import TrainSettings, train
+
+TINY_PPO = {"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16, 16]}
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("curve")
+    settings = TrainSettings(timesteps=3072, num_envs=8, seed=5, ppo=TINY_PPO, eval_timesteps=1024, eval_rigs=2)
+    train(settings, run_dir, progress=False)
+    return run_dir
+
+
+def test_eval_csv_has_a_point_every_eval_timesteps_and_one_at_the_end(run_dir):
+    header = (run_dir / learning_curve.EVAL_FILE).read_text().splitlines()[0].split(",")
+    assert tuple(header) == COLUMNS
+    curve = read_curve(run_dir)
+    steps = [row["timesteps"] for row in curve]
+    # At the first step, then after every 1024 steps (8 lanes: in steps of 8), and at the end.
+    assert steps[0] == 8 and steps[-1] == 3072, steps
+    gaps = [later - earlier for earlier, later in zip(steps, steps[1:], strict=False)]
+    assert all(0 <= gap <= 1024 + 8 for gap in gaps), gaps
+    assert [row["wall_seconds"] for row in curve] == sorted(row["wall_seconds"] for row in curve)
+    for row in curve:
+        assert set(row) == set(COLUMNS)
+        assert all(math.isfinite(value) and value >= 0 for value in row.values()), row
+
+
+def test_learning_curve_is_logged_to_tensorboard(run_dir):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = next((run_dir / "tensorboard").rglob("events.out.tfevents.*"))
+    accumulator = EventAccumulator(str(events))
+    accumulator.Reload()
+    assert {"eval/nominal_iae", "eval/validation_iae", "eval/nominal_air_used"} <= set(accumulator.Tags()["scalars"])
+
+
+def test_validation_rigs_are_neither_held_out_test_rigs_nor_small_training_seeds():
+    validation = set(validation_seeds(1000))
+    held_out = set(rigsets.held_out_seeds(100_000))
+    assert not validation & held_out
+    assert min(validation) > 1_000_000  # training lanes start from seed + lane index
+
+
+def test_first_beating_finds_the_first_row_below_the_reference():
+    curve = [{"nominal_iae": 0.9}, {"nominal_iae": 0.5}, {"nominal_iae": 0.4}]
+    assert first_beating(curve, 0.6) is curve[1]
+    assert first_beating(curve, 0.3) is None
