@@ -252,3 +252,20 @@ fn stepping_ended_lanes_without_autoreset_is_an_error_in_parallel_batches_too() 
             .expect("the batch steps again after a reset");
     }
 }
+
+#[test]
+fn replay_refuses_a_sub_step_that_would_run_for_hours_before_running() {
+    use mckibben_env::physics::replay::replay_pressures;
+    let geometry = Rig::default().geometry().expect("the default rig is valid");
+    let (times, pressures) = (vec![0.0, 1e-3], vec![0.0, 0.0]);
+    let message = message_of(replay_pressures(
+        &geometry, &times, &pressures, &pressures, 5e-324,
+    ));
+    assert_names(&message, &["substep", "1e-6"]);
+    // 1e7 s at 1 us would be 1e13 sub-steps: without the budget this test would not end.
+    let long = vec![0.0, 1e7];
+    let message = message_of(replay_pressures(
+        &geometry, &long, &pressures, &pressures, 1e-6,
+    ));
+    assert_names(&message, &["substep", "sub-steps"]);
+}

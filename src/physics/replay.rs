@@ -4,6 +4,10 @@
 use crate::error::{Error, Result};
 use crate::physics::integrator::rk4_step;
 use crate::physics::rig::RigGeometry;
+use crate::physics::simulator::MIN_SUBSTEP;
+
+/// Most RK4 sub-steps one replay may take (about a minute of work on one core).
+pub const MAX_REPLAY_SUBSTEPS: f64 = 1e9;
 
 /// Joint angle [rad] and velocity [rad/s] at each sample time, starting at rest (theta = 0)
 /// at `times[0]`. Each interval is split into equal RK4 sub-steps of at most `max_substep` [s].
@@ -14,7 +18,13 @@ pub fn replay_pressures(
     pressure2: &[f64],
     max_substep: f64,
 ) -> Result<Vec<(f64, f64)>> {
-    crate::error::check_positive("substep", max_substep)?;
+    if !(max_substep.is_finite() && max_substep >= MIN_SUBSTEP) {
+        return Err(Error::parameter(
+            "substep",
+            format!("{max_substep:?}"),
+            format!("finite and >= {MIN_SUBSTEP:e} s"),
+        ));
+    }
     if times.len() != pressure1.len() || times.len() != pressure2.len() {
         return Err(Error::parameter(
             "replay lengths",
@@ -53,6 +63,21 @@ pub fn replay_pressures(
                 ),
             ));
         }
+    }
+    // Bound the work before doing it: a long recording at a tiny sub-step would run for hours
+    // with the GIL released and no way to interrupt it.
+    let substeps = (times[times.len() - 1] - times[0]) / max_substep + times.len() as f64;
+    if substeps > MAX_REPLAY_SUBSTEPS {
+        return Err(Error::parameter(
+            "substep",
+            format!("{max_substep:?}"),
+            format!(
+                "large enough that the replay takes at most {MAX_REPLAY_SUBSTEPS:e} RK4 sub-steps \
+                 (this recording of {} s needs >= {} s)",
+                times[times.len() - 1] - times[0],
+                (times[times.len() - 1] - times[0]) / MAX_REPLAY_SUBSTEPS
+            ),
+        ));
     }
     let mut y = [0.0, 0.0];
     let mut out = Vec::with_capacity(times.len());

@@ -22,10 +22,28 @@ pub fn generator(seed: Option<u64>) -> Generator {
     }
 }
 
+/// Shortest and longest control period [s] (MODEL.md section 9).
+pub const CONTROL_DT_RANGE: (f64, f64) = (1e-4, 1.0);
+/// Shortest RK4 sub-step [s] (MODEL.md section 9).
+pub const MIN_SUBSTEP: f64 = 1e-6;
+
 /// Validates `control_dt` and `substep` and returns how to step.
 pub fn stepping(valve_model: ValveModel, control_dt: f64, substep: f64) -> Result<Stepping> {
-    crate::error::check_positive("control_dt", control_dt)?;
-    crate::error::check_positive("substep", substep)?;
+    let (shortest, longest) = CONTROL_DT_RANGE;
+    if !(shortest..=longest).contains(&control_dt) {
+        return Err(Error::parameter(
+            "control_dt",
+            control_dt,
+            format!("in [{shortest}, {longest}] s"),
+        ));
+    }
+    if !(substep.is_finite() && substep >= MIN_SUBSTEP) {
+        return Err(Error::parameter(
+            "substep",
+            format!("{substep:?}"),
+            format!("finite and >= {MIN_SUBSTEP:e} s"),
+        ));
+    }
     if substep > control_dt {
         return Err(Error::parameter(
             "substep",

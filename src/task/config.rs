@@ -16,6 +16,8 @@ use serde::{Deserialize, Deserializer, Serialize};
 
 /// Largest target preview [control steps].
 pub const MAX_PREVIEW_STEPS: usize = 1000;
+/// Longest episode [control steps] (MODEL.md section 9), checked before targets are allocated.
+pub const MAX_EPISODE_STEPS: usize = 1_000_000;
 
 /// (field, meaning with unit) for every field of `EnvConfig`, in order, for generated docs
 /// (the Python env's docstring). A test checks that it names exactly the struct's fields.
@@ -153,6 +155,7 @@ impl EnvConfig {
         stepping(self.valve_model, self.control_dt, self.substep)?;
         self.episode_steps_checked()?;
         self.target.validate()?;
+        self.target.check_resolved_by(self.control_dt)?;
         self.reward_weights.validate()?;
         if let Some(randomization) = &self.randomize {
             randomization.validate()?;
@@ -176,12 +179,13 @@ impl EnvConfig {
 
     fn episode_steps_checked(&self) -> Result<usize> {
         let steps = (self.episode_seconds / self.control_dt).round();
-        if !(self.episode_seconds.is_finite() && steps >= 1.0) {
+        if !(self.episode_seconds.is_finite() && (1.0..=MAX_EPISODE_STEPS as f64).contains(&steps))
+        {
             return Err(Error::parameter(
                 "episode_seconds",
                 self.episode_seconds,
                 format!(
-                    "finite and at least one control step ({} s)",
+                    "between one and {MAX_EPISODE_STEPS} control steps of {} s",
                     self.control_dt
                 ),
             ));

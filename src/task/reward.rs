@@ -1,6 +1,10 @@
 //! The reward: weights and the terms of one step.
 
-use crate::error::{check_non_negative, Result};
+use crate::error::{Error, Result};
+
+/// Largest reward weight (MODEL.md section 9): with terms of order 1 per step, a larger one
+/// would only push rewards towards overflow.
+pub const MAX_WEIGHT: f64 = 1e6;
 use crate::physics::rig::Rig;
 use serde::{Deserialize, Serialize};
 
@@ -35,9 +39,20 @@ impl Default for RewardWeights {
 
 impl RewardWeights {
     pub fn validate(&self) -> Result<()> {
-        check_non_negative("reward_weights.tracking", self.tracking)?;
-        check_non_negative("reward_weights.switch", self.switch)?;
-        check_non_negative("reward_weights.air", self.air)
+        for (field, weight) in [
+            ("reward_weights.tracking", self.tracking),
+            ("reward_weights.switch", self.switch),
+            ("reward_weights.air", self.air),
+        ] {
+            if !(0.0..=MAX_WEIGHT).contains(&weight) {
+                return Err(Error::parameter(
+                    field,
+                    weight,
+                    format!("in [0, {MAX_WEIGHT:e}]"),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The price of one standard litre of air on `rig`.

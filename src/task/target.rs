@@ -7,6 +7,9 @@ use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::f64::consts::PI;
 
+/// Largest target angle magnitude [rad]: half a turn of the pulley.
+pub const MAX_TARGET_ANGLE: f64 = std::f64::consts::PI;
+
 /// The fixed evaluation schedule: each level [rad] is held for `hold` seconds.
 pub const STEP_LEVELS: [f64; 10] = [0.0, 0.1, 0.35, 0.0, -0.1, -0.35, 0.0, 0.2, -0.2, 0.0];
 
@@ -169,6 +172,67 @@ impl Target {
                 ))),
                 None => Ok(()),
             },
+        }
+    }
+
+    /// Checks what depends on the control period and the plausible range of motion: every
+    /// frequency below the Nyquist rate 1 / (2 control_dt), and every angle the target can
+    /// reach within +-`MAX_TARGET_ANGLE` (a pulley arm that turned further would have muscles
+    /// far beyond their model's range).
+    pub fn check_resolved_by(&self, control_dt: f64) -> Result<()> {
+        let nyquist = 0.5 / control_dt;
+        let frequency = |field: &str, value: f64| {
+            if value < nyquist {
+                Ok(())
+            } else {
+                Err(Error::parameter(
+                    field,
+                    value,
+                    format!("below the Nyquist rate 1 / (2 control_dt) = {nyquist} Hz"),
+                ))
+            }
+        };
+        let angle = |field: &str, value: f64| {
+            if value.abs() <= MAX_TARGET_ANGLE {
+                Ok(())
+            } else {
+                Err(Error::parameter(
+                    field,
+                    value,
+                    format!("within +-{MAX_TARGET_ANGLE} rad"),
+                ))
+            }
+        };
+        match self {
+            Target::Steps { .. } | Target::RandomSteps { .. } => Ok(()),
+            Target::ThesisCycle { small, large, .. } => {
+                angle("target.small", *small)?;
+                angle("target.large", *large)
+            }
+            Target::Sine {
+                amplitude,
+                frequency: hertz,
+                offset,
+            } => {
+                frequency("target.frequency", *hertz)?;
+                angle(
+                    "target.amplitude + |target.offset|",
+                    amplitude.abs() + offset.abs(),
+                )
+            }
+            Target::Chirp {
+                amplitude,
+                start_frequency,
+                end_frequency,
+            } => {
+                frequency("target.start_frequency", *start_frequency)?;
+                frequency("target.end_frequency", *end_frequency)?;
+                angle("target.amplitude", *amplitude)
+            }
+            Target::Array(values) => values
+                .iter()
+                .enumerate()
+                .try_for_each(|(index, value)| angle(&format!("target[{index}]"), *value)),
         }
     }
 
