@@ -242,12 +242,16 @@ class BatchCore:
 
 @final
 class BangBangCore:
-    def __new__(cls, num_envs: int, band: float = 0.02) -> Self: ...
+    def __new__(cls, num_envs: int, band: float = 0.02, preview_steps: int = 0) -> Self: ...
     def act(
         self, measured_angle: npt.NDArray[np.float64], target: npt.NDArray[np.float64]
     ) -> npt.NDArray[np.uint8]: ...
+    def act_observations(
+        self, observations: npt.NDArray[np.float32] | npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.uint8]: ...
     def reset(self, mask: npt.NDArray[np.bool_] | None = None) -> None: ...
     band: float
+    preview_steps: int
     num_envs: int
 
 @final
@@ -258,17 +262,23 @@ class PidCore:
         gains: npt.ArrayLike,
         control_dt: float = 0.01,
         modulation: str = "pwm",
-        pwm_period: int = 5,
+        pwm_period: int | Sequence[int] | None = None,
         derivative_filter: float = 0.02,
         integral_limit: float = 1.0,
         dead_band: float = 0.0,
+        preview_steps: int | Sequence[int] | None = None,
     ) -> Self: ...
     def act(
         self, measured_angle: npt.NDArray[np.float64], target: npt.NDArray[np.float64]
     ) -> npt.NDArray[np.uint8]: ...
+    def act_observations(
+        self, observations: npt.NDArray[np.float32] | npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.uint8]: ...
     def duties(self) -> npt.NDArray[np.float64]: ...
     def reset(self, mask: npt.NDArray[np.bool_] | None = None) -> None: ...
     gains: npt.NDArray[np.float64]
+    pwm_periods: npt.NDArray[np.uint32]
+    preview_steps: npt.NDArray[np.uint64]
     num_envs: int
 
 def replay_pressures(

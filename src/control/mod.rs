@@ -1,8 +1,77 @@
 //! The thesis's controllers (MODEL.md section 6), stepping whole batches. They see only what
-//! a real controller sees: the measured angle and the target, plus their own memory.
+//! a real controller sees: the measured angle and a setpoint, plus their own memory. The
+//! setpoint is the next step's target, or with a [`Preview`] a target further ahead, read from
+//! the same observation entries a learned policy gets.
 
 use crate::error::{check_non_negative, check_positive, Error, Result};
 use crate::physics::valve::Valves;
+use crate::task::observation::{index, ANGLE_SCALE, OBSERVATION_BASE_SIZE};
+
+/// Which target a controller steers to: the one `steps` control steps after the next step's
+/// target (0 = the next step's target itself, the thesis's controller). A controller that acts
+/// on a setpoint ahead of the target starts moving early and makes up for its own lag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Preview {
+    /// Control steps past the next step's target [control steps].
+    pub steps: usize,
+}
+
+/// What an angle-feedback controller reads from one observation [rad].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AngleFeedback {
+    pub measured_angle: f64,
+    pub setpoint: f64,
+}
+
+impl Preview {
+    pub fn new(steps: usize) -> Self {
+        Preview { steps }
+    }
+
+    /// The observation entry that holds the setpoint: `index::TARGET` without a preview,
+    /// else the preview entry for `steps` steps after it.
+    pub fn setpoint_index(self) -> usize {
+        match self.steps {
+            0 => index::TARGET,
+            steps => index::PREVIEW + steps - 1,
+        }
+    }
+
+    /// Checks that observations of `observation_size` entries carry the setpoint: an env with
+    /// fewer preview entries than `steps` cannot feed this controller.
+    pub fn check_fits(self, observation_size: usize) -> Result<()> {
+        if observation_size < OBSERVATION_BASE_SIZE {
+            return Err(Error::parameter(
+                "observation size",
+                observation_size,
+                format!(">= {OBSERVATION_BASE_SIZE} entries (the env's layout)"),
+            ));
+        }
+        let available = observation_size - OBSERVATION_BASE_SIZE;
+        if self.steps > available {
+            return Err(Error::parameter(
+                "preview_steps",
+                self.steps,
+                format!(
+                    "<= the observation's preview entries; these observations have {observation_size} entries, \
+                     {available} of them preview (make the env with preview_steps >= {})",
+                    self.steps
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The measured angle and the setpoint from one observation row in the env's layout and
+    /// scaling (the row must have passed `check_fits`). Generic over the element type so that
+    /// the env's float32 and float64 copies of it read exactly alike.
+    pub fn read<T: Copy + Into<f64>>(self, row: &[T]) -> AngleFeedback {
+        AngleFeedback {
+            measured_angle: row[index::MEASURED_ANGLE].into() * ANGLE_SCALE,
+            setpoint: row[self.setpoint_index()].into() * ANGLE_SCALE,
+        }
+    }
+}
 
 /// Apparatus logic: outside a band around the target, inflate the muscle that moves the arm
 /// toward the target and vent the other; inside the band, close every valve (hold).

@@ -1,13 +1,106 @@
 //! The controller banks `BangBangCore` and `PidCore`.
 
 use super::{IntoPy, ParameterError};
-use crate::control::{validate_gains, BangBang, Gains, Modulation, PidMemory, PidSettings};
+use crate::control::{
+    validate_gains, AngleFeedback, BangBang, Gains, Modulation, PidMemory, PidSettings, Preview,
+};
 use crate::physics::valve::Valves;
-use numpy::ndarray::Array2;
+use numpy::ndarray::{Array2, ArrayView2};
 use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods,
+    IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
+    PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
+
+/// (N, D) observations in the env's layout: float32 as the env writes them, or float64.
+#[derive(FromPyObject)]
+pub(crate) enum Observations<'py> {
+    Single(PyReadonlyArray2<'py, f32>),
+    Double(PyReadonlyArray2<'py, f64>),
+}
+
+/// Each lane's measured angle and setpoint, read by the core (`Preview::read`) after checking
+/// that the rows carry every lane's setpoint.
+fn read_observations(
+    observations: &Observations<'_>,
+    previews: &[Preview],
+) -> PyResult<Vec<AngleFeedback>> {
+    fn read<T: Copy + Into<f64>>(
+        rows: ArrayView2<'_, T>,
+        previews: &[Preview],
+    ) -> PyResult<Vec<AngleFeedback>> {
+        let (count, size) = rows.dim();
+        if count != previews.len() {
+            return Err(ParameterError::new_err(format!(
+                "observations has {count} rows; must have {} (one per controller)",
+                previews.len()
+            )));
+        }
+        // The deepest preview decides whether these rows can feed the bank.
+        if let Some(deepest) = previews.iter().max_by_key(|preview| preview.steps) {
+            deepest.check_fits(size).py_err()?;
+        }
+        let mut row_buffer = Vec::with_capacity(size);
+        Ok(rows
+            .outer_iter()
+            .zip(previews)
+            .map(|(row, preview)| match row.as_slice() {
+                Some(contiguous) => preview.read(contiguous),
+                None => {
+                    row_buffer.clear();
+                    row_buffer.extend(row.iter().copied());
+                    preview.read(&row_buffer)
+                }
+            })
+            .collect())
+    }
+    match observations {
+        Observations::Single(rows) => read(rows.as_array(), previews),
+        Observations::Double(rows) => read(rows.as_array(), previews),
+    }
+}
+
+/// One non-negative integer per lane from an int or a sequence of N ints.
+fn per_lane_counts(
+    field: &str,
+    object: &Bound<'_, PyAny>,
+    num_envs: usize,
+    minimum: i64,
+    maximum: i64,
+) -> PyResult<Vec<usize>> {
+    let values: Vec<i64> = if let Ok(one) = object.extract::<i64>() {
+        vec![one; num_envs]
+    } else if let Ok(many) = object.extract::<Vec<i64>>() {
+        if many.len() != num_envs {
+            return Err(ParameterError::new_err(format!(
+                "{field} has {} entries; must be one integer or {num_envs} (one per controller)",
+                many.len()
+            )));
+        }
+        many
+    } else {
+        return Err(ParameterError::new_err(format!(
+            "{field} = {} is invalid: must be an integer or a sequence of {num_envs} integers",
+            object.repr()?
+        )));
+    };
+    values
+        .into_iter()
+        .map(|value| {
+            if (minimum..=maximum).contains(&value) {
+                Ok(value as usize)
+            } else {
+                Err(ParameterError::new_err(format!(
+                    "{field} = {value} is invalid: must be in [{minimum}, {maximum}]"
+                )))
+            }
+        })
+        .collect()
+}
+
+/// The longest preview a controller may ask for [control steps]: the env's own bound on
+/// `preview_steps`.
+const MAX_PREVIEW_STEPS: i64 = 1000;
 
 pub(crate) fn angle_and_target(
     measured_angle: PyReadonlyArray1<'_, f64>,
@@ -37,20 +130,28 @@ pub(crate) fn valves_array<'py>(py: Python<'py>, valves: &[Valves]) -> Bound<'py
 #[pyclass(module = "mckibben_env._core", name = "BangBangCore")]
 pub struct PyBangBangCore {
     controller: BangBang,
+    preview: Preview,
     num_envs: usize,
 }
 
 #[pymethods]
 impl PyBangBangCore {
     #[new]
-    #[pyo3(signature = (num_envs, band = 0.02))]
-    fn new(num_envs: usize, band: f64) -> PyResult<Self> {
+    #[pyo3(signature = (num_envs, band = 0.02, preview_steps = 0))]
+    fn new(num_envs: usize, band: f64, preview_steps: i64) -> PyResult<Self> {
+        if !(0..=MAX_PREVIEW_STEPS).contains(&preview_steps) {
+            return Err(ParameterError::new_err(format!(
+                "preview_steps = {preview_steps} is invalid: must be in [0, {MAX_PREVIEW_STEPS}]"
+            )));
+        }
         Ok(PyBangBangCore {
             controller: BangBang::new(band).py_err()?,
+            preview: Preview::new(preview_steps as usize),
             num_envs,
         })
     }
-    /// Valve states (N, 4) uint8 from measured angles and targets [rad].
+    /// Valve states (N, 4) uint8 from measured angles and targets [rad] (no preview: the
+    /// caller chose the targets).
     fn act<'py>(
         &self,
         py: Python<'py>,
@@ -65,6 +166,20 @@ impl PyBangBangCore {
             .collect();
         Ok(valves_array(py, &valves))
     }
+    /// Valve states (N, 4) uint8 from (N, D) observations in the env's layout: the measured
+    /// angle, and the target `preview_steps` steps after the next step's target.
+    fn act_observations<'py>(
+        &self,
+        py: Python<'py>,
+        observations: Observations<'py>,
+    ) -> PyResult<Bound<'py, PyArray2<u8>>> {
+        let previews = vec![self.preview; self.num_envs];
+        let valves: Vec<Valves> = read_observations(&observations, &previews)?
+            .iter()
+            .map(|seen| self.controller.act(seen.measured_angle, seen.setpoint))
+            .collect();
+        Ok(valves_array(py, &valves))
+    }
     /// Bang-bang has no memory; present so that every controller resets alike.
     #[pyo3(signature = (mask = None))]
     fn reset(&self, mask: Option<PyReadonlyArray1<'_, bool>>) {
@@ -74,44 +189,47 @@ impl PyBangBangCore {
     fn band(&self) -> f64 {
         self.controller.band
     }
+    /// Setpoint shift [control steps past the next step's target].
+    #[getter]
+    fn preview_steps(&self) -> usize {
+        self.preview.steps
+    }
     #[getter]
     fn num_envs(&self) -> usize {
         self.num_envs
     }
 }
 
-/// A bank of two-PID signal-mixing controllers (thesis Fig. 20), one gain set per lane.
+/// A bank of two-PID signal-mixing controllers (thesis Fig. 20). Gains, PWM period and
+/// preview may differ per lane, so that one bank runs every candidate of a tuning generation.
 #[pyclass(module = "mckibben_env._core", name = "PidCore")]
 pub struct PyPidCore {
     gains: Vec<Gains>,
-    settings: PidSettings,
+    settings: Vec<PidSettings>,
+    previews: Vec<Preview>,
     memories: Vec<PidMemory>,
 }
 
 #[pymethods]
 impl PyPidCore {
     #[new]
-    #[pyo3(signature = (num_envs, gains, control_dt = 0.01, modulation = "pwm", pwm_period = 5, derivative_filter = 0.02, integral_limit = 1.0, dead_band = 0.0))]
+    #[pyo3(signature = (num_envs, gains, control_dt = 0.01, modulation = "pwm", pwm_period = None, derivative_filter = 0.02, integral_limit = 1.0, dead_band = 0.0, preview_steps = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
         gains: &Bound<'_, PyAny>,
         control_dt: f64,
         modulation: &str,
-        pwm_period: i64,
+        pwm_period: Option<&Bound<'_, PyAny>>,
         derivative_filter: f64,
         integral_limit: f64,
         dead_band: f64,
+        preview_steps: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         if num_envs == 0 {
             return Err(ParameterError::new_err(
                 "num_envs = 0 is invalid: must be >= 1",
             ));
-        }
-        if pwm_period < 1 {
-            return Err(ParameterError::new_err(format!(
-                "pwm_period = {pwm_period} is invalid: must be >= 1 control step"
-            )));
         }
         let numpy = gains.py().import("numpy")?;
         let array = numpy.call_method1("asarray", (gains, "float64"))?;
@@ -138,21 +256,41 @@ impl PyPidCore {
         for row in &rows {
             validate_gains(row).py_err()?;
         }
-        let settings = PidSettings {
-            control_dt,
-            modulation: Modulation::parse(modulation, pwm_period as u32).py_err()?,
-            derivative_filter,
-            integral_limit,
-            dead_band,
+        let periods = match pwm_period {
+            Some(object) => {
+                per_lane_counts("pwm_period", object, num_envs, 1, i64::from(u32::MAX))?
+            }
+            None => vec![DEFAULT_PWM_PERIOD; num_envs],
         };
-        settings.validate().py_err()?;
+        let settings = periods
+            .into_iter()
+            .map(|period| {
+                let settings = PidSettings {
+                    control_dt,
+                    modulation: Modulation::parse(modulation, period as u32)?,
+                    derivative_filter,
+                    integral_limit,
+                    dead_band,
+                };
+                settings.validate().map(|()| settings)
+            })
+            .collect::<crate::error::Result<Vec<_>>>()
+            .py_err()?;
+        let previews = match preview_steps {
+            Some(object) => {
+                per_lane_counts("preview_steps", object, num_envs, 0, MAX_PREVIEW_STEPS)?
+            }
+            None => vec![0; num_envs],
+        };
         Ok(PyPidCore {
             gains: rows,
             settings,
+            previews: previews.into_iter().map(Preview::new).collect(),
             memories: vec![PidMemory::default(); num_envs],
         })
     }
-    /// Valve states (N, 4) uint8 from measured angles and targets [rad].
+    /// Valve states (N, 4) uint8 from measured angles and targets [rad] (no preview: the
+    /// caller chose the targets).
     fn act<'py>(
         &mut self,
         py: Python<'py>,
@@ -160,15 +298,25 @@ impl PyPidCore {
         target: PyReadonlyArray1<'_, f64>,
     ) -> PyResult<Bound<'py, PyArray2<u8>>> {
         let (angle, target) = angle_and_target(measured_angle, target, self.memories.len())?;
-        let settings = self.settings;
-        let valves: Vec<Valves> = self
-            .memories
-            .iter_mut()
-            .zip(&self.gains)
-            .zip(angle.iter().zip(&target))
-            .map(|((memory, gains), (a, t))| memory.act(gains, &settings, *a, *t))
+        let seen: Vec<AngleFeedback> = angle
+            .into_iter()
+            .zip(target)
+            .map(|(measured_angle, setpoint)| AngleFeedback {
+                measured_angle,
+                setpoint,
+            })
             .collect();
-        Ok(valves_array(py, &valves))
+        Ok(valves_array(py, &self.step(&seen)))
+    }
+    /// Valve states (N, 4) uint8 from (N, D) observations in the env's layout: each lane's
+    /// measured angle, and the target its `preview_steps` steps after the next step's target.
+    fn act_observations<'py>(
+        &mut self,
+        py: Python<'py>,
+        observations: Observations<'py>,
+    ) -> PyResult<Bound<'py, PyArray2<u8>>> {
+        let seen = read_observations(&observations, &self.previews)?;
+        Ok(valves_array(py, &self.step(&seen)))
     }
     /// Duty cycles U1..U4 of the last call, (N, 4).
     fn duties<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
@@ -211,8 +359,47 @@ impl PyPidCore {
             .expect("shape")
             .into_pyarray(py)
     }
+    /// Each lane's PWM period [control steps], (N,); 0 for sigma-delta lanes.
+    #[getter]
+    fn pwm_periods<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        self.settings
+            .iter()
+            .map(|settings| match settings.modulation {
+                Modulation::Pwm { period } => period,
+                Modulation::SigmaDelta => 0,
+            })
+            .collect::<Vec<_>>()
+            .into_pyarray(py)
+    }
+    /// Each lane's setpoint shift [control steps past the next step's target], (N,).
+    #[getter]
+    fn preview_steps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u64>> {
+        self.previews
+            .iter()
+            .map(|preview| preview.steps as u64)
+            .collect::<Vec<_>>()
+            .into_pyarray(py)
+    }
     #[getter]
     fn num_envs(&self) -> usize {
         self.memories.len()
     }
 }
+
+impl PyPidCore {
+    /// One controller period of every lane.
+    fn step(&mut self, seen: &[AngleFeedback]) -> Vec<Valves> {
+        self.memories
+            .iter_mut()
+            .zip(&self.gains)
+            .zip(&self.settings)
+            .zip(seen)
+            .map(|(((memory, gains), settings), seen)| {
+                memory.act(gains, settings, seen.measured_angle, seen.setpoint)
+            })
+            .collect()
+    }
+}
+
+/// The PWM period when none is given [control steps] (the thesis's controller).
+const DEFAULT_PWM_PERIOD: usize = 5;
