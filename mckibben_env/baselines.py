@@ -1,19 +1,22 @@
 """The thesis's classical controllers as stable-baselines3-style policies, and PID gain tuning.
 
-Both policies read only what the real controller read: the measured angle and the target,
-taken from the environment's observation (its ``"measured_angle"`` and ``"target"`` entries,
-see ``mckibben_env.observation``). The control laws themselves run in Rust (``_core.BangBangCore`` and
-``_core.PidCore``, see ``src/control.rs``); this module adapts them to SB3's
+Both policies read only what the real controller read: the measured angle and a setpoint. The
+setpoint is the next step's target, or with ``preview_steps = p`` the target p control steps
+after it, read from the same preview entries of the observation that a learned policy gets
+(``McKibbenEnv(preview_steps=...)``; see ``mckibben_env.observation``). The control laws and
+the reading of the observation run in Rust (``_core.BangBangCore`` and ``_core.PidCore``, see
+``src/control/mod.rs``); this module adapts them to SB3's
 ``predict(observation, state, episode_start, deterministic)`` and tunes the PID's gains.
 
 Gain units: the PIDs map an angle error to a valve duty cycle (0..1), so ``kp`` is in duty
 per rad, ``ki`` in duty per (rad s) and ``kd`` in duty per (rad/s).
 
 Tuning (``tune_pid``) minimises the integral of absolute angle error, as the thesis did ("the
-gains which gave the least position error"). Each candidate gain set is one lane of a
-``_core.BatchCore`` and all lanes run one Python loop over time steps; every candidate sees the
-same env seeds (common random numbers), so the objective is deterministic and comparisons
-between candidates are fair.
+gains which gave the least position error"), with the CMA-ES of the ``cmaes`` package
+(ask/tell). Each generation's candidates are the lanes of one ``_core.BatchCore`` run by the
+shared rollout loop (``mckibben_env.rollout``); every candidate sees the same env seeds
+(common random numbers), so the objective is deterministic and comparisons between candidates
+are fair.
 """
 
 from __future__ import annotations
@@ -25,8 +28,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from cmaes import CMA
 
-from mckibben_env import _core, observation
+from mckibben_env import _core
+from mckibben_env.rollout import run_episodes
 
 GAIN_NAMES = ("kp_a", "ki_a", "kd_a", "kp_b", "ki_b", "kd_b")
 
@@ -34,6 +39,10 @@ GAIN_NAMES = ("kp_a", "ki_a", "kd_a", "kp_b", "ki_b", "kd_b")
 GAIN_FLOOR = 1e-4
 GAIN_CEILING = 1e3
 PWM_PERIOD_RANGE = (1, 20)  # [control steps]
+# Upper end of the setpoint-shift search when none is given [control steps]: 0.2 s at the
+# default control_dt, twice the preview PPO is trained with.
+DEFAULT_MAX_PREVIEW = 20
+TUNING_METHODS = ("cma",)
 
 
 # ---------------------------------------------------------------------------------------
@@ -106,18 +115,12 @@ class PIDGains:
 # Policies.
 
 
-def _measured_angle_and_target(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Measured angles and targets [rad] from (N, D) observations in the env's layout."""
-    angle = np.ascontiguousarray(observation.quantity(observations, "measured_angle"))
-    target = np.ascontiguousarray(observation.quantity(observations, "target"))
-    return angle, target
-
-
 class _AngleFeedbackPolicy:
     """SB3's ``predict`` around a bank of ``_core`` controllers, one per observation row.
 
     Subclasses supply ``_make_bank(num_lanes)``. The bank is built on the first call and
-    rebuilt (memory cleared) whenever the number of rows changes.
+    rebuilt (memory cleared) whenever the number of rows changes. The bank reads the measured
+    angle and its setpoint from the observation rows itself (``act_observations``).
     """
 
     def __init__(self):
@@ -136,7 +139,8 @@ class _AngleFeedbackPolicy:
         Parameters
         ----------
         observation : array_like
-            (D,) or (N, D) observations in the env's layout (float32 is fine).
+            (D,) or (N, D) observations in the env's layout (float32 as the env gives them, or
+            float64); with a preview, D must include at least ``preview_steps`` preview entries.
         state : object, optional
             Passed back unchanged (these controllers keep their memory themselves).
         episode_start : array_like of bool, optional
@@ -156,8 +160,10 @@ class _AngleFeedbackPolicy:
         observation = np.asarray(observation)
         single = observation.ndim == 1
         rows = observation[None, :] if single else observation
-        if rows.ndim != 2 or rows.shape[1] < 2:
-            raise ValueError(f"observation must have shape (D,) or (N, D) with D >= 2; got {observation.shape}")
+        if rows.ndim != 2:
+            raise ValueError(f"observation must have shape (D,) or (N, D); got {observation.shape}")
+        if rows.dtype not in (np.float32, np.float64):
+            rows = rows.astype(np.float64)
         num_lanes = rows.shape[0]
         if self._bank is None or self._bank.num_envs != num_lanes:
             self._bank = self._make_bank(num_lanes)
@@ -168,8 +174,7 @@ class _AngleFeedbackPolicy:
             starts = np.ascontiguousarray(np.broadcast_to(starts, (num_lanes,)))
             if starts.any():
                 self._bank.reset(starts)
-        angle, target = _measured_angle_and_target(rows)
-        valves = self._bank.act(angle, target)
+        valves = self._bank.act_observations(rows)
         return (valves[0] if single else valves), state
 
 
@@ -181,16 +186,21 @@ class BangBangPolicy(_AngleFeedbackPolicy):
     ----------
     band : float
         Half-width of the hold band [rad].
+    preview_steps : int
+        Setpoint shift [control steps]: the logic steers to the target this many steps after
+        the next step's target (0 = the apparatus logic itself); the env must have at least
+        that many preview entries.
     """
 
-    def __init__(self, band: float = 0.02):
+    def __init__(self, band: float = 0.02, preview_steps: int = 0):
         super().__init__()
         # Validate now rather than on the first predict call.
-        _core.BangBangCore(1, band=band)
+        _core.BangBangCore(1, band=band, preview_steps=preview_steps)
         self.band = band
+        self.preview_steps = int(preview_steps)
 
     def _make_bank(self, num_lanes: int):
-        return _core.BangBangCore(num_lanes, band=self.band)
+        return _core.BangBangCore(num_lanes, band=self.band, preview_steps=self.preview_steps)
 
 
 class PIDPolicy(_AngleFeedbackPolicy):
@@ -212,6 +222,13 @@ class PIDPolicy(_AngleFeedbackPolicy):
         Errors smaller than this count as zero [rad].
     control_dt : float
         Controller period [s]; must equal the env's control_dt.
+    preview_steps : int
+        Setpoint shift [control steps]: the PIDs steer to the target this many steps after the
+        next step's target (0 = the thesis's controller); the env must have at least that many
+        preview entries (``McKibbenEnv(preview_steps=...)``).
+
+    ``settings`` holds every argument but the gains, so ``PIDPolicy(gains, **policy.settings)``
+    rebuilds the same controller.
     """
 
     def __init__(
@@ -223,6 +240,7 @@ class PIDPolicy(_AngleFeedbackPolicy):
         integral_limit: float = 1.0,
         dead_band: float = 0.0,
         control_dt: float = 0.01,
+        preview_steps: int = 0,
     ):
         super().__init__()
         self.gains = PIDGains() if gains is None else gains
@@ -233,9 +251,15 @@ class PIDPolicy(_AngleFeedbackPolicy):
             derivative_filter=derivative_filter,
             integral_limit=integral_limit,
             dead_band=dead_band,
+            preview_steps=int(preview_steps),
         )
         # Validate now rather than on the first predict call.
         self._make_bank(1)
+
+    @property
+    def preview_steps(self) -> int:
+        """Setpoint shift [control steps past the next step's target]."""
+        return self.settings["preview_steps"]
 
     def _make_bank(self, num_lanes: int):
         return _core.PidCore(num_lanes, self.gains.as_array(), **self.settings)
@@ -243,6 +267,48 @@ class PIDPolicy(_AngleFeedbackPolicy):
     def duties(self) -> np.ndarray | None:
         """Duty cycles U1..U4 of the last ``predict`` call, (N, 4) in action order; None before it."""
         return None if self._bank is None else self._bank.duties()
+
+
+class PIDCandidates(_AngleFeedbackPolicy):
+    """Many PID controllers, one per lane, as one policy: the candidates of a tuning
+    generation, each with its own gains, PWM period and setpoint shift, run side by side on
+    the lanes of one batch.
+
+    Parameters
+    ----------
+    gains : array_like
+        (L, 6) gains, one row per lane.
+    settings : dict
+        ``PIDPolicy`` settings shared by every lane (``pwm_period`` and ``preview_steps`` are
+        the defaults of the two arguments below).
+    pwm_periods, preview_steps : array_like of int, optional
+        (L,) PWM period and setpoint shift per lane [control steps].
+    """
+
+    def __init__(self, gains, settings: dict, pwm_periods=None, preview_steps=None):
+        super().__init__()
+        self.gains = np.ascontiguousarray(np.atleast_2d(np.asarray(gains, dtype=np.float64)))
+        lanes = len(self.gains)
+        shared = dict(settings)
+        default_period = shared.pop("pwm_period", 5)
+        default_shift = shared.pop("preview_steps", 0)
+        periods = default_period if pwm_periods is None else pwm_periods
+        shifts = default_shift if preview_steps is None else preview_steps
+        self._settings = shared
+        self.pwm_periods = np.broadcast_to(np.asarray(periods, dtype=np.int64), (lanes,)).tolist()
+        self.preview_steps = np.broadcast_to(np.asarray(shifts, dtype=np.int64), (lanes,)).tolist()
+        self._make_bank(lanes)  # validate now
+
+    def _make_bank(self, num_lanes: int):
+        if num_lanes != len(self.gains):
+            raise ValueError(f"observations have {num_lanes} rows; these candidates need {len(self.gains)}")
+        return _core.PidCore(
+            num_lanes,
+            self.gains,
+            pwm_period=self.pwm_periods,
+            preview_steps=self.preview_steps,
+            **self._settings,
+        )
 
 
 # ---------------------------------------------------------------------------------------
@@ -258,24 +324,29 @@ def default_episode_steps(target: str, target_kwargs: dict | None, control_dt: f
     return 1000
 
 
-def episode_iae(gains, env_kwargs: dict, seeds, pid_settings: dict, pwm_periods=None) -> np.ndarray:
+def episode_iae(gains, env_kwargs: dict, seeds, pid_settings: dict, pwm_periods=None, preview_steps=None) -> np.ndarray:
     """Integral of absolute angle error of many PID candidates, each run on every seed.
 
-    Every (candidate, seed) pair is one lane of one ``_core.BatchCore``; one Python loop runs
-    over time. IAE = sum over steps of |target - true theta| * control_dt.
+    Every (candidate, seed) pair is one lane of one ``_core.BatchCore``, run for one episode
+    by the shared rollout loop (``rollout.run_episodes``). IAE = sum over steps of
+    |target - true theta| * control_dt.
 
     Parameters
     ----------
     gains : array_like
         (P, 6) gains, one row per candidate.
     env_kwargs : dict
-        ``BatchCore`` keyword arguments (``episode_seconds`` included).
+        ``BatchCore`` keyword arguments (``episode_seconds`` included; ``preview_steps`` at
+        least the largest setpoint shift).
     seeds : sequence of int
         Env seeds; every candidate runs on all of them.
     pid_settings : dict
-        ``PidCore`` keyword arguments other than the gains (``control_dt`` included).
+        ``PIDPolicy`` keyword arguments other than the gains (``control_dt`` included).
     pwm_periods : array_like of int, optional
         (P,) PWM period per candidate [control steps]; overrides ``pid_settings["pwm_period"]``.
+    preview_steps : array_like of int, optional
+        (P,) setpoint shift per candidate [control steps]; overrides
+        ``pid_settings["preview_steps"]``.
 
     Returns
     -------
@@ -288,190 +359,17 @@ def episode_iae(gains, env_kwargs: dict, seeds, pid_settings: dict, pwm_periods=
     lanes = candidates * per_candidate
     control_dt = pid_settings["control_dt"]
     batch = _core.BatchCore(lanes, autoreset_mode="disabled", control_dt=control_dt, **env_kwargs)
-    lane_gains = np.repeat(gains, per_candidate, axis=0)
-    if pwm_periods is None:
-        lane_periods = np.full(lanes, pid_settings["pwm_period"])
-    else:
-        lane_periods = np.repeat(np.asarray(pwm_periods, dtype=int), per_candidate)
-    # PidCore shares one PWM period across its lanes: one bank per distinct period.
-    banks = []
-    for period in np.unique(lane_periods):
-        index = np.flatnonzero(lane_periods == period)
-        settings = dict(pid_settings, pwm_period=int(period))
-        banks.append((index, _core.PidCore(len(index), np.ascontiguousarray(lane_gains[index]), **settings)))
 
-    observations = batch.reset(seeds=seeds * candidates)
-    actions = np.zeros((lanes, 4), dtype=np.uint8)
-    absolute_error = np.zeros(lanes)
-    failed = np.zeros(lanes, dtype=bool)
-    for _ in range(batch.episode_steps):
-        angle, target = _measured_angle_and_target(observations)
-        for index, bank in banks:
-            actions[index] = bank.act(angle[index], target[index])
-        observations, _, terminated, _ = batch.step(actions)
-        info = batch.last_info()
-        absolute_error += np.abs(info["target"] - info["theta"])
-        if terminated.any():
-            # With autoreset disabled an ended lane cannot step again: restart it to keep the
-            # batch going, and let its candidate lose.
-            failed |= terminated
-            observations = batch.reset(seeds=[None] * lanes, mask=np.ascontiguousarray(terminated))
-    iae = absolute_error * control_dt
-    iae[failed] = np.inf
+    def per_lane(values):
+        return None if values is None else np.repeat(np.asarray(values, dtype=np.int64), per_candidate)
+
+    bank = PIDCandidates(
+        np.repeat(gains, per_candidate, axis=0), pid_settings, per_lane(pwm_periods), per_lane(preview_steps)
+    )
+    episodes = run_episodes(bank, batch, seeds * candidates)
+    iae = episodes.absolute_error_sum * control_dt
+    iae[episodes.failed] = np.inf
     return iae.reshape(candidates, per_candidate).mean(axis=1)
-
-
-# ---------------------------------------------------------------------------------------
-# Optimisers (minimise a batched objective f(X) -> (P,) over rows of X).
-
-
-def cma_es(objective, initial, step_size, population, iterations, lower, upper, rng):
-    """A compact (mu/mu_w, lambda)-CMA-ES (Hansen's tutorial defaults) with box repair.
-
-    Parameters
-    ----------
-    objective : callable
-        Maps (P, d) points to (P,) costs; one call per generation.
-    initial : np.ndarray
-        (d,) starting mean.
-    step_size : float
-        Initial standard deviation of every coordinate.
-    population : int
-        Candidates per generation (lambda), >= 2.
-    iterations : int
-        Generations.
-    lower, upper : np.ndarray
-        (d,) box; samples are clipped into it before evaluation and update.
-    rng : np.random.Generator
-        Source of the samples (the seed fixes the whole run).
-
-    Returns
-    -------
-    best_point, best_cost, history, evaluations
-        The best point ever evaluated, its cost, the best cost so far after each
-        generation, and the number of points evaluated.
-    """
-    dimension = initial.size
-    parents = population // 2
-    weights = np.log(parents + 0.5) - np.log(np.arange(1, parents + 1))
-    weights /= weights.sum()
-    mu_effective = 1.0 / np.sum(weights**2)
-    c_c = (4 + mu_effective / dimension) / (dimension + 4 + 2 * mu_effective / dimension)
-    c_sigma = (mu_effective + 2) / (dimension + mu_effective + 5)
-    c_1 = 2 / ((dimension + 1.3) ** 2 + mu_effective)
-    c_mu = min(1 - c_1, 2 * (mu_effective - 2 + 1 / mu_effective) / ((dimension + 2) ** 2 + mu_effective))
-    damping = 1 + 2 * max(0.0, np.sqrt((mu_effective - 1) / (dimension + 1)) - 1) + c_sigma
-    expected_norm = np.sqrt(dimension) * (1 - 1 / (4 * dimension) + 1 / (21 * dimension**2))
-
-    mean = initial.astype(np.float64).copy()
-    sigma = float(step_size)
-    covariance = np.eye(dimension)
-    path_c = np.zeros(dimension)
-    path_sigma = np.zeros(dimension)
-    best_point, best_cost = mean.copy(), np.inf
-    history = []
-    for generation in range(iterations):
-        eigenvalues, basis = np.linalg.eigh(covariance)
-        scales = np.sqrt(np.maximum(eigenvalues, 1e-20))
-        steps = rng.standard_normal((population, dimension)) @ (basis * scales).T
-        points = np.clip(mean + sigma * steps, lower, upper)
-        steps = (points - mean) / sigma
-        costs = objective(points)
-        order = np.argsort(costs, kind="stable")
-        if costs[order[0]] < best_cost:
-            best_cost, best_point = float(costs[order[0]]), points[order[0]].copy()
-        history.append(best_cost)
-
-        selected = steps[order[:parents]]
-        mean_step = weights @ selected
-        mean = mean + sigma * mean_step
-        inverse_root = basis @ np.diag(1 / scales) @ basis.T
-        path_sigma = (1 - c_sigma) * path_sigma + np.sqrt(
-            c_sigma * (2 - c_sigma) * mu_effective
-        ) * inverse_root @ mean_step
-        # Stall the rank-one update while the step-size path is unusually long (hsig).
-        path_norm = np.linalg.norm(path_sigma) / np.sqrt(1 - (1 - c_sigma) ** (2 * (generation + 1)))
-        stalled = path_norm / expected_norm >= 1.4 + 2 / (dimension + 1)
-        h_sigma = 0.0 if stalled else 1.0
-        path_c = (1 - c_c) * path_c + h_sigma * np.sqrt(c_c * (2 - c_c) * mu_effective) * mean_step
-        rank_mu = (selected * weights[:, None]).T @ selected
-        covariance = (
-            (1 - c_1 - c_mu + (1 - h_sigma) * c_1 * c_c * (2 - c_c)) * covariance
-            + c_1 * np.outer(path_c, path_c)
-            + c_mu * rank_mu
-        )
-        covariance = (covariance + covariance.T) / 2
-        sigma *= np.exp((c_sigma / damping) * (np.linalg.norm(path_sigma) / expected_norm - 1))
-    return best_point, best_cost, history, population * iterations
-
-
-def nelder_mead(objective, initial, step_size, iterations, lower, upper):
-    """Nelder-Mead with the four trial points of each iteration evaluated in one batch.
-
-    Reflection, expansion and both contractions are evaluated together (one batched call),
-    then the classic rules pick one; a shrink evaluates the d new vertices in one more call.
-
-    Parameters
-    ----------
-    objective : callable
-        Maps (P, d) points to (P,) costs.
-    initial : np.ndarray
-        (d,) first vertex; the others are offset by ``step_size`` along each axis.
-    step_size : float
-        Edge length of the initial simplex.
-    iterations : int
-        Simplex iterations.
-    lower, upper : np.ndarray
-        (d,) box; trial points are clipped into it.
-
-    Returns
-    -------
-    best_point, best_cost, history, evaluations
-        As ``cma_es``.
-    """
-    dimension = initial.size
-    simplex = np.clip(np.vstack([initial, initial + step_size * np.eye(dimension)]), lower, upper)
-    costs = objective(simplex)
-    evaluations = dimension + 1
-    history = []
-    for _ in range(iterations):
-        order = np.argsort(costs, kind="stable")
-        simplex, costs = simplex[order], costs[order]
-        centroid = simplex[:-1].mean(axis=0)
-        worst = simplex[-1]
-        trials = np.clip(
-            np.vstack(
-                [
-                    centroid + (centroid - worst),  # reflection
-                    centroid + 2.0 * (centroid - worst),  # expansion
-                    centroid + 0.5 * (centroid - worst),  # outside contraction
-                    centroid - 0.5 * (centroid - worst),  # inside contraction
-                ]
-            ),
-            lower,
-            upper,
-        )
-        reflected, expanded, outside, inside = objective(trials)
-        evaluations += 4
-        if reflected < costs[0]:
-            replacement = (trials[1], expanded) if expanded < reflected else (trials[0], reflected)
-        elif reflected < costs[-2]:
-            replacement = (trials[0], reflected)
-        elif reflected < costs[-1] and outside <= reflected:
-            replacement = (trials[2], outside)
-        elif reflected >= costs[-1] and inside < costs[-1]:
-            replacement = (trials[3], inside)
-        else:
-            replacement = None
-        if replacement is None:
-            simplex[1:] = simplex[0] + 0.5 * (simplex[1:] - simplex[0])
-            costs[1:] = objective(simplex[1:])
-            evaluations += dimension
-        else:
-            simplex[-1], costs[-1] = replacement
-        history.append(float(costs.min()))
-    best = int(np.argmin(costs))
-    return simplex[best].copy(), float(costs[best]), history, evaluations
 
 
 # ---------------------------------------------------------------------------------------
@@ -494,15 +392,18 @@ class TuningResult:
         IAE [rad s] of the starting and the tuned controller on the tuning episodes
         (mean over the seeds).
     history : list of float
-        Best IAE so far after each iteration [rad s].
+        Best IAE so far after each generation [rad s].
     evaluations : int
         Candidates evaluated, the starting gains included (each runs one episode per seed).
     elapsed_seconds : float
         Wall time of the tuning [s].
     method : str
-        ``"cma"`` or ``"nelder_mead"``.
+        ``"cma"``.
     pid_settings : dict
-        The ``PIDPolicy`` keyword arguments other than the gains (modulation, period, filter...).
+        The ``PIDPolicy`` keyword arguments other than the gains (modulation, period, filter,
+        setpoint shift...): ``PIDPolicy(gains, **pid_settings)`` is the tuned controller.
+    preview_steps : int
+        The setpoint shift that goes with ``gains`` [control steps] (tuned if asked).
     """
 
     gains: PIDGains
@@ -515,10 +416,68 @@ class TuningResult:
     elapsed_seconds: float = 0.0
     method: str = "cma"
     pid_settings: dict = field(default_factory=dict)
+    preview_steps: int = 0
 
     def policy(self) -> PIDPolicy:
         """A ``PIDPolicy`` with the tuned gains and settings."""
         return PIDPolicy(self.gains, **self.pid_settings)
+
+
+def cma_minimize(objective, initial, step_sizes, population, iterations, lower, upper, seed):
+    """Minimises a batched objective with the ``cmaes`` package's CMA-ES (ask/tell).
+
+    Parameters
+    ----------
+    objective : callable
+        Maps (P, d) points to (P,) costs; called once per generation with the whole
+        generation, so that one batched simulation scores every candidate.
+    initial : np.ndarray
+        (d,) starting mean, inside the box.
+    step_sizes : float or np.ndarray
+        Initial standard deviation of every coordinate, or (d,) one per coordinate.
+    population : int
+        Candidates per generation (lambda), >= 2.
+    iterations : int
+        Generations.
+    lower, upper : np.ndarray
+        (d,) box. A sample outside it is clipped into it (no resampling), so a coordinate
+        can sit exactly on a bound: a gain at the floor is a term switched off.
+    seed : int
+        Seed of the sampling (the same seed gives the same run).
+
+    Returns
+    -------
+    best_point, best_cost, history, evaluations
+        The best point ever evaluated, its cost, the best cost so far after each generation,
+        and the number of points evaluated.
+    """
+    initial = np.asarray(initial, dtype=np.float64)
+    step_sizes = np.broadcast_to(np.asarray(step_sizes, dtype=np.float64), initial.shape)
+    # cmaes samples from sigma^2 C: the first coordinate's spread as sigma, the others' as
+    # ratios in C (CMA-ES is invariant to how the two share the scale).
+    sigma = float(step_sizes[0])
+    optimizer = CMA(
+        mean=initial,
+        sigma=sigma,
+        cov=np.diag((step_sizes / sigma) ** 2),
+        bounds=np.column_stack([lower, upper]),
+        n_max_resampling=0,
+        seed=seed,
+        population_size=population,
+    )
+    best_point, best_cost = initial.copy(), np.inf
+    history = []
+    for _ in range(iterations):
+        points = np.array([optimizer.ask() for _ in range(optimizer.population_size)])
+        costs = np.asarray(objective(points), dtype=np.float64)
+        # A failed candidate (inf) ranks last; NaN would break the ranking, so it ranks last too.
+        costs = np.where(np.isnan(costs), np.inf, costs)
+        best = int(np.argmin(costs))
+        if costs[best] < best_cost:
+            best_cost, best_point = float(costs[best]), points[best].copy()
+        history.append(best_cost)
+        optimizer.tell(list(zip(points, costs, strict=True)))
+    return best_point, best_cost, history, population * iterations
 
 
 def tune_pid(
@@ -543,14 +502,18 @@ def tune_pid(
     integral_limit: float = 1.0,
     dead_band: float = 0.0,
     control_dt: float = 0.01,
+    preview_steps: int = 0,
+    tune_preview: bool = False,
+    max_preview: int | None = None,
     progress=None,
 ) -> TuningResult:
-    """Optimises the six PID gains (and optionally the PWM period) for least IAE.
+    """Optimises the six PID gains (and optionally the PWM period and the setpoint shift) for
+    least IAE.
 
     The search runs in log-gain space, which keeps every gain positive and makes steps
-    relative (a gain at the floor ``GAIN_FLOOR`` acts as zero). Each generation (CMA-ES) or
-    iteration (Nelder-Mead) is one batched simulation; every candidate runs on the same env
-    seeds (common random numbers), so the same ``seed`` gives the same gains.
+    relative (a gain at the floor ``GAIN_FLOOR`` acts as zero). Each CMA-ES generation is one
+    batched simulation; every candidate runs on the same env seeds (common random numbers),
+    so the same ``seed`` gives the same gains.
 
     Parameters
     ----------
@@ -563,13 +526,13 @@ def tune_pid(
         Target name of the tuning episodes (default the fixed ``"steps"`` schedule).
     seeds : sequence of int
         Env seeds; the objective is the IAE averaged over them.
-    method : {"cma", "nelder_mead"}
-        CMA-ES (``population`` candidates per generation, ``seed`` draws them) or batched
-        Nelder-Mead (``population`` and ``seed`` unused).
+    method : {"cma"}
+        CMA-ES (the ``cmaes`` package): ``population`` candidates per generation, ``seed``
+        draws them. (The hand-written Nelder-Mead is gone.)
     population : int
-        CMA-ES candidates per generation.
+        CMA-ES candidates per generation, >= 2.
     iterations : int
-        CMA-ES generations or Nelder-Mead iterations.
+        CMA-ES generations, >= 1.
     initial : PIDGains, optional
         Starting gains (default ``PIDGains()``); gains below ``GAIN_FLOOR`` start at it.
     tune_modulation : bool
@@ -581,10 +544,21 @@ def tune_pid(
     episode_steps : int, optional
         Episode length [control steps]; default ``default_episode_steps``.
     step_size : float
-        Initial search spread in log-gain space (0.5: about a factor 1.65).
+        Initial search spread in log-gain space (0.5: about a factor 1.65); the searched PWM
+        period and shift start with half their (log) range.
     modulation, pwm_period, derivative_filter, integral_limit, dead_band, control_dt
         ``PIDPolicy`` settings held fixed during the search (``pwm_period`` is the start
         when ``tune_modulation``).
+    preview_steps : int
+        Setpoint shift [control steps past the next step's target]; held fixed, or the start
+        of the search when ``tune_preview``.
+    tune_preview : bool
+        Also search the setpoint shift, an integer in [0, ``max_preview``]; the tuning
+        episodes then carry ``max_preview`` preview entries.
+    max_preview : int, optional
+        Largest shift the search may pick [control steps] (default ``DEFAULT_MAX_PREVIEW``);
+        give the preview of the policy the PID is compared with, so that it sees no further.
+        Only with ``tune_preview``.
     progress : callable, optional
         Called with the number of candidates after each batched evaluation (for example a
         ``tqdm`` bar's ``update``).
@@ -593,14 +567,30 @@ def tune_pid(
     -------
     TuningResult
     """
-    if method not in ("cma", "nelder_mead"):
-        raise ValueError(f"method = {method!r} is invalid: must be 'cma' or 'nelder_mead'")
-    if method == "cma" and population < 2:
+    if method not in TUNING_METHODS:
+        raise ValueError(
+            f"method = {method!r} is invalid: must be one of {list(TUNING_METHODS)} "
+            "(Nelder-Mead was removed; CMA-ES comes from the maintained cmaes package)"
+        )
+    if population < 2:
         raise ValueError(f"population = {population} is invalid: CMA-ES needs >= 2")
     if iterations < 1:
         raise ValueError(f"iterations = {iterations} is invalid: must be >= 1")
     if tune_modulation and modulation != "pwm":
         raise ValueError("tune_modulation searches the PWM period; it needs modulation='pwm'")
+    if preview_steps < 0:
+        raise ValueError(f"preview_steps = {preview_steps} is invalid: must be >= 0 control steps")
+    if max_preview is not None and not tune_preview:
+        raise ValueError("max_preview bounds the setpoint-shift search; it needs tune_preview=True")
+    if tune_preview:
+        max_preview = DEFAULT_MAX_PREVIEW if max_preview is None else int(max_preview)
+        if max_preview < 1:
+            raise ValueError(f"max_preview = {max_preview} is invalid: must be >= 1 control step")
+        if preview_steps > max_preview:
+            raise ValueError(
+                f"preview_steps = {preview_steps} is invalid: the search starts there, so it must be "
+                f"<= max_preview = {max_preview}"
+            )
     started = time.perf_counter()
     initial = PIDGains() if initial is None else initial
     if episode_steps is None:
@@ -612,6 +602,8 @@ def tune_pid(
         episode_seconds=episode_steps * control_dt,
         target=target,
         target_kwargs=target_kwargs,
+        # The preview entries the controllers read; they do not change the episodes.
+        preview_steps=max_preview if tune_preview else preview_steps,
     )
     # The fixed settings exactly as PIDPolicy keeps (and validates) them.
     pid_settings = dict(
@@ -623,45 +615,65 @@ def tune_pid(
             integral_limit=integral_limit,
             dead_band=dead_band,
             control_dt=control_dt,
+            preview_steps=preview_steps,
         ).settings
     )
 
+    # Coordinates: six log-gains, then log(PWM period) and log(1 + shift) when searched; the
+    # integer settings round to the nearest value, and the log makes their steps relative,
+    # like the gains'.
     lower = np.full(6, np.log(GAIN_FLOOR))
     upper = np.full(6, np.log(GAIN_CEILING))
     start = np.log(np.maximum(initial.as_array(), GAIN_FLOOR))
+    period_column = shift_column = None
     if tune_modulation:
+        period_column = len(start)
         lower = np.append(lower, np.log(PWM_PERIOD_RANGE[0]))
         upper = np.append(upper, np.log(PWM_PERIOD_RANGE[1]))
         start = np.append(start, np.log(pwm_period))
+    if tune_preview:
+        shift_column = len(start)
+        lower = np.append(lower, 0.0)
+        upper = np.append(upper, np.log1p(max_preview))
+        start = np.append(start, np.log1p(preview_steps))
 
     def decode(points: np.ndarray):
         gains = np.exp(points[:, :6])
         # Gains at the floor are exactly zero, so a tuner can switch a term off.
         gains[points[:, :6] <= lower[:6] + 1e-12] = 0.0
-        periods = np.rint(np.exp(points[:, 6])).astype(int) if tune_modulation else None
-        return gains, periods
+        periods = None if period_column is None else np.rint(np.exp(points[:, period_column])).astype(int)
+        shifts = None if shift_column is None else np.rint(np.expm1(points[:, shift_column])).astype(int)
+        return gains, periods, shifts
 
     def objective(points: np.ndarray) -> np.ndarray:
-        gains, periods = decode(points)
-        costs = episode_iae(gains, env_kwargs, seeds, pid_settings, periods)
+        gains, periods, shifts = decode(points)
+        costs = episode_iae(gains, env_kwargs, seeds, pid_settings, periods, shifts)
         if progress is not None:
             progress(len(points))
         return costs
 
+    # The start says little about the integer settings: they begin with a spread of half their
+    # range (measured on the default tuning, seeds 0-2: spread 0.5 left the PWM period at its
+    # start of 5 steps for two seeds, IAE 0.57-0.60; half the range found 20 steps, 0.537-0.541).
+    step_sizes = np.full(len(start), float(step_size))
+    step_sizes[6:] = (upper[6:] - lower[6:]) / 2
     iae_initial = float(episode_iae(initial.as_array()[None, :], env_kwargs, seeds, pid_settings)[0])
-    if method == "cma":
-        rng = np.random.default_rng(seed)
-        best, best_cost, history, evaluations = cma_es(
-            objective, start, step_size, population, iterations, lower, upper, rng
-        )
-    else:
-        best, best_cost, history, evaluations = nelder_mead(objective, start, step_size, iterations, lower, upper)
-    gains, periods = decode(best[None, :])
-    tuned_period = int(periods[0]) if tune_modulation else int(pwm_period)
+    best, best_cost, history, evaluations = cma_minimize(
+        objective, start, step_sizes, population, iterations, lower, upper, seed
+    )
+    gains, periods, shifts = decode(best[None, :])
+    tuned_period = int(pwm_period) if periods is None else int(periods[0])
+    tuned_shift = int(preview_steps) if shifts is None else int(shifts[0])
     if best_cost >= iae_initial:
         # The search never beat the start: keep the starting controller.
-        gains, tuned_period, best_cost = initial.as_array()[None, :], int(pwm_period), iae_initial
+        gains, tuned_period, tuned_shift, best_cost = (
+            initial.as_array()[None, :],
+            int(pwm_period),
+            int(preview_steps),
+            iae_initial,
+        )
     pid_settings["pwm_period"] = tuned_period
+    pid_settings["preview_steps"] = tuned_shift
     return TuningResult(
         gains=PIDGains.from_array(gains[0]),
         initial_gains=initial,
@@ -673,4 +685,5 @@ def tune_pid(
         elapsed_seconds=time.perf_counter() - started,
         method=method,
         pid_settings=pid_settings,
+        preview_steps=tuned_shift,
     )

@@ -3,12 +3,14 @@
 import numpy as np
 import pytest
 
-from mckibben_env import ANGLE_SCALE, OBSERVATION_BASE_SIZE, ParameterError, Rig
+from mckibben_env import ANGLE_SCALE, OBSERVATION_BASE_SIZE, ParameterError, Rig, _core, observation
 from mckibben_env.baselines import (
     PWM_PERIOD_RANGE,
     BangBangPolicy,
+    PIDCandidates,
     PIDGains,
     PIDPolicy,
+    episode_iae,
     tune_pid,
 )
 from mckibben_env.evaluate import run_policy
@@ -182,10 +184,9 @@ def test_tune_pid_gives_the_same_gains_for_the_same_seed():
     assert other.history != first.history
 
 
-def test_nelder_mead_improves_on_its_start():
-    result = tune_pid(method="nelder_mead", initial=NAIVE_GAINS, iterations=10)
-    assert result.iae_tuned < 0.7 * result.iae_initial
-    assert result.method == "nelder_mead"
+def test_nelder_mead_is_gone_and_the_error_names_the_allowed_method():
+    with pytest.raises(ValueError, match=r"method = 'nelder_mead' is invalid: must be one of \['cma'\]"):
+        tune_pid(method="nelder_mead")
 
 
 def test_tune_modulation_returns_a_pwm_period_in_range_used_by_the_policy():
@@ -205,3 +206,128 @@ def test_tune_pid_reports_progress_per_batched_evaluation():
     counts = []
     tune_pid(population=4, iterations=3, progress=counts.append)
     assert counts == [4, 4, 4], counts
+
+
+# --- preview ------------------------------------------------------------------------------
+
+PREVIEW = 12
+TUNED_GAINS = PIDGains(1.277, 0.208, 0.115, 0.852, 0.0044, 0.073)
+
+
+def recorded_observations(steps=300, lanes=2):
+    """(T, N, D) observations of a closed-loop "sine" episode with PREVIEW preview entries,
+    sensor noise on (the PID with a 5-step preview drives it, so the angles move)."""
+    batch = _core.BatchCore(
+        lanes, target="sine", preview_steps=PREVIEW, episode_seconds=steps * 0.01, autoreset_mode="disabled", noise=True
+    )
+    driver = PIDPolicy(TUNED_GAINS, pwm_period=10, preview_steps=5)
+    rows = [batch.reset(seeds=list(range(lanes)))]
+    for _ in range(steps - 1):
+        actions, _ = driver.predict(rows[-1])
+        rows.append(batch.step(actions)[0])
+    return np.stack(rows)
+
+
+def shifted_target(recorded, shift):
+    """The recording with each row's target replaced by the one ``shift`` steps later (the
+    last ``shift`` rows have no later target and are dropped)."""
+    rows = recorded[: len(recorded) - shift].copy()
+    column = observation.INDEX["target"]
+    rows[:, :, column] = recorded[shift:, :, column]
+    return rows
+
+
+@pytest.mark.parametrize("shift", [1, 4, PREVIEW])
+@pytest.mark.parametrize(
+    "make_policy",
+    [
+        lambda shift: PIDPolicy(TUNED_GAINS, pwm_period=7, preview_steps=shift),
+        lambda shift: PIDPolicy(TUNED_GAINS, modulation="sigma_delta", preview_steps=shift),
+        lambda shift: BangBangPolicy(0.02, preview_steps=shift),
+    ],
+    ids=["pid_pwm", "pid_sigma_delta", "bang_bang"],
+)
+def test_a_preview_of_k_steps_is_the_controller_fed_the_target_k_steps_later(make_policy, shift):
+    recorded = recorded_observations()
+    previewing, fed_shifted, fed_unshifted = make_policy(shift), make_policy(0), make_policy(0)
+    shifted = shifted_target(recorded, shift)
+    opened, differs = 0, 0
+    for k in range(len(shifted)):
+        valves, _ = previewing.predict(recorded[k])
+        expected, _ = fed_shifted.predict(shifted[k])
+        np.testing.assert_array_equal(valves, expected, err_msg=f"step {k}")
+        opened += int(valves.sum())
+        differs += int(not np.array_equal(valves, fed_unshifted.predict(recorded[k])[0]))
+    assert opened > 0  # the recording moves the valves, so the comparison has teeth
+    assert differs > 0  # and the shift changes what the controller does
+
+
+def test_the_preview_reads_float64_observations_like_the_envs_float32():
+    recorded = recorded_observations(steps=100)
+    single, double = PIDPolicy(TUNED_GAINS, preview_steps=3), PIDPolicy(TUNED_GAINS, preview_steps=3)
+    for rows in recorded:
+        np.testing.assert_array_equal(single.predict(rows)[0], double.predict(rows.astype(np.float64))[0])
+    np.testing.assert_array_equal(single.duties(), double.duties())
+
+
+@pytest.mark.parametrize("policy_type", [PIDPolicy, BangBangPolicy])
+def test_a_preview_longer_than_the_observation_carries_is_an_error_naming_both(policy_type):
+    rows = np.zeros((2, OBSERVATION_BASE_SIZE + 3), dtype=np.float32)
+    policy_type(preview_steps=3).predict(rows)  # fits exactly
+    with pytest.raises(ParameterError, match=r"preview_steps = 4 is invalid.* 3 of them preview"):
+        policy_type(preview_steps=4).predict(rows)
+    with pytest.raises(ParameterError, match="preview_steps = -1"):
+        policy_type(preview_steps=-1)
+
+
+def test_pid_candidates_run_their_own_gains_period_and_shift_per_lane():
+    recorded = recorded_observations(steps=120, lanes=3)
+    gains = np.array([TUNED_GAINS.as_array(), 2 * TUNED_GAINS.as_array(), 0.5 * TUNED_GAINS.as_array()])
+    periods, shifts = [5, 9, 20], [0, 3, PREVIEW]
+    bank = PIDCandidates(gains, PIDPolicy().settings, pwm_periods=periods, preview_steps=shifts)
+    singles = [
+        PIDPolicy(PIDGains.from_array(gains[i]), pwm_period=periods[i], preview_steps=shifts[i]) for i in range(3)
+    ]
+    for rows in recorded:
+        valves, _ = bank.predict(rows)
+        for lane, single in enumerate(singles):
+            np.testing.assert_array_equal(valves[lane], single.predict(rows[lane])[0])
+
+
+def test_episode_iae_of_a_preview_candidate_is_what_run_policy_measures():
+    policy = PIDPolicy(TUNED_GAINS, pwm_period=20, preview_steps=6)
+    env_kwargs = dict(noise=True, target="steps", episode_seconds=10.0, preview_steps=8)
+    objective = episode_iae(policy.gains.as_array()[None, :], env_kwargs, (0, 1), policy.settings)[0]
+    iae = np.mean([result["iae"] for result in run_policy(policy, env_kwargs, seeds=(0, 1))])
+    assert iae == pytest.approx(objective, rel=1e-12)
+    thesis = episode_iae(policy.gains.as_array()[None, :], env_kwargs, (0, 1), {**policy.settings, "preview_steps": 0})
+    assert thesis[0] != objective  # the shift reached the candidate lanes
+
+
+def test_tune_preview_finds_a_positive_shift_on_the_steps_target():
+    # From the default gains and the thesis's 5-step PWM, no preview: 48 candidates.
+    result = tune_pid(population=8, iterations=6, seed=0, tune_preview=True, max_preview=10)
+    assert result.initial_gains == PIDGains() and result.iae_initial > 0.6
+    assert 0 < result.preview_steps <= 10
+    assert result.pid_settings["preview_steps"] == result.preview_steps
+    # The settings rebuild the tuned controller, and it scores what the tuner saw.
+    policy = PIDPolicy(result.gains, **result.pid_settings)
+    assert policy.settings == result.policy().settings == result.pid_settings
+    measured = run_policy(policy, dict(noise=True, preview_steps=10), seeds=(0,))[0]["iae"]
+    assert measured == pytest.approx(result.iae_tuned, rel=1e-12)
+    assert result.iae_tuned < 0.8 * result.iae_initial
+
+
+def test_a_fixed_preview_is_kept_and_recorded_in_the_settings():
+    result = tune_pid(population=4, iterations=2, preview_steps=3)
+    assert result.preview_steps == result.pid_settings["preview_steps"] == 3
+    assert result.policy().preview_steps == 3
+
+
+def test_tune_preview_arguments_are_checked():
+    with pytest.raises(ValueError, match="max_preview .* needs tune_preview=True"):
+        tune_pid(max_preview=5)
+    with pytest.raises(ValueError, match="preview_steps = 6 is invalid: .* <= max_preview = 5"):
+        tune_pid(tune_preview=True, preview_steps=6, max_preview=5)
+    with pytest.raises(ValueError, match="max_preview = 0 is invalid"):
+        tune_pid(tune_preview=True, max_preview=0)
