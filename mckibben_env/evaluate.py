@@ -2,7 +2,8 @@
 
 ``run_policy`` drives anything with stable-baselines3's
 ``predict(observation, state, episode_start, deterministic)`` (the baselines, a trained model)
-and scores each episode with ``tracking_metrics`` on the true angle. ``summarize`` gives the
+through the rollout loop that gain tuning uses too (``rollout.run_episodes``), and scores each
+episode with ``tracking_metrics`` on the true angle. ``summarize`` gives the
 median and the 10th/90th percentiles of each metric over episodes.
 """
 
@@ -10,8 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mckibben_env import _core, observation
+from mckibben_env import _core
 from mckibben_env.baselines import default_episode_steps
+from mckibben_env.rollout import run_episodes
 
 # Settling band: this fraction of the step size, but never narrower than the floor [rad], so
 # that small steps are not judged against a band finer than the PWM's limit cycle and the
@@ -21,6 +23,16 @@ SETTLING_FLOOR = 0.005  # [rad]
 # A target change counts as a step only if the new level is then held this long [s]
 # (continuous targets such as sines have no steps).
 MIN_STEP_HOLD = 0.1
+
+# Steady state: a target level's end error is the mean |target - theta| over its last
+# LEVEL_END_WINDOW; levels held for less than that have no steady state to judge (a sine's
+# every sample is its own level).
+LEVEL_END_WINDOW = 0.1  # [s]
+# A level end is "off" when its end error exceeds these [rad]: 0.02 rad is about the PWM's limit
+# cycle plus sensor noise, 0.05 rad a visible offset.
+LEVEL_END_TOLERANCES = (0.02, 0.05)
+# Time on target: samples with |target - theta| at most this [rad].
+TRACKING_BAND = 0.02
 
 # Keys of the env kwargs that run_policy sets itself.
 _RESERVED_KWARGS = ("num_envs", "autoreset_mode")
@@ -52,6 +64,27 @@ def _step_response(time, theta, level, previous_level, start_time, settling_floo
     }
 
 
+def _level_ends(error, target, window_samples: int) -> list[dict]:
+    """Mean |error| over the last ``window_samples`` of each maximal run of constant target
+    that lasts at least that long."""
+    boundaries = np.flatnonzero(np.diff(target) != 0) + 1
+    starts = np.concatenate([[0], boundaries])
+    ends = np.concatenate([boundaries, [target.size]])
+    levels = []
+    for start, end in zip(starts, ends, strict=True):
+        if end - start < window_samples:
+            continue
+        levels.append(
+            {
+                "start_index": int(start),
+                "end_index": int(end),
+                "level": float(target[start]),
+                "end_error": float(np.mean(np.abs(error[end - window_samples : end]))),
+            }
+        )
+    return levels
+
+
 def _nan_mean(values) -> float:
     values = np.asarray(values, dtype=np.float64)
     finite = values[np.isfinite(values)]
@@ -70,6 +103,7 @@ def tracking_metrics(
     settling_fraction: float = SETTLING_FRACTION,
     settling_floor: float = SETTLING_FLOOR,
     min_step_hold: float = MIN_STEP_HOLD,
+    level_end_window: float = LEVEL_END_WINDOW,
 ) -> dict:
     """Scores one episode's tracking.
 
@@ -82,6 +116,11 @@ def tracking_metrics(
     settling time [s], from the step's start to the first sample after which the angle stays
     within ``max(settling_fraction * |size|, settling_floor)`` of the level until the level
     ends (NaN if it is outside that band at the level's last sample).
+
+    A level is a maximal run of samples with the same target; one held at least
+    ``level_end_window`` has a steady-state (level-end) error: the mean |target - theta| over
+    its last ``level_end_window``. Levels are judged whether or not they start with a step
+    (the first level counts too).
 
     Parameters
     ----------
@@ -103,6 +142,8 @@ def tracking_metrics(
         different from ``target[0]``, the start counts as a step.
     settling_fraction, settling_floor, min_step_hold : float
         See above (fraction; rad; s).
+    level_end_window : float
+        See above [s]; at least one control step.
 
     Returns
     -------
@@ -112,7 +153,14 @@ def tracking_metrics(
         ``overshoot_percent``, ``rise_time``, ``settling_time``), ``mean_overshoot`` [rad],
         ``mean_overshoot_percent``, ``mean_rise_time`` [s], ``mean_settling_time`` [s] (means
         over steps where the value is defined), ``settled_fraction`` (of steps),
-        ``air_used`` [standard litres], ``switches_per_second`` [1/s].
+        ``air_used`` [standard litres], ``switches_per_second`` [1/s]; tracking quality:
+        ``level_count`` (levels held at least ``level_end_window``), ``level_ends`` (list of
+        per-level dicts: ``start_index``, ``end_index`` (samples), ``level`` [rad],
+        ``end_error`` [rad]), ``mean_level_end_error`` and ``max_level_end_error`` [rad] (NaN
+        without levels), ``level_ends_off_20_mrad`` and ``level_ends_off_50_mrad`` (levels
+        whose end error exceeds 0.02 and 0.05 rad, ``LEVEL_END_TOLERANCES``),
+        ``time_within_20_mrad`` (fraction of samples with |target - theta| <= 0.02 rad,
+        ``TRACKING_BAND``).
     """
     time = np.asarray(time, dtype=np.float64)
     theta = np.asarray(theta, dtype=np.float64)
@@ -146,6 +194,11 @@ def tracking_metrics(
             )
         )
     settling_times = [step["settling_time"] for step in steps]
+    if not level_end_window >= control_dt - 1e-12:
+        raise ValueError(f"level_end_window = {level_end_window} s is invalid: must be >= control_dt = {control_dt} s")
+    levels = _level_ends(error, target, int(round(level_end_window / control_dt)))
+    end_errors = np.array([level["end_error"] for level in levels])
+    tight, loose = LEVEL_END_TOLERANCES
     return {
         "duration": duration,
         "iae": float(np.sum(np.abs(error)) * control_dt),
@@ -160,6 +213,13 @@ def tracking_metrics(
         "settled_fraction": float(np.mean(np.isfinite(settling_times))) if steps else np.nan,
         "air_used": float(np.asarray(air_used, dtype=np.float64).reshape(-1)[-1]),
         "switches_per_second": float(np.sum(valve_switches)) / duration,
+        "level_count": len(levels),
+        "level_ends": levels,
+        "mean_level_end_error": float(end_errors.mean()) if levels else np.nan,
+        "max_level_end_error": float(end_errors.max()) if levels else np.nan,
+        "level_ends_off_20_mrad": int(np.sum(end_errors > tight)),
+        "level_ends_off_50_mrad": int(np.sum(end_errors > loose)),
+        "time_within_20_mrad": float(np.mean(np.abs(error) <= TRACKING_BAND)),
     }
 
 
@@ -181,58 +241,6 @@ def _episode_settings(env_kwargs: dict | None, rigs, episode_seconds) -> tuple[d
     rig_list = list(rigs) if rigs is not None else [kwargs.get("rig")]
     kwargs.pop("rig", None)
     return kwargs, rig_list
-
-
-def _run_batch(policy, batch, seeds, record: bool):
-    """One episode per lane; returns per-lane (N, T) traces and each lane's valid length."""
-    lanes, steps = batch.num_envs, batch.episode_steps
-    observations = batch.reset(seeds=list(seeds))
-    initial_theta = batch.last_info()["theta"].copy()
-    names = ["theta", "target", "air_used", "valve_switches"]
-    if record:
-        names += ["omega", "p1", "p2"]
-    traces = {name: np.zeros((lanes, steps)) for name in names}
-    if record:
-        traces["measured_angle"] = np.zeros((lanes, steps))
-        traces["measured_p1"] = np.zeros((lanes, steps))
-        traces["measured_p2"] = np.zeros((lanes, steps))
-        traces["valves"] = np.zeros((lanes, steps, 4), dtype=np.uint8)
-    duties = getattr(policy, "duties", None)
-    record_duties = record and callable(duties)
-    if record_duties:
-        traces["duties"] = np.zeros((lanes, steps, 4))
-
-    lengths = np.full(lanes, steps)
-    reasons = ["time_limit"] * lanes
-    ended = np.zeros(lanes, dtype=bool)
-    episode_start = np.ones(lanes, dtype=bool)
-    state = None
-    for k in range(steps):
-        actions, state = policy.predict(observations, state=state, episode_start=episode_start, deterministic=True)
-        if record_duties:
-            traces["duties"][:, k] = duties()
-        observations, _, terminated, _ = batch.step(np.asarray(actions))
-        info = batch.last_info()
-        for name in names:
-            traces[name][:, k] = info[name]
-        if record:
-            traces["measured_angle"][:, k] = observation.quantity(observations, "measured_angle")
-            traces["measured_p1"][:, k] = observation.quantity(observations, "measured_pressure1")
-            traces["measured_p2"][:, k] = observation.quantity(observations, "measured_pressure2")
-            # The observation's previous-valve entries are the valves just applied, whatever
-            # the action encoding.
-            traces["valves"][:, k] = observation.valves(observations)
-        episode_start = np.zeros(lanes, dtype=bool)
-        failed = terminated & ~ended
-        if failed.any():
-            # Autoreset is disabled: restart failed lanes so the batch can keep stepping,
-            # and keep only their data up to the failure.
-            for lane in np.flatnonzero(failed):
-                lengths[lane], reasons[lane] = k + 1, "numerical_error"
-            ended |= failed
-            observations = batch.reset(seeds=[None] * lanes, mask=np.ascontiguousarray(terminated))
-            episode_start = terminated.copy()
-    return traces, lengths, reasons, initial_theta
 
 
 def run_policy(
@@ -284,11 +292,12 @@ def run_policy(
     results = []
     for rig_index, rig in enumerate(rig_list):
         batch = _core.BatchCore(len(seeds), rig=rig, autoreset_mode="disabled", **kwargs)
-        traces, lengths, reasons, initial_theta = _run_batch(policy, batch, seeds, record)
+        episodes = run_episodes(policy, batch, seeds, trace="recorded" if record else "scored")
+        reasons, initial_theta = episodes.termination_reasons, episodes.initial_theta
         for lane, seed in enumerate(seeds):
-            length = lengths[lane]
+            length = episodes.lengths[lane]
             time = control_dt * np.arange(1, length + 1)
-            lane_trace = {name: values[lane, :length] for name, values in traces.items()}
+            lane_trace = {name: values[lane, :length] for name, values in episodes.traces.items()}
             metrics = tracking_metrics(
                 time,
                 lane_trace["theta"],
@@ -306,7 +315,7 @@ def run_policy(
 
 
 def summarize(results: list[dict]) -> dict:
-    """Median and 10th/90th percentiles of every scalar metric over episodes.
+    """Median, 10th/90th percentiles and maximum of every scalar metric over episodes.
 
     Non-finite values (e.g. a settling time that never came) are left out of each metric's
     statistics; ``count`` says how many values remained.
@@ -319,7 +328,8 @@ def summarize(results: list[dict]) -> dict:
     Returns
     -------
     dict
-        ``{metric: {"median", "p10", "p90", "count"}}`` for each numeric, non-identifier entry.
+        ``{metric: {"median", "p10", "p90", "max", "count"}}`` for each numeric, non-identifier
+        entry (the maximum answers "in any episode", e.g. a level end off by more than 0.05 rad).
     """
     summary = {}
     if not results:
@@ -336,7 +346,14 @@ def summarize(results: list[dict]) -> dict:
         finite = values[np.isfinite(values)]
         if finite.size:
             p10, median, p90 = np.percentile(finite, [10, 50, 90])
+            maximum = finite.max()
         else:
-            p10 = median = p90 = np.nan
-        summary[name] = {"median": float(median), "p10": float(p10), "p90": float(p90), "count": int(finite.size)}
+            p10 = median = p90 = maximum = np.nan
+        summary[name] = {
+            "median": float(median),
+            "p10": float(p10),
+            "p90": float(p90),
+            "max": float(maximum),
+            "count": int(finite.size),
+        }
     return summary

@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from mckibben_env import STEP_LEVELS, Rig
-from mckibben_env.baselines import BangBangPolicy, PIDPolicy, episode_iae
+from mckibben_env import STEP_LEVELS, Rig, _core
+from mckibben_env.baselines import BangBangPolicy, PIDGains, PIDPolicy, episode_iae
 from mckibben_env.evaluate import SETTLING_FLOOR, run_policy, summarize, tracking_metrics
+from mckibben_env.rollout import run_episodes
 
 DT = 0.01
 
@@ -110,6 +111,60 @@ def test_air_is_the_final_cumulative_value_and_switches_are_a_rate():
     assert result["switches_per_second"] == pytest.approx(20.0)
 
 
+def test_level_end_errors_counts_and_time_on_target_of_a_hand_built_trace():
+    # Four levels: 0 rad for 0.2 s, 0.3 rad for 0.3 s, 0.5 rad for 0.05 s (shorter than the
+    # 0.1 s window: not judged) and -0.2 rad for 0.15 s.
+    target = np.concatenate([np.zeros(20), np.full(30, 0.3), np.full(5, 0.5), np.full(15, -0.2)])
+    theta = np.concatenate(
+        [
+            np.full(20, 0.01),  # level 0: off by 0.01 throughout
+            np.full(20, 0.0),  # level 1: off by 0.3, then its last 10 samples
+            np.full(5, 0.27),  # off by 0.03 ...
+            np.full(5, 0.29),  # ... and 0.01: end error 0.02 exactly, not more than 0.02
+            np.full(5, 0.5),  # level 2: on target
+            np.full(5, 0.0),  # level 3: off by 0.2, then its last 10 samples
+            np.full(10, -0.14),  # off by 0.06
+        ]
+    )
+    result = metrics(theta, target)
+    assert result["level_count"] == 3
+    ends = [level["end_error"] for level in result["level_ends"]]
+    assert ends == pytest.approx([0.01, 0.02, 0.06])
+    assert [level["level"] for level in result["level_ends"]] == [0.0, 0.3, -0.2]
+    assert [(level["start_index"], level["end_index"]) for level in result["level_ends"]] == [
+        (0, 20),
+        (20, 50),
+        (55, 70),
+    ]
+    assert result["mean_level_end_error"] == pytest.approx(0.03)
+    assert result["max_level_end_error"] == pytest.approx(0.06)
+    assert result["level_ends_off_20_mrad"] == 1  # 0.02 is not more than 0.02; 0.06 is
+    assert result["level_ends_off_50_mrad"] == 1
+    # Within 0.02 rad: 20 (level 0) + 5 (0.01 off) + 5 (level 2) of 70 samples; 0.03 and more are out.
+    assert result["time_within_20_mrad"] == pytest.approx(30 / 70)
+
+
+def test_a_continuous_target_has_no_levels_to_judge():
+    target = 0.2 * np.sin(2 * np.pi * 0.5 * times(300))
+    result = metrics(target + 0.01, target)
+    assert result["level_count"] == 0
+    assert np.isnan(result["mean_level_end_error"]) and np.isnan(result["max_level_end_error"])
+    assert result["level_ends_off_20_mrad"] == result["level_ends_off_50_mrad"] == 0
+    assert result["time_within_20_mrad"] == 1.0
+
+
+def test_the_level_end_window_must_hold_a_control_step():
+    with pytest.raises(ValueError, match="level_end_window = 0.001 s is invalid"):
+        metrics(np.zeros(10), np.zeros(10), level_end_window=0.001)
+
+
+def test_the_steps_schedule_judges_every_level_end():
+    result = run_policy(PIDPolicy(), dict(noise=False))[0]
+    assert result["level_count"] == len(STEP_LEVELS)
+    assert 0 <= result["level_ends_off_50_mrad"] <= result["level_ends_off_20_mrad"] <= len(STEP_LEVELS)
+    assert 0 < result["time_within_20_mrad"] < 1
+
+
 # --- run_policy ---------------------------------------------------------------------------
 
 
@@ -168,6 +223,56 @@ def test_summarize_gives_median_and_10_90_percentiles_ignoring_nan():
         {"seed": i, "iae": float(i + 1), "mean_settling_time": np.nan if i < 2 else 1.0, "steps": []} for i in range(11)
     ]
     summary = summarize(results)
-    assert summary["iae"] == {"median": 6.0, "p10": 2.0, "p90": 10.0, "count": 11}
+    assert summary["iae"] == {"median": 6.0, "p10": 2.0, "p90": 10.0, "max": 11.0, "count": 11}
     assert summary["mean_settling_time"]["count"] == 9
     assert "seed" not in summary and "steps" not in summary
+
+
+# --- the shared rollout loop --------------------------------------------------------------
+
+
+def test_classical_controllers_score_the_same_in_an_env_with_preview_entries():
+    # The preview entries are extra observations, not extra dynamics: evaluating the thesis
+    # controllers in the learner's env (preview_steps=10) leaves every episode unchanged.
+    for policy in (PIDPolicy(PIDGains(1.277, 0.208, 0.115, 0.852, 0.0044, 0.073), pwm_period=20), BangBangPolicy()):
+        plain = run_policy(policy, dict(noise=True), seeds=(0, 1), record=True)
+        with_preview = run_policy(policy, dict(noise=True, preview_steps=10), seeds=(0, 1), record=True)
+        for a, b in zip(plain, with_preview, strict=True):
+            assert a["iae"] == b["iae"] and a["air_used"] == b["air_used"]
+            np.testing.assert_array_equal(a["trace"]["valves"], b["trace"]["valves"])
+
+
+def test_run_episodes_stops_counting_a_lane_at_its_numerical_error():
+    class Exploding:
+        """Every valve open; lane 1 is poisoned before its 6th step."""
+
+        def __init__(self, batch):
+            self.batch, self.calls, self.starts = batch, 0, []
+
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):
+            self.starts.append(np.asarray(episode_start).copy())
+            self.calls += 1
+            if self.calls == 6:
+                self.batch.force_nonfinite(1)
+            return np.ones((len(observation), 4), dtype=np.uint8), state
+
+    batch = _core.BatchCore(3, target="steps", episode_steps=20, autoreset_mode="disabled", noise=False)
+    policy = Exploding(batch)
+    episodes = run_episodes(policy, batch, seeds=[0, 1, 2], trace="scored")
+    np.testing.assert_array_equal(episodes.lengths, [20, 6, 20])
+    np.testing.assert_array_equal(episodes.failed, [False, True, False])
+    assert episodes.termination_reasons == ["time_limit", "numerical_error", "time_limit"]
+    # The error sums of the healthy lanes are their traces' sums; the failed lane's stops at
+    # its failure (its restarted episode does not count).
+    traces = episodes.traces
+    error = np.abs(traces["target"] - traces["theta"])
+    assert episodes.absolute_error_sum[0] == pytest.approx(error[0].sum(), rel=1e-12)
+    assert episodes.absolute_error_sum[2] == pytest.approx(error[2].sum(), rel=1e-12)
+    assert policy.starts[0].all() and policy.starts[6].tolist() == [False, True, False]
+    assert not policy.starts[7].any()
+
+
+def test_run_episodes_rejects_an_unknown_trace_level():
+    batch = _core.BatchCore(1, autoreset_mode="disabled")
+    with pytest.raises(ValueError, match="trace = 'all' is invalid"):
+        run_episodes(BangBangPolicy(), batch, [0], trace="all")
