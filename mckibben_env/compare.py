@@ -6,8 +6,15 @@ Every controller runs the fixed ``"steps"`` schedule (10 s) through ``evaluate.r
 - on held-out rig i, one episode with reset seed ``rigsets.EVALUATION_SEED_OFFSET + i`` under
   ``Randomization()``, which draws exactly ``rigsets.held_out_rigs(...)[i]`` (rig and noise).
 
-``compare_policies`` returns an ``Evaluation`` per controller; ``summary_rows`` reduces them to
-medians and 10/90 percentiles; ``markdown_table``, ``write_rows_csv`` and the ``plot_*``
+A learned policy is compared with three PIDs, each run in the learner's env (same sensors,
+valves, timing and preview entries): the thesis's PID (``"pid"``: setpoint = the next step's
+target, gains optimised on the nominal rig), the PID with the learner's preview
+(``"pid_preview"``: setpoint shift and gains optimised, the shift at most the learner's
+``preview_steps``; ``tune_preview_pid``), and that PID re-tuned on every held-out rig
+(``"pid_retuned"``, ``evaluate_retuned_pid``). ``classical_contenders`` lines them up.
+
+``evaluate_policy`` returns an ``Evaluation`` per controller; ``summary_rows`` reduces them to
+medians, 10/90 percentiles and maxima; ``markdown_table``, ``write_rows_csv`` and the ``plot_*``
 functions present them. PID gain files (``save_pid``/``load_pid``) live here too, since a
 comparison is where a tuned PID is used.
 """
@@ -23,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from mckibben_env import _core
-from mckibben_env.baselines import GAIN_NAMES, PIDGains, PIDPolicy, tune_pid
+from mckibben_env.baselines import GAIN_NAMES, BangBangPolicy, PIDGains, PIDPolicy, tune_pid
 from mckibben_env.env import make_config
 from mckibben_env.evaluate import run_policy, summarize
 from mckibben_env.rigsets import held_out_rigs, held_out_seeds
@@ -37,12 +44,17 @@ METRICS = (
     ("mean_settling_time", "settling [s]", 3),
     ("air_used", "air [std L]", 3),
     ("switches_per_second", "switches [1/s]", 1),
+    ("mean_level_end_error", "level-end error [rad]", 4),
+    ("level_ends_off_20_mrad", "level ends > 0.02 rad", 1),
+    ("level_ends_off_50_mrad", "level ends > 0.05 rad", 1),
+    ("time_within_20_mrad", "time within 0.02 rad", 3),
 )
 CONDITIONS = ("nominal", "held_out")
 CONDITION_TITLES = {"nominal": "nominal rig", "held_out": "held-out rigs"}
 POLICY_TITLES = {
     "ppo": "PPO",
-    "pid": "PID (optimised)",
+    "pid": "PID (optimised), no preview (thesis)",
+    "pid_preview": "PID with preview (optimised)",
     "pid_retuned": "PID re-tuned per rig",
     "bang_bang": "bang-bang",
 }
@@ -63,13 +75,70 @@ def evaluation_env_kwargs(env_settings: dict | None = None) -> dict:
     return {name: config[name] for name in config if name not in _EPISODE_SETTINGS}
 
 
+def learner_preview_steps(env_settings: dict | None) -> int:
+    """The target preview a learned policy observes [control steps]: its env settings'
+    ``preview_steps`` (0 when absent)."""
+    return int((env_settings or {}).get("preview_steps", 0))
+
+
+def preview_tuning(preview_steps: int) -> dict:
+    """``tune_pid`` keyword arguments for the PID with a learner's preview of ``preview_steps``:
+    the setpoint shift is searched in [0, preview_steps] (it sees no further ahead than the
+    learner), starting from the whole preview."""
+    if preview_steps < 1:
+        raise ValueError(f"preview_steps = {preview_steps} is invalid: a PID with preview needs >= 1")
+    return {"preview_steps": preview_steps, "tune_preview": True, "max_preview": preview_steps}
+
+
+def tune_preview_pid(preview_steps: int, **tuning):
+    """``tune_pid(**tuning)`` for the PID with a learner's preview (``preview_tuning``); give
+    it the same budget as the thesis PID's tuning."""
+    return tune_pid(**tuning, **preview_tuning(preview_steps))
+
+
+def classical_contenders(
+    env_settings: dict | None = None,
+    thesis_pid: PIDPolicy | None = None,
+    preview_pid: PIDPolicy | None = None,
+    bang_bang: bool = True,
+) -> list[tuple]:
+    """(name, policy, ``BatchCore`` kwargs) of the classical controllers to compare with a
+    learner trained with ``env_settings``.
+
+    Every one runs in the learner's evaluation env (``evaluation_env_kwargs``: same sensors,
+    valves, timing and preview entries); a controller with a smaller setpoint shift ignores
+    the preview entries it does not use, which leave the episodes unchanged. ``preview_pid``
+    may look at most as far ahead as the learner.
+    """
+    env_kwargs = evaluation_env_kwargs(env_settings)
+    available = learner_preview_steps(env_settings)
+    contenders = []
+    if thesis_pid is not None:
+        if thesis_pid.preview_steps != 0:
+            raise ValueError(
+                f"thesis_pid.preview_steps = {thesis_pid.preview_steps} is invalid: the thesis PID has no preview (0)"
+            )
+        contenders.append(("pid", thesis_pid, env_kwargs))
+    if preview_pid is not None:
+        if preview_pid.preview_steps > available:
+            raise ValueError(
+                f"preview_pid.preview_steps = {preview_pid.preview_steps} is invalid: must be <= the learner's "
+                f"preview_steps = {available}, so that the PID sees no further ahead"
+            )
+        contenders.append(("pid_preview", preview_pid, env_kwargs))
+    if bang_bang:
+        contenders.append(("bang_bang", BangBangPolicy(), env_kwargs))
+    return contenders
+
+
 # ---------------------------------------------------------------------------------------
 # PID gain files.
 
 
 def save_pid(path, tuning, tuning_settings: dict | None = None) -> None:
-    """Writes a ``tune_pid`` result: gains, the other PID settings, its IAE numbers and how it
-    was tuned (``tuning_settings``), as one JSON object that ``load_pid`` reads."""
+    """Writes a ``tune_pid`` result: gains, the other PID settings (``preview_steps``, the
+    setpoint shift, among them), its IAE numbers and how it was tuned (``tuning_settings``),
+    as one JSON object that ``load_pid`` reads."""
     document = {
         "gains": {name: float(value) for name, value in zip(GAIN_NAMES, tuning.gains.as_array(), strict=False)},
         "settings": tuning.pid_settings,
@@ -87,7 +156,8 @@ def save_pid(path, tuning, tuning_settings: dict | None = None) -> None:
 
 def load_pid(path) -> PIDPolicy:
     """A ``PIDPolicy`` from a ``save_pid`` file, or from a bare ``PIDGains.to_json`` file
-    (default PID settings)."""
+    (default PID settings). A file without ``settings.preview_steps`` (written before the
+    preview existed) is the thesis's PID: shift 0."""
     document = json.loads(Path(path).read_text())
     if "gains" not in document:
         return PIDPolicy(PIDGains.from_json(path))
@@ -159,7 +229,8 @@ def evaluate_retuned_pid(
     """The PID re-tuned on each held-out rig: an upper bound for classical control.
 
     On held-out rig i the PID's gains are tuned again (CMA-ES, ``RETUNE_POPULATION`` x
-    ``RETUNE_ITERATIONS``, warm-started from ``reference``'s gains, its other settings kept) on
+    ``RETUNE_ITERATIONS``, warm-started from ``reference``'s gains, its other settings kept,
+    its setpoint shift among them: give the PID with preview to re-tune that one) on
     that rig's own "steps" episode with the rig's sensor noise and evaluation seed, then
     evaluated on that episode: its best case, as the nominal PID's tuning is on the nominal
     rig. The rig is fixed rather than drawn, so its noise realisation differs from the other
@@ -289,6 +360,42 @@ def headline_text(ratios: dict) -> str:
         met = "met" if iae <= 0.7 and air <= 1.0 else "not met"
         lines.append(
             f"- {CONDITION_TITLES[condition]}: PPO/PID IAE = {iae:.2f} (goal <= 0.70), air = {air:.2f} (goal <= 1.00): {met}"
+        )
+    return "\n".join(lines) + ("\n" if lines else "")
+
+
+# The fair benchmark's goals (issue 12): the learner against the PID that sees the same preview.
+# (reference row, condition, largest IAE ratio, largest air ratio).
+FAIR_GOALS = (
+    ("pid_preview", "nominal", 0.70, 1.0),
+    ("pid_retuned", "held_out", 0.90, 1.0),
+)
+
+
+def fair_headline(rows: list[dict], learner: str = "ppo") -> dict:
+    """Ratios learner / reference of the median IAE and air for each of ``FAIR_GOALS``, keyed
+    ``{reference}_{condition}_{metric}_ratio``; goals whose rows are missing are left out."""
+    ratios = {}
+    for reference, condition, _, _ in FAIR_GOALS:
+        for key, value in headline(rows, learner=learner, reference=reference).items():
+            if key.startswith(condition):
+                ratios[f"{reference}_{key}"] = value
+    return ratios
+
+
+def fair_headline_text(ratios: dict) -> str:
+    """One line per goal of ``FAIR_GOALS`` present in ``ratios`` (``fair_headline``): the
+    ratios and whether the goal holds."""
+    lines = []
+    for reference, condition, iae_goal, air_goal in FAIR_GOALS:
+        iae = ratios.get(f"{reference}_{condition}_iae_ratio")
+        air = ratios.get(f"{reference}_{condition}_air_used_ratio")
+        if iae is None or air is None:
+            continue
+        met = "met" if iae <= iae_goal and air <= air_goal else "not met"
+        lines.append(
+            f"- {CONDITION_TITLES[condition]} vs {POLICY_TITLES[reference]}: PPO/PID IAE = {iae:.2f} "
+            f"(goal <= {iae_goal:.2f}), air = {air:.2f} (goal <= {air_goal:.2f}): {met}"
         )
     return "\n".join(lines) + ("\n" if lines else "")
 
