@@ -1,5 +1,8 @@
 """The thesis's baselines: policies' SB3 contract, modulation laws, gain tuning."""
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -195,6 +198,17 @@ def test_tune_modulation_returns_a_pwm_period_in_range_used_by_the_policy():
     assert result.policy().settings["pwm_period"] == result.pwm_period
     measured = run_policy(result.policy(), dict(noise=True), seeds=(0,))[0]["iae"]
     assert measured == pytest.approx(result.iae_tuned, rel=1e-12)
+
+
+def test_the_tuning_objective_still_scores_the_committed_pid_as_when_it_was_tuned():
+    # The committed headline PID was tuned with the old, hand-written loop; the shared rollout
+    # loop must give its objective to the last bit.
+    document = json.loads((Path(__file__).resolve().parents[1] / "docs/results/headline/pid.json").read_text())
+    policy = PIDPolicy(PIDGains(**document["gains"]), **document["settings"])
+    tuning = document["tuning"]
+    env_kwargs = dict(rig=Rig(), valve_model=tuning["valve_model"], noise=True, target="steps", episode_steps=1000)
+    objective = episode_iae(policy.gains.as_array()[None, :], env_kwargs, tuning["seeds"], policy.settings)[0]
+    assert objective == document["metrics"]["iae_tuned"]
 
 
 def test_tune_pid_rejects_unknown_method():
