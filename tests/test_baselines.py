@@ -206,7 +206,7 @@ def test_the_tuning_objective_still_scores_the_committed_pid_as_when_it_was_tune
     document = json.loads((Path(__file__).resolve().parents[1] / "docs/results/headline/pid.json").read_text())
     policy = PIDPolicy(PIDGains(**document["gains"]), **document["settings"])
     tuning = document["tuning"]
-    env_kwargs = dict(rig=Rig(), valve_model=tuning["valve_model"], noise=True, target="steps", episode_steps=1000)
+    env_kwargs = dict(rig=Rig(), valve_model=tuning["valve_model"], noise=True, target="steps", episode_seconds=10.0)
     objective = episode_iae(policy.gains.as_array()[None, :], env_kwargs, tuning["seeds"], policy.settings)[0]
     assert objective == document["metrics"]["iae_tuned"]
 

@@ -256,7 +256,7 @@ def test_run_episodes_stops_counting_a_lane_at_its_numerical_error():
                 self.batch.force_nonfinite(1)
             return np.ones((len(observation), 4), dtype=np.uint8), state
 
-    batch = _core.BatchCore(3, target="steps", episode_steps=20, autoreset_mode="disabled", noise=False)
+    batch = _core.BatchCore(3, target="steps", episode_seconds=0.2, autoreset_mode="disabled", noise=False)
     policy = Exploding(batch)
     episodes = run_episodes(policy, batch, seeds=[0, 1, 2], trace="scored")
     np.testing.assert_array_equal(episodes.lengths, [20, 6, 20])
