@@ -16,6 +16,7 @@ inside the subcommands, so ``--help`` is instant.
 =========================  ==============================================================
 ``ppo/``                   the training run folder (see ``mckibben_env.train``)
 ``pid.json``               the tuned PID: gains, PWM settings, tuning IAE and settings
+``pid_preview.json``       the PID with PPO's preview (setpoint shift in its settings)
 ``rigs.json``              the held-out rigs (seeds 10_000_000 + i, ``Rig.to_dict()``)
 ``comparison.md``          the tables (median; held-out rigs also [p10, p90]) and the goal
 ``comparison.csv``         the same, long form: condition, policy, metric, median, p10, p90
@@ -256,10 +257,11 @@ def _add_tuning_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _tune_and_save(arguments, path: Path, valve_model: str = "ramp"):
-    """Tunes the PID on the nominal rig's "steps" target (its best case) and saves it."""
+def _tune_and_save(arguments, path: Path, valve_model: str = "ramp", preview_steps: int = 0):
+    """Tunes the PID on the nominal rig's "steps" target (its best case) and saves it; with
+    ``preview_steps`` > 0, the PID with that preview (shift searched in [0, preview_steps])."""
     from mckibben_env.baselines import tune_pid
-    from mckibben_env.compare import save_pid
+    from mckibben_env.compare import preview_tuning, save_pid
 
     settings = {
         "valve_model": valve_model,
@@ -271,10 +273,13 @@ def _tune_and_save(arguments, path: Path, valve_model: str = "ramp"):
         "tune_modulation": arguments.tune_modulation,
         "seed": 0,
     }
+    if preview_steps > 0:
+        settings.update(preview_tuning(preview_steps))
     from tqdm import tqdm
 
+    which = f"the PID with a {preview_steps}-step preview" if preview_steps > 0 else "the PID"
     print(
-        f"tuning the PID (CMA-ES, {arguments.population} x {arguments.iterations} candidates, {len(arguments.tune_seeds)} seeds each) ...",
+        f"tuning {which} (CMA-ES, {arguments.population} x {arguments.iterations} candidates, {len(arguments.tune_seeds)} seeds each) ...",
         flush=True,
     )
     quiet = getattr(arguments, "no_progress", False)
@@ -309,6 +314,10 @@ def _write_comparison(out: Path, evaluations, rig_count: int, extra: dict | None
     if "held_out_iae_ratio" in retuned:
         markdown += f"- held-out rigs vs the PID re-tuned per rig: PPO/PID IAE = {retuned['held_out_iae_ratio']:.2f}, air = {retuned['held_out_air_used_ratio']:.2f}\n"
         ratios = {**ratios, **{f"retuned_{key}": value for key, value in retuned.items() if key.startswith("held_out")}}
+    fair = compare.fair_headline(rows)
+    if fair:
+        markdown += compare.fair_headline_text(fair)
+        ratios = {**ratios, **fair}
     (out / "comparison.md").write_text(markdown)
     compare.write_rows_csv(out / "comparison.csv", rows)
     compare.write_rows_csv(out / "episodes.csv", compare.episode_rows(evaluations))
@@ -323,11 +332,10 @@ def _write_comparison(out: Path, evaluations, rig_count: int, extra: dict | None
     return markdown
 
 
-def _contenders(policy_dir, pid_path, bang_bang: bool, valve_model: str | None):
-    """(name, policy, BatchCore kwargs) for each controller asked for; the PPO's sensors, valves
-    and timing set everyone's env."""
+def _contenders(policy_dir, pid_path, bang_bang: bool, valve_model: str | None, preview_pid_path=None):
+    """(name, policy, BatchCore kwargs) for each controller asked for; the PPO's sensors, valves,
+    timing and preview entries set everyone's env (the PID with preview sees as far as PPO)."""
     from mckibben_env import compare
-    from mckibben_env.baselines import BangBangPolicy
 
     contenders = []
     base_settings = {}
@@ -341,12 +349,14 @@ def _contenders(policy_dir, pid_path, bang_bang: bool, valve_model: str | None):
         contenders.append(("ppo", policy, compare.evaluation_env_kwargs(base_settings)))
     elif valve_model is not None:
         base_settings = {"valve_model": valve_model}
-    # The classical controllers read only angle and target: no preview.
-    classical_kwargs = compare.evaluation_env_kwargs({**base_settings, "preview_steps": 0})
-    if pid_path is not None:
-        contenders.append(("pid", compare.load_pid(pid_path), classical_kwargs))
-    if bang_bang:
-        contenders.append(("bang_bang", BangBangPolicy(), classical_kwargs))
+    thesis_pid = compare.load_pid(pid_path) if pid_path is not None else None
+    preview_pid = compare.load_pid(preview_pid_path) if preview_pid_path is not None else None
+    if thesis_pid is not None and thesis_pid.preview_steps > 0:
+        # A gains file with a preview given as --pid (evaluate alone): it is the preview PID.
+        thesis_pid, preview_pid = None, thesis_pid
+    if policy_dir is None and preview_pid is not None:
+        base_settings = {**base_settings, "preview_steps": preview_pid.preview_steps}
+    contenders += compare.classical_contenders(base_settings, thesis_pid, preview_pid, bang_bang)
     return contenders
 
 
@@ -363,7 +373,9 @@ def _evaluate_contenders(contenders, arguments):
                 name, policy, env_kwargs, nominal_seeds=held_out_seeds(arguments.episodes), rig_count=arguments.rigs
             )
         )
-        if name == "pid" and getattr(arguments, "retune_pid", False) and arguments.rigs > 0:
+        # Re-tune the PID with preview where there is one (the fair upper bound), else the thesis PID.
+        retuned = "pid_preview" if any(other == "pid_preview" for other, _, _ in contenders) else "pid"
+        if name == retuned and getattr(arguments, "retune_pid", False) and arguments.rigs > 0:
             progress = lambda pairs: tqdm(pairs, desc="re-tuning the PID per rig", unit="rig")  # noqa: E731
             evaluations.append(
                 compare.evaluate_retuned_pid(evaluations[-1], policy, env_kwargs, arguments.rigs, progress)
@@ -410,11 +422,19 @@ def command_evaluate(arguments) -> int:
 def command_compare(arguments) -> int:
     out = Path(arguments.out)
     out.mkdir(parents=True, exist_ok=True)
+    from mckibben_env.compare import learner_preview_steps
+    from mckibben_env.train import load_policy
+
     pid_path = arguments.pid
     if pid_path is None:
         pid_path = out / "pid.json"
         _tune_and_save(arguments, pid_path, arguments.valve_model or "ramp")
-    contenders = _contenders(arguments.policy, pid_path, True, arguments.valve_model)
+    preview_steps = learner_preview_steps(load_policy(arguments.policy).env_settings)
+    preview_pid_path = arguments.pid_preview
+    if preview_pid_path is None and preview_steps > 0:
+        preview_pid_path = out / "pid_preview.json"
+        _tune_and_save(arguments, preview_pid_path, arguments.valve_model or "ramp", preview_steps)
+    contenders = _contenders(arguments.policy, pid_path, True, arguments.valve_model, preview_pid_path)
     evaluations = _evaluate_contenders(contenders, arguments)
     print(_write_comparison(out, evaluations, arguments.rigs))
     print(f"written to {out}")
@@ -487,8 +507,13 @@ def command_main(arguments) -> int:
     _print_training(training)
     print("[2/3] tuning the PID on the nominal rig's 'steps' target", flush=True)
     _tune_and_save(arguments, out / "pid.json", settings.env["valve_model"])
+    preview_steps = settings.env["preview_steps"]
+    preview_pid_path = None
+    if preview_steps > 0:
+        preview_pid_path = out / "pid_preview.json"
+        _tune_and_save(arguments, preview_pid_path, settings.env["valve_model"], preview_steps)
     print(f"[3/3] comparing on the nominal rig and {arguments.rigs} held-out rigs", flush=True)
-    contenders = _contenders(out / "ppo", out / "pid.json", True, None)
+    contenders = _contenders(out / "ppo", out / "pid.json", True, None, preview_pid_path)
     evaluations = _evaluate_contenders(contenders, arguments)
     extra = {
         "training": {
@@ -585,6 +610,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     compare.add_argument("--policy", metavar="RUN_DIR", required=True, help="a training run folder")
     compare.add_argument("--pid", metavar="GAINS_JSON", help="a tune-pid gains file (default: tune one now)")
+    compare.add_argument(
+        "--pid-preview",
+        metavar="GAINS_JSON",
+        help="gains file of the PID with the policy's preview (default: tune one now, shift searched up to the policy's preview_steps)",
+    )
     compare.add_argument("--out", default="results/compare", help="results folder (default %(default)s)")
     _add_evaluation_arguments(compare)
     compare.add_argument(

@@ -111,10 +111,12 @@ def test_compare_holds_all_three_controllers_and_every_metric(run_dir, pid_file,
     expected = {
         (condition, policy, metric)
         for condition in ("nominal", "held_out")
-        for policy in ("ppo", "pid", "bang_bang")
+        # The policy has a preview, so the PID with that preview is tuned and compared too.
+        for policy in ("ppo", "pid", "pid_preview", "bang_bang")
         for metric, _, _ in METRICS
     }
     assert {(row["condition"], row["policy"], row["metric"]) for row in rows} == expected
+    assert json.loads((tmp_path / "pid_preview.json").read_text())["settings"]["preview_steps"] <= 10
     iae = {(row["condition"], row["policy"]): float(row["median"]) for row in rows if row["metric"] == "iae"}
     assert all(value > 0 for value in iae.values())
     markdown = (tmp_path / "comparison.md").read_text()
@@ -143,7 +145,8 @@ def test_main_job_runs_the_whole_pipeline_into_one_folder(tmp_path, capsys):
     assert summary["training"]["timesteps"] == 2048
     assert set(summary["headline"]) == {
         f"{condition}_{metric}_ratio" for condition in ("nominal", "held_out") for metric in ("iae", "air_used")
-    }
+    } | {"pid_preview_nominal_iae_ratio", "pid_preview_nominal_air_used_ratio"}
+    assert (out / "pid_preview.json").is_file()
     assert "| PPO |" in capsys.readouterr().out
 
 
