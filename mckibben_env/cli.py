@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -301,13 +302,22 @@ def _print_training(summary) -> None:
     )
 
 
-def _write_comparison(out: Path, evaluations, rig_count: int, extra: dict | None = None) -> str:
-    """Writes tables, plots and rigs of ``evaluations`` under ``out``; returns the markdown."""
+def _write_comparison(
+    out: Path, evaluations, rig_count: int, extra: dict | None = None, seed_policies: list[str] | None = None
+) -> str:
+    """Writes tables, plots and rigs of ``evaluations`` under ``out``; returns the markdown.
+    With ``seed_policies`` (the learner's evaluations, one per training seed), the learner's
+    rows are the medians over those seeds (``compare.aggregate_seeds``) and the per-seed rows
+    stay in the CSV and tables."""
     from mckibben_env import compare, rigsets
 
     rows = compare.summary_rows(evaluations)
+    if seed_policies:
+        rows += compare.aggregate_seeds(rows, seed_policies)
     ratios = compare.headline(rows)
     markdown = compare.markdown_table(rows)
+    if seed_policies:
+        markdown += "\n" + compare.seed_table(rows)
     if ratios:
         markdown += "\n" + compare.headline_text(ratios)
     retuned = compare.headline(rows, reference="pid_retuned")
@@ -318,6 +328,7 @@ def _write_comparison(out: Path, evaluations, rig_count: int, extra: dict | None
     if fair:
         markdown += compare.fair_headline_text(fair)
         ratios = {**ratios, **fair}
+    markdown += compare.level_end_goal_text(rows, seed_policies or ["ppo"])
     (out / "comparison.md").write_text(markdown)
     compare.write_rows_csv(out / "comparison.csv", rows)
     compare.write_rows_csv(out / "episodes.csv", compare.episode_rows(evaluations))
@@ -492,19 +503,30 @@ def command_simulate(arguments) -> int:
 
 
 def command_main(arguments) -> int:
-    """Train PPO (time-limited), tune the PID, compare PPO, PID and bang-bang; all under --out."""
-    from mckibben_env.train import train
+    """Train PPO (time-limited, once per seed), tune the PIDs, compare everything; all under --out."""
+    import dataclasses
+
+    from mckibben_env import compare
+    from mckibben_env.train import load_policy, train
 
     started = time.perf_counter()
     out = Path(arguments.out)
     out.mkdir(parents=True, exist_ok=True)
     settings = _training_settings(arguments)
-    print(
-        f"[1/3] training PPO: up to {settings.timesteps} steps or {settings.max_seconds or float('inf'):.0f} s on {settings.num_envs} lanes",
-        flush=True,
-    )
-    training = train(settings, out / "ppo", progress=not arguments.no_progress)
-    _print_training(training)
+    seeds = list(arguments.seeds) if arguments.seeds else [settings.seed]
+    # One seed keeps the run folder "ppo"; several get one folder (and one table row) each.
+    names = ["ppo"] if len(seeds) == 1 else [f"{compare.SEED_PREFIX}{seed}" for seed in seeds]
+    trainings = {}
+    for index, (name, seed) in enumerate(zip(names, seeds, strict=True)):
+        print(
+            f"[1/3] training PPO, seed {seed} ({index + 1} of {len(seeds)}): up to {settings.timesteps} steps or "
+            f"{settings.max_seconds or float('inf'):.0f} s on {settings.num_envs} lanes",
+            flush=True,
+        )
+        trainings[name] = train(
+            dataclasses.replace(settings, seed=seed), out / name, progress=not arguments.no_progress
+        )
+        _print_training(trainings[name])
     print("[2/3] tuning the PID on the nominal rig's 'steps' target", flush=True)
     _tune_and_save(arguments, out / "pid.json", settings.env["valve_model"])
     preview_steps = settings.env["preview_steps"]
@@ -513,21 +535,85 @@ def command_main(arguments) -> int:
         preview_pid_path = out / "pid_preview.json"
         _tune_and_save(arguments, preview_pid_path, settings.env["valve_model"], preview_steps)
     print(f"[3/3] comparing on the nominal rig and {arguments.rigs} held-out rigs", flush=True)
-    contenders = _contenders(out / "ppo", out / "pid.json", True, None, preview_pid_path)
-    evaluations = _evaluate_contenders(contenders, arguments)
+    classical = [
+        contender
+        for contender in _contenders(out / names[0], out / "pid.json", True, None, preview_pid_path)
+        if contender[0] != "ppo"
+    ]
+    learners = []
+    for name in names:
+        policy = load_policy(out / name)
+        learners.append((name, policy, compare.evaluation_env_kwargs(policy.env_settings)))
+    evaluations = _evaluate_contenders(learners + classical, arguments)
     extra = {
+        "seeds": seeds,
         "training": {
-            "timesteps": training.timesteps,
-            "wall_seconds": training.wall_seconds,
-            "steps_per_second": training.steps_per_second,
-        }
+            name: {
+                "seed": seed,
+                "timesteps": trainings[name].timesteps,
+                "wall_seconds": trainings[name].wall_seconds,
+                "steps_per_second": trainings[name].steps_per_second,
+            }
+            for name, seed in zip(names, seeds, strict=True)
+        },
+        "learning_curve": _learning_curves(out, names, learners[0][2], classical),
     }
-    markdown = _write_comparison(out, evaluations, arguments.rigs, extra)
+    markdown = _write_comparison(out, evaluations, arguments.rigs, extra, names if len(names) > 1 else None)
+    markdown += _learning_curve_text(extra["learning_curve"])
+    (out / "comparison.md").write_text(markdown)
     print(markdown)
-    print(
-        f"PPO: {training.timesteps} steps in {training.wall_seconds:.0f} s. Whole job {time.perf_counter() - started:.0f} s; results in {out}"
-    )
+    steps = ", ".join(f"{trainings[name].timesteps} steps in {trainings[name].wall_seconds:.0f} s" for name in names)
+    print(f"PPO: {steps}. Whole job {time.perf_counter() - started:.0f} s; results in {out}")
     return 0
+
+
+def _learning_curves(out: Path, names: list[str], env_kwargs: dict, classical) -> dict:
+    """Scores the PIDs on the learning curve's benchmark, plots every seed's curve against them
+    (learning_curve.png) and returns, per seed, when PPO first beat the PID with preview."""
+    import numpy as np
+
+    from mckibben_env import learning_curve
+
+    references = {
+        name: learning_curve.score(policy, env_kwargs) for name, policy, _ in classical if name != "bang_bang"
+    }
+    curves = {name: learning_curve.read_curve(out / name) for name in names}
+    learning_curve.plot_curves(out / "learning_curve.png", curves, references)
+    summary = {"references": references, "seeds": {}}
+    reference = references.get("pid_preview") or references.get("pid")
+    for name, curve in curves.items():
+        first = learning_curve.first_beating(curve, reference["nominal_iae"]) if reference else None
+        summary["seeds"][name] = {
+            "first_beats_reference_wall_seconds": None if first is None else first["wall_seconds"],
+            "first_beats_reference_timesteps": None if first is None else first["timesteps"],
+        }
+    times = [entry["first_beats_reference_wall_seconds"] for entry in summary["seeds"].values()]
+    # A seed that never beat the reference counts as infinitely late in the median.
+    summary["median_first_beats_reference_wall_seconds"] = float(
+        np.median([math.inf if value is None else value for value in times])
+    )
+    summary["reference"] = "pid_preview" if "pid_preview" in references else "pid"
+    return summary
+
+
+def _learning_curve_text(summary: dict) -> str:
+    reference = summary["reference"]
+    lines = [f"\nLearning curve (nominal 'steps' benchmark, validation noise seeds): first below {reference}'s IAE"]
+    for name, entry in summary["seeds"].items():
+        when = entry["first_beats_reference_wall_seconds"]
+        lines.append(
+            f"- {name}: "
+            + (
+                "never"
+                if when is None
+                else f"after {when:.0f} s ({entry['first_beats_reference_timesteps']:.0f} env steps)"
+            )
+        )
+    median = summary["median_first_beats_reference_wall_seconds"]
+    lines.append(
+        f"- median over seeds: {'never' if not math.isfinite(median) else f'{median:.0f} s'} (goal: within 180 s)"
+    )
+    return "\n".join(lines) + "\n"
 
 
 # ---------------------------------------------------------------------------------------
@@ -542,7 +628,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     main = commands.add_parser(
         "main",
-        help="the whole job: train PPO (5 min), tune the PID, compare all three",
+        help="the whole job: train PPO (5 min per seed), tune the PIDs, compare them all",
         description=command_main.__doc__,
     )
     main.add_argument("--out", default="results/main", help="results folder (default %(default)s)")
@@ -565,6 +651,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--retune-pid",
         action="store_true",
         help="also re-tune the PID on every held-out rig (an upper bound for classical control; a few seconds per rig)",
+    )
+    main.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        metavar="SEED",
+        help="train one policy per seed, each with the full budget, and report medians and ranges over them "
+        "(default: the one --seed)",
     )
     main.set_defaults(handler=command_main)
 

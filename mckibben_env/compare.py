@@ -50,6 +50,9 @@ METRICS = (
     ("time_within_20_mrad", "time within 0.02 rad", 3),
 )
 CONDITIONS = ("nominal", "held_out")
+# A learner trained with several seeds is evaluated as ppo_seed<seed> per seed; "ppo" is then
+# their aggregate (aggregate_seeds).
+SEED_PREFIX = "ppo_seed"
 CONDITION_TITLES = {"nominal": "nominal rig", "held_out": "held-out rigs"}
 POLICY_TITLES = {
     "ppo": "PPO",
@@ -276,6 +279,75 @@ def summary_rows(evaluations) -> list[dict]:
     return rows
 
 
+def aggregate_seeds(rows: list[dict], seed_policies: list[str], learner: str = "ppo") -> list[dict]:
+    """The learner's rows over training seeds, one policy per seed in ``seed_policies``
+    (``summary_rows`` of their evaluations): for each condition and metric the median over
+    seeds of each seed's median (``median``), the range of the seeds' medians (``seed_min``,
+    ``seed_max``), the median of their p10 and p90, the largest ``max`` (in any seed), and
+    ``seeds``, how many there were."""
+    aggregated = []
+    for condition in CONDITIONS:
+        for metric, _, _ in METRICS:
+            per_seed = [
+                row
+                for row in rows
+                if row["condition"] == condition and row["metric"] == metric and row["policy"] in seed_policies
+            ]
+            if not per_seed:
+                continue
+            medians = np.array([row["median"] for row in per_seed], dtype=np.float64)
+            finite = medians[np.isfinite(medians)]
+            aggregated.append(
+                {
+                    "condition": condition,
+                    "policy": learner,
+                    "metric": metric,
+                    "median": float(np.median(finite)) if finite.size else math.nan,
+                    "p10": float(np.median([row["p10"] for row in per_seed])),
+                    "p90": float(np.median([row["p90"] for row in per_seed])),
+                    "max": float(np.max([row.get("max", math.nan) for row in per_seed])),
+                    "count": int(np.median([row["count"] for row in per_seed])),
+                    "seed_min": float(finite.min()) if finite.size else math.nan,
+                    "seed_max": float(finite.max()) if finite.size else math.nan,
+                    "seeds": len(per_seed),
+                }
+            )
+    return aggregated
+
+
+def seed_table(rows: list[dict], learner: str = "ppo") -> str:
+    """A markdown table of the learner over training seeds (``aggregate_seeds`` rows): per
+    condition and metric, the median over seeds and the range [min, max] of the seeds'
+    medians."""
+    seeded = [row for row in rows if row["policy"] == learner and "seeds" in row]
+    if not seeded:
+        return ""
+    digits = {metric: places for metric, _, places in METRICS}
+    titles = {metric: title for metric, title, _ in METRICS}
+    lines = [
+        f"### {POLICY_TITLES.get(learner, learner)} over {seeded[0]['seeds']} training seeds "
+        "(median of the seeds' medians, [min, max] over seeds)",
+        "",
+        "| condition | " + " | ".join(titles[metric] for metric, _, _ in METRICS) + " |",
+        "|---|" + "---:|" * len(METRICS),
+    ]
+    for condition in CONDITIONS:
+        cells = {row["metric"]: row for row in seeded if row["condition"] == condition}
+        if not cells:
+            continue
+        formatted = []
+        for metric, _, _ in METRICS:
+            row = cells.get(metric)
+            places = digits[metric]
+            formatted.append(
+                "n/a"
+                if row is None
+                else f"{_format(row['median'], places)} [{_format(row['seed_min'], places)}, {_format(row['seed_max'], places)}]"
+            )
+        lines.append(f"| {CONDITION_TITLES[condition]} | " + " | ".join(formatted) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def episode_rows(evaluations) -> list[dict]:
     """One row per episode: condition, policy, rig index, seed, termination, every metric."""
     rows = []
@@ -295,8 +367,10 @@ def episode_rows(evaluations) -> list[dict]:
 
 
 def write_rows_csv(path, rows: list[dict]) -> None:
+    """Writes ``rows`` as CSV; the columns are every key of any row, in first-seen order
+    (rows without a key leave it empty)."""
     with open(path, "w", newline="") as file:
-        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(file, fieldnames=list(dict.fromkeys(key for row in rows for key in row)))
         writer.writeheader()
         writer.writerows(rows)
 
@@ -305,11 +379,19 @@ def _format(value: float, digits: int) -> str:
     return "n/a" if not math.isfinite(value) else f"{value:.{digits}f}"
 
 
+def policy_title(policy: str) -> str:
+    """A controller's name in tables: ``POLICY_TITLES``, or "PPO, seed N" for ``ppo_seedN``."""
+    if policy.startswith(SEED_PREFIX):
+        return f"PPO, seed {policy[len(SEED_PREFIX) :]}"
+    return POLICY_TITLES.get(policy, policy)
+
+
 def markdown_table(rows: list[dict]) -> str:
     """A markdown table per condition, a controller per line: the median over episodes and,
     for held-out rigs, the 10th-90th percentile range in brackets."""
     lookup = {(row["condition"], row["policy"], row["metric"]): row for row in rows}
-    policies = list(dict.fromkeys(row["policy"] for row in rows))
+    # The learner's aggregate over seeds (added last) leads, its seeds follow.
+    policies = sorted(dict.fromkeys(row["policy"] for row in rows), key=lambda policy: policy != "ppo")
     sections = []
     for condition in CONDITIONS:
         present = [policy for policy in policies if (condition, policy, METRICS[0][0]) in lookup]
@@ -331,7 +413,7 @@ def markdown_table(rows: list[dict]) -> str:
                 if condition == "held_out":
                     cell += f" [{_format(row['p10'], digits)}, {_format(row['p90'], digits)}]"
                 cells.append(cell)
-            lines.append(f"| {POLICY_TITLES.get(policy, policy)} | " + " | ".join(cells) + " |")
+            lines.append(f"| {policy_title(policy)} | " + " | ".join(cells) + " |")
         sections.append("\n".join(lines))
     return "\n\n".join(sections) + "\n"
 
@@ -398,6 +480,21 @@ def fair_headline_text(ratios: dict) -> str:
             f"(goal <= {iae_goal:.2f}), air = {air:.2f} (goal <= {air_goal:.2f}): {met}"
         )
     return "\n".join(lines) + ("\n" if lines else "")
+
+
+def level_end_goal_text(rows: list[dict], learners: list[str]) -> str:
+    """The goal that no level end of the nominal "steps" benchmark is more than 0.05 rad off,
+    in any episode of any of ``learners`` (one per training seed): the worst count per learner."""
+    worst = {
+        row["policy"]: row.get("max", row["median"])
+        for row in rows
+        if row["condition"] == "nominal" and row["metric"] == "level_ends_off_50_mrad" and row["policy"] in learners
+    }
+    if not worst:
+        return ""
+    counts = ", ".join(f"{policy_title(policy)} {count:.0f}" for policy, count in worst.items())
+    met = "met" if all(count == 0 for count in worst.values()) else "not met"
+    return f"- nominal rig, level ends more than 0.05 rad off in the worst episode: {counts} (goal: 0 in every seed): {met}\n"
 
 
 # ---------------------------------------------------------------------------------------

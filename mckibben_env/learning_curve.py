@@ -11,6 +11,7 @@ Each evaluation is a row of ``eval.csv`` in the run folder and ``eval/...`` scal
 TensorBoard: ``timesteps``, ``wall_seconds`` (since training started, these evaluations included),
 ``nominal_iae`` [rad s], ``nominal_air_used`` [standard litres] (means over the noise seeds),
 ``validation_iae``, ``validation_air_used`` (medians over the validation rigs).
+``plot_curves`` draws them against the reference controllers.
 """
 
 from __future__ import annotations
@@ -116,10 +117,11 @@ def evaluation_callback(run_dir, env_settings: dict, eval_timesteps: int, rigs: 
     return LearningCurve()
 
 
-def plot_curve(path, curve: list[dict], references: dict[str, dict] | None = None) -> None:
-    """IAE and air on the nominal benchmark (and the validation rigs' medians) against wall
-    time and env steps, with each reference controller (name -> its ``score``) as a
-    horizontal line."""
+def plot_curves(path, curves: dict[str, list[dict]], references: dict[str, dict] | None = None) -> None:
+    """IAE and air on the nominal benchmark (solid) and the validation rigs' medians (dashed)
+    against wall time and env steps, one colour per curve (name -> ``read_curve`` rows, e.g.
+    one per training seed), each reference controller (name -> its ``score``) as a dotted
+    horizontal line at its nominal value."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -128,20 +130,21 @@ def plot_curve(path, curve: list[dict], references: dict[str, dict] | None = Non
     figure, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
     references = references or {}
     for column, (x_key, x_label) in enumerate((("wall_seconds", "training wall time [s]"), ("timesteps", "env steps"))):
-        x = [row[x_key] for row in curve]
         for row_index, (metric, label) in enumerate((("iae", "IAE [rad s]"), ("air_used", "air [std L]"))):
             axis = axes[row_index, column]
-            for scope, style in (("nominal", "-"), ("validation", "--")):
-                values = [row.get(f"{scope}_{metric}", np.nan) for row in curve]
-                axis.plot(x, values, style, marker=".", label=f"PPO, {scope}")
+            for index, (name, curve) in enumerate(curves.items()):
+                x = [row[x_key] for row in curve]
+                for scope, style in (("nominal", "-"), ("validation", "--")):
+                    values = [row.get(f"{scope}_{metric}", np.nan) for row in curve]
+                    axis.plot(x, values, style, color=f"C{index}", label=f"{name}, {scope}")
             for index, (name, reference) in enumerate(references.items()):
                 value = reference.get(f"nominal_{metric}")
                 if value is not None:
-                    axis.axhline(value, color=f"C{index + 2}", linestyle=":", label=f"{name}, nominal")
+                    axis.axhline(value, color=f"C{len(curves) + index}", linestyle=":", label=f"{name}, nominal")
             axis.set_xlabel(x_label)
             axis.set_ylabel(label)
             axis.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=8)
+    axes[0, 0].legend(fontsize=7)
     figure.suptitle("Learning curve: deterministic PPO on the 'steps' benchmark")
     figure.tight_layout()
     figure.savefig(path, dpi=110)

@@ -139,10 +139,15 @@ def test_main_job_runs_the_whole_pipeline_into_one_folder(tmp_path, capsys):
         "episodes.csv",
         "summary.json",
         "tracking_steps.png",
+        "learning_curve.png",
+        "ppo/eval.csv",
     ):
         assert (out / name).is_file(), name
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["training"]["timesteps"] == 2048
+    assert summary["training"]["ppo"]["timesteps"] == 2048
+    assert summary["seeds"] == [0]
+    assert set(summary["learning_curve"]["references"]) == {"pid", "pid_preview"}
+    assert summary["learning_curve"]["reference"] == "pid_preview"
     assert set(summary["headline"]) == {
         f"{condition}_{metric}_ratio" for condition in ("nominal", "held_out") for metric in ("iae", "air_used")
     } | {"pid_preview_nominal_iae_ratio", "pid_preview_nominal_air_used_ratio"}
@@ -227,3 +232,31 @@ def test_compare_can_retune_the_pid_on_every_held_out_rig(run_dir, pid_file, tmp
     assert set(pid_held_out) == {"0", "1"}
     markdown = (tmp_path / "comparison.md").read_text()
     assert "PID re-tuned per rig" in markdown and "vs the PID re-tuned per rig" in markdown
+
+
+def test_main_with_seeds_trains_one_policy_per_seed_and_reports_medians_and_ranges(tmp_path, capsys):
+    out = tmp_path / "seeds"
+    arguments = ["main", "--out", str(out), *TINY_TRAINING, *TINY_TUNING, "--rigs", "1", "--episodes", "1"]
+    assert main([*arguments, "--seeds", "3", "4"]) == 0
+    for seed in (3, 4):
+        assert (out / f"ppo_seed{seed}" / "model.zip").is_file()
+        assert (out / f"ppo_seed{seed}" / "eval.csv").is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["seeds"] == [3, 4]
+    assert set(summary["training"]) == {"ppo_seed3", "ppo_seed4"}
+    rows = summary["summary"]
+    per_seed = {
+        row["policy"]: row["median"]
+        for row in rows
+        if row["condition"] == "nominal" and row["metric"] == "iae" and row["policy"].startswith("ppo_seed")
+    }
+    assert set(per_seed) == {"ppo_seed3", "ppo_seed4"}
+    (aggregate,) = [
+        row for row in rows if row["policy"] == "ppo" and row["condition"] == "nominal" and row["metric"] == "iae"
+    ]
+    assert aggregate["seeds"] == 2
+    assert aggregate["seed_min"] == min(per_seed.values()) and aggregate["seed_max"] == max(per_seed.values())
+    assert aggregate["median"] == (per_seed["ppo_seed3"] + per_seed["ppo_seed4"]) / 2
+    assert set(summary["learning_curve"]["seeds"]) == {"ppo_seed3", "ppo_seed4"}
+    printed = capsys.readouterr().out
+    assert "over 2 training seeds" in printed and "PPO, seed 3" in printed and "median over seeds" in printed
