@@ -175,7 +175,7 @@ def envpool_pendulum_timing(num_envs: int, env_steps: int) -> Timing:
 
 
 def sb3_timing(num_envs: int, env_steps: int) -> Timing:
-    from mckibben_env.sb3 import McKibbenVecEnv
+    from mckibben_env.envs.sb3 import McKibbenVecEnv
 
     venv = McKibbenVecEnv(num_envs, seed=SEED)
     venv.action_space.seed(SEED)
@@ -194,7 +194,7 @@ def ppo_env_share(num_envs: int, timesteps: int) -> tuple[float, float]:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
-    from mckibben_env.sb3 import McKibbenVecEnv
+    from mckibben_env.envs.sb3 import McKibbenVecEnv
 
     class StepWaitTimer(VecEnvWrapper):
         def __init__(self, venv):

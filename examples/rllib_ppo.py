@@ -64,7 +64,7 @@ def main(argv=None) -> list[dict]:
     args = parse_args(argv)
     import ray
 
-    from mckibben_env.rllib import ppo_config, sampling_throughput
+    from mckibben_env.envs.rllib import ppo_config, sampling_throughput
 
     env_config = {
         "target": args.target,

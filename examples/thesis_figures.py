@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 
 from mckibben_env import _core  # noqa: E402
 from mckibben_env.baselines import BangBangPolicy, PIDGains, PIDPolicy, tune_pid  # noqa: E402
-from mckibben_env.evaluate import run_policy  # noqa: E402
+from mckibben_env.experiments.evaluate import run_policy  # noqa: E402
 
 CONTROL_DT = 0.01  # [s]
 # The open-loop input: inlet 1 and exhaust 2 open together for RAMP_SECONDS after the arm

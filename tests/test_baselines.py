@@ -16,7 +16,7 @@ from mckibben_env.baselines import (
     episode_iae,
     tune_pid,
 )
-from mckibben_env.evaluate import run_policy
+from mckibben_env.experiments.evaluate import run_policy
 
 
 class ClosedValves:

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from mckibben_env.cli import build_parser, main
-from mckibben_env.compare import METRICS
+from mckibben_env.experiments.cli import build_parser, main
+from mckibben_env.experiments.compare import METRICS
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "data" / "synthetic_recording.csv"
 TINY_TRAINING = [
@@ -185,7 +185,7 @@ def test_simulate_replay_of_a_malformed_file_fails_naming_the_line(tmp_path, cap
 
 def test_pid_files_load_with_their_settings_or_as_bare_gains(pid_file, tmp_path):
     from mckibben_env.baselines import PIDGains
-    from mckibben_env.compare import load_pid
+    from mckibben_env.experiments.compare import load_pid
 
     document = json.loads(pid_file.read_text())
     tuned = load_pid(pid_file)
@@ -197,7 +197,7 @@ def test_pid_files_load_with_their_settings_or_as_bare_gains(pid_file, tmp_path)
 
 
 def test_compare_can_retune_the_pid_on_every_held_out_rig(run_dir, pid_file, tmp_path, monkeypatch):
-    from mckibben_env import compare
+    from mckibben_env.experiments import compare
 
     # A tiny re-tuning budget: the test checks the plumbing, not the optimum.
     monkeypatch.setattr(compare, "RETUNE_POPULATION", 4)

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from mckibben_env import compare
 from mckibben_env.baselines import BangBangPolicy, PIDGains, PIDPolicy, tune_pid
-from mckibben_env.compare import (
+from mckibben_env.experiments import compare
+from mckibben_env.experiments.compare import (
     METRICS,
     classical_contenders,
     evaluate_policy,

@@ -5,7 +5,7 @@ import pytest
 
 from mckibben_env import STEP_LEVELS, Rig, _core
 from mckibben_env.baselines import BangBangPolicy, PIDGains, PIDPolicy, episode_iae
-from mckibben_env.evaluate import SETTLING_FLOOR, run_policy, summarize, tracking_metrics
+from mckibben_env.experiments.evaluate import SETTLING_FLOOR, run_policy, summarize, tracking_metrics
 from mckibben_env.rollout import run_episodes
 
 DT = 0.01

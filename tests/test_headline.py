@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mckibben_env.compare import evaluate_policy, evaluation_env_kwargs, load_pid
-from mckibben_env.rigsets import held_out_seeds
-from mckibben_env.train import load_policy
+from mckibben_env.experiments.compare import evaluate_policy, evaluation_env_kwargs, load_pid
+from mckibben_env.experiments.rigsets import held_out_seeds
+from mckibben_env.experiments.train import load_policy
 
 HEADLINE = Path(__file__).resolve().parent.parent / "docs" / "results" / "headline"
 

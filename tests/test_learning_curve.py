@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from mckibben_env import learning_curve, rigsets
-from mckibben_env.learning_curve import COLUMNS, first_beating, read_curve, validation_seeds
-from mckibben_env.train import TrainSettings, train
+from mckibben_env.experiments import learning_curve, rigsets
+from mckibben_env.experiments.learning_curve import COLUMNS, first_beating, read_curve, validation_seeds
+from mckibben_env.experiments.train import TrainSettings, train
 
 TINY_PPO = {"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16, 16]}
 

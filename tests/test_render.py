@@ -12,9 +12,9 @@ import matplotlib.pyplot as pyplot
 import numpy as np
 import pytest
 
-import mckibben_env.env
+import mckibben_env.envs.single
 from mckibben_env import McKibbenEnv, McKibbenVectorEnv, Rig
-from mckibben_env.render import (
+from mckibben_env.envs.render import (
     ARM_COLOUR,
     EMPTY_MUSCLE_COLOUR,
     FRAME_HEIGHT,
@@ -23,7 +23,7 @@ from mckibben_env.render import (
     TARGET_COLOUR,
     draw_frame,
 )
-from mckibben_env.sb3 import McKibbenVecEnv
+from mckibben_env.envs.sb3 import McKibbenVecEnv
 
 RIG = Rig()
 # Where draw_frame puts the pulley's centre and the arm's length, in pixels.
@@ -87,7 +87,7 @@ def test_env_draws_nothing_until_render_is_called(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("a frame was drawn without render()")
 
-    monkeypatch.setattr(mckibben_env.env, "draw_frame", refuse)
+    monkeypatch.setattr(mckibben_env.envs.single, "draw_frame", refuse)
     env = McKibbenEnv(render_mode="rgb_array")
     env.reset(seed=0)
     for _ in range(3):

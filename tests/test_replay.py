@@ -5,8 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mckibben_env import _core, replay
-from mckibben_env.replay import ReplayError
+from mckibben_env import _core
+from mckibben_env.experiments import replay
+from mckibben_env.experiments.replay import ReplayError
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "data" / "synthetic_recording.csv"
 

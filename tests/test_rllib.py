@@ -1,4 +1,4 @@
-"""Ray RLlib (new API stack) through the native McKibbenVectorEnv (mckibben_env.rllib).
+"""Ray RLlib (new API stack) through the native McKibbenVectorEnv (mckibben_env.envs.rllib).
 
 Skipped without Ray. The tests marked `slow` start a local Ray instance (2 CPUs, 2 env
 runners) and train PPO for an iteration or two on 0.5 s episodes; deselect them with
@@ -19,7 +19,7 @@ ray = pytest.importorskip("ray", reason="Ray is not installed: pip install 'ray[
 pytest.importorskip("ray.rllib", reason="Ray RLlib is not installed: pip install 'ray[rllib]' (the 'rllib' extra)")
 
 from mckibben_env import McKibbenEnv, McKibbenVectorEnv, ParameterError, Randomization, Rig  # noqa: E402
-from mckibben_env.rllib import (  # noqa: E402
+from mckibben_env.envs.rllib import (  # noqa: E402
     ENV_NAME,
     GYM_ID,
     check_env_config,

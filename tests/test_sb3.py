@@ -12,7 +12,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
 from mckibben_env import McKibbenEnv, Rig
-from mckibben_env.sb3 import McKibbenVecEnv
+from mckibben_env.envs.sb3 import McKibbenVecEnv
 
 SHORT = {"episode_seconds": 0.05}  # 5 control steps
 

@@ -6,11 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mckibben_env import _core, rigsets
-from mckibben_env.compare import evaluation_env_kwargs
-from mckibben_env.evaluate import run_policy
-from mckibben_env.rigsets import EVALUATION_SEED_OFFSET, held_out_rigs, held_out_seeds
-from mckibben_env.train import TrainSettings, load_policy, read_config, train, valves_from_discrete
+from mckibben_env import _core
+from mckibben_env.experiments import rigsets
+from mckibben_env.experiments.compare import evaluation_env_kwargs
+from mckibben_env.experiments.evaluate import run_policy
+from mckibben_env.experiments.rigsets import EVALUATION_SEED_OFFSET, held_out_rigs, held_out_seeds
+from mckibben_env.experiments.train import TrainSettings, load_policy, read_config, train, valves_from_discrete
 
 TINY_PPO = {"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16, 16]}
 

@@ -14,9 +14,9 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from mckibben_env._core import STEP_INFO_KEYS, BatchCore, EnvConfig, ParameterError
-from mckibben_env._spaces import action_space, observation_space
-from mckibben_env.env import check_reset_options, make_config
-from mckibben_env.render import RENDER_MODES, Window, check_render_mode, draw_frame, warn_no_render_mode
+from mckibben_env.envs.render import RENDER_MODES, Window, check_render_mode, draw_frame, warn_no_render_mode
+from mckibben_env.envs.single import check_reset_options, make_config
+from mckibben_env.envs.spaces import action_space, observation_space
 
 # BatchCore's termination_code, decoded; None where an episode did not end.
 TERMINATION_REASONS = np.array([None, "time_limit", "numerical_error"], dtype=object)

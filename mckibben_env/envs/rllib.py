@@ -7,7 +7,7 @@ point once per runner with `num_envs = num_envs_per_env_runner`, so each runner 
 of looping over `num_envs` Python environments.
 
     import ray
-    from mckibben_env.rllib import ppo_config
+    from mckibben_env.envs.rllib import ppo_config
 
     ray.init()
     config = ppo_config(env_config={"target": "sine", "randomize": True},
@@ -41,7 +41,9 @@ try:
     import ray  # noqa: F401  (imported here so that a missing Ray fails with the hint below)
     from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 except ImportError as error:  # pragma: no cover - exercised only without Ray
-    raise ImportError("mckibben_env.rllib needs Ray RLlib: pip install 'ray[rllib]' (the 'rllib' extra)") from error
+    raise ImportError(
+        "mckibben_env.envs.rllib needs Ray RLlib: pip install 'ray[rllib]' (the 'rllib' extra)"
+    ) from error
 
 from mckibben_env._core import ParameterError
 
@@ -103,14 +105,14 @@ def make_env(env_config: Mapping[str, Any] | None = None):
     (RLlib's "sync"/"async" modes, which vectorise single environments in Python) it
     returns one `McKibbenEnv`, truncated at `max_episode_steps` if that is given.
     """
-    from mckibben_env.vector import McKibbenVectorEnv
+    from mckibben_env.envs.vector import McKibbenVectorEnv
 
     config = dict(env_config or {})
     num_envs = config.get("num_envs")
     kwargs = env_kwargs(config)
     if num_envs is not None:
         return RunnerSeeds(McKibbenVectorEnv(num_envs, **kwargs))
-    from mckibben_env.env import McKibbenEnv
+    from mckibben_env.envs.single import McKibbenEnv
 
     max_episode_steps = kwargs.pop("max_episode_steps", None)
     env = McKibbenEnv(**kwargs)

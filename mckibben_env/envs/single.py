@@ -11,8 +11,8 @@ from typing import Any
 import gymnasium
 
 from mckibben_env._core import EnvConfig, EnvCore, Noise, ParameterError, Rig
-from mckibben_env._spaces import action_space, observation_space
-from mckibben_env.render import RENDER_MODES, Window, check_render_mode, draw_frame, warn_no_render_mode
+from mckibben_env.envs.render import RENDER_MODES, Window, check_render_mode, draw_frame, warn_no_render_mode
+from mckibben_env.envs.spaces import action_space, observation_space
 
 
 def make_config(config: EnvConfig | None = None, **settings) -> EnvConfig:

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mckibben_env.env import make_config
+from mckibben_env.envs.single import make_config
 
 MODEL_FILE = "model.zip"
 NORMALIZATION_FILE = "vecnormalize.pkl"
@@ -204,7 +204,7 @@ def make_training_env(settings: TrainSettings):
     VecMonitor (returns for the logs) and VecNormalize."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from mckibben_env.sb3 import McKibbenVecEnv
+    from mckibben_env.envs.sb3 import McKibbenVecEnv
 
     env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, **settings.env)
     return VecNormalize(
@@ -294,7 +294,7 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     if settings.max_seconds is not None:
         callbacks.append(_time_limit_callback(settings.max_seconds))
     if settings.eval_timesteps > 0:
-        from mckibben_env.learning_curve import evaluation_callback
+        from mckibben_env.experiments.learning_curve import evaluation_callback
 
         callbacks.append(evaluation_callback(run_dir, settings.env, settings.eval_timesteps, settings.eval_rigs))
 

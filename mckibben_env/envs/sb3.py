@@ -1,10 +1,10 @@
 """N environments in one Rust `BatchCore`, as a stable-baselines3 VecEnv.
 
-Import this module explicitly (`from mckibben_env.sb3 import McKibbenVecEnv`): it needs
+Import this module explicitly (`from mckibben_env.envs.sb3 import McKibbenVecEnv`): it needs
 stable-baselines3, which `import mckibben_env` never loads.
 
     from stable_baselines3 import PPO
-    from mckibben_env.sb3 import McKibbenVecEnv
+    from mckibben_env.envs.sb3 import McKibbenVecEnv
 
     model = PPO("MlpPolicy", McKibbenVecEnv(num_envs=8, seed=0)).learn(100_000)
 """
@@ -16,10 +16,10 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from mckibben_env._core import BatchCore, EnvConfig
-from mckibben_env._spaces import action_space, observation_space
-from mckibben_env.env import check_reset_options, make_config
-from mckibben_env.render import Window, check_render_mode
-from mckibben_env.vector import TERMINATION_REASONS, lane_frame
+from mckibben_env.envs.render import Window, check_render_mode
+from mckibben_env.envs.single import check_reset_options, make_config
+from mckibben_env.envs.spaces import action_space, observation_space
+from mckibben_env.envs.vector import TERMINATION_REASONS, lane_frame
 
 
 class McKibbenVecEnv(VecEnv):

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from mckibben_env import _core
-from mckibben_env.evaluate import run_policy
-from mckibben_env.rigsets import held_out_seeds
+from mckibben_env.experiments.evaluate import run_policy
+from mckibben_env.experiments.rigsets import held_out_seeds
 
 EVAL_FILE = "eval.csv"
 VALIDATION_SEED_OFFSET = 20_000_000
@@ -80,8 +80,8 @@ def evaluation_callback(run_dir, env_settings: dict, eval_timesteps: int, rigs: 
     (and one at the end of training), built on first use so that importing needs no torch."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from mckibben_env.compare import evaluation_env_kwargs
-    from mckibben_env.train import TrainedPolicy
+    from mckibben_env.experiments.compare import evaluation_env_kwargs
+    from mckibben_env.experiments.train import TrainedPolicy
 
     path = Path(run_dir) / EVAL_FILE
     env_kwargs = evaluation_env_kwargs(env_settings)

@@ -14,7 +14,7 @@ inside the subcommands, so ``--help`` is instant.
 ``mckibben main`` writes one results folder (default ``results/main``):
 
 =========================  ==============================================================
-``ppo/``                   the training run folder (see ``mckibben_env.train``)
+``ppo/``                   the training run folder (see ``mckibben_env.experiments.train``)
 ``pid.json``               the tuned PID: gains, PWM settings, tuning IAE and settings
 ``pid_preview.json``       the PID with PPO's preview (setpoint shift in its settings)
 ``rigs.json``              the held-out rigs (seeds 10_000_000 + i, ``Rig.to_dict()``)
@@ -86,7 +86,7 @@ def _add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
 def _add_training_arguments(
     parser: argparse.ArgumentParser, default_timesteps: int, default_minutes: float | None
 ) -> None:
-    from mckibben_env.train import DEFAULT_ENV, DEFAULT_PPO, DEFAULT_REWARD_WEIGHTS, TrainSettings
+    from mckibben_env.experiments.train import DEFAULT_ENV, DEFAULT_PPO, DEFAULT_REWARD_WEIGHTS, TrainSettings
 
     defaults = TrainSettings()
     group = parser.add_argument_group("training")
@@ -204,7 +204,7 @@ def _add_training_arguments(
 
 
 def _training_settings(arguments):
-    from mckibben_env.train import TrainSettings
+    from mckibben_env.experiments.train import TrainSettings
 
     weights = {"tracking": arguments.tracking_weight, "switch": arguments.switch_weight, "air": arguments.air_weight}
     return TrainSettings(
@@ -262,7 +262,7 @@ def _tune_and_save(arguments, path: Path, valve_model: str = "ramp", preview_ste
     """Tunes the PID on the nominal rig's "steps" target (its best case) and saves it; with
     ``preview_steps`` > 0, the PID with that preview (shift searched in [0, preview_steps])."""
     from mckibben_env.baselines import tune_pid
-    from mckibben_env.compare import preview_tuning, save_pid
+    from mckibben_env.experiments.compare import preview_tuning, save_pid
 
     settings = {
         "valve_model": valve_model,
@@ -309,7 +309,7 @@ def _write_comparison(
     With ``seed_policies`` (the learner's evaluations, one per training seed), the learner's
     rows are the medians over those seeds (``compare.aggregate_seeds``) and the per-seed rows
     stay in the CSV and tables."""
-    from mckibben_env import compare, rigsets
+    from mckibben_env.experiments import compare, rigsets
 
     rows = compare.summary_rows(evaluations)
     if seed_policies:
@@ -346,12 +346,12 @@ def _write_comparison(
 def _contenders(policy_dir, pid_path, bang_bang: bool, valve_model: str | None, preview_pid_path=None):
     """(name, policy, BatchCore kwargs) for each controller asked for; the PPO's sensors, valves,
     timing and preview entries set everyone's env (the PID with preview sees as far as PPO)."""
-    from mckibben_env import compare
+    from mckibben_env.experiments import compare
 
     contenders = []
     base_settings = {}
     if policy_dir is not None:
-        from mckibben_env.train import load_policy
+        from mckibben_env.experiments.train import load_policy
 
         policy = load_policy(policy_dir)
         base_settings = policy.env_settings
@@ -374,8 +374,8 @@ def _contenders(policy_dir, pid_path, bang_bang: bool, valve_model: str | None, 
 def _evaluate_contenders(contenders, arguments):
     from tqdm import tqdm
 
-    from mckibben_env import compare
-    from mckibben_env.rigsets import held_out_seeds
+    from mckibben_env.experiments import compare
+    from mckibben_env.experiments.rigsets import held_out_seeds
 
     evaluations = []
     for name, policy, env_kwargs in tqdm(contenders, desc="evaluating", unit="controller"):
@@ -399,7 +399,7 @@ def _evaluate_contenders(contenders, arguments):
 
 
 def command_train(arguments) -> int:
-    from mckibben_env.train import train
+    from mckibben_env.experiments.train import train
 
     summary = train(_training_settings(arguments), arguments.out, progress=not arguments.no_progress)
     _print_training(summary)
@@ -414,7 +414,7 @@ def command_tune_pid(arguments) -> int:
 
 
 def command_evaluate(arguments) -> int:
-    from mckibben_env import compare, rigsets
+    from mckibben_env.experiments import compare, rigsets
 
     contenders = _contenders(arguments.policy, arguments.pid, arguments.bang_bang, arguments.valve_model)
     evaluations = _evaluate_contenders(contenders, arguments)
@@ -433,8 +433,8 @@ def command_evaluate(arguments) -> int:
 def command_compare(arguments) -> int:
     out = Path(arguments.out)
     out.mkdir(parents=True, exist_ok=True)
-    from mckibben_env.compare import learner_preview_steps
-    from mckibben_env.train import load_policy
+    from mckibben_env.experiments.compare import learner_preview_steps
+    from mckibben_env.experiments.train import load_policy
 
     pid_path = arguments.pid
     if pid_path is None:
@@ -453,7 +453,8 @@ def command_compare(arguments) -> int:
 
 
 def command_simulate(arguments) -> int:
-    from mckibben_env import _core, replay
+    from mckibben_env import _core
+    from mckibben_env.experiments import replay
 
     out = Path(arguments.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -506,8 +507,8 @@ def command_main(arguments) -> int:
     """Train PPO (time-limited, once per seed), tune the PIDs, compare everything; all under --out."""
     import dataclasses
 
-    from mckibben_env import compare
-    from mckibben_env.train import load_policy, train
+    from mckibben_env.experiments import compare
+    from mckibben_env.experiments.train import load_policy, train
 
     started = time.perf_counter()
     out = Path(arguments.out)
@@ -572,7 +573,7 @@ def _learning_curves(out: Path, names: list[str], env_kwargs: dict, classical) -
     (learning_curve.png) and returns, per seed, when PPO first beat the PID with preview."""
     import numpy as np
 
-    from mckibben_env import learning_curve
+    from mckibben_env.experiments import learning_curve
 
     references = {
         name: learning_curve.score(policy, env_kwargs) for name, policy, _ in classical if name != "bang_bang"
@@ -764,7 +765,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point of the ``mckibben`` console script; returns the exit status."""
-    from mckibben_env.replay import ReplayError
+    from mckibben_env.experiments.replay import ReplayError
 
     parser = build_parser()
     arguments = parser.parse_args(argv)

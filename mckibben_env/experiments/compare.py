@@ -31,9 +31,9 @@ import numpy as np
 
 from mckibben_env import _core
 from mckibben_env.baselines import GAIN_NAMES, BangBangPolicy, PIDGains, PIDPolicy, tune_pid
-from mckibben_env.env import make_config
-from mckibben_env.evaluate import run_policy, summarize
-from mckibben_env.rigsets import held_out_rigs, held_out_seeds
+from mckibben_env.envs.single import make_config
+from mckibben_env.experiments.evaluate import run_policy, summarize
+from mckibben_env.experiments.rigsets import held_out_rigs, held_out_seeds
 
 # (key in run_policy's results, column title with unit, digits shown).
 METRICS = (
