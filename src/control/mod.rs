@@ -181,6 +181,21 @@ pub fn mix(u_a: f64, u_b: f64) -> [f64; 4] {
     ]
 }
 
+/// Checks a controller bank's size against the batch's lane limit, before its memory is
+/// allocated (a bank of 2**40 controllers aborted the interpreter).
+pub fn check_bank_size(num_envs: usize) -> Result<()> {
+    let limit = crate::task::batch::MAX_LANES;
+    if (1..=limit).contains(&num_envs) {
+        Ok(())
+    } else {
+        Err(Error::parameter(
+            "num_envs",
+            num_envs,
+            format!("in [1, {limit}]"),
+        ))
+    }
+}
+
 /// Validates gains: each finite and >= 0 (the mixing already assigns the signs).
 pub fn validate_gains(gains: &Gains) -> Result<()> {
     const NAMES: [&str; 6] = ["kp_a", "ki_a", "kd_a", "kp_b", "ki_b", "kd_b"];

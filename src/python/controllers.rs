@@ -1,8 +1,10 @@
 //! The controller banks `BangBangCore` and `PidCore`.
 
+use super::convert::count_argument;
 use super::{IntoPy, ParameterError};
 use crate::control::{
-    validate_gains, AngleFeedback, BangBang, Gains, Modulation, PidMemory, PidSettings, Preview,
+    check_bank_size, validate_gains, AngleFeedback, BangBang, Gains, Modulation, PidMemory,
+    PidSettings, Preview,
 };
 use crate::physics::valve::Valves;
 use numpy::ndarray::{Array2, ArrayView2};
@@ -138,7 +140,9 @@ pub struct PyBangBangCore {
 impl PyBangBangCore {
     #[new]
     #[pyo3(signature = (num_envs, band = 0.02, preview_steps = 0))]
-    fn new(num_envs: usize, band: f64, preview_steps: i64) -> PyResult<Self> {
+    fn new(num_envs: &Bound<'_, PyAny>, band: f64, preview_steps: i64) -> PyResult<Self> {
+        let num_envs = count_argument("num_envs", num_envs)?;
+        check_bank_size(num_envs).py_err()?;
         if !(0..=MAX_PREVIEW_STEPS).contains(&preview_steps) {
             return Err(ParameterError::new_err(format!(
                 "preview_steps = {preview_steps} is invalid: must be in [0, {MAX_PREVIEW_STEPS}]"
@@ -216,7 +220,7 @@ impl PyPidCore {
     #[pyo3(signature = (num_envs, gains, control_dt = 0.01, modulation = "pwm", pwm_period = None, derivative_filter = 0.02, integral_limit = 1.0, dead_band = 0.0, preview_steps = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        num_envs: usize,
+        num_envs: &Bound<'_, PyAny>,
         gains: &Bound<'_, PyAny>,
         control_dt: f64,
         modulation: &str,
@@ -226,11 +230,8 @@ impl PyPidCore {
         dead_band: f64,
         preview_steps: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        if num_envs == 0 {
-            return Err(ParameterError::new_err(
-                "num_envs = 0 is invalid: must be >= 1",
-            ));
-        }
+        let num_envs = count_argument("num_envs", num_envs)?;
+        check_bank_size(num_envs).py_err()?;
         let numpy = gains.py().import("numpy")?;
         let array = numpy.call_method1("asarray", (gains, "float64"))?;
         let rows: Vec<Gains> = if let Ok(one) = array.cast::<PyArray1<f64>>() {

@@ -1,0 +1,62 @@
+"""Inputs at the edges (issue 16): each case was once an abort, a hang or a silent NaN and is
+now a clear McKibbenError naming the field. One table, so new cases are one line."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mckibben_env import EnvConfig, McKibbenEnv, McKibbenError, ParameterError, TargetError, _core
+
+CASES = {
+    # Sizes before allocation: these aborted the interpreter ("memory allocation failed").
+    "episode of 1e17 steps": (lambda: McKibbenEnv(episode_seconds=1e15), ParameterError, "episode_seconds"),
+    "bank of 2**40 PIDs": (lambda: _core.PidCore(2**40, [1.0] * 6), ParameterError, "num_envs"),
+    "bank of 2**70 PIDs": (lambda: _core.PidCore(2**70, [1.0] * 6), ParameterError, "num_envs"),
+    "bank of no bang-bang controllers": (lambda: _core.BangBangCore(0), ParameterError, "num_envs"),
+    "batch of 2**62 lanes": (lambda: _core.BatchCore(2**62), ParameterError, "num_envs"),
+    # Hangs with the GIL released.
+    "replay sub-step 5e-324": (
+        lambda: _core.replay_pressures(_core.Rig(), np.array([0.0, 1e-3]), np.zeros(2), np.zeros(2), 5e-324),
+        ParameterError,
+        "substep",
+    ),
+    "replay of 1e7 s at 1 us": (
+        lambda: _core.replay_pressures(_core.Rig(), np.array([0.0, 1e7]), np.zeros(2), np.zeros(2), 1e-6),
+        ParameterError,
+        "sub-steps",
+    ),
+    # Non-finite values that escaped into rewards and observations.
+    "sine at 1e308 Hz": (
+        lambda: McKibbenEnv(target="sine", target_kwargs={"frequency": 1e308}),
+        ParameterError,
+        "Nyquist",
+    ),
+    "target angle 1e39 rad": (lambda: McKibbenEnv(target=[1e39]), ParameterError, "target[0]"),
+    "switch weight 1e308": (lambda: McKibbenEnv(reward_weights={"switch": 1e308}), ParameterError, "switch"),
+    "control_dt 5e-324": (lambda: McKibbenEnv(control_dt=5e-324), ParameterError, "control_dt"),
+    # Wrong kinds are named, not converted.
+    "control_dt given as a string": (lambda: McKibbenEnv(control_dt="0.01"), ParameterError, "control_dt"),
+    "control_dt given as True": (lambda: McKibbenEnv(control_dt=True), ParameterError, "control_dt"),
+    "preview_steps given as True": (lambda: McKibbenEnv(preview_steps=True), ParameterError, "preview_steps"),
+    "preview_steps of 2**70": (lambda: McKibbenEnv(preview_steps=2**70), ParameterError, "preview_steps"),
+    "valve_model given as a number": (lambda: McKibbenEnv(valve_model=1), ParameterError, "valve_model"),
+    "episode_seconds given as a string": (lambda: McKibbenEnv(episode_seconds="10"), ParameterError, "episode"),
+    "num_envs given as True": (lambda: _core.BatchCore(True), ParameterError, "num_envs"),
+    "unknown target name": (lambda: McKibbenEnv(target="spiral"), TargetError, "spiral"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_edge_input_raises_a_mckibben_error_naming_the_field(case):
+    build, error, named = CASES[case]
+    with pytest.raises(error) as raised:
+        build()
+    assert isinstance(raised.value, McKibbenError)
+    assert named in str(raised.value), str(raised.value)
+
+
+def test_the_largest_valid_settings_still_build():
+    config = EnvConfig(control_dt=1.0, substep=1e-3, episode_seconds=1e6, reward_weights={"air": 1e6})
+    assert config.episode_steps == 1_000_000
+    assert math.isfinite(config.reward_weights["air"])
