@@ -55,6 +55,28 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _positive_float(text: str) -> float:
+    """A finite number > 0 (a duration, a period)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{value} is invalid: must be finite and > 0")
+    return value
+
+
+def _layer_sizes(text: str) -> list[int]:
+    """Comma-separated hidden layer sizes, each >= 1 (e.g. 64,64)."""
+    try:
+        sizes = [int(size) for size in text.split(",") if size.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: must be comma-separated integers, e.g. 64,64") from None
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: needs at least one layer, each of size >= 1")
+    return sizes
+
+
 def _non_negative_int(text: str) -> int:
     value = int(text)
     if value < 0:
@@ -98,7 +120,7 @@ def _add_training_arguments(
     )
     group.add_argument(
         "--max-minutes",
-        type=float,
+        type=_positive_float,
         default=default_minutes,
         help="wall-time limit of the training [min] (default %(default)s)",
     )
@@ -189,6 +211,7 @@ def _add_training_arguments(
     )
     group.add_argument(
         "--net-arch",
+        type=_layer_sizes,
         default=",".join(str(size) for size in DEFAULT_PPO["net_arch"]),
         help="hidden layer sizes (default %(default)s)",
     )
@@ -226,7 +249,7 @@ def _training_settings(arguments):
             "n_epochs": arguments.n_epochs,
             "gamma": arguments.gamma,
             "ent_coef": arguments.ent_coef,
-            "net_arch": [int(size) for size in arguments.net_arch.split(",") if size],
+            "net_arch": list(arguments.net_arch),
         },
         max_seconds=None if arguments.max_minutes is None else 60.0 * arguments.max_minutes,
         checkpoint_timesteps=arguments.checkpoint_timesteps,
@@ -625,6 +648,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mckibben", description="McKibben muscle pair: train PPO, tune PID, evaluate, compare, simulate."
     )
+    parser.add_argument(
+        "--debug", action="store_true", help="show the full traceback when a command fails (or set MCKIBBEN_DEBUG=1)"
+    )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     main = commands.add_parser(
@@ -741,7 +767,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a named valve pattern (default %(default)s)",
     )
     simulate.add_argument(
-        "--seconds", type=float, default=6.0, help="length of a named pattern [s] (default %(default)s)"
+        "--seconds", type=_positive_float, default=6.0, help="length of a named pattern [s] (default %(default)s)"
     )
     simulate.add_argument("--rig", metavar="RIG_JSON", help="a rig as Rig.to_dict() JSON (default the nominal rig)")
     simulate.add_argument(
@@ -753,9 +779,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=False,
         help="sensor noise on the measured columns (default off)",
     )
-    simulate.add_argument("--control-dt", type=float, default=0.01, help="valve period [s] (default %(default)s)")
     simulate.add_argument(
-        "--sample-period", type=float, default=0.001, help="replay output rate [s] (default %(default)s)"
+        "--control-dt", type=_positive_float, default=0.01, help="valve period [s] (default %(default)s)"
+    )
+    simulate.add_argument(
+        "--sample-period", type=_positive_float, default=0.001, help="replay output rate [s] (default %(default)s)"
     )
     simulate.add_argument("--seed", type=int, default=0, help="noise / random-pattern seed (default %(default)s)")
     simulate.add_argument("--out", default="results/simulate", help="results folder (default %(default)s)")
@@ -765,6 +793,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point of the ``mckibben`` console script; returns the exit status."""
+    import os
+    import shutil
+
+    from mckibben_env import McKibbenError
     from mckibben_env.experiments.replay import ReplayError
 
     parser = build_parser()
@@ -772,11 +804,26 @@ def main(argv=None) -> int:
     if arguments.command is None:
         parser.print_help()
         return 1
+    debug = arguments.debug or bool(os.environ.get("MCKIBBEN_DEBUG"))
+    out = getattr(arguments, "out", None)
+    out_existed = out is not None and Path(out).exists()
     try:
         return arguments.handler(arguments)
-    except (ReplayError, FileNotFoundError) as error:
+    except KeyboardInterrupt:
+        print(f"mckibben {arguments.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as error:
+        if debug:
+            raise
+        # Bad input (a value, a file) is the user's to fix: exit 2, and a folder this command
+        # created for its output goes again. Anything else is a failure during the work: 1.
+        usage = isinstance(error, (McKibbenError, ReplayError, OSError, json.JSONDecodeError, ValueError))
+        if usage and out is not None and not out_existed:
+            shutil.rmtree(out, ignore_errors=True)
         print(f"mckibben {arguments.command}: error: {error}", file=sys.stderr)
-        return 2
+        if not usage:
+            print("(run with --debug, or MCKIBBEN_DEBUG=1, for the traceback)", file=sys.stderr)
+        return 2 if usage else 1
 
 
 if __name__ == "__main__":

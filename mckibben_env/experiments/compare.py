@@ -161,7 +161,12 @@ def load_pid(path) -> PIDPolicy:
     """A ``PIDPolicy`` from a ``save_pid`` file, or from a bare ``PIDGains.to_json`` file
     (default PID settings). A file without ``settings.preview_steps`` (written before the
     preview existed) is the thesis's PID: shift 0."""
-    document = json.loads(Path(path).read_text())
+    try:
+        document = json.loads(Path(path).read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise _core.ParameterError(f"{path}: not a PID gains file (not valid JSON: {error})") from error
+    if not isinstance(document, dict):
+        raise _core.ParameterError(f"{path}: not a PID gains file (a JSON object is expected)")
     if "gains" not in document:
         return PIDPolicy(PIDGains.from_json(path))
     return PIDPolicy(PIDGains(**document["gains"]), **document.get("settings", {}))
