@@ -140,7 +140,8 @@ class _AngleFeedbackPolicy:
         ----------
         observation : array_like
             (D,) or (N, D) observations in the env's layout (float32 as the env gives them, or
-            float64); with a preview, D must include at least ``preview_steps`` preview entries.
+            float64), all finite; with a preview, D must include at least ``preview_steps``
+            preview entries.
         state : object, optional
             Passed back unchanged (these controllers keep their memory themselves).
         episode_start : array_like of bool, optional
@@ -164,6 +165,13 @@ class _AngleFeedbackPolicy:
             raise ValueError(f"observation must have shape (D,) or (N, D); got {observation.shape}")
         if rows.dtype not in (np.float32, np.float64):
             rows = rows.astype(np.float64)
+        if not np.all(np.isfinite(rows)):
+            # A NaN would enter the integral and the filter and poison every later action.
+            lane, entry = np.argwhere(~np.isfinite(rows))[0]
+            raise _core.ParameterError(
+                f"observation[{lane}, {entry}] = {rows[lane, entry]} is invalid: must be finite "
+                "(the envs never give a non-finite observation)"
+            )
         num_lanes = rows.shape[0]
         if self._bank is None or self._bank.num_envs != num_lanes:
             self._bank = self._make_bank(num_lanes)

@@ -60,3 +60,20 @@ def test_the_largest_valid_settings_still_build():
     config = EnvConfig(control_dt=1.0, substep=1e-3, episode_seconds=1e6, reward_weights={"air": 1e6})
     assert config.episode_steps == 1_000_000
     assert math.isfinite(config.reward_weights["air"])
+
+
+def test_a_non_finite_observation_is_refused_and_does_not_poison_the_controller():
+    from mckibben_env import PIDPolicy
+
+    policy = PIDPolicy()
+    observation = np.zeros((2, 10), dtype=np.float32)
+    clean, _ = policy.predict(observation)
+    poisoned = observation.copy()
+    poisoned[1, 0] = np.nan
+    with pytest.raises(ParameterError, match=r"observation\[1, 0\]"):
+        policy.predict(poisoned)
+    fresh = PIDPolicy()
+    fresh.predict(observation)
+    again, _ = policy.predict(observation)
+    expected, _ = fresh.predict(observation)
+    assert np.array_equal(again, expected)
