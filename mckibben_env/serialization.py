@@ -41,9 +41,27 @@ def load_json(path):
     """Reads a parameter object written by :func:`save_json`."""
     try:
         data = json.loads(Path(path).read_text())
-    except json.JSONDecodeError as error:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as error:
         raise ParameterError(f"{path}: not valid JSON ({error})") from error
     try:
         return from_json_dict(data)
     except McKibbenError as error:
         raise type(error)(f"{path}: {error}") from error
+
+
+def load_rig(path):
+    """A ``Rig`` from ``path``: a file written by :func:`save_json`, or a bare JSON object of
+    ``Rig`` fields (``Rig.to_dict()``)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ParameterError(f"{path}: not a rig file (not valid JSON: {error})") from error
+    if not isinstance(data, dict):
+        raise ParameterError(f"{path}: not a rig file (a JSON object is expected)")
+    try:
+        rig = from_json_dict(data) if "type" in data else Rig.from_dict(data)
+    except McKibbenError as error:
+        raise type(error)(f"{path}: {error}") from error
+    if not isinstance(rig, Rig):
+        raise ParameterError(f"{path}: holds a {type(rig).__name__}, not a Rig")
+    return rig

@@ -77,3 +77,22 @@ def test_a_non_finite_observation_is_refused_and_does_not_poison_the_controller(
     again, _ = policy.predict(observation)
     expected, _ = fresh.predict(observation)
     assert np.array_equal(again, expected)
+
+
+def test_the_rig_file_save_json_writes_is_what_simulate_rig_reads(tmp_path):
+    from mckibben_env import Rig
+    from mckibben_env.experiments.cli import main
+    from mckibben_env.serialization import load_rig, save_json
+
+    rig = Rig(damping=0.5, inertia=0.12)
+    path = tmp_path / "rig.json"
+    save_json(rig, path)
+    assert load_rig(path) == rig
+    bare = tmp_path / "bare.json"
+    bare.write_text('{"damping": 0.5, "inertia": 0.12}')
+    assert load_rig(bare) == rig
+    assert main(["simulate", "--rig", str(path), "--seconds", "0.1", "--out", str(tmp_path / "out")]) == 0
+    garbage = tmp_path / "garbage.json"
+    garbage.write_text("[[[[")
+    with pytest.raises(ParameterError, match="not a rig file"):
+        load_rig(garbage)

@@ -476,12 +476,13 @@ def command_compare(arguments) -> int:
 
 
 def command_simulate(arguments) -> int:
-    from mckibben_env import _core
     from mckibben_env.experiments import replay
 
     out = Path(arguments.out)
     out.mkdir(parents=True, exist_ok=True)
-    rig = _core.Rig.from_dict(json.loads(Path(arguments.rig).read_text())) if arguments.rig else None
+    from mckibben_env.serialization import load_rig
+
+    rig = load_rig(arguments.rig) if arguments.rig else None
     if arguments.replay is not None:
         result = replay.replay_recording(
             replay.read_recording(arguments.replay), rig=rig, sample_period=arguments.sample_period
@@ -769,7 +770,11 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument(
         "--seconds", type=_positive_float, default=6.0, help="length of a named pattern [s] (default %(default)s)"
     )
-    simulate.add_argument("--rig", metavar="RIG_JSON", help="a rig as Rig.to_dict() JSON (default the nominal rig)")
+    simulate.add_argument(
+        "--rig",
+        metavar="RIG_JSON",
+        help="a rig file: save_json's format or a JSON object of Rig fields (default the nominal rig)",
+    )
     simulate.add_argument(
         "--valve-model", choices=("ramp", "orifice"), default="ramp", help="valve model (default %(default)s)"
     )
