@@ -18,7 +18,7 @@ import pytest
 ray = pytest.importorskip("ray", reason="Ray is not installed: pip install 'ray[rllib]' (the 'rllib' extra)")
 pytest.importorskip("ray.rllib", reason="Ray RLlib is not installed: pip install 'ray[rllib]' (the 'rllib' extra)")
 
-from mckibben_env import McKibbenEnv, McKibbenVectorEnv, ParameterError, Randomization, Rig  # noqa: E402
+from mckibben_env import EnvConfig, McKibbenEnv, McKibbenVectorEnv, ParameterError, Randomization, Rig  # noqa: E402
 from mckibben_env.envs.rllib import (  # noqa: E402
     ENV_NAME,
     GYM_ID,
@@ -41,13 +41,14 @@ JSON_CONFIG = {
 }
 
 
-def test_env_kwargs_turns_json_values_into_the_package_objects():
-    kwargs = env_kwargs(json.loads(json.dumps(JSON_CONFIG)))
-    assert kwargs["rig"] == Rig().replace(inertia=0.12, muscle1=Rig().muscle1.replace(rest_length=0.15))
-    assert kwargs["randomize"] == Randomization().replace(inertia=(0.08, 0.16))
-    assert kwargs["noise"].angle_noise == 0.001
-    assert kwargs["action_mode"] == "discrete"
-    assert env_kwargs({"target": [0.0, 0.1, 0.2]})["target"].dtype == np.float64
+def test_json_values_of_an_env_config_give_the_package_objects():
+    # EnvConfig reads dicts and lists itself, so a JSON env_config needs no conversion.
+    config = EnvConfig(**env_kwargs(json.loads(json.dumps(JSON_CONFIG))))
+    assert config.rig == Rig().replace(inertia=0.12, muscle1=Rig().muscle1.replace(rest_length=0.15))
+    assert config.randomize == Randomization().replace(inertia=(0.08, 0.16))
+    assert config.noise.angle_noise == 0.001
+    assert config.action_mode == "discrete"
+    assert EnvConfig(**env_kwargs({"target": [0.0, 0.1, 0.2]})).target == [0.0, 0.1, 0.2]
 
 
 def test_env_kwargs_refuses_what_rllib_cannot_run():
