@@ -96,3 +96,23 @@ def test_the_rig_file_save_json_writes_is_what_simulate_rig_reads(tmp_path):
     garbage.write_text("[[[[")
     with pytest.raises(ParameterError, match="not a rig file"):
         load_rig(garbage)
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, "7", True, 2**64])
+def test_single_and_vector_env_refuse_the_same_seeds_with_the_same_error(seed):
+    import gymnasium
+
+    single = gymnasium.make("McKibben-v0")
+    vector = gymnasium.make_vec("McKibben-v0", num_envs=2)
+    with pytest.raises(ParameterError, match="seed"):
+        single.reset(seed=seed)
+    with pytest.raises(ParameterError, match="seed"):
+        vector.reset(seed=seed)
+
+
+def test_numpy_integer_seeds_work_in_both_envs():
+    import gymnasium
+
+    single_observation, _ = gymnasium.make("McKibben-v0").reset(seed=np.int64(3))
+    vector_observations, _ = gymnasium.make_vec("McKibben-v0", num_envs=2).reset(seed=np.int64(3))
+    assert np.array_equal(single_observation, vector_observations[0])

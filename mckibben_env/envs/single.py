@@ -176,8 +176,10 @@ class McKibbenEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         check_reset_options(options)
-        super().reset(seed=seed)
+        # The core checks the seed first, so the single and the vector env refuse the same
+        # seeds with the same error (gymnasium's own check raises another kind).
         observation, info = self._core.reset(seed=seed)
+        super().reset(seed=None if seed is None else int(seed))  # numpy integers too
         self._started = True
         if self._human:
             self.render()
