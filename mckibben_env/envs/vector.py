@@ -136,7 +136,7 @@ class McKibbenVectorEnv(gymnasium.vector.VectorEnv):
         mask = _reset_mask(options, self.num_envs)
         observations = self._core.reset(seeds=seed, mask=mask)
         # Seeds the base class's np_random as gymnasium's vector envs do; a list has no single seed.
-        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
+        super().reset(seed=int(seed) if isinstance(seed, (int, np.integer)) else None)
         lanes = np.ones(self.num_envs, dtype=bool) if mask is None else mask
         self._episode_start_times[lanes] = time.perf_counter()
         info = self._core.last_info()

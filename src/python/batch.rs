@@ -82,8 +82,14 @@ impl PyBatchCore {
         let seeds: Vec<Option<u64>> = match seeds {
             None => vec![None; n],
             Some(object) if object.is_none() => vec![None; n],
-            Some(object) if object.is_instance_of::<PyInt>() => {
-                let base = seed_argument(Some(object))?.expect("an int");
+            // A Python or numpy integer (not a bool, which seed_argument refuses).
+            Some(object)
+                if object.is_instance_of::<PyInt>()
+                    || (!object.is_instance_of::<PyList>() && object.hasattr("__index__")?) =>
+            {
+                let base = seed_argument(Some(object))?.ok_or_else(|| {
+                    ParameterError::new_err("seeds = None given as an integer is invalid")
+                })?;
                 (0..n as u64).map(|i| Some(base.wrapping_add(i))).collect()
             }
             Some(object) => {
