@@ -299,7 +299,7 @@ def _tune_and_save(arguments, path: Path, valve_model: str = "ramp", preview_ste
     }
     if preview_steps > 0:
         settings.update(preview_tuning(preview_steps))
-    from tqdm import tqdm
+    from mckibben_env.experiments.progress import Progress
 
     which = f"the PID with a {preview_steps}-step preview" if preview_steps > 0 else "the PID"
     print(
@@ -307,9 +307,7 @@ def _tune_and_save(arguments, path: Path, valve_model: str = "ramp", preview_ste
         flush=True,
     )
     quiet = getattr(arguments, "no_progress", False)
-    with tqdm(
-        total=arguments.population * arguments.iterations, desc="tuning the PID", unit="candidate", disable=quiet
-    ) as bar:
+    with Progress(arguments.population * arguments.iterations, "tuning the PID", "candidates", disable=quiet) as bar:
         tuning = tune_pid(**settings, progress=bar.update)
     save_pid(path, tuning, tuning_settings={**settings, "rig": "nominal Rig()"})
     print(
@@ -394,14 +392,24 @@ def _contenders(policy_dir, pid_path, bang_bang: bool, valve_model: str | None, 
     return contenders
 
 
-def _evaluate_contenders(contenders, arguments):
-    from tqdm import tqdm
+def _with_progress(items, description: str, unit: str, disable: bool = False):
+    """Yields ``items`` while a ``Progress`` display counts them."""
+    from mckibben_env.experiments.progress import Progress
 
+    items = list(items)
+    with Progress(len(items), description, unit, disable=disable) as display:
+        for item in items:
+            yield item
+            display.update()
+
+
+def _evaluate_contenders(contenders, arguments):
     from mckibben_env.experiments import compare
     from mckibben_env.experiments.rigsets import held_out_seeds
 
+    quiet = getattr(arguments, "no_progress", False)
     evaluations = []
-    for name, policy, env_kwargs in tqdm(contenders, desc="evaluating", unit="controller"):
+    for name, policy, env_kwargs in _with_progress(contenders, "evaluating", "controllers", quiet):
         evaluations.append(
             compare.evaluate_policy(
                 name, policy, env_kwargs, nominal_seeds=held_out_seeds(arguments.episodes), rig_count=arguments.rigs
@@ -410,7 +418,7 @@ def _evaluate_contenders(contenders, arguments):
         # Re-tune the PID with preview where there is one (the fair upper bound), else the thesis PID.
         retuned = "pid_preview" if any(other == "pid_preview" for other, _, _ in contenders) else "pid"
         if name == retuned and getattr(arguments, "retune_pid", False) and arguments.rigs > 0:
-            progress = lambda pairs: tqdm(pairs, desc="re-tuning the PID per rig", unit="rig")  # noqa: E731
+            progress = lambda pairs: _with_progress(pairs, "re-tuning the PID per rig", "rigs", quiet)  # noqa: E731
             evaluations.append(
                 compare.evaluate_retuned_pid(evaluations[-1], policy, env_kwargs, arguments.rigs, progress)
             )

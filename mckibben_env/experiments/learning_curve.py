@@ -75,9 +75,12 @@ def first_beating(curve: list[dict], reference_iae: float, key: str = "nominal_i
     return next((row for row in curve if row.get(key, np.inf) < reference_iae), None)
 
 
-def evaluation_callback(run_dir, env_settings: dict, eval_timesteps: int, rigs: int = VALIDATION_RIGS):
+def evaluation_callback(
+    run_dir, env_settings: dict, eval_timesteps: int, rigs: int = VALIDATION_RIGS, latest: dict | None = None
+):
     """An SB3 callback that adds a learning-curve point every ``eval_timesteps`` env steps
-    (and one at the end of training), built on first use so that importing needs no torch."""
+    (and one at the end of training), built on first use so that importing needs no torch;
+    each point also replaces the contents of ``latest`` (for a progress display)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     from mckibben_env.experiments.compare import evaluation_env_kwargs
@@ -104,6 +107,9 @@ def evaluation_callback(run_dir, env_settings: dict, eval_timesteps: int, rigs: 
                     self.logger.record(f"eval/{key}", value)
             with path.open("a", newline="") as file:
                 csv.writer(file).writerow([point.get(column, "") for column in COLUMNS])
+            if latest is not None:
+                latest.clear()
+                latest.update(point)
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_evaluation:

@@ -253,7 +253,8 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     run_dir : path
         Created if needed; files of an earlier run there are overwritten.
     progress : bool
-        Show a progress bar.
+        Show progress against the budget (the time limit if there is one): a bar on a
+        terminal, a log line every few seconds otherwise.
     verbose : int
         stable-baselines3's verbosity (0 silent, 1 training statistics).
 
@@ -293,15 +294,20 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     ]
     if settings.max_seconds is not None:
         callbacks.append(_time_limit_callback(settings.max_seconds))
+    latest_point: dict = {}  # the learning curve's newest point, for the progress display
     if settings.eval_timesteps > 0:
         from mckibben_env.experiments.learning_curve import evaluation_callback
 
-        callbacks.append(evaluation_callback(run_dir, settings.env, settings.eval_timesteps, settings.eval_rigs))
+        callbacks.append(
+            evaluation_callback(run_dir, settings.env, settings.eval_timesteps, settings.eval_rigs, latest_point)
+        )
+    if progress:
+        from mckibben_env.experiments.progress import training_callback
+
+        callbacks.append(training_callback(settings.timesteps, settings.max_seconds, latest_point))
 
     started = time.perf_counter()
-    model.learn(
-        total_timesteps=settings.timesteps, callback=CallbackList(callbacks), progress_bar=progress, tb_log_name="ppo"
-    )
+    model.learn(total_timesteps=settings.timesteps, callback=CallbackList(callbacks), tb_log_name="ppo")
     wall_seconds = time.perf_counter() - started
 
     model.save(run_dir / MODEL_FILE)
