@@ -140,3 +140,11 @@ def test_evaluation_settings_keep_the_observation_layout_and_drop_the_training_t
     assert not {"target", "randomize", "action_mode", "episode_seconds", "rig"} & set(kwargs)
     batch = _core.BatchCore(1, **kwargs)
     assert batch.observation_size == 15
+
+
+def test_a_batch_size_that_does_not_fit_the_rollout_is_adjusted_with_a_notice():
+    with pytest.warns(UserWarning, match="using 512"):
+        settings = TrainSettings(num_envs=16, ppo={"n_steps": 32, "batch_size": 4096})
+    assert settings.ppo["batch_size"] == 512
+    with pytest.warns(UserWarning, match="using 200"):
+        assert TrainSettings(num_envs=10, ppo={"n_steps": 40, "batch_size": 300}).ppo["batch_size"] == 200

@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import platform
 import time
+import warnings
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -142,6 +143,17 @@ class TrainSettings:
         for name in ("timesteps", "num_envs", "checkpoint_timesteps", "torch_threads"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} = {getattr(self, name)} is invalid: must be >= 1")
+        rollout = int(self.ppo["n_steps"]) * int(self.num_envs)
+        batch = int(self.ppo["batch_size"])
+        if batch > rollout or rollout % batch:
+            # SB3 would warn and train on a truncated mini-batch; take the largest batch that
+            # divides the rollout instead, and say so.
+            fitted = max(size for size in range(1, min(batch, rollout) + 1) if rollout % size == 0)
+            warnings.warn(
+                f"batch_size {batch} does not divide the rollout of n_steps x num_envs = {rollout}; using {fitted}",
+                stacklevel=2,
+            )
+            self.ppo["batch_size"] = fitted
 
 
 # ---------------------------------------------------------------------------------------
