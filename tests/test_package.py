@@ -25,3 +25,12 @@ def test_errors_report_the_package_as_their_module():
     with pytest.raises(mckibben_env.ParameterError) as raised:
         mckibben_env.EnvConfig(control_dt=-1.0)
     assert type(raised.value).__module__ == "mckibben_env"
+
+
+def test_the_env_signature_lists_every_setting_with_its_default():
+    import inspect
+
+    parameters = inspect.signature(mckibben_env.McKibbenEnv).parameters
+    names = [name for name, _ in mckibben_env.EnvConfig.field_docs()]
+    assert list(parameters)[: 2 + len(names)] == ["config", "render_mode", *names]
+    assert parameters["control_dt"].default == mckibben_env.EnvConfig().control_dt

@@ -5,6 +5,7 @@ Rust, src/task/config.rs); the vector and stable-baselines3 environments share i
 three are configured alike and a new setting needs no Python change.
 """
 
+import inspect
 from collections.abc import Collection
 from typing import Any
 
@@ -223,4 +224,30 @@ class McKibbenEnv(gymnasium.Env):
         self.spec = state["spec"]
 
 
+def with_settings_signature(function, leading: list[inspect.Parameter]):
+    """``function`` with a signature that lists `EnvConfig`'s fields as keyword arguments
+    after ``leading`` (help(), IPython and editors that ask at run time show them), instead
+    of ``**settings``; the function itself still takes any keyword and EnvConfig checks it."""
+    defaults = EnvConfig().to_dict()
+    # Structured defaults (the rig, noise, target, weights) show as None: "the default".
+    fields = [
+        inspect.Parameter(
+            name,
+            inspect.Parameter.KEYWORD_ONLY,
+            default=None if isinstance(defaults[name], (dict, list)) else defaults[name],
+        )
+        for name, _ in EnvConfig.field_docs()
+    ]
+    function.__signature__ = inspect.Signature(leading + fields)
+    return function
+
+
 McKibbenEnv.__doc__ = McKibbenEnv.__doc__.replace("{settings}", settings_table().replace("\n", "\n    "))
+with_settings_signature(
+    McKibbenEnv.__init__,
+    [
+        inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD),
+        inspect.Parameter("config", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=None),
+        inspect.Parameter("render_mode", inspect.Parameter.KEYWORD_ONLY, default=None),
+    ],
+)
