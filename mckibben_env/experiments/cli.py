@@ -142,7 +142,7 @@ def _add_training_arguments(
     group.add_argument(
         "--target",
         default=DEFAULT_ENV["target"],
-        help="training target (default %(default)s; keep 'steps' for evaluation)",
+        help="training target: one of steps, random_steps, thesis_cycle, sine, chirp (default %(default)s; keep 'steps' for evaluation)",
     )
     group.add_argument(
         "--valve-model",
