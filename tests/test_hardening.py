@@ -44,6 +44,12 @@ CASES = {
     "episode_seconds given as a string": (lambda: McKibbenEnv(episode_seconds="10"), ParameterError, "episode"),
     "num_envs given as True": (lambda: _core.BatchCore(True), ParameterError, "num_envs"),
     "unknown target name": (lambda: McKibbenEnv(target="spiral"), TargetError, "spiral"),
+    # The integrator: omega reached 5e139, then NaN, on this rig at the default sub-step.
+    "sub-step RK4 cannot resolve": (
+        lambda: McKibbenEnv(rig={"inertia": 1e-6, "damping": 10.0}),
+        ParameterError,
+        "substep",
+    ),
 }
 
 

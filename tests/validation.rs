@@ -269,3 +269,27 @@ fn replay_refuses_a_sub_step_that_would_run_for_hours_before_running() {
     ));
     assert_names(&message, &["substep", "sub-steps"]);
 }
+
+#[test]
+fn a_sub_step_too_long_for_the_rigs_fastest_rate_is_rejected_naming_one_that_works() {
+    use mckibben_env::physics::stability::{check_substep, fastest_rate};
+    let default = Rig::default().geometry().expect("valid");
+    // MODEL.md section 9: the default rig's natural frequency is about 15 rad/s.
+    let rate = fastest_rate(&default);
+    assert!(
+        (5.0..50.0).contains(&rate),
+        "default rig's fastest rate {rate} 1/s"
+    );
+    check_substep(&default, 1e-3).expect("the default sub-step resolves the default rig");
+    // Tiny inertia, heavy damping: B / J = 1e7 1/s, which 1 ms cannot follow.
+    let stiff = Rig {
+        inertia: 1e-6,
+        damping: 10.0,
+        ..Rig::default()
+    }
+    .geometry()
+    .expect("a valid rig");
+    let message = message_of(check_substep(&stiff, 1e-3));
+    assert_names(&message, &["substep", "below 2.78"]);
+    check_substep(&stiff, 2.0e-7).expect("a sub-step below 2.78e-7 s resolves it");
+}

@@ -6,6 +6,7 @@
 use crate::error::{Error, Result};
 use crate::physics::rig::{Noise, Rig};
 use crate::physics::simulator::stepping;
+use crate::physics::stability::check_substep;
 use crate::physics::valve::ValveModel;
 use crate::task::observation::OBSERVATION_BASE_SIZE;
 use crate::task::randomize::Randomization;
@@ -150,9 +151,10 @@ impl EnvConfig {
     /// Checks every field (the rig's geometry, noise, time steps, episode length, target,
     /// weights, randomisation ranges, preview) and returns the first problem.
     pub fn validate(&self) -> Result<()> {
-        self.rig.geometry()?;
+        let geometry = self.rig.geometry()?;
         self.noise.validate()?;
         stepping(self.valve_model, self.control_dt, self.substep)?;
+        check_substep(&geometry, self.substep)?;
         self.episode_steps_checked()?;
         self.target.validate()?;
         self.target.check_resolved_by(self.control_dt)?;
