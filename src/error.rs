@@ -69,3 +69,35 @@ pub fn check_open_interval(field: &str, value: f64, low: f64, high: f64) -> Resu
         ))
     }
 }
+
+/// Checks `low <= value <= high` and finiteness; `unit` follows the range in the message.
+/// The ranges are MODEL.md section 9's plausible bounds: what a bench rig can be.
+pub fn check_range(field: &str, value: f64, low: f64, high: f64, unit: &str) -> Result<()> {
+    if value.is_finite() && value >= low && value <= high {
+        Ok(())
+    } else {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
+        Err(Error::parameter(
+            field,
+            value,
+            format!(
+                "finite and in [{}, {}]{unit}",
+                readable(low),
+                readable(high)
+            ),
+        ))
+    }
+}
+
+/// A bound as people write it: plain for ordinary magnitudes, exponent form otherwise.
+fn readable(value: f64) -> String {
+    if value == 0.0 || (1e-3..1e5).contains(&value.abs()) {
+        format!("{value}")
+    } else {
+        format!("{value:e}")
+    }
+}

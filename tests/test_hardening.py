@@ -44,9 +44,19 @@ CASES = {
     "episode_seconds given as a string": (lambda: McKibbenEnv(episode_seconds="10"), ParameterError, "episode"),
     "num_envs given as True": (lambda: _core.BatchCore(True), ParameterError, "num_envs"),
     "unknown target name": (lambda: McKibbenEnv(target="spiral"), TargetError, "spiral"),
-    # The integrator: omega reached 5e139, then NaN, on this rig at the default sub-step.
+    # The integrator: Rig(inertia=1e-6, damping=10) reached omega 5e139, then NaN, at the
+    # default sub-step; inertia 1e-6 is now out of range, the lightest plausible rig is not.
+    "inertia below the plausible range": (lambda: McKibbenEnv(rig={"inertia": 1e-6}), ParameterError, "inertia"),
+    "temperature 1e-310 K": (lambda: McKibbenEnv(rig={"temperature": 1e-310}), ParameterError, "temperature"),
+    "precontraction 5e-324": (lambda: McKibbenEnv(rig={"precontraction": 5e-324}), ParameterError, "precontraction"),
+    "supply at 1e308 Pa": (
+        lambda: McKibbenEnv(rig={"supply_pressure": 1e308, "initial_pressure": 1e308}),
+        ParameterError,
+        "supply_pressure",
+    ),
+    "angle noise 1e38 rad": (lambda: McKibbenEnv(noise={"angle_noise": 1e38}), ParameterError, "angle_noise"),
     "sub-step RK4 cannot resolve": (
-        lambda: McKibbenEnv(rig={"inertia": 1e-6, "damping": 10.0}),
+        lambda: McKibbenEnv(rig={"inertia": 1e-5, "damping": 100.0}),
         ParameterError,
         "substep",
     ),

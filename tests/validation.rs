@@ -82,7 +82,7 @@ fn rig_fields_out_of_range_are_named() {
                 ..Rig::default()
             },
             "Rig.inertia",
-            "> 0",
+            "[1e-5, 10] kg m^2",
         ),
         (
             Rig {
@@ -90,7 +90,7 @@ fn rig_fields_out_of_range_are_named() {
                 ..Rig::default()
             },
             "Rig.damping",
-            ">= 0",
+            "[0, 100] N m s/rad",
         ),
         (
             Rig {
@@ -184,7 +184,7 @@ fn noise_and_randomization_ranges_are_checked() {
         .validate()
         .unwrap_err()
         .to_string(),
-        &["Noise.angle_noise", ">= 0"],
+        &["Noise.angle_noise", "[0, 0.1] rad"],
     );
     let inverted = Randomization {
         inertia: (0.2, 0.05),
@@ -281,10 +281,10 @@ fn a_sub_step_too_long_for_the_rigs_fastest_rate_is_rejected_naming_one_that_wor
         "default rig's fastest rate {rate} 1/s"
     );
     check_substep(&default, 1e-3).expect("the default sub-step resolves the default rig");
-    // Tiny inertia, heavy damping: B / J = 1e7 1/s, which 1 ms cannot follow.
+    // The lightest, most damped plausible rig: B / J = 1e7 1/s, which 1 ms cannot follow.
     let stiff = Rig {
-        inertia: 1e-6,
-        damping: 10.0,
+        inertia: 1e-5,
+        damping: 100.0,
         ..Rig::default()
     }
     .geometry()

@@ -4,7 +4,7 @@
 //! Braid strands are inextensible, so the braid length `b` and number of turns `n`
 //! are constants of the muscle; everything else follows from them.
 
-use crate::error::{check_open_interval, check_positive, Error, Result};
+use crate::error::{check_open_interval, check_range, Error, Result};
 use crate::physics::lanes::{Lanes, Real};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -12,6 +12,9 @@ use std::f64::consts::PI;
 /// The largest braid angle a McKibben muscle can reach, arctan(sqrt 2) [rad] (54.7356 deg):
 /// at this angle the ideal force vanishes (Eq. 18).
 pub const MAX_BRAID_ANGLE: f64 = 0.955_316_618_124_509_3;
+/// Plausible rest braid angles (MODEL.md section 9): 5 to 50 degrees, below the neutral angle.
+pub const MIN_BRAID_ANGLE: f64 = 5.0 * PI / 180.0;
+pub const MAX_PLAUSIBLE_BRAID_ANGLE: f64 = 50.0 * PI / 180.0;
 
 /// Which force law to use for the muscle tension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -101,21 +104,50 @@ pub struct MuscleGeometry<T = f64> {
 impl Muscle {
     /// Validates every field; the error names the field, the value and the range.
     pub fn validate(&self, name: &str) -> Result<()> {
-        check_positive(&format!("{name}.rest_length"), self.rest_length)?;
-        check_positive(&format!("{name}.rest_radius"), self.rest_radius)?;
+        // MODEL.md section 9: what a bench muscle can be.
+        check_range(
+            &format!("{name}.rest_length"),
+            self.rest_length,
+            0.01,
+            2.0,
+            "m",
+        )?;
+        check_range(
+            &format!("{name}.rest_radius"),
+            self.rest_radius,
+            1e-3,
+            0.1,
+            "m",
+        )?;
+        // Below the radius, not section 9's half of it: the randomisation ranges were drawn
+        // against this limit, and a stricter one would change every randomised rig.
         check_open_interval(
             &format!("{name}.wall_thickness"),
             self.wall_thickness,
             0.0,
             self.rest_radius,
         )?;
-        check_open_interval(
+        check_range(
+            &format!("{name}.wall_thickness"),
+            self.wall_thickness,
+            1e-4,
+            0.1,
+            "m",
+        )?;
+        check_range(
             &format!("{name}.rest_braid_angle"),
             self.rest_braid_angle,
-            0.0,
-            MAX_BRAID_ANGLE,
+            MIN_BRAID_ANGLE,
+            MAX_PLAUSIBLE_BRAID_ANGLE,
+            "rad (5 to 50 degrees)",
         )?;
-        check_positive(&format!("{name}.bladder_modulus"), self.bladder_modulus)?;
+        check_range(
+            &format!("{name}.bladder_modulus"),
+            self.bladder_modulus,
+            1e4,
+            1e8,
+            "Pa",
+        )?;
         Ok(())
     }
 

@@ -2,7 +2,7 @@
 //! (MODEL.md sections 2-3), plus sensor noise (section 4). Parameters are validated
 //! once here; the derived constants in `RigGeometry` are what the integrator uses.
 
-use crate::error::{check_non_negative, check_open_interval, check_positive, Error, Result};
+use crate::error::{check_open_interval, check_range, Error, Result};
 use crate::physics::lanes::{Lanes, Real};
 use crate::physics::muscle::{ForceModel, Muscle, MuscleGeometry};
 use serde::{Deserialize, Serialize};
@@ -110,11 +110,18 @@ impl Rig {
     pub fn geometry(&self) -> Result<RigGeometry> {
         self.muscle1.validate("Rig.muscle1")?;
         self.muscle2.validate("Rig.muscle2")?;
-        check_positive("Rig.pulley_radius", self.pulley_radius)?;
-        check_positive("Rig.inertia", self.inertia)?;
-        check_non_negative("Rig.damping", self.damping)?;
-        check_open_interval("Rig.precontraction", self.precontraction, 0.0, 1.0)?;
-        check_positive("Rig.supply_pressure", self.supply_pressure)?;
+        // MODEL.md section 9: what a bench rig can be.
+        check_range("Rig.pulley_radius", self.pulley_radius, 1e-3, 0.2, "m")?;
+        check_range("Rig.inertia", self.inertia, 1e-5, 10.0, "kg m^2")?;
+        check_range("Rig.damping", self.damping, 0.0, 100.0, "N m s/rad")?;
+        check_range("Rig.precontraction", self.precontraction, 0.01, 0.3, "")?;
+        check_range(
+            "Rig.supply_pressure",
+            self.supply_pressure,
+            5e4,
+            2e6,
+            "Pa gauge",
+        )?;
         if !(self.initial_pressure.is_finite()
             && self.initial_pressure >= 0.0
             && self.initial_pressure <= self.supply_pressure)
@@ -125,10 +132,16 @@ impl Rig {
                 format!("in [0, supply_pressure = {}]", self.supply_pressure),
             ));
         }
-        check_positive("Rig.fill_rate", self.fill_rate)?;
-        check_positive("Rig.vent_rate", self.vent_rate)?;
-        check_positive("Rig.sonic_conductance", self.sonic_conductance)?;
-        check_open_interval("Rig.critical_ratio", self.critical_ratio, 0.0, 1.0)?;
+        check_range("Rig.fill_rate", self.fill_rate, 1e3, 1e9, "Pa/s")?;
+        check_range("Rig.vent_rate", self.vent_rate, 1e3, 1e9, "Pa/s")?;
+        check_range(
+            "Rig.sonic_conductance",
+            self.sonic_conductance,
+            1e-12,
+            1e-6,
+            "m^3/(s Pa)",
+        )?;
+        check_range("Rig.critical_ratio", self.critical_ratio, 0.0, 0.99, "")?;
         check_open_interval(
             "Rig.laminar_ratio",
             self.laminar_ratio,
@@ -142,10 +155,10 @@ impl Rig {
                 "in [1.0, 1.4]",
             ));
         }
-        check_non_negative("Rig.dead_volume", self.dead_volume)?;
-        check_positive("Rig.temperature", self.temperature)?;
-        check_positive("Rig.atmosphere", self.atmosphere)?;
-        check_non_negative("Rig.valve_delay", self.valve_delay)?;
+        check_range("Rig.dead_volume", self.dead_volume, 0.0, 0.01, "m^3")?;
+        check_range("Rig.temperature", self.temperature, 200.0, 400.0, "K")?;
+        check_range("Rig.atmosphere", self.atmosphere, 5e4, 1.2e5, "Pa absolute")?;
+        check_range("Rig.valve_delay", self.valve_delay, 0.0, 1.0, "s")?;
 
         let geometry = RigGeometry {
             rig: *self,
@@ -295,10 +308,17 @@ impl Noise {
         }
     }
     pub fn validate(&self) -> Result<()> {
-        check_non_negative("Noise.angle_noise", self.angle_noise)?;
-        check_non_negative("Noise.pressure_noise", self.pressure_noise)?;
-        check_non_negative("Noise.angle_quantum", self.angle_quantum)?;
-        check_non_negative("Noise.pressure_quantum", self.pressure_quantum)?;
+        // MODEL.md section 9: up to 0.1 rad and 100 kPa.
+        check_range("Noise.angle_noise", self.angle_noise, 0.0, 0.1, "rad")?;
+        check_range("Noise.pressure_noise", self.pressure_noise, 0.0, 1e5, "Pa")?;
+        check_range("Noise.angle_quantum", self.angle_quantum, 0.0, 0.1, "rad")?;
+        check_range(
+            "Noise.pressure_quantum",
+            self.pressure_quantum,
+            0.0,
+            1e5,
+            "Pa",
+        )?;
         Ok(())
     }
 }
