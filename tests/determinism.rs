@@ -43,7 +43,7 @@ fn noise_off_gives_measurement_equal_to_truth() {
     simulator.reset(None);
     for valves in valve_sequence(100, 1) {
         let m = simulator.step(valves);
-        let s = simulator.state;
+        let s = *simulator.state();
         assert_eq!(
             (m.angle, m.pressure1, m.pressure2),
             (s.theta, s.pressure1, s.pressure2)
@@ -265,7 +265,7 @@ fn non_finite_state_ends_the_episode_with_a_finite_observation() {
         "stepping an ended episode is an error"
     );
     env.reset(None, &mut observation).unwrap();
-    assert!(env.simulator().state.is_finite());
+    assert!(env.simulator().state().is_finite());
 }
 
 #[test]

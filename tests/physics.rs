@@ -119,7 +119,7 @@ fn arm_settles_where_the_muscle_torques_balance() {
     for _ in 0..1500 {
         simulator.step(CLOSED);
     }
-    let s = simulator.state;
+    let s = *simulator.state();
     // Equilibrium by bisection on the torque at the held pressures.
     let (mut low, mut high) = (geometry.joint.theta_min, geometry.joint.theta_max);
     for _ in 0..200 {
@@ -150,19 +150,20 @@ fn closed_valves_hold_pressure_in_the_ramp_model() {
     simulator.reset(None);
     simulator.step(Valves([true, false, false, true]));
     let (p1, p2, air) = (
-        simulator.state.pressure1,
-        simulator.state.pressure2,
-        simulator.state.air_mass,
+        simulator.state().pressure1,
+        simulator.state().pressure2,
+        simulator.state().air_mass,
     );
     for _ in 0..200 {
         simulator.step(CLOSED);
         assert_eq!(
-            (simulator.state.pressure1, simulator.state.pressure2),
+            (simulator.state().pressure1, simulator.state().pressure2),
             (p1, p2)
         );
     }
     assert_eq!(
-        simulator.state.air_mass, air,
+        simulator.state().air_mass,
+        air,
         "no air is drawn with the valves closed"
     );
 }
@@ -175,21 +176,21 @@ fn ramp_pressures_change_at_the_fill_and_vent_rates_and_stay_within_supply() {
     simulator.step(Valves([true, false, false, true]));
     assert_relative(
         "p1 after one step",
-        simulator.state.pressure1,
+        simulator.state().pressure1,
         250e3 + 1e6 * 0.01,
         1e-12,
     );
     assert_relative(
         "p2 after one step",
-        simulator.state.pressure2,
+        simulator.state().pressure2,
         250e3 - 1e6 * 0.01,
         1e-12,
     );
     for _ in 0..100 {
         simulator.step(Valves([true, false, false, true]));
     }
-    assert_eq!(simulator.state.pressure1, rig.supply_pressure);
-    assert_eq!(simulator.state.pressure2, 0.0);
+    assert_eq!(simulator.state().pressure1, rig.supply_pressure);
+    assert_eq!(simulator.state().pressure2, 0.0);
 }
 
 #[test]
@@ -215,14 +216,14 @@ fn closed_valves_conserve_air_in_the_orifice_model() {
             (s.pressure2 + rig.atmosphere) * v2.powf(k),
         )
     };
-    let start = invariant(&simulator.state);
-    let (air, theta_start) = (simulator.state.air_mass, simulator.state.theta);
+    let start = invariant(simulator.state());
+    let (air, theta_start) = (simulator.state().air_mass, simulator.state().theta);
     let mut travel: f64 = 0.0;
     for _ in 0..100 {
         simulator.step(CLOSED);
-        travel = travel.max((simulator.state.theta - theta_start).abs());
+        travel = travel.max((simulator.state().theta - theta_start).abs());
     }
-    let end = invariant(&simulator.state);
+    let end = invariant(simulator.state());
     assert!(
         travel > 0.01,
         "the arm must move for the test to mean anything (moved {travel} rad)"
@@ -230,7 +231,8 @@ fn closed_valves_conserve_air_in_the_orifice_model() {
     assert_relative("P1 V1^kappa", end.0, start.0, 1e-6);
     assert_relative("P2 V2^kappa", end.1, start.1, 1e-6);
     assert_eq!(
-        simulator.state.air_mass, air,
+        simulator.state().air_mass,
+        air,
         "no air is drawn with the valves closed"
     );
 }
@@ -244,7 +246,7 @@ fn orifice_pressures_stay_between_atmosphere_and_supply() {
     for k in 0..600u32 {
         let bits = (k.wrapping_mul(2_654_435_761) >> 7) as u8 & 0x0f;
         simulator.step(Valves::from_bits(bits));
-        let s = simulator.state;
+        let s = *simulator.state();
         assert!(
             (0.0..=rig.supply_pressure).contains(&s.pressure1),
             "p1 = {} at step {k}",
@@ -269,7 +271,7 @@ fn orifice_filling_approaches_supply_and_venting_approaches_atmosphere() {
     for _ in 0..300 {
         simulator.step(Valves([true, false, false, true]));
     }
-    let s = simulator.state;
+    let s = *simulator.state();
     assert!(
         s.pressure1 > 0.99 * rig.supply_pressure,
         "p1 = {} after 3 s filling",
@@ -290,22 +292,24 @@ fn stops_clamp_angle_and_zero_velocity_into_the_stop() {
     simulator.reset(None);
     for _ in 0..100 {
         simulator.step(Valves([true, false, false, true]));
-        assert!(simulator.state.theta <= geometry.joint.theta_max);
+        assert!(simulator.state().theta <= geometry.joint.theta_max);
     }
     assert_eq!(
-        simulator.state.theta, geometry.joint.theta_max,
+        simulator.state().theta,
+        geometry.joint.theta_max,
         "the arm rests on the upper stop"
     );
     assert_eq!(
-        simulator.state.omega, 0.0,
+        simulator.state().omega,
+        0.0,
         "inelastic stop: no velocity into the stop"
     );
     for _ in 0..200 {
         simulator.step(Valves([false, true, true, false]));
-        assert!(simulator.state.theta >= geometry.joint.theta_min);
+        assert!(simulator.state().theta >= geometry.joint.theta_min);
     }
-    assert_eq!(simulator.state.theta, geometry.joint.theta_min);
-    assert_eq!(simulator.state.omega, 0.0);
+    assert_eq!(simulator.state().theta, geometry.joint.theta_min);
+    assert_eq!(simulator.state().omega, 0.0);
     assert!(
         (geometry.joint.theta_max - 0.56).abs() < 1e-12,
         "default stop angle e0 L0 / Rp = 0.56 rad"
@@ -336,10 +340,10 @@ fn free_response(damping: f64) -> (Rig, Vec<State>) {
     simulator.reset(None);
     simulator.step(Valves([true, false, false, true]));
     simulator.step(Valves([true, false, false, true]));
-    let mut states = vec![simulator.state];
+    let mut states = vec![*simulator.state()];
     for _ in 0..300 {
         simulator.step(CLOSED);
-        states.push(simulator.state);
+        states.push(*simulator.state());
     }
     (rig, states)
 }
@@ -410,7 +414,7 @@ fn theta_after(substep: f64, model: ValveModel) -> f64 {
     for k in 0..30 {
         simulator.step(pattern[k % pattern.len()]);
     }
-    simulator.state.theta
+    simulator.state().theta
 }
 
 #[test]

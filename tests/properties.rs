@@ -148,8 +148,8 @@ fn check_episode(
         "reset observation {observation:?}"
     );
     let (theta_min, theta_max) = (
-        env.simulator().geometry.joint.theta_min,
-        env.simulator().geometry.joint.theta_max,
+        env.simulator().geometry().joint.theta_min,
+        env.simulator().geometry().joint.theta_max,
     );
     let supply = rig.supply_pressure;
     let mut air_used = env.simulator().air_used();
@@ -157,7 +157,7 @@ fn check_episode(
         let outcome = env
             .step(*valves, &mut observation)
             .expect("step within the episode");
-        let state = env.simulator().state;
+        let state = *env.simulator().state();
         let context = format!("step {step}, valves {valves:?}, state {state:?}");
         prop_assert!(state.is_finite(), "non-finite state at {context}");
         prop_assert!(

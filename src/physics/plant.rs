@@ -61,25 +61,53 @@ impl Stepping {
     }
 }
 
-/// Advances `state` by one control step with `command` applied; `previous` are the valve
-/// states of the last step (used only for the orifice model's `valve_delay`).
-pub fn advance(
-    geometry: &RigGeometry,
-    stepping: &Stepping,
-    state: &mut State,
-    previous: Valves,
-    command: Valves,
-) {
-    advance_lanes::<1>(
-        [geometry],
-        stepping,
-        std::array::from_mut(state),
-        &[previous],
-        &[command],
-    );
+/// The constants of `L` rigs side by side (`Lanes<L>`, structure of arrays), as the kernels
+/// read them. A rig changes only at a reset, so a simulator (one lane) or a batch's lane
+/// group gathers them then and keeps them, rather than on every step: the gathering was about
+/// 7 % of a batch step's instructions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigLanes<const L: usize> {
+    joint: Joint<Lanes<L>>,
+    /// Supply gauge pressure [Pa].
+    supply: Lanes<L>,
+    /// Ramp model: air mass per unit of volume and pressure rise, 1 / (R T) [kg/(m^3 Pa)].
+    mass_per_pascal_volume: Lanes<L>,
+    /// Ramp model: pressure rates with the inlet or the exhaust open [Pa/s].
+    fill_rate: [f64; L],
+    vent_rate: [f64; L],
+    /// Orifice model: what the chambers need.
+    chambers: Chambers<L>,
+    /// Orifice model: dead time of the valves [s].
+    valve_delay: [f64; L],
 }
 
-/// Advances `L` independent lanes (rigs) by one control step, in lockstep.
+impl<const L: usize> RigLanes<L> {
+    /// Lane j from `geometries[j]`; all must share one force model (a batch's lanes do:
+    /// randomisation leaves it alone).
+    pub fn gather(geometries: [&RigGeometry; L]) -> Self {
+        let rigs = geometries.map(|geometry| &geometry.rig);
+        let rig_lanes = |field: fn(&Rig) -> f64| Lanes::gather(rigs, field);
+        RigLanes {
+            joint: Joint::gather(geometries.map(|geometry| &geometry.joint)),
+            supply: rig_lanes(|rig| rig.supply_pressure),
+            mass_per_pascal_volume: rig_lanes(|rig| 1.0 / (AIR_GAS_CONSTANT * rig.temperature)),
+            fill_rate: rigs.map(|rig| rig.fill_rate),
+            vent_rate: rigs.map(|rig| rig.vent_rate),
+            chambers: Chambers {
+                orifice: OrificeConstants::gather(geometries.map(|geometry| &geometry.orifice)),
+                atmosphere: rig_lanes(|rig| rig.atmosphere),
+                supply_absolute: rig_lanes(|rig| rig.supply_pressure + rig.atmosphere),
+                kappa: rig_lanes(|rig| rig.polytropic_index),
+                gas: rig_lanes(|rig| AIR_GAS_CONSTANT * rig.temperature),
+                dead_volume: rig_lanes(|rig| rig.dead_volume),
+            },
+            valve_delay: rigs.map(|rig| rig.valve_delay),
+        }
+    }
+}
+
+/// Advances `L` independent lanes (rigs) by one control step, in lockstep; `previous` are the
+/// valve states of the last step (used only for the orifice model's `valve_delay`).
 ///
 /// The lanes' constants and states are laid out side by side (`Lanes<L>`, structure of
 /// arrays), so each operation of the mechanics and the valves runs on all lanes at once: with
@@ -88,7 +116,7 @@ pub fn advance(
 /// `L = 1` (tests below, and tests/determinism.rs against single envs). All lanes share one
 /// `Stepping` and one force model.
 pub fn advance_lanes<const L: usize>(
-    geometries: [&RigGeometry; L],
+    rigs: &RigLanes<L>,
     stepping: &Stepping,
     states: &mut [State; L],
     previous: &[Valves; L],
@@ -97,9 +125,9 @@ pub fn advance_lanes<const L: usize>(
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor has AVX2, just checked.
-        return unsafe { advance_lanes_avx2(geometries, stepping, states, previous, command) };
+        return unsafe { advance_lanes_avx2(rigs, stepping, states, previous, command) };
     }
-    advance_lanes_portable(geometries, stepping, states, previous, command)
+    advance_lanes_portable(rigs, stepping, states, previous, command)
 }
 
 /// The same kernels compiled for AVX2 (4 lanes of f64 per register), chosen at run time so
@@ -109,28 +137,26 @@ pub fn advance_lanes<const L: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn advance_lanes_avx2<const L: usize>(
-    geometries: [&RigGeometry; L],
+    rigs: &RigLanes<L>,
     stepping: &Stepping,
     states: &mut [State; L],
     previous: &[Valves; L],
     command: &[Valves; L],
 ) {
-    advance_lanes_portable(geometries, stepping, states, previous, command)
+    advance_lanes_portable(rigs, stepping, states, previous, command)
 }
 
 #[inline(always)]
 fn advance_lanes_portable<const L: usize>(
-    geometries: [&RigGeometry; L],
+    rigs: &RigLanes<L>,
     stepping: &Stepping,
     states: &mut [State; L],
     previous: &[Valves; L],
     command: &[Valves; L],
 ) {
     match stepping.valve_model {
-        ValveModel::Ramp => advance_ramp_kernel(geometries, stepping, states, command),
-        ValveModel::Orifice => {
-            advance_orifice_kernel(geometries, stepping, states, previous, command)
-        }
+        ValveModel::Ramp => advance_ramp_kernel(rigs, stepping, states, command),
+        ValveModel::Orifice => advance_orifice_kernel(rigs, stepping, states, previous, command),
     }
 }
 
@@ -151,24 +177,20 @@ impl<T: Real> PressureRamp<T> {
 
 #[inline(always)]
 fn advance_ramp_kernel<const L: usize>(
-    geometries: [&RigGeometry; L],
+    rigs: &RigLanes<L>,
     stepping: &Stepping,
     states: &mut [State; L],
     valves: &[Valves; L],
 ) {
     let h = stepping.substep();
-    let joint = Joint::gather(geometries.map(|geometry| &geometry.joint));
-    let rigs = geometries.map(|geometry| &geometry.rig);
-    let supply = Lanes::gather(rigs, |rig| rig.supply_pressure);
-    // Air mass per unit of volume and pressure rise, 1 / (R T) [kg/(m^3 Pa)].
-    let mass_per_pascal_volume =
-        Lanes::gather(rigs, |rig| 1.0 / (AIR_GAS_CONSTANT * rig.temperature));
+    let joint = &rigs.joint;
+    let (supply, mass_per_pascal_volume) = (rigs.supply, rigs.mass_per_pascal_volume);
     let ramp1 = PressureRamp {
         start: Lanes::from_fn(|j| states[j].pressure1),
         rate: Lanes::from_fn(|j| {
             ramp_rate(
-                rigs[j].fill_rate,
-                rigs[j].vent_rate,
+                rigs.fill_rate[j],
+                rigs.vent_rate[j],
                 valves[j].inlet(0),
                 valves[j].exhaust(0),
             )
@@ -179,8 +201,8 @@ fn advance_ramp_kernel<const L: usize>(
         start: Lanes::from_fn(|j| states[j].pressure2),
         rate: Lanes::from_fn(|j| {
             ramp_rate(
-                rigs[j].fill_rate,
-                rigs[j].vent_rate,
+                rigs.fill_rate[j],
+                rigs.vent_rate[j],
                 valves[j].inlet(1),
                 valves[j].exhaust(1),
             )
@@ -248,6 +270,7 @@ fn advance_ramp_kernel<const L: usize>(
 }
 
 /// What the orifice model's chambers need of each lane's rig.
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Chambers<const L: usize> {
     orifice: OrificeConstants<Lanes<L>>,
     /// Room pressure [Pa absolute].
@@ -361,24 +384,14 @@ fn orifice_derivative<const L: usize>(
 /// after the command (rounded to the sub-step grid, per lane).
 #[inline(always)]
 fn advance_orifice_kernel<const L: usize>(
-    geometries: [&RigGeometry; L],
+    rigs: &RigLanes<L>,
     stepping: &Stepping,
     states: &mut [State; L],
     previous: &[Valves; L],
     command: &[Valves; L],
 ) {
     let h = stepping.substep();
-    let joint = Joint::gather(geometries.map(|geometry| &geometry.joint));
-    let rigs = geometries.map(|geometry| &geometry.rig);
-    let rig_lanes = |field: fn(&Rig) -> f64| Lanes::gather(rigs, field);
-    let chambers = Chambers {
-        orifice: OrificeConstants::gather(geometries.map(|geometry| &geometry.orifice)),
-        atmosphere: rig_lanes(|rig| rig.atmosphere),
-        supply_absolute: rig_lanes(|rig| rig.supply_pressure + rig.atmosphere),
-        kappa: rig_lanes(|rig| rig.polytropic_index),
-        gas: rig_lanes(|rig| AIR_GAS_CONSTANT * rig.temperature),
-        dead_volume: rig_lanes(|rig| rig.dead_volume),
-    };
+    let (joint, chambers) = (&rigs.joint, &rigs.chambers);
     let (atmosphere, supply_absolute) = (chambers.atmosphere, chambers.supply_absolute);
     let mut y = [
         Lanes::from_fn(|j| states[j].theta),
@@ -390,7 +403,7 @@ fn advance_orifice_kernel<const L: usize>(
     for k in 0..stepping.substeps {
         let t = k as f64 * h;
         let valves = ValveLanes::new(std::array::from_fn(|j| {
-            if t + 0.5 * h < rigs[j].valve_delay {
+            if t + 0.5 * h < rigs.valve_delay[j] {
                 previous[j]
             } else {
                 command[j]
@@ -401,7 +414,7 @@ fn advance_orifice_kernel<const L: usize>(
             &y,
             h,
             #[inline(always)]
-            |_, s| orifice_derivative(&joint, &chambers, &valves, s),
+            |_, s| orifice_derivative(joint, chambers, &valves, s),
         );
         (y[0], y[1]) = joint.apply_stops(y[0], y[1]);
         y[2] = y[2].clamp(atmosphere, supply_absolute);
@@ -409,7 +422,7 @@ fn advance_orifice_kernel<const L: usize>(
     }
     // Clamped again as gauge values: subtracting the atmosphere can round 1 ulp past the supply.
     let zero = Lanes::splat(0.0);
-    let supply = rig_lanes(|rig| rig.supply_pressure);
+    let supply = rigs.supply;
     let (pressure1, pressure2) = (
         (y[2] - atmosphere).clamp(zero, supply),
         (y[3] - atmosphere).clamp(zero, supply),
@@ -488,7 +501,7 @@ mod tests {
                 &|geometries, stepping, states, previous, command| {
                     for j in 0..4 {
                         advance_lanes_portable(
-                            [geometries[j]],
+                            &RigLanes::gather([geometries[j]]),
                             stepping,
                             std::array::from_mut(&mut states[j]),
                             &[previous[j]],
@@ -498,11 +511,11 @@ mod tests {
                 },
             );
             let portable = trajectories(valve_model, &|g, stepping, states, previous, command| {
-                advance_lanes_portable(g, stepping, states, previous, command)
+                advance_lanes_portable(&RigLanes::gather(g), stepping, states, previous, command)
             });
             let dispatched =
                 trajectories(valve_model, &|g, stepping, states, previous, command| {
-                    advance_lanes(g, stepping, states, previous, command)
+                    advance_lanes(&RigLanes::gather(g), stepping, states, previous, command)
                 });
             assert!(
                 single.last() != single.first(),
@@ -519,7 +532,13 @@ mod tests {
                 let avx2 = trajectories(
                     valve_model,
                     &|g, stepping, states, previous, command| unsafe {
-                        advance_lanes_avx2(g, stepping, states, previous, command)
+                        advance_lanes_avx2(
+                            &RigLanes::gather(g),
+                            stepping,
+                            states,
+                            previous,
+                            command,
+                        )
                     },
                 );
                 assert_eq!(

@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::physics::gas::standard_litres;
-use crate::physics::plant::{advance, State, Stepping};
+use crate::physics::plant::{advance_lanes, RigLanes, State, Stepping};
 use crate::physics::rig::{Noise, Rig, RigGeometry};
 use crate::physics::sensor::{measure, Measurement};
 use crate::physics::valve::{ValveModel, Valves};
@@ -67,16 +67,23 @@ pub fn stepping(valve_model: ValveModel, control_dt: f64, substep: f64) -> Resul
     })
 }
 
+/// One apparatus. Its fields are private so that the rig's gathered constants, the state and
+/// the clock stay consistent (a rig changes only through `set_rig`, which re-derives them).
 #[derive(Debug, Clone)]
 pub struct Simulator {
-    pub geometry: RigGeometry,
-    pub noise: Noise,
-    pub stepping: Stepping,
-    pub state: State,
+    geometry: RigGeometry,
+    /// `geometry`'s constants as the plant kernel reads them (one lane), derived once per rig.
+    constants: RigLanes<1>,
+    /// How many times the rig was replaced, so that a batch that gathered it with other lanes'
+    /// rigs can tell when to gather again.
+    rig_changes: u64,
+    noise: Noise,
+    stepping: Stepping,
+    state: State,
     /// Valve states applied during the last control step.
-    pub valves: Valves,
+    valves: Valves,
     /// Control steps since reset.
-    pub steps: u64,
+    steps: u64,
     rng: Generator,
 }
 
@@ -101,6 +108,8 @@ impl Simulator {
         }
         Ok(Simulator {
             state: State::at_rest(&geometry),
+            constants: RigLanes::gather([&geometry]),
+            rig_changes: 0,
             geometry,
             noise,
             stepping,
@@ -108,6 +117,33 @@ impl Simulator {
             steps: 0,
             rng: generator(seed),
         })
+    }
+
+    /// The validated rig and its derived constants.
+    pub fn geometry(&self) -> &RigGeometry {
+        &self.geometry
+    }
+    pub fn noise(&self) -> &Noise {
+        &self.noise
+    }
+    pub fn stepping(&self) -> &Stepping {
+        &self.stepping
+    }
+    /// The true state.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+    /// Valve states applied during the last control step.
+    pub fn valves(&self) -> Valves {
+        self.valves
+    }
+    /// Control steps since reset.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+    /// How many times `set_rig` replaced the rig.
+    pub fn rig_changes(&self) -> u64 {
+        self.rig_changes
     }
 
     /// Elapsed simulated time since reset [s].
@@ -138,8 +174,10 @@ impl Simulator {
 
     /// Replaces the rig (for domain randomisation) and noise; the caller restarts.
     pub fn set_rig(&mut self, geometry: RigGeometry, noise: Noise) {
+        self.constants = RigLanes::gather([&geometry]);
         self.geometry = geometry;
         self.noise = noise;
+        self.rig_changes += 1;
     }
 
     pub fn measure(&mut self) -> Measurement {
@@ -148,23 +186,35 @@ impl Simulator {
 
     /// Applies `valves` for one control step and returns the measurement at its end.
     pub fn step(&mut self, valves: Valves) -> Measurement {
-        advance(
-            &self.geometry,
+        advance_lanes(
+            &self.constants,
             &self.stepping,
-            &mut self.state,
-            self.valves,
-            valves,
+            std::array::from_mut(&mut self.state),
+            &[self.valves],
+            &[valves],
         );
         self.complete_step(valves)
     }
 
-    /// The bookkeeping after the physics of a step (which a batch may run for several
-    /// simulators at once): the valves become the applied ones, the clock ticks, the
-    /// sensors read.
-    pub fn complete_step(&mut self, valves: Valves) -> Measurement {
+    /// A control step whose physics ran elsewhere (a batch's lanes in lockstep): `state` is
+    /// the plant's state after applying `valves` from this simulator's state. Returns the
+    /// measurement at its end.
+    pub(crate) fn step_to(&mut self, valves: Valves, state: State) -> Measurement {
+        self.state = state;
+        self.complete_step(valves)
+    }
+
+    /// The bookkeeping after the physics of a step: the valves become the applied ones, the
+    /// clock ticks, the sensors read.
+    fn complete_step(&mut self, valves: Valves) -> Measurement {
         self.valves = valves;
         self.steps += 1;
         self.measure()
+    }
+
+    /// Test hook: poisons the state, as a diverging integration would.
+    pub fn force_nonfinite(&mut self) {
+        self.state.theta = f64::NAN;
     }
 
     pub fn rng(&mut self) -> &mut Generator {

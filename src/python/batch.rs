@@ -258,7 +258,7 @@ impl PyBatchCore {
             .lanes()
             .iter()
             .map(|l| PyRig {
-                inner: l.simulator().geometry.rig,
+                inner: l.simulator().geometry().rig,
             })
             .collect()
     }
@@ -281,7 +281,7 @@ impl PyBatchCore {
                 self.inner.num_envs()
             )));
         }
-        self.inner.lane_mut(lane).force_nonfinite();
+        self.inner.force_nonfinite(lane).py_err()?;
         Ok(())
     }
 }

@@ -148,13 +148,13 @@ impl PyEnvCore {
     #[getter]
     fn rig(&self) -> PyRig {
         PyRig {
-            inner: self.inner.simulator().geometry.rig,
+            inner: self.inner.simulator().geometry().rig,
         }
     }
     #[getter]
     fn noise(&self) -> PyNoise {
         PyNoise {
-            inner: self.inner.simulator().noise,
+            inner: *self.inner.simulator().noise(),
         }
     }
     #[getter]
@@ -173,12 +173,12 @@ impl PyEnvCore {
     /// True state: dict(theta, omega, p1, p2).
     #[getter]
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        state_dict(py, &self.inner.simulator().state)
+        state_dict(py, self.inner.simulator().state())
     }
     /// Current valve states (as applied during the last step).
     #[getter]
     fn valves(&self) -> [bool; 4] {
-        self.inner.simulator().valves.0
+        self.inner.simulator().valves().0
     }
     /// Test hook: poisons the state so the next step ends with termination_reason "numerical_error".
     fn force_nonfinite(&mut self) {

@@ -78,7 +78,7 @@ impl PySimulator {
     /// True state: dict(theta [rad], omega [rad/s], p1, p2 [Pa gauge]).
     #[getter]
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        state_dict(py, &self.inner.state)
+        state_dict(py, self.inner.state())
     }
     #[getter]
     fn time(&self) -> f64 {
@@ -92,26 +92,26 @@ impl PySimulator {
     #[getter]
     fn rig(&self) -> PyRig {
         PyRig {
-            inner: self.inner.geometry.rig,
+            inner: self.inner.geometry().rig,
         }
     }
     #[getter]
     fn noise(&self) -> PyNoise {
         PyNoise {
-            inner: self.inner.noise,
+            inner: *self.inner.noise(),
         }
     }
     #[getter]
     fn control_dt(&self) -> f64 {
-        self.inner.stepping.control_dt
+        self.inner.stepping().control_dt
     }
     #[getter]
     fn substep(&self) -> f64 {
-        self.inner.stepping.substep()
+        self.inner.stepping().substep()
     }
     #[getter]
     fn valve_model(&self) -> &'static str {
-        self.inner.stepping.valve_model.name()
+        self.inner.stepping().valve_model.name()
     }
     /// Steps through a (T, 4) array of valve states in one call (GIL released); returns a
     /// dict of length-T arrays recorded after each step.
@@ -141,7 +141,7 @@ impl PySimulator {
             let mut columns: Vec<Vec<f64>> = (0..9).map(|_| Vec::with_capacity(count)).collect();
             for command in &commands {
                 let m = simulator.step(*command);
-                let s = simulator.state;
+                let s = *simulator.state();
                 for (column, value) in columns.iter_mut().zip([
                     simulator.time(),
                     s.theta,

@@ -4,8 +4,8 @@
 //! so results do not depend on the thread count or on the batch size.
 
 use crate::error::{Error, Result};
-use crate::physics::plant::{advance_lanes, State};
-use crate::physics::rig::RigGeometry;
+use crate::physics::plant::{advance_lanes, RigLanes, State};
+use crate::physics::simulator::Simulator;
 use crate::physics::valve::Valves;
 use crate::task::env::{EndReason, Env, EnvConfig, StepOutcome};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -20,12 +20,41 @@ const LOCKSTEP_LANES: usize = 4;
 /// Lanes a thread takes at a time when a batch is shared out: about 20 us of work, so the
 /// claims cost little, and whole cache lines of the outputs, so threads never write one line.
 const LANES_PER_CLAIM: usize = 64;
+// A claim holds whole lane groups, so that the groups' constants split with the lanes.
+const _: () = assert!(LANES_PER_CLAIM.is_multiple_of(LOCKSTEP_LANES));
 
-/// Consecutive lanes with their actions and output slices, as the iterators zip them.
+/// Consecutive lanes, their groups' constants, their actions and output slices, as the
+/// iterators zip them.
 type LaneSlices<'a> = (
-    (&'a mut [Env], &'a [Valves]),
+    ((&'a mut [Env], &'a mut [GroupRigs]), &'a [Valves]),
     ((&'a mut [f32], &'a mut [f32]), &'a mut [LaneOutcome]),
 );
+
+/// The rig constants of one group of `LOCKSTEP_LANES` consecutive lanes, gathered side by
+/// side for `plant::advance_lanes` and kept from reset to reset (a rig changes only there).
+#[derive(Debug, Clone)]
+struct GroupRigs {
+    rigs: RigLanes<LOCKSTEP_LANES>,
+    /// Each lane's `Simulator::rig_changes` when `rigs` was gathered.
+    rig_changes: [u64; LOCKSTEP_LANES],
+}
+
+impl GroupRigs {
+    fn gather(lanes: &[Env; LOCKSTEP_LANES]) -> Self {
+        GroupRigs {
+            rigs: RigLanes::gather(std::array::from_fn(|j| lanes[j].simulator().geometry())),
+            rig_changes: lanes.each_ref().map(|lane| lane.simulator().rig_changes()),
+        }
+    }
+
+    /// The group's constants, gathered again where a lane's rig changed since.
+    fn current(&mut self, lanes: &[Env; LOCKSTEP_LANES]) -> &RigLanes<LOCKSTEP_LANES> {
+        if lanes.each_ref().map(|lane| lane.simulator().rig_changes()) != self.rig_changes {
+            *self = GroupRigs::gather(lanes);
+        }
+        &self.rigs
+    }
+}
 
 /// What happens when a lane's episode ends.
 /// Most lanes in one batch.
@@ -66,6 +95,8 @@ pub struct LaneOutcome {
 
 pub struct Batch {
     lanes: Vec<Env>,
+    /// One per whole group of `LOCKSTEP_LANES` lanes; a last, partial group steps lane by lane.
+    groups: Vec<GroupRigs>,
     pub autoreset: Autoreset,
     observation_size: usize,
     /// Observations after the last step (or reset), lane-major.
@@ -88,8 +119,16 @@ impl Batch {
         let observation_size = config.observation_size();
         let config = Arc::new(config);
         let first = Env::new(Arc::clone(&config))?;
+        let lanes = vec![first; num_envs];
+        let groups = lanes
+            .as_chunks::<LOCKSTEP_LANES>()
+            .0
+            .iter()
+            .map(GroupRigs::gather)
+            .collect();
         Ok(Batch {
-            lanes: vec![first; num_envs],
+            lanes,
+            groups,
             autoreset,
             observation_size,
             observations: vec![0.0; num_envs * observation_size],
@@ -107,8 +146,15 @@ impl Batch {
     pub fn lanes(&self) -> &[Env] {
         &self.lanes
     }
-    pub fn lane_mut(&mut self, index: usize) -> &mut Env {
-        &mut self.lanes[index]
+    /// Test hook: poisons one lane's state so that its next step ends with a numerical error.
+    pub fn force_nonfinite(&mut self, lane: usize) -> Result<()> {
+        let count = self.lanes.len();
+        let env = self
+            .lanes
+            .get_mut(lane)
+            .ok_or_else(|| Error::parameter("lane", lane, format!("in [0, {count})")))?;
+        env.force_nonfinite();
+        Ok(())
     }
 
     /// Resets every lane whose entry of `seeds` is `Some(_)` or `None` (every lane); lanes with
@@ -192,16 +238,21 @@ impl Batch {
         let work = |slices: LaneSlices<'_>| step_lanes(slices, mode, size);
         if lanes >= PARALLEL_THRESHOLD && rayon::current_num_threads() > 1 {
             let claim = LANES_PER_CLAIM;
-            let claims = self.lanes.chunks_mut(claim).zip(actions.chunks(claim)).zip(
-                observations
-                    .chunks_mut(claim * size)
-                    .zip(final_observations.chunks_mut(claim * size))
-                    .zip(outcomes.chunks_mut(claim)),
-            );
+            let claims = self
+                .lanes
+                .chunks_mut(claim)
+                .zip(self.groups.chunks_mut(claim / LOCKSTEP_LANES))
+                .zip(actions.chunks(claim))
+                .zip(
+                    observations
+                        .chunks_mut(claim * size)
+                        .zip(final_observations.chunks_mut(claim * size))
+                        .zip(outcomes.chunks_mut(claim)),
+                );
             share_out(claims, work)
         } else {
             work((
-                (&mut self.lanes, actions),
+                ((&mut self.lanes, &mut self.groups), actions),
                 ((observations, final_observations), outcomes),
             ))
         }
@@ -210,12 +261,12 @@ impl Batch {
 
 /// Steps consecutive lanes, `LOCKSTEP_LANES` at a time.
 fn step_lanes(
-    ((lanes, actions), ((observations, final_observations), outcomes)): LaneSlices<'_>,
+    (((lanes, groups), actions), ((observations, final_observations), outcomes)): LaneSlices<'_>,
     mode: Autoreset,
     size: usize,
 ) -> Result<()> {
     let group = LOCKSTEP_LANES;
-    for (((lanes, actions), (observations, final_observations)), outcomes) in lanes
+    for (index, (((lanes, actions), (observations, final_observations)), outcomes)) in lanes
         .chunks_mut(group)
         .zip(actions.chunks(group))
         .zip(
@@ -224,9 +275,11 @@ fn step_lanes(
                 .zip(final_observations.chunks_mut(group * size)),
         )
         .zip(outcomes.chunks_mut(group))
+        .enumerate()
     {
         step_group(
             lanes,
+            groups.get_mut(index),
             actions,
             observations,
             final_observations,
@@ -311,12 +364,15 @@ fn share_out<T: Send>(
     }
 }
 
-/// Steps up to `LOCKSTEP_LANES` lanes. Lanes due for a next-step autoreset reset instead;
-/// the others step, with their physics run together in lockstep when all of
-/// them step (see `plant::advance_lanes`), else one by one. Either way each lane's
-/// arithmetic is the same, so results do not depend on how lanes are grouped.
+/// Steps up to `LOCKSTEP_LANES` lanes (`rigs`: the group's constants, for a whole group).
+/// Lanes due for a next-step autoreset reset instead; the others step, with their physics run
+/// together in lockstep when all of them step (see `plant::advance_lanes`), else one by one.
+/// Either way each lane's arithmetic is the same, so results do not depend on how lanes are
+/// grouped.
+#[allow(clippy::too_many_arguments)] // one group's slices of the batch's buffers
 fn step_group(
     lanes: &mut [Env],
+    rigs: Option<&mut GroupRigs>,
     actions: &[Valves],
     observations: &mut [f32],
     final_observations: &mut [f32],
@@ -324,7 +380,7 @@ fn step_group(
     mode: Autoreset,
     size: usize,
 ) -> Result<()> {
-    let mut starts = [None; LOCKSTEP_LANES];
+    let mut stepping = [false; LOCKSTEP_LANES];
     for (j, lane) in lanes.iter_mut().enumerate() {
         if lane.is_done() && mode == Autoreset::NextStep {
             let info = lane.reset(None, &mut observations[j * size..(j + 1) * size])?;
@@ -336,39 +392,42 @@ fn step_group(
                 autoreset: true,
             };
         } else {
-            starts[j] = Some(lane.begin_step()?);
+            // Checked before any lane's physics runs, so a failing step changes no lane.
+            lane.ensure_running()?;
+            stepping[j] = true;
         }
     }
-    let all_step = lanes.len() == LOCKSTEP_LANES && starts.iter().all(Option::is_some);
-    if all_step {
-        let mut states: [State; LOCKSTEP_LANES] =
-            std::array::from_fn(|j| lanes[j].simulator().state);
-        let geometries: [&RigGeometry; LOCKSTEP_LANES] =
-            std::array::from_fn(|j| &lanes[j].simulator().geometry);
-        let previous: [Valves; LOCKSTEP_LANES] =
-            std::array::from_fn(|j| lanes[j].simulator().valves);
-        let actions: &[Valves; LOCKSTEP_LANES] = actions.try_into().expect("a full group");
-        advance_lanes(
-            geometries,
-            &lanes[0].simulator().stepping,
-            &mut states,
-            &previous,
-            actions,
-        );
-        for (lane, state) in lanes.iter_mut().zip(states) {
-            lane.set_plant_state(state);
-        }
-    } else {
-        for ((lane, action), start) in lanes.iter_mut().zip(actions).zip(&starts) {
-            if start.is_some() {
-                lane.advance_physics(*action);
-            }
+    // The lanes' new states, where their physics ran together.
+    let mut advanced: Option<[State; LOCKSTEP_LANES]> = None;
+    if let (Some(rigs), Ok(group), Ok(commands)) = (
+        rigs,
+        <&[Env; LOCKSTEP_LANES]>::try_from(&*lanes),
+        <&[Valves; LOCKSTEP_LANES]>::try_from(actions),
+    ) {
+        if stepping.iter().all(|&steps| steps) {
+            let mut states = group.each_ref().map(|lane| *lane.simulator().state());
+            let previous = group.each_ref().map(|lane| lane.simulator().valves());
+            advance_lanes(
+                rigs.current(group),
+                group[0].simulator().stepping(),
+                &mut states,
+                &previous,
+                commands,
+            );
+            advanced = Some(states);
         }
     }
-    for (j, (lane, start)) in lanes.iter_mut().zip(starts).enumerate() {
-        let Some(start) = start else { continue };
+    for (j, lane) in lanes.iter_mut().enumerate() {
+        if !stepping[j] {
+            continue;
+        }
         let observation = &mut observations[j * size..(j + 1) * size];
-        let outcome = lane.finish_step(start, actions[j], observation);
+        let outcome = match &advanced {
+            Some(states) => lane.step_with(actions[j], observation, |simulator, valves| {
+                simulator.step_to(valves, states[j])
+            })?,
+            None => lane.step_with(actions[j], observation, Simulator::step)?,
+        };
         if mode == Autoreset::SameStep && outcome.reason != EndReason::None {
             final_observations[j * size..(j + 1) * size].copy_from_slice(observation);
             lane.reset(None, observation)?;

@@ -97,14 +97,6 @@ impl StepInfo {
     }
 }
 
-/// What a step remembers from before its physics.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct StepStart {
-    previous_valves: Valves,
-    /// Air mass drawn since reset before this step [kg].
-    air_before: f64,
-}
-
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepOutcome {
     pub reward: f64,
@@ -178,11 +170,8 @@ impl Env {
     }
     /// The smaller stop magnitude of the current rig [rad]; scales the tracking reward.
     pub fn stop_angle(&self) -> f64 {
-        self.simulator
-            .geometry
-            .joint
-            .theta_max
-            .min(-self.simulator.geometry.joint.theta_min)
+        let joint = &self.simulator.geometry().joint;
+        joint.theta_max.min(-joint.theta_min)
     }
 
     /// Starts an episode. A seed restarts the episode generator; without one it continues,
@@ -222,7 +211,7 @@ impl Env {
         self.episode_return = 0.0;
         self.done = false;
         self.write_observation(observation);
-        let state = self.simulator.state;
+        let state = *self.simulator.state();
         Ok(StepInfo {
             theta: state.theta,
             omega: state.omega,
@@ -236,61 +225,45 @@ impl Env {
 
     /// Applies `valves` for one control step. Stepping a finished episode is an error.
     pub fn step(&mut self, valves: Valves, observation: &mut [f32]) -> Result<StepOutcome> {
-        let start = self.begin_step()?;
-        self.advance_physics(valves);
-        Ok(self.finish_step(start, valves, observation))
+        self.step_with(valves, observation, Simulator::step)
     }
 
-    /// First part of a step: checks the episode is running and notes what the reward needs.
-    pub(crate) fn begin_step(&self) -> Result<StepStart> {
+    /// An error unless an episode is running (a step needs one).
+    pub(crate) fn ensure_running(&self) -> Result<()> {
         if self.done {
             return Err(Error::Usage(
                 "step() called on an episode that has ended (or never started); call reset() first"
                     .into(),
             ));
         }
-        Ok(StepStart {
-            previous_valves: self.simulator.valves,
-            air_before: self.simulator.state.air_mass,
-        })
+        Ok(())
     }
 
-    /// The physics of a step, between `begin_step` and `finish_step`.
-    pub(crate) fn advance_physics(&mut self, valves: Valves) {
-        let simulator = &mut self.simulator;
-        crate::physics::plant::advance(
-            &simulator.geometry,
-            &simulator.stepping,
-            &mut simulator.state,
-            simulator.valves,
-            valves,
-        );
-    }
-
-    /// Replaces the plant state, for a batch that ran several lanes' physics at once
-    /// between `begin_step` and `finish_step`.
-    pub(crate) fn set_plant_state(&mut self, state: crate::physics::plant::State) {
-        self.simulator.state = state;
-    }
-
-    /// Last part of a step, after the physics: sensors, observation, reward, episode end.
-    pub(crate) fn finish_step(
+    /// A step whose physics `physics` runs: given the simulator and `valves`, it applies them
+    /// for one control step and returns the measurement at its end. `step` passes
+    /// `Simulator::step`; a batch, which advances a group of lanes' physics together, passes
+    /// `Simulator::step_to` with the lane's new state. The rest of the step (the episode's
+    /// checks, the reward, the observation, the episode's end) is the env's, the same for both.
+    pub(crate) fn step_with(
         &mut self,
-        start: StepStart,
         valves: Valves,
         observation: &mut [f32],
-    ) -> StepOutcome {
-        self.measurement = self.simulator.complete_step(valves);
+        physics: impl FnOnce(&mut Simulator, Valves) -> Measurement,
+    ) -> Result<StepOutcome> {
+        self.ensure_running()?;
+        let previous_valves = self.simulator.valves();
+        let air_before = self.simulator.state().air_mass;
+        self.measurement = physics(&mut self.simulator, valves);
         let target = self.targets[self.step_index];
         self.step_index += 1;
-        let state = self.simulator.state;
-        let switches = valves.switches_from(&start.previous_valves);
+        let state = *self.simulator.state();
+        let switches = valves.switches_from(&previous_valves);
         let (reward, terms, reason) = if state.is_finite() {
             let raw_velocity =
                 (self.measurement.angle - self.previous_angle) / self.config.control_dt;
             self.velocity += VELOCITY_SMOOTHING * (raw_velocity - self.velocity);
             self.previous_angle = self.measurement.angle;
-            let air_litres = standard_litres(state.air_mass - start.air_before);
+            let air_litres = standard_litres(state.air_mass - air_before);
             let terms = RewardTerms::compute(
                 &self.config.reward_weights,
                 (target - state.theta).abs(),
@@ -313,7 +286,7 @@ impl Env {
         self.episode_return += reward;
         self.done = reason != EndReason::None;
         self.write_observation(observation);
-        StepOutcome {
+        Ok(StepOutcome {
             reward,
             terminated: reason == EndReason::NumericalError,
             truncated: reason == EndReason::TimeLimit,
@@ -331,7 +304,7 @@ impl Env {
                 episode_return: self.episode_return,
                 episode_length: self.step_index,
             },
-        }
+        })
     }
 
     /// Writes the observation in the layout of `task::observation`.
@@ -347,7 +320,7 @@ impl Env {
         observation[index::VELOCITY] = finite(self.velocity / VELOCITY_SCALE);
         observation[index::MEASURED_PRESSURE1] = finite(m.pressure1 / PRESSURE_SCALE);
         observation[index::MEASURED_PRESSURE2] = finite(m.pressure2 / PRESSURE_SCALE);
-        for (i, open) in self.simulator.valves.0.iter().enumerate() {
+        for (i, open) in self.simulator.valves().0.iter().enumerate() {
             observation[index::VALVES + i] = if *open { 1.0 } else { 0.0 };
         }
         for k in 0..self.config.preview_steps {
@@ -358,6 +331,6 @@ impl Env {
 
     /// Test hook: poisons the state so that the next step ends with a numerical error.
     pub fn force_nonfinite(&mut self) {
-        self.simulator.state.theta = f64::NAN;
+        self.simulator.force_nonfinite();
     }
 }
