@@ -8,15 +8,21 @@
 //! multiply-add, no reassociation. A lane's result is therefore bit-identical to the scalar
 //! computation, which the determinism tests rely on.
 
-use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
+use nalgebra::{ClosedAddAssign, ClosedDivAssign, ClosedMulAssign, ClosedSubAssign, Scalar};
+use std::ops::{
+    Add, AddAssign, BitAnd, BitOr, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign,
+};
 
-/// A real number, or several of them in lanes, with the operations the physics needs.
+/// A real number, or several of them in lanes, with the operations the physics needs. It is
+/// a nalgebra `Scalar` with closed arithmetic, so the integrator's `SVector` state can hold
+/// either.
 pub trait Real:
     Copy
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Div<Output = Self>
+    + Scalar
+    + ClosedAddAssign
+    + ClosedSubAssign
+    + ClosedMulAssign
+    + ClosedDivAssign
     + Neg<Output = Self>
 {
     /// Result of a comparison: `bool` for one value, one `bool` per lane for `Lanes`.
@@ -218,6 +224,23 @@ lane_operator!(Add, add, +);
 lane_operator!(Sub, sub, -);
 lane_operator!(Mul, mul, *);
 lane_operator!(Div, div, /);
+
+/// `a op= b` as `a = a op b`: the same lane-by-lane operation (nalgebra's vector arithmetic
+/// is written with the assigning forms).
+macro_rules! lane_assign_operator {
+    ($trait:ident, $method:ident, $operator:tt) => {
+        impl<const L: usize> $trait for Lanes<L> {
+            #[inline(always)]
+            fn $method(&mut self, other: Self) {
+                *self = *self $operator other;
+            }
+        }
+    };
+}
+lane_assign_operator!(AddAssign, add_assign, +);
+lane_assign_operator!(SubAssign, sub_assign, -);
+lane_assign_operator!(MulAssign, mul_assign, *);
+lane_assign_operator!(DivAssign, div_assign, /);
 
 impl<const L: usize> Real for Lanes<L> {
     type Mask = LaneMask<L>;

@@ -10,6 +10,7 @@ use crate::physics::lanes::{LaneMask, Lanes, Real};
 use crate::physics::muscle::MuscleGeometry;
 use crate::physics::rig::{Joint, Rig, RigGeometry};
 use crate::physics::valve::{orifice_mass_flow, ramp_rate, OrificeConstants, ValveModel, Valves};
+use nalgebra::{Vector2, Vector5};
 
 /// True state of the plant. Pressures are gauge [Pa].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -219,19 +220,20 @@ fn advance_ramp_kernel<const L: usize>(
     let pressures = |t: f64| (ramp1.at(t), ramp2.at(t));
     for k in 0..stepping.substeps {
         let t = k as f64 * h;
-        let [theta_next, omega_next] = rk4_step(
+        let next = rk4_step(
             t,
-            &[theta, omega],
+            &Vector2::new(theta, omega),
             h,
             #[inline(always)]
             |time, s| {
                 let (pressure1, pressure2) = pressures(time);
-                [
+                Vector2::new(
                     s[1],
                     joint.angular_acceleration(s[0], s[1], pressure1, pressure2),
-                ]
+                )
             },
         );
+        let (theta_next, omega_next) = (next[0], next[1]);
         // Air used (MODEL.md 3a): V(L) / (R T) times the pressure rise while the inlet is
         // open, with V at the mean length over the sub-step.
         let (before, after) = (pressures(t), pressures(t + h));
@@ -353,8 +355,8 @@ fn orifice_derivative<const L: usize>(
     joint: &Joint<Lanes<L>>,
     chambers: &Chambers<L>,
     valves: &ValveLanes<L>,
-    y: &[Lanes<L>; 5],
-) -> [Lanes<L>; 5] {
+    y: &Vector5<Lanes<L>>,
+) -> Vector5<Lanes<L>> {
     let (theta, omega) = (y[0], y[1]);
     let (length1, length2) = joint.lengths(theta);
     let travel_rate = joint.pulley_radius * omega;
@@ -379,7 +381,7 @@ fn orifice_derivative<const L: usize>(
     let atmosphere = chambers.atmosphere;
     let acceleration =
         joint.angular_acceleration(theta, omega, y[2] - atmosphere, y[3] - atmosphere);
-    [omega, acceleration, rate1, rate2, inflow1 + inflow2]
+    Vector5::new(omega, acceleration, rate1, rate2, inflow1 + inflow2)
 }
 
 /// Orifice model: pressures are states of the RK4, with the valves switching `valve_delay`
@@ -396,13 +398,13 @@ fn advance_orifice_kernel<const L: usize>(
     // Copies, as in the ramp kernel.
     let (joint, chambers) = (rigs.joint, rigs.chambers);
     let (atmosphere, supply_absolute) = (chambers.atmosphere, chambers.supply_absolute);
-    let mut y = [
+    let mut y = Vector5::new(
         Lanes::from_fn(|j| states[j].theta),
         Lanes::from_fn(|j| states[j].omega),
         Lanes::from_fn(|j| states[j].pressure1) + atmosphere,
         Lanes::from_fn(|j| states[j].pressure2) + atmosphere,
         Lanes::from_fn(|j| states[j].air_mass),
-    ];
+    );
     for k in 0..stepping.substeps {
         let t = k as f64 * h;
         let valves = ValveLanes::new(std::array::from_fn(|j| {

@@ -5,6 +5,7 @@ use crate::error::{Error, Result};
 use crate::physics::integrator::rk4_step;
 use crate::physics::rig::RigGeometry;
 use crate::physics::simulator::MIN_SUBSTEP;
+use nalgebra::Vector2;
 
 /// Most RK4 sub-steps one replay may take (about a minute of work on one core).
 pub const MAX_REPLAY_SUBSTEPS: f64 = 1e9;
@@ -79,7 +80,7 @@ pub fn replay_pressures(
             ),
         ));
     }
-    let mut y = [0.0, 0.0];
+    let mut y = Vector2::new(0.0, 0.0);
     let mut out = Vec::with_capacity(times.len());
     out.push((y[0], y[1]));
     for k in 1..times.len() {
@@ -93,7 +94,7 @@ pub fn replay_pressures(
         for s in 0..substeps {
             let t = start + s as f64 * h;
             y = rk4_step(t, &y, h, |time, state| {
-                [
+                Vector2::new(
                     state[1],
                     geometry.joint.angular_acceleration(
                         state[0],
@@ -101,7 +102,7 @@ pub fn replay_pressures(
                         interpolate(pressure1, time),
                         interpolate(pressure2, time),
                     ),
-                ]
+                )
             });
             (y[0], y[1]) = geometry.joint.apply_stops(y[0], y[1]);
         }
