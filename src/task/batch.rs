@@ -241,7 +241,12 @@ impl Batch {
             let claims = self
                 .lanes
                 .chunks_mut(claim)
-                .zip(self.groups.chunks_mut(claim / LOCKSTEP_LANES))
+                // A last claim past the whole groups (a partial group alone) gets none.
+                .zip(
+                    self.groups
+                        .chunks_mut(claim / LOCKSTEP_LANES)
+                        .chain(std::iter::repeat_with(Default::default)),
+                )
                 .zip(actions.chunks(claim))
                 .zip(
                     observations
@@ -438,4 +443,35 @@ fn step_group(
         };
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A shared-out batch whose last claim holds only a partial group still steps it, as a
+    /// single env with the lane's seed would.
+    #[test]
+    fn a_last_claim_without_a_whole_group_steps() {
+        let lanes = LANES_PER_CLAIM * (PARALLEL_THRESHOLD / LANES_PER_CLAIM + 1) + 2;
+        let config = EnvConfig::default().with_episode_steps(5);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .expect("a pool");
+        let mut batch = Batch::new(lanes, config.clone(), Autoreset::NextStep).expect("valid");
+        let seeds: Vec<Option<u64>> = (0..lanes as u64).map(Some).collect();
+        batch.reset(&seeds, None).expect("reset");
+        let action = Valves([true, false, false, true]);
+        pool.install(|| batch.step(&vec![action; lanes]))
+            .expect("step");
+        let mut env = Env::new(Arc::new(config)).expect("valid");
+        let mut observation = vec![0.0; batch.observation_size()];
+        env.reset(Some(lanes as u64 - 1), &mut observation)
+            .expect("reset");
+        let outcome = env.step(action, &mut observation).expect("step");
+        let size = batch.observation_size();
+        assert_eq!(&batch.observations[(lanes - 1) * size..], &observation[..]);
+        assert_eq!(batch.outcomes[lanes - 1].outcome, outcome);
+    }
 }
