@@ -132,3 +132,25 @@ def test_numpy_integer_seeds_work_in_both_envs():
     single_observation, _ = gymnasium.make("McKibben-v0").reset(seed=np.int64(3))
     vector_observations, _ = gymnasium.make_vec("McKibben-v0", num_envs=2).reset(seed=np.int64(3))
     assert np.array_equal(single_observation, vector_observations[0])
+
+
+def test_a_batch_step_that_raises_changes_no_lane():
+    from mckibben_env import UsageError
+
+    batch = _core.BatchCore(8, autoreset_mode="disabled", episode_seconds=0.05, noise=False)
+    batch.reset(seeds=0)
+    actions = np.tile(np.array([1, 0, 0, 1], dtype=np.uint8), (8, 1))
+    for _ in range(5):
+        batch.step(actions)  # every lane's 5-step episode ends
+    batch.reset(seeds=[0] * 7 + [None], mask=np.array([True] * 7 + [False]))  # lane 7 stays ended
+    before = batch.last_info()["theta"].copy()
+    with pytest.raises(UsageError):
+        batch.step(actions)
+    assert np.array_equal(batch.last_info()["theta"], before)
+    # The seven running lanes then step as if the failed call never happened.
+    twin = _core.BatchCore(7, autoreset_mode="disabled", episode_seconds=0.05, noise=False)
+    twin.reset(seeds=[0] * 7)
+    batch.reset(seeds=[0] * 8)
+    observations, *_ = batch.step(actions)
+    twin_observations, *_ = twin.step(actions[:7])
+    assert np.array_equal(observations[:7], twin_observations)

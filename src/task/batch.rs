@@ -235,6 +235,17 @@ impl Batch {
             )));
         }
         let mode = self.autoreset;
+        // All or nothing: with autoreset disabled an ended lane cannot step, and finding that
+        // out in its group would leave the groups before it advanced. Every lane is checked
+        // before any runs (in the other modes an ended lane resets instead).
+        if mode == Autoreset::Disabled {
+            if let Some(index) = self.lanes.iter().position(Env::is_done) {
+                return Err(Error::Usage(format!(
+                    "step() called with lane {index} ended (autoreset is disabled): call reset() \
+                     for it first; no lane was stepped"
+                )));
+            }
+        }
         let work = |slices: LaneSlices<'_>| step_lanes(slices, mode, size);
         if lanes >= PARALLEL_THRESHOLD && rayon::current_num_threads() > 1 {
             let claim = LANES_PER_CLAIM;
