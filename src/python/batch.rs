@@ -257,9 +257,7 @@ impl PyBatchCore {
         self.inner
             .lanes()
             .iter()
-            .map(|l| PyRig {
-                inner: l.simulator().geometry().rig,
-            })
+            .map(|l| PyRig::from(l.simulator().geometry().rig))
             .collect()
     }
     /// Target angles of one lane's current episode [rad].

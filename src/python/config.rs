@@ -219,21 +219,17 @@ impl PyEnvConfig {
     /// The rig, as a `Rig`.
     #[getter]
     fn rig(&self) -> PyRig {
-        PyRig {
-            inner: self.inner.rig,
-        }
+        PyRig::from(self.inner.rig)
     }
     /// The sensor noise, as a `Noise`.
     #[getter]
     fn noise(&self) -> PyNoise {
-        PyNoise {
-            inner: self.inner.noise,
-        }
+        PyNoise::from(self.inner.noise)
     }
     /// The randomisation ranges, as a `Randomization`, or None.
     #[getter]
     fn randomize(&self) -> Option<PyRandomization> {
-        self.inner.randomize.map(|inner| PyRandomization { inner })
+        self.inner.randomize.map(PyRandomization::from)
     }
     /// Control steps per episode: `round(episode_seconds / control_dt)`.
     #[getter]

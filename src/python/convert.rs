@@ -239,24 +239,23 @@ pub(crate) fn repr_of_object(value: &Value) -> String {
         .unwrap_or_default()
 }
 
-pub(crate) fn field_of<'py, T: Serialize>(
-    py: Python<'py>,
-    owner: &str,
-    value: &T,
-    name: &str,
-) -> PyResult<Bound<'py, PyAny>> {
+/// A parameter object's fields as a dict of Python values for attribute access; a nested
+/// object (a `Rig`'s muscles) becomes a `Muscle`.
+pub(crate) fn attribute_fields<T: Serialize>(py: Python<'_>, value: &T) -> PyResult<Py<PyDict>> {
     let json = serde_json::to_value(value).map_err(|e| PyValueError::new_err(e.to_string()))?;
-    match json.get(name) {
-        Some(Value::Object(_)) => {
-            let muscle: Muscle = serde_json::from_value(json[name].clone())
-                .map_err(|e| PyValueError::new_err(e.to_string()))?;
-            Ok(Bound::new(py, PyMuscle { inner: muscle })?.into_any())
-        }
-        Some(field) => value_to_python(py, field),
-        None => Err(pyo3::exceptions::PyAttributeError::new_err(format!(
-            "{owner} has no attribute {name:?}"
-        ))),
+    let fields = PyDict::new(py);
+    for (name, field) in json.as_object().into_iter().flatten() {
+        let converted = match field {
+            Value::Object(_) => {
+                let muscle: Muscle = serde_json::from_value(field.clone())
+                    .map_err(|e| PyValueError::new_err(e.to_string()))?;
+                Bound::new(py, PyMuscle::from(muscle))?.into_any()
+            }
+            _ => value_to_python(py, field)?,
+        };
+        fields.set_item(name, converted)?;
     }
+    Ok(fields.unbind())
 }
 
 pub(crate) fn describe(object: &Bound<'_, PyAny>) -> String {

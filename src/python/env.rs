@@ -147,15 +147,11 @@ impl PyEnvCore {
     /// The current episode's rig (after randomisation).
     #[getter]
     fn rig(&self) -> PyRig {
-        PyRig {
-            inner: self.inner.simulator().geometry().rig,
-        }
+        PyRig::from(self.inner.simulator().geometry().rig)
     }
     #[getter]
     fn noise(&self) -> PyNoise {
-        PyNoise {
-            inner: *self.inner.simulator().noise(),
-        }
+        PyNoise::from(*self.inner.simulator().noise())
     }
     #[getter]
     fn time(&self) -> f64 {

@@ -1,23 +1,44 @@
 //! The parameter classes (Muscle, Rig, Noise, Randomization): frozen wrappers of the core's
 //! serde structs with the same fields.
 
-use super::convert::{build, field_of, repr_of, to_dict};
+use super::convert::{attribute_fields, build, repr_of, to_dict};
 use super::IntoPy;
 use crate::physics::muscle::{ForceModel, Muscle};
 use crate::physics::rig::{Noise, Rig};
 use crate::physics::simulator::generator;
 use crate::task::randomize::Randomization;
 use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyTuple};
 
 /// The methods every parameter class shares: attribute access to fields, `replace`,
 /// `to_dict`, `from_dict`, `repr`, `==` and pickling by keyword arguments.
 macro_rules! parameter_methods {
-    ($class:ident, $name:literal) => {
+    ($class:ident, $inner:ty, $name:literal) => {
+        impl From<$inner> for $class {
+            fn from(inner: $inner) -> Self {
+                $class {
+                    inner,
+                    fields: PyOnceLock::new(),
+                }
+            }
+        }
+
         #[pymethods]
         impl $class {
+            /// A field's value, from a dict of the fields made on the first read (a
+            /// frozen object's fields never change).
             fn __getattr__<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
-                field_of(py, $name, &self.inner, name)
+                let fields = self
+                    .fields
+                    .get_or_try_init(py, || attribute_fields(py, &self.inner))?
+                    .bind(py);
+                fields.get_item(name)?.ok_or_else(|| {
+                    pyo3::exceptions::PyAttributeError::new_err(format!(
+                        "{} has no attribute {name:?}",
+                        $name
+                    ))
+                })
             }
             /// A copy with the given fields changed (validated like the constructor).
             #[pyo3(signature = (**changes))]
@@ -71,6 +92,8 @@ macro_rules! parameter_methods {
 #[pyclass(frozen, module = "mckibben_env._core", name = "Muscle")]
 pub struct PyMuscle {
     pub(crate) inner: Muscle,
+    /// The fields as Python values, made on the first attribute read.
+    fields: PyOnceLock<Py<PyDict>>,
 }
 
 #[pymethods]
@@ -80,7 +103,7 @@ impl PyMuscle {
     fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let inner: Muscle = build("Muscle", fields)?;
         inner.validate("Muscle").py_err()?;
-        Ok(PyMuscle { inner })
+        Ok(PyMuscle::from(inner))
     }
     /// Braid length b = L0 / cos(a0) [m].
     #[getter]
@@ -117,12 +140,14 @@ impl PyMuscle {
         self.inner.geometry().volume(length)
     }
 }
-parameter_methods!(PyMuscle, "Muscle");
+parameter_methods!(PyMuscle, Muscle, "Muscle");
 
 /// The muscle pair on its pulley, supply and valves; MODEL.md sections 2-3.
 #[pyclass(frozen, module = "mckibben_env._core", name = "Rig")]
 pub struct PyRig {
     pub(crate) inner: Rig,
+    /// The fields as Python values, made on the first attribute read.
+    fields: PyOnceLock<Py<PyDict>>,
 }
 
 #[pymethods]
@@ -132,7 +157,7 @@ impl PyRig {
     fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let inner: Rig = build("Rig", fields)?;
         inner.geometry().py_err()?;
-        Ok(PyRig { inner })
+        Ok(PyRig::from(inner))
     }
     /// (theta_min, theta_max): the joint stops [rad].
     #[getter]
@@ -157,12 +182,14 @@ impl PyRig {
             .muscle_torque(theta, pressure1, pressure2)
     }
 }
-parameter_methods!(PyRig, "Rig");
+parameter_methods!(PyRig, Rig, "Rig");
 
 /// Sensor noise standard deviations and quantisation; MODEL.md section 4.
 #[pyclass(frozen, module = "mckibben_env._core", name = "Noise")]
 pub struct PyNoise {
     pub(crate) inner: Noise,
+    /// The fields as Python values, made on the first attribute read.
+    fields: PyOnceLock<Py<PyDict>>,
 }
 
 #[pymethods]
@@ -172,22 +199,22 @@ impl PyNoise {
     fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let inner: Noise = build("Noise", fields)?;
         inner.validate().py_err()?;
-        Ok(PyNoise { inner })
+        Ok(PyNoise::from(inner))
     }
     /// No noise and no quantisation: measurements equal the truth.
     #[staticmethod]
     fn off() -> Self {
-        PyNoise {
-            inner: Noise::off(),
-        }
+        PyNoise::from(Noise::off())
     }
 }
-parameter_methods!(PyNoise, "Noise");
+parameter_methods!(PyNoise, Noise, "Noise");
 
 /// Ranges of domain randomisation (low, high); MODEL.md section 8.
 #[pyclass(frozen, module = "mckibben_env._core", name = "Randomization")]
 pub struct PyRandomization {
     pub(crate) inner: Randomization,
+    /// The fields as Python values, made on the first attribute read.
+    fields: PyOnceLock<Py<PyDict>>,
 }
 
 #[pymethods]
@@ -197,7 +224,7 @@ impl PyRandomization {
     fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let inner: Randomization = build("Randomization", fields)?;
         inner.validate().py_err()?;
-        Ok(PyRandomization { inner })
+        Ok(PyRandomization::from(inner))
     }
     /// One valid (Rig, Noise) drawn with `seed`, other fields from `rig` and `noise`.
     #[pyo3(signature = (seed, rig = None, noise = None))]
@@ -211,7 +238,7 @@ impl PyRandomization {
         let base_noise = noise.map(|n| n.inner).unwrap_or_default();
         let mut rng = generator(Some(seed));
         let (rig, noise) = self.inner.sample(&base, &base_noise, &mut rng).py_err()?;
-        Ok((PyRig { inner: rig }, PyNoise { inner: noise }))
+        Ok((PyRig::from(rig), PyNoise::from(noise)))
     }
 }
-parameter_methods!(PyRandomization, "Randomization");
+parameter_methods!(PyRandomization, Randomization, "Randomization");

@@ -91,15 +91,11 @@ impl PySimulator {
     }
     #[getter]
     fn rig(&self) -> PyRig {
-        PyRig {
-            inner: self.inner.geometry().rig,
-        }
+        PyRig::from(self.inner.geometry().rig)
     }
     #[getter]
     fn noise(&self) -> PyNoise {
-        PyNoise {
-            inner: *self.inner.noise(),
-        }
+        PyNoise::from(*self.inner.noise())
     }
     #[getter]
     fn control_dt(&self) -> f64 {
