@@ -167,21 +167,24 @@ impl PyBatchCore {
         let o = &self.inner.outcomes;
         let dict = PyDict::new(py);
         // One pass over the lanes fills a column per per-step key (floats, or counts).
-        let mut floats: Vec<Vec<f64>> = vec![Vec::with_capacity(o.len()); STEP_INFO_KEYS.len()];
-        let mut counts: Vec<Vec<i64>> = vec![Vec::new(); STEP_INFO_KEYS.len()];
-        for lane in o {
-            for (position, (_, value)) in lane.outcome.info.step_entries().into_iter().enumerate() {
-                match value {
-                    InfoValue::Float(x) => floats[position].push(x),
-                    InfoValue::Count(n) => counts[position].push(n),
-                }
-            }
-        }
-        for ((key, float_column), count_column) in STEP_INFO_KEYS.iter().zip(floats).zip(counts) {
-            if count_column.is_empty() {
-                dict.set_item(key, float_column.into_pyarray(py))?;
-            } else {
-                dict.set_item(key, count_column.into_pyarray(py))?;
+        // A column per per-step key, floats or counts as the key holds (every lane alike).
+        for (position, key) in STEP_INFO_KEYS.iter().enumerate() {
+            let value = |lane: &LaneOutcome| lane.outcome.info.entry(position);
+            match o.first().map(value) {
+                Some(InfoValue::Count(_)) => dict.set_item(
+                    key,
+                    lane_column(py, o, |lane| match value(lane) {
+                        InfoValue::Count(n) => n,
+                        InfoValue::Float(x) => x as i64,
+                    }),
+                )?,
+                _ => dict.set_item(
+                    key,
+                    lane_column(py, o, |lane| match value(lane) {
+                        InfoValue::Float(x) => x,
+                        InfoValue::Count(n) => n as f64,
+                    }),
+                )?,
             }
         }
         dict.set_item(

@@ -79,21 +79,26 @@ impl StepInfo {
     /// target and |error| [rad], air used this episode [standard litres], valves switched this
     /// step, and the reward terms. Episode-end keys come from `StepOutcome`.
     pub fn step_entries(&self) -> [(&'static str, InfoValue); STEP_INFO_KEYS.len()] {
+        std::array::from_fn(|position| (STEP_INFO_KEYS[position], self.entry(position)))
+    }
+
+    /// The value of `STEP_INFO_KEYS[position]` (a column of a batch's info reads one key of
+    /// every lane).
+    pub fn entry(&self, position: usize) -> InfoValue {
         use InfoValue::{Count, Float};
-        let values = [
-            Float(self.theta),
-            Float(self.omega),
-            Float(self.pressure1),
-            Float(self.pressure2),
-            Float(self.target),
-            Float(self.abs_error),
-            Float(self.air_used),
-            Count(i64::from(self.valve_switches)),
-            Float(self.terms.tracking),
-            Float(self.terms.switch),
-            Float(self.terms.air),
-        ];
-        std::array::from_fn(|i| (STEP_INFO_KEYS[i], values[i]))
+        match position {
+            0 => Float(self.theta),
+            1 => Float(self.omega),
+            2 => Float(self.pressure1),
+            3 => Float(self.pressure2),
+            4 => Float(self.target),
+            5 => Float(self.abs_error),
+            6 => Float(self.air_used),
+            7 => Count(i64::from(self.valve_switches)),
+            8 => Float(self.terms.tracking),
+            9 => Float(self.terms.switch),
+            _ => Float(self.terms.air),
+        }
     }
 }
 
