@@ -29,8 +29,8 @@ class ClosedValves:
 def observations(measured_angle, target, lanes=None):
     """Observation rows in the env's layout with the given angles [rad] (other entries zero)."""
     rows = np.zeros((1 if lanes is None else lanes, OBSERVATION_BASE_SIZE), dtype=np.float32)
-    rows[:, 0] = np.asarray(measured_angle) / ANGLE_SCALE
-    rows[:, 1] = np.asarray(target) / ANGLE_SCALE
+    rows[:, observation.INDEX["measured_angle"]] = np.asarray(measured_angle) / ANGLE_SCALE
+    rows[:, observation.INDEX["target"]] = np.asarray(target) / ANGLE_SCALE
     return rows[0] if lanes is None else rows
 
 

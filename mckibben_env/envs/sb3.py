@@ -9,6 +9,7 @@ stable-baselines3, which `import mckibben_env` never loads.
     model = PPO("MlpPolicy", McKibbenVecEnv(num_envs=8, seed=0)).learn(100_000)
 """
 
+import inspect
 from collections.abc import Sequence
 from typing import Any
 
@@ -17,7 +18,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from mckibben_env._core import BatchCore, EnvConfig
 from mckibben_env.envs.render import Window, check_render_mode
-from mckibben_env.envs.single import check_reset_options, make_config
+from mckibben_env.envs.single import check_reset_options, make_config, with_settings_signature
 from mckibben_env.envs.spaces import action_space, observation_space
 from mckibben_env.envs.vector import TERMINATION_REASONS, lane_frame
 
@@ -137,3 +138,15 @@ class McKibbenVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class, indices: VecEnvIndices = None) -> list[bool]:
         # The lanes are bare environments in Rust: no gymnasium wrapper (Monitor, ...) wraps them.
         return [False for _ in self._get_indices(indices)]
+
+
+with_settings_signature(
+    McKibbenVecEnv.__init__,
+    [
+        inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD),
+        inspect.Parameter("num_envs", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=8),
+        inspect.Parameter("seed", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=None),
+        inspect.Parameter("render_mode", inspect.Parameter.KEYWORD_ONLY, default=None),
+        inspect.Parameter("config", inspect.Parameter.KEYWORD_ONLY, default=None),
+    ],
+)

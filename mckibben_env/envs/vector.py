@@ -5,6 +5,7 @@
 reset with seed s + i, across autoresets too.
 """
 
+import inspect
 import time
 from typing import Any
 
@@ -15,7 +16,7 @@ from gymnasium.vector.utils import batch_space
 
 from mckibben_env._core import STEP_INFO_KEYS, BatchCore, EnvConfig, ParameterError
 from mckibben_env.envs.render import RENDER_MODES, Window, check_render_mode, draw_frame, warn_no_render_mode
-from mckibben_env.envs.single import check_reset_options, make_config
+from mckibben_env.envs.single import check_reset_options, make_config, with_settings_signature
 from mckibben_env.envs.spaces import action_space, observation_space
 
 # BatchCore's termination_code, decoded; None where an episode did not end.
@@ -237,3 +238,16 @@ def _reset_mask(options: dict[str, Any] | None, num_envs: int) -> np.ndarray | N
             f"`options['reset_mask']` must contain a boolean array with at least one True value, got reset_mask={mask}"
         )
     return mask
+
+
+with_settings_signature(
+    McKibbenVectorEnv.__init__,
+    [
+        inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD),
+        inspect.Parameter("num_envs", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=1),
+        inspect.Parameter("max_episode_steps", inspect.Parameter.KEYWORD_ONLY, default=None),
+        inspect.Parameter("render_mode", inspect.Parameter.KEYWORD_ONLY, default=None),
+        inspect.Parameter("autoreset_mode", inspect.Parameter.KEYWORD_ONLY, default=AutoresetMode.NEXT_STEP),
+        inspect.Parameter("config", inspect.Parameter.KEYWORD_ONLY, default=None),
+    ],
+)
