@@ -154,7 +154,7 @@ fn a_preview_of_k_steps_is_the_pid_fed_the_target_k_steps_later() {
         let mut previewing = PidMemory::default();
         let mut shifted = PidMemory::default();
         for t in 0..steps - shift {
-            let seen = Preview::new(shift).read(&rows[t]);
+            let seen = Preview::new(shift).expect("a valid preview").read(&rows[t]);
             // The target `shift` steps later is what row t + shift calls the next target.
             let later_target = rows[t + shift][index::TARGET] as f64 * ANGLE_SCALE;
             assert_eq!(
@@ -173,22 +173,41 @@ fn a_preview_of_k_steps_is_the_pid_fed_the_target_k_steps_later() {
 #[test]
 fn a_preview_longer_than_the_observation_carries_is_an_error_naming_both() {
     let size = OBSERVATION_BASE_SIZE + 4;
-    assert!(Preview::new(4).check_fits(size).is_ok());
-    assert!(Preview::new(0).check_fits(OBSERVATION_BASE_SIZE).is_ok());
-    let error = Preview::new(5).check_fits(size).unwrap_err();
+    assert!(Preview::new(4)
+        .expect("a valid preview")
+        .check_fits(size)
+        .is_ok());
+    assert!(Preview::new(0)
+        .expect("a valid preview")
+        .check_fits(OBSERVATION_BASE_SIZE)
+        .is_ok());
+    let error = Preview::new(5)
+        .expect("a valid preview")
+        .check_fits(size)
+        .unwrap_err();
     let message = error.to_string();
     assert!(matches!(error, Error::Parameter { .. }));
     assert!(
         message.contains("preview_steps = 5") && message.contains("4 of them preview"),
         "{message}"
     );
-    let short = Preview::new(0).check_fits(3).unwrap_err().to_string();
+    let short = Preview::new(0)
+        .expect("a valid preview")
+        .check_fits(3)
+        .unwrap_err()
+        .to_string();
     assert!(short.contains("observation size = 3"), "{short}");
 }
 
 #[test]
 fn the_setpoint_entry_is_the_target_without_a_preview_and_a_preview_entry_with_one() {
     assert_eq!(Preview::default().setpoint_index(), index::TARGET);
-    assert_eq!(Preview::new(1).setpoint_index(), index::PREVIEW);
-    assert_eq!(Preview::new(10).setpoint_index(), index::PREVIEW + 9);
+    assert_eq!(
+        Preview::new(1).expect("a valid preview").setpoint_index(),
+        index::PREVIEW
+    );
+    assert_eq!(
+        Preview::new(10).expect("a valid preview").setpoint_index(),
+        index::PREVIEW + 9
+    );
 }

@@ -5,6 +5,7 @@
 
 use crate::error::{check_non_negative, check_positive, Error, Result};
 use crate::physics::valve::Valves;
+use crate::task::config::MAX_PREVIEW_STEPS;
 use crate::task::observation::{index, ANGLE_SCALE, OBSERVATION_BASE_SIZE};
 
 /// Which target a controller steers to: the one `steps` control steps after the next step's
@@ -24,8 +25,16 @@ pub struct AngleFeedback {
 }
 
 impl Preview {
-    pub fn new(steps: usize) -> Self {
-        Preview { steps }
+    /// A setpoint `steps` control steps ahead, at most the env's `MAX_PREVIEW_STEPS`.
+    pub fn new(steps: usize) -> Result<Self> {
+        if steps > MAX_PREVIEW_STEPS {
+            return Err(Error::parameter(
+                "preview_steps",
+                steps,
+                format!("in [0, {MAX_PREVIEW_STEPS}] control steps"),
+            ));
+        }
+        Ok(Preview { steps })
     }
 
     /// The observation entry that holds the setpoint: `index::TARGET` without a preview,
@@ -110,13 +119,20 @@ pub enum Modulation {
 }
 
 impl Modulation {
-    pub fn parse(name: &str, period: u32) -> Result<Self> {
+    pub fn parse(name: &str, period: usize) -> Result<Self> {
         match name {
             "pwm" => {
-                if period == 0 {
-                    return Err(Error::parameter("pwm_period", 0, ">= 1 control step"));
+                let longest = u32::MAX as usize;
+                if !(1..=longest).contains(&period) {
+                    return Err(Error::parameter(
+                        "pwm_period",
+                        period,
+                        format!("in [1, {longest}] control steps"),
+                    ));
                 }
-                Ok(Modulation::Pwm { period })
+                Ok(Modulation::Pwm {
+                    period: period as u32,
+                })
             }
             "sigma_delta" => Ok(Modulation::SigmaDelta),
             other => Err(Error::parameter(

@@ -62,47 +62,31 @@ fn read_observations(
     }
 }
 
-/// One non-negative integer per lane from an int or a sequence of N ints.
+/// One non-negative integer per lane from an int or a sequence of N ints (the core checks
+/// their ranges).
 fn per_lane_counts(
     field: &str,
     object: &Bound<'_, PyAny>,
     num_envs: usize,
-    minimum: i64,
-    maximum: i64,
 ) -> PyResult<Vec<usize>> {
-    let values: Vec<i64> = if let Ok(one) = object.extract::<i64>() {
-        vec![one; num_envs]
-    } else if let Ok(many) = object.extract::<Vec<i64>>() {
-        if many.len() != num_envs {
-            return Err(ParameterError::new_err(format!(
-                "{field} has {} entries; must be one integer or {num_envs} (one per controller)",
-                many.len()
-            )));
-        }
-        many
-    } else {
-        return Err(ParameterError::new_err(format!(
-            "{field} = {} is invalid: must be an integer or a sequence of {num_envs} integers",
-            object.repr()?
-        )));
+    let invalid = || {
+        ParameterError::new_err(format!(
+            "{field} = {} is invalid: must be a non-negative integer or a sequence of {num_envs} of them",
+            object.repr().map(|r| r.to_string()).unwrap_or_default()
+        ))
     };
-    values
-        .into_iter()
-        .map(|value| {
-            if (minimum..=maximum).contains(&value) {
-                Ok(value as usize)
-            } else {
-                Err(ParameterError::new_err(format!(
-                    "{field} = {value} is invalid: must be in [{minimum}, {maximum}]"
-                )))
-            }
-        })
-        .collect()
+    if let Ok(one) = object.extract::<usize>() {
+        return Ok(vec![one; num_envs]);
+    }
+    let many = object.extract::<Vec<usize>>().map_err(|_| invalid())?;
+    if many.len() != num_envs {
+        return Err(ParameterError::new_err(format!(
+            "{field} has {} entries; must be one integer or {num_envs} (one per controller)",
+            many.len()
+        )));
+    }
+    Ok(many)
 }
-
-/// The longest preview a controller may ask for [control steps]: the env's own bound on
-/// `preview_steps`.
-const MAX_PREVIEW_STEPS: i64 = 1000;
 
 pub(crate) fn angle_and_target(
     measured_angle: PyReadonlyArray1<'_, f64>,
@@ -139,18 +123,21 @@ pub struct PyBangBangCore {
 #[pymethods]
 impl PyBangBangCore {
     #[new]
-    #[pyo3(signature = (num_envs, band = 0.02, preview_steps = 0))]
-    fn new(num_envs: &Bound<'_, PyAny>, band: f64, preview_steps: i64) -> PyResult<Self> {
+    #[pyo3(signature = (num_envs, band = 0.02, preview_steps = None))]
+    fn new(
+        num_envs: &Bound<'_, PyAny>,
+        band: f64,
+        preview_steps: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let preview_steps = match preview_steps {
+            Some(object) => count_argument("preview_steps", object)?,
+            None => 0,
+        };
         let num_envs = count_argument("num_envs", num_envs)?;
         check_bank_size(num_envs).py_err()?;
-        if !(0..=MAX_PREVIEW_STEPS).contains(&preview_steps) {
-            return Err(ParameterError::new_err(format!(
-                "preview_steps = {preview_steps} is invalid: must be in [0, {MAX_PREVIEW_STEPS}]"
-            )));
-        }
         Ok(PyBangBangCore {
             controller: BangBang::new(band).py_err()?,
-            preview: Preview::new(preview_steps as usize),
+            preview: Preview::new(preview_steps).py_err()?,
             num_envs,
         })
     }
@@ -258,9 +245,7 @@ impl PyPidCore {
             validate_gains(row).py_err()?;
         }
         let periods = match pwm_period {
-            Some(object) => {
-                per_lane_counts("pwm_period", object, num_envs, 1, i64::from(u32::MAX))?
-            }
+            Some(object) => per_lane_counts("pwm_period", object, num_envs)?,
             None => vec![DEFAULT_PWM_PERIOD; num_envs],
         };
         let settings = periods
@@ -268,7 +253,7 @@ impl PyPidCore {
             .map(|period| {
                 let settings = PidSettings {
                     control_dt,
-                    modulation: Modulation::parse(modulation, period as u32)?,
+                    modulation: Modulation::parse(modulation, period)?,
                     derivative_filter,
                     integral_limit,
                     dead_band,
@@ -278,15 +263,17 @@ impl PyPidCore {
             .collect::<crate::error::Result<Vec<_>>>()
             .py_err()?;
         let previews = match preview_steps {
-            Some(object) => {
-                per_lane_counts("preview_steps", object, num_envs, 0, MAX_PREVIEW_STEPS)?
-            }
+            Some(object) => per_lane_counts("preview_steps", object, num_envs)?,
             None => vec![0; num_envs],
         };
         Ok(PyPidCore {
             gains: rows,
             settings,
-            previews: previews.into_iter().map(Preview::new).collect(),
+            previews: previews
+                .into_iter()
+                .map(Preview::new)
+                .collect::<crate::error::Result<_>>()
+                .py_err()?,
             memories: vec![PidMemory::default(); num_envs],
         })
     }
