@@ -1,0 +1,1129 @@
+//! The environment's contract (issue 17): every reward term, observation entry, info field
+//! and air litre checked against its documented definition, and the per-muscle validation.
+//!
+//! Expected values are computed here from the formulas of README.md ("The environment"),
+//! the `McKibbenEnv` docstring (mckibben_env/env.py) and docs/MODEL.md, never read back from
+//! the code under test. Noise is off unless a test is about noise; valve sequences are short
+//! and made by hand. Rigs are asymmetric (different muscles, so different stops and
+//! volumes), so that a formula applied to the wrong muscle or the wrong stop shows.
+
+use mckibben_env::control::{Modulation, PidMemory, PidSettings};
+use mckibben_env::physics::muscle::Muscle;
+use mckibben_env::physics::rig::{Noise, Rig};
+use mckibben_env::physics::valve::{ValveModel, Valves};
+use mckibben_env::task::env::{EndReason, Env, EnvConfig, StepInfo, StepOutcome};
+use mckibben_env::task::reward::RewardWeights;
+use mckibben_env::task::target::Target;
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+/// The observation layout of the `McKibbenEnv` docstring. Every index literal of this file
+/// is here, so that switching to an exported layout is a one-place change.
+mod layout {
+    pub const ANGLE: usize = 0;
+    pub const TARGET: usize = 1;
+    pub const ERROR: usize = 2;
+    pub const VELOCITY: usize = 3;
+    pub const PRESSURE1: usize = 4;
+    pub const PRESSURE2: usize = 5;
+    /// Valve states of the last step, in action order: `VALVES + i` is valve i.
+    pub const VALVES: usize = 6;
+    /// Preview entry k (0-based) is the target k + 1 steps after the next one.
+    pub const PREVIEW: usize = 10;
+}
+
+/// Documented scales (README, env.py docstring) and constants of air (MODEL.md 3).
+const ANGLE_SCALE: f64 = 0.5; // [rad]
+const VELOCITY_SCALE: f64 = 5.0; // [rad/s]
+const PRESSURE_SCALE: f64 = 500e3; // [Pa]
+const R_AIR: f64 = 287.05; // [J/(kg K)]
+const RHO0: f64 = 1.185; // [kg/m^3], one standard litre is RHO0 / 1000 kg
+/// The documented velocity estimate: v += 0.5 (raw - v), raw = finite difference of angles.
+const VELOCITY_SMOOTHING: f64 = 0.5;
+
+const SHUT: Valves = Valves([false; 4]);
+const FILL1: Valves = Valves([true, false, false, false]);
+const VENT1: Valves = Valves([false, true, false, false]);
+const FILL2: Valves = Valves([false, false, true, false]);
+const FILL1_VENT2: Valves = Valves([true, false, false, true]);
+const VENT1_FILL2: Valves = Valves([false, true, true, false]);
+
+/// Two different muscles (length, radius, wall, braid angle, modulus) and a non-default
+/// temperature: the stops are -0.56 rad (muscle 1 at rest length) and +0.72 rad.
+fn asymmetric_rig() -> Rig {
+    Rig {
+        muscle1: Muscle {
+            rest_length: 0.14,
+            rest_radius: 0.005,
+            ..Muscle::default()
+        },
+        muscle2: Muscle {
+            rest_length: 0.18,
+            rest_radius: 0.008,
+            wall_thickness: 0.0012,
+            rest_braid_angle: 25.0_f64.to_radians(),
+            bladder_modulus: 1.5e6,
+        },
+        temperature: 310.0,
+        ..Rig::default()
+    }
+}
+
+/// MODEL.md 2: theta_min = -e0 L0_1 / Rp, theta_max = e0 L0_2 / Rp; the reward's stop
+/// angle is the smaller magnitude.
+fn stops(rig: &Rig) -> (f64, f64) {
+    (
+        -rig.precontraction * rig.muscle1.rest_length / rig.pulley_radius,
+        rig.precontraction * rig.muscle2.rest_length / rig.pulley_radius,
+    )
+}
+
+fn stop_angle(rig: &Rig) -> f64 {
+    let (low, high) = stops(rig);
+    high.min(-low)
+}
+
+/// MODEL.md 1: b = L0 / cos a0, n = b sin a0 / (2 pi R0), V(L) = L (b^2 - L^2) / (4 pi n^2).
+fn braid_length(muscle: &Muscle) -> f64 {
+    muscle.rest_length / muscle.rest_braid_angle.cos()
+}
+
+fn volume(muscle: &Muscle, length: f64) -> f64 {
+    let b = braid_length(muscle);
+    let n = b * muscle.rest_braid_angle.sin() / (2.0 * PI * muscle.rest_radius);
+    length * (b * b - length * length) / (4.0 * PI * n * n)
+}
+
+/// MODEL.md 2: L1 = L0_1 (1 - e0) - Rp theta, L2 = L0_2 (1 - e0) + Rp theta.
+fn lengths(rig: &Rig, theta: f64) -> (f64, f64) {
+    (
+        rig.muscle1.rest_length * (1.0 - rig.precontraction) - rig.pulley_radius * theta,
+        rig.muscle2.rest_length * (1.0 - rig.precontraction) + rig.pulley_radius * theta,
+    )
+}
+
+fn standard_litres(mass: f64) -> f64 {
+    mass / RHO0 * 1000.0
+}
+
+fn quiet_config(rig: Rig, targets: &[f64], episode_steps: usize) -> EnvConfig {
+    EnvConfig {
+        rig,
+        noise: Noise::off(),
+        target: Target::Array(targets.to_vec()),
+        episode_steps,
+        ..EnvConfig::default()
+    }
+}
+
+/// One seeded episode of `valves`: the reset's observation and info, then each step's
+/// observation and outcome.
+struct Run {
+    reset_observation: Vec<f32>,
+    reset_info: StepInfo,
+    observations: Vec<Vec<f32>>,
+    outcomes: Vec<StepOutcome>,
+}
+
+impl Run {
+    fn info(&self, step: usize) -> &StepInfo {
+        &self.outcomes[step].info
+    }
+    /// The true angle after `step` (step -1: the reset).
+    fn theta_after(&self, step: isize) -> f64 {
+        if step < 0 {
+            self.reset_info.theta
+        } else {
+            self.info(step as usize).theta
+        }
+    }
+}
+
+fn run(config: EnvConfig, seed: u64, valves: &[Valves]) -> Run {
+    let size = config.observation_size();
+    let mut env = Env::new(Arc::new(config)).expect("a valid configuration");
+    let mut observation = vec![0.0f32; size];
+    let reset_info = env.reset(Some(seed), &mut observation).expect("resets");
+    let reset_observation = observation.clone();
+    let mut observations = Vec::new();
+    let mut outcomes = Vec::new();
+    for action in valves {
+        outcomes.push(
+            env.step(*action, &mut observation)
+                .expect("within the episode"),
+        );
+        observations.push(observation.clone());
+    }
+    Run {
+        reset_observation,
+        reset_info,
+        observations,
+        outcomes,
+    }
+}
+
+fn assert_close(what: &str, measured: f64, expected: f64, tolerance: f64) {
+    assert!(
+        (measured - expected).abs() <= tolerance,
+        "{what}: measured {measured}, expected {expected} (difference {:e} > {tolerance:e})",
+        measured - expected
+    );
+}
+
+/// An observation entry against its expected value in f64: the entry is that value
+/// rounded to f32, so a relative 1e-7 plus an absolute 1e-9 covers the rounding.
+fn assert_entry(what: &str, observation: &[f32], index: usize, expected: f64) {
+    let measured = f64::from(observation[index]);
+    assert!(
+        (measured - expected).abs() <= 1e-7 * expected.abs() + 1e-9,
+        "{what} (observation[{index}]): measured {measured}, expected {expected}"
+    );
+}
+
+/// Targets that change every step, so that "this step's", "the next" and the preview differ.
+fn ramp_targets(count: usize) -> Vec<f64> {
+    (0..count).map(|k| 0.3 - 0.013 * k as f64).collect()
+}
+
+const VALVE_SEQUENCE: [Valves; 8] = [
+    FILL1_VENT2,
+    FILL1_VENT2,
+    SHUT,
+    VENT1_FILL2,
+    FILL1,
+    Valves([true, true, true, true]),
+    VENT1,
+    FILL2,
+];
+
+// ---------------------------------------------------------------------------------------
+// Reward: -tracking |target - theta| / stop - switch (valves changed) - air (standard litres).
+
+fn weights(tracking: f64, switch: f64, air: f64) -> RewardWeights {
+    RewardWeights {
+        tracking,
+        switch,
+        air,
+    }
+}
+
+#[test]
+fn tracking_reward_is_weight_times_abs_error_over_the_smaller_stop_angle() {
+    let rig = asymmetric_rig();
+    let targets = ramp_targets(12);
+    let config = EnvConfig {
+        reward: weights(3.0, 0.0, 0.0),
+        ..quiet_config(rig, &targets, 10)
+    };
+    let run = run(config, 0, &VALVE_SEQUENCE);
+    let stop = stop_angle(&rig);
+    assert_close("stop angle of the asymmetric rig [rad]", stop, 0.56, 1e-12);
+    for (k, outcome) in run.outcomes.iter().enumerate() {
+        let info = &outcome.info;
+        let error = (targets[k] - info.theta).abs();
+        assert_close(
+            &format!("step {k}: reward_tracking = -3 |target - theta| / {stop}"),
+            info.terms.tracking,
+            -3.0 * error / stop,
+            1e-12,
+        );
+        assert_close(
+            &format!("step {k}: reward with only the tracking weight"),
+            outcome.reward,
+            -3.0 * error / stop,
+            1e-12,
+        );
+    }
+}
+
+#[test]
+fn valve_switches_count_changes_from_the_previous_step() {
+    let config = EnvConfig {
+        reward: weights(0.0, 0.7, 0.0),
+        ..quiet_config(asymmetric_rig(), &[0.1], 10)
+    };
+    let run = run(config, 0, &VALVE_SEQUENCE);
+    // By hand: from closed (reset) to 1001 is 2 changes; 1001 again 0; to 0000 2; to 0110 2;
+    // to 1000 3; to 1111 3; to 0100 3; to 0010 2.
+    let expected = [2, 0, 2, 2, 3, 3, 3, 2];
+    for (k, (outcome, switches)) in run.outcomes.iter().zip(expected).enumerate() {
+        assert_eq!(
+            outcome.info.valve_switches,
+            switches,
+            "step {k}: valve_switches from {:?} to {:?}: measured {}, expected {switches}",
+            if k == 0 { SHUT } else { VALVE_SEQUENCE[k - 1] },
+            VALVE_SEQUENCE[k],
+            outcome.info.valve_switches
+        );
+        assert_close(
+            &format!("step {k}: reward_switch = -0.7 x {switches}"),
+            outcome.info.terms.switch,
+            -0.7 * f64::from(switches),
+            1e-12,
+        );
+        assert_close(
+            &format!("step {k}: reward with only the switch weight"),
+            outcome.reward,
+            -0.7 * f64::from(switches),
+            1e-12,
+        );
+    }
+}
+
+#[test]
+fn valve_switches_restart_from_closed_valves_after_a_reset() {
+    let config = quiet_config(asymmetric_rig(), &[0.1], 3);
+    let mut env = Env::new(Arc::new(config)).expect("valid");
+    let mut observation = vec![0.0f32; env.config().observation_size()];
+    env.reset(Some(0), &mut observation).expect("resets");
+    let all_open = Valves([true; 4]);
+    env.step(all_open, &mut observation).expect("step");
+    env.reset(Some(1), &mut observation).expect("resets");
+    let outcome = env.step(all_open, &mut observation).expect("step");
+    assert_eq!(
+        outcome.info.valve_switches, 4,
+        "all four valves opened after a reset (valves closed): measured {}, expected 4",
+        outcome.info.valve_switches
+    );
+}
+
+#[test]
+fn air_reward_is_weight_times_the_standard_litres_drawn_this_step() {
+    let config = EnvConfig {
+        reward: weights(0.0, 0.0, 11.0),
+        ..quiet_config(asymmetric_rig(), &[0.1], 10)
+    };
+    let run = run(config, 0, &VALVE_SEQUENCE);
+    let mut previous = 0.0;
+    for (k, outcome) in run.outcomes.iter().enumerate() {
+        let drawn = outcome.info.air_used - previous;
+        previous = outcome.info.air_used;
+        assert_close(
+            &format!("step {k}: reward_air = -11 x litres drawn this step"),
+            outcome.info.terms.air,
+            -11.0 * drawn,
+            1e-12,
+        );
+        assert_close(
+            &format!("step {k}: reward with only the air weight"),
+            outcome.reward,
+            -11.0 * drawn,
+            1e-12,
+        );
+        let inlet_open = VALVE_SEQUENCE[k].0[0] || VALVE_SEQUENCE[k].0[2];
+        if !inlet_open {
+            assert_eq!(
+                drawn, 0.0,
+                "step {k}: no inlet open, yet {drawn} standard litres drawn"
+            );
+        }
+    }
+    assert!(
+        previous > 0.0,
+        "filling drew no air at all ({previous} standard litres)"
+    );
+}
+
+#[test]
+fn reward_is_the_sum_of_the_documented_terms_with_every_weight_set() {
+    let rig = asymmetric_rig();
+    let targets = ramp_targets(12);
+    let config = EnvConfig {
+        reward: weights(2.5, 0.3, 7.0),
+        ..quiet_config(rig, &targets, 10)
+    };
+    let run = run(config, 0, &VALVE_SEQUENCE);
+    let mut previous_air = 0.0;
+    let mut episode_return = 0.0;
+    for (k, outcome) in run.outcomes.iter().enumerate() {
+        let info = &outcome.info;
+        let previous_valves = if k == 0 { SHUT } else { VALVE_SEQUENCE[k - 1] };
+        let changed = (0..4)
+            .filter(|&i| VALVE_SEQUENCE[k].0[i] != previous_valves.0[i])
+            .count() as f64;
+        let expected = -2.5 * (targets[k] - info.theta).abs() / stop_angle(&rig)
+            - 0.3 * changed
+            - 7.0 * (info.air_used - previous_air);
+        previous_air = info.air_used;
+        episode_return += expected;
+        assert_close(
+            &format!("step {k}: reward"),
+            outcome.reward,
+            expected,
+            1e-12,
+        );
+        assert_close(
+            &format!("step {k}: episode_return"),
+            info.episode_return,
+            episode_return,
+            1e-12,
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Info: the truth behind the measurements, and the step's costs.
+
+#[test]
+fn info_reports_this_steps_target_its_error_and_the_episode_so_far() {
+    let targets = ramp_targets(12);
+    let run = run(
+        quiet_config(asymmetric_rig(), &targets, 8),
+        0,
+        &VALVE_SEQUENCE,
+    );
+    assert_eq!(run.reset_info.target, targets[0], "reset info target");
+    assert_close(
+        "reset info abs_error",
+        run.reset_info.abs_error,
+        targets[0].abs(),
+        0.0,
+    );
+    assert_eq!(
+        (run.reset_info.air_used, run.reset_info.valve_switches),
+        (0.0, 0),
+        "reset info air_used and valve_switches"
+    );
+    for (k, outcome) in run.outcomes.iter().enumerate() {
+        let info = &outcome.info;
+        assert_eq!(
+            info.target, targets[k],
+            "step {k}: info target (the target of the step taken)"
+        );
+        assert_close(
+            &format!("step {k}: abs_error = |target - theta|"),
+            info.abs_error,
+            (targets[k] - info.theta).abs(),
+            0.0,
+        );
+        assert_eq!(info.episode_length, k + 1, "step {k}: episode_length");
+        assert_close(
+            &format!("step {k}: reward is the sum of the terms in info"),
+            outcome.reward,
+            info.terms.tracking + info.terms.switch + info.terms.air,
+            1e-15,
+        );
+    }
+}
+
+/// MODEL.md 3a: dP_i/dt = fill_rate inlet_i - vent_rate exhaust_i, clamped to [0, Ps],
+/// exact over a step. Each muscle's info pressure must follow its own valves.
+#[test]
+fn info_pressures_follow_each_muscles_own_valves_by_the_ramp_law() {
+    let rig = Rig {
+        fill_rate: 0.9e6,
+        vent_rate: 1.3e6,
+        ..asymmetric_rig()
+    };
+    let sequence = [
+        FILL1,
+        FILL1,
+        VENT1_FILL2,
+        FILL2,
+        VENT1,
+        FILL1_VENT2,
+        SHUT,
+        VENT1,
+    ];
+    let run = run(quiet_config(rig, &[0.0], 10), 0, &sequence);
+    let dt = 0.01;
+    let mut expected = [rig.initial_pressure; 2];
+    for (k, valves) in sequence.iter().enumerate() {
+        for (muscle, pressure) in expected.iter_mut().enumerate() {
+            let mut rate = 0.0;
+            if valves.0[2 * muscle] {
+                rate += rig.fill_rate;
+            }
+            if valves.0[2 * muscle + 1] {
+                rate -= rig.vent_rate;
+            }
+            *pressure = (*pressure + rate * dt).clamp(0.0, rig.supply_pressure);
+        }
+        let info = run.info(k);
+        assert_close(
+            &format!("step {k} {valves:?}: info p1 [Pa]"),
+            info.pressure1,
+            expected[0],
+            1e-6,
+        );
+        assert_close(
+            &format!("step {k} {valves:?}: info p2 [Pa]"),
+            info.pressure2,
+            expected[1],
+            1e-6,
+        );
+    }
+}
+
+#[test]
+fn info_angle_moves_toward_the_filled_muscle_and_omega_is_its_rate() {
+    // Fill muscle 1 / vent muscle 2: theta > 0 (muscle 1 shortens, MODEL.md 2), and the
+    // mean of omega over a step is the angle's change over that step.
+    let run = run(
+        quiet_config(Rig::default(), &[0.0], 30),
+        0,
+        &[FILL1_VENT2; 30],
+    );
+    let dt = 0.01;
+    for k in 1..30 {
+        let (before, after) = (run.info(k - 1), run.info(k));
+        if after.theta >= stops(&Rig::default()).1 {
+            break;
+        }
+        let mean_omega = 0.5 * (before.omega + after.omega);
+        let rate = (after.theta - before.theta) / dt;
+        assert!(
+            (mean_omega - rate).abs() <= 0.05 * rate.abs() + 1e-3,
+            "step {k}: mean info omega {mean_omega} rad/s, angle change rate {rate} rad/s"
+        );
+    }
+    assert!(
+        run.info(29).theta > 0.1,
+        "filling muscle 1 must raise theta: {}",
+        run.info(29).theta
+    );
+}
+
+#[test]
+fn episode_is_truncated_after_exactly_episode_steps() {
+    let steps = 7;
+    let run = run(
+        quiet_config(asymmetric_rig(), &[0.1], steps),
+        0,
+        &[FILL1_VENT2; 7],
+    );
+    for (k, outcome) in run.outcomes.iter().enumerate() {
+        let last = k + 1 == steps;
+        assert_eq!(
+            (outcome.truncated, outcome.terminated, outcome.reason),
+            (
+                last,
+                false,
+                if last {
+                    EndReason::TimeLimit
+                } else {
+                    EndReason::None
+                }
+            ),
+            "step {k} of {steps}: (truncated, terminated, reason)"
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Observation entries.
+
+#[test]
+fn angle_target_and_error_entries_are_measured_angle_next_target_and_their_difference_over_half_a_radian(
+) {
+    let targets = ramp_targets(12);
+    let run = run(
+        quiet_config(asymmetric_rig(), &targets, 10),
+        0,
+        &VALVE_SEQUENCE,
+    );
+    // After the reset the next target is targets[0]; after step k it is targets[k + 1].
+    let observations = std::iter::once(&run.reset_observation).chain(&run.observations);
+    for (k, observation) in observations.enumerate() {
+        let theta = run.theta_after(k as isize - 1);
+        let next = targets[k];
+        let label = |entry: &str| format!("after {k} steps: {entry}");
+        assert_entry(
+            &label("angle"),
+            observation,
+            layout::ANGLE,
+            theta / ANGLE_SCALE,
+        );
+        assert_entry(
+            &label("target"),
+            observation,
+            layout::TARGET,
+            next / ANGLE_SCALE,
+        );
+        assert_entry(
+            &label("error"),
+            observation,
+            layout::ERROR,
+            (next - theta) / ANGLE_SCALE,
+        );
+    }
+}
+
+#[test]
+fn velocity_entry_is_the_documented_low_pass_of_measured_angle_differences() {
+    // With sensor noise, so that the filter must run on the measured angles (recovered from
+    // the angle entry; its f32 rounding gives at most ~3e-8 rad, 6e-6 rad/s in a difference).
+    let config = EnvConfig {
+        noise: Noise::default(),
+        ..quiet_config(asymmetric_rig(), &[0.0], 40)
+    };
+    let sequence: Vec<Valves> = (0..40)
+        .map(|k| if k < 15 { FILL1_VENT2 } else { VENT1_FILL2 })
+        .collect();
+    let run = run(config, 3, &sequence);
+    let dt = 0.01;
+    assert_entry(
+        "velocity after the reset",
+        &run.reset_observation,
+        layout::VELOCITY,
+        0.0,
+    );
+    let mut previous = f64::from(run.reset_observation[layout::ANGLE]) * ANGLE_SCALE;
+    let mut velocity = 0.0;
+    let mut largest: f64 = 0.0;
+    for (k, observation) in run.observations.iter().enumerate() {
+        let measured = f64::from(observation[layout::ANGLE]) * ANGLE_SCALE;
+        velocity += VELOCITY_SMOOTHING * ((measured - previous) / dt - velocity);
+        previous = measured;
+        largest = largest.max(velocity.abs());
+        let entry = f64::from(observation[layout::VELOCITY]);
+        assert_close(
+            &format!("step {k}: velocity entry (v / 5 rad/s)"),
+            entry,
+            velocity / VELOCITY_SCALE,
+            1e-5,
+        );
+    }
+    assert!(
+        largest > 1.0,
+        "the arm should move (largest estimate {largest} rad/s)"
+    );
+}
+
+#[test]
+fn pressure_entries_are_each_muscles_measured_pressure_not_the_truth() {
+    // Noise on: entry = (true p_i + N(0, 2 kPa)) / 500 kPa. The muscles are driven ~250 kPa
+    // apart, so a swapped or shared entry is off by far more than the noise.
+    let config = EnvConfig {
+        noise: Noise::default(),
+        ..quiet_config(asymmetric_rig(), &[0.0], 200)
+    };
+    let sequence: Vec<Valves> = (0..200)
+        .map(|k| {
+            if (k / 40) % 2 == 0 {
+                FILL1
+            } else {
+                VENT1_FILL2
+            }
+        })
+        .collect();
+    let run = run(config, 5, &sequence);
+    for (index, name) in [(layout::PRESSURE1, "p1"), (layout::PRESSURE2, "p2")] {
+        let residuals: Vec<f64> = run
+            .observations
+            .iter()
+            .zip(&run.outcomes)
+            .map(|(observation, outcome)| {
+                let truth = if index == layout::PRESSURE1 {
+                    outcome.info.pressure1
+                } else {
+                    outcome.info.pressure2
+                };
+                f64::from(observation[index]) * PRESSURE_SCALE - truth
+            })
+            .collect();
+        let mean = residuals.iter().sum::<f64>() / residuals.len() as f64;
+        let deviation = (residuals.iter().map(|r| (r - mean).powi(2)).sum::<f64>()
+            / (residuals.len() - 1) as f64)
+            .sqrt();
+        let largest = residuals.iter().fold(0.0f64, |m, r| m.max(r.abs()));
+        // 200 draws: the sample deviation is within +-20 % of 2 kPa and the mean within
+        // 0.5 kPa (3.5 standard errors) with overwhelming probability; the seed is fixed.
+        assert!(
+            (1.6e3..=2.4e3).contains(&deviation) && mean.abs() < 0.5e3 && largest < 10e3,
+            "{name} entry minus the true {name}: mean {mean} Pa, deviation {deviation} Pa, largest {largest} Pa; expected the sensor noise (0, 2000 Pa)"
+        );
+    }
+}
+
+#[test]
+fn pressure_entries_equal_the_true_pressures_over_500_kpa_without_noise() {
+    let run = run(
+        quiet_config(asymmetric_rig(), &[0.0], 10),
+        0,
+        &VALVE_SEQUENCE,
+    );
+    assert_entry(
+        "p1 after reset",
+        &run.reset_observation,
+        layout::PRESSURE1,
+        250e3 / PRESSURE_SCALE,
+    );
+    assert_entry(
+        "p2 after reset",
+        &run.reset_observation,
+        layout::PRESSURE2,
+        250e3 / PRESSURE_SCALE,
+    );
+    for (k, observation) in run.observations.iter().enumerate() {
+        let info = run.info(k);
+        assert_entry(
+            &format!("step {k}: p1"),
+            observation,
+            layout::PRESSURE1,
+            info.pressure1 / PRESSURE_SCALE,
+        );
+        assert_entry(
+            &format!("step {k}: p2"),
+            observation,
+            layout::PRESSURE2,
+            info.pressure2 / PRESSURE_SCALE,
+        );
+    }
+}
+
+#[test]
+fn valve_entries_are_the_valves_applied_in_the_last_step() {
+    let run = run(
+        quiet_config(asymmetric_rig(), &[0.0], 10),
+        0,
+        &VALVE_SEQUENCE,
+    );
+    for i in 0..4 {
+        assert_entry(
+            &format!("valve {i} after reset (closed)"),
+            &run.reset_observation,
+            layout::VALVES + i,
+            0.0,
+        );
+    }
+    for (k, observation) in run.observations.iter().enumerate() {
+        for i in 0..4 {
+            let open = if VALVE_SEQUENCE[k].0[i] { 1.0 } else { 0.0 };
+            assert_entry(
+                &format!("step {k} {:?}: valve {i}", VALVE_SEQUENCE[k]),
+                observation,
+                layout::VALVES + i,
+                open,
+            );
+        }
+    }
+}
+
+#[test]
+fn preview_entries_are_the_targets_after_the_next_one_with_the_last_held() {
+    let targets: Vec<f64> = (0..6).map(|k| 0.05 * k as f64 - 0.1).collect();
+    let preview = 3;
+    let config = EnvConfig {
+        preview_steps: preview,
+        ..quiet_config(asymmetric_rig(), &targets, 8)
+    };
+    assert_eq!(
+        config.observation_size(),
+        layout::PREVIEW + preview,
+        "observation size"
+    );
+    let run = run(config, 0, &VALVE_SEQUENCE);
+    // A target array's last value is held past its end.
+    let target = |k: usize| targets[k.min(targets.len() - 1)];
+    let observations = std::iter::once(&run.reset_observation).chain(&run.observations);
+    for (k, observation) in observations.enumerate() {
+        for j in 0..preview {
+            assert_entry(
+                &format!(
+                    "after {k} steps: preview {j} (target of step {})",
+                    k + 1 + j
+                ),
+                observation,
+                layout::PREVIEW + j,
+                target(k + 1 + j) / ANGLE_SCALE,
+            );
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Air from first principles (MODEL.md 3): standard litres = drawn mass / rho0 * 1000.
+
+/// Ramp model, MODEL.md 3a: the mass drawn by muscle i is V_i(L_i) dP_i / (R T) summed over
+/// the RK4 sub-steps while its inlet is open and its pressure rises (V: the braid volume,
+/// without the orifice model's dead volume; T: the rig's temperature). With
+/// `control_dt = substep = 1 ms` each step is one sub-step, so the angle at both ends of
+/// every sub-step is in `info`; V is taken as the mean of its ends (trapezoid). Its
+/// difference from V at any other point of the sub-step is (1/8) |V''| (Rp dtheta)^2 /
+/// V ~ 1e-6 relative at the fastest motion here (dtheta ~ 5e-3 rad per ms); the sums agree
+/// to 1.4e-7 (measured), so the bound is 2e-6.
+#[test]
+fn ramp_air_of_each_muscle_is_its_volume_times_its_pressure_rise_over_r_t() {
+    let rig = asymmetric_rig();
+    let millisecond = 0.001;
+    // Fill muscle 1 to the supply and past it (held at the supply: no more air), vent it,
+    // then fill muscle 2 alone, then both inlets with muscle 1 venting too (no rise: no air).
+    let phases: [(Valves, usize); 4] = [
+        (FILL1, 300),
+        (VENT1, 100),
+        (FILL2, 300),
+        (Valves([true, true, false, false]), 50),
+    ];
+    let sequence: Vec<Valves> = phases
+        .iter()
+        .flat_map(|&(valves, count)| std::iter::repeat_n(valves, count))
+        .collect();
+    let config = EnvConfig {
+        control_dt: millisecond,
+        substep: millisecond,
+        ..quiet_config(rig, &[0.0], sequence.len())
+    };
+    let run = run(config, 0, &sequence);
+    let mass_per_volume_pascal = 1.0 / (R_AIR * rig.temperature);
+    let mut start = 0;
+    for (valves, count) in phases {
+        let (mut expected, mut reported) = (0.0, 0.0);
+        for k in start..start + count {
+            let before = if k == 0 {
+                &run.reset_info
+            } else {
+                run.info(k - 1)
+            };
+            let after = run.info(k);
+            let (l1_before, l2_before) = lengths(&rig, before.theta);
+            let (l1_after, l2_after) = lengths(&rig, after.theta);
+            let mut mass = 0.0;
+            if valves.0[0] && after.pressure1 > before.pressure1 {
+                let mean_volume =
+                    0.5 * (volume(&rig.muscle1, l1_before) + volume(&rig.muscle1, l1_after));
+                mass += mean_volume * (after.pressure1 - before.pressure1) * mass_per_volume_pascal;
+            }
+            if valves.0[2] && after.pressure2 > before.pressure2 {
+                let mean_volume =
+                    0.5 * (volume(&rig.muscle2, l2_before) + volume(&rig.muscle2, l2_after));
+                mass += mean_volume * (after.pressure2 - before.pressure2) * mass_per_volume_pascal;
+            }
+            expected += standard_litres(mass);
+            reported += after.air_used - before.air_used;
+        }
+        let tolerance = 2e-6 * expected + 1e-15;
+        assert_close(
+            &format!("{valves:?} for {count} ms: standard litres drawn"),
+            reported,
+            expected,
+            tolerance,
+        );
+        if valves == FILL1 || valves == FILL2 {
+            assert!(
+                expected > 1e-3,
+                "{valves:?}: filling a muscle draws air ({expected})"
+            );
+        }
+        start += count;
+    }
+}
+
+/// The same law at the default control period (10 sub-steps of 1 ms per step), with V the
+/// mean of its values at the ends of each 10 ms step: V changes by up to ~2 % over a step,
+/// and the trapezoid over 10 ms instead of 1 ms differs by 3.6e-5 (measured); bound 3e-4.
+#[test]
+fn ramp_air_at_the_default_control_period_is_volume_times_pressure_rise_over_r_t() {
+    let rig = asymmetric_rig();
+    for (muscle, valves) in [(0, FILL1), (1, FILL2)] {
+        let run = run(quiet_config(rig, &[0.0], 30), 0, &[valves; 30]);
+        let geometry = if muscle == 0 {
+            &rig.muscle1
+        } else {
+            &rig.muscle2
+        };
+        let mut expected = 0.0;
+        for k in 0..30 {
+            let before = if k == 0 {
+                &run.reset_info
+            } else {
+                run.info(k - 1)
+            };
+            let after = run.info(k);
+            let pick = |info: &StepInfo| {
+                let (l1, l2) = lengths(&rig, info.theta);
+                if muscle == 0 {
+                    (l1, info.pressure1)
+                } else {
+                    (l2, info.pressure2)
+                }
+            };
+            let ((l_before, p_before), (l_after, p_after)) = (pick(before), pick(after));
+            let mean_volume = 0.5 * (volume(geometry, l_before) + volume(geometry, l_after));
+            expected += standard_litres(
+                mean_volume * (p_after - p_before).max(0.0) / (R_AIR * rig.temperature),
+            );
+        }
+        assert_close(
+            &format!(
+                "muscle {} filled for 0.3 s: air_used [standard litres]",
+                muscle + 1
+            ),
+            run.info(29).air_used,
+            expected,
+            3e-4 * expected,
+        );
+    }
+}
+
+/// Orifice model, MODEL.md 3b, with kappa = 1 (isothermal): the chamber law
+/// dP/dt = (R T / V)(mdot_in - mdot_out) - (P / V) dV/dt is d(P V)/dt = R T (mdot_in -
+/// mdot_out), so the air drawn through an inlet, with the exhaust closed, equals the gain of
+/// the chamber's mass P_abs (V(L) + dead volume) / (R T). The RK4 error of that invariant at
+/// a 0.5 ms sub-step is far below the 1e-9 relative tolerance (measured 2e-13); the pressures
+/// stay below the supply and the angle inside the stops, where clamps would break it.
+#[test]
+fn orifice_air_of_each_muscle_equals_the_mass_gain_of_its_chamber() {
+    let rig = Rig {
+        polytropic_index: 1.0,
+        dead_volume: 7e-6,
+        ..asymmetric_rig()
+    };
+    let (theta_min, theta_max) = stops(&rig);
+    let chamber_mass = |muscle: usize, info: &StepInfo| {
+        let (l1, l2) = lengths(&rig, info.theta);
+        let (geometry, length, pressure) = if muscle == 0 {
+            (&rig.muscle1, l1, info.pressure1)
+        } else {
+            (&rig.muscle2, l2, info.pressure2)
+        };
+        (pressure + rig.atmosphere) * (volume(geometry, length) + rig.dead_volume)
+            / (R_AIR * rig.temperature)
+    };
+    for (muscle, valves) in [(0, FILL1), (1, FILL2)] {
+        let steps = 25;
+        let config = EnvConfig {
+            valve_model: ValveModel::Orifice,
+            substep: 0.0005,
+            ..quiet_config(rig, &[0.0], steps)
+        };
+        let run = run(config, 0, &vec![valves; steps]);
+        let last = run.info(steps - 1);
+        for k in 0..steps {
+            let info = run.info(k);
+            assert!(
+                info.theta > theta_min && info.theta < theta_max,
+                "step {k}: theta {} reached a stop; the invariant needs free motion",
+                info.theta
+            );
+            assert!(
+                info.pressure1 < rig.supply_pressure && info.pressure2 < rig.supply_pressure,
+                "step {k}: a pressure reached the supply"
+            );
+        }
+        let gain =
+            standard_litres(chamber_mass(muscle, last) - chamber_mass(muscle, &run.reset_info));
+        assert_close(
+            &format!(
+                "muscle {} filled through the orifice: air_used [standard litres]",
+                muscle + 1
+            ),
+            last.air_used,
+            gain,
+            1e-9 * gain,
+        );
+        // The closed muscle keeps its mass while its volume changes with the angle.
+        let other = 1 - muscle;
+        let (before, after) = (
+            chamber_mass(other, &run.reset_info),
+            chamber_mass(other, last),
+        );
+        assert_close(
+            &format!("muscle {} (closed): chamber mass [kg]", other + 1),
+            after,
+            before,
+            1e-9 * before,
+        );
+        assert!(
+            (last.theta - run.reset_info.theta).abs() > 0.01,
+            "the arm should move while muscle {} fills (theta {})",
+            muscle + 1,
+            last.theta
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Validation per muscle (MODEL.md 2): every length over [theta_min, theta_max] in
+// (b / sqrt(3), L0]. Muscle 1 is shortest at theta_max, muscle 2 at theta_min:
+// L1_min = L0_1 (1 - e0) - e0 L0_2 and L2_min = L0_2 (1 - e0) - e0 L0_1.
+
+fn message_of(rig: &Rig) -> String {
+    match rig.geometry() {
+        Ok(_) => panic!("rig accepted, but it must be rejected: {rig:?}"),
+        Err(error) => error.to_string(),
+    }
+}
+
+fn with_braid_angle(degrees: f64) -> Muscle {
+    Muscle {
+        rest_braid_angle: degrees.to_radians(),
+        ..Muscle::default()
+    }
+}
+
+#[test]
+fn a_rig_where_only_one_muscle_passes_the_braid_limit_is_rejected_naming_that_muscle() {
+    // Equal lengths, e0 = 0.08: each muscle's shortest length is 0.84 L0. At a 50 degree rest
+    // braid angle b / sqrt(3) = L0 / (cos 50 sqrt 3) = 0.898 L0 > 0.84 L0: past the limit.
+    // At 20 degrees it is 0.614 L0: fine.
+    for (name, other, rig) in [
+        (
+            "muscle1",
+            "muscle2",
+            Rig {
+                muscle1: with_braid_angle(50.0),
+                muscle2: with_braid_angle(20.0),
+                ..Rig::default()
+            },
+        ),
+        (
+            "muscle2",
+            "muscle1",
+            Rig {
+                muscle1: with_braid_angle(20.0),
+                muscle2: with_braid_angle(50.0),
+                ..Rig::default()
+            },
+        ),
+    ] {
+        let message = message_of(&rig);
+        assert!(
+            message.contains(name) && !message.contains(other) && message.contains("b/sqrt(3)"),
+            "only {name} passes the braid limit: the error {message:?} must name {name} (not {other}) and b/sqrt(3)"
+        );
+    }
+}
+
+#[test]
+fn the_braid_limit_of_each_muscle_is_checked_at_its_own_stop() {
+    // Critical precontraction where muscle i just reaches b_i / sqrt(3) at its stop:
+    // e1* = (L0_1 - b1/sqrt 3) / (L0_1 + L0_2), e2* = (L0_2 - b2/sqrt 3) / (L0_1 + L0_2).
+    // Each rig is built so that the named muscle binds first (the other has room to spare).
+    let short_steep = Muscle {
+        rest_length: 0.12,
+        ..with_braid_angle(40.0)
+    };
+    let long_shallow = Muscle {
+        rest_length: 0.2,
+        ..with_braid_angle(20.0)
+    };
+    for (name, rig) in [
+        (
+            "muscle1",
+            Rig {
+                muscle1: short_steep,
+                muscle2: long_shallow,
+                pulley_radius: 0.017,
+                ..Rig::default()
+            },
+        ),
+        (
+            "muscle2",
+            Rig {
+                muscle1: long_shallow,
+                muscle2: short_steep,
+                pulley_radius: 0.023,
+                ..Rig::default()
+            },
+        ),
+    ] {
+        let (binding, free) = if name == "muscle1" {
+            (&rig.muscle1, &rig.muscle2)
+        } else {
+            (&rig.muscle2, &rig.muscle1)
+        };
+        let total = rig.muscle1.rest_length + rig.muscle2.rest_length;
+        let critical = |m: &Muscle| (m.rest_length - braid_length(m) / 3f64.sqrt()) / total;
+        let e_star = critical(binding);
+        assert!(
+            e_star < critical(free),
+            "the test rig must make {name} bind first"
+        );
+        let inside = Rig {
+            precontraction: e_star * (1.0 - 1e-6),
+            ..rig
+        };
+        assert!(
+            inside.geometry().is_ok(),
+            "{name}: precontraction {} just inside the critical {e_star} must be accepted: {:?}",
+            inside.precontraction,
+            inside.geometry().err()
+        );
+        let outside = Rig {
+            precontraction: e_star * (1.0 + 1e-6),
+            ..rig
+        };
+        let message = message_of(&outside);
+        assert!(
+            message.contains(name),
+            "{name}: precontraction {} just past the critical {e_star}: the error {message:?} must name {name}",
+            outside.precontraction
+        );
+    }
+}
+
+#[test]
+fn every_field_of_either_muscle_is_validated() {
+    let cases: [(&str, fn(&mut Muscle)); 12] = [
+        ("rest_length", |m| m.rest_length = 0.0),
+        ("rest_length", |m| m.rest_length = f64::INFINITY),
+        ("rest_radius", |m| m.rest_radius = -0.005),
+        ("rest_radius", |m| m.rest_radius = f64::NAN),
+        ("wall_thickness", |m| m.wall_thickness = 0.0),
+        ("wall_thickness", |m| m.wall_thickness = m.rest_radius),
+        ("rest_braid_angle", |m| m.rest_braid_angle = 0.0),
+        ("rest_braid_angle", |m| {
+            m.rest_braid_angle = 2.0_f64.sqrt().atan()
+        }),
+        ("bladder_modulus", |m| m.bladder_modulus = 0.0),
+        ("bladder_modulus", |m| m.bladder_modulus = f64::NAN),
+        ("rest_braid_angle", |m| m.rest_braid_angle = f64::NAN),
+        ("wall_thickness", |m| m.wall_thickness = -1e-4),
+    ];
+    for muscle_name in ["muscle1", "muscle2"] {
+        for (field, spoil) in cases {
+            let mut muscle = Muscle::default();
+            spoil(&mut muscle);
+            let rig = if muscle_name == "muscle1" {
+                Rig {
+                    muscle1: muscle,
+                    ..Rig::default()
+                }
+            } else {
+                Rig {
+                    muscle2: muscle,
+                    ..Rig::default()
+                }
+            };
+            let message = message_of(&rig);
+            let named = format!("Rig.{muscle_name}.{field}");
+            assert!(
+                message.contains(&named),
+                "{named} = {muscle:?}: the error {message:?} must name {named}"
+            );
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The PID (MODEL.md 6): u = kp e + ki integral(e) + kd de/dt with e = target - measured
+// angle; at a constant target de/dt = -(measured angle rate).
+
+#[test]
+fn pid_derivative_term_is_kd_times_the_rate_of_the_error() {
+    let settings = PidSettings {
+        control_dt: 0.01,
+        modulation: Modulation::SigmaDelta,
+        derivative_filter: 0.0,
+        integral_limit: 1.0,
+        dead_band: 0.0,
+    };
+    // Only the derivative gains: kd_a = 0.4, kd_b = 0.25.
+    let gains = [0.0, 0.0, 0.4, 0.0, 0.0, 0.25];
+    let mut memory = PidMemory::default();
+    memory.act(&gains, &settings, 0.0, 0.1);
+    // The measured angle rises by 0.005 rad in 0.01 s: de/dt = -0.5 rad/s, so
+    // uA = 0.4 x -0.5 = -0.2 and uB = 0.25 x -0.5 = -0.125; mixing
+    // U = [clip(uA), clip(-uB), clip(-uA), clip(uB)] = [0, 0.125, 0.2, 0].
+    memory.act(&gains, &settings, 0.005, 0.1);
+    let expected = [0.0, 0.125, 0.2, 0.0];
+    for (j, (measured, expected)) in memory.duties.iter().zip(expected).enumerate() {
+        assert_close(
+            &format!("duty U{} with a rising angle", j + 1),
+            *measured,
+            expected,
+            1e-12,
+        );
+    }
+}
