@@ -889,18 +889,6 @@ fn orifice_air_of_each_muscle_equals_the_mass_gain_of_its_chamber() {
         };
         let run = run(config, 0, &vec![valves; steps]);
         let last = run.info(steps - 1);
-        for k in 0..steps {
-            let info = run.info(k);
-            assert!(
-                info.theta > theta_min && info.theta < theta_max,
-                "step {k}: theta {} reached a stop; the invariant needs free motion",
-                info.theta
-            );
-            assert!(
-                info.pressure1 < rig.supply_pressure && info.pressure2 < rig.supply_pressure,
-                "step {k}: a pressure reached the supply"
-            );
-        }
         let gain =
             standard_litres(chamber_mass(muscle, last) - chamber_mass(muscle, &run.reset_info));
         assert_close(
@@ -924,6 +912,20 @@ fn orifice_air_of_each_muscle_equals_the_mass_gain_of_its_chamber() {
             before,
             1e-9 * before,
         );
+        // The conditions of the invariant (checked after it, so that a broken chamber law
+        // fails on the invariant's message first).
+        for k in 0..steps {
+            let info = run.info(k);
+            assert!(
+                info.theta > theta_min && info.theta < theta_max,
+                "step {k}: theta {} reached a stop; the invariant needs free motion",
+                info.theta
+            );
+            assert!(
+                info.pressure1 < rig.supply_pressure && info.pressure2 < rig.supply_pressure,
+                "step {k}: a pressure reached the supply"
+            );
+        }
         assert!(
             (last.theta - run.reset_info.theta).abs() > 0.01,
             "the arm should move while muscle {} fills (theta {})",
