@@ -1,0 +1,451 @@
+"""The environment's contract through the public Python API (issue 17).
+
+Expected values come from the documented definitions (README "The environment", the
+`McKibbenEnv` docstring, docs/MODEL.md), computed here, never read back from the code under
+test: the reward formula with non-default weights, every observation entry (the pressures
+as noisy measurements, the velocity filter, the previous valves, the preview), every info
+key, `valve_switches`, the per-muscle validation, "a bad action leaves the environment as it
+was" for the single, vector and SB3 environments, and the PID step response the README
+reports. Rigs are asymmetric so that a formula applied to the wrong muscle or stop shows.
+"""
+
+import json
+import math
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+
+import mckibben_env
+from mckibben_env import ActionError, McKibbenEnv, Muscle, ParameterError, Rig, Simulator
+from mckibben_env.baselines import PIDGains, PIDPolicy
+from mckibben_env.sb3 import McKibbenVecEnv
+
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+
+# The observation layout of the McKibbenEnv docstring: the only place with index literals.
+OBSERVATION_LAYOUT = {
+    "angle": 0,
+    "target": 1,
+    "error": 2,
+    "velocity": 3,
+    "p1": 4,
+    "p2": 5,
+    "valves": slice(6, 10),
+    "preview": slice(10, None),
+}
+
+
+def entry(observation: np.ndarray, name: str) -> np.ndarray:
+    """The named entry (or entries) of an observation, or of each row of a batch."""
+    return np.asarray(observation)[..., OBSERVATION_LAYOUT[name]]
+
+
+# Documented scales and defaults.
+ANGLE_SCALE = 0.5  # [rad]
+VELOCITY_SCALE = 5.0  # [rad/s]
+PRESSURE_SCALE = 500e3  # [Pa]
+VELOCITY_SMOOTHING = 0.5  # v += 0.5 (raw - v)
+CONTROL_DT = 0.01  # [s]
+PRESSURE_NOISE = 2e3  # [Pa], the default sensor noise
+
+INFO_KEYS = {
+    "theta",
+    "omega",
+    "p1",
+    "p2",
+    "target",
+    "abs_error",
+    "air_used",
+    "valve_switches",
+    "reward_tracking",
+    "reward_switch",
+    "reward_air",
+}
+END_KEYS = {"termination_reason", "episode_return", "episode_length"}
+
+SHUT = [0, 0, 0, 0]
+VALVES = np.array(
+    [[1, 0, 0, 1], [1, 0, 0, 1], SHUT, [0, 1, 1, 0], [1, 0, 0, 0], [1, 1, 1, 1], [0, 1, 0, 0], [0, 0, 1, 0]],
+    dtype=np.int8,
+)
+# Valves that differ from the previous step's (closed before the first), counted by hand.
+SWITCHES = [2, 0, 2, 2, 3, 3, 3, 2]
+
+
+def asymmetric_rig() -> Rig:
+    """Different muscles: the stops are -0.56 rad (muscle 1's) and +0.72 rad (muscle 2's)."""
+    return Rig(
+        muscle1=Muscle(rest_length=0.14, rest_radius=0.005),
+        muscle2=Muscle(rest_length=0.18, rest_radius=0.008, rest_braid_angle=math.radians(25), bladder_modulus=1.5e6),
+        temperature=310.0,
+    )
+
+
+def stop_angle(rig: Rig) -> float:
+    """The smaller stop magnitude: min(e0 L0_2 / Rp, e0 L0_1 / Rp) (MODEL.md 2)."""
+    return min(rig.precontraction * rig.muscle2.rest_length, rig.precontraction * rig.muscle1.rest_length) / (
+        rig.pulley_radius
+    )
+
+
+def episode(env, seed, actions):
+    """Reset with `seed`, then `actions`: (observations incl. the reset's, rewards, infos incl. the reset's)."""
+    observation, info = env.reset(seed=seed)
+    observations, rewards, infos = [observation], [], [info]
+    for action in actions:
+        observation, reward, _, _, info = env.step(action)
+        observations.append(observation)
+        rewards.append(reward)
+        infos.append(info)
+    return np.array(observations), np.array(rewards), infos
+
+
+TARGETS = 0.3 - 0.013 * np.arange(12)
+
+
+def quiet_env(**settings) -> McKibbenEnv:
+    arguments = {"rig": asymmetric_rig(), "noise": False, "target": TARGETS, **settings}
+    return McKibbenEnv(**arguments)
+
+
+# ---------------------------------------------------------------------------------------
+# Reward and info.
+
+
+def test_reward_is_the_documented_formula_with_non_default_weights():
+    weights = {"tracking": 2.5, "switch": 0.3, "air": 7.0}
+    env = quiet_env(reward_weights=weights)
+    _, rewards, infos = episode(env, 0, VALVES)
+    stop = stop_angle(env.rig)
+    assert stop == pytest.approx(0.56, abs=1e-12)
+    for k, (reward, info) in enumerate(zip(rewards, infos[1:], strict=True)):
+        tracking = -2.5 * abs(TARGETS[k] - info["theta"]) / stop
+        switch = -0.3 * SWITCHES[k]
+        air = -7.0 * (info["air_used"] - infos[k]["air_used"])
+        for key, expected in (("reward_tracking", tracking), ("reward_switch", switch), ("reward_air", air)):
+            assert info[key] == pytest.approx(expected, abs=1e-12), f"step {k}: {key} {info[key]}, expected {expected}"
+        assert reward == pytest.approx(tracking + switch + air, abs=1e-12), (
+            f"step {k}: reward {reward}, expected {tracking + switch + air}"
+        )
+    assert sum(SWITCHES) > 0 and infos[-1]["air_used"] > 0
+
+
+@pytest.mark.parametrize("make", ["single", "vector", "sb3"])
+def test_valve_switches_count_changes_from_the_previous_step(make):
+    weights = {"switch": 0.7}
+    if make == "single":
+        env = quiet_env(reward_weights=weights)
+        _, _, infos = episode(env, 0, VALVES)
+        switches = [info["valve_switches"] for info in infos[1:]]
+        switch_terms = [info["reward_switch"] for info in infos[1:]]
+    elif make == "vector":
+        # Four lanes: the batch steps them in lockstep, a different path from the single env.
+        envs = gymnasium.make_vec("McKibben-v0", num_envs=4, rig=asymmetric_rig(), noise=False, reward_weights=weights)
+        envs.reset(seed=0)
+        switches, switch_terms = [], []
+        for valves in VALVES:
+            _, _, _, _, infos = envs.step(np.tile(valves, (4, 1)))
+            assert len(set(infos["valve_switches"].tolist())) == 1, infos["valve_switches"]
+            switches.append(int(infos["valve_switches"][0]))
+            switch_terms.append(float(infos["reward_switch"][0]))
+    else:
+        envs = McKibbenVecEnv(num_envs=4, seed=0, rig=asymmetric_rig(), noise=False, reward_weights=weights)
+        envs.reset()
+        switches, switch_terms = [], []
+        for valves in VALVES:
+            _, _, _, infos = envs.step(np.tile(valves, (4, 1)))
+            switches.append(infos[0]["valve_switches"])
+            switch_terms.append(infos[0]["reward_switch"])
+    assert switches == SWITCHES, f"valve_switches {switches}, expected {SWITCHES}"
+    np.testing.assert_allclose(switch_terms, -0.7 * np.array(SWITCHES), atol=1e-12, err_msg="reward_switch")
+
+
+def test_every_info_key_reports_its_documented_quantity():
+    rig = asymmetric_rig()
+    env = quiet_env(episode_seconds=len(VALVES) * CONTROL_DT)
+    _, rewards, infos = episode(env, 0, VALVES)
+    # The truth, from the plain simulator of the same rig and valves (another public path).
+    simulator = Simulator(rig=rig, noise=False)
+    simulator.reset(seed=0)
+    trace = simulator.rollout(VALVES)
+    assert set(infos[0]) == INFO_KEYS, f"reset info keys {sorted(infos[0])}"
+    assert (infos[0]["theta"], infos[0]["omega"], infos[0]["p1"], infos[0]["p2"]) == (0.0, 0.0, 250e3, 250e3)
+    assert infos[0]["target"] == TARGETS[0] and infos[0]["abs_error"] == abs(TARGETS[0])
+    assert infos[0]["air_used"] == 0.0 and infos[0]["valve_switches"] == 0
+    for k, info in enumerate(infos[1:]):
+        last = k == len(VALVES) - 1
+        assert set(info) == (INFO_KEYS | END_KEYS if last else INFO_KEYS), f"step {k}: keys {sorted(info)}"
+        for key, column in (
+            ("theta", "theta"),
+            ("omega", "omega"),
+            ("p1", "p1"),
+            ("p2", "p2"),
+            ("air_used", "air_used"),
+        ):
+            assert info[key] == trace[column][k], f"step {k}: info[{key!r}] {info[key]}, simulator {trace[column][k]}"
+        assert info["target"] == TARGETS[k], f"step {k}: target {info['target']}, expected {TARGETS[k]}"
+        assert info["abs_error"] == abs(TARGETS[k] - info["theta"]), f"step {k}: abs_error {info['abs_error']}"
+        assert info["valve_switches"] == SWITCHES[k]
+    end = infos[-1]
+    assert end["termination_reason"] == "time_limit"
+    assert end["episode_length"] == len(VALVES)
+    assert end["episode_return"] == pytest.approx(rewards.sum(), abs=1e-12)
+
+
+def test_info_pressures_follow_each_muscles_own_valves_by_the_ramp_law():
+    # MODEL.md 3a: dP_i/dt = fill_rate inlet_i - vent_rate exhaust_i, clamped to [0, supply].
+    rig = asymmetric_rig().replace(fill_rate=0.9e6, vent_rate=1.3e6)
+    env = quiet_env(rig=rig)
+    _, _, infos = episode(env, 0, VALVES)
+    pressures = np.array([rig.initial_pressure, rig.initial_pressure])
+    for k, valves in enumerate(VALVES):
+        rates = rig.fill_rate * valves[[0, 2]] - rig.vent_rate * valves[[1, 3]]
+        pressures = np.clip(pressures + rates * CONTROL_DT, 0.0, rig.supply_pressure)
+        measured = [infos[k + 1]["p1"], infos[k + 1]["p2"]]
+        np.testing.assert_allclose(measured, pressures, atol=1e-6, err_msg=f"step {k} {valves}: (p1, p2) [Pa]")
+
+
+# ---------------------------------------------------------------------------------------
+# Observation entries.
+
+
+def test_observation_entries_match_their_definitions_without_noise():
+    rig = asymmetric_rig()
+    env = quiet_env(preview_steps=3)
+    assert env.observation_space.shape == (13,)
+    observations, _, infos = episode(env, 0, VALVES)
+    held = lambda k: TARGETS[min(k, len(TARGETS) - 1)]  # noqa: E731  (the last target is held)
+    previous_theta, velocity = 0.0, 0.0
+    for k, (observation, info) in enumerate(zip(observations, infos, strict=True)):
+        theta, next_target = info["theta"], TARGETS[k]
+        if k > 0:
+            velocity += VELOCITY_SMOOTHING * ((theta - previous_theta) / CONTROL_DT - velocity)
+        previous_theta = theta
+        expected = {
+            "angle": theta / ANGLE_SCALE,
+            "target": next_target / ANGLE_SCALE,
+            "error": (next_target - theta) / ANGLE_SCALE,
+            "velocity": velocity / VELOCITY_SCALE,
+            "p1": info["p1"] / PRESSURE_SCALE,
+            "p2": info["p2"] / PRESSURE_SCALE,
+            "valves": VALVES[k - 1] if k > 0 else np.zeros(4),
+            "preview": np.array([held(k + 1 + j) for j in range(3)]) / ANGLE_SCALE,
+        }
+        for name, value in expected.items():
+            np.testing.assert_allclose(
+                entry(observation, name), value, rtol=1e-6, atol=1e-7, err_msg=f"after {k} steps: {name} entry"
+            )
+    assert abs(velocity) > 0.1 and rig.muscle1 != rig.muscle2
+
+
+def test_pressure_entries_are_noisy_measurements_of_their_own_muscle():
+    # Noise on: entry x 500 kPa = true p_i + N(0, 2 kPa). Muscle 1 is filled while muscle 2
+    # holds, then swapped, so the two truths are far apart next to the noise.
+    actions = [[1, 0, 0, 0]] * 40 + [[0, 1, 1, 0]] * 40 + [[1, 0, 0, 1]] * 40
+    env = McKibbenEnv(rig=asymmetric_rig(), target=np.zeros(5), episode_seconds=len(actions) * CONTROL_DT)
+    observations, _, infos = episode(env, 5, actions)
+    for name in ("p1", "p2"):
+        residual = entry(observations[1:], name).astype(np.float64) * PRESSURE_SCALE - [i[name] for i in infos[1:]]
+        assert np.std(residual, ddof=1) == pytest.approx(PRESSURE_NOISE, rel=0.25) and abs(residual.mean()) < 600, (
+            f"{name} entry minus the true {name}: mean {residual.mean()} Pa, deviation {np.std(residual, ddof=1)} Pa; "
+            f"expected the sensor noise N(0, {PRESSURE_NOISE} Pa)"
+        )
+        assert np.all(residual != 0.0), f"{name}: a measurement equals the truth exactly with noise on"
+
+
+def test_velocity_entry_low_pass_filters_measured_angle_differences_with_noise_on():
+    actions = [[1, 0, 0, 1]] * 15 + [[0, 1, 1, 0]] * 25
+    env = McKibbenEnv(rig=asymmetric_rig(), target=np.zeros(5), episode_seconds=len(actions) * CONTROL_DT)
+    observations, _, infos = episode(env, 3, actions)
+    measured = entry(observations, "angle").astype(np.float64) * ANGLE_SCALE
+    assert np.any(np.abs(measured - [info["theta"] for info in infos]) > 1e-3), "the angle entry must be noisy"
+    velocity, expected = 0.0, [0.0]
+    for k in range(1, len(measured)):
+        velocity += VELOCITY_SMOOTHING * ((measured[k] - measured[k - 1]) / CONTROL_DT - velocity)
+        expected.append(velocity / VELOCITY_SCALE)
+    # The angle entry is f32: its rounding (<= 3e-8 rad) moves a difference by <= 6e-6 rad/s.
+    np.testing.assert_allclose(entry(observations, "velocity"), expected, atol=1e-5, err_msg="velocity entry")
+
+
+# ---------------------------------------------------------------------------------------
+# Validation per muscle (MODEL.md 2): lengths must stay above b / sqrt(3) between the stops.
+
+
+@pytest.mark.parametrize("muscle", ["muscle1", "muscle2"])
+def test_a_rig_where_only_one_muscle_passes_the_braid_limit_is_rejected_naming_it(muscle):
+    # Equal lengths, e0 = 0.08: shortest length 0.84 L0; at 50 degrees b / sqrt(3) = 0.898 L0.
+    steep = Muscle(rest_braid_angle=math.radians(50))
+    other = "muscle2" if muscle == "muscle1" else "muscle1"
+    with pytest.raises(ParameterError, match=rf"Rig\.{muscle} .*b/sqrt\(3\)") as raised:
+        Rig(**{muscle: steep, other: Muscle()})
+    assert other not in str(raised.value)
+
+
+# ---------------------------------------------------------------------------------------
+# A bad action leaves the environment as it was: the next valid steps are bit-identical to
+# a twin that never saw it. Sensor noise is on, so a consumed random draw would show; the
+# episodes are 5 steps long, so the bad action also lands where an autoreset is due.
+
+SHORT = {"episode_seconds": 0.05, "rig": asymmetric_rig()}
+VALID = np.array(
+    [[1, 0, 0, 1], [0, 1, 1, 0], [1, 0, 0, 0], [0, 0, 1, 1], [1, 1, 0, 0], [0, 1, 0, 1]] * 2, dtype=np.int8
+)
+BAD_SINGLE = [
+    np.array([2, 0, 0, 0]),
+    np.array([0.5, 0, 0, 0]),
+    np.array([np.nan, 0, 0, 0]),
+    np.zeros(3),
+    np.zeros((1, 4)),
+    "open",
+    [1, 0, 0],
+]
+
+
+def without_wall_time(info):
+    """An info without the vector env's episode wall-clock time (`episode["t"]`)."""
+    if isinstance(info, dict) and "episode" in info:
+        return {**info, "episode": {key: value for key, value in info["episode"].items() if key != "t"}}
+    return info
+
+
+def assert_same_steps(left, right, what):
+    for k, (a, b) in enumerate(zip(left, right, strict=True)):
+        (obs_a, reward_a, *flags_a, info_a), (obs_b, reward_b, *flags_b, info_b) = a, b
+        info_a, info_b = without_wall_time(info_a), without_wall_time(info_b)
+        assert np.asarray(obs_a).tobytes() == np.asarray(obs_b).tobytes(), f"{what}, step {k}: {obs_a} != {obs_b}"
+        assert np.asarray(reward_a).tobytes() == np.asarray(reward_b).tobytes(), f"{what}, step {k}: rewards"
+        assert [np.asarray(f).tolist() for f in flags_a] == [np.asarray(f).tolist() for f in flags_b]
+        assert repr(info_a) == repr(info_b), f"{what}, step {k}: infos {info_a} != {info_b}"
+
+
+@pytest.mark.parametrize("through_make", [False, True])
+@pytest.mark.parametrize("bad_at", [2, 5])
+def test_a_rejected_action_leaves_the_single_env_as_it_was(through_make, bad_at):
+    def make():
+        if through_make:
+            return gymnasium.make("McKibben-v0", **SHORT).unwrapped
+        return McKibbenEnv(**SHORT)
+
+    env, twin = make(), make()
+    env.reset(seed=9)
+    twin.reset(seed=9)
+    for k, action in enumerate(VALID):
+        if k == bad_at:
+            for bad in BAD_SINGLE:
+                with pytest.raises(ActionError):
+                    env.step(bad)
+        if k % 5 == 0 and k > 0:
+            env.reset()
+            twin.reset()
+        assert_same_steps([env.step(action)], [twin.step(action)], f"after bad actions at step {bad_at}, step {k}")
+
+
+def test_a_rejected_discrete_action_leaves_the_single_env_as_it_was():
+    env, twin = McKibbenEnv(action_mode="discrete", **SHORT), McKibbenEnv(action_mode="discrete", **SHORT)
+    env.reset(seed=4)
+    twin.reset(seed=4)
+    env.step(9)
+    twin.step(9)
+    for bad in (16, -1, 2.5, True, np.array([3, 4])):
+        with pytest.raises(ActionError):
+            env.step(bad)
+    assert_same_steps([env.step(a) for a in (6, 1, 15)], [twin.step(a) for a in (6, 1, 15)], "discrete")
+
+
+def bad_batches(num_envs: int) -> list:
+    lane_bad = np.tile(VALID[0], (num_envs, 1))
+    lane_bad[num_envs - 1, 2] = 3  # one bad lane after valid ones
+    lane_nan = np.tile(VALID[0], (num_envs, 1)).astype(np.float64)
+    lane_nan[1, 0] = np.nan
+    return [lane_bad, lane_nan, np.zeros((num_envs - 1, 4)), np.zeros((num_envs, 3)), np.zeros(num_envs)]
+
+
+def test_a_rejected_action_leaves_every_lane_of_the_vector_env_as_it_was():
+    num_envs = 4
+    envs, twin = (gymnasium.make_vec("McKibben-v0", num_envs=num_envs, **SHORT) for _ in range(2))
+    envs.reset(seed=21)
+    twin.reset(seed=21)
+    left, right = [], []
+    for k in range(len(VALID)):
+        actions = np.roll(VALID, -k, axis=0)[:num_envs]  # a different action per lane
+        if k in (2, 5):  # mid-episode, and where every lane's next-step autoreset is due
+            for bad in bad_batches(num_envs):
+                with pytest.raises(ActionError):
+                    envs.step(bad)
+        left.append(envs.step(actions))
+        right.append(twin.step(actions))
+    assert any(step[4]["autoreset"].any() for step in left), "the run must cross an autoreset"
+    assert_same_steps(left, right, "vector env")
+
+
+def test_a_rejected_action_leaves_every_lane_of_the_sb3_vec_env_as_it_was():
+    num_envs = 4
+    envs, twin = (McKibbenVecEnv(num_envs=num_envs, seed=21, **SHORT) for _ in range(2))
+    envs.reset()
+    twin.reset()
+    left, right = [], []
+    for k in range(len(VALID)):
+        actions = np.roll(VALID, -k, axis=0)[:num_envs]  # a different action per lane
+        if k in (2, 5):  # mid-episode, and right after every lane's same-step autoreset
+            for bad in bad_batches(num_envs):
+                with pytest.raises(ActionError):
+                    envs.step(bad)
+        left.append(envs.step(actions))
+        right.append(twin.step(actions))
+    assert any(step[2].any() for step in left), "the run must cross an episode end"
+    assert_same_steps(left, right, "SB3 VecEnv")
+
+
+# ---------------------------------------------------------------------------------------
+# The PID step response the README reports: "On a single 0.35 rad step it rises in 0.15 s
+# (10-90 %) and overshoots 33 % (Fig. 19 below)". Fig. 19 draws the gains saved with the
+# figures (docs/figures/pid_gains.json, the other PIDPolicy settings at their defaults),
+# sensor noise on, seed 0 (examples/thesis_figures.py).
+
+STEP = 0.35  # [rad]
+
+
+def step_response(policy, seed=0, seconds=2.0) -> tuple[float, float]:
+    """(10-90 % rise time [s], overshoot [% of the step]) of the true angle after a STEP from
+    rest at t = 0; sample k is the end of control step k, at (k + 1) control_dt."""
+    steps = round(seconds / CONTROL_DT)
+    env = McKibbenEnv(target=np.full(steps, STEP), episode_seconds=seconds)
+    observation, _ = env.reset(seed=seed)
+    theta = []
+    for k in range(steps):
+        action, _ = policy.predict(observation[None, :], episode_start=np.array([k == 0]))
+        observation, _, _, _, info = env.step(action[0])
+        theta.append(info["theta"])
+    theta = np.array(theta)
+    time = (np.arange(steps) + 1) * CONTROL_DT
+    rise = time[np.argmax(theta >= 0.9 * STEP)] - time[np.argmax(theta >= 0.1 * STEP)]
+    return rise, 100 * (theta.max() - STEP) / STEP
+
+
+def test_fig19_pid_rises_in_about_0_15_s_and_overshoots_about_33_percent():
+    policy = PIDPolicy(PIDGains.from_json(DOCS / "figures" / "pid_gains.json"))
+    rise, overshoot = step_response(policy)
+    # Bands: one control step either side of 0.15 s; 33 % +- 8 points.
+    assert 0.13 <= rise <= 0.17, f"rise time {rise} s, README: 0.15 s"
+    assert 25 <= overshoot <= 41, f"overshoot {overshoot} %, README: 33 %"
+
+
+def test_headline_pid_step_response_is_fast_and_moderately_damped():
+    # The headline's optimised PID (docs/results/headline/pid.json, PWM period 20) measured
+    # 0.19 s rise and 16-18 % overshoot on this step (seeds 0-3); bands around that.
+    saved = json.loads((DOCS / "results" / "headline" / "pid.json").read_text())
+    policy = PIDPolicy(PIDGains(**saved["gains"]), **saved["settings"])
+    rise, overshoot = step_response(policy)
+    assert 0.16 <= rise <= 0.22, f"rise time {rise} s, measured 0.19 s"
+    assert 10 <= overshoot <= 25, f"overshoot {overshoot} %, measured 16 %"
+
+
+def test_importing_the_package_exports_the_documented_scales():
+    # The scales this file uses are the ones the package exports.
+    assert (mckibben_env.ANGLE_SCALE, mckibben_env.VELOCITY_SCALE, mckibben_env.PRESSURE_SCALE) == (
+        ANGLE_SCALE,
+        VELOCITY_SCALE,
+        PRESSURE_SCALE,
+    )
