@@ -15,23 +15,45 @@ use mckibben_env::physics::valve::{ValveModel, Valves};
 use mckibben_env::task::env::{EndReason, Env, EnvConfig};
 use mckibben_env::task::randomize::Randomization;
 use proptest::prelude::*;
-use proptest::test_runner::TestCaseError;
+use proptest::test_runner::{FileFailurePersistence, RngSeed, TestCaseError};
+use rand::RngCore;
 use std::sync::Arc;
 
 const CONTROL_DT: f64 = 0.01;
 const RAMP_SUBSTEP: f64 = 0.001;
 const ORIFICE_SUBSTEP: f64 = 0.0005;
 
-/// Few enough cases to run in seconds in a debug build. Failures are not persisted to a
-/// regressions file: proptest prints the minimal failing input, and the seed inside it
-/// reproduces the case.
+/// Few enough cases to run in seconds in a debug build, reproducibly (issue 17, item 7):
+///
+/// - the generator's seed is `PROPTEST_RNG_SEED` when set; otherwise fixed (`CI_SEED`) when
+///   `CI=true`, so every CI run draws the same cases, and random elsewhere. The seed is
+///   printed, and cargo test shows a failing test's output, so any failure can be rerun
+///   with `PROPTEST_RNG_SEED=<seed> cargo test --test properties`;
+/// - failures are persisted next to this file (`tests/properties.proptest-regressions`,
+///   meant to be committed) and replayed first on every later run.
 fn config() -> ProptestConfig {
-    ProptestConfig {
+    let mut config = ProptestConfig {
         cases: 64,
-        failure_persistence: None,
+        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource(
+            "proptest-regressions",
+        ))),
         ..ProptestConfig::default()
-    }
+    };
+    // `ProptestConfig::default()` has already read PROPTEST_RNG_SEED.
+    let seed = match config.rng_seed {
+        RngSeed::Fixed(seed) => seed,
+        RngSeed::Random if std::env::var("CI").is_ok_and(|v| v.eq_ignore_ascii_case("true")) => {
+            CI_SEED
+        }
+        RngSeed::Random => generator(None).next_u64(),
+    };
+    config.rng_seed = RngSeed::Fixed(seed);
+    eprintln!("proptest seed {seed}: rerun with PROPTEST_RNG_SEED={seed}");
+    config
 }
+
+/// The seed of CI runs (any fixed value; changing it draws a new fixed set of cases).
+const CI_SEED: u64 = 17;
 
 /// Random commands, each held for 1 to 40 control steps (up to 0.4 s: long enough to fill
 /// or empty a muscle and to reach a stop).
