@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
+import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.monitor import Monitor
@@ -133,10 +134,45 @@ def test_vec_monitor_and_vec_normalize_wrap_and_record_episodes():
         assert infos[lane]["terminal_observation"].shape == (10,)
 
 
-def test_ppo_learns_for_a_few_thousand_steps():
-    envs = McKibbenVecEnv(num_envs=8, seed=0)
-    model = PPO("MlpPolicy", envs, n_steps=256, batch_size=256, n_epochs=1, seed=0, device="cpu")
-    model.learn(4096)
-    assert model.num_timesteps == 4096
-    action, _ = model.predict(envs.reset(), deterministic=True)
-    assert action.shape == (8, 4) and set(np.unique(action)) <= {0, 1}
+def _mean_return(envs, act, steps):
+    """Mean undiscounted return over the lanes' first episodes (`steps` long) under `act`."""
+    observations = envs.reset()
+    total, ended = np.zeros(envs.num_envs), np.zeros(envs.num_envs, dtype=bool)
+    for _ in range(steps):
+        observations, rewards, dones, _ = envs.step(act(observations))
+        total += np.where(ended, 0.0, rewards)
+        ended |= dones
+    assert ended.all()
+    return float(total.mean())
+
+
+def test_ppo_learns_to_beat_closed_valves_in_a_short_run():
+    # 61,440 steps of PPO (about 20 s on 2 cores, one torch thread, fixed seeds) on 2 s
+    # episodes of random steps. Closed valves hold the arm at 0 (tracking cost only); a
+    # policy that learned nothing does no better (switching and air cost more). Measured:
+    # PPO's mean return on 16 held-out episodes is 0.47 of closed valves' (seeds 0-2 of
+    # training: 0.47, 0.33, 0.35); the test asks for at most 0.7.
+    settings = {"episode_seconds": 2.0}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        model = PPO(
+            "MlpPolicy",
+            McKibbenVecEnv(num_envs=16, seed=0, **settings),
+            n_steps=64,
+            batch_size=256,
+            n_epochs=4,
+            learning_rate=3e-3,
+            gamma=0.9,
+            policy_kwargs={"net_arch": [64, 64]},
+            seed=0,
+            device="cpu",
+        )
+        model.learn(61_440)
+        evaluation = McKibbenVecEnv(num_envs=16, seed=1000, **settings)
+        steps = 200
+        learned = _mean_return(evaluation, lambda obs: model.predict(obs, deterministic=True)[0], steps)
+        closed = _mean_return(evaluation, lambda obs: np.zeros((16, 4), dtype=np.int8), steps)
+    finally:
+        torch.set_num_threads(threads)
+    assert learned > 0.7 * closed, f"PPO mean return {learned}, closed valves {closed} (needs > 0.7 x closed)"
