@@ -1055,9 +1055,12 @@ fn the_braid_limit_of_each_muscle_is_checked_at_its_own_stop() {
     }
 }
 
+/// Makes one field of a valid muscle invalid.
+type Spoil = fn(&mut Muscle);
+
 #[test]
 fn every_field_of_either_muscle_is_validated() {
-    let cases: [(&str, fn(&mut Muscle)); 12] = [
+    let cases: [(&str, Spoil); 12] = [
         ("rest_length", |m| m.rest_length = 0.0),
         ("rest_length", |m| m.rest_length = f64::INFINITY),
         ("rest_radius", |m| m.rest_radius = -0.005),
