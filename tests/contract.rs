@@ -1132,3 +1132,127 @@ fn pid_derivative_term_is_kd_times_the_rate_of_the_error() {
         );
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// What the bindings read from the core: documented defaults, names and accessors.
+
+#[test]
+fn default_reward_weights_are_the_documented_ones() {
+    // README: -|target - theta| / theta_max - 0.002 x valve switches - 0.5 x standard litres.
+    assert_eq!(
+        RewardWeights::default(),
+        weights(1.0, 0.002, 0.5),
+        "default reward weights"
+    );
+}
+
+#[test]
+fn reward_weights_from_pairs_set_the_named_weight_and_reject_bad_ones() {
+    let pairs = |items: &[(&str, f64)]| -> Vec<(String, f64)> {
+        items.iter().map(|(k, v)| (k.to_string(), *v)).collect()
+    };
+    assert_eq!(
+        RewardWeights::from_pairs(&pairs(&[("air", 4.0), ("tracking", 2.0), ("switch", 3.0)])),
+        Ok(weights(2.0, 3.0, 4.0)),
+        "each key sets its own weight"
+    );
+    assert_eq!(
+        RewardWeights::from_pairs(&pairs(&[("switch", 0.25)])),
+        Ok(weights(1.0, 0.25, 0.5)),
+        "unnamed weights keep their defaults"
+    );
+    for (bad, named) in [
+        (("speed", 1.0), "reward_weights.speed"),
+        (("air", -1.0), "reward_weights.air"),
+        (("tracking", f64::NAN), "reward_weights.tracking"),
+    ] {
+        let message = RewardWeights::from_pairs(&pairs(&[bad]))
+            .expect_err("must be rejected")
+            .to_string();
+        assert!(
+            message.contains(named),
+            "{bad:?}: the error {message:?} must name {named}"
+        );
+    }
+}
+
+#[test]
+fn episode_end_reasons_have_the_documented_names() {
+    // README: every episode end carries "time_limit" or "numerical_error".
+    assert_eq!(EndReason::None.name(), None);
+    assert_eq!(EndReason::TimeLimit.name(), Some("time_limit"));
+    assert_eq!(EndReason::NumericalError.name(), Some("numerical_error"));
+}
+
+#[test]
+fn an_episode_of_zero_steps_is_rejected() {
+    let config = EnvConfig {
+        episode_steps: 0,
+        ..EnvConfig::default()
+    };
+    let message = Env::new(Arc::new(config))
+        .err()
+        .expect("must be rejected")
+        .to_string();
+    assert!(
+        message.contains("episode_steps"),
+        "the error {message:?} must name episode_steps"
+    );
+}
+
+#[test]
+fn env_accessors_report_the_episode_position_targets_and_stop_angle() {
+    let rig = asymmetric_rig();
+    let targets = ramp_targets(12);
+    let config = quiet_config(rig, &targets, 3);
+    let mut env = Env::new(Arc::new(config)).expect("valid");
+    assert!(env.is_done(), "a new env has no episode running");
+    assert!(
+        env.targets().is_empty(),
+        "no targets before the first reset"
+    );
+    let mut observation = vec![0.0f32; env.config().observation_size()];
+    env.reset(Some(0), &mut observation).expect("resets");
+    assert_eq!((env.step_index(), env.is_done()), (0, false), "after reset");
+    assert_eq!(
+        env.targets(),
+        &targets[..3],
+        "one target per step of the episode"
+    );
+    assert_close(
+        "stop_angle [rad]",
+        env.stop_angle(),
+        stop_angle(&rig),
+        1e-15,
+    );
+    for k in 1..=3 {
+        env.step(FILL1, &mut observation).expect("step");
+        assert_eq!(env.step_index(), k, "step_index after {k} steps");
+    }
+    assert!(env.is_done(), "the episode ended after episode_steps");
+    assert!(
+        env.step(FILL1, &mut observation).is_err(),
+        "stepping an ended episode is an error"
+    );
+}
+
+#[test]
+fn a_non_finite_state_ends_the_episode_with_zero_reward_and_a_finite_observation() {
+    let mut env = Env::new(Arc::new(quiet_config(asymmetric_rig(), &[0.1], 10))).expect("valid");
+    let mut observation = vec![0.0f32; env.config().observation_size()];
+    env.reset(Some(0), &mut observation).expect("resets");
+    env.step(FILL1, &mut observation).expect("step");
+    env.force_nonfinite();
+    let outcome = env.step(FILL1, &mut observation).expect("step");
+    assert_eq!(
+        (outcome.terminated, outcome.truncated, outcome.reason),
+        (true, false, EndReason::NumericalError),
+        "(terminated, truncated, reason)"
+    );
+    assert_eq!(outcome.reward, 0.0, "reward of a numerical error");
+    assert!(
+        observation.iter().all(|x| x.is_finite()),
+        "observation {observation:?} must be finite"
+    );
+    assert!(env.is_done(), "the episode ended");
+}
