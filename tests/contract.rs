@@ -1206,6 +1206,11 @@ fn env_accessors_report_the_episode_position_targets_and_stop_angle() {
     let targets = ramp_targets(12);
     let config = quiet_config(rig, &targets, 3);
     let mut env = Env::new(Arc::new(config)).expect("valid");
+    assert_eq!(
+        (env.config().episode_steps, env.config().preview_steps),
+        (3, 0),
+        "config() is the env's configuration"
+    );
     assert!(env.is_done(), "a new env has no episode running");
     assert!(
         env.targets().is_empty(),
