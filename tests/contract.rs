@@ -1191,8 +1191,7 @@ fn an_episode_of_zero_steps_is_rejected() {
         ..EnvConfig::default()
     };
     let message = Env::new(Arc::new(config))
-        .err()
-        .expect("must be rejected")
+        .expect_err("must be rejected")
         .to_string();
     assert!(
         message.contains("episode_steps"),
