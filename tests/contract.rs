@@ -111,9 +111,9 @@ fn quiet_config(rig: Rig, targets: &[f64], episode_steps: usize) -> EnvConfig {
         rig,
         noise: Noise::off(),
         target: Target::Array(targets.to_vec()),
-        episode_steps,
         ..EnvConfig::default()
     }
+    .with_episode_steps(episode_steps)
 }
 
 /// One seeded episode of `valves`: the reset's observation and info, then each step's
@@ -204,6 +204,7 @@ fn weights(tracking: f64, switch: f64, air: f64) -> RewardWeights {
         tracking,
         switch,
         air,
+        air_per_muscle_volume: false,
     }
 }
 
@@ -212,7 +213,7 @@ fn tracking_reward_is_weight_times_abs_error_over_the_smaller_stop_angle() {
     let rig = asymmetric_rig();
     let targets = ramp_targets(12);
     let config = EnvConfig {
-        reward: weights(3.0, 0.0, 0.0),
+        reward_weights: weights(3.0, 0.0, 0.0),
         ..quiet_config(rig, &targets, 10)
     };
     let run = run(config, 0, &VALVE_SEQUENCE);
@@ -239,7 +240,7 @@ fn tracking_reward_is_weight_times_abs_error_over_the_smaller_stop_angle() {
 #[test]
 fn valve_switches_count_changes_from_the_previous_step() {
     let config = EnvConfig {
-        reward: weights(0.0, 0.7, 0.0),
+        reward_weights: weights(0.0, 0.7, 0.0),
         ..quiet_config(asymmetric_rig(), &[0.1], 10)
     };
     let run = run(config, 0, &VALVE_SEQUENCE);
@@ -290,7 +291,7 @@ fn valve_switches_restart_from_closed_valves_after_a_reset() {
 #[test]
 fn air_reward_is_weight_times_the_standard_litres_drawn_this_step() {
     let config = EnvConfig {
-        reward: weights(0.0, 0.0, 11.0),
+        reward_weights: weights(0.0, 0.0, 11.0),
         ..quiet_config(asymmetric_rig(), &[0.1], 10)
     };
     let run = run(config, 0, &VALVE_SEQUENCE);
@@ -329,7 +330,7 @@ fn reward_is_the_sum_of_the_documented_terms_with_every_weight_set() {
     let rig = asymmetric_rig();
     let targets = ramp_targets(12);
     let config = EnvConfig {
-        reward: weights(2.5, 0.3, 7.0),
+        reward_weights: weights(2.5, 0.3, 7.0),
         ..quiet_config(rig, &targets, 10)
     };
     let run = run(config, 0, &VALVE_SEQUENCE);
@@ -1147,31 +1148,32 @@ fn default_reward_weights_are_the_documented_ones() {
 }
 
 #[test]
-fn reward_weights_from_pairs_set_the_named_weight_and_reject_bad_ones() {
-    let pairs = |items: &[(&str, f64)]| -> Vec<(String, f64)> {
-        items.iter().map(|(k, v)| (k.to_string(), *v)).collect()
+fn reward_weights_from_settings_set_the_named_weight_and_reject_bad_ones() {
+    // The weights come from the env's settings (serde), validated like every setting.
+    let parse = |json: &str| -> Result<RewardWeights, String> {
+        let weights: RewardWeights = serde_json::from_str(json).map_err(|e| e.to_string())?;
+        weights.validate().map_err(|e| e.to_string())?;
+        Ok(weights)
     };
     assert_eq!(
-        RewardWeights::from_pairs(&pairs(&[("air", 4.0), ("tracking", 2.0), ("switch", 3.0)])),
+        parse(r#"{"air": 4.0, "tracking": 2.0, "switch": 3.0}"#),
         Ok(weights(2.0, 3.0, 4.0)),
         "each key sets its own weight"
     );
     assert_eq!(
-        RewardWeights::from_pairs(&pairs(&[("switch", 0.25)])),
+        parse(r#"{"switch": 0.25}"#),
         Ok(weights(1.0, 0.25, 0.5)),
         "unnamed weights keep their defaults"
     );
     for (bad, named) in [
-        (("speed", 1.0), "reward_weights.speed"),
-        (("air", -1.0), "reward_weights.air"),
-        (("tracking", f64::NAN), "reward_weights.tracking"),
+        (r#"{"speed": 1.0}"#, "speed"),
+        (r#"{"air": -1.0}"#, "reward_weights.air"),
+        (r#"{"tracking": 1e300}"#, "reward_weights.tracking"),
     ] {
-        let message = RewardWeights::from_pairs(&pairs(&[bad]))
-            .expect_err("must be rejected")
-            .to_string();
+        let message = parse(bad).expect_err("must be rejected");
         assert!(
             message.contains(named),
-            "{bad:?}: the error {message:?} must name {named}"
+            "{bad}: the error {message:?} must name {named}"
         );
     }
 }
@@ -1187,15 +1189,15 @@ fn episode_end_reasons_have_the_documented_names() {
 #[test]
 fn an_episode_of_zero_steps_is_rejected() {
     let config = EnvConfig {
-        episode_steps: 0,
+        episode_seconds: 0.0,
         ..EnvConfig::default()
     };
     let message = Env::new(Arc::new(config))
         .expect_err("must be rejected")
         .to_string();
     assert!(
-        message.contains("episode_steps"),
-        "the error {message:?} must name episode_steps"
+        message.contains("episode_seconds"),
+        "the error {message:?} must name episode_seconds"
     );
 }
 
@@ -1206,7 +1208,7 @@ fn env_accessors_report_the_episode_position_targets_and_stop_angle() {
     let config = quiet_config(rig, &targets, 3);
     let mut env = Env::new(Arc::new(config)).expect("valid");
     assert_eq!(
-        (env.config().episode_steps, env.config().preview_steps),
+        (env.config().episode_steps(), env.config().preview_steps),
         (3, 0),
         "config() is the env's configuration"
     );

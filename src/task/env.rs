@@ -6,7 +6,7 @@ use crate::error::{Error, Result};
 use crate::physics::gas::standard_litres;
 use crate::physics::sensor::Measurement;
 use crate::physics::simulator::{generator, Generator, Simulator};
-use crate::physics::valve::{ValveModel, Valves};
+use crate::physics::valve::Valves;
 pub use crate::task::config::EnvConfig;
 use crate::task::observation::{
     index, ANGLE_SCALE, PRESSURE_SCALE, VELOCITY_SCALE, VELOCITY_SMOOTHING,
@@ -188,14 +188,8 @@ impl Env {
         let config = Arc::clone(&self.config);
         if let Some(randomization) = &config.randomize {
             let (rig, noise) = randomization.sample(&config.rig, &config.noise, &mut self.rng)?;
+            // Randomisation keeps the configured valve delay, which EnvConfig::validate checked.
             let geometry = rig.geometry()?;
-            if config.valve_model == ValveModel::Orifice && rig.valve_delay > config.control_dt {
-                return Err(Error::parameter(
-                    "Rig.valve_delay",
-                    rig.valve_delay,
-                    "<= control_dt",
-                ));
-            }
             self.air_price = config.reward_weights.air_price(&rig);
             self.simulator.set_rig(geometry, noise);
         }
