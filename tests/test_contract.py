@@ -16,11 +16,11 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 import pytest
-from mckibben_env.envs.sb3 import McKibbenVecEnv
 
 import mckibben_env
 from mckibben_env import ActionError, McKibbenEnv, Muscle, ParameterError, Rig, Simulator
 from mckibben_env.baselines import PIDGains, PIDPolicy
+from mckibben_env.envs.sb3 import McKibbenVecEnv
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 

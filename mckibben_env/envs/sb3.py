@@ -11,7 +11,12 @@ stable-baselines3, which `import mckibben_env` never loads.
 
 import inspect
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the stub's TypedDict of EnvConfig's fields, for editors and type checkers
+    from typing_extensions import Unpack
+
+    from mckibben_env._core import EnvSettings
 
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
@@ -44,7 +49,7 @@ class McKibbenVecEnv(VecEnv):
         *,
         render_mode: str | None = None,
         config: EnvConfig | None = None,
-        **settings,
+        **settings: "Unpack[EnvSettings]",
     ):
         check_render_mode(render_mode)
         self.config = make_config(config, **settings)

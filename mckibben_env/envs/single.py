@@ -7,7 +7,12 @@ three are configured alike and a new setting needs no Python change.
 
 import inspect
 from collections.abc import Collection
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the stub's TypedDict of EnvConfig's fields, for editors and type checkers
+    from typing_extensions import Unpack
+
+    from mckibben_env._core import EnvSettings
 
 import gymnasium
 
@@ -151,7 +156,9 @@ class McKibbenEnv(gymnasium.Env):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 100}
 
-    def __init__(self, config: EnvConfig | None = None, *, render_mode: str | None = None, **settings):
+    def __init__(
+        self, config: EnvConfig | None = None, *, render_mode: str | None = None, **settings: "Unpack[EnvSettings]"
+    ):
         # First, so that close() (called by __del__) works even if the arguments are rejected.
         self._window = None
         check_render_mode(render_mode)

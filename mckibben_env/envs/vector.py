@@ -7,7 +7,12 @@ reset with seed s + i, across autoresets too.
 
 import inspect
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the stub's TypedDict of EnvConfig's fields, for editors and type checkers
+    from typing_extensions import Unpack
+
+    from mckibben_env._core import EnvSettings
 
 import gymnasium
 import numpy as np
@@ -103,7 +108,7 @@ class McKibbenVectorEnv(gymnasium.vector.VectorEnv):
         render_mode: str | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         config: EnvConfig | None = None,
-        **settings,
+        **settings: "Unpack[EnvSettings]",
     ):
         # First, so that close() (called by __del__) works even if the arguments are rejected.
         self._window = None
