@@ -260,3 +260,15 @@ def test_main_with_seeds_trains_one_policy_per_seed_and_reports_medians_and_rang
     assert set(summary["learning_curve"]["seeds"]) == {"ppo_seed3", "ppo_seed4"}
     printed = capsys.readouterr().out
     assert "over 2 training seeds" in printed and "PPO, seed 3" in printed and "median over seeds" in printed
+
+
+def test_training_settings_from_the_command_line_keep_the_default_reward_weights():
+    # A regression: the CLI's weights once replaced the defaults' air_per_muscle_volume, and
+    # PPO then learnt to leave the valves shut on large randomised rigs.
+    from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.train import DEFAULT_REWARD_WEIGHTS
+
+    settings = _training_settings(build_parser().parse_args(["train"]))
+    assert settings.env["reward_weights"] == DEFAULT_REWARD_WEIGHTS
+    off = _training_settings(build_parser().parse_args(["train", "--no-air-per-muscle-volume"]))
+    assert off.env["reward_weights"]["air_per_muscle_volume"] is False

@@ -173,7 +173,14 @@ def _add_training_arguments(
         "--air-weight",
         type=float,
         default=weights["air"],
-        help="reward weight per standard litre of air, per nominal muscle volume when randomised (default %(default)s)",
+        help="reward weight per standard litre of air (default %(default)s)",
+    )
+    group.add_argument(
+        "--air-per-muscle-volume",
+        action=argparse.BooleanOptionalAction,
+        default=weights["air_per_muscle_volume"],
+        help="price air relative to the rig's muscle volume, so that large randomised rigs ask for the "
+        "same economy as the default rig (default on)",
     )
     group.add_argument(
         "--switch-weight",
@@ -229,7 +236,12 @@ def _add_training_arguments(
 def _training_settings(arguments):
     from mckibben_env.experiments.train import TrainSettings
 
-    weights = {"tracking": arguments.tracking_weight, "switch": arguments.switch_weight, "air": arguments.air_weight}
+    weights = {
+        "tracking": arguments.tracking_weight,
+        "switch": arguments.switch_weight,
+        "air": arguments.air_weight,
+        "air_per_muscle_volume": arguments.air_per_muscle_volume,
+    }
     return TrainSettings(
         timesteps=arguments.timesteps,
         num_envs=arguments.num_envs,
