@@ -154,3 +154,18 @@ def test_a_batch_step_that_raises_changes_no_lane():
     observations, *_ = batch.step(actions)
     twin_observations, *_ = twin.step(actions[:7])
     assert np.array_equal(observations[:7], twin_observations)
+
+
+def test_the_info_of_a_numerical_error_step_is_finite_and_reports_the_last_finite_state():
+    core = _core.EnvCore(noise=False)
+    core.reset(seed=0)
+    _, _, _, _, before = core.step(np.array([1, 0, 0, 1], dtype=np.uint8))
+    core.force_nonfinite()
+    observation, reward, terminated, _, info = core.step(np.array([1, 0, 0, 1], dtype=np.uint8))
+    assert terminated and info["termination_reason"] == "numerical_error" and reward == 0.0
+    assert np.all(np.isfinite(observation))
+    for key, value in info.items():
+        if isinstance(value, float):
+            assert math.isfinite(value), (key, value)
+    for key in ("theta", "omega", "p1", "p2", "air_used"):
+        assert info[key] == before[key], key

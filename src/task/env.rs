@@ -4,6 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::physics::gas::standard_litres;
+use crate::physics::plant::State;
 use crate::physics::sensor::Measurement;
 use crate::physics::simulator::{generator, Generator, Simulator};
 use crate::physics::valve::Valves;
@@ -128,6 +129,9 @@ pub struct Env {
     episode_steps: usize,
     /// Price of a standard litre of air on the current episode's rig.
     air_price: f64,
+    /// The state after the last step that ended finite (or the reset's): what the info of a
+    /// `numerical_error` step reports, so that no NaN reaches an info dict either.
+    last_finite_state: State,
 }
 
 impl Env {
@@ -153,6 +157,7 @@ impl Env {
             done: true,
             episode_steps: config.episode_steps(),
             air_price: config.reward_weights.air_price(&config.rig),
+            last_finite_state: State::default(),
             config,
         })
     }
@@ -211,6 +216,7 @@ impl Env {
         self.done = false;
         self.write_observation(observation);
         let state = *self.simulator.state();
+        self.last_finite_state = state;
         Ok(StepInfo {
             theta: state.theta,
             omega: state.omega,
@@ -276,6 +282,7 @@ impl Env {
             } else {
                 EndReason::None
             };
+            self.last_finite_state = state;
             (terms.total(), terms, reason)
         } else {
             // A non-finite state must not leak into a training batch: end the episode with a
@@ -285,6 +292,13 @@ impl Env {
         self.episode_return += reward;
         self.done = reason != EndReason::None;
         self.write_observation(observation);
+        // The info shows the last finite state where this one is not (a numerical error).
+        let (state, air_used) = if reason == EndReason::NumericalError {
+            let last = self.last_finite_state;
+            (last, standard_litres(last.air_mass))
+        } else {
+            (state, self.simulator.air_used())
+        };
         Ok(StepOutcome {
             reward,
             terminated: reason == EndReason::NumericalError,
@@ -297,7 +311,7 @@ impl Env {
                 pressure2: state.pressure2,
                 target,
                 abs_error: (target - state.theta).abs(),
-                air_used: self.simulator.air_used(),
+                air_used,
                 valve_switches: switches,
                 terms,
                 episode_return: self.episode_return,
