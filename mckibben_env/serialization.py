@@ -37,12 +37,21 @@ def save_json(value, path):
     Path(path).write_text(json.dumps(to_json_dict(value), indent=2) + "\n")
 
 
-def load_json(path):
-    """Reads a parameter object written by :func:`save_json`."""
+def read_json_object(path, kind: str) -> dict:
+    """The JSON object in ``path``; a file that is not one is a ParameterError naming the path
+    and the ``kind`` of file expected (the one check every file loader shares)."""
     try:
         data = json.loads(Path(path).read_text())
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as error:
-        raise ParameterError(f"{path}: not valid JSON ({error})") from error
+        raise ParameterError(f"{path}: not a {kind} (not valid JSON: {error})") from error
+    if not isinstance(data, dict):
+        raise ParameterError(f"{path}: not a {kind} (a JSON object is expected)")
+    return data
+
+
+def load_json(path):
+    """Reads a parameter object written by :func:`save_json`."""
+    data = read_json_object(path, "parameter file")
     try:
         return from_json_dict(data)
     except McKibbenError as error:
@@ -52,12 +61,7 @@ def load_json(path):
 def load_rig(path):
     """A ``Rig`` from ``path``: a file written by :func:`save_json`, or a bare JSON object of
     ``Rig`` fields (``Rig.to_dict()``)."""
-    try:
-        data = json.loads(Path(path).read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise ParameterError(f"{path}: not a rig file (not valid JSON: {error})") from error
-    if not isinstance(data, dict):
-        raise ParameterError(f"{path}: not a rig file (a JSON object is expected)")
+    data = read_json_object(path, "rig file")
     try:
         rig = from_json_dict(data) if "type" in data else Rig.from_dict(data)
     except McKibbenError as error:

@@ -34,6 +34,7 @@ from mckibben_env.baselines import GAIN_NAMES, BangBangPolicy, PIDGains, PIDPoli
 from mckibben_env.envs.single import make_config
 from mckibben_env.experiments.evaluate import run_policy, summarize
 from mckibben_env.experiments.rigsets import held_out_rigs, held_out_seeds
+from mckibben_env.serialization import read_json_object
 
 # (key in run_policy's results, column title with unit, digits shown).
 METRICS = (
@@ -161,12 +162,7 @@ def load_pid(path) -> PIDPolicy:
     """A ``PIDPolicy`` from a ``save_pid`` file, or from a bare ``PIDGains.to_json`` file
     (default PID settings). A file without ``settings.preview_steps`` (written before the
     preview existed) is the thesis's PID: shift 0."""
-    try:
-        document = json.loads(Path(path).read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise _core.ParameterError(f"{path}: not a PID gains file (not valid JSON: {error})") from error
-    if not isinstance(document, dict):
-        raise _core.ParameterError(f"{path}: not a PID gains file (a JSON object is expected)")
+    document = read_json_object(path, "PID gains file")
     if "gains" not in document:
         return PIDPolicy(PIDGains.from_json(path))
     return PIDPolicy(PIDGains(**document["gains"]), **document.get("settings", {}))

@@ -205,10 +205,10 @@ impl PyEnvConfig {
     fn from_dict(
         _cls: &Bound<'_, PyType>,
         py: Python<'_>,
-        settings: &Bound<'_, PyDict>,
+        fields: &Bound<'_, PyDict>,
     ) -> PyResult<Self> {
         Ok(PyEnvConfig {
-            inner: config_from_settings(py, None, Some(settings))?,
+            inner: config_from_settings(py, None, Some(fields))?,
         })
     }
     /// (name, meaning with unit) of every field, in order.
