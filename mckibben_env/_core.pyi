@@ -8,6 +8,7 @@ import numpy.typing as npt
 from typing_extensions import Self
 
 ANGLE_SCALE: float
+ERROR_INTEGRAL_SCALE: float
 VELOCITY_SCALE: float
 PRESSURE_SCALE: float
 OBSERVATION_BASE_SIZE: int
@@ -169,6 +170,7 @@ class EnvSettings(TypedDict, total=False):
     reward_weights: dict[str, float | bool]
     randomize: bool | Randomization | dict[str, Any] | None
     preview_steps: int
+    error_integral_seconds: float
     action_mode: Literal["multibinary", "discrete"]
 
 @final
@@ -187,7 +189,7 @@ class EnvConfig(_Parameters):
     @property
     def observation_size(self) -> int: ...
 
-def observation_layout(preview_steps: int = 0) -> list[dict[str, Any]]: ...
+def observation_layout(config: EnvConfig | None = None) -> list[dict[str, Any]]: ...
 
 @final
 class EnvCore:

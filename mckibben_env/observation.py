@@ -12,7 +12,7 @@ from mckibben_env._core import observation_layout
 
 VALVE_NAMES = ("inlet1", "exhaust1", "inlet2", "exhaust2")
 
-_BASE = observation_layout(0)
+_BASE = observation_layout()
 #: Index of each entry before the preview, by name (``"measured_angle"``, ``"target"``, ...).
 INDEX = {entry["name"]: entry["index"] for entry in _BASE}
 #: Scale of each entry before the preview: the physical quantity is ``value * SCALE[name]``.

@@ -269,6 +269,82 @@ def test_velocity_entry_low_pass_filters_measured_angle_differences_with_noise_o
     np.testing.assert_allclose(entry(observations, "velocity"), expected, atol=1e-5, err_msg="velocity entry")
 
 
+def test_error_integral_entry_is_the_documented_leaky_sum_of_measured_errors():
+    # The entry after the preview: I <- I exp(-dt / T) + dt (target of the step - measured
+    # angle after it), from 0 at reset, / 0.5 rad s. Noise on, so that a sum of true errors
+    # instead of measured ones shows.
+    memory = 0.37  # [s]
+    actions = [[1, 0, 0, 1]] * 15 + [[0, 1, 1, 0]] * 25
+    targets = 0.2 * np.sin(np.arange(len(actions) + 1) * 0.3)
+    env = McKibbenEnv(
+        rig=asymmetric_rig(),
+        target=targets,
+        episode_seconds=len(actions) * CONTROL_DT,
+        preview_steps=2,
+        error_integral_seconds=memory,
+    )
+    assert env.observation_space.shape == (13,)
+    observations, _, infos = episode(env, 4, actions)
+    measured = entry(observations, "angle").astype(np.float64) * ANGLE_SCALE
+    decay = math.exp(-CONTROL_DT / memory)
+    integral, expected = 0.0, [0.0]
+    for k in range(1, len(observations)):
+        integral = integral * decay + CONTROL_DT * (targets[k - 1] - measured[k])
+        expected.append(integral / ANGLE_SCALE)
+    # The angle entry is f32: its rounding (<= 3e-8 rad) moves each term by <= 3e-10 rad s.
+    np.testing.assert_allclose(observations[:, 12], expected, atol=1e-6, err_msg="error integral entry")
+    true_integral = 0.0
+    for k, info in enumerate(infos[1:], 1):
+        true_integral = true_integral * decay + CONTROL_DT * (targets[k - 1] - info["theta"])
+    assert abs(true_integral) > 0.01, "the integral must be far from 0 to test anything"
+    assert abs(true_integral / ANGLE_SCALE - observations[-1, 12]) > 1e-5, "the sum must be of measured errors"
+    no_integral = McKibbenEnv(rig=asymmetric_rig(), target=targets, preview_steps=2)
+    assert no_integral.observation_space.shape == (12,)
+
+
+def test_observation_space_bounds_are_the_sensor_and_target_ranges():
+    # README/CORE_API: angle and targets in +-pi rad, error in +-2 pi, velocity in +-2 pi /
+    # control_dt rad/s, pressures in [-100 kPa, 2.1 MPa], valves in [0, 1], each / its scale
+    # and widened by one float32 step.
+    env = McKibbenEnv(preview_steps=2, control_dt=0.02, substep=0.001)
+    space = env.observation_space
+    widened = lambda value: np.nextafter(np.float32(value), np.float32(np.inf))  # noqa: E731
+    expected_high = [
+        widened(math.pi / ANGLE_SCALE),
+        widened(math.pi / ANGLE_SCALE),
+        widened(2 * math.pi / ANGLE_SCALE),
+        widened(2 * math.pi / 0.02 / VELOCITY_SCALE),
+        widened(2.1e6 / PRESSURE_SCALE),
+        widened(2.1e6 / PRESSURE_SCALE),
+        *[1.0] * 4,
+        widened(math.pi / ANGLE_SCALE),
+        widened(math.pi / ANGLE_SCALE),
+    ]
+    np.testing.assert_array_equal(space.high, np.array(expected_high, dtype=np.float32))
+    assert space.low[4] == np.nextafter(np.float32(-100e3 / PRESSURE_SCALE), np.float32(-np.inf))
+    np.testing.assert_array_equal(space.low[[0, 1, 2, 3, 10, 11]], -space.high[[0, 1, 2, 3, 10, 11]])
+    np.testing.assert_array_equal(space.low[6:10], 0.0)
+    outside = env.observation_space.sample()
+    outside[4] = 5.0  # 2.5 MPa: no pressure sensor of the rig reads it
+    assert not space.contains(outside)
+
+
+def test_pressure_readings_saturate_at_the_sensor_range_so_observations_stay_in_the_space():
+    # Supply 2 MPa with 100 kPa of noise: about one reading in six of a full muscle lies above
+    # the sensor's 2.1 MPa before saturation; the observation shows exactly the range's end.
+    rig = Rig(supply_pressure=2e6, initial_pressure=2e6)
+    from mckibben_env import Noise
+
+    env = McKibbenEnv(
+        rig=rig, noise=Noise(pressure_noise=1e5), target=np.zeros(3), episode_seconds=0.5, preview_steps=1
+    )
+    observations, _, infos = episode(env, 7, [[1, 0, 1, 0]] * 50)
+    pressures = entry(observations, "p1").astype(np.float64) * PRESSURE_SCALE
+    assert max(info["p1"] for info in infos) == pytest.approx(2e6, rel=1e-6)
+    assert pressures.max() == pytest.approx(2.1e6, rel=1e-6) and np.sum(pressures >= 2.1e6 * (1 - 1e-6)) >= 2
+    assert all(env.observation_space.contains(observation) for observation in observations)
+
+
 # ---------------------------------------------------------------------------------------
 # Validation per muscle (MODEL.md 2): lengths must stay above b / sqrt(3) between the stops.
 

@@ -58,7 +58,7 @@ class McKibbenVecEnv(VecEnv):
         self.render_mode = render_mode
         super().__init__(
             self._core.num_envs,
-            observation_space(self._core.observation_size),
+            observation_space(self._core.config),
             action_space(self.config.action_mode),
         )
         self._actions = None

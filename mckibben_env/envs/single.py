@@ -84,7 +84,7 @@ class McKibbenEnv(gymnasium.Env):
 
     ## Observation Space
 
-    A float32 vector of `10 + preview_steps` entries. Every entry is finite; the space's
+    A float32 vector of `10 + preview_steps` entries (one more with `error_integral_seconds`). Every entry is finite; the space's
     bounds are the float32 range because sensor noise leaves the measurements without a
     hard bound. The scales are fixed (independent of the rig), so one policy reads every
     rig alike. The ranges are those of the default rig without noise, target "random_steps".
@@ -99,6 +99,7 @@ class McKibbenEnv(gymnasium.Env):
     | 5 | measured pressure of muscle 2 | Pa, gauge | / 500e3 | [0, 1] |
     | 6-9 | valve states applied in the last step | - | none | {0, 1} |
     | 10.. | targets 1..`preview_steps` steps after the next | rad | / 0.5 | as index 1 |
+    | last | with `error_integral_seconds` = T > 0: leaky integral of (target - measured angle), decaying by exp(-control_dt / T) per step | rad s | / 0.5 (`ERROR_INTEGRAL_SCALE`) | about T x the error's |
 
     Angle 0 is the middle of the range; the angle is positive when muscle 1 is the shorter.
 
@@ -165,7 +166,7 @@ class McKibbenEnv(gymnasium.Env):
         self.config = make_config(config, **settings)
         self._core = EnvCore(self.config)
         self._step_core = self._core.step
-        self.observation_space = observation_space(self._core.observation_size)
+        self.observation_space = observation_space(self._core.config)
         self.action_space = action_space(self.config.action_mode)
         self.render_mode = render_mode
         self.metadata = {**McKibbenEnv.metadata, "render_fps": 1.0 / self._core.control_dt}

@@ -3,21 +3,22 @@
 import numpy as np
 from gymnasium import spaces
 
-from mckibben_env._core import ParameterError
-
-# The largest float32. Every observation entry is finite (the core writes 0 in place of a
-# non-finite value) but sensor noise leaves it without a physical bound; infinite bounds
-# would make gymnasium's check_env warn, so the bounds are the finite float32 range.
-OBSERVATION_BOUND = float(np.finfo(np.float32).max)
+from mckibben_env._core import EnvConfig, ParameterError, observation_layout
 
 # Action modes: four on/off valves, or their 16 combinations as one integer (bit i = valve i).
 ACTION_MODES = ("multibinary", "discrete")
 VALVE_COUNT = 4
 
 
-def observation_space(size: int) -> spaces.Box:
-    """One env's observation space: `size` = 10 entries plus the target preview."""
-    return spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, shape=(size,), dtype=np.float32)
+def observation_space(config: EnvConfig) -> spaces.Box:
+    """One env's observation space under ``config``: per entry the bounds the core's layout
+    gives (the sensors' ranges, the targets' validated range, what the velocity filter and the
+    error integral can reach), so that ``contains`` fails on an observation no sensor reading
+    could give."""
+    entries = observation_layout(config)
+    low = np.array([entry["low"] for entry in entries], dtype=np.float32)
+    high = np.array([entry["high"] for entry in entries], dtype=np.float32)
+    return spaces.Box(low, high, dtype=np.float32)
 
 
 def action_space(action_mode: str) -> spaces.Space:

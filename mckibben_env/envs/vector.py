@@ -117,7 +117,7 @@ class McKibbenVectorEnv(gymnasium.vector.VectorEnv):
         self.config = vector_config(make_config(config, **settings), max_episode_steps)
         self._core = BatchCore(num_envs, self.config, autoreset_mode=_CORE_AUTORESET_NAMES[self.autoreset_mode])
         self.num_envs = self._core.num_envs
-        self.single_observation_space = observation_space(self._core.observation_size)
+        self.single_observation_space = observation_space(self._core.config)
         self.single_action_space = action_space(self.config.action_mode)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

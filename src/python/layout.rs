@@ -1,19 +1,23 @@
 //! The observation layout and the info keys, exported so that Python never hard-codes them.
 
+use crate::python::config::PyEnvConfig;
+use crate::task::config::EnvConfig;
 use crate::task::observation::layout;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-/// The observation's entries with `preview_steps` preview targets, in order: one dict each
-/// with `name`, `index`, `unit` (before scaling), `scale` (quantity = value * scale) and
-/// `description`.
+/// The observation's entries under `config` (default: the default `EnvConfig`), in order: one
+/// dict each with `name`, `index`, `unit` (before scaling), `scale` (quantity = value *
+/// scale), `description`, and `low`/`high`, the bounds of the value.
 #[pyfunction]
-#[pyo3(signature = (preview_steps = 0))]
-pub(crate) fn observation_layout(
-    py: Python<'_>,
-    preview_steps: usize,
-) -> PyResult<Bound<'_, PyList>> {
-    let entries: PyResult<Vec<Bound<'_, PyDict>>> = layout(preview_steps)
+#[pyo3(signature = (config = None))]
+pub(crate) fn observation_layout<'py>(
+    py: Python<'py>,
+    config: Option<PyRef<'_, PyEnvConfig>>,
+) -> PyResult<Bound<'py, PyList>> {
+    let default = EnvConfig::default();
+    let config = config.as_deref().map_or(&default, |config| &config.inner);
+    let entries: PyResult<Vec<Bound<'_, PyDict>>> = layout(config)
         .into_iter()
         .map(|entry| {
             let dict = PyDict::new(py);
@@ -22,6 +26,8 @@ pub(crate) fn observation_layout(
             dict.set_item("unit", entry.unit)?;
             dict.set_item("scale", entry.scale)?;
             dict.set_item("description", entry.description)?;
+            dict.set_item("low", entry.low)?;
+            dict.set_item("high", entry.high)?;
             Ok(dict)
         })
         .collect();

@@ -25,7 +25,8 @@ use simulator::PySimulator;
 use crate::error::Error;
 use crate::task::env::STEP_INFO_KEYS;
 use crate::task::observation::{
-    ANGLE_SCALE, OBSERVATION_BASE_SIZE, PRESSURE_SCALE, VELOCITY_SCALE, VELOCITY_SMOOTHING,
+    ANGLE_SCALE, ERROR_INTEGRAL_SCALE, OBSERVATION_BASE_SIZE, PRESSURE_SCALE, VELOCITY_SCALE,
+    VELOCITY_SMOOTHING,
 };
 use pyo3::create_exception;
 use pyo3::exceptions::PyValueError;
@@ -105,6 +106,7 @@ pub(crate) fn _core(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add("ANGLE_SCALE", ANGLE_SCALE)?;
     module.add("VELOCITY_SCALE", VELOCITY_SCALE)?;
     module.add("PRESSURE_SCALE", PRESSURE_SCALE)?;
+    module.add("ERROR_INTEGRAL_SCALE", ERROR_INTEGRAL_SCALE)?;
     module.add("OBSERVATION_BASE_SIZE", OBSERVATION_BASE_SIZE)?;
     module.add("VELOCITY_SMOOTHING", VELOCITY_SMOOTHING)?;
     module.add("STEP_INFO_KEYS", PyTuple::new(py, STEP_INFO_KEYS)?)?;

@@ -19,10 +19,12 @@ use serde::{Deserialize, Deserializer, Serialize};
 pub const MAX_PREVIEW_STEPS: usize = 1000;
 /// Longest episode [control steps] (MODEL.md section 9), checked before targets are allocated.
 pub const MAX_EPISODE_STEPS: usize = 1_000_000;
+/// Longest memory of the error integral [s].
+pub const MAX_ERROR_INTEGRAL_SECONDS: f64 = 1000.0;
 
 /// (field, meaning with unit) for every field of `EnvConfig`, in order, for generated docs
 /// (the Python env's docstring). A test checks that it names exactly the struct's fields.
-pub const FIELD_DOCS: [(&str, &str); 11] = [
+pub const FIELD_DOCS: [(&str, &str); 12] = [
     (
         "rig",
         "the apparatus, a `Rig` (muscles, pulley, supply, valves) or a dict of its fields",
@@ -64,6 +66,11 @@ pub const FIELD_DOCS: [(&str, &str); 11] = [
     (
         "preview_steps",
         "future targets appended to the observation, 0 to 1000",
+    ),
+    (
+        "error_integral_seconds",
+        "0 (no entry) or the time constant [s] of a leaky integral of the measured error \
+         appended to the observation, control_dt to 1000",
     ),
     (
         "action_mode",
@@ -122,6 +129,11 @@ pub struct EnvConfig {
     pub randomize: Option<Randomization>,
     /// Future targets appended to the observation [control steps]; 0 to `MAX_PREVIEW_STEPS`.
     pub preview_steps: usize,
+    /// 0, or the time constant [s] with which the observation's error integral forgets: each
+    /// control step it decays by `exp(-control_dt / error_integral_seconds)` and adds
+    /// `control_dt * (target - measured angle)`. Integral action is how a PID removes a steady
+    /// offset; a policy that sees the integral can do the same.
+    pub error_integral_seconds: f64,
     /// `"multibinary"` (four valve states) or `"discrete"` (one integer, bit i = valve i).
     pub action_mode: ActionMode,
 }
@@ -142,6 +154,7 @@ impl Default for EnvConfig {
             reward_weights: RewardWeights::default(),
             randomize: None,
             preview_steps: 0,
+            error_integral_seconds: 0.0,
             action_mode: ActionMode::MultiBinary,
         }
     }
@@ -167,6 +180,17 @@ impl EnvConfig {
                 "preview_steps",
                 self.preview_steps,
                 format!("in [0, {MAX_PREVIEW_STEPS}]"),
+            ));
+        }
+        let memory = self.error_integral_seconds;
+        if !(memory == 0.0 || (self.control_dt..=MAX_ERROR_INTEGRAL_SECONDS).contains(&memory)) {
+            return Err(Error::parameter(
+                "error_integral_seconds",
+                memory,
+                format!(
+                    "0 (no error integral) or in [control_dt = {}, {MAX_ERROR_INTEGRAL_SECONDS}]",
+                    self.control_dt
+                ),
             ));
         }
         if self.valve_model == ValveModel::Orifice && self.rig.valve_delay > self.control_dt {
@@ -207,7 +231,12 @@ impl EnvConfig {
     }
 
     pub fn observation_size(&self) -> usize {
-        OBSERVATION_BASE_SIZE + self.preview_steps
+        OBSERVATION_BASE_SIZE + self.preview_steps + usize::from(self.has_error_integral())
+    }
+
+    /// Whether the observation carries the error integral.
+    pub fn has_error_integral(&self) -> bool {
+        self.error_integral_seconds > 0.0
     }
 }
 

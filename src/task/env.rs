@@ -10,7 +10,7 @@ use crate::physics::simulator::{generator, Generator, Simulator};
 use crate::physics::valve::Valves;
 pub use crate::task::config::EnvConfig;
 use crate::task::observation::{
-    index, ANGLE_SCALE, PRESSURE_SCALE, VELOCITY_SCALE, VELOCITY_SMOOTHING,
+    index, ANGLE_SCALE, ERROR_INTEGRAL_SCALE, PRESSURE_SCALE, VELOCITY_SCALE, VELOCITY_SMOOTHING,
 };
 use crate::task::reward::RewardTerms;
 use rand::RngCore;
@@ -123,6 +123,10 @@ pub struct Env {
     measurement: Measurement,
     previous_angle: f64,
     velocity: f64,
+    /// Leaky integral of (target - measured angle) [rad s] (`EnvConfig::error_integral_seconds`).
+    error_integral: f64,
+    /// Its factor per control step, `exp(-control_dt / error_integral_seconds)`.
+    error_integral_decay: f64,
     episode_return: f64,
     done: bool,
     /// `config.episode_steps()`, computed once.
@@ -153,6 +157,12 @@ impl Env {
             measurement: Measurement::default(),
             previous_angle: 0.0,
             velocity: 0.0,
+            error_integral: 0.0,
+            error_integral_decay: if config.has_error_integral() {
+                (-config.control_dt / config.error_integral_seconds).exp()
+            } else {
+                0.0
+            },
             episode_return: 0.0,
             done: true,
             episode_steps: config.episode_steps(),
@@ -212,6 +222,7 @@ impl Env {
         self.step_index = 0;
         self.previous_angle = self.measurement.angle;
         self.velocity = 0.0;
+        self.error_integral = 0.0;
         self.episode_return = 0.0;
         self.done = false;
         self.write_observation(observation);
@@ -268,6 +279,8 @@ impl Env {
                 (self.measurement.angle - self.previous_angle) / self.config.control_dt;
             self.velocity += VELOCITY_SMOOTHING * (raw_velocity - self.velocity);
             self.previous_angle = self.measurement.angle;
+            self.error_integral = self.error_integral * self.error_integral_decay
+                + self.config.control_dt * (target - self.measurement.angle);
             let air_litres = standard_litres(state.air_mass - air_before);
             let terms = RewardTerms::compute(
                 &self.config.reward_weights,
@@ -339,6 +352,10 @@ impl Env {
         for k in 0..self.config.preview_steps {
             observation[index::PREVIEW + k] =
                 (self.targets[self.step_index + 1 + k] * angle) as f32;
+        }
+        if self.config.has_error_integral() {
+            observation[index::error_integral(self.config.preview_steps)] =
+                finite(self.error_integral / ERROR_INTEGRAL_SCALE);
         }
     }
 
