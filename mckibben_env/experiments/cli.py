@@ -162,6 +162,12 @@ def _add_training_arguments(
         default=DEFAULT_ENV["preview_steps"],
         help="future targets in the observation (default %(default)s)",
     )
+    group.add_argument(
+        "--error-integral-seconds",
+        type=float,
+        default=DEFAULT_ENV["error_integral_seconds"],
+        help="time constant [s] of the leaky error integral in the observation; 0 = none (default %(default)s)",
+    )
     weights = DEFAULT_REWARD_WEIGHTS
     group.add_argument(
         "--tracking-weight",
@@ -252,6 +258,7 @@ def _training_settings(arguments):
             "valve_model": arguments.valve_model,
             "action_mode": arguments.action_mode,
             "preview_steps": arguments.preview_steps,
+            "error_integral_seconds": arguments.error_integral_seconds,
             "reward_weights": weights,
         },
         ppo={

@@ -57,7 +57,10 @@ DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "switch": 0.04, "air": 20.0, "air_per
 
 # The env the policy is trained on (``McKibbenEnv`` keyword arguments). ``preview_steps`` = 10
 # shows the policy the next 0.1 s of the target (the PID does not use it): in 150 s trials it
-# cut the nominal IAE from 0.55 to 0.31-0.34 rad s at the same air.
+# cut the nominal IAE from 0.55 to 0.31-0.34 rad s at the same air. ``error_integral_seconds``
+# = 2 adds a leaky integral of the error (the memory a PID's integral term has; PID and PPO
+# both see the error history): at 6 M steps it cut the validation rigs' median IAE from 0.50
+# to 0.33 rad s (docs/EXPERIMENTS.md).
 DEFAULT_ENV = {
     "target": "random_steps",
     "valve_model": "ramp",
@@ -68,6 +71,7 @@ DEFAULT_ENV = {
     "substep": 0.001,
     "action_mode": "multibinary",
     "preview_steps": 10,
+    "error_integral_seconds": 2.0,
     "reward_weights": DEFAULT_REWARD_WEIGHTS,
 }
 
