@@ -19,6 +19,10 @@ column        meaning
 ``p2``        gauge pressure of muscle 2 [Pa]; or ``p2_kpa`` [kPa]
 ``theta``     optional measured joint angle [rad]
 ``length``    optional measured length of muscle 1 [m] (used when ``theta`` is absent)
+``inlet1``,   optional valve commands, all four or none: each 0 (closed) or 1 (open), in the
+``exhaust1``, env's action order (MODEL.md section 3); the row's command is held from its
+``inlet2``,   sample to the next (the last row's is not used). With the commands the pressure
+``exhaust2``  columns become optional (``mckibben_env.experiments.fit`` simulates the valves)
 ============  ==========================================================================
 
 The simulation starts at rest at theta = 0 at the first sample (as the thesis's open-loop
@@ -146,22 +150,31 @@ class Recording:
     ----------
     time : np.ndarray
         Sample times [s], strictly increasing.
-    p1, p2 : np.ndarray
-        Gauge pressures of muscles 1 and 2 [Pa].
+    p1, p2 : np.ndarray or None
+        Gauge pressures of muscles 1 and 2 [Pa]; None only in a recording with valve commands
+        and no pressure sensors.
     theta : np.ndarray or None
         Measured joint angle [rad], if the file had one (or a length to derive it from).
     length : np.ndarray or None
         Measured length of muscle 1 [m], if the file had one.
     source : str
         Where it came from (a path).
+    valves : np.ndarray or None
+        (N, 4) uint8 valve commands per sample (``VALVE_COLUMNS`` order, 1 = open), held from
+        each sample to the next, if the file had them.
     """
 
     time: np.ndarray
-    p1: np.ndarray
-    p2: np.ndarray
+    p1: np.ndarray | None
+    p2: np.ndarray | None
     theta: np.ndarray | None = None
     length: np.ndarray | None = None
     source: str = ""
+    valves: np.ndarray | None = None
+
+    @property
+    def has_pressures(self) -> bool:
+        return self.p1 is not None and self.p2 is not None
 
 
 def read_recording(path) -> Recording:
@@ -179,9 +192,15 @@ def read_recording(path) -> Recording:
             row,
             f"time {time[row]} s is not after the previous sample's {time[row - 1]} s (time must increase strictly)",
         )
-    p1 = _pressure_column(table, "p1")
-    p2 = _pressure_column(table, "p2")
+    valves = _valve_columns(table, optional=True)
+    has_pressures = any(name in table.columns for name in ("p1", "p1_kpa", "p2", "p2_kpa"))
+    p1 = p2 = None
+    if valves is None or has_pressures:
+        p1 = _pressure_column(table, "p1")
+        p2 = _pressure_column(table, "p2")
     for name, values in (("p1", p1), ("p2", p2)):
+        if values is None:
+            continue
         negative = np.flatnonzero(values < -_core.Rig().atmosphere)
         if negative.size:
             raise table.error(int(negative[0]), f"{name} = {values[negative[0]]} Pa gauge is below vacuum")
@@ -194,26 +213,55 @@ def read_recording(path) -> Recording:
         theta=None if theta is None else theta.copy(),
         length=None if length is None else length.copy(),
         source=str(table.path),
+        valves=valves,
     )
+
+
+def _valve_columns(table: _Table, optional: bool) -> np.ndarray | None:
+    """(N, 4) uint8 valve states from the columns ``VALVE_COLUMNS``; None where ``optional``
+    and the table has none of them. Some but not all of them, or a value other than 0 and 1,
+    is an error naming the header or the line."""
+    present = [name for name in VALVE_COLUMNS if name in table.columns]
+    if optional and not present:
+        return None
+    missing = [name for name in VALVE_COLUMNS if name not in table.columns]
+    if missing:
+        raise _header_error(table, f"missing the valve columns {missing}")
+    valves = np.column_stack([table.columns[name] for name in VALVE_COLUMNS])
+    bad_rows, bad_columns = np.nonzero((valves != 0) & (valves != 1))
+    if bad_rows.size:
+        row, column = int(bad_rows[0]), int(bad_columns[0])
+        raise table.error(row, f"column {VALVE_COLUMNS[column]!r}: {valves[row, column]} is not a valve state (0 or 1)")
+    return valves.astype(np.uint8)
 
 
 def write_recording(path, recording: Recording, comments=()) -> None:
     """Writes ``recording`` as a recording CSV (pressures in Pa), ``comments`` as ``#`` lines first."""
-    names = ["time", "p1", "p2"]
-    columns = [recording.time, recording.p1, recording.p2]
-    formats = ["{:.6f}", "{:.2f}", "{:.2f}"]
+    names, columns, formats = ["time"], [recording.time], ["{:.6f}"]
+    if recording.has_pressures:
+        names += ["p1", "p2"]
+        columns += [recording.p1, recording.p2]
+        formats += ["{:.2f}", "{:.2f}"]
     for name, values, number_format in (("theta", recording.theta, "{:.9f}"), ("length", recording.length, "{:.9f}")):
         if values is not None:
             names.append(name)
             columns.append(values)
             formats.append(number_format)
+    if recording.valves is not None:
+        names += list(VALVE_COLUMNS)
+        columns += [recording.valves[:, index] for index in range(len(VALVE_COLUMNS))]
+        formats += ["{:d}"] * len(VALVE_COLUMNS)
     with open(path, "w", newline="") as file:
         for comment in comments:
             file.write(f"# {comment}\n")
         file.write(",".join(names) + "\n")
         for row in zip(*columns, strict=False):
             file.write(
-                ",".join(number_format.format(value) for number_format, value in zip(formats, row, strict=False)) + "\n"
+                ",".join(
+                    number_format.format(int(value) if number_format == "{:d}" else value)
+                    for number_format, value in zip(formats, row, strict=False)
+                )
+                + "\n"
             )
 
 
@@ -290,6 +338,8 @@ def replay_recording(
     """
     if not (sample_period > 0 and math.isfinite(sample_period)):
         raise ValueError(f"sample_period = {sample_period} is invalid: must be finite and > 0 [s]")
+    if not recording.has_pressures:
+        raise ReplayError(f"{recording.source or 'the recording'}: has no pressures to replay (columns p1, p2)")
     rig = _core.Rig() if rig is None else rig
     start, end = recording.time[0], recording.time[-1]
     grid = start + sample_period * np.arange(int(np.floor((end - start) / sample_period)) + 1)
@@ -356,16 +406,9 @@ def plot_replay(path, result: ReplayResult) -> None:
 
 def read_valve_sequence(path) -> np.ndarray:
     """(T, 4) uint8 valve states from a CSV with columns ``inlet1, exhaust1, inlet2, exhaust2``."""
-    table = _read_table(path)
-    missing = [name for name in VALVE_COLUMNS if name not in table.columns]
-    if missing:
-        raise _header_error(table, f"missing the valve columns {missing}")
-    valves = np.column_stack([table.columns[name] for name in VALVE_COLUMNS])
-    bad_rows, bad_columns = np.nonzero((valves != 0) & (valves != 1))
-    if bad_rows.size:
-        row, column = int(bad_rows[0]), int(bad_columns[0])
-        raise table.error(row, f"column {VALVE_COLUMNS[column]!r}: {valves[row, column]} is not a valve state (0 or 1)")
-    return valves.astype(np.uint8)
+    valves = _valve_columns(_read_table(path), optional=False)
+    assert valves is not None
+    return valves
 
 
 def valve_pattern(name: str, seconds: float = 6.0, control_dt: float = 0.01, seed: int = 0) -> np.ndarray:
@@ -441,9 +484,22 @@ def simulate_valves(
     return trace
 
 
-def recording_from_trace(trace: dict, source: str = "simulator") -> Recording:
-    """A ``Recording`` of a simulated run's true pressures and angle (a synthetic recording)."""
-    return Recording(time=trace["time"], p1=trace["p1"], p2=trace["p2"], theta=trace["theta"], source=source)
+def recording_from_trace(
+    trace: dict, source: str = "simulator", commands: bool = False, measured: bool = False
+) -> Recording:
+    """A ``Recording`` of a simulated run (a synthetic recording): its true pressures and angle,
+    or with ``measured`` what the sensors read (noise included); with ``commands`` also the
+    valve commands of each control step."""
+    prefix = "measured_" if measured else ""
+    valves = np.column_stack([trace[name] for name in VALVE_COLUMNS]).astype(np.uint8) if commands else None
+    return Recording(
+        time=np.asarray(trace["time"]),
+        p1=np.asarray(trace[f"{prefix}p1"]),
+        p2=np.asarray(trace[f"{prefix}p2"]),
+        theta=np.asarray(trace["measured_angle" if measured else "theta"]),
+        source=source,
+        valves=valves,
+    )
 
 
 def write_trace_csv(path, trace: dict) -> None:
