@@ -1,0 +1,889 @@
+"""Fitting the simulator to a recording of a real rig (issue 15): record -> fit -> train.
+
+``fit_rig`` searches the named ``Rig`` parameters so that the simulation, driven by the
+recorded valve commands (or, without them, by the recorded pressures), reproduces the
+recorded motion; ``write_fit`` writes ``rig.json`` (``Rig.from_dict`` / ``load_rig`` /
+``--rig``), the traces and a plot; ``randomization_around`` centres the domain randomisation
+of training on the fitted rig. The ``mckibben fit`` subcommand is ``add_fit_command`` +
+``command_fit``.
+
+The recording
+-------------
+A recording CSV as ``replay.read_recording`` reads it (columns and units in
+``mckibben_env.experiments.replay``): ``time`` [s], a measured ``theta`` [rad] (or ``length``
+of muscle 1 [m]), and either the four valve commands ``inlet1, exhaust1, inlet2, exhaust2``
+(0/1, held from each sample to the next) with optional pressures ``p1, p2`` [Pa] (or
+``p1_kpa, p2_kpa``), or only the pressures. With commands the samples must be uniformly
+spaced (the sample period is the control period, within ``UNIFORM_TOLERANCE``); the
+simulation starts at rest at theta = 0 at the first sample, both muscles at
+``initial_pressure`` (taken from the first sample's mean pressure when pressures are
+recorded and ``initial_pressure`` is not fitted).
+
+The error minimised
+-------------------
+``cost = mean((theta_sim - theta_meas)^2) / ANGLE_UNIT^2
++ pressure_weight * mean((p_sim - p_meas)^2) / PRESSURE_UNIT^2``
+over every sample (both muscles for the pressure term, which is present only when the
+recording has commands and pressures). The units are the default sensor noise (``Noise()``:
+0.003 rad, 2 kPa), so a perfect model on a recording with default noise scores about
+1 + pressure_weight. With a measured ``length`` instead of ``theta`` the angle term compares
+lengths of muscle 1 (in units of ``ANGLE_UNIT`` times the starting rig's pulley radius).
+Reported errors are the thesis's: |simulated - measured| length of muscle 1 as a percentage of
+its rest length (RMS and max), with the rig's own pulley radius and muscle length.
+
+The search
+----------
+CMA-ES (the ``cmaes`` package, as ``baselines.tune_pid``): each generation simulates every
+candidate rig once (one simulator per candidate, threads across the cores, the GIL released in
+the core). Positive scales are searched in log space (steps are relative); a bound of 0 is
+replaced by ``LOG_FLOOR`` there. The box is the parameter's validation range (MODEL.md section
+9, ``PARAMETERS``) or a narrower ``bounds`` inside it. ``restarts`` independent searches
+(different seeds, the later ones from a perturbed start) give each fitted value a spread: the
+standard deviation of the restarts' results; the fit is the best of them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mckibben_env import _core
+from mckibben_env.experiments import replay
+
+# Units of the cost: the default sensor noise standard deviations (Noise()).
+ANGLE_UNIT = 0.003  # [rad]
+PRESSURE_UNIT = 2e3  # [Pa]
+# Relative deviation of a sample time from the uniform grid that a recording with commands may have.
+UNIFORM_TOLERANCE = 0.1
+# Fewest samples a fit accepts (with the default 10 ms period: 1 s).
+MIN_SAMPLES = 100
+# Largest RK4 step of the fitting simulation [s] (MODEL.md section 5's default).
+DEFAULT_SUBSTEP = 0.001
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A fittable parameter: its validation range (``Rig``/``Muscle`` checks, MODEL.md section 9),
+    whether it is searched in log space (and from which floor where the range starts at 0), its
+    unit, and what it needs (valve commands; one valve model)."""
+
+    low: float
+    high: float
+    log: bool
+    unit: str
+    floor: float | None = None
+    needs_commands: bool = False
+    valve_model: str | None = None
+    muscle: bool = False
+
+    def search_bounds(self, low: float, high: float) -> tuple[float, float]:
+        if not self.log:
+            return low, high
+        return math.log(max(low, self.floor or low)), math.log(high)
+
+
+# The validation ranges of Rig::geometry and Muscle::validate (src/physics/rig.rs, muscle.rs);
+# tests/test_fit.py checks each bound against the constructors. A muscle field sets both muscles.
+PARAMETERS = {
+    "pulley_radius": Parameter(1e-3, 0.2, True, "m"),
+    "inertia": Parameter(1e-5, 10.0, True, "kg m^2"),
+    "damping": Parameter(0.0, 100.0, True, "N m s/rad", floor=1e-3),
+    "precontraction": Parameter(0.01, 0.3, True, ""),
+    "supply_pressure": Parameter(5e4, 2e6, True, "Pa", needs_commands=True),
+    "initial_pressure": Parameter(0.0, 2e6, False, "Pa", needs_commands=True),
+    "fill_rate": Parameter(1e3, 1e9, True, "Pa/s", needs_commands=True, valve_model="ramp"),
+    "vent_rate": Parameter(1e3, 1e9, True, "Pa/s", needs_commands=True, valve_model="ramp"),
+    "sonic_conductance": Parameter(1e-12, 1e-6, True, "m^3/(s Pa)", needs_commands=True, valve_model="orifice"),
+    "critical_ratio": Parameter(0.0, 0.99, False, "", needs_commands=True, valve_model="orifice"),
+    "polytropic_index": Parameter(1.0, 1.4, False, "", needs_commands=True, valve_model="orifice"),
+    "dead_volume": Parameter(0.0, 0.01, True, "m^3", floor=1e-8, needs_commands=True, valve_model="orifice"),
+    "valve_delay": Parameter(0.0, 1.0, False, "s", needs_commands=True, valve_model="orifice"),
+    "rest_length": Parameter(0.01, 2.0, True, "m", muscle=True),
+    "rest_radius": Parameter(1e-3, 0.1, True, "m", muscle=True),
+    "wall_thickness": Parameter(1e-4, 0.1, True, "m", muscle=True),
+    "rest_braid_angle": Parameter(math.radians(5.0), math.radians(50.0), False, "rad", muscle=True),
+    "bladder_modulus": Parameter(1e4, 1e8, True, "Pa", muscle=True),
+}
+# The issue's five: what a user of the thesis's rig cannot read off a drawing or a gauge.
+DEFAULT_PARAMETERS = ("damping", "fill_rate", "vent_rate", "precontraction", "inertia")
+
+
+class FitError(ValueError):
+    """A fit that cannot run as asked (a parameter name, bounds, a recording unfit to fit)."""
+
+
+# ---------------------------------------------------------------------------------------
+# Simulating candidate rigs on one recording.
+
+
+@dataclass(frozen=True)
+class _Drive:
+    """What drives the simulation and what it is compared with, from a checked recording."""
+
+    recording: replay.Recording
+    valves: np.ndarray | None  # (N - 1, 4) commands, or None: pressure replay
+    control_dt: float
+    substep: float
+    measured: np.ndarray  # (N,) angle [rad] or length of muscle 1 [m]
+    measures_length: bool
+
+
+def _check_recording(recording: replay.Recording, substep: float) -> _Drive:
+    source = recording.source or "the recording"
+    time_s = np.asarray(recording.time, dtype=np.float64)
+    count = time_s.size
+    if count < MIN_SAMPLES:
+        raise replay.ReplayError(
+            f"{source}: {count} samples is too short to fit: a fit needs at least {MIN_SAMPLES} samples"
+        )
+    if not np.all(np.diff(time_s) > 0):
+        row = int(np.flatnonzero(np.diff(time_s) <= 0)[0]) + 1
+        raise replay.ReplayError(f"{source}: sample {row}: time does not increase")
+    if recording.theta is not None:
+        measured, measures_length = np.asarray(recording.theta, dtype=np.float64), False
+    elif recording.length is not None:
+        measured, measures_length = np.asarray(recording.length, dtype=np.float64), True
+    else:
+        raise replay.ReplayError(f"{source}: has no measured motion (a 'theta' [rad] or 'length' [m] column) to fit")
+    for name in ("time", "p1", "p2", "theta", "length"):
+        values = getattr(recording, name)
+        if values is not None and not np.all(np.isfinite(values)):
+            row = int(np.flatnonzero(~np.isfinite(values))[0])
+            raise replay.ReplayError(f"{source}: sample {row}: {name} is not finite")
+    if recording.valves is None:
+        if not recording.has_pressures:
+            raise replay.ReplayError(f"{source}: has neither valve commands nor pressures to drive the simulation")
+        return _Drive(recording, None, 0.0, substep, measured, measures_length)
+    valves = np.asarray(recording.valves)
+    if not np.all((valves == 0) | (valves == 1)):
+        row = int(np.flatnonzero(np.any((valves != 0) & (valves != 1), axis=1))[0])
+        raise replay.ReplayError(f"{source}: sample {row}: valve commands must be 0 or 1")
+    control_dt = float((time_s[-1] - time_s[0]) / (count - 1))
+    deviation = np.abs(time_s - (time_s[0] + control_dt * np.arange(count)))
+    if deviation.max() > UNIFORM_TOLERANCE * control_dt:
+        row = int(np.argmax(deviation))
+        raise replay.ReplayError(
+            f"{source}: sample {row} at {time_s[row]} s is {deviation[row]:.3g} s off the uniform "
+            f"{control_dt:.6g} s grid: a recording with valve commands needs a uniform sample period "
+            f"(within {UNIFORM_TOLERANCE:.0%})"
+        )
+    # The RK4 step divides the control period.
+    substep = control_dt / math.ceil(control_dt / substep - 1e-9)
+    return _Drive(recording, valves[:-1].astype(np.uint8), control_dt, substep, measured, measures_length)
+
+
+def _simulate_one(rig: _core.Rig | None, drive: _Drive, valve_model: str) -> dict | None:
+    """Simulated theta [rad], length of muscle 1 [m] (and p1, p2 [Pa]) at the recorded samples;
+    None where the rig cannot be simulated (invalid, unstable at the sub-step, non-finite)."""
+    if rig is None:
+        return None
+    try:
+        if drive.valves is None:
+            result = replay.replay_recording(drive.recording, rig=rig, substep=drive.substep)
+            time_index = np.searchsorted(result.time, drive.recording.time)
+            trace = {"theta": result.theta[time_index]}
+        else:
+            simulator = _core.Simulator(
+                rig=rig, valve_model=valve_model, noise=False, control_dt=drive.control_dt, substep=drive.substep
+            )
+            simulator.reset(seed=0)
+            start = simulator.state
+            rollout = simulator.rollout(drive.valves)
+            trace = {name: np.concatenate([[start[name]], rollout[name]]) for name in ("theta", "p1", "p2")}
+    except (_core.McKibbenError, ValueError):
+        return None
+    trace["length1"] = rig.muscle1.rest_length * (1.0 - rig.precontraction) - rig.pulley_radius * trace["theta"]
+    if not all(np.all(np.isfinite(values)) for values in trace.values()):
+        return None
+    return trace
+
+
+class _Simulations:
+    """Simulates many candidate rigs on one recording, spread over threads."""
+
+    def __init__(self, drive: _Drive, valve_model: str, threads: int | None = None):
+        self.drive = drive
+        self.valve_model = valve_model
+        self.threads = threads or os.cpu_count() or 1
+        self._pool = ThreadPoolExecutor(max_workers=self.threads) if self.threads > 1 else None
+
+    def run(self, rigs) -> list:
+        if self._pool is None:
+            return [_simulate_one(rig, self.drive, self.valve_model) for rig in rigs]
+        return list(self._pool.map(lambda rig: _simulate_one(rig, self.drive, self.valve_model), rigs))
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+
+
+def _cost(trace: dict | None, drive: _Drive, pressure_weight: float, length_unit: float) -> float:
+    if trace is None:
+        return math.inf
+    recording = drive.recording
+    if drive.measures_length:
+        angle_term = np.mean((trace["length1"] - drive.measured) ** 2) / length_unit**2
+    else:
+        angle_term = np.mean((trace["theta"] - drive.measured) ** 2) / ANGLE_UNIT**2
+    cost = float(angle_term)
+    if pressure_weight > 0 and drive.valves is not None and recording.has_pressures:
+        pressure_term = 0.5 * (np.mean((trace["p1"] - recording.p1) ** 2) + np.mean((trace["p2"] - recording.p2) ** 2))
+        cost += pressure_weight * float(pressure_term) / PRESSURE_UNIT**2
+    return cost if math.isfinite(cost) else math.inf
+
+
+def error_summary(trace: dict, drive_or_recording, rig: _core.Rig) -> dict:
+    """The thesis's error of one simulation against the recording: RMS and max |length error|
+    of muscle 1 [% of its rest length], RMS angle error [rad], RMS pressure error [Pa] (when
+    simulated and recorded)."""
+    drive = drive_or_recording
+    if drive.measures_length:
+        length_error = trace["length1"] - drive.measured
+        angle_error = length_error / rig.pulley_radius
+    else:
+        angle_error = trace["theta"] - drive.measured
+        length_error = rig.pulley_radius * angle_error
+    percent = 100.0 * np.abs(length_error) / rig.muscle1.rest_length
+    summary = {
+        "rms_error_percent": float(np.sqrt(np.mean(percent**2))),
+        "max_error_percent": float(percent.max()),
+        "rms_angle_error_rad": float(np.sqrt(np.mean(angle_error**2))),
+    }
+    recording = drive.recording
+    if "p1" in trace and recording.has_pressures:
+        squared = 0.5 * (np.mean((trace["p1"] - recording.p1) ** 2) + np.mean((trace["p2"] - recording.p2) ** 2))
+        summary["rms_pressure_error_pa"] = float(np.sqrt(squared))
+    return summary
+
+
+# ---------------------------------------------------------------------------------------
+# The fit.
+
+
+@dataclass
+class FitResult:
+    """What ``fit_rig`` found.
+
+    Attributes
+    ----------
+    rig, initial_rig : Rig
+        The fitted rig and the rig the search started from.
+    parameters : list of str
+        The fitted parameters, in the search's order.
+    values, initial_values : dict
+        Fitted and starting value of each parameter (its unit in ``PARAMETERS``).
+    spreads : dict
+        Standard deviation of each parameter over the restarts (same unit; 0 with one restart).
+    restart_values : list of dict
+        Each restart's result.
+    cost_before, cost_after : float
+        The documented cost (module docs) of the start and of the fit.
+    error_before, error_after : dict
+        ``error_summary`` of the start and of the fit.
+    wall_seconds : float
+    evaluations : int
+        Simulations run.
+    valve_model : str
+    traces : dict
+        ``time`` [s], ``measured`` and the ``before``/``after`` simulations (``error_summary``'s
+        trace dicts) for ``write_fit``.
+    """
+
+    rig: _core.Rig
+    initial_rig: _core.Rig
+    parameters: list
+    values: dict
+    initial_values: dict
+    spreads: dict
+    restart_values: list
+    cost_before: float
+    cost_after: float
+    error_before: dict
+    error_after: dict
+    wall_seconds: float
+    evaluations: int
+    valve_model: str
+    traces: dict = field(repr=False)
+    measures_length: bool = False
+
+    def summary(self) -> dict:
+        """JSON-ready: values with units and spreads, errors before/after, wall time."""
+        return {
+            "valve_model": self.valve_model,
+            "parameters": {
+                name: {
+                    "value": self.values[name],
+                    "spread": self.spreads[name],
+                    "initial": self.initial_values[name],
+                    "unit": PARAMETERS[name].unit,
+                }
+                for name in self.parameters
+            },
+            "restarts": self.restart_values,
+            "cost_before": self.cost_before,
+            "cost_after": self.cost_after,
+            "error_before": self.error_before,
+            "error_after": self.error_after,
+            "wall_seconds": self.wall_seconds,
+            "evaluations": self.evaluations,
+        }
+
+    def report(self) -> str:
+        """A few lines for a terminal."""
+        lines = [f"fitted {len(self.parameters)} parameters ({self.valve_model} valves) in {self.wall_seconds:.1f} s:"]
+        for name in self.parameters:
+            unit = PARAMETERS[name].unit
+            lines.append(
+                f"  {name:18s} {self.values[name]:.6g} +- {self.spreads[name]:.2g} {unit}"
+                f"  (start {self.initial_values[name]:.6g})"
+            )
+        before, after = self.error_before, self.error_after
+        lines.append(
+            f"angle error, % of muscle length: RMS {before['rms_error_percent']:.3f} -> "
+            f"{after['rms_error_percent']:.3f}, max {before['max_error_percent']:.3f} -> "
+            f"{after['max_error_percent']:.3f} (thesis: within 5%)"
+        )
+        if "rms_pressure_error_pa" in after:
+            lines.append(
+                f"pressure error RMS: {before['rms_pressure_error_pa'] / 1e3:.2f} -> "
+                f"{after['rms_pressure_error_pa'] / 1e3:.2f} kPa"
+            )
+        return "\n".join(lines)
+
+
+def _resolve_parameters(parameters, bounds, valve_model: str, drive: _Drive) -> tuple[list, dict]:
+    names = [parameters] if isinstance(parameters, str) else list(parameters)
+    if not names:
+        raise FitError("parameters is empty: name at least one of " + ", ".join(PARAMETERS))
+    duplicates = sorted({name for name in names if names.count(name) > 1})
+    if duplicates:
+        raise FitError(f"parameters {duplicates} are named twice")
+    for name in names:
+        if name not in PARAMETERS:
+            raise FitError(f"parameter {name!r} does not exist: must be one of {', '.join(PARAMETERS)}")
+        spec = PARAMETERS[name]
+        if spec.needs_commands and drive.valves is None:
+            raise FitError(
+                f"parameter {name!r} needs valve commands in the recording (columns "
+                f"{', '.join(replay.VALVE_COLUMNS)}); a pressure replay only fits the mechanics"
+            )
+        if spec.valve_model is not None and spec.valve_model != valve_model:
+            raise FitError(f"parameter {name!r} has no effect with valve_model = {valve_model!r}")
+    bounds = dict(bounds or {})
+    unknown = sorted(set(bounds) - set(names))
+    if unknown:
+        raise FitError(f"bounds name {unknown}, which are not among the fitted parameters {names}")
+    box = {}
+    for name in names:
+        spec = PARAMETERS[name]
+        high_limit = min(spec.high, drive.control_dt) if name == "valve_delay" else spec.high
+        low, high = bounds.get(name, (spec.low, high_limit))
+        low, high = float(low), float(high)
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            raise FitError(f"bounds of {name!r} = ({low}, {high}) are invalid: must be finite with low < high")
+        if low < spec.low or high > high_limit:
+            raise FitError(
+                f"bounds of {name!r} = ({low}, {high}) leave its validation range [{spec.low}, {high_limit}] {spec.unit}"
+            )
+        box[name] = (low, high)
+    return names, box
+
+
+def _rig_value(rig: _core.Rig, name: str) -> float:
+    return float(getattr(rig.muscle1, name) if PARAMETERS[name].muscle else getattr(rig, name))
+
+
+def _with_values(rig: _core.Rig, values: dict) -> _core.Rig | None:
+    """``rig`` with the values set (a muscle field scales both muscles by muscle 1's factor);
+    None where the combination is not a valid rig."""
+    changes = {name: value for name, value in values.items() if not PARAMETERS[name].muscle}
+    muscle_changes = {name: value for name, value in values.items() if PARAMETERS[name].muscle}
+    try:
+        if muscle_changes:
+            factors = {name: value / getattr(rig.muscle1, name) for name, value in muscle_changes.items()}
+            changes["muscle1"] = rig.muscle1.replace(**muscle_changes)
+            changes["muscle2"] = rig.muscle2.replace(
+                **{name: getattr(rig.muscle2, name) * factor for name, factor in factors.items()}
+            )
+        return rig.replace(**changes)
+    except (_core.McKibbenError, ValueError, ZeroDivisionError):
+        return None
+
+
+def fit_rig(
+    recording,
+    parameters=DEFAULT_PARAMETERS,
+    rig: _core.Rig | None = None,
+    valve_model: str = "ramp",
+    bounds: dict | None = None,
+    *,
+    pressure_weight: float = 1.0,
+    population: int | None = None,
+    iterations: int = 150,
+    restarts: int = 3,
+    step_size: float = 0.5,
+    tolerance: float = 1e-12,
+    substep: float = DEFAULT_SUBSTEP,
+    seed: int = 0,
+    threads: int | None = None,
+    progress=None,
+) -> FitResult:
+    """Fits the named ``Rig`` parameters to a recording (module docs: the error, the search).
+
+    Parameters
+    ----------
+    recording : Recording or path
+        A ``replay.Recording`` or a recording CSV (read by ``replay.read_recording``).
+    parameters : sequence of str
+        Names from ``PARAMETERS`` (default ``DEFAULT_PARAMETERS``: damping, fill_rate,
+        vent_rate, precontraction, inertia). A muscle field (``rest_length``...) sets both
+        muscles, keeping their ratio.
+    rig : Rig, optional
+        The starting rig; every field not fitted keeps its value (default ``Rig()``).
+    valve_model : {"ramp", "orifice"}
+        The model fitted (its parameters only: ``fill_rate`` is a ramp parameter).
+    bounds : dict, optional
+        ``{name: (low, high)}`` narrower search boxes, inside the validation range.
+    pressure_weight : float
+        Weight of the pressure term of the cost (0: angle only).
+    population : int, optional
+        CMA-ES candidates per generation (default ``max(16, 4 + 3 ln d)``).
+    iterations : int
+        Most CMA-ES generations per restart (a restart stops early when CMA-ES converges or
+        the best cost changes by less than ``tolerance`` relative over 20 generations).
+    restarts : int
+        Independent searches; their spread is each value's reported spread.
+    step_size : float
+        Initial spread in log space (0.5: a factor of about 1.65); linear parameters start with
+        a quarter of their box.
+    substep : float
+        Largest RK4 step [s].
+    seed : int
+        Seed of the search (the same seed, recording and rig give the same fit).
+    threads : int, optional
+        Simulation threads (default one per core).
+    progress : callable, optional
+        Called with the number of simulations after each generation (e.g. ``Progress.update``).
+
+    Returns
+    -------
+    FitResult
+    """
+    from cmaes import CMA
+
+    started = time.perf_counter()
+    if not isinstance(recording, replay.Recording):
+        recording = replay.read_recording(recording)
+    if valve_model not in ("ramp", "orifice"):
+        raise FitError(f"valve_model = {valve_model!r} is invalid: must be 'ramp' or 'orifice'")
+    if not (pressure_weight >= 0 and math.isfinite(pressure_weight)):
+        raise FitError(f"pressure_weight = {pressure_weight} is invalid: must be finite and >= 0")
+    if restarts < 1 or iterations < 1:
+        raise FitError(f"restarts = {restarts}, iterations = {iterations}: both must be >= 1")
+    drive = _check_recording(recording, substep)
+    names, box = _resolve_parameters(parameters, bounds, valve_model, drive)
+    rig = _core.Rig() if rig is None else rig
+    if drive.valves is not None and recording.has_pressures and "initial_pressure" not in names:
+        # The simulation starts where the recording does.
+        start_pressure = float(np.clip(0.5 * (recording.p1[0] + recording.p2[0]), 0.0, rig.supply_pressure))
+        rig = rig.replace(initial_pressure=start_pressure)
+    specs = [PARAMETERS[name] for name in names]
+    lower = np.array([spec.search_bounds(*box[name])[0] for name, spec in zip(names, specs, strict=True)])
+    upper = np.array([spec.search_bounds(*box[name])[1] for name, spec in zip(names, specs, strict=True)])
+
+    def encode(values: dict) -> np.ndarray:
+        point = [
+            math.log(max(values[name], math.exp(low))) if spec.log else values[name]
+            for name, spec, low in zip(names, specs, lower, strict=True)
+        ]
+        return np.clip(np.array(point, dtype=np.float64), lower, upper)
+
+    def decode(point: np.ndarray) -> dict:
+        values = {}
+        for name, spec, x, low in zip(names, specs, point, lower, strict=True):
+            value = math.exp(x) if spec.log else float(x)
+            # A log-searched parameter whose range starts at 0 reaches it at the floor.
+            if spec.log and box[name][0] == 0.0 and x <= low + 1e-12:
+                value = 0.0
+            values[name] = value
+        return values
+
+    initial_values = {name: _rig_value(rig, name) for name in names}
+    start = encode(initial_values)
+    step_sizes = np.array(
+        [step_size if spec.log else (high - low) / 4 for spec, low, high in zip(specs, lower, upper, strict=True)]
+    )
+    population = population or max(16, 4 + int(3 * math.log(len(names))))
+    length_unit = ANGLE_UNIT * rig.pulley_radius
+    simulations = _Simulations(drive, valve_model, threads)
+    evaluations = 0
+
+    def objective(points: np.ndarray) -> np.ndarray:
+        nonlocal evaluations
+        rigs = [_with_values(rig, decode(point)) for point in points]
+        traces = simulations.run(rigs)
+        evaluations += len(points)
+        if progress is not None:
+            progress(len(points))
+        return np.array([_cost(trace, drive, pressure_weight, length_unit) for trace in traces])
+
+    try:
+        cost_before = float(objective(start[None, :])[0])
+        results = []
+        generator = np.random.default_rng(seed)
+        for restart in range(restarts):
+            mean = (
+                start
+                if restart == 0
+                else np.clip(start + step_sizes * generator.standard_normal(len(start)), lower, upper)
+            )
+            sigma = float(step_sizes[0])
+            optimizer = CMA(
+                mean=mean,
+                sigma=sigma,
+                cov=np.diag((step_sizes / sigma) ** 2),
+                bounds=np.column_stack([lower, upper]),
+                n_max_resampling=0,
+                seed=seed + restart,
+                population_size=population,
+            )
+            best_point, best_cost = mean.copy(), math.inf
+            history = []
+            for _ in range(iterations):
+                points = np.array([optimizer.ask() for _ in range(optimizer.population_size)])
+                costs = objective(points)
+                costs = np.where(np.isnan(costs), np.inf, costs)
+                best = int(np.argmin(costs))
+                if costs[best] < best_cost:
+                    best_point, best_cost = points[best].copy(), float(costs[best])
+                history.append(best_cost)
+                # A failed candidate (inf) ranks last, as in baselines.cma_minimize.
+                optimizer.tell(list(zip(points, costs, strict=True)))
+                stalled = (
+                    len(history) > 20
+                    and math.isfinite(history[-21])
+                    and history[-21] - history[-1] <= tolerance * max(abs(history[-1]), 1e-300)
+                )
+                if optimizer.should_stop() or stalled:
+                    break
+            results.append((best_cost, best_point))
+    finally:
+        simulations.close()
+    cost_after, best_point = min(results, key=lambda item: item[0])
+    if not cost_after < cost_before:
+        cost_after, best_point = cost_before, start
+    values = decode(best_point)
+    restart_values = [dict(decode(point), cost=cost) for cost, point in results]
+    spreads = {
+        name: float(np.std([values_[name] for values_ in restart_values])) if restarts > 1 else 0.0 for name in names
+    }
+    fitted = _with_values(rig, values)
+    assert fitted is not None  # the best candidate simulated, so it is a valid rig
+    before = _simulate_one(rig, drive, valve_model)
+    after = _simulate_one(fitted, drive, valve_model)
+    if before is None:
+        raise FitError("the starting rig cannot be simulated on this recording (invalid or unstable at the sub-step)")
+    assert after is not None
+    return FitResult(
+        rig=fitted,
+        initial_rig=rig,
+        parameters=names,
+        values=values,
+        initial_values=initial_values,
+        spreads=spreads,
+        restart_values=restart_values,
+        cost_before=cost_before,
+        cost_after=float(cost_after),
+        error_before=error_summary(before, drive, rig),
+        error_after=error_summary(after, drive, fitted),
+        wall_seconds=time.perf_counter() - started,
+        evaluations=evaluations + 2,
+        valve_model=valve_model,
+        traces={"time": np.asarray(recording.time), "measured": drive.measured, "before": before, "after": after},
+        measures_length=drive.measures_length,
+    )
+
+
+def evaluate_rig(recording, rig: _core.Rig, valve_model: str = "ramp", substep: float = DEFAULT_SUBSTEP) -> dict:
+    """``error_summary`` of ``rig`` on a recording (e.g. a held-out one) with no fitting; the
+    initial pressure comes from the first sample as in ``fit_rig``."""
+    if not isinstance(recording, replay.Recording):
+        recording = replay.read_recording(recording)
+    drive = _check_recording(recording, substep)
+    if drive.valves is not None and recording.has_pressures:
+        start_pressure = float(np.clip(0.5 * (recording.p1[0] + recording.p2[0]), 0.0, rig.supply_pressure))
+        rig = rig.replace(initial_pressure=start_pressure)
+    trace = _simulate_one(rig, drive, valve_model)
+    if trace is None:
+        raise FitError("the rig cannot be simulated on this recording (invalid or unstable at the sub-step)")
+    return error_summary(trace, drive, rig)
+
+
+# ---------------------------------------------------------------------------------------
+# Recordings to fit: a valve sequence that excites the rig, and synthetic recordings of it.
+
+# Valve states of the excitation: (inlet1, exhaust1, inlet2, exhaust2).
+_TOWARD_MUSCLE1 = (1, 0, 0, 1)
+_TOWARD_MUSCLE2 = (0, 1, 1, 0)
+_FILL_BOTH = (1, 0, 1, 0)
+_VENT_BOTH = (0, 1, 0, 1)
+
+
+def excitation_commands(seconds: float = 20.0, control_dt: float = 0.01, seed: int = 0) -> np.ndarray:
+    """(T, 4) uint8 open-loop valve commands for a fit recording (what to send a real rig).
+
+    Pulses of 20-80 ms move the arm one way or the other, fill or vent both muscles (which
+    changes the pair's stiffness), each followed by a hold of 100-500 ms in which the arm
+    rings out (damping and inertia show there). The direction is drawn with a bias against the
+    pulses so far, so the arm wanders about the middle instead of resting on a stop (where the
+    motion says nothing); likewise for filling against venting.
+    """
+    steps = int(round(seconds / control_dt))
+    if steps < 1:
+        raise FitError(f"seconds = {seconds} is invalid: must cover at least one control step of {control_dt} s")
+    rng = np.random.default_rng(seed)
+    valves = np.zeros((steps, 4), dtype=np.uint8)
+    step, differential, common = int(round(0.2 / control_dt)), 0.0, 0.0
+    while step < steps:
+        pulse = max(1, int(round(rng.uniform(0.02, 0.08) / control_dt)))
+        if rng.random() < 0.75:
+            toward1 = rng.random() < 1.0 / (1.0 + math.exp(differential / 0.05))
+            state, differential = (
+                (_TOWARD_MUSCLE1, differential + pulse * control_dt)
+                if toward1
+                else (
+                    _TOWARD_MUSCLE2,
+                    differential - pulse * control_dt,
+                )
+            )
+        else:
+            fill = rng.random() < 1.0 / (1.0 + math.exp(common / 0.05))
+            state, common = (
+                (_FILL_BOTH, common + pulse * control_dt) if fill else (_VENT_BOTH, common - pulse * control_dt)
+            )
+        valves[step : step + pulse] = state
+        step += pulse + max(1, int(round(rng.uniform(0.1, 0.5) / control_dt)))
+    return valves
+
+
+def synthetic_recording(
+    rig: _core.Rig,
+    valve_model: str = "ramp",
+    seconds: float = 20.0,
+    noise=True,
+    seed: int = 0,
+    control_dt: float = 0.01,
+    commands: np.ndarray | None = None,
+) -> replay.Recording:
+    """A recording of ``rig`` made by the simulator: ``excitation_commands`` (or ``commands``)
+    run open loop, the sensors' readings (with ``noise``: ``True``, ``False`` or a ``Noise``)
+    as the measured angle and pressures, the commands in the valve columns."""
+    valves = excitation_commands(seconds, control_dt, seed) if commands is None else commands
+    trace = replay.simulate_valves(
+        valves, rig=rig, valve_model=valve_model, noise=noise, control_dt=control_dt, seed=seed
+    )
+    return replay.recording_from_trace(trace, source=f"synthetic (seed {seed})", commands=True, measured=True)
+
+
+# ---------------------------------------------------------------------------------------
+# Output files.
+
+
+def write_fit(out, result: FitResult) -> None:
+    """Writes ``rig.json`` (``save_json``: ``load_rig``/``--rig`` read it), ``fit.json``
+    (``FitResult.summary``), ``traces.csv`` (measured vs simulated before and after, units in
+    the headers) and ``fit.png`` (before/after plot) into ``out``."""
+    from mckibben_env.serialization import save_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_json(result.rig, out / "rig.json")
+    (out / "fit.json").write_text(json.dumps(result.summary(), indent=2) + "\n")
+    traces = result.traces
+    quantity = "length1_m" if result.measures_length else "theta_rad"
+    key = "length1" if result.measures_length else "theta"
+    names = ["time_s", f"measured_{quantity}", f"before_{quantity}", f"fitted_{quantity}"]
+    columns = [traces["time"], traces["measured"], traces["before"][key], traces["after"][key]]
+    if "p1" in traces["after"]:
+        for muscle in ("p1", "p2"):
+            names += [f"before_{muscle}_pa", f"fitted_{muscle}_pa"]
+            columns += [traces["before"][muscle], traces["after"][muscle]]
+    np.savetxt(
+        out / "traces.csv", np.column_stack(columns), delimiter=",", header=",".join(names), comments="", fmt="%.9g"
+    )
+    plot_fit(out / "fit.png", result)
+
+
+def plot_fit(path, result: FitResult) -> None:
+    """PNG: measured motion with the simulation before and after the fit."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    traces = result.traces
+    key, label = ("length1", "length of muscle 1 [m]") if result.measures_length else ("theta", "joint angle [rad]")
+    has_pressure = "p1" in traces["after"]
+    figure, axes = plt.subplots(2 if has_pressure else 1, 1, sharex=True, figsize=(9, 6 if has_pressure else 4))
+    axes = np.atleast_1d(axes)
+    axes[0].plot(traces["time"], traces["measured"], ".", markersize=2, color="black", label="measured")
+    before, after = result.error_before["rms_error_percent"], result.error_after["rms_error_percent"]
+    axes[0].plot(traces["time"], traces["before"][key], label=f"before fit (RMS {before:.2f}% of muscle length)")
+    axes[0].plot(traces["time"], traces["after"][key], label=f"after fit (RMS {after:.2f}%)")
+    axes[0].set_ylabel(label)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"fit of {', '.join(result.parameters)} ({result.valve_model} valves)")
+    if has_pressure:
+        for muscle in ("p1", "p2"):
+            axes[1].plot(traces["time"], traces["after"][muscle] / 1e3, label=f"{muscle} fitted")
+            axes[1].plot(traces["time"], traces["before"][muscle] / 1e3, linestyle=":", label=f"{muscle} before")
+        axes[1].set_ylabel("gauge pressure [kPa]")
+        axes[1].legend(fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+# ---------------------------------------------------------------------------------------
+# Training around the fit.
+
+
+def randomization_around(rig: _core.Rig, spread: float = 0.1, mismatch: float | None = None) -> _core.Randomization:
+    """A ``Randomization`` whose ranges are ``rig``'s values times ``[1 - spread, 1 + spread]``.
+
+    Muscle ranges centre on the mean of the two muscles (each then mismatched by up to
+    ``mismatch``, default ``min(spread, 0.03)``); the stop angle on the rig's
+    (``precontraction * min(L0) / pulley_radius``); fill and vent rate share one range
+    covering both; sensor noise keeps its scale (1). ``initial_pressure`` is drawn as half the
+    supply, as every randomised rig's is (MODEL.md section 8).
+    """
+    if not (0.0 <= spread < 1.0 and math.isfinite(spread)):
+        raise FitError(f"spread = {spread} is invalid: must be in [0, 1)")
+    mismatch = min(spread, 0.03) if mismatch is None else mismatch
+
+    def around(value: float) -> tuple[float, float]:
+        return (value * (1.0 - spread), value * (1.0 + spread))
+
+    def pair(name: str) -> tuple[float, float]:
+        return around(0.5 * (getattr(rig.muscle1, name) + getattr(rig.muscle2, name)))
+
+    stop_angle = rig.precontraction * min(rig.muscle1.rest_length, rig.muscle2.rest_length) / rig.pulley_radius
+    rates = (min(rig.fill_rate, rig.vent_rate) * (1.0 - spread), max(rig.fill_rate, rig.vent_rate) * (1.0 + spread))
+    return _core.Randomization(
+        rest_length=pair("rest_length"),
+        rest_radius=pair("rest_radius"),
+        rest_braid_angle=pair("rest_braid_angle"),
+        wall_thickness=pair("wall_thickness"),
+        bladder_modulus=pair("bladder_modulus"),
+        mismatch=mismatch,
+        precontraction=around(rig.precontraction),
+        stop_angle=around(stop_angle),
+        inertia=around(rig.inertia),
+        damping=around(rig.damping),
+        supply_pressure=around(rig.supply_pressure),
+        valve_rate=rates,
+        sonic_conductance=around(rig.sonic_conductance),
+        noise_scale=(1.0, 1.0),
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# The ``mckibben fit`` subcommand.
+
+
+def add_fit_command(commands) -> argparse.ArgumentParser:
+    """Adds ``fit`` to the ``mckibben`` subparsers."""
+    fit = commands.add_parser(
+        "fit",
+        help="fit the simulator's rig to a recording (valve commands and measured angle)",
+        description="Fit Rig parameters to a recording by CMA-ES; writes rig.json, fit.json, traces.csv, fit.png.",
+    )
+    fit.add_argument(
+        "--recording",
+        required=True,
+        metavar="CSV",
+        help="time [s], theta [rad] (or length [m]), valve commands inlet1, exhaust1, inlet2, exhaust2 "
+        "(0/1) and/or pressures p1, p2 [Pa]",
+    )
+    fit.add_argument(
+        "--params",
+        default=",".join(DEFAULT_PARAMETERS),
+        help=f"comma-separated Rig parameters to fit (default %(default)s; any of {', '.join(PARAMETERS)})",
+    )
+    fit.add_argument("--rig", metavar="RIG_JSON", help="the starting rig (default the nominal rig)")
+    fit.add_argument(
+        "--valve-model", choices=("ramp", "orifice"), default="ramp", help="valve model fitted (default %(default)s)"
+    )
+    fit.add_argument(
+        "--bounds",
+        action="append",
+        default=[],
+        metavar="NAME=LOW:HIGH",
+        help="a narrower search box for one parameter, inside its validation range (repeatable)",
+    )
+    fit.add_argument("--restarts", type=int, default=3, help="independent searches (default %(default)s)")
+    fit.add_argument("--iterations", type=int, default=150, help="most generations per restart (default %(default)s)")
+    fit.add_argument("--population", type=int, default=None, help="candidates per generation (default max(16, ...))")
+    fit.add_argument(
+        "--pressure-weight", type=float, default=1.0, help="weight of the pressure error (default %(default)s)"
+    )
+    fit.add_argument("--seed", type=int, default=0, help="search seed (default %(default)s)")
+    fit.add_argument("--no-progress", action="store_true", help="no progress bar")
+    fit.add_argument("--out", default="results/fit", help="output folder (default %(default)s)")
+    fit.set_defaults(handler=command_fit)
+    return fit
+
+
+def _parse_bounds(items) -> dict:
+    bounds = {}
+    for item in items:
+        name, _, interval = item.partition("=")
+        low, _, high = interval.partition(":")
+        try:
+            bounds[name.strip()] = (float(low), float(high))
+        except ValueError:
+            raise FitError(f"--bounds {item!r} is invalid: must be NAME=LOW:HIGH") from None
+    return bounds
+
+
+def command_fit(arguments) -> int:
+    """``mckibben fit``: everything is checked before the output folder is made."""
+    from mckibben_env.experiments.progress import Progress
+    from mckibben_env.serialization import load_rig
+
+    names = [name.strip() for name in arguments.params.split(",") if name.strip()]
+    bounds = _parse_bounds(arguments.bounds)
+    recording = replay.read_recording(arguments.recording)
+    rig = load_rig(arguments.rig) if arguments.rig else None
+    # Fail on names, bounds and the recording before any work or any file.
+    _resolve_parameters(names, bounds, arguments.valve_model, _check_recording(recording, DEFAULT_SUBSTEP))
+    population = arguments.population or max(16, 4 + int(3 * math.log(len(names))))
+    with Progress(
+        arguments.restarts * arguments.iterations * population, "fit", "sims", disable=arguments.no_progress
+    ) as bar:
+        result = fit_rig(
+            recording,
+            names,
+            rig=rig,
+            valve_model=arguments.valve_model,
+            bounds=bounds,
+            pressure_weight=arguments.pressure_weight,
+            population=population,
+            iterations=arguments.iterations,
+            restarts=arguments.restarts,
+            seed=arguments.seed,
+            progress=bar.update,
+        )
+    write_fit(arguments.out, result)
+    print(result.report())
+    print(f"written to {arguments.out} (rig.json: use it with --rig)")
+    return 0
