@@ -97,6 +97,7 @@ _LAZY = {
     "PIDPolicy": "mckibben_env.baselines",
     "PIDGains": "mckibben_env.baselines",
     "tune_pid": "mckibben_env.baselines",
+    "fit_rig": "mckibben_env.experiments.fit",
 }
 
 

@@ -175,7 +175,7 @@ def test_cli_fit_writes_a_rig_that_loads_through_rig(tmp_path, clean_recording, 
     assert rig.damping == pytest.approx(summary["parameters"]["damping"]["value"])
     assert rig == _core.Rig.from_dict(json.loads((out / "rig.json").read_text())["fields"])
     header = (out / "traces.csv").read_text().splitlines()[0]
-    assert header.startswith("time_s,measured_theta_rad,before_theta_rad,fitted_theta_rad,before_p1_pa")
+    assert header.startswith("time_s,measured_theta_rad,before_theta_rad,fitted_theta_rad,measured_p1_pa,before_p1_pa")
     # The fitted rig as the start of another fit (--rig) starts where the first ended.
     again = fit.fit_rig(path, ["damping"], rig=rig, restarts=1, iterations=2)
     assert again.error_before["rms_error_percent"] == pytest.approx(

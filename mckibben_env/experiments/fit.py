@@ -607,7 +607,13 @@ def fit_rig(
         wall_seconds=time.perf_counter() - started,
         evaluations=evaluations + 2,
         valve_model=valve_model,
-        traces={"time": np.asarray(recording.time), "measured": drive.measured, "before": before, "after": after},
+        traces={
+            "time": np.asarray(recording.time),
+            "measured": drive.measured,
+            "before": before,
+            "after": after,
+            "measured_pressures": (recording.p1, recording.p2) if recording.has_pressures else None,
+        },
         measures_length=drive.measures_length,
     )
 
@@ -713,7 +719,10 @@ def write_fit(out, result: FitResult) -> None:
     names = ["time_s", f"measured_{quantity}", f"before_{quantity}", f"fitted_{quantity}"]
     columns = [traces["time"], traces["measured"], traces["before"][key], traces["after"][key]]
     if "p1" in traces["after"]:
-        for muscle in ("p1", "p2"):
+        for index, muscle in enumerate(("p1", "p2")):
+            if traces["measured_pressures"] is not None:
+                names.append(f"measured_{muscle}_pa")
+                columns.append(traces["measured_pressures"][index])
             names += [f"before_{muscle}_pa", f"fitted_{muscle}_pa"]
             columns += [traces["before"][muscle], traces["after"][muscle]]
     np.savetxt(
@@ -742,10 +751,13 @@ def plot_fit(path, result: FitResult) -> None:
     axes[0].legend(fontsize=8)
     axes[0].set_title(f"fit of {', '.join(result.parameters)} ({result.valve_model} valves)")
     if has_pressure:
-        for muscle in ("p1", "p2"):
+        for index, muscle in enumerate(("p1", "p2")):
+            if traces["measured_pressures"] is not None:
+                measured = traces["measured_pressures"][index] / 1e3
+                axes[1].plot(traces["time"], measured, ".", markersize=1, color="0.4" if index else "black")
             axes[1].plot(traces["time"], traces["after"][muscle] / 1e3, label=f"{muscle} fitted")
             axes[1].plot(traces["time"], traces["before"][muscle] / 1e3, linestyle=":", label=f"{muscle} before")
-        axes[1].set_ylabel("gauge pressure [kPa]")
+        axes[1].set_ylabel("gauge pressure [kPa] (dots: measured)")
         axes[1].legend(fontsize=8)
     axes[-1].set_xlabel("time [s]")
     figure.tight_layout()
