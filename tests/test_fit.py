@@ -123,7 +123,7 @@ def test_bad_recording_is_one_named_error_and_nothing_is_written(case, tmp_path)
     with pytest.raises(replay.ReplayError) as raised:
         fit.fit_rig(path, ["damping"], restarts=1, iterations=1)
     assert named in str(raised.value)
-    assert str(path) in str(raised.value) or case in ("too short", "no measured motion", "uneven sampling")
+    assert str(path) in str(raised.value)
     out = tmp_path / "out"
     assert cli.main(["fit", "--recording", str(path), "--params", "damping", "--out", str(out)]) == 2
     assert not out.exists()
