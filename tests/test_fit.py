@@ -45,6 +45,12 @@ def test_noisy_recording_gives_back_the_rig_within_5_percent():
     # With the default noise the cost is about 1 (angle) + 1 (pressure) at the truth.
     assert result.cost_after < 2.5
     assert all(spread >= 0 for spread in result.spreads.values())
+    # The curvature's standard errors describe the noise: the truth lies within a few of them
+    # (white sensor noise and the right model, so they should; 0.3-0.9 on this seed).
+    for name in result.parameters:
+        error = result.values[name] - fit._rig_value(TRUE_RIG, name)
+        assert 0 < result.standard_errors[name] < 0.05 * result.values[name], name
+        assert abs(error) < 4 * result.standard_errors[name], (name, error, result.standard_errors[name])
 
 
 def test_pressure_only_recording_fits_the_mechanics():

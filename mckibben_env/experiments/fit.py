@@ -16,8 +16,8 @@ of muscle 1 [m]), and either the four valve commands ``inlet1, exhaust1, inlet2,
 ``p1_kpa, p2_kpa``), or only the pressures. With commands the samples must be uniformly
 spaced (the sample period is the control period, within ``UNIFORM_TOLERANCE``); the
 simulation starts at rest at theta = 0 at the first sample, both muscles at
-``initial_pressure`` (taken from the first sample's mean pressure when pressures are
-recorded and ``initial_pressure`` is not fitted).
+``initial_pressure`` (when pressures are recorded and ``initial_pressure`` is not fitted: the
+mean of both muscles' pressures before the first valve opens).
 
 The error minimised
 -------------------
@@ -39,7 +39,8 @@ the core). Positive scales are searched in log space (steps are relative); a bou
 replaced by ``LOG_FLOOR`` there. The box is the parameter's validation range (MODEL.md section
 9, ``PARAMETERS``) or a narrower ``bounds`` inside it. ``restarts`` independent searches
 (different seeds, the later ones from a perturbed start) give each fitted value a spread: the
-standard deviation of the restarts' results; the fit is the best of them.
+standard deviation of the restarts' results; the fit is the best of them. Each value also gets
+a standard error from the cost's curvature at the fit (``FitResult.standard_errors``).
 """
 
 from __future__ import annotations
@@ -282,6 +283,10 @@ class FitResult:
         Fitted and starting value of each parameter (its unit in ``PARAMETERS``).
     spreads : dict
         Standard deviation of each parameter over the restarts (same unit; 0 with one restart).
+    standard_errors : dict
+        Each parameter's standard error from the cost's curvature at the fit (same unit; NaN
+        on a bound or where the curvature is not positive): the spread white sensor noise
+        alone would give. Model error adds to it.
     restart_values : list of dict
         Each restart's result.
     cost_before, cost_after : float
@@ -290,7 +295,7 @@ class FitResult:
         ``error_summary`` of the start and of the fit.
     wall_seconds : float
     evaluations : int
-        Simulations run.
+        Simulations run (the curvature's included).
     valve_model : str
     traces : dict
         ``time`` [s], ``measured`` and the ``before``/``after`` simulations (``error_summary``'s
@@ -303,6 +308,7 @@ class FitResult:
     values: dict
     initial_values: dict
     spreads: dict
+    standard_errors: dict
     restart_values: list
     cost_before: float
     cost_after: float
@@ -322,6 +328,7 @@ class FitResult:
                 name: {
                     "value": self.values[name],
                     "spread": self.spreads[name],
+                    "standard_error": self.standard_errors[name],
                     "initial": self.initial_values[name],
                     "unit": PARAMETERS[name].unit,
                 }
@@ -342,8 +349,8 @@ class FitResult:
         for name in self.parameters:
             unit = PARAMETERS[name].unit
             lines.append(
-                f"  {name:18s} {self.values[name]:.6g} +- {self.spreads[name]:.2g} {unit}"
-                f"  (start {self.initial_values[name]:.6g})"
+                f"  {name:18s} {self.values[name]:.6g} {unit}: spread over restarts {self.spreads[name]:.2g}, "
+                f"standard error {self.standard_errors[name]:.2g} (start {self.initial_values[name]:.6g})"
             )
         before, after = self.error_before, self.error_after
         lines.append(
@@ -395,6 +402,16 @@ def _resolve_parameters(parameters, bounds, valve_model: str, drive: _Drive) -> 
             )
         box[name] = (low, high)
     return names, box
+
+
+def _starting_where_recorded(rig: _core.Rig, drive: _Drive) -> _core.Rig:
+    """``rig`` with ``initial_pressure`` the recording's: the mean pressure of both muscles over
+    the samples before the first valve opens (every sample there reads the start; one at least)."""
+    opened = np.flatnonzero(np.any(drive.valves == 1, axis=1))
+    last = int(opened[0]) if opened.size else len(drive.valves)
+    recording = drive.recording
+    start = 0.5 * (np.mean(recording.p1[: last + 1]) + np.mean(recording.p2[: last + 1]))
+    return rig.replace(initial_pressure=float(np.clip(start, 0.0, rig.supply_pressure)))
 
 
 def _rig_value(rig: _core.Rig, name: str) -> float:
@@ -492,9 +509,7 @@ def fit_rig(
     names, box = _resolve_parameters(parameters, bounds, valve_model, drive)
     rig = _core.Rig() if rig is None else rig
     if drive.valves is not None and recording.has_pressures and "initial_pressure" not in names:
-        # The simulation starts where the recording does.
-        start_pressure = float(np.clip(0.5 * (recording.p1[0] + recording.p2[0]), 0.0, rig.supply_pressure))
-        rig = rig.replace(initial_pressure=start_pressure)
+        rig = _starting_where_recorded(rig, drive)
     specs = [PARAMETERS[name] for name in names]
     lower = np.array([spec.search_bounds(*box[name])[0] for name, spec in zip(names, specs, strict=True)])
     upper = np.array([spec.search_bounds(*box[name])[1] for name, spec in zip(names, specs, strict=True)])
@@ -575,12 +590,20 @@ def fit_rig(
                 if optimizer.should_stop() or stalled:
                     break
             results.append((best_cost, best_point))
+        cost_after, best_point = min(results, key=lambda item: item[0])
+        if not cost_after < cost_before:
+            cost_after, best_point = cost_before, start
+        covariance = _curvature_covariance(objective, best_point, cost_after, len(recording.time), lower, upper, specs)
     finally:
         simulations.close()
-    cost_after, best_point = min(results, key=lambda item: item[0])
-    if not cost_after < cost_before:
-        cost_after, best_point = cost_before, start
     values = decode(best_point)
+    # Standard errors from the curvature: log-searched parameters' are relative.
+    standard_errors = {
+        name: float(math.sqrt(covariance[index, index]) * (values[name] if spec.log else 1.0))
+        if covariance[index, index] >= 0
+        else math.nan
+        for index, (name, spec) in enumerate(zip(names, specs, strict=True))
+    }
     restart_values = [dict(decode(point), cost=cost) for cost, point in results]
     spreads = {
         name: float(np.std([values_[name] for values_ in restart_values])) if restarts > 1 else 0.0 for name in names
@@ -599,6 +622,7 @@ def fit_rig(
         values=values,
         initial_values=initial_values,
         spreads=spreads,
+        standard_errors=standard_errors,
         restart_values=restart_values,
         cost_before=cost_before,
         cost_after=float(cost_after),
@@ -618,15 +642,57 @@ def fit_rig(
     )
 
 
+def _curvature_covariance(objective, point, cost, samples, lower, upper, specs) -> np.ndarray:
+    """Covariance of the search coordinates from the cost's curvature at its minimum: for a
+    least-squares cost J = mean(r^2) over N samples with white residuals, Cov = 2 J / N H^-1
+    (H the Hessian of J, by central differences in one batch of 2 d^2 simulations). NaN where
+    the point is on a bound or H is not positive definite. Model error (correlated residuals)
+    makes the true uncertainty larger than this."""
+    d = len(point)
+    steps = np.array(
+        [1e-3 if spec.log else 1e-3 * (high - low) for spec, low, high in zip(specs, lower, upper, strict=True)]
+    )
+    if np.any(point - steps < lower) or np.any(point + steps > upper) or not (cost > 0 and math.isfinite(cost)):
+        return np.full((d, d), math.nan)
+    offsets = []
+    for i in range(d):
+        offsets += [(i, None, 1), (i, None, -1)]
+        for j in range(i + 1, d):
+            offsets += [(i, j, sign) for sign in ((1, 1), (1, -1), (-1, 1), (-1, -1))]
+    points = []
+    for i, j, sign in offsets:
+        shifted = point.copy()
+        if j is None:
+            shifted[i] += sign * steps[i]
+        else:
+            shifted[i] += sign[0] * steps[i]
+            shifted[j] += sign[1] * steps[j]
+        points.append(shifted)
+    costs = dict(zip(range(len(points)), objective(np.array(points)), strict=True))
+    hessian = np.zeros((d, d))
+    position = 0
+    for i in range(d):
+        hessian[i, i] = (costs[position] - 2 * cost + costs[position + 1]) / steps[i] ** 2
+        position += 2
+        for j in range(i + 1, d):
+            plus_plus, plus_minus, minus_plus, minus_minus = (costs[position + k] for k in range(4))
+            hessian[i, j] = hessian[j, i] = (plus_plus - plus_minus - minus_plus + minus_minus) / (
+                4 * steps[i] * steps[j]
+            )
+            position += 4
+    if not np.all(np.isfinite(hessian)) or np.any(np.linalg.eigvalsh(hessian) <= 0):
+        return np.full((d, d), math.nan)
+    return 2.0 * cost / samples * np.linalg.inv(hessian)
+
+
 def evaluate_rig(recording, rig: _core.Rig, valve_model: str = "ramp", substep: float = DEFAULT_SUBSTEP) -> dict:
     """``error_summary`` of ``rig`` on a recording (e.g. a held-out one) with no fitting; the
-    initial pressure comes from the first sample as in ``fit_rig``."""
+    initial pressure comes from the recording as in ``fit_rig``."""
     if not isinstance(recording, replay.Recording):
         recording = replay.read_recording(recording)
     drive = _check_recording(recording, substep)
     if drive.valves is not None and recording.has_pressures:
-        start_pressure = float(np.clip(0.5 * (recording.p1[0] + recording.p2[0]), 0.0, rig.supply_pressure))
-        rig = rig.replace(initial_pressure=start_pressure)
+        rig = _starting_where_recorded(rig, drive)
     trace = _simulate_one(rig, drive, valve_model)
     if trace is None:
         raise FitError("the rig cannot be simulated on this recording (invalid or unstable at the sub-step)")
