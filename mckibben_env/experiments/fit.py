@@ -670,6 +670,17 @@ def _curvature_covariance(objective, point, cost, samples, lower, upper, specs) 
         points.append(shifted)
     costs = dict(zip(range(len(points)), objective(np.array(points)), strict=True))
     hessian = np.zeros((d, d))
+    # A shifted point that failed (inf) makes its entries NaN, and the result NaN, quietly.
+    with np.errstate(invalid="ignore"):
+        _fill_hessian(hessian, costs, cost, steps)
+    if not np.all(np.isfinite(hessian)) or np.any(np.linalg.eigvalsh(hessian) <= 0):
+        return np.full((d, d), math.nan)
+    return 2.0 * cost / samples * np.linalg.inv(hessian)
+
+
+def _fill_hessian(hessian: np.ndarray, costs: dict, cost: float, steps: np.ndarray) -> None:
+    """Central differences of ``_curvature_covariance``'s points (in its order) into ``hessian``."""
+    d = len(steps)
     position = 0
     for i in range(d):
         hessian[i, i] = (costs[position] - 2 * cost + costs[position + 1]) / steps[i] ** 2
@@ -680,9 +691,6 @@ def _curvature_covariance(objective, point, cost, samples, lower, upper, specs) 
                 4 * steps[i] * steps[j]
             )
             position += 4
-    if not np.all(np.isfinite(hessian)) or np.any(np.linalg.eigvalsh(hessian) <= 0):
-        return np.full((d, d), math.nan)
-    return 2.0 * cost / samples * np.linalg.inv(hessian)
 
 
 def evaluate_rig(recording, rig: _core.Rig, valve_model: str = "ramp", substep: float = DEFAULT_SUBSTEP) -> dict:
