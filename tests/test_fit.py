@@ -182,11 +182,15 @@ def test_cli_fit_writes_a_rig_that_loads_through_rig(tmp_path, clean_recording, 
     assert rig == _core.Rig.from_dict(json.loads((out / "rig.json").read_text())["fields"])
     header = (out / "traces.csv").read_text().splitlines()[0]
     assert header.startswith("time_s,measured_theta_rad,before_theta_rad,fitted_theta_rad,measured_p1_pa,before_p1_pa")
-    # The fitted rig as the start of another fit (--rig) starts where the first ended.
-    again = fit.fit_rig(path, ["damping"], rig=rig, restarts=1, iterations=2)
-    assert again.error_before["rms_error_percent"] == pytest.approx(
+    # The fitted rig as the start of another fit (fit --rig) starts where the first ended.
+    second = tmp_path / "again"
+    arguments = ["fit", "--recording", str(path), "--params", "damping", "--rig", str(out / "rig.json")]
+    assert cli.main([*arguments, "--restarts", "1", "--iterations", "2", "--no-progress", "--out", str(second)]) == 0
+    again = json.loads((second / "fit.json").read_text())
+    assert again["error_before"]["rms_error_percent"] == pytest.approx(
         summary["error_after"]["rms_error_percent"], rel=1e-9
     )
+    assert again["parameters"]["damping"]["initial"] == rig.damping
     # And through the simulate subcommand's --rig.
     assert cli.main(["simulate", "--rig", str(out / "rig.json"), "--seconds", "1", "--out", str(tmp_path / "s")]) == 0
 
