@@ -158,13 +158,13 @@ def test_main_job_runs_the_whole_pipeline_into_one_folder(tmp_path, capsys):
 def test_simulate_named_pattern_and_valve_file(tmp_path):
     assert main(["simulate", "--pattern", "square", "--seconds", "1", "--out", str(tmp_path / "pattern")]) == 0
     rows = read_csv(tmp_path / "pattern" / "simulation.csv")
-    assert len(rows) == 101 and float(rows[0]["time"]) == 0.0
+    assert len(rows) == 101 and float(rows[0]["time_s"]) == 0.0
     assert (tmp_path / "pattern" / "simulation.png").is_file()
     valves = tmp_path / "valves.csv"
     valves.write_text("inlet1,exhaust1,inlet2,exhaust2\n" + "1,0,0,1\n" * 10)
     assert main(["simulate", "--valves", str(valves), "--out", str(tmp_path / "file")]) == 0
     rows = read_csv(tmp_path / "file" / "simulation.csv")
-    assert len(rows) == 11 and float(rows[-1]["theta"]) > 0
+    assert len(rows) == 11 and float(rows[-1]["theta_rad"]) > 0
 
 
 def test_simulate_replay_of_the_synthetic_example_has_near_zero_error(tmp_path, capsys):

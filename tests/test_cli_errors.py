@@ -1,50 +1,190 @@
-"""Mistakes on the command line end in one line on stderr, exit status 2, no traceback and
-no folder left behind (issue 14); run as a user would, in a real subprocess."""
+"""Mistakes on the command line end in one line on stderr naming the argument or file, exit
+status 2, no traceback and nothing left behind (issue 14); run as a user would, in a real
+subprocess. Inputs are checked before any work, so each case exits within a second or two."""
 
+import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+EXAMPLE = ROOT / "examples" / "data" / "synthetic_recording.csv"
 
-# (arguments, text the error line must hold); every case writes (if at all) under OUT.
-CASES = {
-    "gains file that is not JSON": (["evaluate", "--pid", str(README)], "not a PID gains file"),
-    "unknown training target": (["train", "--target", "bogus", "--timesteps", "64"], "bogus"),
-    "negative simulation length": (["simulate", "--seconds", "-1"], "--seconds"),
-    "infinite simulation length": (["simulate", "--seconds", "inf"], "--seconds"),
-    "zero control period": (["simulate", "--control-dt", "0"], "--control-dt"),
-    "layer size that is not a number": (["train", "--net-arch", "64,x"], "--net-arch"),
-    "negative time limit": (["train", "--max-minutes", "-1"], "--max-minutes"),
-    "missing policy folder": (["evaluate", "--policy", "no/such/run"], "no/such/run"),
+
+def _recording_spanning(seconds: float) -> str:
+    return f"time,p1,p2\n0,250000,250000\n{seconds},250000,250000\n"
+
+
+# Input files a case may name as {name}; each is written into the test's folder only when used.
+FILES = {
+    "big_field.csv": lambda: "time,p1,p2\n0,1,1\n" + "1" * 20_000_000 + ",1,1\n",
+    "binary.csv": lambda: bytes(range(256)) * 64,
+    "long.csv": lambda: _recording_spanning(1e7),
+    "garbage.json": lambda: "{this is not json",
+    "list.json": lambda: "[1, 2, 3]",
+    "rig_out_of_range.json": lambda: json.dumps({"damping": -1.0}),
+    "rig_unknown_field.json": lambda: json.dumps({"dampening": 1.0}),
+    "gains_wrong_keys.json": lambda: json.dumps({"gains": {"kp": 1.0}}),
+    "valves_bad.csv": lambda: "inlet1,exhaust1,inlet2,exhaust2\n1,0,2,1\n",
+    "empty_run/": None,
 }
+
+# case: (arguments, text the one error line must hold). {name} is a file of FILES, {example}
+# the shipped recording, {out} the output path (which must not exist afterwards).
+CASES = {
+    # simulate
+    "replay: a field of 20 MB": (["simulate", "--replay", "{big_field.csv}"], "big_field.csv: line 3"),
+    "replay: a binary file": (["simulate", "--replay", "{binary.csv}"], "binary.csv: not a text CSV"),
+    "replay: a file spanning 1e7 s": (["simulate", "--replay", "{long.csv}"], "at most 10000000"),
+    "replay: a missing file": (["simulate", "--replay", "no/such.csv"], "no/such.csv: cannot read"),
+    "replay: sample period 0": (["simulate", "--replay", "{example}", "--sample-period", "0"], "--sample-period"),
+    "replay: sample period -1": (["simulate", "--replay", "{example}", "--sample-period", "-1"], "--sample-period"),
+    "replay: sample period 1e-300": (["simulate", "--replay", "{example}", "--sample-period", "1e-300"], "samples"),
+    "replay: sample period nan": (["simulate", "--replay", "{example}", "--sample-period", "nan"], "--sample-period"),
+    "simulate: control period nan": (["simulate", "--control-dt", "nan"], "--control-dt"),
+    "simulate: control period 0": (["simulate", "--control-dt", "0"], "--control-dt"),
+    "simulate: control period 2 s": (["simulate", "--control-dt", "2"], "--control-dt"),
+    "simulate: control period 1.5 ms": (["simulate", "--control-dt", "0.0015"], "--control-dt"),
+    "simulate: 0 s": (["simulate", "--seconds", "0"], "--seconds"),
+    "simulate: -1 s": (["simulate", "--seconds", "-1"], "--seconds"),
+    "simulate: inf s": (["simulate", "--seconds", "inf"], "--seconds"),
+    "simulate: 1e9 s": (["simulate", "--seconds", "1e9"], "--seconds"),
+    "simulate: seed -1": (["simulate", "--seed", "-1"], "--seed"),
+    "simulate: seed 2**64": (["simulate", "--seed", str(2**64)], "--seed"),
+    "simulate: seed not a number": (["simulate", "--seed", "x"], "--seed"),
+    "simulate: rig of garbage JSON": (["simulate", "--rig", "{garbage.json}"], "garbage.json"),
+    "simulate: rig of a JSON list": (["simulate", "--rig", "{list.json}"], "list.json"),
+    "simulate: rig out of range": (["simulate", "--rig", "{rig_out_of_range.json}"], "damping"),
+    "simulate: rig with an unknown field": (["simulate", "--rig", "{rig_unknown_field.json}"], "dampening"),
+    "simulate: missing rig file": (["simulate", "--rig", "no/rig.json"], "--rig no/rig.json"),
+    "simulate: unknown valve model": (["simulate", "--valve-model", "piston"], "--valve-model"),
+    "simulate: unknown pattern": (["simulate", "--pattern", "zigzag"], "--pattern"),
+    "simulate: valve state 2": (["simulate", "--valves", "{valves_bad.csv}"], "valves_bad.csv: line 2"),
+    "simulate: valves from a binary file": (["simulate", "--valves", "{binary.csv}"], "binary.csv"),
+    # tune-pid
+    "tune-pid: population 1": (["tune-pid", "--population", "1"], "--population"),
+    "tune-pid: 0 iterations": (["tune-pid", "--iterations", "0"], "--iterations"),
+    "tune-pid: seed -1": (["tune-pid", "--tune-seeds", "-1"], "--tune-seeds"),
+    "tune-pid: unknown valve model": (["tune-pid", "--valve-model", "piston"], "--valve-model"),
+    # evaluate
+    "evaluate: gains file that is not JSON": (["evaluate", "--pid", str(README)], "not a PID gains file"),
+    "evaluate: gains of garbage JSON": (["evaluate", "--pid", "{garbage.json}"], "garbage.json"),
+    "evaluate: gains with unknown keys": (["evaluate", "--pid", "{gains_wrong_keys.json}"], "gains_wrong_keys.json"),
+    "evaluate: missing gains file": (["evaluate", "--pid", "no/pid.json"], "--pid no/pid.json"),
+    "evaluate: missing policy folder": (["evaluate", "--policy", "no/such/run"], "no/such/run"),
+    "evaluate: folder that is no run": (["evaluate", "--policy", "{empty_run/}"], "not a training run folder"),
+    "evaluate: no controller": (["evaluate"], "--policy"),
+    "evaluate: -1 rigs": (["evaluate", "--bang-bang", "--rigs", "-1"], "--rigs"),
+    "evaluate: 0 episodes": (["evaluate", "--bang-bang", "--episodes", "0"], "--episodes"),
+    # compare: the policy is checked before the PID is tuned (no pid.json written)
+    "compare: missing policy folder": (["compare", "--policy", "nope"], "--policy nope"),
+    "compare: gains of garbage JSON": (["compare", "--policy", "nope", "--pid", "{garbage.json}"], "nope"),
+    "compare: population 1": (["compare", "--policy", "nope", "--population", "1"], "--population"),
+    # train
+    "train: unknown target": (["train", "--target", "bogus", "--timesteps", "64"], "bogus"),
+    "train: layer size that is not a number": (["train", "--net-arch", "64,x"], "--net-arch"),
+    "train: negative time limit": (["train", "--max-minutes", "-1"], "--max-minutes"),
+    "train: seed -1": (["train", "--seed", "-1"], "--seed"),
+    "train: 0 lanes": (["train", "--num-envs", "0"], "--num-envs"),
+    "train: 0 timesteps": (["train", "--timesteps", "0"], "--timesteps"),
+    "train: tracking weight nan": (["train", "--tracking-weight", "nan"], "--tracking-weight"),
+    "train: negative switch weight": (["train", "--switch-weight", "-1"], "switch"),
+    "train: learning rate 0": (["train", "--learning-rate", "0"], "--learning-rate"),
+    "train: unknown valve model": (["train", "--valve-model", "piston"], "--valve-model"),
+    # main
+    "main: negative time limit": (["main", "--max-minutes", "-1"], "--max-minutes"),
+    "main: seed -1 among seeds": (["main", "--seeds", "0", "-1"], "--seeds"),
+    "main: unknown target": (["main", "--target", "bogus"], "bogus"),
+    "main: population 1": (["main", "--population", "1"], "--population"),
+    "main: -1 rigs": (["main", "--rigs", "-1"], "--rigs"),
+}
+
+
+def _materialise(arguments: list[str], folder: Path) -> list[str]:
+    result = []
+    for argument in arguments:
+        if argument.startswith("{") and argument.endswith("}"):
+            name = argument[1:-1]
+            if name == "example":
+                argument = str(EXAMPLE)
+            elif name == "out":
+                argument = str(folder / "out")
+            else:
+                path = folder / name
+                make = FILES[name]
+                if make is None:
+                    path.mkdir()
+                else:
+                    content = make()
+                    if isinstance(content, bytes):
+                        path.write_bytes(content)
+                    else:
+                        path.write_text(content)
+                argument = str(path)
+        result.append(argument)
+    return result
+
+
+def _run(arguments: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "mckibben_env.experiments.cli", *arguments],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=cwd,
+    )
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_a_mistake_is_one_line_exit_2_and_leaves_nothing_behind(case, tmp_path):
     arguments, named = CASES[case]
-    out = tmp_path / "out"
-    result = subprocess.run(
-        [sys.executable, "-m", "mckibben_env.experiments.cli", *arguments, "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    inputs = tmp_path / "inputs"
+    inputs.mkdir()
+    work = tmp_path / "work"
+    work.mkdir()
+    out = work / "results" / "out"
+    started = time.perf_counter()
+    result = _run([*_materialise(arguments, inputs), "--out", str(out)], cwd=work)
+    elapsed = time.perf_counter() - started
     assert result.returncode == 2, (result.returncode, result.stderr)
     assert "Traceback" not in result.stderr, result.stderr
     lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert any(named in line for line in lines), result.stderr
-    assert not out.exists(), f"{case} left {sorted(out.rglob('*'))}"
+    assert len(lines) == 1, result.stderr
+    assert named in lines[0], result.stderr
+    # Nothing new: neither the output folder nor a parent made for it, nor anything else.
+    assert sorted(work.rglob("*")) == [], f"{case} left {sorted(work.rglob('*'))}"
+    # Checked before the work: no case trains, tunes or simulates first.
+    assert elapsed < 30, f"{case} took {elapsed:.1f} s before failing"
+
+
+def test_an_unknown_subcommand_is_one_line(tmp_path):
+    result = _run(["bogus"], cwd=tmp_path)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == 2 and len(lines) == 1 and "bogus" in lines[0], result.stderr
+
+
+def test_tune_pid_refuses_a_folder_as_its_gains_file(tmp_path):
+    folder = tmp_path / "existing"
+    folder.mkdir()
+    result = _run(["tune-pid", "--out", str(folder)], cwd=tmp_path)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == 2 and len(lines) == 1 and "--out" in lines[0], result.stderr
+    assert sorted(tmp_path.rglob("*")) == [folder], "the existing folder stays, and nothing else appears"
+
+
+def test_a_failed_command_keeps_an_existing_output_folder(tmp_path):
+    out = tmp_path / "kept"
+    out.mkdir()
+    (out / "earlier.txt").write_text("an earlier result")
+    result = _run(["simulate", "--seconds", "1e9", "--out", str(out)], cwd=tmp_path)
+    assert result.returncode == 2
+    assert (out / "earlier.txt").read_text() == "an earlier result"
 
 
 def test_debug_shows_the_traceback(tmp_path):
-    result = subprocess.run(
-        [sys.executable, "-m", "mckibben_env.experiments.cli", "--debug", "evaluate", "--pid", str(README)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=tmp_path,
-    )
+    result = _run(["--debug", "evaluate", "--pid", str(README)], cwd=tmp_path)
     assert result.returncode != 0 and "Traceback" in result.stderr

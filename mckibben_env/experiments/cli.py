@@ -42,16 +42,66 @@ from pathlib import Path
 
 DEFAULT_RIG_COUNT = 32
 DEFAULT_NOMINAL_EPISODES = 4
+# Seeds are unsigned 64-bit integers in the core (ChaCha8's seed_from_u64).
+MAX_SEED = 2**64 - 1
+# Open-loop runs: at most the env's episode limit of control steps (MODEL.md section 9), and
+# replays at most this many output samples (each a float64 of six columns), so that a file
+# spanning 1e7 s or a sample period of 1e-300 s is refused before numpy allocates.
+MAX_CONTROL_STEPS = 1_000_000
+MAX_REPLAY_SAMPLES = 10_000_000
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr (exit 2), naming the
+    subcommand and pointing to its --help, rather than argparse's usage block."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+class BadInput(ValueError):
+    """An argument or input file that cannot be used, found before any work starts: exit 2."""
 
 
 # ---------------------------------------------------------------------------------------
 # Shared pieces.
 
 
+def _integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+
+
 def _positive_int(text: str) -> int:
-    value = int(text)
+    value = _integer(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"{value} is invalid: must be >= 1")
+    return value
+
+
+def _population(text: str) -> int:
+    value = _integer(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"{value} is invalid: CMA-ES needs >= 2 candidates per generation")
+    return value
+
+
+def _seed(text: str) -> int:
+    value = _integer(text)
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"{value} is invalid: a seed is an integer in [0, 2**64 - 1]")
+    return value
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{value} is invalid: must be finite")
     return value
 
 
@@ -78,7 +128,7 @@ def _layer_sizes(text: str) -> list[int]:
 
 
 def _non_negative_int(text: str) -> int:
-    value = int(text)
+    value = _integer(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"{value} is invalid: must be >= 0")
     return value
@@ -131,7 +181,7 @@ def _add_training_arguments(
         help="lanes of the native batch env (default %(default)s)",
     )
     group.add_argument(
-        "--seed", type=int, default=defaults.seed, help="seed of the env lanes and of PPO (default %(default)s)"
+        "--seed", type=_seed, default=defaults.seed, help="seed of the env lanes and of PPO (default %(default)s)"
     )
     group.add_argument(
         "--randomize",
@@ -165,13 +215,13 @@ def _add_training_arguments(
     weights = DEFAULT_REWARD_WEIGHTS
     group.add_argument(
         "--tracking-weight",
-        type=float,
+        type=_finite_float,
         default=weights["tracking"],
         help="reward weight of |error| / stop angle (default %(default)s)",
     )
     group.add_argument(
         "--air-weight",
-        type=float,
+        type=_finite_float,
         default=weights["air"],
         help="reward weight per standard litre of air (default %(default)s)",
     )
@@ -184,13 +234,13 @@ def _add_training_arguments(
     )
     group.add_argument(
         "--switch-weight",
-        type=float,
+        type=_finite_float,
         default=weights["switch"],
         help="reward weight per valve switch (default %(default)s)",
     )
     group.add_argument(
         "--learning-rate",
-        type=float,
+        type=_positive_float,
         default=DEFAULT_PPO["learning_rate"],
         help="PPO learning rate (default %(default)s)",
     )
@@ -212,9 +262,11 @@ def _add_training_arguments(
         default=DEFAULT_PPO["n_epochs"],
         help="PPO epochs per rollout (default %(default)s)",
     )
-    group.add_argument("--gamma", type=float, default=DEFAULT_PPO["gamma"], help="discount (default %(default)s)")
     group.add_argument(
-        "--ent-coef", type=float, default=DEFAULT_PPO["ent_coef"], help="entropy bonus (default %(default)s)"
+        "--gamma", type=_finite_float, default=DEFAULT_PPO["gamma"], help="discount (default %(default)s)"
+    )
+    group.add_argument(
+        "--ent-coef", type=_finite_float, default=DEFAULT_PPO["ent_coef"], help="entropy bonus (default %(default)s)"
     )
     group.add_argument(
         "--net-arch",
@@ -273,7 +325,7 @@ def _add_tuning_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("PID tuning")
     group.add_argument(
         "--tune-seeds",
-        type=int,
+        type=_seed,
         nargs="+",
         default=[0, 1, 2, 3],
         help="env (noise) seeds of the tuning episodes (default %(default)s)",
@@ -282,7 +334,7 @@ def _add_tuning_arguments(parser: argparse.ArgumentParser) -> None:
     # on the evaluation seeds; 64 x 100 with it 0.565 rad s and 0.18 std L (period 20 steps),
     # in about 30 s. The comparison deserves the stronger PID.
     group.add_argument(
-        "--population", type=_positive_int, default=64, help="CMA-ES candidates per generation (default %(default)s)"
+        "--population", type=_population, default=64, help="CMA-ES candidates per generation (default %(default)s)"
     )
     group.add_argument("--iterations", type=_positive_int, default=100, help="CMA-ES generations (default %(default)s)")
     group.add_argument(
@@ -438,19 +490,118 @@ def _evaluate_contenders(contenders, arguments):
 
 
 # ---------------------------------------------------------------------------------------
+# Input checks: every file and argument a subcommand reads is checked here, before any long
+# work starts and before its output folder is made.
+
+
+def _check_policy(run_dir) -> None:
+    """A training run folder: its config and the final model's files must be there."""
+    from mckibben_env.experiments.train import MODEL_FILE, NORMALIZATION_FILE, read_config
+
+    if run_dir is None:
+        return
+    try:
+        read_config(run_dir)
+    except json.JSONDecodeError as error:
+        raise BadInput(f"--policy {run_dir}: its config.json is not valid JSON ({error})") from None
+    except FileNotFoundError as error:
+        raise BadInput(f"--policy {run_dir}: {error}") from None
+    for name in (MODEL_FILE, NORMALIZATION_FILE):
+        if not (Path(run_dir) / name).is_file():
+            raise BadInput(f"--policy {run_dir}: {name} not found (not a finished training run folder)")
+
+
+def _check_pid(path, option: str) -> None:
+    """A PID gains file (``save_pid``'s or a bare ``PIDGains.to_json``), loaded as it will be."""
+    from mckibben_env import McKibbenError
+    from mckibben_env.experiments.compare import load_pid
+
+    if path is None:
+        return
+    if not Path(path).is_file():
+        raise BadInput(f"{option} {path}: no such file (a tune-pid gains file is expected)")
+    try:
+        load_pid(path)
+    except McKibbenError as error:
+        # The loaders' messages start with the path already.
+        named = str(error) if str(error).startswith(str(path)) else f"{path}: {error}"
+        raise BadInput(f"{option} {named}") from None
+    except (TypeError, KeyError, AttributeError, ValueError) as error:
+        raise BadInput(f"{option} {path}: not a PID gains file ({error})") from None
+
+
+def _check_rig(path):
+    """The ``--rig`` file's Rig (None without one)."""
+    from mckibben_env import McKibbenError
+    from mckibben_env.serialization import load_rig
+
+    if path is None:
+        return None
+    if not Path(path).is_file():
+        raise BadInput(f"--rig {path}: no such file (a rig JSON file is expected)")
+    try:
+        return load_rig(path)
+    except McKibbenError as error:
+        raise BadInput(f"--rig {error}") from None
+
+
+def _check_open_loop(arguments, rig) -> None:
+    """``simulate``'s valve period and length: the simulator accepts the period (with its
+    1 ms sub-step, or the period itself when shorter) and the run fits the step limit."""
+    from mckibben_env import McKibbenError, _core
+
+    try:
+        _core.Simulator(
+            rig=rig if rig is not None else _core.Rig(),
+            valve_model=arguments.valve_model,
+            control_dt=arguments.control_dt,
+            substep=_open_loop_substep(arguments.control_dt),
+        )
+    except McKibbenError as error:
+        raise BadInput(f"--control-dt {arguments.control_dt}: {error}") from None
+    if arguments.replay is None and arguments.valves is None:
+        steps = arguments.seconds / arguments.control_dt
+        if not 1 <= round(steps) <= MAX_CONTROL_STEPS:
+            raise BadInput(
+                f"--seconds {arguments.seconds}: must cover 1 to {MAX_CONTROL_STEPS} control steps of "
+                f"--control-dt {arguments.control_dt} s (it covers {steps:.3g})"
+            )
+
+
+def _check_training_env(settings) -> None:
+    """The training env's settings (target, weights, ...) make a valid EnvConfig."""
+    from mckibben_env import McKibbenError
+    from mckibben_env.envs.single import make_config
+
+    try:
+        make_config(**settings.env)
+    except McKibbenError as error:
+        raise BadInput(f"training env: {error}") from None
+
+
+def _open_loop_substep(control_dt: float) -> float:
+    """The open-loop runs' RK4 sub-step [s]: 1 ms, or the control period when it is shorter."""
+    return min(0.001, control_dt)
+
+
+# ---------------------------------------------------------------------------------------
 # Subcommands.
 
 
 def command_train(arguments) -> int:
     from mckibben_env.experiments.train import train
 
-    summary = train(_training_settings(arguments), arguments.out, progress=not arguments.no_progress)
+    settings = _training_settings(arguments)
+    _check_training_env(settings)
+    summary = train(settings, arguments.out, progress=not arguments.no_progress)
     _print_training(summary)
     return 0
 
 
 def command_tune_pid(arguments) -> int:
     out = Path(arguments.out)
+    if out.is_dir():
+        raise BadInput(f"--out {out}: is a folder; a gains file path (e.g. results/pid.json) is expected")
     out.parent.mkdir(parents=True, exist_ok=True)
     _tune_and_save(arguments, out, arguments.valve_model)
     return 0
@@ -459,6 +610,8 @@ def command_tune_pid(arguments) -> int:
 def command_evaluate(arguments) -> int:
     from mckibben_env.experiments import compare, rigsets
 
+    _check_policy(arguments.policy)
+    _check_pid(arguments.pid, "--pid")
     contenders = _contenders(arguments.policy, arguments.pid, arguments.bang_bang, arguments.valve_model)
     evaluations = _evaluate_contenders(contenders, arguments)
     out = Path(arguments.out)
@@ -474,16 +627,20 @@ def command_evaluate(arguments) -> int:
 
 
 def command_compare(arguments) -> int:
-    out = Path(arguments.out)
-    out.mkdir(parents=True, exist_ok=True)
     from mckibben_env.experiments.compare import learner_preview_steps
     from mckibben_env.experiments.train import load_policy
 
+    # The policy and the gains files are checked (and the policy loaded) before any tuning.
+    _check_policy(arguments.policy)
+    _check_pid(arguments.pid, "--pid")
+    _check_pid(arguments.pid_preview, "--pid-preview")
+    preview_steps = learner_preview_steps(load_policy(arguments.policy).env_settings)
+    out = Path(arguments.out)
+    out.mkdir(parents=True, exist_ok=True)
     pid_path = arguments.pid
     if pid_path is None:
         pid_path = out / "pid.json"
         _tune_and_save(arguments, pid_path, arguments.valve_model or "ramp")
-    preview_steps = learner_preview_steps(load_policy(arguments.policy).env_settings)
     preview_pid_path = arguments.pid_preview
     if preview_pid_path is None and preview_steps > 0:
         preview_pid_path = out / "pid_preview.json"
@@ -498,15 +655,15 @@ def command_compare(arguments) -> int:
 def command_simulate(arguments) -> int:
     from mckibben_env.experiments import replay
 
+    # Every input is read and checked before the output folder is made.
+    rig = _check_rig(arguments.rig)
+    _check_open_loop(arguments, rig)
     out = Path(arguments.out)
-    out.mkdir(parents=True, exist_ok=True)
-    from mckibben_env.serialization import load_rig
-
-    rig = load_rig(arguments.rig) if arguments.rig else None
     if arguments.replay is not None:
-        result = replay.replay_recording(
-            replay.read_recording(arguments.replay), rig=rig, sample_period=arguments.sample_period
-        )
+        recording = replay.read_recording(arguments.replay)
+        replay.check_replay_size(recording, arguments.sample_period)
+        result = replay.replay_recording(recording, rig=rig, sample_period=arguments.sample_period)
+        out.mkdir(parents=True, exist_ok=True)
         replay.write_replay_csv(out / "replay.csv", result)
         replay.plot_replay(out / "replay.png", result)
         summary = result.summary()
@@ -530,14 +687,18 @@ def command_simulate(arguments) -> int:
             ),
             f"pattern {arguments.pattern!r}",
         )
+    if len(valves) > MAX_CONTROL_STEPS:
+        raise BadInput(f"--valves {arguments.valves}: {len(valves)} rows; at most {MAX_CONTROL_STEPS} control steps")
     trace = replay.simulate_valves(
         valves,
         rig=rig,
         valve_model=arguments.valve_model,
         noise=arguments.noise,
         control_dt=arguments.control_dt,
+        substep=_open_loop_substep(arguments.control_dt),
         seed=arguments.seed,
     )
+    out.mkdir(parents=True, exist_ok=True)
     replay.write_trace_csv(out / "simulation.csv", trace)
     replay.plot_trace(out / "simulation.png", trace, title=title)
     print(
@@ -556,8 +717,9 @@ def command_main(arguments) -> int:
 
     started = time.perf_counter()
     out = Path(arguments.out)
-    out.mkdir(parents=True, exist_ok=True)
     settings = _training_settings(arguments)
+    _check_training_env(settings)
+    out.mkdir(parents=True, exist_ok=True)
     seeds = list(arguments.seeds) if arguments.seeds else [settings.seed]
     # One seed keeps the run folder "ppo"; several get one folder (and one table row) each.
     names = ["ppo"] if len(seeds) == 1 else [f"{compare.SEED_PREFIX}{seed}" for seed in seeds]
@@ -666,7 +828,7 @@ def _learning_curve_text(summary: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="mckibben", description="McKibben muscle pair: train PPO, tune PID, evaluate, compare, simulate."
     )
     parser.add_argument(
@@ -702,7 +864,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     main.add_argument(
         "--seeds",
-        type=int,
+        type=_seed,
         nargs="+",
         metavar="SEED",
         help="train one policy per seed, each with the full budget, and report medians and ranges over them "
@@ -810,10 +972,20 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument(
         "--sample-period", type=_positive_float, default=0.001, help="replay output rate [s] (default %(default)s)"
     )
-    simulate.add_argument("--seed", type=int, default=0, help="noise / random-pattern seed (default %(default)s)")
+    simulate.add_argument("--seed", type=_seed, default=0, help="noise / random-pattern seed (default %(default)s)")
     simulate.add_argument("--out", default="results/simulate", help="results folder (default %(default)s)")
     simulate.set_defaults(handler=command_simulate)
     return parser
+
+
+def _first_missing(path: Path) -> Path | None:
+    """The outermost of ``path`` and its parents that does not exist yet (None if it does)."""
+    path = path.absolute()
+    if path.exists():
+        return None
+    while not path.parent.exists():
+        path = path.parent
+    return path
 
 
 def main(argv=None) -> int:
@@ -831,7 +1003,9 @@ def main(argv=None) -> int:
         return 1
     debug = arguments.debug or bool(os.environ.get("MCKIBBEN_DEBUG"))
     out = getattr(arguments, "out", None)
-    out_existed = out is not None and Path(out).exists()
+    # The outermost folder or file that this command would create (out itself or a parent):
+    # on bad input it goes again, so a failed command leaves nothing new behind.
+    created = _first_missing(Path(out)) if out is not None else None
     try:
         return arguments.handler(arguments)
     except KeyboardInterrupt:
@@ -842,9 +1016,12 @@ def main(argv=None) -> int:
             raise
         # Bad input (a value, a file) is the user's to fix: exit 2, and a folder this command
         # created for its output goes again. Anything else is a failure during the work: 1.
-        usage = isinstance(error, (McKibbenError, ReplayError, OSError, json.JSONDecodeError, ValueError))
-        if usage and out is not None and not out_existed:
-            shutil.rmtree(out, ignore_errors=True)
+        usage = isinstance(error, (McKibbenError, ReplayError, BadInput, OSError, json.JSONDecodeError, ValueError))
+        if usage and created is not None and created.exists():
+            if created.is_dir():
+                shutil.rmtree(created, ignore_errors=True)
+            else:
+                created.unlink(missing_ok=True)
         print(f"mckibben {arguments.command}: error: {error}", file=sys.stderr)
         if not usage:
             print("(run with --debug, or MCKIBBEN_DEBUG=1, for the traceback)", file=sys.stderr)

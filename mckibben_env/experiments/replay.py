@@ -14,12 +14,20 @@ Recording CSV (a header row, then one row per sample; lines starting with ``#`` 
 column        meaning
 ============  ==========================================================================
 ``time``      sample time [s], strictly increasing (need not be uniform: the thesis's
-              Arduino sampled at a varying step)
-``p1``        gauge pressure of muscle 1 [Pa]; or ``p1_kpa`` [kPa]
-``p2``        gauge pressure of muscle 2 [Pa]; or ``p2_kpa`` [kPa]
-``theta``     optional measured joint angle [rad]
-``length``    optional measured length of muscle 1 [m] (used when ``theta`` is absent)
+              Arduino sampled at a varying step); or ``time_s``
+``p1``        gauge pressure of muscle 1 [Pa]; or ``p1_pa`` [Pa], or ``p1_kpa`` [kPa]
+``p2``        gauge pressure of muscle 2 [Pa]; or ``p2_pa`` [Pa], or ``p2_kpa`` [kPa]
+``theta``     optional measured joint angle [rad]; or ``theta_rad``
+``length``    optional measured length of muscle 1 [m] (used when ``theta`` is absent);
+              or ``length_m``
 ============  ==========================================================================
+
+Units in CSV headers: every CSV this module (and the ``mckibben simulate`` command) writes
+names each column with its unit as a suffix (``time_s``, ``p1_pa``, ``theta_rad``,
+``omega_rad_s``, ``air_used_std_l``, ``length1_m``; valve states ``inlet1`` ... are 0 or 1 and
+have none), ``CSV_UNITS``. The readers accept both the suffixed names and the bare ones, so
+a ``simulation.csv`` or ``replay.csv`` can be read back as a recording, and hand-written
+recordings in the format above still read.
 
 The simulation starts at rest at theta = 0 at the first sample (as the thesis's open-loop
 run did), with the pressures linearly interpolated between samples. Where the file has a
@@ -48,8 +56,35 @@ import numpy as np
 from mckibben_env import _core
 
 VALVE_COLUMNS = ("inlet1", "exhaust1", "inlet2", "exhaust2")
+# The unit suffix of each quantity's CSV column (see the module docs).
+CSV_UNITS = {
+    "time": "s",
+    "theta": "rad",
+    "omega": "rad_s",
+    "p1": "pa",
+    "p2": "pa",
+    "measured_angle": "rad",
+    "measured_p1": "pa",
+    "measured_p2": "pa",
+    "air_used": "std_l",
+    "length": "m",
+    "length1": "m",
+}
+
+
+def csv_column(name: str) -> str:
+    """The CSV header of quantity ``name``: with its unit suffix where it has one."""
+    unit = CSV_UNITS.get(name)
+    return f"{name}_{unit}" if unit else name
+
+
 VALVE_PATTERNS = ("steps", "square", "random")
 KILOPASCAL = 1e3  # [Pa]
+# The most samples a replay simulates (recorded plus output grid), checked before numpy
+# allocates them: a file spanning 1e7 s at 1 ms asked for 74.5 GiB.
+MAX_REPLAY_SAMPLES = 10_000_000
+# The longest named valve pattern [control steps] (MODEL.md section 9's episode limit).
+MAX_PATTERN_STEPS = 1_000_000
 
 
 class ReplayError(ValueError):
@@ -77,12 +112,29 @@ def _read_table(path) -> _Table:
     """Reads a CSV of numbers with a header row; ``#`` lines and blank lines are skipped."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as error:
         raise ReplayError(f"{path}: cannot read: {error.strerror}") from error
+    except UnicodeDecodeError as error:
+        raise ReplayError(
+            f"{path}: not a text CSV file (byte {error.start} is not UTF-8); a CSV of numbers with a header row is expected"
+        ) from None
+    if "\0" in text:
+        raise ReplayError(
+            f"{path}: not a text CSV file (it holds NUL bytes); a CSV of numbers with a header row is expected"
+        )
     header, header_line = None, 0
     rows, lines = [], []
-    for line_number, fields in enumerate(csv.reader(text.splitlines()), start=1):
+    reader = enumerate(csv.reader(text.splitlines()), start=1)
+    line_number = 0
+    while True:
+        try:
+            line_number, fields = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as error:
+            # A field over csv's limit (128 kB), say: the row after the last one read.
+            raise ReplayError(f"{path}: line {line_number + 1}: not a CSV row of numbers ({error})") from None
         if not fields or not "".join(fields).strip() or fields[0].lstrip().startswith("#"):
             continue
         if header is None:
@@ -121,14 +173,23 @@ def _header_error(table: _Table, message: str) -> ReplayError:
     )
 
 
+def _optional_column(table: _Table, name: str) -> np.ndarray | None:
+    """Column ``name`` or its unit-suffixed name (``csv_column``), at most one of them."""
+    present = [column for column in dict.fromkeys((name, csv_column(name))) if column in table.columns]
+    if len(present) > 1:
+        raise _header_error(table, f"has both {present[0]!r} and {present[1]!r}; one is expected")
+    return table.columns[present[0]].copy() if present else None
+
+
 def _pressure_column(table: _Table, name: str) -> np.ndarray:
-    """Gauge pressure [Pa] from column ``name`` [Pa] or ``name_kpa`` [kPa], exactly one of them."""
+    """Gauge pressure [Pa] from column ``name`` or ``name_pa`` [Pa] or ``name_kpa`` [kPa], exactly one of them."""
     in_kilopascal = f"{name}_kpa"
-    present = [column for column in (name, in_kilopascal) if column in table.columns]
+    present = [column for column in (name, csv_column(name), in_kilopascal) if column in table.columns]
     if len(present) != 1:
-        problem = "both" if present else "neither"
+        problem = f"both {present}" if present else "neither"
         raise _header_error(
-            table, f"needs exactly one of the columns {name!r} [Pa] or {in_kilopascal!r} [kPa]; found {problem}"
+            table,
+            f"needs exactly one of the columns {name!r} or {csv_column(name)!r} [Pa], or {in_kilopascal!r} [kPa]; found {problem}",
         )
     values = table.columns[present[0]]
     return values * KILOPASCAL if present[0] == in_kilopascal else values.copy()
@@ -167,9 +228,9 @@ class Recording:
 def read_recording(path) -> Recording:
     """Reads a recording CSV (see the module docs); raises ``ReplayError`` naming the line."""
     table = _read_table(path)
-    if "time" not in table.columns:
-        raise _header_error(table, "missing the column 'time' [s]")
-    time = table.columns["time"]
+    time = _optional_column(table, "time")
+    if time is None:
+        raise _header_error(table, "missing the column 'time' (or 'time_s') [s]")
     if time.size < 2:
         raise table.error(0, "a recording needs at least two samples")
     backwards = np.flatnonzero(np.diff(time) <= 0)
@@ -185,20 +246,19 @@ def read_recording(path) -> Recording:
         negative = np.flatnonzero(values < -_core.Rig().atmosphere)
         if negative.size:
             raise table.error(int(negative[0]), f"{name} = {values[negative[0]]} Pa gauge is below vacuum")
-    theta = table.columns.get("theta")
-    length = table.columns.get("length")
     return Recording(
-        time=time.copy(),
+        time=time,
         p1=p1,
         p2=p2,
-        theta=None if theta is None else theta.copy(),
-        length=None if length is None else length.copy(),
+        theta=_optional_column(table, "theta"),
+        length=_optional_column(table, "length"),
         source=str(table.path),
     )
 
 
 def write_recording(path, recording: Recording, comments=()) -> None:
-    """Writes ``recording`` as a recording CSV (pressures in Pa), ``comments`` as ``#`` lines first."""
+    """Writes ``recording`` as a recording CSV (columns ``time_s``, ``p1_pa``, ``p2_pa``, and
+    ``theta_rad`` / ``length_m`` where present), ``comments`` as ``#`` lines first."""
     names = ["time", "p1", "p2"]
     columns = [recording.time, recording.p1, recording.p2]
     formats = ["{:.6f}", "{:.2f}", "{:.2f}"]
@@ -210,7 +270,7 @@ def write_recording(path, recording: Recording, comments=()) -> None:
     with open(path, "w", newline="") as file:
         for comment in comments:
             file.write(f"# {comment}\n")
-        file.write(",".join(names) + "\n")
+        file.write(",".join(csv_column(name) for name in names) + "\n")
         for row in zip(*columns, strict=False):
             file.write(
                 ",".join(number_format.format(value) for number_format, value in zip(formats, row, strict=False)) + "\n"
@@ -267,6 +327,24 @@ def _muscle1_length_to_angle(rig: _core.Rig, length: np.ndarray) -> np.ndarray:
     return (_muscle1_neutral_length(rig) - length) / rig.pulley_radius
 
 
+def replay_samples(recording: Recording, sample_period: float) -> float:
+    """How many samples ``replay_recording`` would simulate: the output grid plus the recording."""
+    return (recording.time[-1] - recording.time[0]) / sample_period + 1 + recording.time.size
+
+
+def check_replay_size(recording: Recording, sample_period: float) -> None:
+    """Raises ``ReplayError`` unless the replay fits ``MAX_REPLAY_SAMPLES`` (before any allocation)."""
+    if not (sample_period > 0 and math.isfinite(sample_period)):
+        raise ReplayError(f"sample_period = {sample_period} is invalid: must be finite and > 0 [s]")
+    samples = replay_samples(recording, sample_period)
+    if not samples <= MAX_REPLAY_SAMPLES:
+        duration = recording.time[-1] - recording.time[0]
+        raise ReplayError(
+            f"{recording.source or 'the recording'}: {duration:.6g} s at a sample period of {sample_period:.3g} s is "
+            f"{samples:.3g} samples; at most {MAX_REPLAY_SAMPLES} (use a longer --sample-period or a shorter recording)"
+        )
+
+
 def replay_recording(
     recording: Recording, rig: _core.Rig | None = None, sample_period: float = 0.001, substep: float = 0.001
 ) -> ReplayResult:
@@ -288,8 +366,7 @@ def replay_recording(
     -------
     ReplayResult
     """
-    if not (sample_period > 0 and math.isfinite(sample_period)):
-        raise ValueError(f"sample_period = {sample_period} is invalid: must be finite and > 0 [s]")
+    check_replay_size(recording, sample_period)
     rig = _core.Rig() if rig is None else rig
     start, end = recording.time[0], recording.time[-1]
     grid = start + sample_period * np.arange(int(np.floor((end - start) / sample_period)) + 1)
@@ -320,9 +397,10 @@ def _nearest_distance(grid: np.ndarray, samples: np.ndarray) -> np.ndarray:
 
 
 def write_replay_csv(path, result: ReplayResult) -> None:
-    """The simulation at its own rate: time [s], p1, p2 [Pa], theta [rad], omega [rad/s], length1 [m]."""
+    """The simulation at its own rate: time_s, p1_pa, p2_pa, theta_rad, omega_rad_s, length1_m."""
     data = np.column_stack([result.time, result.p1, result.p2, result.theta, result.omega, result.length1])
-    np.savetxt(path, data, delimiter=",", header="time,p1,p2,theta,omega,length1", comments="", fmt="%.9g")
+    header = ",".join(csv_column(name) for name in ("time", "p1", "p2", "theta", "omega", "length1"))
+    np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.9g")
 
 
 def plot_replay(path, result: ReplayResult) -> None:
@@ -376,9 +454,14 @@ def valve_pattern(name: str, seconds: float = 6.0, control_dt: float = 0.01, see
     - ``"square"``: a 1 Hz square wave, inflating each muscle in turn with the other venting.
     - ``"random"``: a random valve state held for 50 ms at a time (seeded).
     """
-    steps = int(round(seconds / control_dt))
-    if steps < 1:
-        raise ValueError(f"seconds = {seconds} is invalid: must cover at least one control step of {control_dt} s")
+    if not (math.isfinite(seconds) and control_dt > 0 and math.isfinite(control_dt)):
+        raise ValueError(f"seconds = {seconds}, control_dt = {control_dt} are invalid: must be finite, control_dt > 0")
+    ratio = seconds / control_dt
+    if not 1 <= round(ratio) <= MAX_PATTERN_STEPS:
+        raise ValueError(
+            f"seconds = {seconds} is invalid: must cover 1 to {MAX_PATTERN_STEPS} control steps of {control_dt} s"
+        )
+    steps = int(round(ratio))
     time = np.arange(steps) * control_dt
     valves = np.zeros((steps, 4), dtype=np.uint8)
     toward_muscle1 = np.array([1, 0, 0, 1], dtype=np.uint8)  # fill 1, vent 2: theta grows
@@ -447,10 +530,11 @@ def recording_from_trace(trace: dict, source: str = "simulator") -> Recording:
 
 
 def write_trace_csv(path, trace: dict) -> None:
-    """Writes a ``simulate_valves`` trace, one row per control step."""
+    """Writes a ``simulate_valves`` trace, one row per control step, each column's unit in its
+    header (``csv_column``: ``time_s``, ``theta_rad``, ``p1_pa``, ...)."""
     names = list(trace)
     data = np.column_stack([np.asarray(trace[name], dtype=np.float64) for name in names])
-    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.9g")
+    np.savetxt(path, data, delimiter=",", header=",".join(csv_column(name) for name in names), comments="", fmt="%.9g")
 
 
 def plot_trace(path, trace: dict, title: str = "") -> None:
@@ -485,7 +569,7 @@ SYNTHETIC_COMMENTS = (
     "SYNTHETIC data generated by the simulator itself, NOT the thesis's measurements:",
     "nominal Rig(), ramp valves, no sensor noise, valve_pattern('steps') at control_dt = 0.01 s.",
     "Made by mckibben_env.experiments.replay.write_synthetic_example; replaying it must give ~0% error.",
-    "Columns: time [s], p1, p2 [Pa gauge], theta [rad] (true joint angle).",
+    "Columns: time_s [s], p1_pa, p2_pa [Pa gauge], theta_rad [rad] (true joint angle).",
 )
 
 
