@@ -280,7 +280,8 @@ fn a_sub_step_too_long_for_the_rigs_fastest_rate_is_rejected_naming_one_that_wor
         (5.0..50.0).contains(&rate),
         "default rig's fastest rate {rate} 1/s"
     );
-    check_substep(&default, 1e-3).expect("the default sub-step resolves the default rig");
+    check_substep(&default, ValveModel::Ramp, 1e-3)
+        .expect("the default sub-step resolves the default rig");
     // The lightest, most damped plausible rig: B / J = 1e7 1/s, which 1 ms cannot follow.
     let stiff = Rig {
         inertia: 1e-5,
@@ -289,7 +290,144 @@ fn a_sub_step_too_long_for_the_rigs_fastest_rate_is_rejected_naming_one_that_wor
     }
     .geometry()
     .expect("a valid rig");
-    let message = message_of(check_substep(&stiff, 1e-3));
+    let message = message_of(check_substep(&stiff, ValveModel::Ramp, 1e-3));
     assert_names(&message, &["substep", "below 2.78"]);
-    check_substep(&stiff, 2.0e-7).expect("a sub-step below 2.78e-7 s resolves it");
+    check_substep(&stiff, ValveModel::Ramp, 2.0e-7)
+        .expect("a sub-step below 2.78e-7 s resolves it");
+}
+
+#[test]
+fn the_orifice_models_chamber_rate_limits_the_sub_step_too() {
+    use mckibben_env::physics::stability::{chamber_rate, check_substep, fastest_rate};
+    let default = Rig::default().geometry().expect("valid");
+    // Section 3b linearised: kappa R T / V_min x 2 C rho0 (1 + sqrt(1 - x_lam^2) / (1 - r_lam))
+    // = 1.2 x 287.05 x 293.15 / (11.0 + 10) mL x 2 x 1.185e-12 x 54.4, about 620 1/s.
+    let rate = chamber_rate(&default);
+    assert!((500.0..750.0).contains(&rate), "chamber rate {rate} 1/s");
+    check_substep(&default, ValveModel::Orifice, 1e-3).expect("1 ms resolves the default chambers");
+    // A large valve on a small chamber: the mechanics are as slow as the default's, yet
+    // 1 ms cannot follow the pressure.
+    let fast_valve = Rig {
+        sonic_conductance: 1e-7,
+        dead_volume: 0.0,
+        ..Rig::default()
+    }
+    .geometry()
+    .expect("a valid rig");
+    assert!(1e-3 * fastest_rate(&fast_valve) < 0.1);
+    check_substep(&fast_valve, ValveModel::Ramp, 1e-3).expect("the ramp model has no chamber");
+    let message = message_of(check_substep(&fast_valve, ValveModel::Orifice, 1e-3));
+    assert_names(&message, &["substep", "chambers' pressure rate"]);
+    let largest = 2.78 / chamber_rate(&fast_valve);
+    check_substep(&fast_valve, ValveModel::Orifice, 0.9 * largest)
+        .expect("the named sub-step works");
+}
+
+#[test]
+fn a_state_past_the_speed_bound_is_flagged_before_it_is_infinite() {
+    // Simulator::new checks no stability (an env's config does): the lightest, most damped
+    // plausible rig at 1 ms diverges, and the bound catches it while the state is finite.
+    let rig = Rig {
+        inertia: 1e-5,
+        damping: 100.0,
+        ..Rig::default()
+    };
+    let mut simulator =
+        Simulator::new(&rig, ValveModel::Ramp, Noise::off(), 0.01, 1e-3, Some(0)).expect("valid");
+    assert!(simulator.state_is_physical(), "at rest");
+    let limit = simulator.speed_limit();
+    // 2 x sqrt(2 x the largest torque x the range of motion / J): finite and positive.
+    assert!(limit.is_finite() && limit > 0.0, "limit {limit}");
+    let valves = mckibben_env::physics::valve::Valves([true, false, false, true]);
+    let mut flagged_finite = false;
+    for _ in 0..20 {
+        simulator.step(valves);
+        if !simulator.state_is_physical() {
+            flagged_finite = simulator.state().is_finite();
+            break;
+        }
+    }
+    assert!(flagged_finite, "flagged only once non-finite, or never");
+    // The default rig at its default sub-step stays inside for a long run of bang-bang.
+    let mut default = Simulator::new(
+        &Rig::default(),
+        ValveModel::Orifice,
+        Noise::off(),
+        0.01,
+        1e-3,
+        Some(0),
+    )
+    .expect("valid");
+    for step in 0..2000 {
+        let toward = (step / 50) % 2 == 0;
+        default.step(mckibben_env::physics::valve::Valves([
+            toward, !toward, !toward, toward,
+        ]));
+        assert!(
+            default.state_is_physical(),
+            "step {step}: {:?}",
+            default.state()
+        );
+        assert!(default.state().omega.abs() < default.speed_limit() / 2.0);
+    }
+}
+
+#[test]
+fn randomised_rigs_the_sub_step_cannot_resolve_are_rejected_or_redrawn() {
+    use mckibben_env::physics::simulator::generator;
+    use mckibben_env::physics::stability::resolves;
+    let base = Rig::default();
+    let noise = Noise::default();
+    // The default ranges at the default sub-step: every probe resolves.
+    Randomization::default()
+        .check_resolved(&base, &noise, ValveModel::Orifice, 1e-3)
+        .expect("default ranges at 1 ms");
+    // Inertia down to the plausible minimum with heavy damping: no 1 ms sub-step works.
+    let stiff = Randomization {
+        inertia: (1e-5, 1e-3),
+        damping: (50.0, 100.0),
+        ..Randomization::default()
+    };
+    let message = message_of(stiff.check_resolved(&base, &noise, ValveModel::Ramp, 1e-3));
+    assert_names(&message, &["substep", "randomised rigs", "Randomization"]);
+    // Half the draws resolvable: every rig sample_resolved gives is, and the defaults give
+    // the same rigs as sample (none is re-drawn).
+    let mixed = Randomization {
+        inertia: (1e-4, 0.2),
+        damping: (0.4, 100.0),
+        ..Randomization::default()
+    };
+    let mut rng = generator(Some(1));
+    for _ in 0..50 {
+        let (rig, _) = mixed
+            .sample_resolved(&base, &noise, ValveModel::Ramp, 1e-3, &mut rng)
+            .expect("a resolvable rig");
+        assert!(resolves(
+            &rig.geometry().expect("valid"),
+            ValveModel::Ramp,
+            1e-3
+        ));
+    }
+    let (mut a, mut b) = (generator(Some(2)), generator(Some(2)));
+    for _ in 0..20 {
+        let drawn = Randomization::default()
+            .sample(&base, &noise, &mut a)
+            .expect("valid");
+        let resolved = Randomization::default()
+            .sample_resolved(&base, &noise, ValveModel::Ramp, 1e-3, &mut b)
+            .expect("valid");
+        assert_eq!(drawn, resolved);
+    }
+}
+
+#[test]
+fn a_batch_whose_targets_would_not_fit_is_refused_before_allocating() {
+    use mckibben_env::task::batch::{Autoreset, Batch};
+    use mckibben_env::task::config::EnvConfig;
+    let config = EnvConfig {
+        episode_seconds: 1e4,
+        ..EnvConfig::default()
+    };
+    let message = message_of(Batch::new(65_536, config, Autoreset::NextStep).map(|_| ()));
+    assert_names(&message, &["num_envs", "at most 134 lanes"]);
 }

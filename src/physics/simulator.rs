@@ -27,6 +27,14 @@ pub const CONTROL_DT_RANGE: (f64, f64) = (1e-4, 1.0);
 /// Shortest RK4 sub-step [s] (MODEL.md section 9).
 pub const MIN_SUBSTEP: f64 = 1e-6;
 
+/// Pressures may pass [0, supply] by this fraction of the supply (rounding) before a state
+/// counts as a numerical error.
+pub const PRESSURE_TOLERANCE: f64 = 1e-9;
+
+fn speed_limit(geometry: &RigGeometry) -> f64 {
+    crate::physics::stability::SPEED_MARGIN * crate::physics::stability::speed_bound(geometry)
+}
+
 /// Validates `control_dt` and `substep` and returns how to step.
 pub fn stepping(valve_model: ValveModel, control_dt: f64, substep: f64) -> Result<Stepping> {
     let (shortest, longest) = CONTROL_DT_RANGE;
@@ -79,6 +87,8 @@ pub struct Simulator {
     rig_changes: u64,
     noise: Noise,
     stepping: Stepping,
+    /// |omega| above this [rad/s] has left the physics (`stability::speed_bound` x margin).
+    speed_limit: f64,
     state: State,
     /// Valve states applied during the last control step.
     valves: Valves,
@@ -110,6 +120,7 @@ impl Simulator {
             state: State::at_rest(&geometry),
             constants: RigLanes::gather([&geometry]),
             rig_changes: 0,
+            speed_limit: speed_limit(&geometry),
             geometry,
             noise,
             stepping,
@@ -146,6 +157,25 @@ impl Simulator {
         self.rig_changes
     }
 
+    /// The largest |omega| [rad/s] a state may have before it counts as a numerical error.
+    pub fn speed_limit(&self) -> f64 {
+        self.speed_limit
+    }
+
+    /// Whether the state is finite and within the physical bounds (MODEL.md section 9):
+    /// |omega| at most `speed_limit`, both pressures in [0, supply] up to a rounding
+    /// tolerance of 1e-9 of the supply.
+    pub fn state_is_physical(&self) -> bool {
+        let state = &self.state;
+        let supply = self.geometry.rig.supply_pressure;
+        let tolerance = PRESSURE_TOLERANCE * supply;
+        let pressure_ok = |p: f64| p >= -tolerance && p <= supply + tolerance;
+        state.is_finite()
+            && state.omega.abs() <= self.speed_limit
+            && pressure_ok(state.pressure1)
+            && pressure_ok(state.pressure2)
+    }
+
     /// Elapsed simulated time since reset [s].
     pub fn time(&self) -> f64 {
         self.steps as f64 * self.stepping.control_dt
@@ -175,6 +205,7 @@ impl Simulator {
     /// Replaces the rig (for domain randomisation) and noise; the caller restarts.
     pub fn set_rig(&mut self, geometry: RigGeometry, noise: Noise) {
         self.constants = RigLanes::gather([&geometry]);
+        self.speed_limit = speed_limit(&geometry);
         self.geometry = geometry;
         self.noise = noise;
         self.rig_changes += 1;

@@ -112,6 +112,14 @@ impl OrificeConstants {
         }
     }
 
+    /// An upper bound of |d mdot / d P| [kg/(s Pa)] over every regime, for the downstream
+    /// (inlet) or upstream (exhaust) pressure: the laminar end's slope, C rho0 sqrt(T0/T)
+    /// x sqrt(1 - x_lam^2) / (1 - r_lam), is the steepest; against the upstream pressure the
+    /// subsonic part adds at most C rho0 sqrt(T0/T) (the choked flow's slope).
+    pub fn steepest_slope(&self) -> f64 {
+        self.choked_per_pascal * (1.0 + self.laminar_slope)
+    }
+
     /// The constants of `L` rigs side by side, lane j from `constants[j]`.
     pub fn gather<const L: usize>(constants: [&OrificeConstants; L]) -> OrificeConstants<Lanes<L>> {
         OrificeConstants {

@@ -57,8 +57,11 @@ impl GroupRigs {
 }
 
 /// What happens when a lane's episode ends.
-/// Most lanes in one batch.
-pub const MAX_LANES: usize = 1 << 24;
+/// Most lanes in one batch (MODEL.md section 9).
+pub const MAX_LANES: usize = 65_536;
+/// Most targets all lanes together hold (lanes x (episode steps + preview + 1)), 1 GiB of
+/// f64: 65,536 lanes of 10^6-step episodes would ask for 524 GB at the first reset.
+pub const MAX_BATCH_TARGETS: usize = 1 << 27;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Autoreset {
@@ -114,6 +117,19 @@ impl Batch {
                 "num_envs",
                 num_envs,
                 format!("in [1, {MAX_LANES}]"),
+            ));
+        }
+        let per_lane = config.episode_steps() + config.preview_steps + 1;
+        if num_envs.saturating_mul(per_lane) > MAX_BATCH_TARGETS {
+            return Err(Error::parameter(
+                "num_envs",
+                num_envs,
+                format!(
+                    "at most {} lanes for episodes of {} steps (all lanes' targets together at most \
+                     {MAX_BATCH_TARGETS} values)",
+                    MAX_BATCH_TARGETS / per_lane,
+                    config.episode_steps()
+                ),
             ));
         }
         let observation_size = config.observation_size();

@@ -154,13 +154,14 @@ impl EnvConfig {
         let geometry = self.rig.geometry()?;
         self.noise.validate()?;
         stepping(self.valve_model, self.control_dt, self.substep)?;
-        check_substep(&geometry, self.substep)?;
+        check_substep(&geometry, self.valve_model, self.substep)?;
         self.episode_steps_checked()?;
         self.target.validate()?;
         self.target.check_resolved_by(self.control_dt)?;
         self.reward_weights.validate()?;
         if let Some(randomization) = &self.randomize {
             randomization.validate()?;
+            randomization.check_resolved(&self.rig, &self.noise, self.valve_model, self.substep)?;
         }
         if self.preview_steps > MAX_PREVIEW_STEPS {
             return Err(Error::parameter(

@@ -192,7 +192,13 @@ impl Env {
         }
         let config = Arc::clone(&self.config);
         if let Some(randomization) = &config.randomize {
-            let (rig, noise) = randomization.sample(&config.rig, &config.noise, &mut self.rng)?;
+            let (rig, noise) = randomization.sample_resolved(
+                &config.rig,
+                &config.noise,
+                config.valve_model,
+                config.substep,
+                &mut self.rng,
+            )?;
             // Randomisation keeps the configured valve delay, which EnvConfig::validate checked.
             let geometry = rig.geometry()?;
             self.air_price = config.reward_weights.air_price(&rig);
@@ -263,7 +269,8 @@ impl Env {
         self.step_index += 1;
         let state = *self.simulator.state();
         let switches = valves.switches_from(&previous_valves);
-        let (reward, terms, reason) = if state.is_finite() {
+        // A state past a physical bound (MODEL.md section 9) ends the episode before it is NaN.
+        let (reward, terms, reason) = if self.simulator.state_is_physical() {
             let raw_velocity =
                 (self.measurement.angle - self.previous_angle) / self.config.control_dt;
             self.velocity += VELOCITY_SMOOTHING * (raw_velocity - self.velocity);
@@ -285,7 +292,7 @@ impl Env {
             self.last_finite_state = state;
             (terms.total(), terms, reason)
         } else {
-            // A non-finite state must not leak into a training batch: end the episode with a
+            // A non-finite or unphysical state must not leak into a training batch: end with a
             // zero reward and a finite observation; the autoreset gives a fresh state.
             (0.0, RewardTerms::default(), EndReason::NumericalError)
         };

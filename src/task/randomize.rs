@@ -3,6 +3,9 @@
 use crate::error::{Error, Result};
 use crate::physics::muscle::Muscle;
 use crate::physics::rig::{Noise, Rig};
+use crate::physics::simulator::generator;
+use crate::physics::stability::{largest_substep, resolves};
+use crate::physics::valve::ValveModel;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -140,10 +143,77 @@ impl Randomization {
         base_noise: &Noise,
         rng: &mut impl Rng,
     ) -> Result<(Rig, Noise)> {
+        self.sample_where(base, base_noise, rng, |_| true)
+    }
+
+    /// One rig and noise that RK4 at `substep` [s] resolves under `valve_model` (an env's
+    /// reset): a draw it cannot resolve is re-drawn like an invalid one (MODEL.md sections 8
+    /// and 9), so a drawn rig never blows up silently. For ranges `check_resolved` accepted,
+    /// such draws are rare; with the default ranges and sub-step there are none, so the
+    /// sequence of rigs is the same as `sample`'s.
+    pub fn sample_resolved(
+        &self,
+        base: &Rig,
+        base_noise: &Noise,
+        valve_model: ValveModel,
+        substep: f64,
+        rng: &mut impl Rng,
+    ) -> Result<(Rig, Noise)> {
+        self.sample_where(base, base_noise, rng, |rig| {
+            rig.geometry()
+                .is_ok_and(|geometry| resolves(&geometry, valve_model, substep))
+        })
+    }
+
+    /// Rigs drawn by `check_resolved` (from a fixed seed, so the check is reproducible).
+    pub const PROBE_DRAWS: usize = 64;
+
+    /// Checks at construction that RK4 at `substep` resolves the ranges' rigs: `PROBE_DRAWS`
+    /// rigs from a fixed seed must each pass, else the error names the largest sub-step that
+    /// resolves them all. The whole range cannot be bounded in closed form (the pulley and
+    /// the stiffness depend on several draws together), so this is a sample; a later draw
+    /// the sub-step cannot resolve is re-drawn at reset (`sample_resolved`).
+    pub fn check_resolved(
+        &self,
+        base: &Rig,
+        base_noise: &Noise,
+        valve_model: ValveModel,
+        substep: f64,
+    ) -> Result<()> {
+        let mut rng = generator(Some(0));
+        let mut largest = f64::INFINITY;
+        for _ in 0..Self::PROBE_DRAWS {
+            let (rig, _) = self.sample(base, base_noise, &mut rng)?;
+            if let Ok(geometry) = rig.geometry() {
+                largest = largest.min(largest_substep(&geometry, valve_model));
+            }
+        }
+        if substep < largest {
+            return Ok(());
+        }
+        Err(Error::parameter(
+            "substep",
+            format!("{substep:?}"),
+            format!(
+                "below {largest:.3e} s for these randomised rigs (of {} drawn from seed 0, the \
+                 stiffest needs it for RK4 to resolve its fastest rate); or narrow the \
+                 Randomization ranges",
+                Self::PROBE_DRAWS
+            ),
+        ))
+    }
+
+    fn sample_where(
+        &self,
+        base: &Rig,
+        base_noise: &Noise,
+        rng: &mut impl Rng,
+        accept: impl Fn(&Rig) -> bool,
+    ) -> Result<(Rig, Noise)> {
         for _ in 0..MAX_DRAWS {
             let rig = self.draw_rig(base, rng);
             let scale = draw(rng, self.noise_scale);
-            if rig.geometry().is_ok() {
+            if rig.geometry().is_ok() && accept(&rig) {
                 let noise = Noise {
                     angle_noise: base_noise.angle_noise * scale,
                     pressure_noise: base_noise.pressure_noise * scale,
