@@ -431,3 +431,45 @@ fn a_batch_whose_targets_would_not_fit_is_refused_before_allocating() {
     let message = message_of(Batch::new(65_536, config, Autoreset::NextStep).map(|_| ()));
     assert_names(&message, &["num_envs", "at most 134 lanes"]);
 }
+
+#[test]
+fn the_air_spring_of_a_large_muscle_on_a_small_pulley_limits_the_orifice_sub_step() {
+    // Found by tests/test_properties.py over the whole validated space: at 20 ms this rig's
+    // closed chambers (a 10 cm radius muscle, kappa P / V (dV/dL)^2 Rp^2) made RK4 diverge,
+    // though the muscles' own stiffness and the chambers' flow rate allowed it.
+    use mckibben_env::physics::stability::{air_spring_stiffness, check_substep};
+    let muscle = |rest_radius: f64, wall_thickness: f64| Muscle {
+        rest_length: 1.0,
+        rest_radius,
+        wall_thickness,
+        rest_braid_angle: 5f64.to_radians(),
+        bladder_modulus: 1e4,
+    };
+    let rig = Rig {
+        muscle1: muscle(0.01, 0.0078125),
+        muscle2: muscle(0.1, 0.0625),
+        pulley_radius: 0.01,
+        inertia: 0.01,
+        damping: 0.0,
+        precontraction: 0.0625,
+        supply_pressure: 5e4,
+        initial_pressure: 0.0,
+        force_model: mckibben_env::physics::muscle::ForceModel::Ideal,
+        fill_rate: 1e3,
+        vent_rate: 1e3,
+        sonic_conductance: 1e-8,
+        critical_ratio: 0.0,
+        laminar_ratio: 0.5,
+        polytropic_index: 1.0,
+        dead_volume: 0.0,
+        temperature: 200.0,
+        atmosphere: 5e4,
+        valve_delay: 0.0,
+    }
+    .geometry()
+    .expect("a valid rig");
+    assert!(air_spring_stiffness(&rig) > 1e3, "{}", air_spring_stiffness(&rig));
+    check_substep(&rig, ValveModel::Ramp, 0.02).expect("the ramp model has no air spring");
+    let message = message_of(check_substep(&rig, ValveModel::Orifice, 0.02));
+    assert_names(&message, &["substep", "air spring"]);
+}

@@ -20,6 +20,15 @@ const ANGLE_SAMPLES: usize = 64;
 /// with k the largest |d torque / d theta| between the stops at the pressure pairs that
 /// the valves can make (both at supply, one at supply and one vented), and B / J.
 pub fn fastest_rate(geometry: &RigGeometry) -> f64 {
+    let inertia = geometry.rig.inertia;
+    (mechanical_stiffness(geometry) / inertia)
+        .sqrt()
+        .max(geometry.rig.damping / inertia)
+}
+
+/// The largest |d torque / d theta| [N m/rad] between the stops at the pressure pairs the
+/// valves can make (both at supply, one at supply and one vented).
+pub fn mechanical_stiffness(geometry: &RigGeometry) -> f64 {
     let joint = &geometry.joint;
     let supply = geometry.rig.supply_pressure;
     let (low, high) = (joint.theta_min, joint.theta_max);
@@ -36,10 +45,7 @@ pub fn fastest_rate(geometry: &RigGeometry) -> f64 {
             }
         }
     }
-    let inertia = geometry.rig.inertia;
-    (stiffness / inertia)
-        .sqrt()
-        .max(geometry.rig.damping / inertia)
+    stiffness
 }
 
 /// The fastest rate of the orifice model's chamber pressures [1/s]: section 3b's chamber law
@@ -66,13 +72,45 @@ pub fn chamber_rate(geometry: &RigGeometry) -> f64 {
     rig.polytropic_index * AIR_GAS_CONSTANT * rig.temperature * slope / volume
 }
 
+/// The orifice model's air spring [N m/rad]: a closed chamber's pressure rises as its
+/// muscle shortens (section 3b's kappa P / V dV/dt term), which stiffens the joint by
+/// kappa P_abs / V (dV/dL)^2 Rp^2 per muscle; the largest sum between the stops, at the
+/// supply's absolute pressure. A large muscle on a small pulley makes this the fastest rate
+/// (a 10 cm radius muscle at 50 kPa: about 460 rad/s, against 0.03 rad/s of motion).
+pub fn air_spring_stiffness(geometry: &RigGeometry) -> f64 {
+    let rig = &geometry.rig;
+    let joint = &geometry.joint;
+    let pressure = rig.supply_pressure + rig.atmosphere;
+    let (low, high) = (joint.theta_min, joint.theta_max);
+    let radius_squared = joint.pulley_radius * joint.pulley_radius;
+    let mut stiffness: f64 = 0.0;
+    for sample in 0..=ANGLE_SAMPLES {
+        let theta = low + (high - low) * sample as f64 / ANGLE_SAMPLES as f64;
+        let (length1, length2) = joint.lengths(theta);
+        let mut total = 0.0;
+        for (muscle, length) in [(&joint.muscle1, length1), (&joint.muscle2, length2)] {
+            let volume = muscle.volume(length) + rig.dead_volume;
+            let slope = muscle.volume_slope(length);
+            total += rig.polytropic_index * pressure / volume * slope * slope * radius_squared;
+        }
+        if total.is_finite() {
+            stiffness = stiffness.max(total);
+        }
+    }
+    stiffness
+}
+
 /// The fastest rate RK4 has to resolve under `valve_model` [1/s]: the mechanics' and, for
-/// the orifice model, the chambers'.
+/// the orifice model, the mechanics stiffened by the air spring and the chambers' rate.
 pub fn stepping_rate(geometry: &RigGeometry, valve_model: ValveModel) -> f64 {
     let mechanics = fastest_rate(geometry);
     match valve_model {
         ValveModel::Ramp => mechanics,
-        ValveModel::Orifice => mechanics.max(chamber_rate(geometry)),
+        ValveModel::Orifice => {
+            let stiffness = mechanical_stiffness(geometry) + air_spring_stiffness(geometry);
+            let spring = (stiffness / geometry.rig.inertia).sqrt();
+            mechanics.max(spring).max(chamber_rate(geometry))
+        }
     }
 }
 
@@ -96,8 +134,8 @@ pub fn check_substep(geometry: &RigGeometry, valve_model: ValveModel, substep: f
     let which = match valve_model {
         ValveModel::Ramp => "the larger of sqrt(stiffness / inertia) and damping / inertia",
         ValveModel::Orifice => {
-            "the largest of sqrt(stiffness / inertia), damping / inertia and the chambers' \
-             pressure rate"
+            "the largest of sqrt((stiffness + air spring) / inertia), damping / inertia and the \
+             chambers' pressure rate"
         }
     };
     Err(Error::parameter(

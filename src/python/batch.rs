@@ -2,7 +2,9 @@
 
 use super::actions::{batch_actions, ActionMode};
 use super::config::PyEnvConfig;
-use super::convert::{count_argument, describe, seed_argument};
+use super::convert::{
+    array_argument, count_argument, describe, seed_argument, text_argument, text_or,
+};
 use super::env::{info_dict, resolve_config};
 use super::parameters::PyRig;
 use super::{IntoPy, ParameterError};
@@ -44,18 +46,22 @@ impl PyBatchCore {
     /// `num_envs` environments of `config` (default `EnvConfig()`), with `settings`
     /// (EnvConfig's field names) laid over it.
     #[new]
-    #[pyo3(signature = (num_envs, config = None, autoreset_mode = "next_step", **settings))]
+    #[pyo3(
+        signature = (num_envs, config = None, autoreset_mode = None, **settings),
+        text_signature = "(num_envs, config=None, autoreset_mode='next_step', **settings)"
+    )]
     fn new(
         py: Python<'_>,
         num_envs: &Bound<'_, PyAny>,
-        config: Option<&Bound<'_, PyEnvConfig>>,
-        autoreset_mode: &str,
+        config: Option<&Bound<'_, PyAny>>,
+        autoreset_mode: Option<&Bound<'_, PyAny>>,
         settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let num_envs = count_argument("num_envs", num_envs)?;
         let config = resolve_config(py, config, settings)?;
         let action_mode = config.action_mode;
-        let autoreset = Autoreset::parse(autoreset_mode).py_err()?;
+        let autoreset =
+            Autoreset::parse(&text_or("autoreset_mode", autoreset_mode, "next_step")?).py_err()?;
         Ok(PyBatchCore {
             inner: Batch::new(num_envs, config, autoreset).py_err()?,
             action_mode,
@@ -76,7 +82,7 @@ impl PyBatchCore {
         &mut self,
         py: Python<'py>,
         seeds: Option<&Bound<'_, PyAny>>,
-        mask: Option<PyReadonlyArray1<'_, bool>>,
+        mask: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let n = self.inner.num_envs();
         let seeds: Vec<Option<u64>> = match seeds {
@@ -109,9 +115,10 @@ impl PyBatchCore {
                     .collect::<PyResult<_>>()?
             }
         };
-        let mask = match &mask {
+        let mask = match mask.filter(|m| !m.is_none()) {
             Some(m) => {
-                let values = m.as_slice()?.to_vec();
+                let m: PyReadonlyArray1<'_, bool> = array_argument("mask", "bool", m)?;
+                let values: Vec<bool> = m.as_array().iter().copied().collect();
                 if values.len() != n {
                     return Err(ParameterError::new_err(format!(
                         "mask has {} entries; must have one per lane ({n})",
@@ -251,8 +258,9 @@ impl PyBatchCore {
     }
     /// Changes the autoreset mode ("next_step", "same_step" or "disabled").
     #[setter]
-    fn set_autoreset_mode(&mut self, mode: &str) -> PyResult<()> {
-        self.inner.autoreset = Autoreset::parse(mode).py_err()?;
+    fn set_autoreset_mode(&mut self, mode: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.inner.autoreset =
+            Autoreset::parse(&text_argument("autoreset_mode", mode)?).py_err()?;
         Ok(())
     }
     /// The rig of every lane's current episode.
@@ -264,7 +272,12 @@ impl PyBatchCore {
             .collect()
     }
     /// Target angles of one lane's current episode [rad].
-    fn targets<'py>(&self, py: Python<'py>, lane: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn targets<'py>(
+        &self,
+        py: Python<'py>,
+        lane: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let lane = count_argument("lane", lane)?;
         let lanes = self.inner.lanes();
         let env = lanes.get(lane).ok_or_else(|| {
             ParameterError::new_err(format!(
@@ -275,7 +288,8 @@ impl PyBatchCore {
         Ok(PyArray1::from_slice(py, env.targets()))
     }
     /// Test hook: poisons one lane's state (see EnvCore.force_nonfinite).
-    fn force_nonfinite(&mut self, lane: usize) -> PyResult<()> {
+    fn force_nonfinite(&mut self, lane: &Bound<'_, PyAny>) -> PyResult<()> {
+        let lane = count_argument("lane", lane)?;
         if lane >= self.inner.num_envs() {
             return Err(ParameterError::new_err(format!(
                 "lane = {lane} is invalid: must be in [0, {})",

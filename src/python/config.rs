@@ -205,10 +205,11 @@ impl PyEnvConfig {
     fn from_dict(
         _cls: &Bound<'_, PyType>,
         py: Python<'_>,
-        fields: &Bound<'_, PyDict>,
+        fields: &Bound<'_, PyAny>,
     ) -> PyResult<Self> {
+        let fields = super::convert::dict_argument("EnvConfig.from_dict fields", fields)?;
         Ok(PyEnvConfig {
-            inner: config_from_settings(py, None, Some(fields))?,
+            inner: config_from_settings(py, None, Some(&fields))?,
         })
     }
     /// (name, meaning with unit) of every field, in order.

@@ -1,6 +1,6 @@
 //! The controller banks `BangBangCore` and `PidCore`.
 
-use super::convert::count_argument;
+use super::convert::{array_argument, count_argument, describe, float_or, text_or};
 use super::{IntoPy, ParameterError};
 use crate::control::{
     check_bank_size, validate_gains, AngleFeedback, BangBang, Gains, Modulation, PidMemory,
@@ -19,6 +19,27 @@ use pyo3::prelude::*;
 pub(crate) enum Observations<'py> {
     Single(PyReadonlyArray2<'py, f32>),
     Double(PyReadonlyArray2<'py, f64>),
+}
+
+/// The `observations` argument: a 2-D float32 or float64 array, else a ParameterError.
+fn observations_argument<'py>(object: &Bound<'py, PyAny>) -> PyResult<Observations<'py>> {
+    object.extract::<Observations<'py>>().map_err(|_| {
+        ParameterError::new_err(format!(
+            "observations = {} is invalid: must be a 2-D numpy array of float32 or float64 (N, D)",
+            describe(object)
+        ))
+    })
+}
+
+/// The optional `mask` argument: None, or a 1-D numpy array of bools (copied, so any layout).
+fn mask_argument(object: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Vec<bool>>> {
+    match object.filter(|m| !m.is_none()) {
+        None => Ok(None),
+        Some(object) => {
+            let mask: PyReadonlyArray1<'_, bool> = array_argument("mask", "bool", object)?;
+            Ok(Some(mask.as_array().iter().copied().collect()))
+        }
+    }
 }
 
 /// Each lane's measured angle and setpoint, read by the core (`Preview::read`) after checking
@@ -89,12 +110,15 @@ fn per_lane_counts(
 }
 
 pub(crate) fn angle_and_target(
-    measured_angle: PyReadonlyArray1<'_, f64>,
-    target: PyReadonlyArray1<'_, f64>,
+    measured_angle: &Bound<'_, PyAny>,
+    target: &Bound<'_, PyAny>,
     n: usize,
 ) -> PyResult<(Vec<f64>, Vec<f64>)> {
-    let angle = measured_angle.as_slice()?.to_vec();
-    let target = target.as_slice()?.to_vec();
+    let angle: PyReadonlyArray1<'_, f64> =
+        array_argument("measured_angle", "float64", measured_angle)?;
+    let target: PyReadonlyArray1<'_, f64> = array_argument("target", "float64", target)?;
+    let angle = angle.as_array().to_vec();
+    let target = target.as_array().to_vec();
     if angle.len() != n || target.len() != n {
         return Err(ParameterError::new_err(format!(
             "measured_angle and target must each have {n} entries (one per controller); got {} and {}",
@@ -123,10 +147,13 @@ pub struct PyBangBangCore {
 #[pymethods]
 impl PyBangBangCore {
     #[new]
-    #[pyo3(signature = (num_envs, band = 0.02, preview_steps = None))]
+    #[pyo3(
+        signature = (num_envs, band = None, preview_steps = None),
+        text_signature = "(num_envs, band=0.02, preview_steps=None)"
+    )]
     fn new(
         num_envs: &Bound<'_, PyAny>,
-        band: f64,
+        band: Option<&Bound<'_, PyAny>>,
         preview_steps: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let preview_steps = match preview_steps {
@@ -135,6 +162,7 @@ impl PyBangBangCore {
         };
         let num_envs = count_argument("num_envs", num_envs)?;
         check_bank_size(num_envs).py_err()?;
+        let band = float_or("band", band, 0.02)?;
         Ok(PyBangBangCore {
             controller: BangBang::new(band).py_err()?,
             preview: Preview::new(preview_steps).py_err()?,
@@ -146,8 +174,8 @@ impl PyBangBangCore {
     fn act<'py>(
         &self,
         py: Python<'py>,
-        measured_angle: PyReadonlyArray1<'_, f64>,
-        target: PyReadonlyArray1<'_, f64>,
+        measured_angle: &Bound<'_, PyAny>,
+        target: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<u8>>> {
         let (angle, target) = angle_and_target(measured_angle, target, self.num_envs)?;
         let valves: Vec<Valves> = angle
@@ -162,8 +190,9 @@ impl PyBangBangCore {
     fn act_observations<'py>(
         &self,
         py: Python<'py>,
-        observations: Observations<'py>,
+        observations: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<u8>>> {
+        let observations = observations_argument(observations)?;
         let previews = vec![self.preview; self.num_envs];
         let valves: Vec<Valves> = read_observations(&observations, &previews)?
             .iter()
@@ -173,8 +202,16 @@ impl PyBangBangCore {
     }
     /// Bang-bang has no memory; present so that every controller resets alike.
     #[pyo3(signature = (mask = None))]
-    fn reset(&self, mask: Option<PyReadonlyArray1<'_, bool>>) {
-        let _ = mask;
+    fn reset(&self, mask: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        let mask = mask_argument(mask)?;
+        if let Some(mask) = mask.filter(|m| m.len() != self.num_envs) {
+            return Err(ParameterError::new_err(format!(
+                "mask has {} entries; must have {}",
+                mask.len(),
+                self.num_envs
+            )));
+        }
+        Ok(())
     }
     #[getter]
     fn band(&self) -> f64 {
@@ -204,23 +241,39 @@ pub struct PyPidCore {
 #[pymethods]
 impl PyPidCore {
     #[new]
-    #[pyo3(signature = (num_envs, gains, control_dt = 0.01, modulation = "pwm", pwm_period = None, derivative_filter = 0.02, integral_limit = 1.0, dead_band = 0.0, preview_steps = None))]
+    #[pyo3(
+        signature = (num_envs, gains, control_dt = None, modulation = None, pwm_period = None, derivative_filter = None, integral_limit = None, dead_band = None, preview_steps = None),
+        text_signature = "(num_envs, gains, control_dt=0.01, modulation='pwm', pwm_period=None, derivative_filter=0.02, integral_limit=1.0, dead_band=0.0, preview_steps=None)"
+    )]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: &Bound<'_, PyAny>,
         gains: &Bound<'_, PyAny>,
-        control_dt: f64,
-        modulation: &str,
+        control_dt: Option<&Bound<'_, PyAny>>,
+        modulation: Option<&Bound<'_, PyAny>>,
         pwm_period: Option<&Bound<'_, PyAny>>,
-        derivative_filter: f64,
-        integral_limit: f64,
-        dead_band: f64,
+        derivative_filter: Option<&Bound<'_, PyAny>>,
+        integral_limit: Option<&Bound<'_, PyAny>>,
+        dead_band: Option<&Bound<'_, PyAny>>,
         preview_steps: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let num_envs = count_argument("num_envs", num_envs)?;
         check_bank_size(num_envs).py_err()?;
+        let control_dt = float_or("control_dt", control_dt, 0.01)?;
+        let modulation = text_or("modulation", modulation, "pwm")?;
+        let modulation = modulation.as_str();
+        let derivative_filter = float_or("derivative_filter", derivative_filter, 0.02)?;
+        let integral_limit = float_or("integral_limit", integral_limit, 1.0)?;
+        let dead_band = float_or("dead_band", dead_band, 0.0)?;
         let numpy = gains.py().import("numpy")?;
-        let array = numpy.call_method1("asarray", (gains, "float64"))?;
+        let array = numpy
+            .call_method1("asarray", (gains, "float64"))
+            .map_err(|_| {
+                ParameterError::new_err(format!(
+                    "gains = {} is invalid: must be 6 numbers or an (N, 6) array",
+                    describe(gains)
+                ))
+            })?;
         let rows: Vec<Gains> = if let Ok(one) = array.cast::<PyArray1<f64>>() {
             let values = one.to_vec()?;
             let row: Gains = values
@@ -282,8 +335,8 @@ impl PyPidCore {
     fn act<'py>(
         &mut self,
         py: Python<'py>,
-        measured_angle: PyReadonlyArray1<'_, f64>,
-        target: PyReadonlyArray1<'_, f64>,
+        measured_angle: &Bound<'_, PyAny>,
+        target: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<u8>>> {
         let (angle, target) = angle_and_target(measured_angle, target, self.memories.len())?;
         let seen: Vec<AngleFeedback> = angle
@@ -301,8 +354,9 @@ impl PyPidCore {
     fn act_observations<'py>(
         &mut self,
         py: Python<'py>,
-        observations: Observations<'py>,
+        observations: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<u8>>> {
+        let observations = observations_argument(observations)?;
         let seen = read_observations(&observations, &self.previews)?;
         Ok(valves_array(py, &self.step(&seen)))
     }
@@ -315,14 +369,13 @@ impl PyPidCore {
     }
     /// Clears the memory of every controller, or of those where `mask` is true.
     #[pyo3(signature = (mask = None))]
-    fn reset(&mut self, mask: Option<PyReadonlyArray1<'_, bool>>) -> PyResult<()> {
-        match mask {
+    fn reset(&mut self, mask: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        match mask_argument(mask)? {
             None => self
                 .memories
                 .iter_mut()
                 .for_each(|m| *m = PidMemory::default()),
             Some(mask) => {
-                let mask = mask.as_slice()?;
                 if mask.len() != self.memories.len() {
                     return Err(ParameterError::new_err(format!(
                         "mask has {} entries; must have {}",
@@ -331,7 +384,7 @@ impl PyPidCore {
                     )));
                 }
                 for (memory, reset) in self.memories.iter_mut().zip(mask) {
-                    if *reset {
+                    if reset {
                         *memory = PidMemory::default();
                     }
                 }

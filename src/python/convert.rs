@@ -34,6 +34,80 @@ pub(crate) fn value_to_python<'py>(py: Python<'py>, value: &Value) -> PyResult<B
     })
 }
 
+/// A name (a valve model, a mode): a str, else a ParameterError naming the field.
+pub(crate) fn text_argument(field: &str, object: &Bound<'_, PyAny>) -> PyResult<String> {
+    match object.cast::<PyString>() {
+        Ok(text) => Ok(text.to_str()?.to_owned()),
+        Err(_) => Err(ParameterError::new_err(format!(
+            "{field} = {} is invalid: must be a str",
+            describe(object)
+        ))),
+    }
+}
+
+/// An optional real argument: `default` when left out (None counts as a value, and is refused).
+pub(crate) fn float_or(
+    field: &str,
+    object: Option<&Bound<'_, PyAny>>,
+    default: f64,
+) -> PyResult<f64> {
+    object.map_or(Ok(default), |object| float_field(field, object))
+}
+
+/// An optional name argument: `default` when left out.
+pub(crate) fn text_or(
+    field: &str,
+    object: Option<&Bound<'_, PyAny>>,
+    default: &str,
+) -> PyResult<String> {
+    object.map_or(Ok(default.to_owned()), |object| {
+        text_argument(field, object)
+    })
+}
+
+/// An instance of a binding class `T` (`what` names it), else a ParameterError.
+pub(crate) fn class_argument<'py, T: pyo3::PyClass>(
+    field: &str,
+    what: &str,
+    object: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, T>> {
+    object.cast::<T>().cloned().map_err(|_| {
+        ParameterError::new_err(format!(
+            "{field} = {} is invalid: must be a {what}",
+            describe(object)
+        ))
+    })
+}
+
+/// A dict, else a ParameterError naming the field.
+pub(crate) fn dict_argument<'py>(
+    field: &str,
+    object: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyDict>> {
+    object.cast::<PyDict>().cloned().map_err(|_| {
+        ParameterError::new_err(format!(
+            "{field} = {} is invalid: must be a dict of field names to values",
+            describe(object)
+        ))
+    })
+}
+
+/// A 1-D numpy array of `T` (float64 or bool), else a ParameterError naming the field.
+pub(crate) fn array_argument<'py, T: numpy::Element>(
+    field: &str,
+    what: &str,
+    object: &Bound<'py, PyAny>,
+) -> PyResult<numpy::PyReadonlyArray1<'py, T>> {
+    object
+        .extract::<numpy::PyReadonlyArray1<'py, T>>()
+        .map_err(|_| {
+            ParameterError::new_err(format!(
+                "{field} = {} is invalid: must be a 1-D numpy array of {what}",
+                describe(object)
+            ))
+        })
+}
+
 pub(crate) fn float_field(field: &str, object: &Bound<'_, PyAny>) -> PyResult<f64> {
     if object.is_instance_of::<PyBool>()
         || !(object.is_instance_of::<PyFloat>()

@@ -16,10 +16,18 @@ use std::sync::Arc;
 /// The config of a core: `config` (default `EnvConfig()`) with `settings` laid over it.
 pub(crate) fn resolve_config(
     py: Python<'_>,
-    config: Option<&Bound<'_, PyEnvConfig>>,
+    config: Option<&Bound<'_, PyAny>>,
     settings: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<EnvConfig> {
-    let base = config.map(|c| c.get().inner.clone());
+    let base = match config.filter(|c| !c.is_none()) {
+        Some(config) => Some(
+            super::convert::class_argument::<PyEnvConfig>("config", "EnvConfig", config)?
+                .get()
+                .inner
+                .clone(),
+        ),
+        None => None,
+    };
     match (base, settings) {
         (Some(base), None) => Ok(base),
         (base, settings) => config_from_settings(py, base.as_ref(), settings),
@@ -76,7 +84,7 @@ impl PyEnvCore {
     #[pyo3(signature = (config = None, **settings))]
     fn new(
         py: Python<'_>,
-        config: Option<&Bound<'_, PyEnvConfig>>,
+        config: Option<&Bound<'_, PyAny>>,
         settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let config = resolve_config(py, config, settings)?;

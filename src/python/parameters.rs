@@ -1,8 +1,10 @@
 //! The parameter classes (Muscle, Rig, Noise, Randomization): frozen wrappers of the core's
 //! serde structs with the same fields.
 
-use super::convert::{attribute_fields, build, repr_of, to_dict};
-use super::IntoPy;
+use super::convert::{
+    attribute_fields, build, class_argument, float_field, repr_of, text_or, to_dict,
+};
+use super::{IntoPy, ParameterError};
 use crate::physics::muscle::{ForceModel, Muscle};
 use crate::physics::rig::{Noise, Rig};
 use crate::physics::simulator::generator;
@@ -59,9 +61,11 @@ macro_rules! parameter_methods {
             #[classmethod]
             fn from_dict(
                 cls: &Bound<'_, pyo3::types::PyType>,
-                fields: &Bound<'_, PyDict>,
+                fields: &Bound<'_, PyAny>,
             ) -> PyResult<Py<PyAny>> {
-                Ok(cls.call((), Some(fields))?.unbind())
+                let fields =
+                    super::convert::dict_argument(concat!($name, ".from_dict fields"), fields)?;
+                Ok(cls.call((), Some(&fields))?.unbind())
             }
             fn __repr__(&self) -> String {
                 repr_of($name, &self.inner)
@@ -126,18 +130,28 @@ impl PyMuscle {
         self.inner.geometry().min_length()
     }
     /// Tension at gauge pressure [Pa] and length [m], unclamped [N].
-    #[pyo3(signature = (pressure, length, force_model = "thesis"))]
-    fn force(&self, pressure: f64, length: f64, force_model: &str) -> PyResult<f64> {
-        let model = ForceModel::parse(force_model).py_err()?;
+    #[pyo3(
+        signature = (pressure, length, force_model = None),
+        text_signature = "($self, pressure, length, force_model='thesis')"
+    )]
+    fn force(
+        &self,
+        pressure: &Bound<'_, PyAny>,
+        length: &Bound<'_, PyAny>,
+        force_model: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<f64> {
+        let pressure = float_field("pressure", pressure)?;
+        let length = float_field("length", length)?;
+        let model = ForceModel::parse(&text_or("force_model", force_model, "thesis")?).py_err()?;
         Ok(self.inner.geometry().force(model, pressure, length))
     }
     /// Radius at length [m].
-    fn radius(&self, length: f64) -> f64 {
-        self.inner.geometry().radius(length)
+    fn radius(&self, length: &Bound<'_, PyAny>) -> PyResult<f64> {
+        Ok(self.inner.geometry().radius(float_field("length", length)?))
     }
     /// Enclosed volume at length [m^3].
-    fn volume(&self, length: f64) -> f64 {
-        self.inner.geometry().volume(length)
+    fn volume(&self, length: &Bound<'_, PyAny>) -> PyResult<f64> {
+        Ok(self.inner.geometry().volume(float_field("length", length)?))
     }
 }
 parameter_methods!(PyMuscle, Muscle, "Muscle");
@@ -166,20 +180,26 @@ impl PyRig {
         (joint.theta_min, joint.theta_max)
     }
     /// Muscle lengths (L1, L2) at joint angle theta [m].
-    fn lengths(&self, theta: f64) -> (f64, f64) {
-        self.inner
-            .geometry()
-            .expect("validated")
-            .joint
-            .lengths(theta)
+    fn lengths(&self, theta: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
+        let theta = float_field("theta", theta)?;
+        Ok(self.inner.geometry().py_err()?.joint.lengths(theta))
     }
     /// Net muscle torque on the pulley at theta [rad] and gauge pressures [Pa] [N m].
-    fn torque(&self, theta: f64, pressure1: f64, pressure2: f64) -> f64 {
-        self.inner
+    fn torque(
+        &self,
+        theta: &Bound<'_, PyAny>,
+        pressure1: &Bound<'_, PyAny>,
+        pressure2: &Bound<'_, PyAny>,
+    ) -> PyResult<f64> {
+        let theta = float_field("theta", theta)?;
+        let pressure1 = float_field("pressure1", pressure1)?;
+        let pressure2 = float_field("pressure2", pressure2)?;
+        Ok(self
+            .inner
             .geometry()
-            .expect("validated")
+            .py_err()?
             .joint
-            .muscle_torque(theta, pressure1, pressure2)
+            .muscle_torque(theta, pressure1, pressure2))
     }
 }
 parameter_methods!(PyRig, Rig, "Rig");
@@ -230,12 +250,25 @@ impl PyRandomization {
     #[pyo3(signature = (seed, rig = None, noise = None))]
     fn sample(
         &self,
-        seed: u64,
-        rig: Option<PyRef<'_, PyRig>>,
-        noise: Option<PyRef<'_, PyNoise>>,
+        seed: &Bound<'_, PyAny>,
+        rig: Option<&Bound<'_, PyAny>>,
+        noise: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<(PyRig, PyNoise)> {
-        let base = rig.map(|r| r.inner).unwrap_or_default();
-        let base_noise = noise.map(|n| n.inner).unwrap_or_default();
+        let seed = super::convert::seed_argument(Some(seed))?.ok_or_else(|| {
+            ParameterError::new_err("seed = None is invalid: must be an integer in [0, 2**64)")
+        })?;
+        let base = match rig.filter(|r| !r.is_none()) {
+            Some(rig) => class_argument::<PyRig>("rig", "Rig", rig)?.get().inner,
+            None => Rig::default(),
+        };
+        let base_noise = match noise.filter(|n| !n.is_none()) {
+            Some(noise) => {
+                class_argument::<PyNoise>("noise", "Noise", noise)?
+                    .get()
+                    .inner
+            }
+            None => Noise::default(),
+        };
         let mut rng = generator(Some(seed));
         let (rig, noise) = self.inner.sample(&base, &base_noise, &mut rng).py_err()?;
         Ok((PyRig::from(rig), PyNoise::from(noise)))

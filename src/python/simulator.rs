@@ -1,9 +1,10 @@
 //! The `Simulator` class: one apparatus stepped by valve commands.
 
 use super::actions::{batch_actions, single_action, ActionMode};
-use super::convert::{describe, noise_argument, seed_argument};
+use super::convert::{class_argument, describe, float_or, noise_argument, seed_argument, text_or};
 use super::parameters::{PyNoise, PyRig};
 use super::{ActionError, IntoPy};
+use crate::physics::rig::Rig;
 use crate::physics::sensor::Measurement;
 use crate::physics::simulator::Simulator;
 use crate::physics::valve::ValveModel;
@@ -40,18 +41,30 @@ pub struct PySimulator {
 #[pymethods]
 impl PySimulator {
     #[new]
-    #[pyo3(signature = (rig = None, valve_model = "ramp", noise = None, control_dt = 0.01, substep = 0.001, seed = None))]
+    #[pyo3(
+        signature = (rig = None, valve_model = None, noise = None, control_dt = None, substep = None, seed = None),
+        text_signature = "(rig=None, valve_model='ramp', noise=None, control_dt=0.01, substep=0.001, seed=None)"
+    )]
     fn new(
-        rig: Option<PyRef<'_, PyRig>>,
-        valve_model: &str,
+        rig: Option<&Bound<'_, PyAny>>,
+        valve_model: Option<&Bound<'_, PyAny>>,
         noise: Option<&Bound<'_, PyAny>>,
-        control_dt: f64,
-        substep: f64,
+        control_dt: Option<&Bound<'_, PyAny>>,
+        substep: Option<&Bound<'_, PyAny>>,
         seed: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let rig = rig.map(|r| r.inner).unwrap_or_default();
-        let noise = noise.map(noise_argument).transpose()?.unwrap_or_default();
-        let model = ValveModel::parse(valve_model).py_err()?;
+        let rig = match rig.filter(|r| !r.is_none()) {
+            Some(rig) => class_argument::<PyRig>("rig", "Rig", rig)?.get().inner,
+            None => Rig::default(),
+        };
+        let noise = noise
+            .filter(|n| !n.is_none())
+            .map(noise_argument)
+            .transpose()?
+            .unwrap_or_default();
+        let model = ValveModel::parse(&text_or("valve_model", valve_model, "ramp")?).py_err()?;
+        let control_dt = float_or("control_dt", control_dt, 0.01)?;
+        let substep = float_or("substep", substep, 0.001)?;
         let seed = seed_argument(seed)?;
         let inner = Simulator::new(&rig, model, noise, control_dt, substep, seed).py_err()?;
         Ok(PySimulator { inner })
@@ -120,8 +133,18 @@ impl PySimulator {
             Ok(a) if a.ndim() == 2 => a.shape()[0],
             _ => {
                 let numpy = py.import("numpy")?;
-                let array = numpy.call_method1("asarray", (valves,))?;
-                let untyped = array.cast::<numpy::PyUntypedArray>()?;
+                let invalid = || {
+                    ActionError::new_err(format!(
+                        "invalid action: rollout expects a (T, 4) array of valve states; got {}",
+                        describe(valves)
+                    ))
+                };
+                let array = numpy
+                    .call_method1("asarray", (valves,))
+                    .map_err(|_| invalid())?;
+                let untyped = array
+                    .cast::<numpy::PyUntypedArray>()
+                    .map_err(|_| invalid())?;
                 if untyped.ndim() != 2 {
                     return Err(ActionError::new_err(format!(
                         "invalid action: rollout expects a (T, 4) array of valve states; got {}",
