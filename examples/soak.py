@@ -1,15 +1,19 @@
 """Soak test (issue 6): millions of steps over randomised rigs, both valve models.
 
     python examples/soak.py [--steps 10000000] [--lanes 256] [--episode-steps 5]
+    python examples/soak.py --steps 100000000 --lanes 4096   # the 10^8-step soak (issue 16)
 
 Two `BatchCore`s, one per valve model, each drawing a new rig from the default
 `Randomization` (MODEL.md section 8) at every reset, are stepped in turn with random valve
 commands. Episodes are short, so lanes reset (and re-randomise) constantly. Every step is
-checked: observations and rewards finite, no lane ending with a numerical error, no
-exception. Resident memory (VmRSS) is read after a warm-up and then after every further
+checked: observations float32 and finite, rewards finite, the true pressures (info p1,
+p2) within [0, the largest supply of the ranges], no lane ending with a numerical error
+(which the core now raises as soon as a state leaves a physical bound: |omega| above twice
+the rig's energy bound, a pressure outside [0, supply]; MODEL.md section 9), no exception. Resident memory (VmRSS) is read after a warm-up and then after every further
 `--memory-resets` resets; it must grow by less than `--memory-limit-mb` over the run, so a
 leak per reset (a rig, a target buffer, an array kept alive) shows within 10^5 resets.
-Prints a summary and exits with status 1 on any failure.
+A progress line every `--progress-seconds` (10^8 steps take a while; the summary's
+env-steps/s says how long). Prints a summary and exits with status 1 on any failure.
 """
 
 import argparse
@@ -38,10 +42,26 @@ def resident_megabytes() -> float:
 
 
 def check_step(
-    valve_model: str, step: int, observations: np.ndarray, rewards: np.ndarray, terminated: np.ndarray
+    valve_model: str,
+    step: int,
+    observations: np.ndarray,
+    rewards: np.ndarray,
+    terminated: np.ndarray,
+    info: dict | None = None,
+    supply: float = np.inf,
 ) -> list[str]:
-    """What is wrong with one batch step's results (empty when nothing is)."""
+    """What is wrong with one batch step's results (empty when nothing is); ``info`` (the
+    batch's last_info) adds the pressure check against ``supply`` [Pa]."""
     problems = []
+    if observations.dtype != np.float32:
+        problems.append(f"{valve_model} step {step}: observations of dtype {observations.dtype}, not float32")
+    if info is not None:
+        for key in ("p1", "p2"):
+            outside = np.flatnonzero(~((info[key] >= 0.0) & (info[key] <= supply)))
+            if outside.size:
+                problems.append(
+                    f"{valve_model} step {step}: {key} outside [0, {supply:.0f}] Pa in lanes {outside[:10].tolist()}"
+                )
     if not np.isfinite(observations).all():
         lanes = np.flatnonzero(~np.isfinite(observations).all(axis=1))
         problems.append(f"{valve_model} step {step}: non-finite observation in lanes {lanes[:10].tolist()}")
@@ -97,8 +117,11 @@ def soak(
     memory_resets: int,
     memory_limit_megabytes: float,
     seed: int,
+    progress_seconds: float = 60.0,
 ) -> Report:
     report = Report()
+    supply = Randomization().supply_pressure[1]
+    next_progress = time.perf_counter() + progress_seconds
     started = time.perf_counter()
     rng = np.random.default_rng(seed)
     batches = {
@@ -123,7 +146,7 @@ def soak(
             for model, batch in batches.items():
                 observations, rewards, terminated, truncated = batch.step(pools[model][step % ACTION_POOL])
                 report.env_steps[model] += lanes
-                report.problems += check_step(model, step, observations, rewards, terminated)
+                report.problems += check_step(model, step, observations, rewards, terminated, batch.last_info(), supply)
                 # Next-step autoreset: every lane that ended now is reset by the next step.
                 report.resets += int(np.count_nonzero(terminated | truncated))
             step += 1
@@ -136,6 +159,14 @@ def soak(
                 next_check += memory_resets
             if len(report.problems) > 100:
                 break
+            if time.perf_counter() >= next_progress:
+                done = sum(report.env_steps.values())
+                elapsed = time.perf_counter() - started
+                print(
+                    f"{done:,} of {steps:,} env-steps ({done / elapsed:,.0f}/s, {len(report.problems)} failures)",
+                    flush=True,
+                )
+                next_progress += progress_seconds
     except Exception:
         report.problems.append(f"exception at step {step}:\n{traceback.format_exc()}")
     if report.baseline_megabytes is not None and report.resets - report.resets_at_baseline >= memory_resets:
@@ -172,6 +203,7 @@ def main(argv: list[str] | None = None) -> int:
         "--memory-limit-mb", type=float, default=5.0, help="allowed growth of resident memory after the warm-up [MB]"
     )
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--progress-seconds", type=float, default=60.0, help="seconds between progress lines")
     options = parser.parse_args(argv)
     report = soak(
         options.steps,
@@ -181,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         options.memory_resets,
         options.memory_limit_mb,
         options.seed,
+        options.progress_seconds,
     )
     print(report.summary(options.memory_limit_mb))
     return 1 if report.problems else 0

@@ -169,3 +169,185 @@ def test_the_info_of_a_numerical_error_step_is_finite_and_reports_the_last_finit
             assert math.isfinite(value), (key, value)
     for key in ("theta", "omega", "p1", "p2", "air_used"):
         assert info[key] == before[key], key
+
+
+# ---------------------------------------------------------------------------------------
+# No input aborts the process (issue 16, item 2): every `_core` binding (constructors,
+# methods, functions) is called with arbitrary values in a child process, which must
+# survive (no abort, no panic) and see only McKibbenError subclasses. The child is this file
+# run as a script; hypothesis draws the calls (derandomized under CI=true, tests/conftest.py).
+
+NO_ABORT_EXAMPLES = 40  # per binding; about 50 bindings
+
+
+def _no_abort_child(examples: int) -> int:
+    import inspect
+    import os
+    import sys
+
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+    from hypothesis.extra import numpy as hnp
+
+    edge_floats = st.sampled_from(
+        [math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, 1e-300, 1e-6, 0.5, 1.0, 2.0, 1e6, 1e38, 1e308, -1e308, -1.0]
+    )
+    floats = edge_floats | st.floats(-1e3, 1e3)
+    edge_ints = st.sampled_from(
+        [0, 1, 2, 3, 4, 5, 16, 65_536, 65_537, -1, 2**31, 2**32 + 5, 2**63, 2**64, 2**70, -(2**70)]
+    )
+    integers = edge_ints | st.integers(-10, 10)
+    arrays = hnp.arrays(
+        dtype=st.sampled_from([np.float64, np.float32, np.int64, np.uint8, np.bool_]),
+        shape=hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=5),
+        elements=None,
+    )
+    non_contiguous = arrays.map(lambda array: array[::2] if array.ndim else array)
+    names = sorted(
+        {field for field, _ in _core.EnvConfig.field_docs()}
+        | set(_core.Rig().to_dict())
+        | set(_core.Muscle().to_dict())
+        | set(_core.Noise().to_dict())
+        | set(_core.Randomization().to_dict())
+        | {"name", "parameters", "frequency", "hold", "amplitude", "tracking", "switch", "air"}
+    )
+    parameter_objects = st.sampled_from([_core.Rig(), _core.Muscle(), _core.Noise(), _core.Randomization()])
+    scalars = st.none() | st.booleans() | integers | floats | st.text(max_size=8) | st.binary(max_size=8)
+    values = st.recursive(
+        scalars | arrays | non_contiguous | parameter_objects | st.sampled_from([_core.EnvConfig(), "ramp", "orifice"]),
+        lambda inner: (
+            st.lists(inner, max_size=5)
+            | st.tuples(inner, inner)
+            | st.dictionaries(st.sampled_from(names) | st.text(max_size=4), inner, max_size=3)
+        ),
+        max_leaves=8,
+    )
+
+    def instances():
+        return {
+            "Muscle": _core.Muscle(),
+            "Rig": _core.Rig(),
+            "Noise": _core.Noise(),
+            "Randomization": _core.Randomization(),
+            "EnvConfig": _core.EnvConfig(),
+            "Simulator": _core.Simulator(),
+            "EnvCore": _core.EnvCore(),
+            "BatchCore": _core.BatchCore(5),
+            "BangBangCore": _core.BangBangCore(5),
+            "PidCore": _core.PidCore(5, [1.0] * 6),
+        }
+
+    def reset_first(name, instance):
+        if name in ("EnvCore", "Simulator"):
+            instance.reset(seed=0)
+        elif name == "BatchCore":
+            instance.reset(seeds=0)
+        return instance
+
+    # (label, how to get the callable, its signature)
+    targets = []
+    for name in sorted(dir(_core)):
+        obj = getattr(_core, name)
+        if name.startswith("_") or not callable(obj) or (isinstance(obj, type) and issubclass(obj, BaseException)):
+            continue
+        targets.append((name, lambda obj=obj: obj))
+        if isinstance(obj, type):
+            for method in sorted(vars(obj)):
+                if method.startswith("_") or not callable(getattr(obj, method)):
+                    continue
+                targets.append(
+                    (
+                        f"{name}.{method}",
+                        lambda name=name, method=method: getattr(reset_first(name, instances()[name]), method),
+                    )
+                )
+                if name in ("EnvCore", "Simulator", "BatchCore"):
+                    # The same method before any reset, too.
+                    targets.append(
+                        (
+                            f"{name}().{method} before reset",
+                            lambda name=name, method=method: getattr(instances()[name], method),
+                        )
+                    )
+
+    def call_arguments(function):
+        try:
+            signature = inspect.signature(function)
+        except (TypeError, ValueError):
+            return st.tuples(st.lists(values, max_size=3), st.just({}))
+        positional, keywords = [], {}
+        variadic = False
+        for parameter in signature.parameters.values():
+            if parameter.name == "self":
+                continue
+            if parameter.kind is inspect.Parameter.VAR_KEYWORD:
+                variadic = True
+            elif parameter.default is inspect.Parameter.empty and parameter.kind is not inspect.Parameter.KEYWORD_ONLY:
+                positional.append(values)
+            else:
+                keywords[parameter.name] = values
+        optional = st.fixed_dictionaries({}, optional=keywords)
+        extra = st.dictionaries(st.sampled_from(names), values, max_size=3) if variadic else st.just({})
+        return st.tuples(st.tuples(*positional), st.builds(lambda a, b: {**b, **a}, optional, extra))
+
+    def make_call(get):
+        @settings(
+            max_examples=examples,
+            deadline=None,
+            suppress_health_check=list(HealthCheck),
+            database=None,
+            derandomize=derandomize,
+        )
+        @given(call_arguments(get()))
+        def call(arguments):
+            positional, keywords = arguments
+            try:
+                get()(*positional, **keywords)
+            except _core.McKibbenError:
+                pass
+            except TypeError as error:
+                # Python's own calling convention (a required argument left out by the draw).
+                text = str(error)
+                if not any(
+                    phrase in text
+                    for phrase in ("required positional argument", "missing", "takes", "positional arguments")
+                ):
+                    raise
+
+        return call
+
+    # Under CI=true the same draws every run, as tests/conftest.py does for the other suites.
+    derandomize = os.environ.get("CI", "").strip().lower() in ("true", "1", "yes")
+    failures = []
+    for label, get in targets:
+        print(f"calling {label}", file=sys.stderr, flush=True)
+        try:
+            make_call(get)()
+        except Exception as error:  # noqa: BLE001 - each binding's first bad exception is reported
+            failures.append(f"{label}: {type(error).__module__}.{type(error).__name__}: {error}")
+    for failure in failures:
+        print(f"FAILURE {failure}", flush=True)
+    return 1 if failures else 0
+
+
+def test_no_binding_aborts_or_raises_anything_but_a_mckibben_error():
+    import subprocess
+    import sys
+
+    result = subprocess.run(
+        [sys.executable, __file__, "--no-abort-child", str(NO_ABORT_EXAMPLES)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    last_call = ([line for line in result.stderr.splitlines() if line.startswith("calling ")] or ["none"])[-1]
+    assert result.returncode >= 0, f"killed by signal {-result.returncode} during {last_call}\n{result.stderr[-3000:]}"
+    assert "PanicException" not in result.stdout + result.stderr, result.stdout + result.stderr[-3000:]
+    assert result.returncode == 0, f"{result.stdout}\n(last: {last_call})\n{result.stderr[-2000:]}"
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) == 3 and sys.argv[1] == "--no-abort-child":
+        sys.exit(_no_abort_child(int(sys.argv[2])))

@@ -215,3 +215,136 @@ def test_invalid_batch_actions_raise_mckibben_error(num_envs, extra_lanes, bad_v
 
 def test_mckibben_error_is_a_value_error():
     assert issubclass(McKibbenError, ValueError)
+
+
+# ---------------------------------------------------------------------------------------
+# The whole validated parameter space (issue 16, "Done when"): any rig, noise and timing that
+# EnvConfig accepts (MODEL.md section 9's bounds, drawn log-uniformly where they span decades),
+# stepped with random valves, gives finite float32 observations, finite rewards, pressures in
+# [0, supply], |omega| below its documented limit (twice the energy bound of the rig; RK4 at
+# the stability edge overshoots the bound itself near a stop, by up to 1.37x in this test's
+# examples) and never a numerical_error. Each valve model gets 10 examples x 1000 lanes x
+# 100 steps = 10^6 steps.
+
+WHOLE_SPACE_EXAMPLES = 10
+WHOLE_SPACE_LANES = 1000
+WHOLE_SPACE_STEPS = 100
+# The sub-steps tried per control period, largest first; rigs that need more than 50
+# sub-steps per control step are left out (they are valid but too slow for CI).
+SUBSTEP_DIVISORS = (1, 2, 4, 5, 10, 20, 25, 50)
+
+
+def _log_uniform(low: float, high: float):
+    return st.floats(math.log10(low), math.log10(high)).map(lambda exponent: 10.0**exponent)
+
+
+@st.composite
+def whole_space_settings(draw, valve_model: str) -> dict:
+    def muscle():
+        radius = draw(_log_uniform(1e-3, 0.1))
+        return {
+            "rest_length": draw(_log_uniform(0.01, 2.0)),
+            "rest_radius": radius,
+            "wall_thickness": draw(st.floats(1e-4, 0.999 * radius)) if radius > 1.001e-4 else 1e-4,
+            "rest_braid_angle": math.radians(draw(st.floats(5.0, 50.0))),
+            "bladder_modulus": draw(_log_uniform(1e4, 1e8)),
+        }
+
+    supply = draw(st.floats(5e4, 2e6))
+    critical = draw(st.floats(0.0, 0.99))
+    rig = {
+        "muscle1": muscle(),
+        "muscle2": muscle(),
+        "pulley_radius": draw(_log_uniform(1e-3, 0.2)),
+        "inertia": draw(_log_uniform(1e-5, 10.0)),
+        "damping": draw(st.floats(0.0, 100.0)),
+        "precontraction": draw(st.floats(0.01, 0.3)),
+        "supply_pressure": supply,
+        "initial_pressure": draw(st.floats(0.0, 1.0)) * supply,
+        "force_model": draw(st.sampled_from(["thesis", "ideal"])),
+        "fill_rate": draw(_log_uniform(1e3, 1e9)),
+        "vent_rate": draw(_log_uniform(1e3, 1e9)),
+        "sonic_conductance": draw(_log_uniform(1e-12, 1e-6)),
+        "critical_ratio": critical,
+        "laminar_ratio": draw(st.floats(critical + 0.001, 0.9999)),
+        "polytropic_index": draw(st.floats(1.0, 1.4)),
+        "dead_volume": draw(st.floats(0.0, 0.01)),
+        "temperature": draw(st.floats(200.0, 400.0)),
+        "atmosphere": draw(st.floats(5e4, 1.2e5)),
+    }
+    control_dt = draw(_log_uniform(1e-4, 1.0))
+    rig["valve_delay"] = draw(st.floats(0.0, 1.0)) * control_dt
+    noise = {
+        "angle_noise": draw(st.floats(0.0, 0.1)),
+        "pressure_noise": draw(st.floats(0.0, 1e5)),
+    }
+    return {
+        "rig": rig,
+        "noise": noise,
+        "valve_model": valve_model,
+        "control_dt": control_dt,
+        "episode_seconds": draw(st.integers(1, 2 * WHOLE_SPACE_STEPS)) * control_dt,
+        "target": "random_steps",
+    }
+
+
+def _largest_working_config(settings: dict):
+    """The EnvConfig of ``settings`` with the longest sub-step of SUBSTEP_DIVISORS it accepts,
+    or None when the rig is invalid or needs a shorter sub-step."""
+    from hypothesis import assume
+
+    for divisor in SUBSTEP_DIVISORS:
+        substep = settings["control_dt"] / divisor
+        try:
+            return mckibben_env.EnvConfig(**settings, substep=substep)
+        except McKibbenError:
+            continue
+    assume(False)
+    return None
+
+
+def _speed_bound(rig) -> float:
+    """MODEL.md section 9: sqrt(2 tau_max (theta_max - theta_min) / J), computed here from
+    Rig.torque rather than read from the core."""
+    low, high = rig.angle_limits
+    supply = rig.supply_pressure
+    torque = max(
+        max(abs(rig.torque(theta, supply, 0.0)), abs(rig.torque(theta, 0.0, supply)))
+        for theta in np.linspace(low, high, 257)
+    )
+    return math.sqrt(2.0 * torque * (high - low) / rig.inertia)
+
+
+@pytest.mark.parametrize("valve_model", ["ramp", "orifice"])
+def test_the_whole_validated_space_stays_finite_and_physical_for_a_million_steps(valve_model):
+    steps_run = []
+
+    @settings(
+        max_examples=WHOLE_SPACE_EXAMPLES,
+        deadline=None,
+        suppress_health_check=list(HealthCheck),
+    )
+    @given(settings_=whole_space_settings(valve_model), seed=st.integers(0, 2**32))
+    def run(settings_, seed):
+        config = _largest_working_config(settings_)
+        batch = BatchCore(WHOLE_SPACE_LANES, config)
+        observations = batch.reset(seeds=seed)
+        rig = config.rig
+        supply, bound = rig.supply_pressure, _speed_bound(rig)
+        rng = np.random.default_rng(seed)
+        for _ in range(WHOLE_SPACE_STEPS):
+            actions = rng.integers(0, 2, size=(WHOLE_SPACE_LANES, 4), dtype=np.uint8)
+            observations, rewards, terminated, _ = batch.step(actions)
+            info = batch.last_info()
+            assert observations.dtype == np.float32 and np.all(np.isfinite(observations)), config
+            assert np.all(np.isfinite(rewards)), config
+            assert not terminated.any(), f"numerical_error on a validated config: {config}"
+            for pressure in (info["p1"], info["p2"]):
+                assert np.all((pressure >= 0.0) & (pressure <= supply)), (pressure.min(), pressure.max(), config)
+            assert np.all(np.abs(info["omega"]) <= 2.0 * bound), (np.abs(info["omega"]).max(), bound, config)
+        steps_run.append(WHOLE_SPACE_LANES * WHOLE_SPACE_STEPS)
+
+    run()
+    # Examples whose rig was invalid or too stiff are rejected before stepping; the
+    # accepted ones must still add up to 10^6 steps.
+    assert sum(steps_run) >= 10**6, f"{len(steps_run)} examples stepped"

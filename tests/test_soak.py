@@ -71,3 +71,14 @@ def test_a_poisoned_lane_fails_the_step_check():
     observations, rewards, terminated, _ = batch.step(np.zeros((4, 4), dtype=np.int8))
     problems = soak.check_step("ramp", 0, observations, rewards, terminated)
     assert problems == ["ramp step 0: numerical_error in lanes [2]"]
+
+
+def test_checker_flags_pressures_outside_the_supply_range():
+    soak = load_soak()
+    observations = np.zeros((3, 10), dtype=np.float32)
+    info = {"p1": np.array([0.0, 6e5, 1.0]), "p2": np.array([-1.0, 0.0, 0.0])}
+    problems = soak.check_step("orifice", 3, observations, np.zeros(3), np.zeros(3, dtype=bool), info, 5e5)
+    assert problems == [
+        "orifice step 3: p1 outside [0, 500000] Pa in lanes [1]",
+        "orifice step 3: p2 outside [0, 500000] Pa in lanes [0]",
+    ]
