@@ -468,7 +468,11 @@ fn the_air_spring_of_a_large_muscle_on_a_small_pulley_limits_the_orifice_sub_ste
     }
     .geometry()
     .expect("a valid rig");
-    assert!(air_spring_stiffness(&rig) > 1e3, "{}", air_spring_stiffness(&rig));
+    assert!(
+        air_spring_stiffness(&rig) > 1e3,
+        "{}",
+        air_spring_stiffness(&rig)
+    );
     check_substep(&rig, ValveModel::Ramp, 0.02).expect("the ramp model has no air spring");
     let message = message_of(check_substep(&rig, ValveModel::Orifice, 0.02));
     assert_names(&message, &["substep", "air spring"]);
