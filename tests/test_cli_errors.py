@@ -13,6 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 EXAMPLE = ROOT / "examples" / "data" / "synthetic_recording.csv"
+HEADLINE_POLICY = ROOT / "docs" / "results" / "headline" / "ppo"
 
 
 def _recording_spanning(seconds: float) -> str:
@@ -34,7 +35,8 @@ FILES = {
 }
 
 # case: (arguments, text the one error line must hold). {name} is a file of FILES, {example}
-# the shipped recording, {out} the output path (which must not exist afterwards).
+# the shipped recording, {headline} the committed policy, {out} the output path (which must
+# not exist afterwards).
 CASES = {
     # simulate
     "replay: a field of 20 MB": (["simulate", "--replay", "{big_field.csv}"], "big_field.csv: line 3"),
@@ -84,6 +86,18 @@ CASES = {
     "compare: missing policy folder": (["compare", "--policy", "nope"], "--policy nope"),
     "compare: gains of garbage JSON": (["compare", "--policy", "nope", "--pid", "{garbage.json}"], "nope"),
     "compare: population 1": (["compare", "--policy", "nope", "--population", "1"], "--population"),
+    "compare: a real policy, gains of garbage JSON": (
+        ["compare", "--policy", "{headline}", "--pid", "{garbage.json}"],
+        "--pid",
+    ),
+    "compare: a real policy, missing preview gains": (
+        ["compare", "--policy", "{headline}", "--pid-preview", "no/preview.json"],
+        "--pid-preview no/preview.json",
+    ),
+    "evaluate: a real policy, unknown valve model": (
+        ["evaluate", "--policy", "{headline}", "--valve-model", "piston"],
+        "--valve-model",
+    ),
     # train
     "train: unknown target": (["train", "--target", "bogus", "--timesteps", "64"], "bogus"),
     "train: layer size that is not a number": (["train", "--net-arch", "64,x"], "--net-arch"),
@@ -111,6 +125,8 @@ def _materialise(arguments: list[str], folder: Path) -> list[str]:
             name = argument[1:-1]
             if name == "example":
                 argument = str(EXAMPLE)
+            elif name == "headline":
+                argument = str(HEADLINE_POLICY)
             elif name == "out":
                 argument = str(folder / "out")
             else:
