@@ -68,10 +68,13 @@ def test_recordings_with_commands_round_trip_through_csv(tmp_path, clean_recordi
     path = tmp_path / "recording.csv"
     replay.write_recording(path, clean_recording)
     header = path.read_text().splitlines()[0]
-    assert header == "time,p1,p2,theta,inlet1,exhaust1,inlet2,exhaust2"
+    assert header == "time_s,p1_pa,p2_pa,theta_rad,inlet1,exhaust1,inlet2,exhaust2"
     again = replay.read_recording(path)
     np.testing.assert_array_equal(again.valves, clean_recording.valves)
     np.testing.assert_allclose(again.theta, clean_recording.theta, atol=1e-9)
+    # The pressures come back too, under their unit-suffixed headers.
+    for name in ("p1", "p2"):
+        np.testing.assert_allclose(getattr(again, name), getattr(clean_recording, name), atol=0.01, err_msg=name)
 
 
 def test_commands_without_pressures_are_a_recording(tmp_path):

@@ -1,6 +1,7 @@
 //! The observation layout and the info keys, exported so that Python never hard-codes them.
 
 use crate::python::config::PyEnvConfig;
+use crate::python::convert::class_argument;
 use crate::task::config::EnvConfig;
 use crate::task::observation::layout;
 use pyo3::prelude::*;
@@ -13,10 +14,16 @@ use pyo3::types::{PyDict, PyList};
 #[pyo3(signature = (config = None))]
 pub(crate) fn observation_layout<'py>(
     py: Python<'py>,
-    config: Option<PyRef<'_, PyEnvConfig>>,
+    config: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyList>> {
-    let default = EnvConfig::default();
-    let config = config.as_deref().map_or(&default, |config| &config.inner);
+    let config = match config {
+        Some(object) => class_argument::<PyEnvConfig>("config", "EnvConfig", object)?
+            .borrow()
+            .inner
+            .clone(),
+        None => EnvConfig::default(),
+    };
+    let config = &config;
     let entries: PyResult<Vec<Bound<'_, PyDict>>> = layout(config)
         .into_iter()
         .map(|entry| {
