@@ -11,6 +11,9 @@ item 3): the steps after ``mckibben fit``.
 4. The trained policy runs as a plain numpy forward pass (``numpy_policy``), checked against
    stable-baselines3's ``predict``; with the ``onnx`` package installed it is also exported to
    ``policy.onnx``.
+
+Steps 1-3 are also the CLI's ``mckibben main --rig fit/rig.json --rig-spread 0.1`` (with the
+main job's full comparison); this script is their Python-API version, plus step 4.
 """
 
 import argparse

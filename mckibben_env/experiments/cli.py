@@ -29,6 +29,13 @@ inside the subcommands, so ``--help`` is instant.
 
 ``compare`` writes the same files but ``ppo/``; ``evaluate`` writes ``evaluation.csv``,
 ``evaluation.json``, ``episodes.csv`` and ``rigs.json``.
+
+``--rig fit/rig.json`` (``main``, ``train``, ``tune-pid``, ``evaluate``, ``compare``) puts
+everything on a fitted rig and its neighbourhood (``rigsets.RigNeighbourhood``): the nominal
+rig is the file's, training randomises within +-``--rig-spread`` of it
+(``fit.randomization_around``), and the held-out and validation rigs are drawn from that
+neighbourhood with their usual seeds. A run folder trained so records it (``config.json``'s
+``evaluation_rigs``), and ``evaluate``/``compare`` of that run use it unless given ``--rig``.
 """
 
 from __future__ import annotations
@@ -84,6 +91,54 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
+def _spread(text: str) -> float:
+    """A relative range in [0, 1)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and 0.0 <= value < 1.0):
+        raise argparse.ArgumentTypeError(f"{value} is invalid: must be in [0, 1)")
+    return value
+
+
+def _add_rig_arguments(parser: argparse.ArgumentParser, spread: bool = True) -> None:
+    """``--rig`` (and ``--rig-spread``): the nominal rig and its neighbourhood."""
+    from mckibben_env.experiments.fit import DEFAULT_SPREAD
+
+    parser.add_argument(
+        "--rig",
+        metavar="RIG_JSON",
+        help="the nominal rig, e.g. fit/rig.json of mckibben fit (save_json's format or a JSON object of Rig "
+        "fields; default the nominal Rig())",
+    )
+    if spread:
+        parser.add_argument(
+            "--rig-spread",
+            type=_spread,
+            default=DEFAULT_SPREAD,
+            help="with --rig: training randomisation and held-out/validation rigs within +- this fraction of "
+            "the rig's values (fit.randomization_around; default %(default)s)",
+        )
+
+
+def _neighbourhood(arguments, run_dir=None):
+    """The ``RigNeighbourhood`` of ``--rig``/``--rig-spread``; without ``--rig``, the one the
+    training run ``run_dir`` recorded, else the default (``Rig()``, ``Randomization()``)."""
+    from mckibben_env.experiments.rigsets import RigNeighbourhood
+
+    path = getattr(arguments, "rig", None)
+    if path:
+        from mckibben_env.serialization import load_rig
+
+        return RigNeighbourhood.around(load_rig(path), getattr(arguments, "rig_spread", None), source=str(path))
+    if run_dir is not None:
+        from mckibben_env.experiments.train import read_config
+
+        return RigNeighbourhood.from_json(read_config(run_dir).get("evaluation_rigs"))
+    return RigNeighbourhood()
+
+
 def _add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rigs",
@@ -137,7 +192,7 @@ def _add_training_arguments(
         "--randomize",
         action=argparse.BooleanOptionalAction,
         default=DEFAULT_ENV["randomize"],
-        help="draw a random rig every training episode (default on)",
+        help="draw a random rig every training episode (default on; with --rig, within --rig-spread of it)",
     )
     group.add_argument(
         "--target",
@@ -240,7 +295,17 @@ def _add_training_arguments(
 
 
 def _training_settings(arguments):
+    """``TrainSettings`` of the training arguments; with ``--rig``, on that rig and, where
+    randomised, around it (``_neighbourhood``), the neighbourhood recorded for evaluation."""
     from mckibben_env.experiments.train import TrainSettings
+
+    neighbourhood = _neighbourhood(arguments)
+    rig_settings = {}
+    if not neighbourhood.is_default:
+        rig_settings = {
+            "rig": neighbourhood.rig,
+            "randomize": neighbourhood.randomization if arguments.randomize else False,
+        }
 
     weights = {
         "tracking": arguments.tracking_weight,
@@ -260,6 +325,7 @@ def _training_settings(arguments):
             "preview_steps": arguments.preview_steps,
             "error_integral_seconds": arguments.error_integral_seconds,
             "reward_weights": weights,
+            **rig_settings,
         },
         ppo={
             "learning_rate": arguments.learning_rate,
@@ -273,6 +339,7 @@ def _training_settings(arguments):
         max_seconds=None if arguments.max_minutes is None else 60.0 * arguments.max_minutes,
         checkpoint_timesteps=arguments.checkpoint_timesteps,
         torch_threads=arguments.threads,
+        evaluation_rigs=None if neighbourhood.is_default else neighbourhood,
     )
 
 
@@ -300,9 +367,10 @@ def _add_tuning_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _tune_and_save(arguments, path: Path, valve_model: str = "ramp", preview_steps: int = 0):
+def _tune_and_save(arguments, path: Path, valve_model: str = "ramp", preview_steps: int = 0, neighbourhood=None):
     """Tunes the PID on the nominal rig's "steps" target (its best case) and saves it; with
-    ``preview_steps`` > 0, the PID with that preview (shift searched in [0, preview_steps])."""
+    ``preview_steps`` > 0, the PID with that preview (shift searched in [0, preview_steps]).
+    The nominal rig is ``neighbourhood``'s (default ``Rig()``)."""
     from mckibben_env.baselines import tune_pid
     from mckibben_env.experiments.compare import preview_tuning, save_pid
 
@@ -326,9 +394,11 @@ def _tune_and_save(arguments, path: Path, valve_model: str = "ramp", preview_ste
         flush=True,
     )
     quiet = getattr(arguments, "no_progress", False)
+    rig = None if neighbourhood is None else neighbourhood.rig
     with Progress(arguments.population * arguments.iterations, "tuning the PID", "candidates", disable=quiet) as bar:
-        tuning = tune_pid(**settings, progress=bar.update)
-    save_pid(path, tuning, tuning_settings={**settings, "rig": "nominal Rig()"})
+        tuning = tune_pid(**settings, rig=rig, progress=bar.update)
+    recorded = "nominal Rig()" if rig is None else {"source": neighbourhood.source, "fields": rig.to_dict()}
+    save_pid(path, tuning, tuning_settings={**settings, "rig": recorded})
     print(
         f"PID IAE on its tuning episodes: {tuning.iae_initial:.3f} -> {tuning.iae_tuned:.3f} rad s ({tuning.elapsed_seconds:.1f} s); gains in {path}"
     )
@@ -343,9 +413,16 @@ def _print_training(summary) -> None:
 
 
 def _write_comparison(
-    out: Path, evaluations, rig_count: int, extra: dict | None = None, seed_policies: list[str] | None = None
+    out: Path,
+    evaluations,
+    rig_count: int,
+    extra: dict | None = None,
+    seed_policies: list[str] | None = None,
+    neighbourhood=None,
 ) -> str:
     """Writes tables, plots and rigs of ``evaluations`` under ``out``; returns the markdown.
+    Around a rig other than the default (``neighbourhood``) the markdown starts with a line
+    naming it and summary.json holds it as ``rigs``.
     With ``seed_policies`` (the learner's evaluations, one per training seed), the learner's
     rows are the medians over those seeds (``compare.aggregate_seeds``) and the per-seed rows
     stay in the CSV and tables."""
@@ -369,18 +446,25 @@ def _write_comparison(
         markdown += compare.fair_headline_text(fair)
         ratios = {**ratios, **fair}
     markdown += compare.level_end_goal_text(rows, seed_policies or ["ppo"])
+    extra = dict(extra or {})
+    if neighbourhood is not None and not neighbourhood.is_default:
+        markdown = _neighbourhood_line(neighbourhood) + markdown
+        extra["rigs"] = neighbourhood.to_json()
     (out / "comparison.md").write_text(markdown)
     compare.write_rows_csv(out / "comparison.csv", rows)
     compare.write_rows_csv(out / "episodes.csv", compare.episode_rows(evaluations))
-    rigsets.save_rigs(out / "rigs.json", rig_count)
-    (out / "summary.json").write_text(
-        json.dumps({"summary": rows, "headline": ratios, **(extra or {})}, indent=2) + "\n"
-    )
+    (neighbourhood or rigsets.RigNeighbourhood()).save_rigs(out / "rigs.json", rig_count)
+    (out / "summary.json").write_text(json.dumps({"summary": rows, "headline": ratios, **extra}, indent=2) + "\n")
     compare.plot_tracking(out / "tracking_steps.png", evaluations)
     if rig_count > 0:
         compare.plot_error_distribution(out / "error_distribution.png", evaluations)
         compare.plot_air_use(out / "air_use.png", evaluations)
     return markdown
+
+
+def _neighbourhood_line(neighbourhood) -> str:
+    """A markdown line naming a non-default nominal rig and its neighbourhood."""
+    return f"Rigs: {neighbourhood.describe()}.\n\n"
 
 
 def _contenders(policy_dir, pid_path, bang_bang: bool, valve_model: str | None, preview_pid_path=None):
@@ -422,7 +506,7 @@ def _with_progress(items, description: str, unit: str, disable: bool = False):
             display.update()
 
 
-def _evaluate_contenders(contenders, arguments):
+def _evaluate_contenders(contenders, arguments, neighbourhood=None):
     from mckibben_env.experiments import compare
     from mckibben_env.experiments.rigsets import held_out_seeds
 
@@ -431,7 +515,12 @@ def _evaluate_contenders(contenders, arguments):
     for name, policy, env_kwargs in _with_progress(contenders, "evaluating", "controllers", quiet):
         evaluations.append(
             compare.evaluate_policy(
-                name, policy, env_kwargs, nominal_seeds=held_out_seeds(arguments.episodes), rig_count=arguments.rigs
+                name,
+                policy,
+                env_kwargs,
+                nominal_seeds=held_out_seeds(arguments.episodes),
+                rig_count=arguments.rigs,
+                neighbourhood=neighbourhood,
             )
         )
         # Re-tune the PID with preview where there is one (the fair upper bound), else the thesis PID.
@@ -439,7 +528,9 @@ def _evaluate_contenders(contenders, arguments):
         if name == retuned and getattr(arguments, "retune_pid", False) and arguments.rigs > 0:
             progress = lambda pairs: _with_progress(pairs, "re-tuning the PID per rig", "rigs", quiet)  # noqa: E731
             evaluations.append(
-                compare.evaluate_retuned_pid(evaluations[-1], policy, env_kwargs, arguments.rigs, progress)
+                compare.evaluate_retuned_pid(
+                    evaluations[-1], policy, env_kwargs, arguments.rigs, progress, neighbourhood
+                )
             )
     return evaluations
 
@@ -457,30 +548,36 @@ def command_train(arguments) -> int:
 
 
 def command_tune_pid(arguments) -> int:
+    neighbourhood = _neighbourhood(arguments)
     out = Path(arguments.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    _tune_and_save(arguments, out, arguments.valve_model)
+    _tune_and_save(arguments, out, arguments.valve_model, neighbourhood=neighbourhood)
     return 0
 
 
 def command_evaluate(arguments) -> int:
-    from mckibben_env.experiments import compare, rigsets
+    from mckibben_env.experiments import compare
 
+    neighbourhood = _neighbourhood(arguments, arguments.policy)
     contenders = _contenders(arguments.policy, arguments.pid, arguments.bang_bang, arguments.valve_model)
-    evaluations = _evaluate_contenders(contenders, arguments)
+    evaluations = _evaluate_contenders(contenders, arguments, neighbourhood)
     out = Path(arguments.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = compare.summary_rows(evaluations)
     compare.write_rows_csv(out / "evaluation.csv", rows)
     compare.write_rows_csv(out / "episodes.csv", compare.episode_rows(evaluations))
-    (out / "evaluation.json").write_text(json.dumps({"summary": rows}, indent=2) + "\n")
-    rigsets.save_rigs(out / "rigs.json", arguments.rigs)
+    document = {"summary": rows} if neighbourhood.is_default else {"summary": rows, "rigs": neighbourhood.to_json()}
+    (out / "evaluation.json").write_text(json.dumps(document, indent=2) + "\n")
+    neighbourhood.save_rigs(out / "rigs.json", arguments.rigs)
+    if not neighbourhood.is_default:
+        print(_neighbourhood_line(neighbourhood), end="")
     print(compare.markdown_table(rows))
     print(f"written to {out}")
     return 0
 
 
 def command_compare(arguments) -> int:
+    neighbourhood = _neighbourhood(arguments, arguments.policy)
     out = Path(arguments.out)
     out.mkdir(parents=True, exist_ok=True)
     from mckibben_env.experiments.compare import learner_preview_steps
@@ -489,15 +586,15 @@ def command_compare(arguments) -> int:
     pid_path = arguments.pid
     if pid_path is None:
         pid_path = out / "pid.json"
-        _tune_and_save(arguments, pid_path, arguments.valve_model or "ramp")
+        _tune_and_save(arguments, pid_path, arguments.valve_model or "ramp", neighbourhood=neighbourhood)
     preview_steps = learner_preview_steps(load_policy(arguments.policy).env_settings)
     preview_pid_path = arguments.pid_preview
     if preview_pid_path is None and preview_steps > 0:
         preview_pid_path = out / "pid_preview.json"
-        _tune_and_save(arguments, preview_pid_path, arguments.valve_model or "ramp", preview_steps)
+        _tune_and_save(arguments, preview_pid_path, arguments.valve_model or "ramp", preview_steps, neighbourhood)
     contenders = _contenders(arguments.policy, pid_path, True, arguments.valve_model, preview_pid_path)
-    evaluations = _evaluate_contenders(contenders, arguments)
-    print(_write_comparison(out, evaluations, arguments.rigs))
+    evaluations = _evaluate_contenders(contenders, arguments, neighbourhood)
+    print(_write_comparison(out, evaluations, arguments.rigs, neighbourhood=neighbourhood))
     print(f"written to {out}")
     return 0
 
@@ -559,12 +656,14 @@ def command_main(arguments) -> int:
     import dataclasses
 
     from mckibben_env.experiments import compare
+    from mckibben_env.experiments.rigsets import RigNeighbourhood
     from mckibben_env.experiments.train import load_policy, train
 
     started = time.perf_counter()
+    settings = _training_settings(arguments)  # a bad --rig fails here, before any folder
+    neighbourhood = settings.evaluation_rigs or RigNeighbourhood()
     out = Path(arguments.out)
     out.mkdir(parents=True, exist_ok=True)
-    settings = _training_settings(arguments)
     seeds = list(arguments.seeds) if arguments.seeds else [settings.seed]
     # One seed keeps the run folder "ppo"; several get one folder (and one table row) each.
     names = ["ppo"] if len(seeds) == 1 else [f"{compare.SEED_PREFIX}{seed}" for seed in seeds]
@@ -579,14 +678,14 @@ def command_main(arguments) -> int:
             dataclasses.replace(settings, seed=seed), out / name, progress=not arguments.no_progress
         )
         _print_training(trainings[name])
-    print("[2/3] tuning the PID on the nominal rig's 'steps' target", flush=True)
-    _tune_and_save(arguments, out / "pid.json", settings.env["valve_model"])
+    print(f"[2/3] tuning the PID on {_nominal_name(neighbourhood)}'s 'steps' target", flush=True)
+    _tune_and_save(arguments, out / "pid.json", settings.env["valve_model"], neighbourhood=neighbourhood)
     preview_steps = settings.env["preview_steps"]
     preview_pid_path = None
     if preview_steps > 0:
         preview_pid_path = out / "pid_preview.json"
-        _tune_and_save(arguments, preview_pid_path, settings.env["valve_model"], preview_steps)
-    print(f"[3/3] comparing on the nominal rig and {arguments.rigs} held-out rigs", flush=True)
+        _tune_and_save(arguments, preview_pid_path, settings.env["valve_model"], preview_steps, neighbourhood)
+    print(f"[3/3] comparing on {_nominal_name(neighbourhood)} and {arguments.rigs} held-out rigs", flush=True)
     classical = [
         contender
         for contender in _contenders(out / names[0], out / "pid.json", True, None, preview_pid_path)
@@ -596,7 +695,7 @@ def command_main(arguments) -> int:
     for name in names:
         policy = load_policy(out / name)
         learners.append((name, policy, compare.evaluation_env_kwargs(policy.env_settings)))
-    evaluations = _evaluate_contenders(learners + classical, arguments)
+    evaluations = _evaluate_contenders(learners + classical, arguments, neighbourhood)
     extra = {
         "seeds": seeds,
         "training": {
@@ -608,9 +707,11 @@ def command_main(arguments) -> int:
             }
             for name, seed in zip(names, seeds, strict=True)
         },
-        "learning_curve": _learning_curves(out, names, learners[0][2], classical),
+        "learning_curve": _learning_curves(out, names, learners[0][2], classical, neighbourhood),
     }
-    markdown = _write_comparison(out, evaluations, arguments.rigs, extra, names if len(names) > 1 else None)
+    markdown = _write_comparison(
+        out, evaluations, arguments.rigs, extra, names if len(names) > 1 else None, neighbourhood
+    )
     markdown += _learning_curve_text(extra["learning_curve"])
     (out / "comparison.md").write_text(markdown)
     print(markdown)
@@ -619,7 +720,12 @@ def command_main(arguments) -> int:
     return 0
 
 
-def _learning_curves(out: Path, names: list[str], env_kwargs: dict, classical) -> dict:
+def _nominal_name(neighbourhood) -> str:
+    """The nominal rig in progress lines: the default's phrase, or the rig file's."""
+    return "the nominal rig" if neighbourhood.is_default else neighbourhood.title()
+
+
+def _learning_curves(out: Path, names: list[str], env_kwargs: dict, classical, neighbourhood=None) -> dict:
     """Scores the PIDs on the learning curve's benchmark, plots every seed's curve against them
     (learning_curve.png) and returns, per seed, when PPO first beat the PID with preview."""
     import numpy as np
@@ -627,7 +733,9 @@ def _learning_curves(out: Path, names: list[str], env_kwargs: dict, classical) -
     from mckibben_env.experiments import learning_curve
 
     references = {
-        name: learning_curve.score(policy, env_kwargs) for name, policy, _ in classical if name != "bang_bang"
+        name: learning_curve.score(policy, env_kwargs, neighbourhood=neighbourhood)
+        for name, policy, _ in classical
+        if name != "bang_bang"
     }
     curves = {name: learning_curve.read_curve(out / name) for name in names}
     learning_curve.plot_curves(out / "learning_curve.png", curves, references)
@@ -689,6 +797,7 @@ def build_parser() -> argparse.ArgumentParser:
     main.add_argument("--out", default="results/main", help="results folder (default %(default)s)")
     main.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_training_arguments(main, default_timesteps=50_000_000, default_minutes=5.0)
+    _add_rig_arguments(main)
     _add_tuning_arguments(main)
     main.add_argument(
         "--rigs",
@@ -725,6 +834,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--out", default="runs/ppo", help="run folder (default %(default)s)")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_training_arguments(train, default_timesteps=2_000_000, default_minutes=None)
+    _add_rig_arguments(train)
     train.set_defaults(handler=command_train)
 
     tune = commands.add_parser(
@@ -736,6 +846,7 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument(
         "--valve-model", choices=("ramp", "orifice"), default="ramp", help="valve model (default %(default)s)"
     )
+    _add_rig_arguments(tune, spread=False)
     _add_tuning_arguments(tune)
     tune.set_defaults(handler=command_tune_pid)
 
@@ -750,6 +861,7 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument("--bang-bang", action="store_true", help="the thesis's bang-bang logic")
     evaluate.add_argument("--out", default="results/evaluate", help="results folder (default %(default)s)")
     _add_evaluation_arguments(evaluate)
+    _add_rig_arguments(evaluate)
     evaluate.set_defaults(handler=command_evaluate)
 
     compare = commands.add_parser(
@@ -766,6 +878,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     compare.add_argument("--out", default="results/compare", help="results folder (default %(default)s)")
     _add_evaluation_arguments(compare)
+    _add_rig_arguments(compare)
     compare.add_argument(
         "--retune-pid",
         action="store_true",

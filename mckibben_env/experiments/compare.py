@@ -6,6 +6,9 @@ Every controller runs the fixed ``"steps"`` schedule (10 s) through ``evaluate.r
 - on held-out rig i, one episode with reset seed ``rigsets.EVALUATION_SEED_OFFSET + i`` under
   ``Randomization()``, which draws exactly ``rigsets.held_out_rigs(...)[i]`` (rig and noise).
 
+Around a fitted rig (a ``rigsets.RigNeighbourhood``) the nominal rig is the fit and held-out
+rig i is drawn from the neighbourhood's randomisation with the same seed.
+
 A learned policy is compared with three PIDs, each run in the learner's env (same sensors,
 valves, timing and preview entries): the thesis's PID (``"pid"``: setpoint = the next step's
 target, gains optimised on the nominal rig), the PID with the learner's preview
@@ -29,11 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mckibben_env import _core
 from mckibben_env.baselines import GAIN_NAMES, BangBangPolicy, PIDGains, PIDPolicy, tune_pid
 from mckibben_env.envs.single import make_config
 from mckibben_env.experiments.evaluate import run_policy, summarize
-from mckibben_env.experiments.rigsets import held_out_rigs, held_out_seeds
+from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
 from mckibben_env.serialization import read_json_object
 
 # (key in run_policy's results, column title with unit, digits shown).
@@ -194,6 +196,7 @@ def evaluate_policy(
     rig_count: int = 16,
     rig=None,
     record: bool = True,
+    neighbourhood: RigNeighbourhood | None = None,
 ) -> Evaluation:
     """Runs ``policy`` on the nominal rig (one episode per seed) and on ``rig_count`` held-out rigs.
 
@@ -210,25 +213,38 @@ def evaluate_policy(
     rig_count : int
         Held-out rigs (0 for none).
     rig : Rig, optional
-        The nominal rig (default ``Rig()``).
+        The nominal rig (default ``Rig()``), held-out rigs drawn from ``Randomization()`` on it.
     record : bool
         Keep the trace of the first nominal episode (for plots).
+    neighbourhood : rigsets.RigNeighbourhood, optional
+        The nominal rig and the randomisation of the held-out rigs (instead of ``rig``).
     """
+    if neighbourhood is None:
+        neighbourhood = RigNeighbourhood(rig=rig)
+    elif rig is not None:
+        raise ValueError("give either rig or neighbourhood, not both")
     env_kwargs = dict(env_kwargs or {})
     nominal_seeds = held_out_seeds(4) if nominal_seeds is None else list(nominal_seeds)
-    nominal = run_policy(policy, env_kwargs={**env_kwargs, "rig": rig}, seeds=nominal_seeds, record=record)
+    nominal = run_policy(
+        policy, env_kwargs={**env_kwargs, "rig": neighbourhood.rig}, seeds=nominal_seeds, record=record
+    )
     trace = nominal[0].pop("trace") if record else None
     for episode in nominal[1:]:
         episode.pop("trace", None)
     held_out = []
     if rig_count > 0:
-        randomized = {**env_kwargs, "rig": rig, "randomize": _core.Randomization()}
+        randomized = {**env_kwargs, **neighbourhood.randomized_kwargs()}
         held_out = run_policy(policy, env_kwargs=randomized, seeds=held_out_seeds(rig_count))
     return Evaluation(name=name, nominal=nominal, held_out=held_out, trace=trace)
 
 
 def evaluate_retuned_pid(
-    nominal: Evaluation, reference: PIDPolicy, env_kwargs: dict | None = None, rig_count: int = 16, progress=None
+    nominal: Evaluation,
+    reference: PIDPolicy,
+    env_kwargs: dict | None = None,
+    rig_count: int = 16,
+    progress=None,
+    neighbourhood: RigNeighbourhood | None = None,
 ) -> Evaluation:
     """The PID re-tuned on each held-out rig: an upper bound for classical control.
 
@@ -239,11 +255,14 @@ def evaluate_retuned_pid(
     evaluated on that episode: its best case, as the nominal PID's tuning is on the nominal
     rig. The rig is fixed rather than drawn, so its noise realisation differs from the other
     controllers' episode on that rig (same noise level, other samples). On the nominal rig
-    the re-tuned PID is the nominal PID, so ``nominal``'s episodes are reused.
+    the re-tuned PID is the nominal PID, so ``nominal``'s episodes are reused. The held-out
+    rigs are ``neighbourhood``'s (default ``Randomization()``'s).
     """
+    neighbourhood = RigNeighbourhood() if neighbourhood is None else neighbourhood
     env_kwargs = {key: value for key, value in (env_kwargs or {}).items() if key not in ("rig", "noise", "randomize")}
     held_out = []
-    pairs = list(zip(held_out_rigs(rig_count), held_out_seeds(rig_count), strict=False))
+    seeds = held_out_seeds(rig_count)
+    pairs = list(zip(neighbourhood.rigs(seeds), seeds, strict=False))
     for (rig, noise), seed in pairs if progress is None else progress(pairs):
         tuning = tune_pid(
             rig=rig,

@@ -843,7 +843,15 @@ def plot_fit(path, result: FitResult) -> None:
 # Training around the fit.
 
 
-def randomization_around(rig: _core.Rig, spread: float = 0.1, mismatch: float | None = None) -> _core.Randomization:
+# The default +- relative range of training and evaluation around a fitted rig (``--rig-spread``):
+# wider than a good fit's error (under 1% in docs/results/fit_benchmark.json) so that the policy
+# is robust to what the fit missed (model error, drift), narrow enough to stay near the rig.
+DEFAULT_SPREAD = 0.1
+
+
+def randomization_around(
+    rig: _core.Rig, spread: float = DEFAULT_SPREAD, mismatch: float | None = None
+) -> _core.Randomization:
     """A ``Randomization`` whose ranges are ``rig``'s values times ``[1 - spread, 1 + spread]``.
 
     Muscle ranges centre on the mean of the two muscles (each then mismatched by up to

@@ -5,7 +5,9 @@ nominal rig (``NOMINAL_EPISODES`` sensor-noise seeds) and on ``VALIDATION_RIGS``
 rigs. Validation rigs are ``Randomization().sample(VALIDATION_SEED_OFFSET + i)``: neither
 training rigs (training lanes start from small seeds and continue their own streams) nor the
 held-out test rigs (``rigsets.EVALUATION_SEED_OFFSET + i``), which are used only by the final
-evaluation. The nominal episodes use the validation seeds for their noise too.
+evaluation. The nominal episodes use the validation seeds for their noise too. Around a fitted
+rig (a ``rigsets.RigNeighbourhood``) the nominal rig is the fit and the validation rigs are
+drawn around it with the same seeds.
 
 Each evaluation is a row of ``eval.csv`` in the run folder and ``eval/...`` scalars in
 TensorBoard: ``timesteps``, ``wall_seconds`` (since training started, these evaluations included),
@@ -22,9 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mckibben_env import _core
 from mckibben_env.experiments.evaluate import run_policy
-from mckibben_env.experiments.rigsets import held_out_seeds
+from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
 
 EVAL_FILE = "eval.csv"
 VALIDATION_SEED_OFFSET = 20_000_000
@@ -45,16 +46,26 @@ def validation_seeds(count: int = VALIDATION_RIGS) -> list[int]:
     return held_out_seeds(count, VALIDATION_SEED_OFFSET)
 
 
-def score(policy, env_kwargs: dict, rigs: int = VALIDATION_RIGS, nominal_episodes: int = NOMINAL_EPISODES) -> dict:
+def score(
+    policy,
+    env_kwargs: dict,
+    rigs: int = VALIDATION_RIGS,
+    nominal_episodes: int = NOMINAL_EPISODES,
+    neighbourhood: RigNeighbourhood | None = None,
+) -> dict:
     """One learning-curve point for ``policy`` (SB3's ``predict``) on ``env_kwargs``
-    (``BatchCore`` keyword arguments as ``compare.evaluation_env_kwargs`` gives them)."""
-    nominal = run_policy(policy, env_kwargs={**env_kwargs, "rig": None}, seeds=validation_seeds(nominal_episodes))
+    (``BatchCore`` keyword arguments as ``compare.evaluation_env_kwargs`` gives them), on the
+    nominal rig and the validation rigs of ``neighbourhood`` (default ``Rig()``, ``Randomization()``)."""
+    neighbourhood = RigNeighbourhood() if neighbourhood is None else neighbourhood
+    nominal = run_policy(
+        policy, env_kwargs={**env_kwargs, "rig": neighbourhood.rig}, seeds=validation_seeds(nominal_episodes)
+    )
     point = {
         "nominal_iae": float(np.mean([episode["iae"] for episode in nominal])),
         "nominal_air_used": float(np.mean([episode["air_used"] for episode in nominal])),
     }
     if rigs > 0:
-        randomized = {**env_kwargs, "rig": None, "randomize": _core.Randomization()}
+        randomized = {**env_kwargs, **neighbourhood.randomized_kwargs()}
         validation = run_policy(policy, env_kwargs=randomized, seeds=validation_seeds(rigs))
         point["validation_iae"] = float(np.median([episode["iae"] for episode in validation]))
         point["validation_air_used"] = float(np.median([episode["air_used"] for episode in validation]))
@@ -76,11 +87,17 @@ def first_beating(curve: list[dict], reference_iae: float, key: str = "nominal_i
 
 
 def evaluation_callback(
-    run_dir, env_settings: dict, eval_timesteps: int, rigs: int = VALIDATION_RIGS, latest: dict | None = None
+    run_dir,
+    env_settings: dict,
+    eval_timesteps: int,
+    rigs: int = VALIDATION_RIGS,
+    latest: dict | None = None,
+    neighbourhood: RigNeighbourhood | None = None,
 ):
     """An SB3 callback that adds a learning-curve point every ``eval_timesteps`` env steps
-    (and one at the end of training), built on first use so that importing needs no torch;
-    each point also replaces the contents of ``latest`` (for a progress display)."""
+    (and one at the end of training; ``score`` on ``neighbourhood``), built on first use so
+    that importing needs no torch; each point also replaces the contents of ``latest`` (for a
+    progress display)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     from mckibben_env.experiments.compare import evaluation_env_kwargs
@@ -101,7 +118,11 @@ def evaluation_callback(
             wall_seconds = time.perf_counter() - self.started
             # The live normalisation statistics; predict only reads them.
             policy = TrainedPolicy(self.model, self.model.get_vec_normalize_env(), config)
-            point = {"timesteps": self.num_timesteps, "wall_seconds": wall_seconds, **score(policy, env_kwargs, rigs)}
+            point = {
+                "timesteps": self.num_timesteps,
+                "wall_seconds": wall_seconds,
+                **score(policy, env_kwargs, rigs, neighbourhood=neighbourhood),
+            }
             for key, value in point.items():
                 if key not in ("timesteps", "wall_seconds"):
                     self.logger.record(f"eval/{key}", value)

@@ -4,7 +4,8 @@ A run folder holds everything needed to use or rebuild a policy:
 
 =====================  ==================================================================
 ``config.json``        the env keyword arguments (``McKibbenEnv``'s), PPO hyper-parameters,
-                       lane count, seed, time limit, library versions
+                       lane count, seed, time limit, library versions; trained around a
+                       rig (``--rig``), the ``evaluation_rigs`` (``rigsets.RigNeighbourhood``)
 ``model.zip``          the final PPO model (stable-baselines3)
 ``vecnormalize.pkl``   the observation (and reward) normalisation statistics of ``model.zip``
 ``training.json``      what happened: timesteps done, wall time [s], env steps per second
@@ -36,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from mckibben_env.envs.single import make_config
+from mckibben_env.experiments.rigsets import RigNeighbourhood
 
 MODEL_FILE = "model.zip"
 NORMALIZATION_FILE = "vecnormalize.pkl"
@@ -122,6 +124,11 @@ class TrainSettings:
         on the nominal "steps" benchmark and ``eval_rigs`` validation rigs); 0 = none.
     eval_rigs : int
         Validation rigs per learning-curve point.
+    evaluation_rigs : rigsets.RigNeighbourhood or None
+        The nominal rig and the neighbourhood of the learning curve's validation rigs (and of
+        later evaluations: ``config.json``'s ``evaluation_rigs``, written only when given);
+        None: ``Rig()`` and ``Randomization()``. Training around a fitted rig sets it with
+        ``env``'s ``rig`` and ``randomize`` (``mckibben train --rig``).
     """
 
     timesteps: int = 2_000_000
@@ -135,6 +142,7 @@ class TrainSettings:
     normalize_reward: bool = True
     eval_timesteps: int = 500_000
     eval_rigs: int = 8
+    evaluation_rigs: RigNeighbourhood | None = None
 
     def __post_init__(self):
         unknown = set(self.ppo) - set(DEFAULT_PPO)
@@ -196,6 +204,9 @@ def _library_versions() -> dict:
 def write_config(run_dir: Path, settings: TrainSettings) -> dict:
     config = asdict(settings)
     config["env"] = env_settings_to_json(settings.env)
+    config.pop("evaluation_rigs")
+    if settings.evaluation_rigs is not None:
+        config["evaluation_rigs"] = settings.evaluation_rigs.to_json()
     # Every setting resolved, defaults included, so the run is reproducible even if a default changes.
     config["env_config"] = make_config(**settings.env).to_dict()
     config["versions"] = _library_versions()
@@ -315,7 +326,14 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
         from mckibben_env.experiments.learning_curve import evaluation_callback
 
         callbacks.append(
-            evaluation_callback(run_dir, settings.env, settings.eval_timesteps, settings.eval_rigs, latest_point)
+            evaluation_callback(
+                run_dir,
+                settings.env,
+                settings.eval_timesteps,
+                settings.eval_rigs,
+                latest_point,
+                settings.evaluation_rigs,
+            )
         )
     if progress:
         from mckibben_env.experiments.progress import training_callback
