@@ -20,7 +20,12 @@ TINY_PPO = {"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16, 16
 def trained(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("run")
     settings = TrainSettings(
-        timesteps=2048, num_envs=8, seed=3, env={"preview_steps": 2, "error_integral_seconds": 0.0}, ppo=TINY_PPO, checkpoint_timesteps=1024
+        timesteps=2048,
+        num_envs=8,
+        seed=3,
+        env={"preview_steps": 2, "error_integral_seconds": 0.0},
+        ppo=TINY_PPO,
+        checkpoint_timesteps=1024,
     )
     return train(settings, run_dir, progress=False)
 
