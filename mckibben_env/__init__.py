@@ -23,6 +23,7 @@ from mckibben_env._core import (
     VELOCITY_SCALE,
     ActionError,
     EnvConfig,
+    KindError,
     McKibbenError,
     Muscle,
     Noise,
@@ -37,7 +38,7 @@ from mckibben_env._core import (
 __version__ = "0.1.0"
 
 # Errors report themselves as mckibben_env's, where users import them from.
-for _error in (McKibbenError, ParameterError, ActionError, TargetError, UsageError):
+for _error in (McKibbenError, ParameterError, KindError, ActionError, TargetError, UsageError):
     _error.__module__ = __name__
 
 # Modules that moved when the package was split into layers (envs/, experiments/): the old
@@ -122,6 +123,7 @@ __all__ = [
     "Muscle",
     "Noise",
     "ParameterError",
+    "KindError",
     "Randomization",
     "Rig",
     "Simulator",

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from mckibben_env import EnvConfig, McKibbenEnv, McKibbenError, ParameterError, TargetError, _core
+from mckibben_env import EnvConfig, KindError, McKibbenEnv, McKibbenError, ParameterError, TargetError, _core
 
 CASES = {
     # Sizes before allocation: these aborted the interpreter ("memory allocation failed").
@@ -35,14 +35,23 @@ CASES = {
     "target angle 1e39 rad": (lambda: McKibbenEnv(target=[1e39]), ParameterError, "target[0]"),
     "switch weight 1e308": (lambda: McKibbenEnv(reward_weights={"switch": 1e308}), ParameterError, "switch"),
     "control_dt 5e-324": (lambda: McKibbenEnv(control_dt=5e-324), ParameterError, "control_dt"),
-    # Wrong kinds are named, not converted.
-    "control_dt given as a string": (lambda: McKibbenEnv(control_dt="0.01"), ParameterError, "control_dt"),
-    "control_dt given as True": (lambda: McKibbenEnv(control_dt=True), ParameterError, "control_dt"),
-    "preview_steps given as True": (lambda: McKibbenEnv(preview_steps=True), ParameterError, "preview_steps"),
+    # Wrong kinds are named, not converted: a KindError, both a ParameterError and a TypeError.
+    "control_dt given as a string": (lambda: McKibbenEnv(control_dt="0.01"), KindError, "control_dt"),
+    "control_dt given as True": (lambda: McKibbenEnv(control_dt=True), KindError, "control_dt"),
+    "preview_steps given as True": (lambda: McKibbenEnv(preview_steps=True), KindError, "preview_steps"),
     "preview_steps of 2**70": (lambda: McKibbenEnv(preview_steps=2**70), ParameterError, "preview_steps"),
-    "valve_model given as a number": (lambda: McKibbenEnv(valve_model=1), ParameterError, "valve_model"),
-    "episode_seconds given as a string": (lambda: McKibbenEnv(episode_seconds="10"), ParameterError, "episode"),
-    "num_envs given as True": (lambda: _core.BatchCore(True), ParameterError, "num_envs"),
+    "preview_steps of -1": (lambda: McKibbenEnv(preview_steps=-1), ParameterError, "non-negative integer"),
+    "valve_model given as a number": (lambda: McKibbenEnv(valve_model=1), KindError, "valve_model"),
+    "episode_seconds given as a string": (lambda: McKibbenEnv(episode_seconds="10"), KindError, "episode"),
+    "num_envs given as True": (lambda: _core.BatchCore(True), KindError, "num_envs"),
+    "num_envs given as a float": (lambda: _core.BatchCore(2.5), KindError, "num_envs"),
+    "target_kwargs given as a list": (
+        lambda: McKibbenEnv(target="sine", target_kwargs=[1.0]),
+        KindError,
+        "target_kwargs",
+    ),
+    "observation_layout of a list": (lambda: _core.observation_layout([1]), KindError, "config"),
+    "noise given as a number": (lambda: _core.Simulator(noise=3), KindError, "noise"),
     "unknown target name": (lambda: McKibbenEnv(target="spiral"), TargetError, "spiral"),
     # The integrator: Rig(inertia=1e-6, damping=10) reached omega 5e139, then NaN, at the
     # default sub-step; inertia 1e-6 is now out of range, the lightest plausible rig is not.
@@ -70,6 +79,8 @@ def test_edge_input_raises_a_mckibben_error_naming_the_field(case):
         build()
     assert isinstance(raised.value, McKibbenError)
     assert named in str(raised.value), str(raised.value)
+    # Only a wrong kind is a TypeError; a wrong value of the right kind is not.
+    assert isinstance(raised.value, TypeError) == (error is KindError), type(raised.value)
 
 
 def test_the_largest_valid_settings_still_build():

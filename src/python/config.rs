@@ -4,7 +4,7 @@
 
 use super::convert::to_dict;
 use super::parameters::{PyMuscle, PyNoise, PyRandomization, PyRig};
-use super::{IntoPy, ParameterError, TargetError};
+use super::{kind_error, IntoPy, ParameterError, TargetError};
 use crate::task::config::{EnvConfig, FIELD_DOCS};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString, PyTuple, PyType};
@@ -54,7 +54,7 @@ fn merge_target_kwargs<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let py = kwargs.py();
     let kwargs = kwargs.cast::<PyDict>().map_err(|_| {
-        ParameterError::new_err(format!(
+        kind_error(format!(
             "target_kwargs = {} is invalid: must be a dict of the target's parameters",
             kwargs.repr().map(|r| r.to_string()).unwrap_or_default()
         ))
@@ -80,7 +80,7 @@ fn merge_target_kwargs<'py>(
 /// entry. Serde would take `True` as 1.0, and its messages name Rust types, not Python ones.
 fn check_kind(path: &str, value: &Bound<'_, PyAny>, default: &Bound<'_, PyAny>) -> PyResult<()> {
     let invalid = |kind: &str| {
-        ParameterError::new_err(format!(
+        kind_error(format!(
             "EnvConfig.{path} = {} is invalid: must be {kind}",
             value.repr().map(|r| r.to_string()).unwrap_or_default()
         ))
@@ -96,6 +96,13 @@ fn check_kind(path: &str, value: &Bound<'_, PyAny>, default: &Bound<'_, PyAny>) 
     } else if default.is_instance_of::<PyInt>() {
         if !value.is_instance_of::<PyInt>() || value.is_instance_of::<PyBool>() {
             return Err(invalid("an integer"));
+        }
+        // Every integer setting is a count: a negative one is a wrong value, not a wrong kind.
+        if value.lt(0)? {
+            return Err(ParameterError::new_err(format!(
+                "EnvConfig.{path} = {} is invalid: must be a non-negative integer",
+                value.repr()?
+            )));
         }
     } else if default.is_instance_of::<PyFloat>() {
         if !is_number(value) {

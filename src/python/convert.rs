@@ -3,7 +3,7 @@
 //! Rust struct) and errors name the field.
 
 use super::parameters::{PyMuscle, PyNoise};
-use super::ParameterError;
+use super::{kind_error, ParameterError};
 use crate::physics::muscle::Muscle;
 use crate::physics::rig::Noise;
 use pyo3::exceptions::PyValueError;
@@ -38,7 +38,7 @@ pub(crate) fn value_to_python<'py>(py: Python<'py>, value: &Value) -> PyResult<B
 pub(crate) fn text_argument(field: &str, object: &Bound<'_, PyAny>) -> PyResult<String> {
     match object.cast::<PyString>() {
         Ok(text) => Ok(text.to_str()?.to_owned()),
-        Err(_) => Err(ParameterError::new_err(format!(
+        Err(_) => Err(kind_error(format!(
             "{field} = {} is invalid: must be a str",
             describe(object)
         ))),
@@ -72,7 +72,7 @@ pub(crate) fn class_argument<'py, T: pyo3::PyClass>(
     object: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, T>> {
     object.cast::<T>().cloned().map_err(|_| {
-        ParameterError::new_err(format!(
+        kind_error(format!(
             "{field} = {} is invalid: must be a {what}",
             describe(object)
         ))
@@ -85,7 +85,7 @@ pub(crate) fn dict_argument<'py>(
     object: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
     object.cast::<PyDict>().cloned().map_err(|_| {
-        ParameterError::new_err(format!(
+        kind_error(format!(
             "{field} = {} is invalid: must be a dict of field names to values",
             describe(object)
         ))
@@ -101,7 +101,7 @@ pub(crate) fn array_argument<'py, T: numpy::Element>(
     object
         .extract::<numpy::PyReadonlyArray1<'py, T>>()
         .map_err(|_| {
-            ParameterError::new_err(format!(
+            kind_error(format!(
                 "{field} = {} is invalid: must be a 1-D numpy array of {what}",
                 describe(object)
             ))
@@ -114,13 +114,13 @@ pub(crate) fn float_field(field: &str, object: &Bound<'_, PyAny>) -> PyResult<f6
             || object.is_instance_of::<PyInt>()
             || object.hasattr("__float__")?)
     {
-        return Err(ParameterError::new_err(format!(
+        return Err(kind_error(format!(
             "{field} = {} is invalid: must be a real number",
             object.repr()?
         )));
     }
     object.extract::<f64>().map_err(|_| {
-        ParameterError::new_err(format!(
+        kind_error(format!(
             "{field} = {} is invalid: must be a real number",
             describe(object)
         ))
@@ -360,7 +360,7 @@ pub(crate) fn noise_argument(noise: &Bound<'_, PyAny>) -> PyResult<Noise> {
     if let Ok(noise) = noise.cast::<PyNoise>() {
         return Ok(noise.get().inner);
     }
-    Err(ParameterError::new_err(format!(
+    Err(kind_error(format!(
         "noise = {} is invalid: must be True, False or a Noise",
         noise.repr()?
     )))
@@ -372,8 +372,8 @@ pub(crate) fn seed_argument(seed: Option<&Bound<'_, PyAny>>) -> PyResult<Option<
         Some(object) if object.is_none() => Ok(None),
         Some(object) => {
             if object.is_instance_of::<PyBool>() {
-                return Err(ParameterError::new_err(
-                    "seed = True/False is invalid: must be None or an integer in [0, 2**64)",
+                return Err(kind_error(
+                    "seed = True/False is invalid: must be None or an integer in [0, 2**64)".into(),
                 ));
             }
             object.extract::<u64>().map(Some).map_err(|_| {
@@ -389,15 +389,20 @@ pub(crate) fn seed_argument(seed: Option<&Bound<'_, PyAny>>) -> PyResult<Option<
 /// A count (lanes, steps): a Python or numpy integer >= 0, not a bool; checked before any
 /// narrowing so that 2**70 is an error, not a wrap.
 pub(crate) fn count_argument(field: &str, object: &Bound<'_, PyAny>) -> PyResult<usize> {
-    let invalid = || {
-        ParameterError::new_err(format!(
+    let message = || {
+        format!(
             "{field} = {} is invalid: must be a non-negative integer",
             object.repr().map(|r| r.to_string()).unwrap_or_default()
-        ))
+        )
     };
     if object.is_instance_of::<PyBool>() {
-        return Err(invalid());
+        return Err(kind_error(message()));
     }
-    let integer = object.call_method0("__index__").map_err(|_| invalid())?;
-    integer.extract::<usize>().map_err(|_| invalid())
+    // Not an integer at all is a wrong kind; a negative or huge integer a wrong value.
+    let integer = object
+        .call_method0("__index__")
+        .map_err(|_| kind_error(message()))?;
+    integer
+        .extract::<usize>()
+        .map_err(|_| ParameterError::new_err(message()))
 }

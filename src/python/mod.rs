@@ -29,9 +29,10 @@ use crate::task::observation::{
     VELOCITY_SMOOTHING,
 };
 use pyo3::create_exception;
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyList, PyTuple};
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyList, PyTuple, PyType};
 
 create_exception!(
     _core,
@@ -63,6 +64,41 @@ create_exception!(
     McKibbenError,
     "The environment was used out of order."
 );
+
+/// `KindError(ParameterError, TypeError)`: an argument of the wrong kind (a str where a number
+/// goes, a bool where a count goes). It is made at import with Python's `type()`, because
+/// `create_exception!` takes a single base and the error must be both a `McKibbenError` and a
+/// `TypeError`.
+static KIND_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+
+/// A `KindError` with `message` (a `ParameterError` before the module has made the class).
+pub(crate) fn kind_error(message: String) -> PyErr {
+    Python::attach(|py| match KIND_ERROR.get(py) {
+        Some(kind) => PyErr::from_type(kind.bind(py).clone(), message),
+        None => ParameterError::new_err(message),
+    })
+}
+
+fn make_kind_error(py: Python<'_>) -> PyResult<Bound<'_, PyType>> {
+    let bases = PyTuple::new(
+        py,
+        [
+            py.get_type::<ParameterError>().into_any(),
+            py.get_type::<PyTypeError>().into_any(),
+        ],
+    )?;
+    let namespace = PyDict::new(py);
+    namespace.set_item(
+        "__doc__",
+        "An argument of the wrong kind; both a ParameterError and a TypeError.",
+    )?;
+    namespace.set_item("__module__", "mckibben_env._core")?;
+    let kind = py
+        .get_type::<PyType>()
+        .call1(("KindError", bases, namespace))?
+        .cast_into::<PyType>()?;
+    Ok(kind)
+}
 
 pub(crate) fn to_python_error(error: Error) -> PyErr {
     let message = error.to_string();
@@ -103,6 +139,9 @@ pub(crate) fn _core(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add("ActionError", py.get_type::<ActionError>())?;
     module.add("TargetError", py.get_type::<TargetError>())?;
     module.add("UsageError", py.get_type::<UsageError>())?;
+    let kind = make_kind_error(py)?;
+    module.add("KindError", &kind)?;
+    let _ = KIND_ERROR.set(py, kind.unbind());
     module.add("ANGLE_SCALE", ANGLE_SCALE)?;
     module.add("VELOCITY_SCALE", VELOCITY_SCALE)?;
     module.add("PRESSURE_SCALE", PRESSURE_SCALE)?;
