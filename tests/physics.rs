@@ -487,3 +487,86 @@ fn orifice_flow_is_choked_below_the_critical_ratio_and_continuous_to_zero_at_equ
         "no reverse flow"
     );
 }
+
+#[test]
+fn orifice_flow_in_the_laminar_end_is_linear_in_one_minus_r_and_matches_the_subsonic_law_at_r_lam()
+{
+    // MODEL.md 3b: above r_lam the flow is linear in (1 - r), zero at r = 1 and equal to the
+    // subsonic law at r_lam, so mdot(r) = k sqrt(1 - ((r_lam - b)/(1 - b))^2) (1 - r)/(1 - r_lam).
+    use mckibben_env::physics::valve::{orifice_mass_flow, OrificeConstants};
+    let (conductance, b, r_lam, temperature) = (1.0e-9, 0.3, 0.99, 300.0);
+    let constants = OrificeConstants::new(conductance, b, r_lam, temperature);
+    let upstream = 500e3;
+    let k = conductance * 1.185 * upstream * (293.15f64 / temperature).sqrt();
+    // x = (0.99 - 0.3) / 0.7 = 0.69 / 0.7; 1 - x^2 = (0.49 - 0.4761) / 0.49 = 0.0139 / 0.49.
+    let at_r_lam = k * (0.0139f64 / 0.49).sqrt();
+    for r in [0.991, 0.995, 0.999] {
+        assert_relative(
+            &format!("laminar flow at r = {r}"),
+            orifice_mass_flow(&constants, upstream, r * upstream),
+            at_r_lam * (1.0 - r) / (1.0 - r_lam),
+            1e-9,
+        );
+    }
+    // Subsonic, just below r_lam: the elliptic law itself.
+    let r = 0.98;
+    let x = (r - b) / (1.0 - b);
+    assert_relative(
+        "subsonic flow at r = 0.98",
+        orifice_mass_flow(&constants, upstream, r * upstream),
+        k * (1.0 - x * x).sqrt(),
+        1e-12,
+    );
+}
+
+#[test]
+fn orifice_flow_is_zero_not_nan_without_upstream_pressure() {
+    // "Zero when the downstream pressure is not lower": an empty upstream (0 Pa absolute,
+    // or below) gives no flow, including 0 -> 0, where r = 0/0 is undefined.
+    use mckibben_env::physics::valve::{orifice_mass_flow, OrificeConstants};
+    let constants = OrificeConstants::new(1.0e-9, 0.3, 0.999, 293.15);
+    assert_eq!(orifice_mass_flow(&constants, 0.0, 0.0), 0.0);
+    assert_eq!(orifice_mass_flow(&constants, -1.0, -1.0), 0.0);
+    assert_eq!(orifice_mass_flow(&constants, 0.0, 100e3), 0.0);
+}
+
+#[test]
+fn valve_model_names_parse_back_and_unknown_names_are_rejected() {
+    assert_eq!(ValveModel::Ramp.name(), "ramp");
+    assert_eq!(ValveModel::Orifice.name(), "orifice");
+    for model in [ValveModel::Ramp, ValveModel::Orifice] {
+        assert_eq!(ValveModel::parse(model.name()).unwrap(), model);
+    }
+    assert!(ValveModel::parse("Ramp").is_err());
+    assert!(ValveModel::parse("").is_err());
+}
+
+#[test]
+fn valve_bits_and_accessors_follow_the_action_order() {
+    // Action order (MODEL.md, Discrete(16)): bit 0 inlet 1, bit 1 exhaust 1, bit 2 inlet 2,
+    // bit 3 exhaust 2.
+    for bits in 0u8..16 {
+        let valves = Valves::from_bits(bits);
+        let expected = [bits % 2 == 1, (bits / 2) % 2 == 1, (bits / 4) % 2 == 1, bits >= 8];
+        assert_eq!(valves.0, expected, "bits {bits}");
+        assert_eq!(valves.inlet(0), expected[0], "inlet 1, bits {bits}");
+        assert_eq!(valves.exhaust(0), expected[1], "exhaust 1, bits {bits}");
+        assert_eq!(valves.inlet(1), expected[2], "inlet 2, bits {bits}");
+        assert_eq!(valves.exhaust(1), expected[3], "exhaust 2, bits {bits}");
+        assert_eq!(valves.switches_from(&valves), 0);
+        assert_eq!(
+            valves.switches_from(&Valves::default()),
+            expected.iter().filter(|&&open| open).count() as u32
+        );
+    }
+}
+
+#[test]
+fn ramp_with_inlet_and_exhaust_open_moves_at_fill_minus_vent() {
+    // MODEL.md 3a: dP/dt = fill_rate * inlet - vent_rate * exhaust.
+    use mckibben_env::physics::valve::ramp_rate;
+    assert_eq!(ramp_rate(1.5e6, 0.5e6, true, true), 1.0e6);
+    assert_eq!(ramp_rate(1.5e6, 0.5e6, true, false), 1.5e6);
+    assert_eq!(ramp_rate(1.5e6, 0.5e6, false, true), -0.5e6);
+    assert_eq!(ramp_rate(1.5e6, 0.5e6, false, false), 0.0);
+}
