@@ -547,7 +547,12 @@ fn valve_bits_and_accessors_follow_the_action_order() {
     // bit 3 exhaust 2.
     for bits in 0u8..16 {
         let valves = Valves::from_bits(bits);
-        let expected = [bits % 2 == 1, (bits / 2) % 2 == 1, (bits / 4) % 2 == 1, bits >= 8];
+        let expected = [
+            bits % 2 == 1,
+            (bits / 2) % 2 == 1,
+            (bits / 4) % 2 == 1,
+            bits >= 8,
+        ];
         assert_eq!(valves.0, expected, "bits {bits}");
         assert_eq!(valves.inlet(0), expected[0], "inlet 1, bits {bits}");
         assert_eq!(valves.exhaust(0), expected[1], "exhaust 1, bits {bits}");
