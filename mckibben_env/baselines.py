@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -431,7 +432,7 @@ class TuningResult:
         return PIDPolicy(self.gains, **self.pid_settings)
 
 
-def cma_minimize(objective, initial, step_sizes, population, iterations, lower, upper, seed):
+def cma_minimize(objective, initial, step_sizes, population, iterations, lower, upper, seed, tolerance=None):
     """Minimises a batched objective with the ``cmaes`` package's CMA-ES (ask/tell).
 
     Parameters
@@ -452,6 +453,9 @@ def cma_minimize(objective, initial, step_sizes, population, iterations, lower, 
         can sit exactly on a bound: a gain at the floor is a term switched off.
     seed : int
         Seed of the sampling (the same seed gives the same run).
+    tolerance : float, optional
+        Stop early when the best cost improved by at most this fraction over the last 20
+        generations, or when CMA-ES itself says it has converged; None = run every generation.
 
     Returns
     -------
@@ -485,7 +489,17 @@ def cma_minimize(objective, initial, step_sizes, population, iterations, lower, 
             best_cost, best_point = float(costs[best]), points[best].copy()
         history.append(best_cost)
         optimizer.tell(list(zip(points, costs, strict=True)))
-    return best_point, best_cost, history, population * iterations
+        if tolerance is not None and (optimizer.should_stop() or _stalled(history, tolerance)):
+            break
+    return best_point, best_cost, history, population * len(history)
+
+
+def _stalled(history: list[float], tolerance: float, generations: int = 20) -> bool:
+    """Whether the best cost improved by at most ``tolerance`` (relative) over the last
+    ``generations`` generations."""
+    if len(history) <= generations or not math.isfinite(history[-generations - 1]):
+        return False
+    return history[-generations - 1] - history[-1] <= tolerance * max(abs(history[-1]), 1e-300)
 
 
 def tune_pid(

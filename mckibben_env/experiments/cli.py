@@ -114,11 +114,8 @@ def _finite_float(text: str) -> float:
 
 def _positive_float(text: str) -> float:
     """A finite number > 0 (a duration, a period)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
+    value = _finite_float(text)
+    if not value > 0:
         raise argparse.ArgumentTypeError(f"{value} is invalid: must be finite and > 0")
     return value
 

@@ -494,7 +494,7 @@ def fit_rig(
     -------
     FitResult
     """
-    from cmaes import CMA
+    from mckibben_env.baselines import cma_minimize
 
     started = time.perf_counter()
     if not isinstance(recording, replay.Recording):
@@ -560,35 +560,9 @@ def fit_rig(
                 if restart == 0
                 else np.clip(start + step_sizes * generator.standard_normal(len(start)), lower, upper)
             )
-            sigma = float(step_sizes[0])
-            optimizer = CMA(
-                mean=mean,
-                sigma=sigma,
-                cov=np.diag((step_sizes / sigma) ** 2),
-                bounds=np.column_stack([lower, upper]),
-                n_max_resampling=0,
-                seed=seed + restart,
-                population_size=population,
+            best_point, best_cost, _, _ = cma_minimize(
+                objective, mean, step_sizes, population, iterations, lower, upper, seed + restart, tolerance
             )
-            best_point, best_cost = mean.copy(), math.inf
-            history = []
-            for _ in range(iterations):
-                points = np.array([optimizer.ask() for _ in range(optimizer.population_size)])
-                costs = objective(points)
-                costs = np.where(np.isnan(costs), np.inf, costs)
-                best = int(np.argmin(costs))
-                if costs[best] < best_cost:
-                    best_point, best_cost = points[best].copy(), float(costs[best])
-                history.append(best_cost)
-                # A failed candidate (inf) ranks last, as in baselines.cma_minimize.
-                optimizer.tell(list(zip(points, costs, strict=True)))
-                stalled = (
-                    len(history) > 20
-                    and math.isfinite(history[-21])
-                    and history[-21] - history[-1] <= tolerance * max(abs(history[-1]), 1e-300)
-                )
-                if optimizer.should_stop() or stalled:
-                    break
             results.append((best_cost, best_point))
         cost_after, best_point = min(results, key=lambda item: item[0])
         if not cost_after < cost_before:
