@@ -399,11 +399,11 @@ fn randomised_rigs_the_sub_step_cannot_resolve_are_rejected_or_redrawn() {
     };
     let mut rng = generator(Some(1));
     for _ in 0..50 {
-        let (rig, _) = mixed
+        let (geometry, _) = mixed
             .sample_resolved(&base, &noise, ValveModel::Ramp, 1e-3, &mut rng)
             .expect("a resolvable rig");
         assert!(resolves(
-            &rig.geometry().expect("valid"),
+            &geometry.rig.geometry().expect("valid"),
             ValveModel::Ramp,
             1e-3
         ));
@@ -413,9 +413,10 @@ fn randomised_rigs_the_sub_step_cannot_resolve_are_rejected_or_redrawn() {
         let drawn = Randomization::default()
             .sample(&base, &noise, &mut a)
             .expect("valid");
-        let resolved = Randomization::default()
+        let (geometry, resolved_noise) = Randomization::default()
             .sample_resolved(&base, &noise, ValveModel::Ramp, 1e-3, &mut b)
             .expect("valid");
+        let resolved = (geometry.rig, resolved_noise);
         assert_eq!(drawn, resolved);
     }
 }

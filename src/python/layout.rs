@@ -16,14 +16,12 @@ pub(crate) fn observation_layout<'py>(
     py: Python<'py>,
     config: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyList>> {
-    let config = match config {
-        Some(object) => class_argument::<PyEnvConfig>("config", "EnvConfig", object)?
-            .borrow()
-            .inner
-            .clone(),
-        None => EnvConfig::default(),
-    };
-    let config = &config;
+    let given = config
+        .map(|object| class_argument::<PyEnvConfig>("config", "EnvConfig", object))
+        .transpose()?;
+    let borrowed = given.as_ref().map(|config| config.borrow());
+    let default = EnvConfig::default();
+    let config = borrowed.as_ref().map_or(&default, |config| &config.inner);
     let entries: PyResult<Vec<Bound<'_, PyDict>>> = layout(config)
         .into_iter()
         .map(|entry| {

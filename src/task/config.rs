@@ -239,6 +239,16 @@ impl EnvConfig {
     pub fn has_error_integral(&self) -> bool {
         self.error_integral_seconds > 0.0
     }
+
+    /// The error integral's factor per control step, `exp(-control_dt /
+    /// error_integral_seconds)`; 0 without an error integral.
+    pub fn error_integral_decay(&self) -> f64 {
+        if self.has_error_integral() {
+            (-self.control_dt / self.error_integral_seconds).exp()
+        } else {
+            0.0
+        }
+    }
 }
 
 /// A setting given as a flag or as a parameter struct.

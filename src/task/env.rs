@@ -158,11 +158,7 @@ impl Env {
             previous_angle: 0.0,
             velocity: 0.0,
             error_integral: 0.0,
-            error_integral_decay: if config.has_error_integral() {
-                (-config.control_dt / config.error_integral_seconds).exp()
-            } else {
-                0.0
-            },
+            error_integral_decay: config.error_integral_decay(),
             episode_return: 0.0,
             done: true,
             episode_steps: config.episode_steps(),
@@ -202,16 +198,15 @@ impl Env {
         }
         let config = Arc::clone(&self.config);
         if let Some(randomization) = &config.randomize {
-            let (rig, noise) = randomization.sample_resolved(
+            // Randomisation keeps the configured valve delay, which EnvConfig::validate checked.
+            let (geometry, noise) = randomization.sample_resolved(
                 &config.rig,
                 &config.noise,
                 config.valve_model,
                 config.substep,
                 &mut self.rng,
             )?;
-            // Randomisation keeps the configured valve delay, which EnvConfig::validate checked.
-            let geometry = rig.geometry()?;
-            self.air_price = config.reward_weights.air_price(&rig);
+            self.air_price = config.reward_weights.air_price(&geometry.rig);
             self.simulator.set_rig(geometry, noise);
         }
         let stop_angle = self.stop_angle();

@@ -184,7 +184,7 @@ pub fn layout(config: &EnvConfig) -> Vec<ObservationEntry> {
     });
     let integral = config.has_error_integral().then(|| {
         // |integral| <= max |error| * control_dt * (1 + decay + decay^2 + ...).
-        let decay = (-config.control_dt / config.error_integral_seconds).exp();
+        let decay = config.error_integral_decay();
         let limit = (MAX_TARGET_ANGLE + ANGLE_READ_LIMIT) * config.control_dt / (1.0 - decay);
         let (low, high) = symmetric(limit, ERROR_INTEGRAL_SCALE);
         ObservationEntry {

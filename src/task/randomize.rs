@@ -2,7 +2,7 @@
 
 use crate::error::{Error, Result};
 use crate::physics::muscle::Muscle;
-use crate::physics::rig::{Noise, Rig};
+use crate::physics::rig::{Noise, Rig, RigGeometry};
 use crate::physics::simulator::generator;
 use crate::physics::stability::{largest_substep, resolves};
 use crate::physics::valve::ValveModel;
@@ -143,10 +143,11 @@ impl Randomization {
         base_noise: &Noise,
         rng: &mut impl Rng,
     ) -> Result<(Rig, Noise)> {
-        self.sample_where(base, base_noise, rng, |_| true)
+        let (geometry, noise) = self.sample_where(base, base_noise, rng, |_| true)?;
+        Ok((geometry.rig, noise))
     }
 
-    /// One rig and noise that RK4 at `substep` [s] resolves under `valve_model` (an env's
+    /// One rig (with its geometry, computed once) and noise that RK4 at `substep` [s] resolves under `valve_model` (an env's
     /// reset): a draw it cannot resolve is re-drawn like an invalid one (MODEL.md sections 8
     /// and 9), so a drawn rig never blows up silently. For ranges `check_resolved` accepted,
     /// such draws are rare; with the default ranges and sub-step there are none, so the
@@ -158,10 +159,9 @@ impl Randomization {
         valve_model: ValveModel,
         substep: f64,
         rng: &mut impl Rng,
-    ) -> Result<(Rig, Noise)> {
-        self.sample_where(base, base_noise, rng, |rig| {
-            rig.geometry()
-                .is_ok_and(|geometry| resolves(&geometry, valve_model, substep))
+    ) -> Result<(RigGeometry, Noise)> {
+        self.sample_where(base, base_noise, rng, |geometry| {
+            resolves(geometry, valve_model, substep)
         })
     }
 
@@ -183,10 +183,8 @@ impl Randomization {
         let mut rng = generator(Some(0));
         let mut largest = f64::INFINITY;
         for _ in 0..Self::PROBE_DRAWS {
-            let (rig, _) = self.sample(base, base_noise, &mut rng)?;
-            if let Ok(geometry) = rig.geometry() {
-                largest = largest.min(largest_substep(&geometry, valve_model));
-            }
+            let (geometry, _) = self.sample_where(base, base_noise, &mut rng, |_| true)?;
+            largest = largest.min(largest_substep(&geometry, valve_model));
         }
         if substep < largest {
             return Ok(());
@@ -208,18 +206,20 @@ impl Randomization {
         base: &Rig,
         base_noise: &Noise,
         rng: &mut impl Rng,
-        accept: impl Fn(&Rig) -> bool,
-    ) -> Result<(Rig, Noise)> {
+        accept: impl Fn(&RigGeometry) -> bool,
+    ) -> Result<(RigGeometry, Noise)> {
         for _ in 0..MAX_DRAWS {
             let rig = self.draw_rig(base, rng);
             let scale = draw(rng, self.noise_scale);
-            if rig.geometry().is_ok() && accept(&rig) {
-                let noise = Noise {
-                    angle_noise: base_noise.angle_noise * scale,
-                    pressure_noise: base_noise.pressure_noise * scale,
-                    ..*base_noise
-                };
-                return Ok((rig, noise));
+            if let Ok(geometry) = rig.geometry() {
+                if accept(&geometry) {
+                    let noise = Noise {
+                        angle_noise: base_noise.angle_noise * scale,
+                        pressure_noise: base_noise.pressure_noise * scale,
+                        ..*base_noise
+                    };
+                    return Ok((geometry, noise));
+                }
             }
         }
         Err(Error::parameter(
