@@ -27,6 +27,9 @@ class Episodes:
     absolute_error_sum : np.ndarray
         (N,) sum over the lane's steps (up to its ``length``) of |target - true theta| [rad];
         times ``control_dt`` it is the IAE [rad s].
+    returns : np.ndarray
+        (N,) sum of the env's rewards over the same steps (the episode's undiscounted return
+        under the batch's reward weights).
     lengths : np.ndarray
         (N,) steps run [control steps]: the episode length, or up to and including the step
         that ended in a numerical error.
@@ -40,6 +43,7 @@ class Episodes:
     """
 
     absolute_error_sum: np.ndarray
+    returns: np.ndarray
     lengths: np.ndarray
     failed: np.ndarray
     initial_theta: np.ndarray
@@ -95,6 +99,7 @@ def run_episodes(policy, batch, seeds, trace: str | None = None) -> Episodes:
         traces["duties"] = np.zeros((lanes, steps, 4))
 
     absolute_error_sum = np.zeros(lanes)
+    returns = np.zeros(lanes)
     lengths = np.full(lanes, steps)
     ended = np.zeros(lanes, dtype=bool)
     episode_start = np.ones(lanes, dtype=bool)
@@ -103,10 +108,11 @@ def run_episodes(policy, batch, seeds, trace: str | None = None) -> Episodes:
         actions, state = policy.predict(observations, state=state, episode_start=episode_start, deterministic=True)
         if record_duties:
             traces["duties"][:, k] = duties()
-        observations, _, terminated, _ = batch.step(np.asarray(actions))
+        observations, rewards, terminated, _ = batch.step(np.asarray(actions))
         info = batch.last_info()
         # Lanes that already failed keep running on a restart; their steps no longer count.
         absolute_error_sum += np.where(ended, 0.0, np.abs(info["target"] - info["theta"]))
+        returns += np.where(ended, 0.0, rewards)
         for name in names:
             traces[name][:, k] = info[name]
         if recorded:
@@ -128,6 +134,7 @@ def run_episodes(policy, batch, seeds, trace: str | None = None) -> Episodes:
             episode_start = terminated.copy()
     return Episodes(
         absolute_error_sum=absolute_error_sum,
+        returns=returns,
         lengths=lengths,
         failed=ended,
         initial_theta=initial_theta,

@@ -208,6 +208,21 @@ def test_run_policy_measures_the_tuning_objective():
     assert iae == pytest.approx(objective, rel=1e-12)
 
 
+def test_episode_return_is_the_sum_of_a_single_envs_rewards_under_the_same_valves():
+    # An independent path: the registered single env, stepped by hand with the PID's valves,
+    # summing its rewards, against run_policy's per-episode return (noise on, same seed).
+    from mckibben_env import McKibbenEnv
+
+    weights = {"tracking": 1.0, "switch": 0.05, "air": 3.0}
+    settings = dict(noise=True, target="steps", episode_seconds=3.0, reward_weights=weights)
+    result = run_policy(PIDPolicy(), settings, seeds=(4,), record=True)[0]
+    env = McKibbenEnv(**settings)
+    env.reset(seed=4)
+    rewards = [env.step(valves)[1] for valves in result["trace"]["valves"]]
+    assert result["episode_return"] == pytest.approx(sum(rewards), rel=1e-12)
+    assert result["episode_return"] < 0
+
+
 def test_run_policy_rejects_arguments_it_sets_itself():
     with pytest.raises(ValueError, match="autoreset_mode"):
         run_policy(ClosedValves(), dict(autoreset_mode="next_step"))
@@ -244,7 +259,7 @@ def test_classical_controllers_score_the_same_in_an_env_with_preview_entries():
 
 def test_run_episodes_stops_counting_a_lane_at_its_numerical_error():
     class Exploding:
-        """Every valve open; lane 1 is poisoned before its 6th step."""
+        """Both inlets open (air drawn every step); lane 1 is poisoned before its 6th step."""
 
         def __init__(self, batch):
             self.batch, self.calls, self.starts = batch, 0, []
@@ -254,7 +269,7 @@ def test_run_episodes_stops_counting_a_lane_at_its_numerical_error():
             self.calls += 1
             if self.calls == 6:
                 self.batch.force_nonfinite(1)
-            return np.ones((len(observation), 4), dtype=np.uint8), state
+            return np.tile(np.array([1, 0, 1, 0], dtype=np.uint8), (len(observation), 1)), state
 
     batch = _core.BatchCore(3, target="steps", episode_seconds=0.2, autoreset_mode="disabled", noise=False)
     policy = Exploding(batch)
@@ -268,6 +283,8 @@ def test_run_episodes_stops_counting_a_lane_at_its_numerical_error():
     error = np.abs(traces["target"] - traces["theta"])
     assert episodes.absolute_error_sum[0] == pytest.approx(error[0].sum(), rel=1e-12)
     assert episodes.absolute_error_sum[2] == pytest.approx(error[2].sum(), rel=1e-12)
+    # Returns stop at the failure too: the failed lane paid for 6 steps of air, not 20.
+    assert episodes.returns[0] < episodes.returns[1] < 0
     assert policy.starts[0].all() and policy.starts[6].tolist() == [False, True, False]
     assert not policy.starts[7].any()
 

@@ -31,7 +31,10 @@ def test_eval_csv_has_a_point_every_eval_timesteps_and_one_at_the_end(run_dir):
     assert [row["wall_seconds"] for row in curve] == sorted(row["wall_seconds"] for row in curve)
     for row in curve:
         assert set(row) == set(COLUMNS)
-        assert all(math.isfinite(value) and value >= 0 for value in row.values()), row
+        assert all(math.isfinite(value) for value in row.values()), row
+        # Every reward term is <= 0 (README, "The environment"), every other column >= 0.
+        assert row["validation_return"] <= 0, row
+        assert all(value >= 0 for key, value in row.items() if key != "validation_return"), row
 
 
 def test_learning_curve_is_logged_to_tensorboard(run_dir):

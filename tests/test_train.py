@@ -10,8 +10,16 @@ from mckibben_env import _core
 from mckibben_env.experiments import rigsets
 from mckibben_env.experiments.compare import evaluation_env_kwargs
 from mckibben_env.experiments.evaluate import run_policy
+from mckibben_env.experiments.learning_curve import read_curve, score
 from mckibben_env.experiments.rigsets import EVALUATION_SEED_OFFSET, held_out_rigs, held_out_seeds
-from mckibben_env.experiments.train import TrainSettings, load_policy, read_config, train, valves_from_discrete
+from mckibben_env.experiments.train import (
+    BudgetSchedule,
+    TrainSettings,
+    load_policy,
+    read_config,
+    train,
+    valves_from_discrete,
+)
 
 TINY_PPO = {"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16, 16]}
 
@@ -153,3 +161,72 @@ def test_a_batch_size_that_does_not_fit_the_rollout_is_adjusted_with_a_notice():
     assert settings.ppo["batch_size"] == 512
     with pytest.warns(UserWarning, match="using 200"):
         assert TrainSettings(num_envs=10, ppo={"n_steps": 40, "batch_size": 300}).ppo["batch_size"] == 200
+
+
+def test_budget_schedule_falls_linearly_with_the_larger_of_the_step_and_time_fractions():
+    schedule = BudgetSchedule(1e-3, 1e-4, max_seconds=None)
+    assert schedule(1.0) == pytest.approx(1e-3)
+    assert schedule(0.5) == pytest.approx(5.5e-4)
+    assert schedule(0.0) == pytest.approx(1e-4)
+    timed = BudgetSchedule(1e-3, 0.0, max_seconds=100.0)
+    assert timed(1.0) == pytest.approx(1e-3)  # not started: the step fraction alone
+    timed.start()
+    timed.started -= 75.0  # as if 75 of the 100 s had passed
+    assert timed(0.9) == pytest.approx(2.5e-4, rel=1e-3)  # time (75 %) ahead of steps (10 %)
+    assert timed(0.1) == pytest.approx(1e-4, rel=1e-3)  # steps (90 %) ahead of time
+    timed.started -= 1000.0
+    assert timed(1.0) == 0.0  # past the budget: the final rate, not below it
+
+
+def test_training_settings_reject_schedules_and_initialisations_that_cannot_work():
+    with pytest.raises(ValueError, match="final_learning_rate = 0.01 is invalid: must be in \\[0, learning_rate"):
+        TrainSettings(final_learning_rate=1e-2)
+    with pytest.raises(ValueError, match="initial_open_probability = 1.0 is invalid: must be in \\(0, 1\\)"):
+        TrainSettings(initial_open_probability=1.0)
+    with pytest.raises(ValueError, match="needs action_mode = 'multibinary'"):
+        TrainSettings(initial_open_probability=0.1, env={"action_mode": "discrete"})
+    with pytest.raises(ValueError, match="select_checkpoint needs a learning curve"):
+        TrainSettings(select_checkpoint=True, eval_timesteps=0)
+
+
+def test_initial_open_probability_sets_the_untrained_policys_valve_probabilities(tmp_path):
+    import torch
+    from stable_baselines3 import PPO
+
+    from mckibben_env.experiments.train import _set_initial_open_probability, make_training_env
+
+    settings = TrainSettings(num_envs=4, ppo=TINY_PPO)
+    model = PPO("MlpPolicy", make_training_env(settings), n_steps=64, batch_size=256, seed=0, device="cpu")
+    _set_initial_open_probability(model, 0.1)
+    size = model.observation_space.shape[0]
+    observations = torch.as_tensor(np.random.default_rng(0).normal(size=(256, size)), dtype=torch.float32)
+    with torch.no_grad():
+        probabilities = model.policy.get_distribution(observations).distribution.probs.numpy()
+    # The logits' weights start at SB3's orthogonal init with gain 0.01: nearly the bias alone.
+    assert probabilities.shape == (256, 4)
+    np.testing.assert_allclose(probabilities.mean(axis=0), 0.1, atol=0.01)
+
+
+def test_selected_checkpoint_is_the_learning_curve_point_of_best_validation_return(tmp_path):
+    settings = TrainSettings(
+        timesteps=4096,
+        num_envs=8,
+        seed=2,
+        env={"preview_steps": 2},
+        ppo=TINY_PPO,
+        eval_timesteps=1024,
+        eval_rigs=2,
+        select_checkpoint=True,
+    )
+    summary = train(settings, tmp_path, progress=False)
+    curve = read_curve(tmp_path)
+    best = max(curve, key=lambda row: row["validation_return"])  # the first of equal ones
+    assert summary.selected_timesteps == best["timesteps"]
+    assert json.loads((tmp_path / "training.json").read_text())["selected_timesteps"] == best["timesteps"]
+    assert (tmp_path / "final" / "model.zip").is_file() and (tmp_path / "final" / "vecnormalize.pkl").is_file()
+    assert not (tmp_path / "selected").exists()
+    # The run's model.zip scores exactly the selected point (the same deterministic episodes).
+    env_kwargs = evaluation_env_kwargs(settings.env)
+    rescored = score(load_policy(tmp_path), env_kwargs, rigs=2)
+    for key in ("nominal_iae", "validation_iae", "validation_return"):
+        assert rescored[key] == pytest.approx(best[key], rel=1e-12), key

@@ -120,6 +120,14 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _non_negative_float(text: str) -> float:
+    """A finite number >= 0 (a rate that may fall to zero)."""
+    value = _finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is invalid: must be finite and >= 0")
+    return value
+
+
 def _layer_sizes(text: str) -> list[int]:
     """Comma-separated hidden layer sizes, each >= 1 (e.g. 64,64)."""
     try:
@@ -303,6 +311,20 @@ def _add_training_arguments(
         help="PPO learning rate (default %(default)s)",
     )
     group.add_argument(
+        "--final-learning-rate",
+        type=_non_negative_float,
+        default=defaults.final_learning_rate,
+        help="learning rate at the end of the budget, reached linearly from --learning-rate "
+        "(default %(default)s; none: constant)",
+    )
+    group.add_argument(
+        "--select-checkpoint",
+        action=argparse.BooleanOptionalAction,
+        default=defaults.select_checkpoint,
+        help="keep the learning-curve point of the best validation return as the run's policy, "
+        "not the final one (default %(default)s)",
+    )
+    group.add_argument(
         "--n-steps",
         type=_positive_int,
         default=DEFAULT_PPO["n_steps"],
@@ -386,6 +408,8 @@ def _training_settings(arguments):
             "net_arch": list(arguments.net_arch),
         },
         max_seconds=None if arguments.max_minutes is None else 60.0 * arguments.max_minutes,
+        final_learning_rate=arguments.final_learning_rate,
+        select_checkpoint=arguments.select_checkpoint,
         checkpoint_timesteps=arguments.checkpoint_timesteps,
         torch_threads=arguments.threads,
         evaluation_rigs=None if neighbourhood.is_default else neighbourhood,

@@ -280,7 +280,9 @@ def run_policy(
     -------
     list of dict
         One per episode, rig-major: ``rig_index``, ``seed``, ``termination``
-        (``"time_limit"`` or ``"numerical_error"``), the ``tracking_metrics`` entries, and with
+        (``"time_limit"`` or ``"numerical_error"``), the ``tracking_metrics`` entries,
+        ``episode_return`` (the sum of the env's rewards, under ``env_kwargs``'s reward
+        weights), and with
         ``record`` a ``trace`` dict of (T,) arrays ``time`` [s], ``theta``, ``target``,
         ``measured_angle`` [rad], ``omega`` [rad/s], ``p1``, ``p2``, ``measured_p1``,
         ``measured_p2`` [Pa gauge], ``air_used`` [standard litres, cumulative],
@@ -307,7 +309,13 @@ def run_policy(
                 control_dt,
                 initial_target=float(initial_theta[lane]),
             )
-            result = {"rig_index": rig_index, "seed": seed, "termination": reasons[lane], **metrics}
+            result = {
+                "rig_index": rig_index,
+                "seed": seed,
+                "termination": reasons[lane],
+                **metrics,
+                "episode_return": float(episodes.returns[lane]),
+            }
             if record:
                 result["trace"] = {"time": time, **lane_trace}
             results.append(result)

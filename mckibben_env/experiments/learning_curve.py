@@ -12,8 +12,14 @@ drawn around it with the same seeds.
 Each evaluation is a row of ``eval.csv`` in the run folder and ``eval/...`` scalars in
 TensorBoard: ``timesteps``, ``wall_seconds`` (since training started, these evaluations included),
 ``nominal_iae`` [rad s], ``nominal_air_used`` [standard litres] (means over the noise seeds),
-``validation_iae``, ``validation_air_used`` (medians over the validation rigs).
+``validation_iae``, ``validation_air_used``, ``validation_return`` (medians over the
+validation rigs; the return is the sum of the training reward over the episode).
 ``plot_curves`` draws them against the reference controllers.
+
+Checkpoint selection (``TrainSettings.select_checkpoint``) keeps the policy of the point with
+the highest ``validation_return``: the training objective itself, measured on rigs that are
+neither trained on nor held out, so it weighs tracking against air exactly as the reward
+does (as stable-baselines3's ``EvalCallback`` keeps its best model by mean reward).
 """
 
 from __future__ import annotations
@@ -28,6 +34,8 @@ from mckibben_env.experiments.evaluate import run_policy
 from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
 
 EVAL_FILE = "eval.csv"
+SELECTED_MODEL = "model.zip"
+SELECTED_NORMALIZATION = "vecnormalize.pkl"
 VALIDATION_SEED_OFFSET = 20_000_000
 VALIDATION_RIGS = 8
 NOMINAL_EPISODES = 2
@@ -38,6 +46,7 @@ COLUMNS = (
     "nominal_air_used",
     "validation_iae",
     "validation_air_used",
+    "validation_return",
 )
 
 
@@ -69,6 +78,7 @@ def score(
         validation = run_policy(policy, env_kwargs=randomized, seeds=validation_seeds(rigs))
         point["validation_iae"] = float(np.median([episode["iae"] for episode in validation]))
         point["validation_air_used"] = float(np.median([episode["air_used"] for episode in validation]))
+        point["validation_return"] = float(np.median([episode["episode_return"] for episode in validation]))
     return point
 
 
@@ -93,11 +103,15 @@ def evaluation_callback(
     rigs: int = VALIDATION_RIGS,
     latest: dict | None = None,
     neighbourhood: RigNeighbourhood | None = None,
+    selected_folder=None,
 ):
     """An SB3 callback that adds a learning-curve point every ``eval_timesteps`` env steps
     (and one at the end of training; ``score`` on ``neighbourhood``), built on first use so
     that importing needs no torch; each point also replaces the contents of ``latest`` (for a
-    progress display)."""
+    progress display). With ``selected_folder``, the model and normalisation statistics of
+    the point with the highest ``validation_return`` so far are saved there
+    (``SELECTED_MODEL``, ``SELECTED_NORMALIZATION``) and the callback's ``selected`` holds
+    that point."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     from mckibben_env.experiments.compare import evaluation_env_kwargs
@@ -111,6 +125,7 @@ def evaluation_callback(
         def _on_training_start(self) -> None:
             self.started = time.perf_counter()
             self.next_evaluation = 0
+            self.selected: dict | None = None
             with path.open("w", newline="") as file:
                 csv.writer(file).writerow(COLUMNS)
 
@@ -131,6 +146,14 @@ def evaluation_callback(
             if latest is not None:
                 latest.clear()
                 latest.update(point)
+            if selected_folder is not None and (
+                self.selected is None or point["validation_return"] > self.selected["validation_return"]
+            ):
+                folder = Path(selected_folder)
+                folder.mkdir(parents=True, exist_ok=True)
+                self.model.save(folder / SELECTED_MODEL)
+                self.model.get_vec_normalize_env().save(str(folder / SELECTED_NORMALIZATION))
+                self.selected = point
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_evaluation:

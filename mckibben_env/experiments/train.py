@@ -6,8 +6,11 @@ A run folder holds everything needed to use or rebuild a policy:
 ``config.json``        the env keyword arguments (``McKibbenEnv``'s), PPO hyper-parameters,
                        lane count, seed, time limit, library versions; trained around a
                        rig (``--rig``), the ``evaluation_rigs`` (``rigsets.RigNeighbourhood``)
-``model.zip``          the final PPO model (stable-baselines3)
+``model.zip``          the run's PPO model (stable-baselines3): the final one, or with
+                       ``select_checkpoint`` the learning-curve point's of the best
+                       validation return (``training.json``'s ``selected_timesteps``)
 ``vecnormalize.pkl``   the observation (and reward) normalisation statistics of ``model.zip``
+``final/``             with ``select_checkpoint``: the final model and statistics
 ``training.json``      what happened: timesteps done, wall time [s], env steps per second
 ``eval.csv``           the learning curve (``learning_curve``): IAE and air of the deterministic
                        policy on the nominal benchmark and validation rigs, every
@@ -46,6 +49,8 @@ TRAINING_FILE = "training.json"
 CHECKPOINT_FOLDER = "checkpoints"
 TENSORBOARD_FOLDER = "tensorboard"
 CHECKPOINT_PREFIX = "ppo"
+FINAL_FOLDER = "final"
+SELECTED_FOLDER = "selected"  # where the learning curve keeps its best point while training
 
 # Reward weights of training (the env's defaults are tracking 1.0, switch 0.002, air 0.5 per
 # standard litre). Measured in 150 s trials (nominal rig, "steps"): at the env's weights PPO
@@ -124,6 +129,16 @@ class TrainSettings:
         on the nominal "steps" benchmark and ``eval_rigs`` validation rigs); 0 = none.
     eval_rigs : int
         Validation rigs per learning-curve point.
+    final_learning_rate : float or None
+        Learning rate at the end of the budget: it falls linearly from ``ppo["learning_rate"]``
+        as the budget is used (the larger of the env steps' and the wall time's fraction, so a
+        time-limited run ends at it too); None keeps it constant.
+    initial_open_probability : float or None
+        Probability of each valve being open under the untrained policy (multibinary actions:
+        the bias of the valve logits); None keeps stable-baselines3's 0.5.
+    select_checkpoint : bool
+        The run's policy is the learning-curve point's with the highest median return on the
+        validation rigs (never the held-out ones), not the final one (``learning_curve``).
     evaluation_rigs : rigsets.RigNeighbourhood or None
         The nominal rig and the neighbourhood of the learning curve's validation rigs (and of
         later evaluations: ``config.json``'s ``evaluation_rigs``, written only when given);
@@ -143,6 +158,9 @@ class TrainSettings:
     eval_timesteps: int = 500_000
     eval_rigs: int = 8
     evaluation_rigs: RigNeighbourhood | None = None
+    final_learning_rate: float | None = None
+    initial_open_probability: float | None = None
+    select_checkpoint: bool = False
 
     def __post_init__(self):
         unknown = set(self.ppo) - set(DEFAULT_PPO)
@@ -155,6 +173,22 @@ class TrainSettings:
         for name in ("timesteps", "num_envs", "checkpoint_timesteps", "torch_threads"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} = {getattr(self, name)} is invalid: must be >= 1")
+        if self.final_learning_rate is not None and not 0.0 <= self.final_learning_rate <= self.ppo["learning_rate"]:
+            raise ValueError(
+                f"final_learning_rate = {self.final_learning_rate} is invalid: must be in [0, learning_rate = "
+                f"{self.ppo['learning_rate']}]"
+            )
+        if self.select_checkpoint and (self.eval_timesteps < 1 or self.eval_rigs < 1):
+            raise ValueError(
+                "select_checkpoint needs a learning curve with validation rigs: eval_timesteps, eval_rigs >= 1"
+            )
+        if self.initial_open_probability is not None:
+            if not 0.0 < self.initial_open_probability < 1.0:
+                raise ValueError(
+                    f"initial_open_probability = {self.initial_open_probability} is invalid: must be in (0, 1)"
+                )
+            if self.env["action_mode"] != "multibinary":
+                raise ValueError("initial_open_probability needs action_mode = 'multibinary' (one logit per valve)")
         rollout = int(self.ppo["n_steps"]) * int(self.num_envs)
         batch = int(self.ppo["batch_size"])
         if batch > rollout or rollout % batch:
@@ -254,17 +288,53 @@ def _time_limit_callback(max_seconds: float):
     return TimeLimit()
 
 
+class BudgetSchedule:
+    """A learning rate falling linearly from ``initial`` to ``final`` as the budget is used:
+    the larger of the env steps' fraction (stable-baselines3's ``1 - progress_remaining``)
+    and the wall time's fraction of ``max_seconds`` since ``start()``. Why both: ``main``
+    trains for a wall-time budget, with a step cap it does not reach."""
+
+    def __init__(self, initial: float, final: float, max_seconds: float | None):
+        self.initial, self.final, self.max_seconds = initial, final, max_seconds
+        self.started: float | None = None
+
+    def start(self) -> None:
+        self.started = time.perf_counter()
+
+    def used(self, progress_remaining: float) -> float:
+        fraction = 1.0 - progress_remaining
+        if self.max_seconds is not None and self.started is not None:
+            fraction = max(fraction, (time.perf_counter() - self.started) / self.max_seconds)
+        return min(max(fraction, 0.0), 1.0)
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.initial + (self.final - self.initial) * self.used(progress_remaining)
+
+
+def _set_initial_open_probability(model, probability: float) -> None:
+    """Biases the valve logits so that the untrained policy opens each valve with
+    ``probability``: its weights start near zero (SB3's orthogonal init, gain 0.01), so the
+    logit is the bias. Why: at SB3's 0.5 exploration keeps both muscles pressurised, and some
+    seeds settle in that air-hungry co-contraction (docs/EXPERIMENTS.md)."""
+    import torch
+
+    with torch.no_grad():
+        model.policy.action_net.bias.fill_(float(np.log(probability / (1.0 - probability))))
+
+
 @dataclass
 class TrainingSummary:
     """What a training run did: ``timesteps`` [env steps], ``wall_seconds`` [s] of learning,
-    ``steps_per_second`` (env steps over wall time, learning included), the run folder, and
-    the trained ``policy`` as ``load_policy`` would return it (not written to training.json)."""
+    ``steps_per_second`` (env steps over wall time, learning included), the run folder, the
+    env steps of the selected checkpoint (``select_checkpoint``; None: the final policy), and
+    the run's ``policy`` as ``load_policy`` would return it (not written to training.json)."""
 
     run_dir: str
     timesteps: int
     wall_seconds: float
     steps_per_second: float
     stopped_by_time_limit: bool
+    selected_timesteps: int | None = None
     policy: TrainedPolicy | None = field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict:
@@ -301,6 +371,10 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     env = make_training_env(settings)
     ppo = dict(settings.ppo)
     net_arch = list(ppo.pop("net_arch"))
+    schedule = None
+    if settings.final_learning_rate is not None:
+        schedule = BudgetSchedule(ppo["learning_rate"], settings.final_learning_rate, settings.max_seconds)
+        ppo["learning_rate"] = schedule
     model = PPO(
         "MlpPolicy",
         env,
@@ -311,6 +385,8 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
         verbose=verbose,
         **ppo,
     )
+    if settings.initial_open_probability is not None:
+        _set_initial_open_probability(model, settings.initial_open_probability)
     callbacks = [
         CheckpointCallback(
             save_freq=max(settings.checkpoint_timesteps // settings.num_envs, 1),
@@ -322,41 +398,59 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     if settings.max_seconds is not None:
         callbacks.append(_time_limit_callback(settings.max_seconds))
     latest_point: dict = {}  # the learning curve's newest point, for the progress display
+    curve = None
     if settings.eval_timesteps > 0:
         from mckibben_env.experiments.learning_curve import evaluation_callback
 
-        callbacks.append(
-            evaluation_callback(
-                run_dir,
-                settings.env,
-                settings.eval_timesteps,
-                settings.eval_rigs,
-                latest_point,
-                settings.evaluation_rigs,
-            )
+        curve = evaluation_callback(
+            run_dir,
+            settings.env,
+            settings.eval_timesteps,
+            settings.eval_rigs,
+            latest_point,
+            settings.evaluation_rigs,
+            selected_folder=run_dir / SELECTED_FOLDER if settings.select_checkpoint else None,
         )
+        callbacks.append(curve)
     if progress:
         from mckibben_env.experiments.progress import training_callback
 
         callbacks.append(training_callback(settings.timesteps, settings.max_seconds, latest_point))
 
     started = time.perf_counter()
+    if schedule is not None:
+        schedule.start()
     model.learn(total_timesteps=settings.timesteps, callback=CallbackList(callbacks), tb_log_name="ppo")
     wall_seconds = time.perf_counter() - started
 
-    model.save(run_dir / MODEL_FILE)
-    env.save(str(run_dir / NORMALIZATION_FILE))
     env.close()
-    # Frozen statistics, as load_policy gives them (normalize_obs never updates them).
-    env.training = False
-    env.norm_reward = False
+    selected_timesteps = None
+    if settings.select_checkpoint:
+        # The final model goes to final/, the selected one becomes the run's model.zip.
+        final = run_dir / FINAL_FOLDER
+        final.mkdir(exist_ok=True)
+        model.save(final / MODEL_FILE)
+        env.save(str(final / NORMALIZATION_FILE))
+        for name in (MODEL_FILE, NORMALIZATION_FILE):
+            (run_dir / SELECTED_FOLDER / name).replace(run_dir / name)
+        (run_dir / SELECTED_FOLDER).rmdir()
+        selected_timesteps = int(curve.selected["timesteps"])
+        policy = load_policy(run_dir)
+    else:
+        model.save(run_dir / MODEL_FILE)
+        env.save(str(run_dir / NORMALIZATION_FILE))
+        # Frozen statistics, as load_policy gives them (normalize_obs never updates them).
+        env.training = False
+        env.norm_reward = False
+        policy = TrainedPolicy(model, env, read_config(run_dir))
     summary = TrainingSummary(
         run_dir=str(run_dir),
         timesteps=int(model.num_timesteps),
         wall_seconds=wall_seconds,
         steps_per_second=model.num_timesteps / wall_seconds,
         stopped_by_time_limit=model.num_timesteps < settings.timesteps,
-        policy=TrainedPolicy(model, env, read_config(run_dir)),
+        selected_timesteps=selected_timesteps,
+        policy=policy,
     )
     (run_dir / TRAINING_FILE).write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
     return summary
