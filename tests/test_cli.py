@@ -95,7 +95,7 @@ def test_evaluate_writes_tables_for_each_kind_of_controller(which, run_dir, pid_
     assert main(["evaluate", *source, *TINY_EVALUATION, "--out", str(tmp_path)]) == 0
     rows = read_csv(tmp_path / "evaluation.csv")
     assert {(row["condition"], row["metric"]) for row in rows} == {
-        (condition, metric) for condition in ("nominal", "held_out") for metric, _, _ in METRICS
+        (condition, metric.column) for condition in ("nominal", "held_out") for metric in METRICS
     }
     assert len(read_csv(tmp_path / "episodes.csv")) == 2 + 3
     assert len(json.loads((tmp_path / "rigs.json").read_text())["rigs"]) == 3
@@ -113,11 +113,11 @@ def test_compare_holds_all_three_controllers_and_every_metric(run_dir, pid_file,
         for condition in ("nominal", "held_out")
         # The policy has a preview, so the PID with that preview is tuned and compared too.
         for policy in ("ppo", "pid", "pid_preview", "bang_bang")
-        for metric, _, _ in METRICS
+        for metric in (metric.column for metric in METRICS)
     }
     assert {(row["condition"], row["policy"], row["metric"]) for row in rows} == expected
     assert json.loads((tmp_path / "pid_preview.json").read_text())["settings"]["preview_steps"] <= 10
-    iae = {(row["condition"], row["policy"]): float(row["median"]) for row in rows if row["metric"] == "iae"}
+    iae = {(row["condition"], row["policy"]): float(row["median"]) for row in rows if row["metric"] == "iae_rad_s"}
     assert all(value > 0 for value in iae.values())
     markdown = (tmp_path / "comparison.md").read_text()
     for title in ("PPO", "PID (optimised)", "bang-bang", "IAE [rad s]", "air [std L]", "switches [1/s]", "PPO/PID IAE"):
@@ -224,11 +224,11 @@ def test_compare_can_retune_the_pid_on_every_held_out_rig(run_dir, pid_file, tmp
     episodes = [row for row in read_csv(tmp_path / "episodes.csv") if row["policy"] == "pid_retuned"]
     assert [row["condition"] for row in episodes] == ["nominal", "held_out", "held_out"]
     pid_held_out = {
-        row["rig_index"]: float(row["iae"])
+        row["rig_index"]: float(row["iae_rad_s"])
         for row in read_csv(tmp_path / "episodes.csv")
         if row["policy"] == "pid" and row["condition"] == "held_out"
     }
-    assert all(float(row["iae"]) > 0 for row in episodes)
+    assert all(float(row["iae_rad_s"]) > 0 for row in episodes)
     assert set(pid_held_out) == {"0", "1"}
     markdown = (tmp_path / "comparison.md").read_text()
     assert "PID re-tuned per rig" in markdown and "vs the PID re-tuned per rig" in markdown

@@ -112,7 +112,7 @@ def test_tables_show_the_three_pid_rows_and_the_tracking_quality_columns():
         "time within 0.02 rad",
     ):
         assert title in table, title
-    assert {row["metric"] for row in rows} == {metric for metric, _, _ in METRICS}
+    assert {row["metric"] for row in rows} == {metric.key for metric in METRICS}
     assert all("max" in row for row in rows)
     ratios = fair_headline(rows)
     assert set(ratios) == {

@@ -81,8 +81,8 @@ def test_main_compares_on_the_rig_and_rigs_drawn_around_it(main_job, rig_file):
     policy_settings = json.loads((out / "ppo" / "config.json").read_text())["env"]
     env_kwargs = evaluation_env_kwargs(policy_settings)
     episodes = [row for row in read_csv(out / "episodes.csv") if row["policy"] == "bang_bang"]
-    nominal = [float(row["iae"]) for row in episodes if row["condition"] == "nominal"]
-    held_out = [float(row["iae"]) for row in episodes if row["condition"] == "held_out"]
+    nominal = [float(row["iae_rad_s"]) for row in episodes if row["condition"] == "nominal"]
+    held_out = [float(row["iae_rad_s"]) for row in episodes if row["condition"] == "held_out"]
     # The nominal row is the bang-bang episode on the file's rig, not on Rig().
     seeds = held_out_seeds(1)
     on_fit = run_policy(BangBangPolicy(), {**env_kwargs, "rig": FITTED}, seeds=seeds)[0]["iae"]

@@ -19,8 +19,11 @@ inside the subcommands, so ``--help`` is instant.
 ``pid_preview.json``       the PID with PPO's preview (setpoint shift in its settings)
 ``rigs.json``              the held-out rigs (seeds 10_000_000 + i, ``Rig.to_dict()``)
 ``comparison.md``          the tables (median; held-out rigs also [p10, p90]) and the goal
-``comparison.csv``         the same, long form: condition, policy, metric, median, p10, p90
-``episodes.csv``           every episode's metrics
+``comparison.csv``         the same, long form: condition, policy, metric, median, p10, p90,
+                           max, count (seed_min, seed_max, seeds over training seeds); the
+                           metric is named with its unit (``iae_rad_s``, ``air_used_std_l``,
+                           ... ``compare.metric_column``), the unit of its statistics
+``episodes.csv``           every episode's metrics, a column each, headers with the units
 ``summary.json``           the tables, PPO/PID ratios and the training's time and steps
 ``tracking_steps.png``     each controller on the "steps" target, nominal rig, and its air
 ``error_distribution.png`` IAE across the held-out rigs

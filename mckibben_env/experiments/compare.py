@@ -29,6 +29,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -38,20 +39,64 @@ from mckibben_env.experiments.evaluate import run_policy, summarize
 from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
 from mckibben_env.serialization import read_json_object
 
-# (key in run_policy's results, column title with unit, digits shown).
+# How each metric unit is written after a table's column title (None: dimensionless, no
+# unit shown). The key is the unit as a CSV header's suffix (``replay.CSV_UNITS``'s style).
+UNIT_TITLES = {
+    "rad_s": "rad s",
+    "rad": "rad",
+    "s": "s",
+    "std_l": "std L",
+    "per_second": "1/s",
+    "percent": "%",
+    "count": None,
+    "fraction": None,
+}
+
+
+class Metric(NamedTuple):
+    """A tracking metric as tables and CSVs show it: its ``key`` in run_policy's results (and
+    summary.json), its table ``title`` before the unit, its ``unit`` (a ``UNIT_TITLES`` key)
+    and the ``digits`` tables show."""
+
+    key: str
+    title: str
+    unit: str
+    digits: int
+
+    @property
+    def heading(self) -> str:
+        """The table's column title, with the unit in brackets where there is one."""
+        unit = UNIT_TITLES[self.unit]
+        return f"{self.title} [{unit}]" if unit else self.title
+
+    @property
+    def column(self) -> str:
+        """The CSV header: the key with the unit as a suffix (once, where the key ends in it)."""
+        return self.key if self.key.endswith(f"_{self.unit}") else f"{self.key}_{self.unit}"
+
+
 METRICS = (
-    ("iae", "IAE [rad s]", 3),
-    ("rmse", "RMSE [rad]", 4),
-    ("max_abs_error", "max error [rad]", 3),
-    ("mean_overshoot_percent", "overshoot [%]", 1),
-    ("mean_settling_time", "settling [s]", 3),
-    ("air_used", "air [std L]", 3),
-    ("switches_per_second", "switches [1/s]", 1),
-    ("mean_level_end_error", "level-end error [rad]", 4),
-    ("level_ends_off_20_mrad", "level ends > 0.02 rad", 1),
-    ("level_ends_off_50_mrad", "level ends > 0.05 rad", 1),
-    ("time_within_20_mrad", "time within 0.02 rad", 3),
+    Metric("iae", "IAE", "rad_s", 3),
+    Metric("rmse", "RMSE", "rad", 4),
+    Metric("max_abs_error", "max error", "rad", 3),
+    Metric("mean_overshoot_percent", "overshoot", "percent", 1),
+    Metric("mean_settling_time", "settling", "s", 3),
+    Metric("air_used", "air", "std_l", 3),
+    Metric("switches_per_second", "switches", "per_second", 1),
+    Metric("mean_level_end_error", "level-end error", "rad", 4),
+    Metric("level_ends_off_20_mrad", "level ends > 0.02 rad", "count", 1),
+    Metric("level_ends_off_50_mrad", "level ends > 0.05 rad", "count", 1),
+    Metric("time_within_20_mrad", "time within 0.02 rad", "fraction", 3),
 )
+_METRIC_COLUMNS = {metric.key: metric.column for metric in METRICS}
+
+
+def metric_column(name: str) -> str:
+    """The CSV name of metric ``name`` (a ``METRICS`` key), with its unit suffix; any other
+    name unchanged."""
+    return _METRIC_COLUMNS.get(name, name)
+
+
 CONDITIONS = ("nominal", "held_out")
 # A learner trained with several seeds is evaluated as ppo_seed<seed> per seed; "ppo" is then
 # their aggregate (aggregate_seeds).
@@ -293,9 +338,9 @@ def summary_rows(evaluations) -> list[dict]:
             if not episodes:
                 continue
             summary = summarize(episodes)
-            for metric, _, _ in METRICS:
-                statistics = summary.get(metric, {"median": math.nan, "p10": math.nan, "p90": math.nan, "count": 0})
-                rows.append({"condition": condition, "policy": evaluation.name, "metric": metric, **statistics})
+            for metric in METRICS:
+                statistics = summary.get(metric.key, {"median": math.nan, "p10": math.nan, "p90": math.nan, "count": 0})
+                rows.append({"condition": condition, "policy": evaluation.name, "metric": metric.key, **statistics})
     return rows
 
 
@@ -307,11 +352,11 @@ def aggregate_seeds(rows: list[dict], seed_policies: list[str], learner: str = "
     ``seeds``, how many there were."""
     aggregated = []
     for condition in CONDITIONS:
-        for metric, _, _ in METRICS:
+        for metric in METRICS:
             per_seed = [
                 row
                 for row in rows
-                if row["condition"] == condition and row["metric"] == metric and row["policy"] in seed_policies
+                if row["condition"] == condition and row["metric"] == metric.key and row["policy"] in seed_policies
             ]
             if not per_seed:
                 continue
@@ -321,7 +366,7 @@ def aggregate_seeds(rows: list[dict], seed_policies: list[str], learner: str = "
                 {
                     "condition": condition,
                     "policy": learner,
-                    "metric": metric,
+                    "metric": metric.key,
                     "median": float(np.median(finite)) if finite.size else math.nan,
                     "p10": float(np.median([row["p10"] for row in per_seed])),
                     "p90": float(np.median([row["p90"] for row in per_seed])),
@@ -342,13 +387,11 @@ def seed_table(rows: list[dict], learner: str = "ppo") -> str:
     seeded = [row for row in rows if row["policy"] == learner and "seeds" in row]
     if not seeded:
         return ""
-    digits = {metric: places for metric, _, places in METRICS}
-    titles = {metric: title for metric, title, _ in METRICS}
     lines = [
         f"### {POLICY_TITLES.get(learner, learner)} over {seeded[0]['seeds']} training seeds "
         "(median of the seeds' medians, [min, max] over seeds)",
         "",
-        "| condition | " + " | ".join(titles[metric] for metric, _, _ in METRICS) + " |",
+        "| condition | " + " | ".join(metric.heading for metric in METRICS) + " |",
         "|---|" + "---:|" * len(METRICS),
     ]
     for condition in CONDITIONS:
@@ -356,9 +399,9 @@ def seed_table(rows: list[dict], learner: str = "ppo") -> str:
         if not cells:
             continue
         formatted = []
-        for metric, _, _ in METRICS:
-            row = cells.get(metric)
-            places = digits[metric]
+        for metric in METRICS:
+            row = cells.get(metric.key)
+            places = metric.digits
             formatted.append(
                 "n/a"
                 if row is None
@@ -381,14 +424,20 @@ def episode_rows(evaluations) -> list[dict]:
                     "seed": episode["seed"],
                     "termination": episode["termination"],
                 }
-                row.update({metric: episode[metric] for metric, _, _ in METRICS})
+                row.update({metric.key: episode[metric.key] for metric in METRICS})
                 rows.append(row)
     return rows
 
 
 def write_rows_csv(path, rows: list[dict]) -> None:
-    """Writes ``rows`` as CSV; the columns are every key of any row, in first-seen order
-    (rows without a key leave it empty)."""
+    """Writes ``rows`` (``summary_rows`` or ``episode_rows``) as CSV; the columns are every key
+    of any row, in first-seen order (rows without a key leave it empty). Metrics are named
+    with their unit suffix (``metric_column``): an episode row's metric columns, and a
+    long-form row's ``metric``, in whose unit its statistics (median, p10, ...) are."""
+    rows = [
+        {metric_column(key): metric_column(value) if key == "metric" else value for key, value in row.items()}
+        for row in rows
+    ]
     with open(path, "w", newline="") as file:
         writer = csv.DictWriter(file, fieldnames=list(dict.fromkeys(key for row in rows for key in row)))
         writer.writeheader()
@@ -414,24 +463,24 @@ def markdown_table(rows: list[dict]) -> str:
     policies = sorted(dict.fromkeys(row["policy"] for row in rows), key=lambda policy: policy != "ppo")
     sections = []
     for condition in CONDITIONS:
-        present = [policy for policy in policies if (condition, policy, METRICS[0][0]) in lookup]
+        present = [policy for policy in policies if (condition, policy, METRICS[0].key) in lookup]
         if not present:
             continue
-        count = lookup[(condition, present[0], METRICS[0][0])]["count"]
+        count = lookup[(condition, present[0], METRICS[0].key)]["count"]
         unit = "rigs" if condition == "held_out" else "noise seeds"
         lines = [
             f'### {CONDITION_TITLES[condition]} ("steps" target, median over {count} {unit}{", [p10, p90]" if condition == "held_out" else ""})',
             "",
-            "| controller | " + " | ".join(title for _, title, _ in METRICS) + " |",
+            "| controller | " + " | ".join(metric.heading for metric in METRICS) + " |",
             "|---|" + "---:|" * len(METRICS),
         ]
         for policy in present:
             cells = []
-            for metric, _, digits in METRICS:
-                row = lookup[(condition, policy, metric)]
-                cell = _format(row["median"], digits)
+            for metric in METRICS:
+                row = lookup[(condition, policy, metric.key)]
+                cell = _format(row["median"], metric.digits)
                 if condition == "held_out":
-                    cell += f" [{_format(row['p10'], digits)}, {_format(row['p90'], digits)}]"
+                    cell += f" [{_format(row['p10'], metric.digits)}, {_format(row['p90'], metric.digits)}]"
                 cells.append(cell)
             lines.append(f"| {policy_title(policy)} | " + " | ".join(cells) + " |")
         sections.append("\n".join(lines))
