@@ -5,23 +5,37 @@ import math
 import pytest
 
 from mckibben_env.experiments import learning_curve, rigsets
-from mckibben_env.experiments.learning_curve import COLUMNS, first_beating, read_curve, validation_seeds
+from mckibben_env.experiments.learning_curve import COLUMNS, first_beating, read_curve, score, validation_seeds
 from mckibben_env.experiments.train import TrainSettings, train
 
 TINY_PPO = {"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16, 16]}
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
+def trained(tmp_path_factory):
+    """A tiny training's run folder and every learning-curve score it computed, in order."""
     run_dir = tmp_path_factory.mktemp("curve")
     settings = TrainSettings(timesteps=3072, num_envs=8, seed=5, ppo=TINY_PPO, eval_timesteps=1024, eval_rigs=2)
-    train(settings, run_dir, progress=False)
-    return run_dir
+    scores = []
+
+    def recorded_score(*arguments, **keywords):
+        scores.append(score(*arguments, **keywords))
+        return scores[-1]
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(learning_curve, "score", recorded_score)
+        train(settings, run_dir, progress=False)
+    return run_dir, scores
+
+
+@pytest.fixture(scope="module")
+def run_dir(trained):
+    return trained[0]
 
 
 def test_eval_csv_has_a_point_every_eval_timesteps_and_one_at_the_end(run_dir):
     header = (run_dir / learning_curve.EVAL_FILE).read_text().splitlines()[0].split(",")
-    assert tuple(header) == COLUMNS
+    assert header == [learning_curve.csv_column(key) for key in COLUMNS]
     curve = read_curve(run_dir)
     steps = [row["timesteps"] for row in curve]
     # At the first step, then after every 1024 steps (8 lanes: in steps of 8), and at the end.
@@ -32,6 +46,17 @@ def test_eval_csv_has_a_point_every_eval_timesteps_and_one_at_the_end(run_dir):
     for row in curve:
         assert set(row) == set(COLUMNS)
         assert all(math.isfinite(value) and value >= 0 for value in row.values()), row
+
+
+def test_read_curve_returns_exactly_the_scores_the_callback_wrote(trained):
+    run_dir, scores = trained
+    curve = read_curve(run_dir)
+    assert len(curve) == len(scores) > 2
+    # Every score, bit for bit, under the callback's keys (the file's headers carry units).
+    assert [{key: row[key] for key in point} for row, point in zip(curve, scores, strict=True)] == scores
+    assert all(set(row) == set(COLUMNS) for row in curve)
+    header = (run_dir / learning_curve.EVAL_FILE).read_text().splitlines()[0].split(",")
+    assert "nominal_iae_rad_s" in header and "validation_air_used_std_l" in header
 
 
 def test_learning_curve_is_logged_to_tensorboard(run_dir):

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mckibben_env.experiments.compare import metric_column
 from mckibben_env.experiments.evaluate import run_policy
 from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
 
@@ -31,6 +32,7 @@ EVAL_FILE = "eval.csv"
 VALIDATION_SEED_OFFSET = 20_000_000
 VALIDATION_RIGS = 8
 NOMINAL_EPISODES = 2
+# A point's keys, in eval.csv's order; its headers are csv_column(key), with the units.
 COLUMNS = (
     "timesteps",
     "wall_seconds",
@@ -72,13 +74,25 @@ def score(
     return point
 
 
+def csv_column(key: str) -> str:
+    """The ``eval.csv`` header of a point's ``key``: a metric's with its unit suffix
+    (``compare.metric_column``: ``nominal_iae_rad_s``, ``validation_air_used_std_l``, ...)."""
+    scope, _, metric = key.partition("_")
+    return f"{scope}_{metric_column(metric)}" if scope in ("nominal", "validation") else key
+
+
 def read_curve(run_dir) -> list[dict]:
-    """The rows of a run folder's ``eval.csv``, as floats; empty if there is none."""
+    """The rows of a run folder's ``eval.csv`` as the callback's points (``COLUMNS``' keys;
+    the headers without units of older files read too), as floats; empty if there is none."""
     path = Path(run_dir) / EVAL_FILE
     if not path.is_file():
         return []
+    keys = {csv_column(key): key for key in COLUMNS}
     with path.open(newline="") as file:
-        return [{key: float(value) for key, value in row.items() if value != ""} for row in csv.DictReader(file)]
+        return [
+            {keys.get(header, header): float(value) for header, value in row.items() if value != ""}
+            for row in csv.DictReader(file)
+        ]
 
 
 def first_beating(curve: list[dict], reference_iae: float, key: str = "nominal_iae") -> dict | None:
@@ -112,7 +126,7 @@ def evaluation_callback(
             self.started = time.perf_counter()
             self.next_evaluation = 0
             with path.open("w", newline="") as file:
-                csv.writer(file).writerow(COLUMNS)
+                csv.writer(file).writerow([csv_column(column) for column in COLUMNS])
 
         def _evaluate(self) -> None:
             wall_seconds = time.perf_counter() - self.started
