@@ -16,6 +16,8 @@ from mckibben_env.experiments.learning_curve import COLUMNS, EVAL_FILE, csv_colu
 RESULTS = Path(__file__).resolve().parent.parent / "docs" / "results"
 # Labels, identifiers and counts of episodes, rigs, seeds and env steps.
 UNITLESS = {"condition", "policy", "metric", "rig_index", "seed", "termination", "count", "seeds", "timesteps"}
+# Sums of the env's rewards: the reward has no unit (README, "The environment").
+UNITLESS |= {"episode_return", "validation_return"}
 # Named with their unit already.
 UNIT_IN_NAME = {"wall_seconds"}
 # A long-form row's statistics: in the unit of its metric, whose name carries it.
