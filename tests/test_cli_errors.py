@@ -101,6 +101,10 @@ CASES = {
     # train
     "train: unknown target": (["train", "--target", "bogus", "--timesteps", "64"], "bogus"),
     "train: layer size that is not a number": (["train", "--net-arch", "64,x"], "--net-arch"),
+    "train: learning-rate fraction past 1": (
+        ["train", "--final-learning-rate-fraction", "1.5"],
+        "--final-learning-rate-fraction",
+    ),
     "train: negative time limit": (["train", "--max-minutes", "-1"], "--max-minutes"),
     "train: seed -1": (["train", "--seed", "-1"], "--seed"),
     "train: 0 lanes": (["train", "--num-envs", "0"], "--num-envs"),

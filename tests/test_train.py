@@ -163,6 +163,12 @@ def test_a_batch_size_that_does_not_fit_the_rollout_is_adjusted_with_a_notice():
         assert TrainSettings(num_envs=10, ppo={"n_steps": 40, "batch_size": 300}).ppo["batch_size"] == 200
 
 
+def test_training_ends_at_the_final_fraction_of_the_learning_rate(trained):
+    # 2048 steps = 4 rollouts of 8 lanes x 64 steps: the last update is at the budget's end.
+    optimizer = trained.policy.model.policy.optimizer
+    assert optimizer.param_groups[0]["lr"] == pytest.approx(1e-3 * 0.1)
+
+
 def test_budget_schedule_falls_linearly_with_the_larger_of_the_step_and_time_fractions():
     schedule = BudgetSchedule(1e-3, 1e-4, max_seconds=None)
     assert schedule(1.0) == pytest.approx(1e-3)
@@ -179,8 +185,8 @@ def test_budget_schedule_falls_linearly_with_the_larger_of_the_step_and_time_fra
 
 
 def test_training_settings_reject_schedules_and_initialisations_that_cannot_work():
-    with pytest.raises(ValueError, match="final_learning_rate = 0.01 is invalid: must be in \\[0, learning_rate"):
-        TrainSettings(final_learning_rate=1e-2)
+    with pytest.raises(ValueError, match="final_learning_rate_fraction = 1.5 is invalid: must be in \\[0, 1\\]"):
+        TrainSettings(final_learning_rate_fraction=1.5)
     with pytest.raises(ValueError, match="initial_open_probability = 1.0 is invalid: must be in \\(0, 1\\)"):
         TrainSettings(initial_open_probability=1.0)
     with pytest.raises(ValueError, match="needs action_mode = 'multibinary'"):

@@ -123,11 +123,11 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _non_negative_float(text: str) -> float:
-    """A finite number >= 0 (a rate that may fall to zero)."""
+def _fraction(text: str) -> float:
+    """A number in [0, 1]."""
     value = _finite_float(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} is invalid: must be finite and >= 0")
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{value} is invalid: must be in [0, 1]")
     return value
 
 
@@ -314,11 +314,11 @@ def _add_training_arguments(
         help="PPO learning rate (default %(default)s)",
     )
     group.add_argument(
-        "--final-learning-rate",
-        type=_non_negative_float,
-        default=defaults.final_learning_rate,
-        help="learning rate at the end of the budget, reached linearly from --learning-rate "
-        "(default %(default)s; none: constant)",
+        "--final-learning-rate-fraction",
+        type=_fraction,
+        default=defaults.final_learning_rate_fraction,
+        help="learning rate at the end of the budget as a fraction of --learning-rate, reached "
+        "linearly; 1 = constant (default %(default)s)",
     )
     group.add_argument(
         "--select-checkpoint",
@@ -411,7 +411,7 @@ def _training_settings(arguments):
             "net_arch": list(arguments.net_arch),
         },
         max_seconds=None if arguments.max_minutes is None else 60.0 * arguments.max_minutes,
-        final_learning_rate=arguments.final_learning_rate,
+        final_learning_rate_fraction=arguments.final_learning_rate_fraction,
         select_checkpoint=arguments.select_checkpoint,
         checkpoint_timesteps=arguments.checkpoint_timesteps,
         torch_threads=arguments.threads,

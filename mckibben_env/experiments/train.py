@@ -129,10 +129,12 @@ class TrainSettings:
         on the nominal "steps" benchmark and ``eval_rigs`` validation rigs); 0 = none.
     eval_rigs : int
         Validation rigs per learning-curve point.
-    final_learning_rate : float or None
-        Learning rate at the end of the budget: it falls linearly from ``ppo["learning_rate"]``
-        as the budget is used (the larger of the env steps' and the wall time's fraction, so a
-        time-limited run ends at it too); None keeps it constant.
+    final_learning_rate_fraction : float
+        The learning rate at the end of the budget, as a fraction of ``ppo["learning_rate"]``:
+        it falls linearly as the budget is used (the larger of the env steps' and the wall
+        time's fraction, so a time-limited run ends at it too); 1 keeps it constant. The
+        default 0.1: PPO's usual annealing, which steadied the late learning curve
+        (docs/EXPERIMENTS.md).
     initial_open_probability : float or None
         Probability of each valve being open under the untrained policy (multibinary actions:
         the bias of the valve logits); None keeps stable-baselines3's 0.5.
@@ -158,7 +160,7 @@ class TrainSettings:
     eval_timesteps: int = 500_000
     eval_rigs: int = 8
     evaluation_rigs: RigNeighbourhood | None = None
-    final_learning_rate: float | None = None
+    final_learning_rate_fraction: float = 0.1
     initial_open_probability: float | None = None
     select_checkpoint: bool = False
 
@@ -173,10 +175,9 @@ class TrainSettings:
         for name in ("timesteps", "num_envs", "checkpoint_timesteps", "torch_threads"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} = {getattr(self, name)} is invalid: must be >= 1")
-        if self.final_learning_rate is not None and not 0.0 <= self.final_learning_rate <= self.ppo["learning_rate"]:
+        if not 0.0 <= self.final_learning_rate_fraction <= 1.0:
             raise ValueError(
-                f"final_learning_rate = {self.final_learning_rate} is invalid: must be in [0, learning_rate = "
-                f"{self.ppo['learning_rate']}]"
+                f"final_learning_rate_fraction = {self.final_learning_rate_fraction} is invalid: must be in [0, 1]"
             )
         if self.select_checkpoint and (self.eval_timesteps < 1 or self.eval_rigs < 1):
             raise ValueError(
@@ -372,8 +373,9 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     ppo = dict(settings.ppo)
     net_arch = list(ppo.pop("net_arch"))
     schedule = None
-    if settings.final_learning_rate is not None:
-        schedule = BudgetSchedule(ppo["learning_rate"], settings.final_learning_rate, settings.max_seconds)
+    if settings.final_learning_rate_fraction != 1.0:
+        final_rate = ppo["learning_rate"] * settings.final_learning_rate_fraction
+        schedule = BudgetSchedule(ppo["learning_rate"], final_rate, settings.max_seconds)
         ppo["learning_rate"] = schedule
     model = PPO(
         "MlpPolicy",
