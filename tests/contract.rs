@@ -197,13 +197,15 @@ const VALVE_SEQUENCE: [Valves; 8] = [
 ];
 
 // ---------------------------------------------------------------------------------------
-// Reward: -tracking |target - theta| / stop - switch (valves changed) - air (standard litres).
+// Reward: -tracking |target - theta| / stop - switch (valves changed) - air (standard litres)
+// - pressure (p1 + p2) / (2 supply).
 
 fn weights(tracking: f64, switch: f64, air: f64) -> RewardWeights {
     RewardWeights {
         tracking,
         switch,
         air,
+        pressure: 0.0,
         air_per_muscle_volume: false,
     }
 }
@@ -326,11 +328,50 @@ fn air_reward_is_weight_times_the_standard_litres_drawn_this_step() {
 }
 
 #[test]
+fn pressure_reward_is_weight_times_the_mean_gauge_pressure_over_the_supply() {
+    let rig = asymmetric_rig();
+    let config = EnvConfig {
+        reward_weights: RewardWeights {
+            pressure: 0.8,
+            ..weights(0.0, 0.0, 0.0)
+        },
+        ..quiet_config(rig, &[0.1], 10)
+    };
+    let run = run(config, 0, &VALVE_SEQUENCE);
+    let mut unequal = false;
+    for (k, outcome) in run.outcomes.iter().enumerate() {
+        let info = &outcome.info;
+        // The true gauge pressures at the step's end (info), each muscle its own.
+        let expected = -0.8 * (info.pressure1 + info.pressure2) / (2.0 * rig.supply_pressure);
+        unequal |= (info.pressure1 - info.pressure2).abs() > 1e3;
+        assert_close(
+            &format!("step {k}: reward_pressure = -0.8 (p1 + p2) / (2 supply)"),
+            info.terms.pressure,
+            expected,
+            1e-12,
+        );
+        assert_close(
+            &format!("step {k}: reward with only the pressure weight"),
+            outcome.reward,
+            expected,
+            1e-12,
+        );
+    }
+    assert!(
+        unequal,
+        "the muscles' pressures never differed: p1 for p2 would pass"
+    );
+}
+
+#[test]
 fn reward_is_the_sum_of_the_documented_terms_with_every_weight_set() {
     let rig = asymmetric_rig();
     let targets = ramp_targets(12);
     let config = EnvConfig {
-        reward_weights: weights(2.5, 0.3, 7.0),
+        reward_weights: RewardWeights {
+            pressure: 0.9,
+            ..weights(2.5, 0.3, 7.0)
+        },
         ..quiet_config(rig, &targets, 10)
     };
     let run = run(config, 0, &VALVE_SEQUENCE);
@@ -344,7 +385,8 @@ fn reward_is_the_sum_of_the_documented_terms_with_every_weight_set() {
             .count() as f64;
         let expected = -2.5 * (targets[k] - info.theta).abs() / stop_angle(&rig)
             - 0.3 * changed
-            - 7.0 * (info.air_used - previous_air);
+            - 7.0 * (info.air_used - previous_air)
+            - 0.9 * (info.pressure1 + info.pressure2) / (2.0 * rig.supply_pressure);
         previous_air = info.air_used;
         episode_return += expected;
         assert_close(
@@ -401,7 +443,7 @@ fn info_reports_this_steps_target_its_error_and_the_episode_so_far() {
         assert_close(
             &format!("step {k}: reward is the sum of the terms in info"),
             outcome.reward,
-            info.terms.tracking + info.terms.switch + info.terms.air,
+            info.terms.tracking + info.terms.switch + info.terms.air + info.terms.pressure,
             1e-15,
         );
     }

@@ -111,6 +111,7 @@ CASES = {
     "train: 0 timesteps": (["train", "--timesteps", "0"], "--timesteps"),
     "train: tracking weight nan": (["train", "--tracking-weight", "nan"], "--tracking-weight"),
     "train: negative switch weight": (["train", "--switch-weight", "-1"], "switch"),
+    "train: negative pressure weight": (["train", "--pressure-weight", "-0.5"], "pressure"),
     "train: learning rate 0": (["train", "--learning-rate", "0"], "--learning-rate"),
     "train: unknown valve model": (["train", "--valve-model", "piston"], "--valve-model"),
     # main

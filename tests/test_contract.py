@@ -62,6 +62,7 @@ INFO_KEYS = {
     "reward_tracking",
     "reward_switch",
     "reward_air",
+    "reward_pressure",
 }
 END_KEYS = {"termination_reason", "episode_return", "episode_length"}
 
@@ -115,21 +116,31 @@ def quiet_env(**settings) -> McKibbenEnv:
 
 
 def test_reward_is_the_documented_formula_with_non_default_weights():
-    weights = {"tracking": 2.5, "switch": 0.3, "air": 7.0}
+    weights = {"tracking": 2.5, "switch": 0.3, "air": 7.0, "pressure": 0.9}
     env = quiet_env(reward_weights=weights)
     _, rewards, infos = episode(env, 0, VALVES)
     stop = stop_angle(env.rig)
     assert stop == pytest.approx(0.56, abs=1e-12)
+    supply = env.rig.supply_pressure
     for k, (reward, info) in enumerate(zip(rewards, infos[1:], strict=True)):
         tracking = -2.5 * abs(TARGETS[k] - info["theta"]) / stop
         switch = -0.3 * SWITCHES[k]
         air = -7.0 * (info["air_used"] - infos[k]["air_used"])
-        for key, expected in (("reward_tracking", tracking), ("reward_switch", switch), ("reward_air", air)):
-            assert info[key] == pytest.approx(expected, abs=1e-12), f"step {k}: {key} {info[key]}, expected {expected}"
-        assert reward == pytest.approx(tracking + switch + air, abs=1e-12), (
-            f"step {k}: reward {reward}, expected {tracking + switch + air}"
+        # The true pressures at the step's end (info), as a fraction of the supply.
+        pressure = -0.9 * (info["p1"] + info["p2"]) / (2.0 * supply)
+        expected_terms = (
+            ("reward_tracking", tracking),
+            ("reward_switch", switch),
+            ("reward_air", air),
+            ("reward_pressure", pressure),
         )
+        for key, expected in expected_terms:
+            assert info[key] == pytest.approx(expected, abs=1e-12), f"step {k}: {key} {info[key]}, expected {expected}"
+        total = tracking + switch + air + pressure
+        assert reward == pytest.approx(total, abs=1e-12), f"step {k}: reward {reward}, expected {total}"
     assert sum(SWITCHES) > 0 and infos[-1]["air_used"] > 0
+    # The pressures differ between the muscles on some step, so p1 + p2 is really both.
+    assert any(abs(info["p1"] - info["p2"]) > 1e3 for info in infos[1:])
 
 
 @pytest.mark.parametrize("make", ["single", "vector", "sb3"])

@@ -75,7 +75,8 @@ def test_step_returns_float32_observation_python_float_reward_and_bool_flags():
     observation, reward, terminated, truncated, info = env.step(FILL_1_VENT_2)
     assert observation.dtype == np.float32 and observation.shape == (12,)
     assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
-    assert reward == pytest.approx(info["reward_tracking"] + info["reward_switch"] + info["reward_air"])
+    terms = ("reward_tracking", "reward_switch", "reward_air", "reward_pressure")
+    assert reward == pytest.approx(sum(info[term] for term in terms))
     assert env.observation_space.contains(observation)
 
 

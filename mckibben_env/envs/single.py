@@ -105,14 +105,19 @@ class McKibbenEnv(gymnasium.Env):
 
     ## Rewards
 
-    Per step, with `reward_weights` `tracking` (default 1.0), `switch` (0.002), `air` (0.5):
+    Per step, with `reward_weights` `tracking` (default 1.0), `switch` (0.002), `air` (0.5),
+    `pressure` (0):
 
         reward = - tracking * |target - true angle| / stop angle
                  - switch * (number of valves that changed state this step)
                  - air * (standard litres of air drawn from the supply this step)
+                 - pressure * (p1 + p2) / (2 * supply pressure)
 
-    where the stop angle is the smaller joint-stop magnitude of the current rig [rad]. Each
-    term is <= 0; `info` reports them as `reward_tracking`, `reward_switch`, `reward_air`.
+    where the stop angle is the smaller joint-stop magnitude of the current rig [rad] and p1,
+    p2 are the true gauge pressures at the step's end (the pressure term prices
+    co-contraction: holding both muscles at the supply). With `air_per_muscle_volume` the air
+    term is scaled by the default rig's muscle volume over this rig's. Each term is <= 0;
+    `info` reports them as `reward_tracking`, `reward_switch`, `reward_air`, `reward_pressure`.
 
     ## Starting State
 

@@ -295,6 +295,13 @@ def _add_training_arguments(
         help="reward weight per standard litre of air (default %(default)s)",
     )
     group.add_argument(
+        "--pressure-weight",
+        type=_finite_float,
+        default=weights["pressure"],
+        help="reward weight per step of the muscles' mean pressure over the supply, a price on "
+        "co-contraction (default %(default)s)",
+    )
+    group.add_argument(
         "--air-per-muscle-volume",
         action=argparse.BooleanOptionalAction,
         default=weights["air_per_muscle_volume"],
@@ -385,6 +392,7 @@ def _training_settings(arguments):
         "tracking": arguments.tracking_weight,
         "switch": arguments.switch_weight,
         "air": arguments.air_weight,
+        "pressure": arguments.pressure_weight,
         "air_per_muscle_volume": arguments.air_per_muscle_volume,
     }
     return TrainSettings(

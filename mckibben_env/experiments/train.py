@@ -60,7 +60,15 @@ SELECTED_FOLDER = "selected"  # where the learning curve keeps its best point wh
 # ramped up during training, made the policy stop moving; air 40 saved no more air than 20.
 # Air is priced per muscle volume (see RewardWeights.air_per_muscle_volume in
 # src/task/reward.rs): randomised rigs hold up to ~12x the default rig's air.
-DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "switch": 0.04, "air": 20.0, "air_per_muscle_volume": True}
+# No price on co-contraction (pressure 0): at 0.02 it moved one seed of three into a
+# low-pressure, low-air mode for a while, at worse tracking on other rigs (docs/EXPERIMENTS.md).
+DEFAULT_REWARD_WEIGHTS = {
+    "tracking": 1.0,
+    "switch": 0.04,
+    "air": 20.0,
+    "pressure": 0.0,
+    "air_per_muscle_volume": True,
+}
 
 # The env the policy is trained on (``McKibbenEnv`` keyword arguments). ``preview_steps`` = 10
 # shows the policy the next 0.1 s of the target (the PID does not use it): in 150 s trials it
@@ -315,8 +323,9 @@ class BudgetSchedule:
 def _set_initial_open_probability(model, probability: float) -> None:
     """Biases the valve logits so that the untrained policy opens each valve with
     ``probability``: its weights start near zero (SB3's orthogonal init, gain 0.01), so the
-    logit is the bias. Why: at SB3's 0.5 exploration keeps both muscles pressurised, and some
-    seeds settle in that air-hungry co-contraction (docs/EXPERIMENTS.md)."""
+    logit is the bias. Why it exists: at SB3's 0.5 exploration keeps both muscles pressurised,
+    and most seeds settle in that air-hungry co-contraction; starting at 0.1 did not change
+    that (docs/EXPERIMENTS.md, session 5), so the default keeps 0.5."""
     import torch
 
     with torch.no_grad():
@@ -425,7 +434,6 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     model.learn(total_timesteps=settings.timesteps, callback=CallbackList(callbacks), tb_log_name="ppo")
     wall_seconds = time.perf_counter() - started
 
-    env.close()
     selected_timesteps = None
     if settings.select_checkpoint:
         # The final model goes to final/, the selected one becomes the run's model.zip.
@@ -437,10 +445,12 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
             (run_dir / SELECTED_FOLDER / name).replace(run_dir / name)
         (run_dir / SELECTED_FOLDER).rmdir()
         selected_timesteps = int(curve.selected["timesteps"])
+        env.close()
         policy = load_policy(run_dir)
     else:
         model.save(run_dir / MODEL_FILE)
         env.save(str(run_dir / NORMALIZATION_FILE))
+        env.close()
         # Frozen statistics, as load_policy gives them (normalize_obs never updates them).
         env.training = False
         env.norm_reward = False

@@ -61,7 +61,7 @@ pub enum InfoValue {
 }
 
 /// The per-step info keys, in the order `StepInfo::step_entries` gives them.
-pub const STEP_INFO_KEYS: [&str; 11] = [
+pub const STEP_INFO_KEYS: [&str; 12] = [
     "theta",
     "omega",
     "p1",
@@ -73,6 +73,7 @@ pub const STEP_INFO_KEYS: [&str; 11] = [
     "reward_tracking",
     "reward_switch",
     "reward_air",
+    "reward_pressure",
 ];
 
 impl StepInfo {
@@ -98,7 +99,8 @@ impl StepInfo {
             7 => Count(i64::from(self.valve_switches)),
             8 => Float(self.terms.tracking),
             9 => Float(self.terms.switch),
-            _ => Float(self.terms.air),
+            10 => Float(self.terms.air),
+            _ => Float(self.terms.pressure),
         }
     }
 }
@@ -188,6 +190,11 @@ impl Env {
     pub fn stop_angle(&self) -> f64 {
         let joint = &self.simulator.geometry().joint;
         joint.theta_max.min(-joint.theta_min)
+    }
+
+    /// The current rig's supply pressure [Pa gauge] (the pressure term's scale).
+    fn supply_pressure(&self) -> f64 {
+        self.simulator.geometry().rig.supply_pressure
     }
 
     /// Starts an episode. A seed restarts the episode generator; without one it continues,
@@ -291,6 +298,7 @@ impl Env {
                 switches,
                 air_litres,
                 self.air_price,
+                (state.pressure1 + state.pressure2) / (2.0 * self.supply_pressure()),
             );
             let reason = if self.step_index >= self.episode_steps {
                 EndReason::TimeLimit

@@ -18,6 +18,12 @@ pub struct RewardWeights {
     pub switch: f64,
     /// Per standard litre of air drawn from the supply; >= 0.
     pub air: f64,
+    /// Per step, times the muscles' mean gauge pressure over the supply pressure, (p1 + p2) /
+    /// (2 supply), in [0, 1]; >= 0. A price on co-contraction: why it exists is that PPO,
+    /// priced for air alone, mostly settles with both muscles held near the supply, where an
+    /// open inlet costs no air but every move is paid back by a refill against a stiff arm
+    /// (docs/EXPERIMENTS.md, session 5). 0 by default.
+    pub pressure: f64,
     /// Charge air per muscle volume: the air term is scaled by (the default rig's muscle
     /// volume / this rig's), so that every randomised rig is asked for the same economy
     /// relative to its size, and the default rig pays `air` per standard litre. Why: the air
@@ -32,6 +38,7 @@ impl Default for RewardWeights {
             tracking: 1.0,
             switch: 0.002,
             air: 0.5,
+            pressure: 0.0,
             air_per_muscle_volume: false,
         }
     }
@@ -43,6 +50,7 @@ impl RewardWeights {
             ("reward_weights.tracking", self.tracking),
             ("reward_weights.switch", self.switch),
             ("reward_weights.air", self.air),
+            ("reward_weights.pressure", self.pressure),
         ] {
             if !(0.0..=MAX_WEIGHT).contains(&weight) {
                 return Err(Error::parameter(
@@ -76,12 +84,14 @@ pub struct RewardTerms {
     pub tracking: f64,
     pub switch: f64,
     pub air: f64,
+    pub pressure: f64,
 }
 
 impl RewardTerms {
     /// The terms for a step with tracking error `abs_error` [rad] on a rig whose smaller stop
-    /// is `stop_angle` [rad], `switches` valve changes, and `air_litres` standard litres drawn
-    /// at `air_price` per litre (`RewardWeights::air_price`).
+    /// is `stop_angle` [rad], `switches` valve changes, `air_litres` standard litres drawn
+    /// at `air_price` per litre (`RewardWeights::air_price`), and the muscles' mean gauge
+    /// pressure at the step's end as a fraction of the supply, `pressure_fraction`.
     pub fn compute(
         weights: &RewardWeights,
         abs_error: f64,
@@ -89,14 +99,16 @@ impl RewardTerms {
         switches: u32,
         air_litres: f64,
         air_price: f64,
+        pressure_fraction: f64,
     ) -> Self {
         RewardTerms {
             tracking: -weights.tracking * abs_error / stop_angle,
             switch: -weights.switch * switches as f64,
             air: -air_price * air_litres,
+            pressure: -weights.pressure * pressure_fraction,
         }
     }
     pub fn total(&self) -> f64 {
-        self.tracking + self.switch + self.air
+        self.tracking + self.switch + self.air + self.pressure
     }
 }
