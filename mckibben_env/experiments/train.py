@@ -142,7 +142,9 @@ class TrainSettings:
         it falls linearly as the budget is used (the larger of the env steps' and the wall
         time's fraction, so a time-limited run ends at it too); 1 keeps it constant. The
         default 0.1: PPO's usual annealing, which steadied the late learning curve
-        (docs/EXPERIMENTS.md).
+        (docs/EXPERIMENTS.md). With ``max_seconds`` the rate follows the wall clock, so two
+        time-limited runs of one seed differ throughout (before, only where they stopped); a
+        budget of env steps alone stays reproducible.
     initial_open_probability : float or None
         Probability of each valve being open under the untrained policy (multibinary actions:
         the bias of the valve logits); None keeps stable-baselines3's 0.5.
