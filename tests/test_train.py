@@ -182,6 +182,9 @@ def test_budget_schedule_falls_linearly_with_the_larger_of_the_step_and_time_fra
     assert timed(0.1) == pytest.approx(1e-4, rel=1e-3)  # steps (90 %) ahead of time
     timed.started -= 1000.0
     assert timed(1.0) == 0.0  # past the budget: the final rate, not below it
+    instant = BudgetSchedule(1e-3, 1e-4, max_seconds=0.0)
+    instant.start()
+    assert instant(1.0) == pytest.approx(1e-4)  # a zero budget is used up at once
 
 
 def test_training_settings_reject_schedules_and_initialisations_that_cannot_work():

@@ -315,7 +315,8 @@ class BudgetSchedule:
     def used(self, progress_remaining: float) -> float:
         fraction = 1.0 - progress_remaining
         if self.max_seconds is not None and self.started is not None:
-            fraction = max(fraction, (time.perf_counter() - self.started) / self.max_seconds)
+            elapsed = time.perf_counter() - self.started
+            fraction = max(fraction, elapsed / self.max_seconds if self.max_seconds > 0 else 1.0)
         return min(max(fraction, 0.0), 1.0)
 
     def __call__(self, progress_remaining: float) -> float:
