@@ -12,6 +12,7 @@ use mckibben_env::physics::muscle::Muscle;
 use mckibben_env::physics::rig::{Noise, Rig};
 use mckibben_env::physics::valve::{ValveModel, Valves};
 use mckibben_env::task::env::{EndReason, Env, EnvConfig, StepInfo, StepOutcome};
+use mckibben_env::task::observation::layout as exported_layout;
 use mckibben_env::task::reward::RewardWeights;
 use mckibben_env::task::target::Target;
 use std::f64::consts::PI;
@@ -731,6 +732,138 @@ fn preview_entries_are_the_targets_after_the_next_one_with_the_last_held() {
             );
         }
     }
+}
+
+/// docs/CORE_API.md "Observation": each entry's name, index, unit and scale, and its bounds
+/// (`low`, `high`, "widened by one float32 step"): the potentiometer reads within +-pi, the
+/// targets are validated to +-pi, the pressure sensors read within [-100 kPa, 2.1 MPa], so the
+/// angle and targets lie in +-2pi, the error in +-4pi, the velocity in +-(2 pi / control_dt)
+/// / 5, the pressures in [-0.2, 4.2], the valves in [0, 1], the error integral in
+/// +-2 pi control_dt / (1 - exp(-control_dt / T)) / 0.5. A control period other than the
+/// default and a short integral time, so that a bound computed from the wrong quantity shows.
+#[test]
+fn observation_layout_has_the_documented_names_scales_and_bounds() {
+    let control_dt = 0.02;
+    let integral_seconds = 0.5;
+    let preview = 2;
+    let config = EnvConfig {
+        control_dt,
+        preview_steps: preview,
+        error_integral_seconds: integral_seconds,
+        ..EnvConfig::default()
+    };
+    config.validate().expect("a valid configuration");
+    // Widened by one float32 step: the next f32 above the bound's magnitude.
+    let symmetric = |limit: f64| {
+        let high = (limit as f32).next_up();
+        (-high, high)
+    };
+    let angle = symmetric(2.0 * PI);
+    let valve = (0.0, 1.0);
+    let integral_limit = 2.0 * PI * control_dt / (1.0 - (-control_dt / integral_seconds).exp());
+    // (name, unit, scale, (low, high)), in index order.
+    let expected = [
+        ("measured_angle", "rad", ANGLE_SCALE, angle),
+        ("target", "rad", ANGLE_SCALE, angle),
+        ("error", "rad", ANGLE_SCALE, symmetric(4.0 * PI)),
+        (
+            "velocity",
+            "rad/s",
+            VELOCITY_SCALE,
+            symmetric(2.0 * PI / control_dt / VELOCITY_SCALE),
+        ),
+        (
+            "measured_pressure1",
+            "Pa",
+            PRESSURE_SCALE,
+            ((-0.2f32).next_down(), 4.2f32.next_up()),
+        ),
+        (
+            "measured_pressure2",
+            "Pa",
+            PRESSURE_SCALE,
+            ((-0.2f32).next_down(), 4.2f32.next_up()),
+        ),
+        ("inlet1", "-", 1.0, valve),
+        ("exhaust1", "-", 1.0, valve),
+        ("inlet2", "-", 1.0, valve),
+        ("exhaust2", "-", 1.0, valve),
+        ("preview_1", "rad", ANGLE_SCALE, angle),
+        ("preview_2", "rad", ANGLE_SCALE, angle),
+        (
+            "error_integral",
+            "rad s",
+            0.5,
+            symmetric(integral_limit / 0.5),
+        ),
+    ];
+    let entries = exported_layout(&config);
+    let measured: Vec<_> = entries
+        .iter()
+        .map(|e| (e.name.as_str(), e.index, e.unit, e.scale, (e.low, e.high)))
+        .collect();
+    let expected: Vec<_> = expected
+        .iter()
+        .enumerate()
+        .map(|(index, &(name, unit, scale, bounds))| (name, index, unit, scale, bounds))
+        .collect();
+    assert_eq!(
+        measured, expected,
+        "observation layout (name, index, unit, scale, (low, high)): measured, then expected"
+    );
+    assert_eq!(entries.len(), config.observation_size(), "layout length");
+}
+
+/// docs/CORE_API.md "Observation": with `error_integral_seconds` = T > 0 the last entry is
+/// I / 0.5 rad s, with I <- I exp(-control_dt / T) + control_dt (target - measured angle) each
+/// step from I = 0 at the reset; the target is the step's own (info `target`), the measured
+/// angle the one this step's observation shows. Noise on, so that an integral of the true
+/// angle is off by ~3e-5 rad s a step (angle noise 3 mrad x 10 ms), and changing targets, so
+/// that the next step's target is off by 1.3e-4 rad s; the angle entry's f32 rounding gives
+/// ~1e-9. A short T (50 ms) so that the leak matters within the run.
+#[test]
+fn error_integral_entry_is_the_documented_leaky_integral_of_target_minus_measured_angle() {
+    let steps = 30;
+    let targets = ramp_targets(steps + 2);
+    let integral_seconds = 0.05;
+    let preview = 2;
+    let config = EnvConfig {
+        noise: Noise::default(),
+        preview_steps: preview,
+        error_integral_seconds: integral_seconds,
+        ..quiet_config(asymmetric_rig(), &targets, steps)
+    };
+    let entry = layout::PREVIEW + preview;
+    assert_eq!(config.observation_size(), entry + 1, "observation size");
+    let sequence: Vec<Valves> = (0..steps)
+        .map(|k| if k < 12 { FILL1_VENT2 } else { VENT1_FILL2 })
+        .collect();
+    let run = run(config, 7, &sequence);
+    let dt = 0.01;
+    let decay = (-dt / integral_seconds).exp();
+    assert_entry(
+        "error integral after the reset",
+        &run.reset_observation,
+        entry,
+        0.0,
+    );
+    let mut integral = 0.0;
+    let mut largest: f64 = 0.0;
+    for (k, observation) in run.observations.iter().enumerate() {
+        let measured = f64::from(observation[layout::ANGLE]) * ANGLE_SCALE;
+        integral = integral * decay + dt * (run.info(k).target - measured);
+        largest = largest.max(integral.abs());
+        assert_close(
+            &format!("step {k}: error integral entry (I / 0.5 rad s)"),
+            f64::from(observation[entry]),
+            integral / 0.5,
+            1e-7,
+        );
+    }
+    assert!(
+        largest > 1e-3,
+        "the integral should grow (largest {largest} rad s)"
+    );
 }
 
 // ---------------------------------------------------------------------------------------
