@@ -11,6 +11,7 @@
 use mckibben_env::physics::muscle::ForceModel;
 use mckibben_env::physics::rig::{Noise, Rig};
 use mckibben_env::physics::simulator::generator;
+use mckibben_env::physics::stability;
 use mckibben_env::physics::valve::{ValveModel, Valves};
 use mckibben_env::task::env::{EndReason, Env, EnvConfig};
 use mckibben_env::task::randomize::Randomization;
@@ -145,10 +146,25 @@ fn check_episode(
     seed: u64,
     schedule: &[Valves],
 ) -> Result<(), TestCaseError> {
-    let substep = if valve_model == ValveModel::Orifice {
+    let fixed = if valve_model == ValveModel::Orifice {
         ORIFICE_SUBSTEP
     } else {
         RAMP_SUBSTEP
+    };
+    // The properties are claimed for a sub-step RK4 resolves on the rig: the orifice
+    // model's air spring and chambers (stability::stepping_rate) can need one below
+    // ORIFICE_SUBSTEP on a perturbed rig (the persisted case: a large valve, C = 4.9e-9,
+    // on chambers without dead volume, and a light arm, J = 0.01 kg m^2), which the env then
+    // rightly rejects. Such a rig runs at the largest divisor of the control period below
+    // the largest sub-step it admits.
+    let geometry = rig
+        .geometry()
+        .map_err(|error| TestCaseError::fail(format!("rig rejected: {error}; {rig:?}")))?;
+    let substep = if stability::resolves(&geometry, valve_model, fixed) {
+        fixed
+    } else {
+        let largest = stability::largest_substep(&geometry, valve_model);
+        CONTROL_DT / ((CONTROL_DT / largest).floor() + 1.0)
     };
     let config = EnvConfig {
         rig,
