@@ -798,20 +798,31 @@ fn observation_layout_has_the_documented_names_scales_and_bounds() {
         ),
     ];
     let entries = exported_layout(&config);
-    let measured: Vec<_> = entries
-        .iter()
-        .map(|e| (e.name.as_str(), e.index, e.unit, e.scale, (e.low, e.high)))
-        .collect();
-    let expected: Vec<_> = expected
-        .iter()
-        .enumerate()
-        .map(|(index, &(name, unit, scale, bounds))| (name, index, unit, scale, bounds))
-        .collect();
+    let names: Vec<&str> = entries.iter().map(|entry| entry.name.as_str()).collect();
     assert_eq!(
-        measured, expected,
-        "observation layout (name, index, unit, scale, (low, high)): measured, then expected"
+        entries.len(),
+        expected.len(),
+        "layout length (measured entries {names:?})"
     );
-    assert_eq!(entries.len(), config.observation_size(), "layout length");
+    assert_eq!(
+        entries.len(),
+        config.observation_size(),
+        "layout length against observation_size"
+    );
+    for (index, (entry, &(name, unit, scale, bounds))) in entries.iter().zip(&expected).enumerate()
+    {
+        assert_eq!(
+            (
+                entry.name.as_str(),
+                entry.index,
+                entry.unit,
+                entry.scale,
+                (entry.low, entry.high)
+            ),
+            (name, index, unit, scale, bounds),
+            "entry {index}, (name, index, unit, scale, (low, high)): measured, then expected"
+        );
+    }
 }
 
 /// docs/CORE_API.md "Observation": with `error_integral_seconds` = T > 0 the last entry is
