@@ -35,8 +35,6 @@ from mckibben_env.experiments.evaluate import run_policy
 from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
 
 EVAL_FILE = "eval.csv"
-SELECTED_MODEL = "model.zip"
-SELECTED_NORMALIZATION = "vecnormalize.pkl"
 VALIDATION_SEED_OFFSET = 20_000_000
 VALIDATION_RIGS = 8
 NOMINAL_EPISODES = 2
@@ -124,12 +122,12 @@ def evaluation_callback(
     that importing needs no torch; each point also replaces the contents of ``latest`` (for a
     progress display). With ``selected_folder``, the model and normalisation statistics of
     the point with the highest ``validation_return`` so far are saved there
-    (``SELECTED_MODEL``, ``SELECTED_NORMALIZATION``) and the callback's ``selected`` holds
+    under a run folder's file names (``train.MODEL_FILE``, ``train.NORMALIZATION_FILE``) and the callback's ``selected`` holds
     that point."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     from mckibben_env.experiments.compare import evaluation_env_kwargs
-    from mckibben_env.experiments.train import TrainedPolicy
+    from mckibben_env.experiments.train import MODEL_FILE, NORMALIZATION_FILE, TrainedPolicy
 
     path = Path(run_dir) / EVAL_FILE
     env_kwargs = evaluation_env_kwargs(env_settings)
@@ -165,8 +163,8 @@ def evaluation_callback(
             ):
                 folder = Path(selected_folder)
                 folder.mkdir(parents=True, exist_ok=True)
-                self.model.save(folder / SELECTED_MODEL)
-                self.model.get_vec_normalize_env().save(str(folder / SELECTED_NORMALIZATION))
+                self.model.save(folder / MODEL_FILE)
+                self.model.get_vec_normalize_env().save(str(folder / NORMALIZATION_FILE))
                 self.selected = point
 
         def _on_step(self) -> bool:
