@@ -1,23 +1,16 @@
 """examples/hold_floor.py: the ramp valves' pressure lattice, the zero-torque equilibria it
 searches, and the table it prints (docs/EXPERIMENTS.md quotes it)."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from example_modules import load_example
 
 from mckibben_env import Rig
-
-SCRIPT = Path(__file__).resolve().parents[1] / "examples" / "hold_floor.py"
 
 
 @pytest.fixture(scope="module")
 def hold_floor():
-    spec = importlib.util.spec_from_file_location("hold_floor", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_example("hold_floor")
 
 
 def test_lattice_is_every_ten_kilopascals_from_zero_to_the_supply(hold_floor):

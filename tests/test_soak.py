@@ -1,20 +1,16 @@
 """The soak test (examples/soak.py) at a size that runs in a few seconds, and its checker."""
 
-import importlib.util
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
+from example_modules import EXAMPLES, load_example
 
-SOAK = Path(__file__).resolve().parent.parent / "examples" / "soak.py"
+SOAK = EXAMPLES / "soak.py"
 
 
 def load_soak():
-    spec = importlib.util.spec_from_file_location("soak", SOAK)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_example("soak")
 
 
 def test_reduced_soak_passes():

@@ -1,16 +1,13 @@
 """examples/thesis_figures.py: the open-loop laws and parameter-study directions it plots, and
 that --quick writes every figure."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from example_modules import load_example
 
 from mckibben_env import Rig
 from mckibben_env.baselines import PIDGains
 
-SCRIPT = Path(__file__).resolve().parents[1] / "examples" / "thesis_figures.py"
 FIGURES = {
     "fig09_open_loop_ideal_undamped.png",
     "fig10_open_loop_thesis_damped.png",
@@ -27,10 +24,7 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def figures():
-    spec = importlib.util.spec_from_file_location("thesis_figures", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_example("thesis_figures")
 
 
 def final_length_changes(figures, duration=3.0):
