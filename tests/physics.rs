@@ -575,3 +575,132 @@ fn ramp_with_inlet_and_exhaust_open_moves_at_fill_minus_vent() {
     assert_eq!(ramp_rate(1.5e6, 0.5e6, false, true), -0.5e6);
     assert_eq!(ramp_rate(1.5e6, 0.5e6, false, false), 0.0);
 }
+
+#[test]
+fn force_model_names_parse_back_and_unknown_names_are_rejected() {
+    // MODEL.md 2: `force_model` is "thesis" (Eq. 10) or "ideal" (Eq. 1).
+    assert_eq!(ForceModel::Thesis.name(), "thesis");
+    assert_eq!(ForceModel::Ideal.name(), "ideal");
+    assert_eq!(ForceModel::parse("thesis").unwrap(), ForceModel::Thesis);
+    assert_eq!(ForceModel::parse("ideal").unwrap(), ForceModel::Ideal);
+    for bad in ["Thesis", "", "xyzzy"] {
+        let message = ForceModel::parse(bad).expect_err(bad).to_string();
+        assert!(
+            message.contains("force_model"),
+            "{bad:?}: {message:?} should name the field"
+        );
+    }
+}
+
+#[test]
+fn muscle_geometry_and_forces_follow_the_model_formulas_for_a_non_default_muscle() {
+    // MODEL.md 1, every derived quantity from its definition, for a muscle whose numbers
+    // differ from the default's and from each other (so that a coefficient built from the
+    // wrong field shows): b = L0 / cos a0, n = b sin a0 / (2 pi R0), R(L) = sqrt(b^2 - L^2)
+    // / (2 pi n), V(L) = L (b^2 - L^2) / (4 pi n^2), dV/dL = (b^2 - 3 L^2) / (4 pi n^2),
+    // V_b = pi R0^2 L0, F_ideal = P (3 L^2 - b^2) / (4 pi n^2), F = F_ideal - E t L^2 /
+    // (2 pi n^2) (1/R0 - 1/R(L)) + E V_b (1/L0 - 1/L), cord max(F, 0), b / sqrt 3 shortest.
+    use std::f64::consts::PI;
+    let (l0, r0, t, a0, e) = (0.2, 0.008, 0.0015, 25f64.to_radians(), 2.5e6);
+    let muscle = Muscle {
+        rest_length: l0,
+        rest_radius: r0,
+        wall_thickness: t,
+        rest_braid_angle: a0,
+        bladder_modulus: e,
+    };
+    let geometry = muscle.geometry();
+    let b = l0 / a0.cos();
+    let n = b * a0.sin() / (2.0 * PI * r0);
+    let bladder_volume = PI * r0 * r0 * l0;
+    let tight = 1e-12;
+    assert_relative("b [m]", geometry.braid_length, b, tight);
+    assert_relative("n", geometry.turns, n, tight);
+    assert_relative("V_b [m^3]", geometry.bladder_volume, bladder_volume, tight);
+    assert_relative("L0 [m]", geometry.rest_length, l0, tight);
+    assert_relative("R0 [m]", geometry.rest_radius, r0, tight);
+    assert_relative("E_R [Pa]", geometry.bladder_modulus(), e, tight);
+    assert_relative(
+        "b / sqrt 3 [m]",
+        geometry.min_length(),
+        b / 3f64.sqrt(),
+        tight,
+    );
+    for length in [0.15, 0.18, 0.2] {
+        let radius = (b * b - length * length).sqrt() / (2.0 * PI * n);
+        let volume = length * (b * b - length * length) / (4.0 * PI * n * n);
+        let slope = (b * b - 3.0 * length * length) / (4.0 * PI * n * n);
+        assert_relative(
+            &format!("R({length})"),
+            geometry.radius(length),
+            radius,
+            tight,
+        );
+        assert_relative(
+            &format!("V({length})"),
+            geometry.volume(length),
+            volume,
+            tight,
+        );
+        assert_relative(
+            &format!("dV/dL({length})"),
+            geometry.volume_slope(length),
+            slope,
+            tight,
+        );
+        for pressure in [0.0, 80e3, 400e3] {
+            let ideal = pressure * (3.0 * length * length - b * b) / (4.0 * PI * n * n);
+            let thesis = ideal
+                - e * t * length * length / (2.0 * PI * n * n) * (1.0 / r0 - 1.0 / radius)
+                + e * bladder_volume * (1.0 / l0 - 1.0 / length);
+            let case = format!("P = {pressure} Pa, L = {length} m");
+            // Forces [N] to 1e-9 of the larger of their size and 1 N: F_ideal is 0 at P = 0
+            // and F is 0 at P = 0, L = L0, where a relative error is undefined.
+            let near = |name: &str, measured: f64, expected: f64| {
+                let error = (measured - expected).abs() / expected.abs().max(1.0);
+                assert!(
+                    error <= 1e-9,
+                    "{name}, {case}: measured {measured}, expected {expected}, error {error:e}"
+                );
+            };
+            near("F_ideal", geometry.ideal_force(pressure, length), ideal);
+            near("F thesis", geometry.thesis_force(pressure, length), thesis);
+            for (model, expected) in [(ForceModel::Ideal, ideal), (ForceModel::Thesis, thesis)] {
+                near(
+                    &format!("force({model:?})"),
+                    geometry.force(model, pressure, length),
+                    expected,
+                );
+                near(
+                    &format!("cord force({model:?}) = max(F, 0)"),
+                    geometry.cord_force(model, pressure, length),
+                    expected.max(0.0),
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn orifice_steepest_slope_is_the_choked_slope_times_one_plus_the_laminar_ends() {
+    // MODEL.md 9 ("What the code enforces", stability): the flow's steepest |d mdot / d P| is
+    // C rho0 sqrt(T0/T) (1 + sqrt(1 - x_lam^2) / (1 - r_lam)), x_lam = (r_lam - b) / (1 - b):
+    // the laminar end's slope plus, against the upstream pressure, the choked slope.
+    use mckibben_env::physics::valve::OrificeConstants;
+    for (conductance, b, r_lam, temperature) in
+        [(1.0e-9, 0.3, 0.999, 293.15), (2.0e-9, 0.45, 0.99, 330.0)]
+    {
+        let constants = OrificeConstants::new(conductance, b, r_lam, temperature);
+        let x: f64 = (r_lam - b) / (1.0 - b);
+        let choked_slope = conductance * 1.185 * (293.15f64 / temperature).sqrt();
+        let expected = choked_slope * (1.0 + (1.0 - x * x).sqrt() / (1.0 - r_lam));
+        assert_relative(
+            &format!(
+                "steepest slope, C = {conductance}, b = {b}, r_lam = {r_lam}, T = {temperature}"
+            ),
+            constants.steepest_slope(),
+            expected,
+            1e-12,
+        );
+    }
+}
