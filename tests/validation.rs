@@ -478,3 +478,33 @@ fn the_air_spring_of_a_large_muscle_on_a_small_pulley_limits_the_orifice_sub_ste
     let message = message_of(check_substep(&rig, ValveModel::Orifice, 0.02));
     assert_names(&message, &["substep", "air spring"]);
 }
+
+#[test]
+fn rest_braid_angles_are_accepted_from_5_to_50_degrees_only() {
+    // MODEL.md 9: `rest_braid_angle` 5-50 deg (below the 54.7 deg neutral angle).
+    for (degrees, valid) in [
+        (4.99, false),
+        (5.01, true),
+        (20.0, true),
+        (49.99, true),
+        (50.01, false),
+        (54.0, false),
+    ] {
+        let muscle = Muscle {
+            rest_braid_angle: f64::to_radians(degrees),
+            ..Muscle::default()
+        };
+        let result = muscle.validate("muscle");
+        assert_eq!(
+            result.is_ok(),
+            valid,
+            "rest braid angle {degrees} deg: {result:?}"
+        );
+        if !valid {
+            assert_names(
+                &message_of(result),
+                &["muscle.rest_braid_angle", "5 to 50 degrees"],
+            );
+        }
+    }
+}
