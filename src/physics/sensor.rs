@@ -93,4 +93,71 @@ mod tests {
         let reading = measure(&inside, &Noise::off(), &mut generator(Some(1)));
         assert_eq!((reading.angle, reading.pressure1), (-0.3, 4e5));
     }
+
+    #[test]
+    fn readings_are_truth_plus_sigma_times_the_generators_normal_draws_and_a_noise_free_sensor_draws_none(
+    ) {
+        // MODEL.md 4: each reading is true + N(0, sigma^2), drawn in the order angle, P1, P2
+        // from the env's generator; a sensor with sigma = 0 reads the truth and draws nothing,
+        // so the other sensors' noise is the same stream as without it.
+        let state = State {
+            theta: 0.2,
+            pressure1: 3e5,
+            pressure2: 1.5e5,
+            ..State::default()
+        };
+        let draws = |count: usize| -> Vec<f64> {
+            let mut rng = generator(Some(7));
+            (0..count)
+                .map(|_| rng.sample::<f64, _>(StandardNormal))
+                .collect()
+        };
+        let noisy = Noise {
+            angle_noise: 0.01,
+            pressure_noise: 3e3,
+            ..Noise::off()
+        };
+        let z = draws(3);
+        let reading = measure(&state, &noisy, &mut generator(Some(7)));
+        let expected = [0.2 + 0.01 * z[0], 3e5 + 3e3 * z[1], 1.5e5 + 3e3 * z[2]];
+        assert_eq!(
+            [reading.angle, reading.pressure1, reading.pressure2],
+            expected,
+            "noisy readings against truth + sigma z, z = {z:?}"
+        );
+        let pressures_only = Noise {
+            angle_noise: 0.0,
+            ..noisy
+        };
+        let z = draws(2);
+        let reading = measure(&state, &pressures_only, &mut generator(Some(7)));
+        let expected = [0.2, 3e5 + 3e3 * z[0], 1.5e5 + 3e3 * z[1]];
+        assert_eq!(
+            [reading.angle, reading.pressure1, reading.pressure2],
+            expected,
+            "angle noise off: the angle is the truth and the pressures take the first draws"
+        );
+    }
+
+    #[test]
+    fn quantised_readings_are_the_nearest_multiple_of_the_quantum() {
+        // MODEL.md 4: "optionally quantised to a step": round(x / q) q, noise off.
+        let state = State {
+            theta: 0.1234,
+            pressure1: 123_456.0,
+            pressure2: -1_560.0,
+            ..State::default()
+        };
+        let quantised = Noise {
+            angle_quantum: 0.01,
+            pressure_quantum: 1_000.0,
+            ..Noise::off()
+        };
+        let reading = measure(&state, &quantised, &mut generator(Some(1)));
+        let expected = [12.0 * 0.01, 123.0 * 1_000.0, -2.0 * 1_000.0];
+        assert_eq!(
+            [reading.angle, reading.pressure1, reading.pressure2],
+            expected
+        );
+    }
 }
