@@ -2,7 +2,7 @@
 //! equilibrium, stops, energy, and RK4 convergence.
 
 use mckibben_env::physics::muscle::{ForceModel, Muscle};
-use mckibben_env::physics::plant::State;
+use mckibben_env::physics::plant::{advance_lanes, RigLanes, State, Stepping};
 use mckibben_env::physics::rig::{Noise, Rig};
 use mckibben_env::physics::simulator::Simulator;
 use mckibben_env::physics::valve::{ValveModel, Valves};
@@ -703,4 +703,189 @@ fn orifice_steepest_slope_is_the_choked_slope_times_one_plus_the_laminar_ends() 
             1e-12,
         );
     }
+}
+
+#[test]
+fn a_state_is_finite_only_when_every_field_is() {
+    // Simulator::state_is_physical (MODEL.md 9): a non-finite angle, velocity, pressure or air
+    // mass ends the episode as a numerical error, each on its own.
+    let finite = State {
+        theta: 0.1,
+        omega: -2.0,
+        pressure1: 3e5,
+        pressure2: 1e5,
+        air_mass: 1e-4,
+    };
+    assert!(finite.is_finite());
+    for field in 0..5 {
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut state = finite;
+            *[
+                &mut state.theta,
+                &mut state.omega,
+                &mut state.pressure1,
+                &mut state.pressure2,
+                &mut state.air_mass,
+            ][field] = bad;
+            assert!(!state.is_finite(), "field {field} = {bad}: {state:?}");
+        }
+    }
+}
+
+/// One control step of `rig` under the orifice model from rest, `previous` then `command`.
+fn orifice_step(rig: &Rig, stepping: Stepping, previous: Valves, command: Valves) -> State {
+    let geometry = rig.geometry().expect("valid rig");
+    let mut state = [State::at_rest(&geometry)];
+    advance_lanes(
+        &RigLanes::gather([&geometry]),
+        &stepping,
+        &mut state,
+        &[previous],
+        &[command],
+    );
+    state[0]
+}
+
+#[test]
+fn orifice_valves_switch_at_the_sub_step_nearest_the_valve_delay() {
+    // MODEL.md 3b: `valve_delay` is the dead time between the command and the valves; the
+    // plant switches them at the sub-step boundary nearest to it (the command applies to
+    // the sub-steps whose midpoint is at or past the delay). So a 10 ms step of 1 ms sub-steps
+    // with the delay at 3.2 ms equals 3 one-sub-step steps of the previous valves, then 7 of
+    // the command; 0 s, 7 ms and 10 ms give 0, 7 and 10 sub-steps of the previous valves.
+    let previous = Valves([false, true, true, false]);
+    let command = Valves([true, false, false, true]);
+    let one_substep = Stepping {
+        valve_model: ValveModel::Orifice,
+        control_dt: 0.001,
+        substeps: 1,
+    };
+    let ten_substeps = Stepping {
+        control_dt: 0.01,
+        substeps: 10,
+        ..one_substep
+    };
+    for (delay, held) in [(0.0032, 3), (0.0, 0), (0.0068, 7), (0.01, 10)] {
+        let rig = Rig {
+            valve_delay: delay,
+            ..Rig::default()
+        };
+        let delayed = orifice_step(&rig, ten_substeps, previous, command);
+        let geometry = rig.geometry().expect("valid rig");
+        let constants = RigLanes::gather([&geometry]);
+        let mut expected = [State::at_rest(&geometry)];
+        for k in 0..10 {
+            let valves = if k < held { previous } else { command };
+            advance_lanes(
+                &constants,
+                &one_substep,
+                &mut expected,
+                &[valves],
+                &[valves],
+            );
+        }
+        let expected = expected[0];
+        let fields = |s: &State| [s.theta, s.omega, s.pressure1, s.pressure2, s.air_mass];
+        let names = ["theta", "omega", "pressure1", "pressure2", "air_mass"];
+        for ((name, measured), wanted) in names.iter().zip(fields(&delayed)).zip(fields(&expected))
+        {
+            assert!(
+                (measured - wanted).abs() <= 1e-9 * wanted.abs().max(1e-9),
+                "delay {delay} s, {held} sub-steps of the previous valves: {name} measured \
+                 {measured:e}, expected {wanted:e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn ramp_air_is_not_drawn_while_the_exhaust_outpaces_the_open_inlet() {
+    // MODEL.md 3a: air is V / (R T) times the pressure *rise* while the inlet is open. With
+    // both valves of a muscle open and vent_rate > fill_rate the pressure falls: no air.
+    let rig = Rig {
+        fill_rate: 0.6e6,
+        vent_rate: 1.2e6,
+        ..Rig::default()
+    };
+    for valves in [
+        Valves([true, true, false, false]),
+        Valves([false, false, true, true]),
+    ] {
+        let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
+        simulator.reset(None);
+        for _ in 0..10 {
+            simulator.step(valves);
+        }
+        let state = simulator.state();
+        let muscle = if valves.inlet(0) { 1 } else { 2 };
+        let pressure = if muscle == 1 {
+            state.pressure1
+        } else {
+            state.pressure2
+        };
+        assert_relative(
+            &format!("muscle {muscle}: pressure after 0.1 s at fill - vent"),
+            pressure,
+            250e3 - 0.6e6 * 0.1,
+            1e-12,
+        );
+        assert_eq!(
+            state.air_mass, 0.0,
+            "muscle {muscle}: inlet open but pressure falling, yet air drawn"
+        );
+    }
+}
+
+#[test]
+fn orifice_rig_of_identical_muscles_rests_at_equal_pressures_and_mirrors_mirrored_valves() {
+    // MODEL.md 2: J theta'' = Rp (max(F1, 0) - max(F2, 0)) - B theta', with L1 = L0 (1 - e0)
+    // - Rp theta and L2 = L0 (1 - e0) + Rp theta, each muscle's force from its own gauge
+    // pressure. Two identical muscles at equal pressures pull equally at theta = 0, so with
+    // the valves closed the arm stays at rest; and swapping the two muscles' valves mirrors
+    // the motion: theta -> -theta, P1 <-> P2 (section 3b's chambers are the same law).
+    let rig = Rig::default();
+    let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
+    simulator.reset(None);
+    for _ in 0..100 {
+        simulator.step(CLOSED);
+    }
+    let s = *simulator.state();
+    assert!(
+        s.theta.abs() < 1e-12 && s.omega.abs() < 1e-12,
+        "closed valves at equal pressures: theta {} rad, omega {} rad/s after 1 s",
+        s.theta,
+        s.omega
+    );
+    let run = |valves: Valves| {
+        let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
+        simulator.reset(None);
+        (0..20)
+            .map(|_| {
+                simulator.step(valves);
+                *simulator.state()
+            })
+            .collect::<Vec<State>>()
+    };
+    let fill1 = run(Valves([true, false, false, true]));
+    let fill2 = run(Valves([false, true, true, false]));
+    for (k, (a, b)) in fill1.iter().zip(&fill2).enumerate() {
+        let pairs = [
+            ("theta vs -theta", a.theta, -b.theta),
+            ("omega vs -omega", a.omega, -b.omega),
+            ("P1 vs mirrored P2", a.pressure1, b.pressure2),
+            ("P2 vs mirrored P1", a.pressure2, b.pressure1),
+            ("air", a.air_mass, b.air_mass),
+        ];
+        for (name, x, y) in pairs {
+            assert!(
+                (x - y).abs() <= 1e-12 * x.abs().max(y.abs()).max(1e-9),
+                "step {k}, {name}: {x:e} against {y:e}"
+            );
+        }
+    }
+    assert!(
+        fill1[19].theta > 0.05,
+        "filling muscle 1 moves the arm: {:?}",
+        fill1[19]
+    );
 }
