@@ -2,7 +2,7 @@
 //! equilibrium, stops, energy, and RK4 convergence.
 
 use mckibben_env::physics::muscle::{ForceModel, Muscle};
-use mckibben_env::physics::plant::State;
+use mckibben_env::physics::plant::{advance_lanes, RigLanes, State, Stepping};
 use mckibben_env::physics::rig::{Noise, Rig};
 use mckibben_env::physics::simulator::Simulator;
 use mckibben_env::physics::valve::{ValveModel, Valves};
@@ -574,4 +574,318 @@ fn ramp_with_inlet_and_exhaust_open_moves_at_fill_minus_vent() {
     assert_eq!(ramp_rate(1.5e6, 0.5e6, true, false), 1.5e6);
     assert_eq!(ramp_rate(1.5e6, 0.5e6, false, true), -0.5e6);
     assert_eq!(ramp_rate(1.5e6, 0.5e6, false, false), 0.0);
+}
+
+#[test]
+fn force_model_names_parse_back_and_unknown_names_are_rejected() {
+    // MODEL.md 2: `force_model` is "thesis" (Eq. 10) or "ideal" (Eq. 1).
+    assert_eq!(ForceModel::Thesis.name(), "thesis");
+    assert_eq!(ForceModel::Ideal.name(), "ideal");
+    assert_eq!(ForceModel::parse("thesis").unwrap(), ForceModel::Thesis);
+    assert_eq!(ForceModel::parse("ideal").unwrap(), ForceModel::Ideal);
+    for bad in ["Thesis", "", "xyzzy"] {
+        let message = ForceModel::parse(bad).expect_err(bad).to_string();
+        assert!(
+            message.contains("force_model"),
+            "{bad:?}: {message:?} should name the field"
+        );
+    }
+}
+
+#[test]
+fn muscle_geometry_and_forces_follow_the_model_formulas_for_a_non_default_muscle() {
+    // MODEL.md 1, every derived quantity from its definition, for a muscle whose numbers
+    // differ from the default's and from each other (so that a coefficient built from the
+    // wrong field shows): b = L0 / cos a0, n = b sin a0 / (2 pi R0), R(L) = sqrt(b^2 - L^2)
+    // / (2 pi n), V(L) = L (b^2 - L^2) / (4 pi n^2), dV/dL = (b^2 - 3 L^2) / (4 pi n^2),
+    // V_b = pi R0^2 L0, F_ideal = P (3 L^2 - b^2) / (4 pi n^2), F = F_ideal - E t L^2 /
+    // (2 pi n^2) (1/R0 - 1/R(L)) + E V_b (1/L0 - 1/L), cord max(F, 0), b / sqrt 3 shortest.
+    use std::f64::consts::PI;
+    let (l0, r0, t, a0, e) = (0.2, 0.008, 0.0015, 25f64.to_radians(), 2.5e6);
+    let muscle = Muscle {
+        rest_length: l0,
+        rest_radius: r0,
+        wall_thickness: t,
+        rest_braid_angle: a0,
+        bladder_modulus: e,
+    };
+    let geometry = muscle.geometry();
+    let b = l0 / a0.cos();
+    let n = b * a0.sin() / (2.0 * PI * r0);
+    let bladder_volume = PI * r0 * r0 * l0;
+    let tight = 1e-12;
+    assert_relative("b [m]", geometry.braid_length, b, tight);
+    assert_relative("n", geometry.turns, n, tight);
+    assert_relative("V_b [m^3]", geometry.bladder_volume, bladder_volume, tight);
+    assert_relative("L0 [m]", geometry.rest_length, l0, tight);
+    assert_relative("R0 [m]", geometry.rest_radius, r0, tight);
+    assert_relative("E_R [Pa]", geometry.bladder_modulus(), e, tight);
+    assert_relative(
+        "b / sqrt 3 [m]",
+        geometry.min_length(),
+        b / 3f64.sqrt(),
+        tight,
+    );
+    for length in [0.15, 0.18, 0.2] {
+        let radius = (b * b - length * length).sqrt() / (2.0 * PI * n);
+        let volume = length * (b * b - length * length) / (4.0 * PI * n * n);
+        let slope = (b * b - 3.0 * length * length) / (4.0 * PI * n * n);
+        assert_relative(
+            &format!("R({length})"),
+            geometry.radius(length),
+            radius,
+            tight,
+        );
+        assert_relative(
+            &format!("V({length})"),
+            geometry.volume(length),
+            volume,
+            tight,
+        );
+        assert_relative(
+            &format!("dV/dL({length})"),
+            geometry.volume_slope(length),
+            slope,
+            tight,
+        );
+        for pressure in [0.0, 80e3, 400e3] {
+            let ideal = pressure * (3.0 * length * length - b * b) / (4.0 * PI * n * n);
+            let thesis = ideal
+                - e * t * length * length / (2.0 * PI * n * n) * (1.0 / r0 - 1.0 / radius)
+                + e * bladder_volume * (1.0 / l0 - 1.0 / length);
+            let case = format!("P = {pressure} Pa, L = {length} m");
+            // Forces [N] to 1e-9 of the larger of their size and 1 N: F_ideal is 0 at P = 0
+            // and F is 0 at P = 0, L = L0, where a relative error is undefined.
+            let near = |name: &str, measured: f64, expected: f64| {
+                let error = (measured - expected).abs() / expected.abs().max(1.0);
+                assert!(
+                    error <= 1e-9,
+                    "{name}, {case}: measured {measured}, expected {expected}, error {error:e}"
+                );
+            };
+            near("F_ideal", geometry.ideal_force(pressure, length), ideal);
+            near("F thesis", geometry.thesis_force(pressure, length), thesis);
+            for (model, expected) in [(ForceModel::Ideal, ideal), (ForceModel::Thesis, thesis)] {
+                near(
+                    &format!("force({model:?})"),
+                    geometry.force(model, pressure, length),
+                    expected,
+                );
+                near(
+                    &format!("cord force({model:?}) = max(F, 0)"),
+                    geometry.cord_force(model, pressure, length),
+                    expected.max(0.0),
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn orifice_steepest_slope_is_the_choked_slope_times_one_plus_the_laminar_ends() {
+    // MODEL.md 9 ("What the code enforces", stability): the flow's steepest |d mdot / d P| is
+    // C rho0 sqrt(T0/T) (1 + sqrt(1 - x_lam^2) / (1 - r_lam)), x_lam = (r_lam - b) / (1 - b):
+    // the laminar end's slope plus, against the upstream pressure, the choked slope.
+    use mckibben_env::physics::valve::OrificeConstants;
+    for (conductance, b, r_lam, temperature) in
+        [(1.0e-9, 0.3, 0.999, 293.15), (2.0e-9, 0.45, 0.99, 330.0)]
+    {
+        let constants = OrificeConstants::new(conductance, b, r_lam, temperature);
+        let x: f64 = (r_lam - b) / (1.0 - b);
+        let choked_slope = conductance * 1.185 * (293.15f64 / temperature).sqrt();
+        let expected = choked_slope * (1.0 + (1.0 - x * x).sqrt() / (1.0 - r_lam));
+        assert_relative(
+            &format!(
+                "steepest slope, C = {conductance}, b = {b}, r_lam = {r_lam}, T = {temperature}"
+            ),
+            constants.steepest_slope(),
+            expected,
+            1e-12,
+        );
+    }
+}
+
+#[test]
+fn a_state_is_finite_only_when_every_field_is() {
+    // Simulator::state_is_physical (MODEL.md 9): a non-finite angle, velocity, pressure or air
+    // mass ends the episode as a numerical error, each on its own.
+    let finite = State {
+        theta: 0.1,
+        omega: -2.0,
+        pressure1: 3e5,
+        pressure2: 1e5,
+        air_mass: 1e-4,
+    };
+    assert!(finite.is_finite());
+    for field in 0..5 {
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut state = finite;
+            *[
+                &mut state.theta,
+                &mut state.omega,
+                &mut state.pressure1,
+                &mut state.pressure2,
+                &mut state.air_mass,
+            ][field] = bad;
+            assert!(!state.is_finite(), "field {field} = {bad}: {state:?}");
+        }
+    }
+}
+
+/// One control step of `rig` under the orifice model from rest, `previous` then `command`.
+fn orifice_step(rig: &Rig, stepping: Stepping, previous: Valves, command: Valves) -> State {
+    let geometry = rig.geometry().expect("valid rig");
+    let mut state = [State::at_rest(&geometry)];
+    advance_lanes(
+        &RigLanes::gather([&geometry]),
+        &stepping,
+        &mut state,
+        &[previous],
+        &[command],
+    );
+    state[0]
+}
+
+#[test]
+fn orifice_valves_switch_at_the_sub_step_nearest_the_valve_delay() {
+    // MODEL.md 3b: `valve_delay` is the dead time between the command and the valves; the
+    // plant switches them at the sub-step boundary nearest to it (the command applies to
+    // the sub-steps whose midpoint is at or past the delay). So a 10 ms step of 1 ms sub-steps
+    // with the delay at 3.2 ms equals 3 one-sub-step steps of the previous valves, then 7 of
+    // the command; 0 s, 7 ms and 10 ms give 0, 7 and 10 sub-steps of the previous valves.
+    let previous = Valves([false, true, true, false]);
+    let command = Valves([true, false, false, true]);
+    let one_substep = Stepping {
+        valve_model: ValveModel::Orifice,
+        control_dt: 0.001,
+        substeps: 1,
+    };
+    let ten_substeps = Stepping {
+        control_dt: 0.01,
+        substeps: 10,
+        ..one_substep
+    };
+    for (delay, held) in [(0.0032, 3), (0.0, 0), (0.0068, 7), (0.01, 10)] {
+        let rig = Rig {
+            valve_delay: delay,
+            ..Rig::default()
+        };
+        let delayed = orifice_step(&rig, ten_substeps, previous, command);
+        let geometry = rig.geometry().expect("valid rig");
+        let constants = RigLanes::gather([&geometry]);
+        let mut expected = [State::at_rest(&geometry)];
+        for k in 0..10 {
+            let valves = if k < held { previous } else { command };
+            advance_lanes(
+                &constants,
+                &one_substep,
+                &mut expected,
+                &[valves],
+                &[valves],
+            );
+        }
+        let expected = expected[0];
+        let fields = |s: &State| [s.theta, s.omega, s.pressure1, s.pressure2, s.air_mass];
+        let names = ["theta", "omega", "pressure1", "pressure2", "air_mass"];
+        for ((name, measured), wanted) in names.iter().zip(fields(&delayed)).zip(fields(&expected))
+        {
+            assert!(
+                (measured - wanted).abs() <= 1e-9 * wanted.abs().max(1e-9),
+                "delay {delay} s, {held} sub-steps of the previous valves: {name} measured \
+                 {measured:e}, expected {wanted:e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn ramp_air_is_not_drawn_while_the_exhaust_outpaces_the_open_inlet() {
+    // MODEL.md 3a: air is V / (R T) times the pressure *rise* while the inlet is open. With
+    // both valves of a muscle open and vent_rate > fill_rate the pressure falls: no air.
+    let rig = Rig {
+        fill_rate: 0.6e6,
+        vent_rate: 1.2e6,
+        ..Rig::default()
+    };
+    for valves in [
+        Valves([true, true, false, false]),
+        Valves([false, false, true, true]),
+    ] {
+        let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
+        simulator.reset(None);
+        for _ in 0..10 {
+            simulator.step(valves);
+        }
+        let state = simulator.state();
+        let muscle = if valves.inlet(0) { 1 } else { 2 };
+        let pressure = if muscle == 1 {
+            state.pressure1
+        } else {
+            state.pressure2
+        };
+        assert_relative(
+            &format!("muscle {muscle}: pressure after 0.1 s at fill - vent"),
+            pressure,
+            250e3 - 0.6e6 * 0.1,
+            1e-12,
+        );
+        assert_eq!(
+            state.air_mass, 0.0,
+            "muscle {muscle}: inlet open but pressure falling, yet air drawn"
+        );
+    }
+}
+
+#[test]
+fn orifice_rig_of_identical_muscles_rests_at_equal_pressures_and_mirrors_mirrored_valves() {
+    // MODEL.md 2: J theta'' = Rp (max(F1, 0) - max(F2, 0)) - B theta', with L1 = L0 (1 - e0)
+    // - Rp theta and L2 = L0 (1 - e0) + Rp theta, each muscle's force from its own gauge
+    // pressure. Two identical muscles at equal pressures pull equally at theta = 0, so with
+    // the valves closed the arm stays at rest; and swapping the two muscles' valves mirrors
+    // the motion: theta -> -theta, P1 <-> P2 (section 3b's chambers are the same law).
+    let rig = Rig::default();
+    let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
+    simulator.reset(None);
+    for _ in 0..100 {
+        simulator.step(CLOSED);
+    }
+    let s = *simulator.state();
+    assert!(
+        s.theta.abs() < 1e-12 && s.omega.abs() < 1e-12,
+        "closed valves at equal pressures: theta {} rad, omega {} rad/s after 1 s",
+        s.theta,
+        s.omega
+    );
+    let run = |valves: Valves| {
+        let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
+        simulator.reset(None);
+        (0..20)
+            .map(|_| {
+                simulator.step(valves);
+                *simulator.state()
+            })
+            .collect::<Vec<State>>()
+    };
+    let fill1 = run(Valves([true, false, false, true]));
+    let fill2 = run(Valves([false, true, true, false]));
+    for (k, (a, b)) in fill1.iter().zip(&fill2).enumerate() {
+        let pairs = [
+            ("theta vs -theta", a.theta, -b.theta),
+            ("omega vs -omega", a.omega, -b.omega),
+            ("P1 vs mirrored P2", a.pressure1, b.pressure2),
+            ("P2 vs mirrored P1", a.pressure2, b.pressure1),
+            ("air", a.air_mass, b.air_mass),
+        ];
+        for (name, x, y) in pairs {
+            assert!(
+                (x - y).abs() <= 1e-12 * x.abs().max(y.abs()).max(1e-9),
+                "step {k}, {name}: {x:e} against {y:e}"
+            );
+        }
+    }
+    assert!(
+        fill1[19].theta > 0.05,
+        "filling muscle 1 moves the arm: {:?}",
+        fill1[19]
+    );
 }
