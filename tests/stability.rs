@@ -40,13 +40,20 @@ fn asymmetric_rig() -> Rig {
     }
 }
 
-fn rigs() -> [(&'static str, RigGeometry); 2] {
+/// The default rig, the asymmetric one (its steepest point at the lower stop) and its mirror
+/// (the muscles swapped: the steepest point at the upper stop), so that a search over only
+/// part of the range cannot pass.
+fn rigs() -> [(&'static str, RigGeometry); 3] {
+    let asymmetric = asymmetric_rig();
+    let mirrored = Rig {
+        muscle1: asymmetric.muscle2,
+        muscle2: asymmetric.muscle1,
+        ..asymmetric
+    };
     [
         ("default rig", Rig::default().geometry().expect("valid")),
-        (
-            "asymmetric rig",
-            asymmetric_rig().geometry().expect("valid"),
-        ),
+        ("asymmetric rig", asymmetric.geometry().expect("valid")),
+        ("mirrored rig", mirrored.geometry().expect("valid")),
     ]
 }
 
@@ -109,7 +116,8 @@ fn fastest_mechanical_rate_is_the_larger_of_the_natural_frequency_and_the_dampin
     }
     .geometry()
     .expect("valid");
-    for (name, geometry) in [rigs()[0], rigs()[1], ("damped rig", damped)] {
+    let [default, asymmetric, mirrored] = rigs();
+    for (name, geometry) in [default, asymmetric, mirrored, ("damped rig", damped)] {
         let rig = &geometry.rig;
         let natural = (stiffness_from_definition(&geometry) / rig.inertia).sqrt();
         let decay = rig.damping / rig.inertia;
