@@ -202,7 +202,28 @@ fn air_spring_is_the_largest_sum_of_kappa_p_over_v_dv_dl_squared_rp_squared() {
 
 #[test]
 fn stepping_rate_adds_the_air_spring_and_the_chambers_only_under_the_orifice_model() {
-    for (name, geometry) in rigs() {
+    // Large muscles on a small pulley: the air spring is the fastest rate (48 1/s against
+    // the chambers' 18 and the mechanics' 23), so its formula shows in the maximum.
+    let muscle = Muscle {
+        rest_length: 0.25,
+        rest_radius: 0.03,
+        ..Muscle::default()
+    };
+    let spring_bound = Rig {
+        muscle1: muscle,
+        muscle2: muscle,
+        pulley_radius: 0.01,
+        ..Rig::default()
+    }
+    .geometry()
+    .expect("valid");
+    let [default, asymmetric, mirrored] = rigs();
+    for (name, geometry) in [
+        default,
+        asymmetric,
+        mirrored,
+        ("spring-bound rig", spring_bound),
+    ] {
         let inertia = geometry.rig.inertia;
         let mechanics = fastest_rate(&geometry);
         assert_eq!(
@@ -219,6 +240,12 @@ fn stepping_rate_adds_the_air_spring_and_the_chambers_only_under_the_orifice_mod
             "{name}: orifice"
         );
         assert!(orifice > mechanics, "{name}: the orifice model is faster");
+        if name == "spring-bound rig" {
+            assert_eq!(
+                orifice, spring,
+                "{name}: the air spring is the fastest rate"
+            );
+        }
     }
 }
 
