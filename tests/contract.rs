@@ -49,26 +49,8 @@ const FILL2: Valves = Valves([false, false, true, false]);
 const FILL1_VENT2: Valves = Valves([true, false, false, true]);
 const VENT1_FILL2: Valves = Valves([false, true, true, false]);
 
-/// Two different muscles (length, radius, wall, braid angle, modulus) and a non-default
-/// temperature: the stops are -0.56 rad (muscle 1 at rest length) and +0.72 rad.
-fn asymmetric_rig() -> Rig {
-    Rig {
-        muscle1: Muscle {
-            rest_length: 0.14,
-            rest_radius: 0.005,
-            ..Muscle::default()
-        },
-        muscle2: Muscle {
-            rest_length: 0.18,
-            rest_radius: 0.008,
-            wall_thickness: 0.0012,
-            rest_braid_angle: 25.0_f64.to_radians(),
-            bladder_modulus: 1.5e6,
-        },
-        temperature: 310.0,
-        ..Rig::default()
-    }
-}
+mod rigs;
+use rigs::asymmetric_rig;
 
 /// MODEL.md 2: theta_min = -e0 L0_1 / Rp, theta_max = e0 L0_2 / Rp; the reward's stop
 /// angle is the smaller magnitude.

@@ -18,25 +18,15 @@ const AIR_GAS_CONSTANT: f64 = 287.05;
 /// Angles on the dense grid between the stops.
 const SAMPLES: usize = 2000;
 
-/// Two unequal muscles, a warm gas and a small inertia: no two quantities coincide by symmetry.
+mod rigs;
+
+/// Two unequal muscles (tests/rigs), a lower supply and a small inertia: no two quantities
+/// coincide by symmetry.
 fn asymmetric_rig() -> Rig {
     Rig {
-        muscle1: Muscle {
-            rest_length: 0.14,
-            rest_radius: 0.005,
-            ..Muscle::default()
-        },
-        muscle2: Muscle {
-            rest_length: 0.18,
-            rest_radius: 0.008,
-            wall_thickness: 0.0012,
-            rest_braid_angle: 25.0_f64.to_radians(),
-            bladder_modulus: 1.5e6,
-        },
-        temperature: 310.0,
         supply_pressure: 450e3,
         inertia: 0.02,
-        ..Rig::default()
+        ..rigs::asymmetric_rig()
     }
 }
 
