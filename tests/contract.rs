@@ -49,8 +49,8 @@ const FILL2: Valves = Valves([false, false, true, false]);
 const FILL1_VENT2: Valves = Valves([true, false, false, true]);
 const VENT1_FILL2: Valves = Valves([false, true, true, false]);
 
-mod rigs;
-use rigs::asymmetric_rig;
+mod common;
+use common::asymmetric_rig;
 
 /// MODEL.md 2: theta_min = -e0 L0_1 / Rp, theta_max = e0 L0_2 / Rp; the reward's stop
 /// angle is the smaller magnitude.

@@ -9,10 +9,8 @@ use mckibben_env::physics::valve::{ValveModel, Valves};
 
 const CLOSED: Valves = Valves([false; 4]);
 
-fn assert_relative(name: &str, measured: f64, expected: f64, tolerance: f64) {
-    let error = (measured - expected).abs() / expected.abs();
-    assert!(error <= tolerance, "{name}: measured {measured}, expected {expected}, relative error {error:e} > {tolerance:e}");
-}
+mod common;
+use common::assert_relative;
 
 fn quiet_simulator(rig: &Rig, model: ValveModel, substep: f64) -> Simulator {
     Simulator::new(rig, model, Noise::off(), 0.01, substep, Some(0)).expect("valid rig")

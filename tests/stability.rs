@@ -18,15 +18,16 @@ const AIR_GAS_CONSTANT: f64 = 287.05;
 /// Angles on the dense grid between the stops.
 const SAMPLES: usize = 2000;
 
-mod rigs;
+mod common;
+use common::assert_relative;
 
-/// Two unequal muscles (tests/rigs), a lower supply and a small inertia: no two quantities
+/// Two unequal muscles (tests/common), a lower supply and a small inertia: no two quantities
 /// coincide by symmetry.
 fn asymmetric_rig() -> Rig {
     Rig {
         supply_pressure: 450e3,
         inertia: 0.02,
-        ..rigs::asymmetric_rig()
+        ..common::asymmetric_rig()
     }
 }
 
@@ -50,14 +51,6 @@ fn rigs() -> [(&'static str, RigGeometry); 3] {
 fn angles(geometry: &RigGeometry) -> impl Iterator<Item = f64> + '_ {
     let (low, high) = (geometry.joint.theta_min, geometry.joint.theta_max);
     (0..=SAMPLES).map(move |k| low + (high - low) * k as f64 / SAMPLES as f64)
-}
-
-fn assert_near(name: &str, measured: f64, expected: f64, tolerance: f64) {
-    let error = (measured - expected).abs() / expected.abs();
-    assert!(
-        error <= tolerance,
-        "{name}: measured {measured:e}, expected {expected:e}, relative error {error:e} > {tolerance:e}"
-    );
 }
 
 /// max over the stops' range of |d torque / d theta| at the pressure pairs the valves can
@@ -86,7 +79,7 @@ fn mechanical_stiffness_is_the_steepest_torque_slope_at_the_valves_pressure_pair
         assert!(expected > 0.0, "{name}: no stiffness");
         // The code samples 64 angles; the largest slope sits at or near a stop, which both
         // grids contain, so they agree to the finite difference's accuracy.
-        assert_near(
+        assert_relative(
             &format!("{name}: stiffness [N m/rad]"),
             mechanical_stiffness(&geometry),
             expected,
@@ -111,7 +104,7 @@ fn fastest_mechanical_rate_is_the_larger_of_the_natural_frequency_and_the_dampin
         let rig = &geometry.rig;
         let natural = (stiffness_from_definition(&geometry) / rig.inertia).sqrt();
         let decay = rig.damping / rig.inertia;
-        assert_near(
+        assert_relative(
             &format!("{name}: fastest rate [1/s]"),
             fastest_rate(&geometry),
             natural.max(decay),
@@ -145,7 +138,7 @@ fn chamber_rate_is_the_polytropic_law_over_the_smallest_chamber_with_both_valves
             * 2.0
             * geometry.orifice.steepest_slope()
             / (smallest + rig.dead_volume);
-        assert_near(
+        assert_relative(
             &format!("{name}: chamber rate [1/s]"),
             chamber_rate(&geometry),
             expected,
@@ -181,7 +174,7 @@ fn air_spring_is_the_largest_sum_of_kappa_p_over_v_dv_dl_squared_rp_squared() {
                 )
             })
             .fold(0.0, f64::max);
-        assert_near(
+        assert_relative(
             &format!("{name}: air spring [N m/rad]"),
             air_spring_stiffness(&geometry),
             expected,
@@ -246,7 +239,7 @@ fn a_substep_resolves_the_rig_exactly_below_rk4s_bound_over_the_fastest_rate() {
         for model in [ValveModel::Ramp, ValveModel::Orifice] {
             let rate = stepping_rate(&geometry, model);
             let largest = largest_substep(&geometry, model);
-            assert_near(
+            assert_relative(
                 &format!("{name}, {model:?}: largest sub-step [s]"),
                 largest,
                 RK4_STABLE_PRODUCT / rate,
@@ -290,7 +283,7 @@ fn speed_bound_is_the_kinetic_energy_of_the_largest_torque_over_the_whole_range(
             .fold(0.0, f64::max);
         let range = joint.theta_max - joint.theta_min;
         let expected = (2.0 * torque * range / geometry.rig.inertia).sqrt();
-        assert_near(
+        assert_relative(
             &format!("{name}: speed bound [rad/s]"),
             speed_bound(&geometry),
             expected,

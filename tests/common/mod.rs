@@ -1,4 +1,6 @@
-//! Rigs shared by several test binaries (`mod rigs;` in each).
+//! Helpers shared by several test binaries (`mod common;` in each).
+// Each binary uses only some of them.
+#![allow(dead_code)]
 
 use mckibben_env::physics::muscle::Muscle;
 use mckibben_env::physics::rig::Rig;
@@ -22,4 +24,13 @@ pub fn asymmetric_rig() -> Rig {
         temperature: 310.0,
         ..Rig::default()
     }
+}
+
+/// Asserts |measured - expected| / |expected| <= tolerance, naming the quantity.
+pub fn assert_relative(name: &str, measured: f64, expected: f64, tolerance: f64) {
+    let error = (measured - expected).abs() / expected.abs();
+    assert!(
+        error <= tolerance,
+        "{name}: measured {measured}, expected {expected}, relative error {error:e} > {tolerance:e}"
+    );
 }
