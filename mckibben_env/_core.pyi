@@ -172,6 +172,7 @@ class EnvSettings(TypedDict, total=False):
     randomize: bool | Randomization | dict[str, Any] | None
     preview_steps: int
     error_integral_seconds: float
+    average_seconds: list[float]
     action_mode: Literal["multibinary", "discrete"]
 
 @final

@@ -901,6 +901,118 @@ fn error_integral_entry_is_the_documented_leaky_integral_of_target_minus_measure
     );
 }
 
+/// docs/CORE_API.md "Observation": with `average_seconds` = [T1, T2, ...] the observation ends
+/// with one block per time constant of the averages of the measured angle, error, velocity,
+/// both pressures and the four valve states, in that order; each starts the episode at its
+/// entry's value and moves each step by w = 1 - exp(-control_dt / T) of the way to the entry's
+/// new value. Recomputed here from the observation's own entries (rounded to f32, so the
+/// recursion is off by ~1e-7 per step; 1e-6 covers it). Noise on, targets changing and valves
+/// switching, so that every averaged entry moves; a short and a long T, so that a weight of
+/// exp(-control_dt / T) in place of 1 - exp(...), or the blocks swapped, shows.
+#[test]
+fn average_entries_are_the_documented_moving_averages_of_the_measured_entries() {
+    let steps = 40;
+    let targets = ramp_targets(steps + 2);
+    let times = [0.03, 1.0];
+    let config = EnvConfig {
+        noise: Noise::default(),
+        preview_steps: 1,
+        error_integral_seconds: 2.0,
+        average_seconds: times.to_vec(),
+        ..quiet_config(asymmetric_rig(), &targets, steps)
+    };
+    let averaged = [
+        layout::ANGLE,
+        layout::ERROR,
+        layout::VELOCITY,
+        layout::PRESSURE1,
+        layout::PRESSURE2,
+        layout::VALVES,
+        layout::VALVES + 1,
+        layout::VALVES + 2,
+        layout::VALVES + 3,
+    ];
+    let start = layout::PREVIEW + 1 + 1; // after one preview entry and the error integral
+    assert_eq!(
+        config.observation_size(),
+        start + times.len() * averaged.len(),
+        "observation size"
+    );
+    let sequence: Vec<Valves> = (0..steps)
+        .map(|k| match k % 10 {
+            0..=4 => FILL1_VENT2,
+            5..=7 => VENT1_FILL2,
+            _ => Valves([false; 4]),
+        })
+        .collect();
+    let run = run(config, 11, &sequence);
+    let entry = |observation: &[f32], index: usize| f64::from(observation[index]);
+    let mut expected: Vec<f64> = times
+        .iter()
+        .flat_map(|_| {
+            averaged
+                .iter()
+                .map(|&index| entry(&run.reset_observation, index))
+        })
+        .collect();
+    let mut observations = vec![&run.reset_observation];
+    observations.extend(run.observations.iter());
+    let mut largest_gap: f64 = 0.0;
+    for (k, observation) in observations.iter().enumerate() {
+        for (t, seconds) in times.iter().enumerate() {
+            let weight = 1.0 - (-0.01 / seconds).exp();
+            for (j, &index) in averaged.iter().enumerate() {
+                let slot = t * averaged.len() + j;
+                if k > 0 {
+                    expected[slot] += weight * (entry(observation, index) - expected[slot]);
+                }
+                assert_close(
+                    &format!("step {k}: average of entry {index} with T = {seconds} s"),
+                    entry(observation, start + slot),
+                    expected[slot],
+                    1e-6,
+                );
+                largest_gap = largest_gap.max((expected[slot] - entry(observation, index)).abs());
+            }
+        }
+    }
+    assert!(
+        largest_gap > 0.1,
+        "the averages should lag their entries (largest gap {largest_gap})"
+    );
+}
+
+/// The averages restart at each reset from the new episode's first entries (no memory of the
+/// previous episode).
+#[test]
+fn average_entries_restart_at_a_reset_from_the_first_observation() {
+    let config = EnvConfig {
+        average_seconds: vec![0.5],
+        ..EnvConfig::default()
+    };
+    let size = config.observation_size();
+    let start = size - 9;
+    let mut env = Env::new(Arc::new(config)).expect("a valid configuration");
+    let mut observation = vec![0.0f32; size];
+    for seed in [3, 4] {
+        env.reset(Some(seed), &mut observation).expect("resets");
+        for (j, index) in [0, 2, 3, 4, 5, 6, 7, 8, 9].into_iter().enumerate() {
+            assert_eq!(
+                observation[start + j],
+                observation[index],
+                "seed {seed}: average {j} at the reset against entry {index}"
+            );
+        }
+        for _ in 0..50 {
+            env.step(FILL1_VENT2, &mut observation).expect("steps");
+        }
+        assert_ne!(
+            observation[start], observation[0],
+            "the angle's average lags it"
+        );
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 // Air from first principles (MODEL.md 3): standard litres = drawn mass / rho0 * 1000.
 

@@ -313,6 +313,45 @@ def test_error_integral_entry_is_the_documented_leaky_sum_of_measured_errors():
     assert no_integral.observation_space.shape == (12,)
 
 
+def test_average_entries_are_moving_averages_that_restart_in_each_lane_of_the_vector_env():
+    # CORE_API "Observation": with average_seconds = [T, ...] the observation ends with one
+    # block per T of the averages of the measured angle, error, velocity, pressures and valve
+    # states: A <- A + (1 - exp(-dt / T)) (entry - A), from the entry's value at the reset.
+    # Through gymnasium's make_vec (next-step autoreset: the step after an episode's last
+    # returns the new episode's first observation), episodes of 30 steps, two lanes.
+    times = [0.05, 0.8]
+    averaged = [0, 2, 3, 4, 5, 6, 7, 8, 9]  # angle, error, velocity, P1, P2, the four valves
+    start = 10 + 1 + 1  # after one preview entry and the error integral
+    envs = gymnasium.make_vec(
+        "McKibben-v0",
+        num_envs=2,
+        rig=asymmetric_rig(),
+        target="random_steps",
+        episode_seconds=30 * CONTROL_DT,
+        preview_steps=1,
+        error_integral_seconds=2.0,
+        average_seconds=times,
+    )
+    assert envs.single_observation_space.shape == (start + len(times) * len(averaged),)
+    observations, _ = envs.reset(seed=5)
+    expected = np.tile(observations[:, averaged], len(times)).astype(np.float64)
+    np.testing.assert_array_equal(observations[:, start:], expected, err_msg="averages at the reset")
+    weights = np.repeat([1.0 - math.exp(-CONTROL_DT / t) for t in times], len(averaged))
+    rng = np.random.default_rng(0)
+    restarting = np.zeros(2, dtype=bool)
+    restarts, largest_lag = 0, 0.0
+    for _ in range(75):
+        observations, _, terminated, truncated, _ = envs.step(rng.integers(0, 2, size=(2, 4)))
+        current = np.tile(observations[:, averaged], len(times)).astype(np.float64)
+        expected = np.where(restarting[:, None], current, expected + weights * (current - expected))
+        np.testing.assert_allclose(observations[:, start:], expected, atol=1e-6, err_msg="average entries")
+        largest_lag = max(largest_lag, np.abs(expected - current).max())
+        restarting = terminated | truncated
+        restarts += int(restarting.sum())
+    assert restarts >= 4, "the run must cross an autoreset in each lane"
+    assert largest_lag > 0.05, "the averages must lag their entries to test anything"
+
+
 def test_observation_space_bounds_are_the_sensor_and_target_ranges():
     # README/CORE_API: angle and targets in +-pi rad, error in +-2 pi, velocity in +-2 pi /
     # control_dt rad/s, pressures in [-100 kPa, 2.1 MPa], valves in [0, 1], each / its scale

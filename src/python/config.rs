@@ -7,7 +7,7 @@ use super::parameters::{PyMuscle, PyNoise, PyRandomization, PyRig};
 use super::{kind_error, IntoPy, ParameterError, TargetError};
 use crate::task::config::{EnvConfig, FIELD_DOCS};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString, PyTuple, PyType};
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple, PyType};
 use pythonize::{pythonize, Depythonizer};
 
 /// Keyword accepted for compatibility: the named target's parameters, merged into `target`.
@@ -110,6 +110,16 @@ fn check_kind(path: &str, value: &Bound<'_, PyAny>, default: &Bound<'_, PyAny>) 
         }
     } else if default.is_instance_of::<PyString>() && !value.is_instance_of::<PyString>() {
         return Err(invalid("a string"));
+    } else if default.is_instance_of::<PyList>() {
+        // Every list setting is a list of numbers (`average_seconds`).
+        let items = value
+            .cast::<PyList>()
+            .map(|list| list.iter().collect::<Vec<_>>())
+            .or_else(|_| value.cast::<PyTuple>().map(|tuple| tuple.iter().collect()));
+        match items {
+            Ok(items) if items.iter().all(is_number) => {}
+            _ => return Err(invalid("a list of real numbers")),
+        }
     } else if let (Ok(defaults), Ok(values)) = (default.cast::<PyDict>(), value.cast::<PyDict>()) {
         for (key, item) in values.iter() {
             if let Some(default_item) = defaults.get_item(&key)? {

@@ -8,7 +8,7 @@ use crate::physics::rig::{Noise, Rig};
 use crate::physics::simulator::stepping;
 use crate::physics::stability::check_substep;
 use crate::physics::valve::ValveModel;
-use crate::task::observation::OBSERVATION_BASE_SIZE;
+use crate::task::observation::{AVERAGED, OBSERVATION_BASE_SIZE};
 use crate::task::randomize::Randomization;
 use crate::task::reward::RewardWeights;
 use crate::task::target::Target;
@@ -19,12 +19,14 @@ use serde::{Deserialize, Deserializer, Serialize};
 pub const MAX_PREVIEW_STEPS: usize = 1000;
 /// Longest episode [control steps] (MODEL.md section 9), checked before targets are allocated.
 pub const MAX_EPISODE_STEPS: usize = 1_000_000;
-/// Longest memory of the error integral [s].
+/// Longest memory of the error integral and of the averages [s].
 pub const MAX_ERROR_INTEGRAL_SECONDS: f64 = 1000.0;
+/// Most time constants in `average_seconds` (each adds `observation::AVERAGED.len()` entries).
+pub const MAX_AVERAGES: usize = 8;
 
 /// (field, meaning with unit) for every field of `EnvConfig`, in order, for generated docs
 /// (the Python env's docstring). A test checks that it names exactly the struct's fields.
-pub const FIELD_DOCS: [(&str, &str); 12] = [
+pub const FIELD_DOCS: [(&str, &str); 13] = [
     (
         "rig",
         "the apparatus, a `Rig` (muscles, pulley, supply, valves) or a dict of its fields",
@@ -71,6 +73,12 @@ pub const FIELD_DOCS: [(&str, &str); 12] = [
         "error_integral_seconds",
         "0 (no entry) or the time constant [s] of a leaky integral of the measured error \
          appended to the observation, control_dt to 1000",
+    ),
+    (
+        "average_seconds",
+        "time constants [s] of exponential moving averages of the measured entries and valve \
+         states appended to the observation, increasing, each control_dt to 1000, at most 8 \
+         (empty: none)",
     ),
     (
         "action_mode",
@@ -134,6 +142,13 @@ pub struct EnvConfig {
     /// `control_dt * (target - measured angle)`. Integral action is how a PID removes a steady
     /// offset; a policy that sees the integral can do the same.
     pub error_integral_seconds: f64,
+    /// Time constants [s] of exponential moving averages appended to the observation, one block
+    /// of `observation::AVERAGED` entries (the measured angle, error, velocity, pressures and
+    /// valve states) per time constant T: each control step an average moves by
+    /// `1 - exp(-control_dt / T)` of the way to the entry's new value, and starts an episode at
+    /// the entry's first value. A memory of how the rig answered the last valve pulses, which a
+    /// policy without recurrence cannot otherwise see. Increasing; empty = none.
+    pub average_seconds: Vec<f64>,
     /// `"multibinary"` (four valve states) or `"discrete"` (one integer, bit i = valve i).
     pub action_mode: ActionMode,
 }
@@ -155,6 +170,7 @@ impl Default for EnvConfig {
             randomize: None,
             preview_steps: 0,
             error_integral_seconds: 0.0,
+            average_seconds: Vec::new(),
             action_mode: ActionMode::MultiBinary,
         }
     }
@@ -194,12 +210,40 @@ impl EnvConfig {
                 ),
             ));
         }
+        self.validate_averages()?;
         if self.valve_model == ValveModel::Orifice && self.rig.valve_delay > self.control_dt {
             return Err(Error::parameter(
                 "Rig.valve_delay",
                 self.rig.valve_delay,
                 format!("<= control_dt = {}", self.control_dt),
             ));
+        }
+        Ok(())
+    }
+
+    fn validate_averages(&self) -> Result<()> {
+        let times = &self.average_seconds;
+        if times.len() > MAX_AVERAGES {
+            return Err(Error::parameter(
+                "average_seconds",
+                format!("{times:?}"),
+                format!("at most {MAX_AVERAGES} time constants"),
+            ));
+        }
+        let allowed = self.control_dt..=MAX_ERROR_INTEGRAL_SECONDS;
+        for (k, &seconds) in times.iter().enumerate() {
+            let previous = if k == 0 { 0.0 } else { times[k - 1] };
+            if !allowed.contains(&seconds) || seconds <= previous {
+                return Err(Error::parameter(
+                    format!("average_seconds[{k}]"),
+                    seconds,
+                    format!(
+                        "in [control_dt = {}, {MAX_ERROR_INTEGRAL_SECONDS}] and greater than the \
+                         time constant before it",
+                        self.control_dt
+                    ),
+                ));
+            }
         }
         Ok(())
     }
@@ -232,7 +276,19 @@ impl EnvConfig {
     }
 
     pub fn observation_size(&self) -> usize {
-        OBSERVATION_BASE_SIZE + self.preview_steps + usize::from(self.has_error_integral())
+        OBSERVATION_BASE_SIZE
+            + self.preview_steps
+            + usize::from(self.has_error_integral())
+            + self.average_seconds.len() * AVERAGED.len()
+    }
+
+    /// The averages' weights of the newest value per control step, `1 - exp(-control_dt / T)`
+    /// for each time constant T of `average_seconds`.
+    pub fn average_weights(&self) -> Vec<f64> {
+        self.average_seconds
+            .iter()
+            .map(|seconds| -(-self.control_dt / seconds).exp_m1())
+            .collect()
     }
 
     /// Whether the observation carries the error integral.

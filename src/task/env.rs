@@ -10,7 +10,8 @@ use crate::physics::simulator::{generator, Generator, Simulator};
 use crate::physics::valve::Valves;
 pub use crate::task::config::EnvConfig;
 use crate::task::observation::{
-    index, ANGLE_SCALE, ERROR_INTEGRAL_SCALE, PRESSURE_SCALE, VELOCITY_SCALE, VELOCITY_SMOOTHING,
+    averages_start, index, ANGLE_SCALE, AVERAGED, ERROR_INTEGRAL_SCALE, OBSERVATION_BASE_SIZE,
+    PRESSURE_SCALE, VELOCITY_SCALE, VELOCITY_SMOOTHING,
 };
 use crate::task::reward::RewardTerms;
 use rand::RngCore;
@@ -129,6 +130,10 @@ pub struct Env {
     error_integral: f64,
     /// Its factor per control step, `exp(-control_dt / error_integral_seconds)`.
     error_integral_decay: f64,
+    /// The observation's moving averages (`EnvConfig::average_seconds`), in its order and scale.
+    averages: Vec<f64>,
+    /// Their weights of the newest value, `EnvConfig::average_weights`.
+    average_weights: Vec<f64>,
     episode_return: f64,
     done: bool,
     /// `config.episode_steps()`, computed once.
@@ -161,6 +166,8 @@ impl Env {
             velocity: 0.0,
             error_integral: 0.0,
             error_integral_decay: config.error_integral_decay(),
+            averages: vec![0.0; config.average_seconds.len() * AVERAGED.len()],
+            average_weights: config.average_weights(),
             episode_return: 0.0,
             done: true,
             episode_steps: config.episode_steps(),
@@ -233,6 +240,7 @@ impl Env {
         self.error_integral = 0.0;
         self.episode_return = 0.0;
         self.done = false;
+        self.update_averages(true);
         self.write_observation(observation);
         let state = *self.simulator.state();
         self.last_finite_state = state;
@@ -314,6 +322,7 @@ impl Env {
         };
         self.episode_return += reward;
         self.done = reason != EndReason::None;
+        self.update_averages(false);
         self.write_observation(observation);
         // The info shows the last finite state where this one is not (a numerical error).
         let (state, air_used) = if reason == EndReason::NumericalError {
@@ -343,29 +352,62 @@ impl Env {
         })
     }
 
-    /// Writes the observation in the layout of `task::observation`.
-    fn write_observation(&self, observation: &mut [f32]) {
+    /// The base entries of the observation (before the preview), scaled, in f64.
+    fn base_values(&self) -> [f64; OBSERVATION_BASE_SIZE] {
         let m = &self.measurement;
         let next_target = self.targets[self.step_index];
-        let angle = ANGLE_SCALE.recip();
+        let mut values = [0.0; OBSERVATION_BASE_SIZE];
+        values[index::MEASURED_ANGLE] = m.angle / ANGLE_SCALE;
+        values[index::TARGET] = next_target / ANGLE_SCALE;
+        values[index::ERROR] = (next_target - m.angle) / ANGLE_SCALE;
+        values[index::VELOCITY] = self.velocity / VELOCITY_SCALE;
+        values[index::MEASURED_PRESSURE1] = m.pressure1 / PRESSURE_SCALE;
+        values[index::MEASURED_PRESSURE2] = m.pressure2 / PRESSURE_SCALE;
+        for (i, open) in self.simulator.valves().0.iter().enumerate() {
+            values[index::VALVES + i] = if *open { 1.0 } else { 0.0 };
+        }
+        values
+    }
+
+    /// Moves each average towards its entry's new value; `start` sets it to the value (an
+    /// episode's first observation).
+    fn update_averages(&mut self, start: bool) {
+        if self.averages.is_empty() {
+            return;
+        }
+        let values = self.base_values();
+        let count = AVERAGED.len();
+        for (k, &weight) in self.average_weights.iter().enumerate() {
+            for (j, &entry) in AVERAGED.iter().enumerate() {
+                let average = &mut self.averages[k * count + j];
+                let value = values[entry];
+                *average = if start {
+                    value
+                } else {
+                    *average + weight * (value - *average)
+                };
+            }
+        }
+    }
+
+    /// Writes the observation in the layout of `task::observation`.
+    fn write_observation(&self, observation: &mut [f32]) {
         // A non-finite measurement is written as 0 so that no NaN reaches a learner.
         let finite = |value: f64| if value.is_finite() { value as f32 } else { 0.0 };
-        observation[index::MEASURED_ANGLE] = finite(m.angle * angle);
-        observation[index::TARGET] = finite(next_target * angle);
-        observation[index::ERROR] = finite((next_target - m.angle) * angle);
-        observation[index::VELOCITY] = finite(self.velocity / VELOCITY_SCALE);
-        observation[index::MEASURED_PRESSURE1] = finite(m.pressure1 / PRESSURE_SCALE);
-        observation[index::MEASURED_PRESSURE2] = finite(m.pressure2 / PRESSURE_SCALE);
-        for (i, open) in self.simulator.valves().0.iter().enumerate() {
-            observation[index::VALVES + i] = if *open { 1.0 } else { 0.0 };
+        for (slot, value) in observation.iter_mut().zip(self.base_values()) {
+            *slot = finite(value);
         }
         for k in 0..self.config.preview_steps {
             observation[index::PREVIEW + k] =
-                (self.targets[self.step_index + 1 + k] * angle) as f32;
+                (self.targets[self.step_index + 1 + k] / ANGLE_SCALE) as f32;
         }
         if self.config.has_error_integral() {
             observation[index::error_integral(self.config.preview_steps)] =
                 finite(self.error_integral / ERROR_INTEGRAL_SCALE);
+        }
+        let start = averages_start(&self.config);
+        for (slot, &average) in observation[start..].iter_mut().zip(&self.averages) {
+            *slot = finite(average);
         }
     }
 

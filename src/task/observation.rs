@@ -35,6 +35,26 @@ pub mod index {
     }
 }
 
+/// The base entries that `EnvConfig::average_seconds` averages: every measured quantity and the
+/// valve states (not the target, which the preview already shows ahead).
+pub const AVERAGED: [usize; 9] = [
+    index::MEASURED_ANGLE,
+    index::ERROR,
+    index::VELOCITY,
+    index::MEASURED_PRESSURE1,
+    index::MEASURED_PRESSURE2,
+    index::VALVES,
+    index::VALVES + 1,
+    index::VALVES + 2,
+    index::VALVES + 3,
+];
+
+/// Where the averages start: after the preview and the error integral. Entry `averages_start +
+/// k * AVERAGED.len() + j` is `AVERAGED[j]`'s average with time constant `average_seconds[k]`.
+pub fn averages_start(config: &EnvConfig) -> usize {
+    index::error_integral(config.preview_steps) + usize::from(config.has_error_integral())
+}
+
 /// Scale of the error integral [rad s]: an offset of `ANGLE_SCALE` held for one second.
 pub const ERROR_INTEGRAL_SCALE: f64 = ANGLE_SCALE * 1.0;
 
@@ -155,23 +175,29 @@ fn base_bounds(index: usize, config: &EnvConfig) -> (f32, f32) {
 }
 
 /// Every entry of `config`'s observation, in order: the base entries, `preview_steps` preview
-/// targets (entry k, 1-based, named `preview_k`), and the error integral's entry when
-/// `config` has one.
+/// targets (entry k, 1-based, named `preview_k`), the error integral's entry when `config` has
+/// one, and for each time constant T of `average_seconds` the averages of the `AVERAGED`
+/// entries (named `<entry>_average_<T>s`, in the entry's unit and scale).
 pub fn layout(config: &EnvConfig) -> Vec<ObservationEntry> {
-    let base = BASE_ENTRIES
-        .iter()
-        .map(|&(name, index, unit, scale, description)| {
-            let (low, high) = base_bounds(index, config);
-            ObservationEntry {
-                name: name.to_string(),
-                index,
-                unit,
-                scale,
-                description,
-                low,
-                high,
-            }
-        });
+    let base_entry = |&(name, index, unit, scale, description): &(
+        &'static str,
+        usize,
+        &'static str,
+        f64,
+        &'static str,
+    )| {
+        let (low, high) = base_bounds(index, config);
+        ObservationEntry {
+            name: name.to_string(),
+            index,
+            unit,
+            scale,
+            description,
+            low,
+            high,
+        }
+    };
+    let base = BASE_ENTRIES.iter().map(base_entry);
     let (target_low, target_high) = symmetric(MAX_TARGET_ANGLE, ANGLE_SCALE);
     let preview = (1..=config.preview_steps).map(|k| ObservationEntry {
         name: format!("preview_{k}"),
@@ -198,7 +224,28 @@ pub fn layout(config: &EnvConfig) -> Vec<ObservationEntry> {
             high,
         }
     });
-    base.chain(preview).chain(integral).collect()
+    let start = averages_start(config);
+    let averages = config
+        .average_seconds
+        .iter()
+        .enumerate()
+        .flat_map(|(k, seconds)| {
+            AVERAGED.iter().enumerate().map(move |(j, &averaged)| {
+                // An average of values within the entry's bounds stays within them.
+                let entry = base_entry(&BASE_ENTRIES[averaged]);
+                ObservationEntry {
+                    name: format!("{}_average_{seconds}s", entry.name),
+                    index: start + k * AVERAGED.len() + j,
+                    description: "exponential moving average of the entry, forgetting with \
+                                  the time constant in its name (average_seconds)",
+                    ..entry
+                }
+            })
+        });
+    base.chain(preview)
+        .chain(integral)
+        .chain(averages)
+        .collect()
 }
 
 #[cfg(test)]
@@ -224,5 +271,39 @@ mod tests {
             ..config
         };
         assert_eq!(layout(&without).len(), OBSERVATION_BASE_SIZE + 3);
+    }
+
+    #[test]
+    fn averages_follow_the_integral_one_block_per_time_constant() {
+        let config = EnvConfig {
+            preview_steps: 2,
+            error_integral_seconds: 2.0,
+            average_seconds: vec![0.1, 1.0],
+            ..EnvConfig::default()
+        };
+        let entries = layout(&config);
+        assert_eq!(entries.len(), config.observation_size());
+        assert_eq!(
+            entries.len(),
+            OBSERVATION_BASE_SIZE + 2 + 1 + 2 * AVERAGED.len()
+        );
+        for (position, entry) in entries.iter().enumerate() {
+            assert_eq!(entry.index, position, "{}", entry.name);
+        }
+        let first = averages_start(&config);
+        assert_eq!(first, index::error_integral(2) + 1);
+        assert_eq!(entries[first].name, "measured_angle_average_0.1s");
+        assert_eq!(
+            entries[first + AVERAGED.len()].name,
+            "measured_angle_average_1s"
+        );
+        let last = &entries[first + 2 * AVERAGED.len() - 1];
+        assert_eq!(last.name, "exhaust2_average_1s");
+        assert_eq!((last.low, last.high), (0.0, 1.0));
+        let pressure = &entries[first + 3];
+        assert_eq!(pressure.name, "measured_pressure1_average_0.1s");
+        assert_eq!(pressure.scale, PRESSURE_SCALE);
+        let base = &entries[index::MEASURED_PRESSURE1];
+        assert_eq!((pressure.low, pressure.high), (base.low, base.high));
     }
 }
