@@ -31,7 +31,7 @@ def trained(tmp_path_factory):
         timesteps=2048,
         num_envs=8,
         seed=3,
-        env={"preview_steps": 2, "error_integral_seconds": 0.0},
+        env={"preview_steps": 2, "error_integral_seconds": 0.0, "average_seconds": []},
         ppo=TINY_PPO,
         checkpoint_timesteps=1024,
     )

@@ -281,6 +281,15 @@ def _add_training_arguments(
         default=DEFAULT_ENV["error_integral_seconds"],
         help="time constant [s] of the leaky error integral in the observation; 0 = none (default %(default)s)",
     )
+    group.add_argument(
+        "--average-seconds",
+        type=float,
+        nargs="*",
+        default=DEFAULT_ENV["average_seconds"],
+        metavar="SECONDS",
+        help="time constants [s] of the moving averages of the measured entries in the observation; "
+        "none given = no averages (default %(default)s)",
+    )
     weights = DEFAULT_REWARD_WEIGHTS
     group.add_argument(
         "--tracking-weight",
@@ -406,6 +415,7 @@ def _training_settings(arguments):
             "action_mode": arguments.action_mode,
             "preview_steps": arguments.preview_steps,
             "error_integral_seconds": arguments.error_integral_seconds,
+            "average_seconds": list(arguments.average_seconds),
             "reward_weights": weights,
             **rig_settings,
         },

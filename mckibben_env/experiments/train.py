@@ -75,7 +75,11 @@ DEFAULT_REWARD_WEIGHTS = {
 # cut the nominal IAE from 0.55 to 0.31-0.34 rad s at the same air. ``error_integral_seconds``
 # = 2 adds a leaky integral of the error (the memory a PID's integral term has; PID and PPO
 # both see the error history): at 6 M steps it cut the validation rigs' median IAE from 0.50
-# to 0.33 rad s (docs/EXPERIMENTS.md).
+# to 0.33 rad s (docs/EXPERIMENTS.md). ``average_seconds`` = (0.1, 0.3, 1.0) adds moving
+# averages of the measured entries and valve states (a memory of the last second without a
+# recurrent network): every seed so far then holds the arm at low pressure, at about half the
+# air, where without them one seed in seven did, at the same validation IAE (docs/EXPERIMENTS.md,
+# session 7).
 DEFAULT_ENV = {
     "target": "random_steps",
     "valve_model": "ramp",
@@ -87,6 +91,7 @@ DEFAULT_ENV = {
     "action_mode": "multibinary",
     "preview_steps": 10,
     "error_integral_seconds": 2.0,
+    "average_seconds": [0.1, 0.3, 1.0],
     "reward_weights": DEFAULT_REWARD_WEIGHTS,
 }
 
