@@ -508,3 +508,42 @@ fn rest_braid_angles_are_accepted_from_5_to_50_degrees_only() {
         }
     }
 }
+
+/// `average_seconds`: at most 8 time constants, each in [control_dt, 1000] s and greater than
+/// the one before it; the error names the index, the value and the range.
+#[test]
+fn average_time_constants_must_increase_within_the_control_period_to_1000_seconds() {
+    use mckibben_env::task::config::EnvConfig;
+    let with = |times: &[f64]| EnvConfig {
+        average_seconds: times.to_vec(),
+        ..EnvConfig::default()
+    };
+    for valid in [
+        vec![],
+        vec![0.01],
+        vec![0.1, 0.3, 1.0],
+        vec![1000.0],
+        (1..=8).map(f64::from).collect::<Vec<_>>(),
+    ] {
+        with(&valid)
+            .validate()
+            .unwrap_or_else(|error| panic!("{valid:?} must be accepted: {error}"));
+    }
+    let range = "in [control_dt = 0.01, 1000] and greater than the time constant before it";
+    let cases: [(&[f64], &str); 6] = [
+        (&[0.009], "average_seconds[0] = 0.009"),
+        (&[1000.5], "average_seconds[0] = 1000.5"),
+        (&[f64::NAN], "average_seconds[0] = NaN"),
+        (&[0.5, 0.5], "average_seconds[1] = 0.5"),
+        (&[0.1, 1.0, 0.3], "average_seconds[2] = 0.3"),
+        (&[-1.0], "average_seconds[0] = -1"),
+    ];
+    for (times, named) in cases {
+        assert_names(&message_of(with(times).validate()), &[named, range]);
+    }
+    let nine: Vec<f64> = (1..=9).map(f64::from).collect();
+    assert_names(
+        &message_of(with(&nine).validate()),
+        &["average_seconds", "at most 8 time constants"],
+    );
+}

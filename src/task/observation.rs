@@ -300,6 +300,11 @@ mod tests {
         let last = &entries[first + 2 * AVERAGED.len() - 1];
         assert_eq!(last.name, "exhaust2_average_1s");
         assert_eq!((last.low, last.high), (0.0, 1.0));
+        assert!(
+            last.description.starts_with("exponential moving average"),
+            "{}",
+            last.description
+        );
         let pressure = &entries[first + 3];
         assert_eq!(pressure.name, "measured_pressure1_average_0.1s");
         assert_eq!(pressure.scale, PRESSURE_SCALE);
