@@ -75,11 +75,11 @@ DEFAULT_REWARD_WEIGHTS = {
 # cut the nominal IAE from 0.55 to 0.31-0.34 rad s at the same air. ``error_integral_seconds``
 # = 2 adds a leaky integral of the error (the memory a PID's integral term has; PID and PPO
 # both see the error history): at 6 M steps it cut the validation rigs' median IAE from 0.50
-# to 0.33 rad s (docs/EXPERIMENTS.md). ``average_seconds`` = (0.1, 0.3, 1.0) adds moving
+# to 0.33 rad s (docs/EXPERIMENTS.md). ``average_seconds`` = [0.1, 0.3, 1.0] adds moving
 # averages of the measured entries and valve states (a memory of the last second without a
-# recurrent network): every seed so far then holds the arm at low pressure, at about half the
-# air, where without them one seed in seven did, at the same validation IAE (docs/EXPERIMENTS.md,
-# session 7).
+# recurrent network): with them every seed so far (7 tries, the benchmark's 3) holds the arm
+# well below the supply pressure, at about half the air, where without them one seed in seven
+# did, at the same or better validation IAE (docs/EXPERIMENTS.md, session 7).
 DEFAULT_ENV = {
     "target": "random_steps",
     "valve_model": "ramp",
