@@ -13,11 +13,13 @@ from mckibben_env.experiments.compare import evaluate_policy, evaluation_env_kwa
 from mckibben_env.experiments.rigsets import held_out_seeds
 from mckibben_env.experiments.train import load_policy
 
-HEADLINE = Path(__file__).resolve().parent.parent / "docs" / "results" / "headline"
+RESULTS = Path(__file__).resolve().parent.parent / "docs" / "results"
+HEADLINE = RESULTS / "headline"
+BENCHMARK = RESULTS / "benchmark"
 
 
-def _reported_median(policy: str, metric: str) -> float:
-    summary = json.loads((HEADLINE / "summary.json").read_text())["summary"]
+def _reported_median(policy: str, metric: str, folder: Path = HEADLINE) -> float:
+    summary = json.loads((folder / "summary.json").read_text())["summary"]
     (row,) = [
         row for row in summary if row["condition"] == "nominal" and row["policy"] == policy and row["metric"] == metric
     ]
@@ -41,3 +43,18 @@ def test_committed_headline_policies_reproduce_their_nominal_results(metric):
     assert np.median([episode[metric] for episode in pid_episodes]) == pytest.approx(
         _reported_median("pid", metric), rel=1e-9
     )
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_committed_benchmark_policies_reproduce_their_nominal_results(seed):
+    # The README's benchmark table: each seed's policy (trained with the moving averages in its
+    # observation) scores the committed nominal medians again, bit for bit up to summation order.
+    ppo = load_policy(BENCHMARK / f"ppo_seed{seed}")
+    assert ppo.env_settings["average_seconds"] == [0.1, 0.3, 1.0]
+    episodes = evaluate_policy(
+        "ppo", ppo, evaluation_env_kwargs(ppo.env_settings), nominal_seeds=held_out_seeds(4), rig_count=0, record=False
+    ).nominal
+    for metric in ("iae", "air_used"):
+        assert np.median([episode[metric] for episode in episodes]) == pytest.approx(
+            _reported_median(f"ppo_seed{seed}", metric, BENCHMARK), rel=1e-9
+        ), metric
