@@ -272,3 +272,15 @@ def test_training_settings_from_the_command_line_keep_the_default_reward_weights
     assert settings.env["reward_weights"] == DEFAULT_REWARD_WEIGHTS
     off = _training_settings(build_parser().parse_args(["train", "--no-air-per-muscle-volume"]))
     assert off.env["reward_weights"]["air_per_muscle_volume"] is False
+
+
+def test_average_seconds_from_the_command_line_default_to_the_recipe_and_can_be_turned_off():
+    from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.train import DEFAULT_ENV
+
+    def averages(*flags):
+        return _training_settings(build_parser().parse_args(["train", *flags])).env["average_seconds"]
+
+    assert averages() == DEFAULT_ENV["average_seconds"] == [0.1, 0.3, 1.0]
+    assert averages("--average-seconds", "0.2", "2") == [0.2, 2.0]
+    assert averages("--average-seconds") == []
