@@ -77,7 +77,7 @@ DEFAULT_REWARD_WEIGHTS = {
 # both see the error history): at 6 M steps it cut the validation rigs' median IAE from 0.50
 # to 0.33 rad s (docs/EXPERIMENTS.md). ``average_seconds`` = [0.1, 0.3, 1.0] adds moving
 # averages of the measured entries and valve states (a memory of the last second without a
-# recurrent network): with them every seed so far (7 tries, the benchmark's 3) holds the arm
+# recurrent network): with them every seed so far (9 tries, the benchmark's 3) holds the arm
 # well below the supply pressure, at about half the air, where without them one seed in seven
 # did, at the same or better validation IAE (docs/EXPERIMENTS.md, session 7).
 DEFAULT_ENV = {
