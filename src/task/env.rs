@@ -240,8 +240,9 @@ impl Env {
         self.error_integral = 0.0;
         self.episode_return = 0.0;
         self.done = false;
-        self.update_averages(true);
-        self.write_observation(observation);
+        let values = self.base_values();
+        self.update_averages(&values, true);
+        self.write_observation(&values, observation);
         let state = *self.simulator.state();
         self.last_finite_state = state;
         Ok(StepInfo {
@@ -322,8 +323,9 @@ impl Env {
         };
         self.episode_return += reward;
         self.done = reason != EndReason::None;
-        self.update_averages(false);
-        self.write_observation(observation);
+        let values = self.base_values();
+        self.update_averages(&values, false);
+        self.write_observation(&values, observation);
         // The info shows the last finite state where this one is not (a numerical error).
         let (state, air_used) = if reason == EndReason::NumericalError {
             let last = self.last_finite_state;
@@ -369,13 +371,9 @@ impl Env {
         values
     }
 
-    /// Moves each average towards its entry's new value; `start` sets it to the value (an
-    /// episode's first observation).
-    fn update_averages(&mut self, start: bool) {
-        if self.averages.is_empty() {
-            return;
-        }
-        let values = self.base_values();
+    /// Moves each average towards its entry's new value in `values` (`base_values`); `start`
+    /// sets it to the value (an episode's first observation).
+    fn update_averages(&mut self, values: &[f64; OBSERVATION_BASE_SIZE], start: bool) {
         let count = AVERAGED.len();
         for (k, &weight) in self.average_weights.iter().enumerate() {
             for (j, &entry) in AVERAGED.iter().enumerate() {
@@ -390,11 +388,12 @@ impl Env {
         }
     }
 
-    /// Writes the observation in the layout of `task::observation`.
-    fn write_observation(&self, observation: &mut [f32]) {
+    /// Writes the observation in the layout of `task::observation`, its base entries from
+    /// `values` (`base_values`, computed once per step for the averages and the observation).
+    fn write_observation(&self, values: &[f64; OBSERVATION_BASE_SIZE], observation: &mut [f32]) {
         // A non-finite measurement is written as 0 so that no NaN reaches a learner.
         let finite = |value: f64| if value.is_finite() { value as f32 } else { 0.0 };
-        for (slot, value) in observation.iter_mut().zip(self.base_values()) {
+        for (slot, &value) in observation.iter_mut().zip(values) {
             *slot = finite(value);
         }
         for k in 0..self.config.preview_steps {
