@@ -252,6 +252,22 @@ def test_randomize_draws_a_new_rig_each_reset():
     )
 
 
+def test_base_probability_keeps_the_configured_rig_in_that_share_of_episodes():
+    heavy = mckibben_env.Rig().replace(inertia=0.15)
+    always = McKibbenEnv(rig=heavy, randomize={"base_probability": 1.0})
+    mixed = McKibbenEnv(rig=heavy, randomize={"base_probability": 0.25})
+    always.reset(seed=0)
+    mixed.reset(seed=0)
+    kept = 0
+    for _ in range(400):
+        always.reset()
+        mixed.reset()
+        assert always.rig == heavy
+        kept += mixed.rig == heavy
+    # Binomial(400, 0.25): mean 100, standard deviation 8.7.
+    assert 65 <= kept <= 135
+
+
 def test_reward_weights_scale_the_terms():
     env = McKibbenEnv(reward_weights={"tracking": 2.0, "switch": 0.0, "air": 0.0})
     baseline = McKibbenEnv()

@@ -202,6 +202,16 @@ fn noise_and_randomization_ranges_are_checked() {
         &non_finite.validate().unwrap_err().to_string(),
         &["Randomization.damping", "finite"],
     );
+    for probability in [-0.1, 1.5, f64::NAN] {
+        let mixed = Randomization {
+            base_probability: probability,
+            ..Randomization::default()
+        };
+        assert_names(
+            &mixed.validate().unwrap_err().to_string(),
+            &["Randomization.base_probability", "in [0, 1]"],
+        );
+    }
 }
 
 #[test]

@@ -44,6 +44,11 @@ pub struct Randomization {
     pub sonic_conductance: Range,
     /// Factor on both noise standard deviations of the base noise [-].
     pub noise_scale: Range,
+    /// Probability [0, 1] that a draw is the base rig and noise unchanged (an env's configured
+    /// `rig`, the nominal one by default) instead of a draw from the ranges: training can
+    /// mix the rig a controller is tuned for into the spread it must survive. At 0 (the
+    /// default) no extra number is drawn, so the sequence of rigs is the one without it.
+    pub base_probability: f64,
 }
 
 impl Default for Randomization {
@@ -63,6 +68,7 @@ impl Default for Randomization {
             valve_rate: (0.6e6, 1.5e6),
             sonic_conductance: (0.5e-9, 2.0e-9),
             noise_scale: (0.5, 2.0),
+            base_probability: 0.0,
         }
     }
 }
@@ -131,6 +137,13 @@ impl Randomization {
                 "Randomization.mismatch",
                 self.mismatch,
                 "in [0, 0.5)",
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.base_probability) {
+            return Err(Error::parameter(
+                "Randomization.base_probability",
+                self.base_probability,
+                "in [0, 1]",
             ));
         }
         Ok(())
@@ -209,6 +222,14 @@ impl Randomization {
         accept: impl Fn(&RigGeometry) -> bool,
     ) -> Result<(RigGeometry, Noise)> {
         for _ in 0..MAX_DRAWS {
+            if self.base_probability > 0.0 && rng.random::<f64>() < self.base_probability {
+                if let Ok(geometry) = base.geometry() {
+                    if accept(&geometry) {
+                        return Ok((geometry, *base_noise));
+                    }
+                }
+                continue;
+            }
             let rig = self.draw_rig(base, rng);
             let scale = draw(rng, self.noise_scale);
             if let Ok(geometry) = rig.geometry() {
@@ -265,5 +286,63 @@ impl Randomization {
             sonic_conductance: draw(rng, self.sonic_conductance),
             ..*base
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn draws(randomization: &Randomization, count: usize) -> Vec<(Rig, Noise)> {
+        let mut rng = generator(Some(7));
+        (0..count)
+            .map(|_| {
+                randomization
+                    .sample(&Rig::default(), &Noise::default(), &mut rng)
+                    .unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn base_probability_zero_keeps_the_sequence_of_rigs() {
+        let plain = draws(&Randomization::default(), 50);
+        let zero = draws(
+            &Randomization {
+                base_probability: 0.0,
+                ..Randomization::default()
+            },
+            50,
+        );
+        assert_eq!(plain, zero);
+        assert!(plain.iter().all(|(rig, _)| *rig != Rig::default()));
+    }
+
+    #[test]
+    fn base_probability_one_gives_the_base_rig_and_noise() {
+        let base = Randomization {
+            base_probability: 1.0,
+            ..Randomization::default()
+        };
+        for (rig, noise) in draws(&base, 20) {
+            assert_eq!(rig, Rig::default());
+            assert_eq!(noise, Noise::default());
+        }
+    }
+
+    #[test]
+    fn base_probability_is_the_fraction_of_base_rigs() {
+        let mixed = Randomization {
+            base_probability: 0.25,
+            ..Randomization::default()
+        };
+        let count = 4000;
+        let base = draws(&mixed, count)
+            .iter()
+            .filter(|(rig, _)| *rig == Rig::default())
+            .count();
+        // Binomial standard deviation sqrt(0.25 * 0.75 / 4000) = 0.0068: 0.03 is over 4 of them.
+        let fraction = base as f64 / count as f64;
+        assert!((fraction - 0.25).abs() < 0.03, "fraction {fraction}");
     }
 }
