@@ -284,3 +284,15 @@ def test_average_seconds_from_the_command_line_default_to_the_recipe_and_can_be_
     assert averages() == DEFAULT_ENV["average_seconds"] == [0.1, 0.3, 1.0]
     assert averages("--average-seconds", "0.2", "2") == [0.2, 2.0]
     assert averages("--average-seconds") == []
+
+
+def test_base_rig_probability_defaults_to_the_recipe_and_is_checked():
+    from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.train import DEFAULT_ENV
+
+    def randomize(*flags):
+        return _training_settings(build_parser().parse_args(["train", *flags])).env["randomize"]
+
+    assert randomize() == DEFAULT_ENV["randomize"] == {"base_probability": 0.25}
+    assert randomize("--base-rig-probability", "0") == {"base_probability": 0.0}
+    assert randomize("--no-randomize") is False

@@ -105,6 +105,7 @@ CASES = {
         ["train", "--final-learning-rate-fraction", "1.5"],
         "--final-learning-rate-fraction",
     ),
+    "train: base rig probability 1.5": (["train", "--base-rig-probability", "1.5"], "--base-rig-probability"),
     "train: negative time limit": (["train", "--max-minutes", "-1"], "--max-minutes"),
     "train: seed -1": (["train", "--seed", "-1"], "--seed"),
     "train: 0 lanes": (["train", "--num-envs", "0"], "--num-envs"),

@@ -18,6 +18,7 @@ from mckibben_env.experiments.cli import _training_settings, build_parser
 from mckibben_env.experiments.compare import evaluation_env_kwargs, load_pid
 from mckibben_env.experiments.evaluate import run_policy
 from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
+from mckibben_env.experiments.train import DEFAULT_ENV
 from mckibben_env.serialization import save_json
 
 # A rig far enough from Rig() that every controller's episode on it differs from the nominal one.
@@ -136,7 +137,13 @@ def test_train_no_randomize_trains_on_the_rig_alone_and_keeps_the_neighbourhood(
     assert settings.env["rig"] == FITTED and settings.env["randomize"] is False
     assert settings.evaluation_rigs.randomization == fit.randomization_around(FITTED, fit.DEFAULT_SPREAD)
     default = _training_settings(build_parser().parse_args(["train"]))
-    assert "rig" not in default.env and default.env["randomize"] is True and default.evaluation_rigs is None
+    assert "rig" not in default.env and default.env["randomize"] == DEFAULT_ENV["randomize"]
+    assert default.evaluation_rigs is None
+    around = _training_settings(build_parser().parse_args(["train", "--rig", str(rig_file)]))
+    expected = fit.randomization_around(FITTED, fit.DEFAULT_SPREAD).replace(
+        base_probability=DEFAULT_ENV["randomize"]["base_probability"]
+    )
+    assert around.env["rig"] == FITTED and around.env["randomize"] == expected
 
 
 def test_evaluate_of_a_run_trained_around_a_rig_uses_its_rig(main_job, tmp_path):

@@ -249,8 +249,15 @@ def _add_training_arguments(
     group.add_argument(
         "--randomize",
         action=argparse.BooleanOptionalAction,
-        default=DEFAULT_ENV["randomize"],
+        default=bool(DEFAULT_ENV["randomize"]),
         help="draw a random rig every training episode (default on; with --rig, within --rig-spread of it)",
+    )
+    group.add_argument(
+        "--base-rig-probability",
+        type=_fraction,
+        default=DEFAULT_ENV["randomize"]["base_probability"],
+        help="with --randomize, the probability that an episode keeps the nominal rig (or --rig) "
+        "instead of drawing one (default %(default)s)",
     )
     group.add_argument(
         "--target",
@@ -394,7 +401,9 @@ def _training_settings(arguments):
     if not neighbourhood.is_default:
         rig_settings = {
             "rig": neighbourhood.rig,
-            "randomize": neighbourhood.randomization if arguments.randomize else False,
+            "randomize": neighbourhood.drawing().replace(base_probability=arguments.base_rig_probability)
+            if arguments.randomize
+            else False,
         }
 
     weights = {
@@ -409,7 +418,7 @@ def _training_settings(arguments):
         num_envs=arguments.num_envs,
         seed=arguments.seed,
         env={
-            "randomize": arguments.randomize,
+            "randomize": {"base_probability": arguments.base_rig_probability} if arguments.randomize else False,
             "target": arguments.target,
             "valve_model": arguments.valve_model,
             "action_mode": arguments.action_mode,

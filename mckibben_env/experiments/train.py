@@ -79,12 +79,17 @@ DEFAULT_REWARD_WEIGHTS = {
 # averages of the measured entries and valve states (a memory of the last second without a
 # recurrent network): with them every seed so far (9 tries, the benchmark's 3) holds the arm
 # well below the supply pressure, at about half the air, where without them one seed in seven
-# did, at the same or better validation IAE (docs/EXPERIMENTS.md, session 7).
+# did, at the same or better validation IAE (docs/EXPERIMENTS.md, session 7). ``randomize``
+# keeps the nominal rig in a quarter of the episodes (``base_probability``; the rig the PIDs
+# are tuned on, and not a test rig: held-out and validation rigs are drawn from the ranges
+# alone): at 20 M steps it cut the nominal IAE from 0.40-0.41 to 0.33-0.34 rad s in two seeds
+# at no cost on the validation rigs; half the episodes did no better there and worse on the
+# validation rigs (docs/EXPERIMENTS.md, session 8).
 DEFAULT_ENV = {
     "target": "random_steps",
     "valve_model": "ramp",
     "noise": True,
-    "randomize": True,
+    "randomize": {"base_probability": 0.25},
     "episode_seconds": 10.0,
     "control_dt": 0.01,
     "substep": 0.001,
