@@ -127,4 +127,11 @@ def test_tables_show_the_three_pid_rows_and_the_tracking_quality_columns():
     )
     text = fair_headline_text(ratios)
     assert "vs PID with preview (optimised)" in text and "(goal <= 0.70)" in text and "(goal <= 0.90)" in text
+    # The original headline's lines (against the thesis PID) name their reference too, so that
+    # they are not read as the fair goals.
+    thesis_lines = compare.headline_text(compare.headline(rows)).splitlines()
+    assert [line.split(":")[0] for line in thesis_lines] == [
+        "- nominal rig vs PID (optimised), no preview (thesis)",
+        "- held-out rigs vs PID (optimised), no preview (thesis)",
+    ]
     assert np.isfinite(list(ratios.values())).all()

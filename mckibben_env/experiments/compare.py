@@ -501,8 +501,10 @@ def headline(rows: list[dict], learner: str = "ppo", reference: str = "pid") -> 
     return ratios
 
 
-def headline_text(ratios: dict) -> str:
-    """One line per condition: PPO/PID ratios of IAE and air, and whether the goal holds."""
+def headline_text(ratios: dict, reference: str = "pid") -> str:
+    """One line per condition: PPO/PID ratios of IAE and air against ``reference`` (named in
+    the line, so that it is not read as one of the fair goals against the preview PIDs), and
+    whether the goal holds."""
     lines = []
     for condition in CONDITIONS:
         iae, air = ratios.get(f"{condition}_iae_ratio"), ratios.get(f"{condition}_air_used_ratio")
@@ -510,7 +512,8 @@ def headline_text(ratios: dict) -> str:
             continue
         met = "met" if iae <= 0.7 and air <= 1.0 else "not met"
         lines.append(
-            f"- {CONDITION_TITLES[condition]}: PPO/PID IAE = {iae:.2f} (goal <= 0.70), air = {air:.2f} (goal <= 1.00): {met}"
+            f"- {CONDITION_TITLES[condition]} vs {POLICY_TITLES[reference]}: PPO/PID IAE = {iae:.2f} "
+            f"(goal <= 0.70), air = {air:.2f} (goal <= 1.00): {met}"
         )
     return "\n".join(lines) + ("\n" if lines else "")
 
