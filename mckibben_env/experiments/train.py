@@ -82,9 +82,9 @@ DEFAULT_REWARD_WEIGHTS = {
 # did, at the same or better validation IAE (docs/EXPERIMENTS.md, session 7). ``randomize``
 # keeps the nominal rig in a quarter of the episodes (``base_probability``; the rig the PIDs
 # are tuned on, and not a test rig: held-out and validation rigs are drawn from the ranges
-# alone): at 20 M steps it cut the nominal IAE from 0.40-0.41 to 0.33-0.34 rad s in two seeds
-# at no cost on the validation rigs; half the episodes did no better there and worse on the
-# validation rigs (docs/EXPERIMENTS.md, session 8).
+# alone): at 20 M steps it cut the nominal IAE in each of three seeds (0.40-0.42 to 0.33-0.37
+# rad s) at no cost on the validation rigs; half the episodes did no better there and worse on
+# the validation rigs (docs/EXPERIMENTS.md, session 8).
 DEFAULT_ENV = {
     "target": "random_steps",
     "valve_model": "ramp",
