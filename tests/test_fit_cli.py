@@ -65,7 +65,10 @@ def test_main_trains_on_the_rig_and_around_it_and_records_both(main_job):
     config = json.loads((out / "ppo" / "config.json").read_text())
     assert _core.Rig.from_dict(config["env"]["rig"]) == FITTED
     around = fit.randomization_around(FITTED, SPREAD)
-    assert _core.Randomization.from_dict(config["env"]["randomize"]) == around
+    # Training draws around the rig and keeps the rig itself in the recipe's share of episodes;
+    # the evaluation rigs are drawn from the ranges alone.
+    training = around.replace(base_probability=DEFAULT_ENV["randomize"]["base_probability"])
+    assert _core.Randomization.from_dict(config["env"]["randomize"]) == training
     assert config["env_config"]["rig"] == FITTED.to_dict()
     recorded = RigNeighbourhood.from_json(config["evaluation_rigs"])
     assert recorded.rig == FITTED and recorded.randomization == around and recorded.spread == SPREAD

@@ -13,6 +13,7 @@ from mckibben_env.experiments.evaluate import run_policy
 from mckibben_env.experiments.learning_curve import read_curve, score
 from mckibben_env.experiments.rigsets import EVALUATION_SEED_OFFSET, held_out_rigs, held_out_seeds
 from mckibben_env.experiments.train import (
+    DEFAULT_ENV,
     BudgetSchedule,
     TrainSettings,
     load_policy,
@@ -53,7 +54,7 @@ def test_run_folder_holds_model_statistics_config_checkpoints_and_logs(trained):
     assert training["timesteps"] == 2048 and training["steps_per_second"] > 0
     config = read_config(run_dir)
     assert config["num_envs"] == 8 and config["seed"] == 3
-    assert config["env"]["target"] == "random_steps" and config["env"]["randomize"] is True
+    assert config["env"]["target"] == "random_steps" and config["env"]["randomize"] == DEFAULT_ENV["randomize"]
     assert config["env"]["preview_steps"] == 2
     assert config["ppo"]["n_steps"] == 64 and config["ppo"]["gamma"] == 0.98
     assert "stable_baselines3" in config["versions"]
