@@ -222,23 +222,21 @@ impl Randomization {
         accept: impl Fn(&RigGeometry) -> bool,
     ) -> Result<(RigGeometry, Noise)> {
         for _ in 0..MAX_DRAWS {
-            if self.base_probability > 0.0 && rng.random::<f64>() < self.base_probability {
-                if let Ok(geometry) = base.geometry() {
-                    if accept(&geometry) {
-                        return Ok((geometry, *base_noise));
-                    }
-                }
-                continue;
-            }
-            let rig = self.draw_rig(base, rng);
-            let scale = draw(rng, self.noise_scale);
-            if let Ok(geometry) = rig.geometry() {
-                if accept(&geometry) {
+            let (rig, noise) =
+                if self.base_probability > 0.0 && rng.random::<f64>() < self.base_probability {
+                    (*base, *base_noise)
+                } else {
+                    let rig = self.draw_rig(base, rng);
+                    let scale = draw(rng, self.noise_scale);
                     let noise = Noise {
                         angle_noise: base_noise.angle_noise * scale,
                         pressure_noise: base_noise.pressure_noise * scale,
                         ..*base_noise
                     };
+                    (rig, noise)
+                };
+            if let Ok(geometry) = rig.geometry() {
+                if accept(&geometry) {
                     return Ok((geometry, noise));
                 }
             }
