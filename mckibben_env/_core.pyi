@@ -173,6 +173,7 @@ class EnvSettings(TypedDict, total=False):
     preview_steps: int
     error_integral_seconds: float
     average_seconds: list[float]
+    observe_rig: bool
     action_mode: Literal["multibinary", "discrete"]
 
 @final

@@ -19,6 +19,7 @@ import pytest
 
 import mckibben_env
 from mckibben_env import ActionError, McKibbenEnv, Muscle, ParameterError, Rig, Simulator
+from mckibben_env._core import observation_layout
 from mckibben_env.baselines import PIDGains, PIDPolicy
 from mckibben_env.envs.sb3 import McKibbenVecEnv
 
@@ -350,6 +351,68 @@ def test_average_entries_are_moving_averages_that_restart_in_each_lane_of_the_ve
         restarts += int(restarting.sum())
     assert restarts >= 4, "the run must cross an autoreset in each lane"
     assert largest_lag > 0.05, "the averages must lag their entries to test anything"
+
+
+# CORE_API "Observation": with observe_rig the observation ends with these rig parameters,
+# each over the nominal rig's (Rig() defaults, written out here as the thesis's values).
+NOMINAL_RIG_PARAMETERS = {
+    "muscle1_rest_length": (lambda rig: rig.muscle1.rest_length, 0.14),
+    "muscle1_rest_radius": (lambda rig: rig.muscle1.rest_radius, 0.005),
+    "muscle1_wall_thickness": (lambda rig: rig.muscle1.wall_thickness, 0.001),
+    "muscle1_rest_braid_angle": (lambda rig: rig.muscle1.rest_braid_angle, math.radians(20.0)),
+    "muscle2_rest_length": (lambda rig: rig.muscle2.rest_length, 0.14),
+    "muscle2_rest_radius": (lambda rig: rig.muscle2.rest_radius, 0.005),
+    "muscle2_wall_thickness": (lambda rig: rig.muscle2.wall_thickness, 0.001),
+    "muscle2_rest_braid_angle": (lambda rig: rig.muscle2.rest_braid_angle, math.radians(20.0)),
+    "pulley_radius": (lambda rig: rig.pulley_radius, 0.02),
+    "precontraction": (lambda rig: rig.precontraction, 0.08),
+    "inertia": (lambda rig: rig.inertia, 0.1),
+    "supply_pressure": (lambda rig: rig.supply_pressure, 500e3),
+    "fill_rate": (lambda rig: rig.fill_rate, 1e6),
+    "vent_rate": (lambda rig: rig.vent_rate, 1e6),
+    "sonic_conductance": (lambda rig: rig.sonic_conductance, 1e-9),
+}
+
+
+def test_rig_entries_are_each_lanes_rig_over_the_nominal_and_change_at_each_autoreset():
+    # Randomised rigs, two lanes, episodes of 20 steps: after the reset and after every
+    # autoreset each lane's entries are its new rig's parameters over the nominal ones, and
+    # they stay put within an episode. The bladder modulus and damping are not shown.
+    envs = gymnasium.make_vec(
+        "McKibben-v0",
+        num_envs=2,
+        randomize=True,
+        episode_seconds=20 * CONTROL_DT,
+        preview_steps=1,
+        average_seconds=[0.5],
+        observe_rig=True,
+    )
+    start = 10 + 1 + 9  # after one preview entry and one block of averages
+    assert envs.single_observation_space.shape == (start + len(NOMINAL_RIG_PARAMETERS),)
+    core = envs.unwrapped._core
+
+    def expected() -> np.ndarray:
+        return np.array(
+            [[value(rig) / nominal for value, nominal in NOMINAL_RIG_PARAMETERS.values()] for rig in core.rigs()],
+            dtype=np.float32,
+        )
+
+    observations, _ = envs.reset(seed=11)
+    np.testing.assert_array_equal(observations[:, start:], expected(), err_msg="rig entries at the reset")
+    first = observations[:, start:].copy()
+    assert np.abs(first - 1.0).max() > 0.3, "randomised rigs must differ from the nominal one"
+    seen = {tuple(row) for row in first}
+    for _ in range(45):
+        observations, *_ = envs.step(np.ones((2, 4), dtype=np.uint8))
+        np.testing.assert_array_equal(observations[:, start:], expected(), err_msg="rig entries")
+        assert envs.single_observation_space.contains(observations[0])
+        seen.update(tuple(row) for row in observations[:, start:])
+    assert len(seen) >= 6, "every episode must show its own rig: two lanes, three episodes each"
+    nominal = McKibbenEnv(observe_rig=True, preview_steps=0)
+    observation, _ = nominal.reset(seed=0)
+    np.testing.assert_allclose(observation[10:], 1.0, rtol=1e-7, err_msg="the nominal rig reads 1")
+    names = [entry["name"] for entry in observation_layout(nominal.config)][10:]
+    assert names == [f"rig_{name}" for name in NOMINAL_RIG_PARAMETERS]
 
 
 def test_observation_space_bounds_are_the_sensor_and_target_ranges():

@@ -54,6 +54,7 @@ CASES = {
         ParameterError,
         "at most 8 time constants",
     ),
+    "observe_rig given as a number": (lambda: McKibbenEnv(observe_rig=1), KindError, "observe_rig"),
     "valve_model given as a number": (lambda: McKibbenEnv(valve_model=1), KindError, "valve_model"),
     "episode_seconds given as a string": (lambda: McKibbenEnv(episode_seconds="10"), KindError, "episode"),
     "num_envs given as True": (lambda: _core.BatchCore(True), KindError, "num_envs"),

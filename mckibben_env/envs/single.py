@@ -85,7 +85,7 @@ class McKibbenEnv(gymnasium.Env):
     ## Observation Space
 
     A float32 vector of `10 + preview_steps` entries (one more with `error_integral_seconds`,
-    nine more per time constant of `average_seconds`). Every entry is finite; the space's
+    nine more per time constant of `average_seconds`, fifteen more with `observe_rig`). Every entry is finite; the space's
     bounds are the float32 range because sensor noise leaves the measurements without a
     hard bound. The scales are fixed (independent of the rig), so one policy reads every
     rig alike. The ranges are those of the default rig without noise, target "random_steps".
@@ -102,6 +102,7 @@ class McKibbenEnv(gymnasium.Env):
     | 10.. | targets 1..`preview_steps` steps after the next | rad | / 0.5 | as index 1 |
     | next | with `error_integral_seconds` = T > 0: leaky integral of (target - measured angle), decaying by exp(-control_dt / T) per step | rad s | / 0.5 (`ERROR_INTEGRAL_SCALE`) | about T x the error's |
     | then | per time constant T of `average_seconds`: moving averages of entries 0 and 2-9, each A <- A + (1 - exp(-control_dt / T)) (entry - A) from the entry's value at the reset (names `<entry>_average_<T>s`) | the entry's | the entry's | the entry's |
+    | last | with `observe_rig`: the episode's muscle geometry (rest length, rest radius, wall thickness, rest braid angle of muscle 1, then of muscle 2), pulley radius, precontraction, inertia, supply pressure, fill rate, vent rate and sonic conductance (names `rig_<parameter>`) | the parameter's | / the nominal rig's value | the nominal rig: 1 |
 
     Angle 0 is the middle of the range; the angle is positive when muscle 1 is the shorter.
 

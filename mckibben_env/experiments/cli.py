@@ -297,6 +297,14 @@ def _add_training_arguments(
         help="time constants [s] of the moving averages of the measured entries in the observation; "
         "none given = no averages (default %(default)s)",
     )
+    group.add_argument(
+        "--observe-rig",
+        action=argparse.BooleanOptionalAction,
+        default=DEFAULT_ENV["observe_rig"],
+        help="show the policy each episode's rig parameters that a builder knows (muscle geometry, "
+        "pulley, inertia, supply, valve flow; not the bladder modulus, damping or noise) "
+        "(default %(default)s)",
+    )
     weights = DEFAULT_REWARD_WEIGHTS
     group.add_argument(
         "--tracking-weight",
@@ -425,6 +433,7 @@ def _training_settings(arguments):
             "preview_steps": arguments.preview_steps,
             "error_integral_seconds": arguments.error_integral_seconds,
             "average_seconds": list(arguments.average_seconds),
+            "observe_rig": arguments.observe_rig,
             "reward_weights": weights,
             **rig_settings,
         },

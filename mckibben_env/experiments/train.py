@@ -97,6 +97,7 @@ DEFAULT_ENV = {
     "preview_steps": 10,
     "error_integral_seconds": 2.0,
     "average_seconds": [0.1, 0.3, 1.0],
+    "observe_rig": False,
     "reward_weights": DEFAULT_REWARD_WEIGHTS,
 }
 

@@ -15,6 +15,14 @@ pub const MAX_BRAID_ANGLE: f64 = 0.955_316_618_124_509_3;
 /// Plausible rest braid angles (MODEL.md section 9): 5 to 50 degrees, below the neutral angle.
 pub const MIN_BRAID_ANGLE: f64 = 5.0 * PI / 180.0;
 pub const MAX_PLAUSIBLE_BRAID_ANGLE: f64 = 50.0 * PI / 180.0;
+/// Plausible rest lengths [m] (MODEL.md section 9).
+pub const REST_LENGTH_RANGE: (f64, f64) = (0.01, 2.0);
+/// Plausible rest radii [m] (MODEL.md section 9).
+pub const REST_RADIUS_RANGE: (f64, f64) = (1e-3, 0.1);
+/// Plausible bladder wall thicknesses [m] (MODEL.md section 9; also below the radius).
+pub const WALL_THICKNESS_RANGE: (f64, f64) = (1e-4, 0.1);
+/// Plausible bladder moduli [Pa] (MODEL.md section 9).
+pub const BLADDER_MODULUS_RANGE: (f64, f64) = (1e4, 1e8);
 
 /// Which force law to use for the muscle tension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -108,15 +116,15 @@ impl Muscle {
         check_range(
             &format!("{name}.rest_length"),
             self.rest_length,
-            0.01,
-            2.0,
+            REST_LENGTH_RANGE.0,
+            REST_LENGTH_RANGE.1,
             "m",
         )?;
         check_range(
             &format!("{name}.rest_radius"),
             self.rest_radius,
-            1e-3,
-            0.1,
+            REST_RADIUS_RANGE.0,
+            REST_RADIUS_RANGE.1,
             "m",
         )?;
         // Below the radius, not section 9's half of it: the randomisation ranges were drawn
@@ -130,8 +138,8 @@ impl Muscle {
         check_range(
             &format!("{name}.wall_thickness"),
             self.wall_thickness,
-            1e-4,
-            0.1,
+            WALL_THICKNESS_RANGE.0,
+            WALL_THICKNESS_RANGE.1,
             "m",
         )?;
         check_range(
@@ -144,8 +152,8 @@ impl Muscle {
         check_range(
             &format!("{name}.bladder_modulus"),
             self.bladder_modulus,
-            1e4,
-            1e8,
+            BLADDER_MODULUS_RANGE.0,
+            BLADDER_MODULUS_RANGE.1,
             "Pa",
         )?;
         Ok(())

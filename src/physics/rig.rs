@@ -7,6 +7,17 @@ use crate::physics::lanes::{Lanes, Real};
 use crate::physics::muscle::{ForceModel, Muscle, MuscleGeometry};
 use serde::{Deserialize, Serialize};
 
+/// Plausible bench rigs (MODEL.md section 9), checked by `Rig::geometry`; the observation's
+/// rig entries (`EnvConfig::observe_rig`) take their bounds from here too.
+pub const PULLEY_RADIUS_RANGE: (f64, f64) = (1e-3, 0.2); // [m]
+pub const INERTIA_RANGE: (f64, f64) = (1e-5, 10.0); // [kg m^2]
+pub const DAMPING_RANGE: (f64, f64) = (0.0, 100.0); // [N m s/rad]
+pub const PRECONTRACTION_RANGE: (f64, f64) = (0.01, 0.3); // [-]
+pub const SUPPLY_PRESSURE_RANGE: (f64, f64) = (5e4, 2e6); // [Pa gauge]
+/// Both ramp rates, fill and vent [Pa/s].
+pub const VALVE_RATE_RANGE: (f64, f64) = (1e3, 1e9);
+pub const SONIC_CONDUCTANCE_RANGE: (f64, f64) = (1e-12, 1e-6); // [m^3/(s Pa)]
+
 /// Parameters of the muscle pair on its pulley, the supply and the valves.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -111,15 +122,39 @@ impl Rig {
         self.muscle1.validate("Rig.muscle1")?;
         self.muscle2.validate("Rig.muscle2")?;
         // MODEL.md section 9: what a bench rig can be.
-        check_range("Rig.pulley_radius", self.pulley_radius, 1e-3, 0.2, "m")?;
-        check_range("Rig.inertia", self.inertia, 1e-5, 10.0, "kg m^2")?;
-        check_range("Rig.damping", self.damping, 0.0, 100.0, "N m s/rad")?;
-        check_range("Rig.precontraction", self.precontraction, 0.01, 0.3, "")?;
+        check_range(
+            "Rig.pulley_radius",
+            self.pulley_radius,
+            PULLEY_RADIUS_RANGE.0,
+            PULLEY_RADIUS_RANGE.1,
+            "m",
+        )?;
+        check_range(
+            "Rig.inertia",
+            self.inertia,
+            INERTIA_RANGE.0,
+            INERTIA_RANGE.1,
+            "kg m^2",
+        )?;
+        check_range(
+            "Rig.damping",
+            self.damping,
+            DAMPING_RANGE.0,
+            DAMPING_RANGE.1,
+            "N m s/rad",
+        )?;
+        check_range(
+            "Rig.precontraction",
+            self.precontraction,
+            PRECONTRACTION_RANGE.0,
+            PRECONTRACTION_RANGE.1,
+            "",
+        )?;
         check_range(
             "Rig.supply_pressure",
             self.supply_pressure,
-            5e4,
-            2e6,
+            SUPPLY_PRESSURE_RANGE.0,
+            SUPPLY_PRESSURE_RANGE.1,
             "Pa gauge",
         )?;
         if !(self.initial_pressure.is_finite()
@@ -132,13 +167,25 @@ impl Rig {
                 format!("in [0, supply_pressure = {}]", self.supply_pressure),
             ));
         }
-        check_range("Rig.fill_rate", self.fill_rate, 1e3, 1e9, "Pa/s")?;
-        check_range("Rig.vent_rate", self.vent_rate, 1e3, 1e9, "Pa/s")?;
+        check_range(
+            "Rig.fill_rate",
+            self.fill_rate,
+            VALVE_RATE_RANGE.0,
+            VALVE_RATE_RANGE.1,
+            "Pa/s",
+        )?;
+        check_range(
+            "Rig.vent_rate",
+            self.vent_rate,
+            VALVE_RATE_RANGE.0,
+            VALVE_RATE_RANGE.1,
+            "Pa/s",
+        )?;
         check_range(
             "Rig.sonic_conductance",
             self.sonic_conductance,
-            1e-12,
-            1e-6,
+            SONIC_CONDUCTANCE_RANGE.0,
+            SONIC_CONDUCTANCE_RANGE.1,
             "m^3/(s Pa)",
         )?;
         check_range("Rig.critical_ratio", self.critical_ratio, 0.0, 0.99, "")?;

@@ -8,7 +8,7 @@ use crate::physics::rig::{Noise, Rig};
 use crate::physics::simulator::stepping;
 use crate::physics::stability::check_substep;
 use crate::physics::valve::ValveModel;
-use crate::task::observation::{AVERAGED, OBSERVATION_BASE_SIZE};
+use crate::task::observation::{AVERAGED, OBSERVATION_BASE_SIZE, RIG_ENTRIES};
 use crate::task::randomize::Randomization;
 use crate::task::reward::RewardWeights;
 use crate::task::target::Target;
@@ -26,7 +26,7 @@ pub const MAX_AVERAGES: usize = 8;
 
 /// (field, meaning with unit) for every field of `EnvConfig`, in order, for generated docs
 /// (the Python env's docstring). A test checks that it names exactly the struct's fields.
-pub const FIELD_DOCS: [(&str, &str); 13] = [
+pub const FIELD_DOCS: [(&str, &str); 14] = [
     (
         "rig",
         "the apparatus, a `Rig` (muscles, pulley, supply, valves) or a dict of its fields",
@@ -79,6 +79,12 @@ pub const FIELD_DOCS: [(&str, &str); 13] = [
         "time constants [s] of exponential moving averages of the measured entries and valve \
          states appended to the observation, increasing, each control_dt to 1000, at most 8 \
          (empty: none)",
+    ),
+    (
+        "observe_rig",
+        "append the episode's rig parameters a builder knows (muscle geometry, pulley, \
+         precontraction, inertia, supply pressure, valve flow), each over the nominal rig's, to \
+         the observation (bool)",
     ),
     (
         "action_mode",
@@ -149,6 +155,12 @@ pub struct EnvConfig {
     /// the entry's first value. A memory of how the rig answered the last valve pulses, which a
     /// policy without recurrence cannot otherwise see. Increasing; empty = none.
     pub average_seconds: Vec<f64>,
+    /// Append `observation::RIG_ENTRIES` (the episode's muscle geometry, pulley,
+    /// precontraction, inertia, supply pressure and valve flow, each over the nominal rig's)
+    /// to the observation: a policy trained across randomised rigs can then tell which rig it
+    /// drives, as a PID tuned for that rig knows it through its gains. Hidden even so: the
+    /// bladder modulus, the damping and the noise.
+    pub observe_rig: bool,
     /// `"multibinary"` (four valve states) or `"discrete"` (one integer, bit i = valve i).
     pub action_mode: ActionMode,
 }
@@ -171,6 +183,7 @@ impl Default for EnvConfig {
             preview_steps: 0,
             error_integral_seconds: 0.0,
             average_seconds: Vec::new(),
+            observe_rig: false,
             action_mode: ActionMode::MultiBinary,
         }
     }
@@ -280,6 +293,11 @@ impl EnvConfig {
             + self.preview_steps
             + usize::from(self.has_error_integral())
             + self.average_seconds.len() * AVERAGED.len()
+            + if self.observe_rig {
+                RIG_ENTRIES.len()
+            } else {
+                0
+            }
     }
 
     /// The averages' weights of the newest value per control step, `1 - exp(-control_dt / T)`

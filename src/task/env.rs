@@ -10,8 +10,8 @@ use crate::physics::simulator::{generator, Generator, Simulator};
 use crate::physics::valve::Valves;
 pub use crate::task::config::EnvConfig;
 use crate::task::observation::{
-    averages_start, index, ANGLE_SCALE, AVERAGED, ERROR_INTEGRAL_SCALE, OBSERVATION_BASE_SIZE,
-    PRESSURE_SCALE, VELOCITY_SCALE, VELOCITY_SMOOTHING,
+    averages_start, index, rig_start, ANGLE_SCALE, AVERAGED, ERROR_INTEGRAL_SCALE,
+    OBSERVATION_BASE_SIZE, PRESSURE_SCALE, RIG_ENTRIES, VELOCITY_SCALE, VELOCITY_SMOOTHING,
 };
 use crate::task::reward::RewardTerms;
 use rand::RngCore;
@@ -134,6 +134,8 @@ pub struct Env {
     averages: Vec<f64>,
     /// Their weights of the newest value, `EnvConfig::average_weights`.
     average_weights: Vec<f64>,
+    /// The observation's rig entries of the current episode (`EnvConfig::observe_rig`).
+    rig_values: Vec<f64>,
     episode_return: f64,
     done: bool,
     /// `config.episode_steps()`, computed once.
@@ -168,6 +170,7 @@ impl Env {
             error_integral_decay: config.error_integral_decay(),
             averages: vec![0.0; config.average_seconds.len() * AVERAGED.len()],
             average_weights: config.average_weights(),
+            rig_values: Vec::new(),
             episode_return: 0.0,
             done: true,
             episode_steps: config.episode_steps(),
@@ -222,6 +225,10 @@ impl Env {
             )?;
             self.air_price = config.reward_weights.air_price(&geometry.rig);
             self.simulator.set_rig(geometry, noise);
+        }
+        if config.observe_rig {
+            let rig = &self.simulator.geometry().rig;
+            self.rig_values = RIG_ENTRIES.iter().map(|entry| entry.value(rig)).collect();
         }
         let stop_angle = self.stop_angle();
         let count = self.episode_steps + config.preview_steps + 1;
@@ -407,6 +414,10 @@ impl Env {
         let start = averages_start(&self.config);
         for (slot, &average) in observation[start..].iter_mut().zip(&self.averages) {
             *slot = finite(average);
+        }
+        let start = rig_start(&self.config);
+        for (slot, &value) in observation[start..].iter_mut().zip(&self.rig_values) {
+            *slot = value as f32;
         }
     }
 

@@ -2,6 +2,14 @@
 //! is scaled. The env writes through these indices, the bindings export the table, and the
 //! Python side (policies, evaluation, spaces, docs) reads it from there.
 
+use crate::physics::muscle::{
+    MAX_PLAUSIBLE_BRAID_ANGLE, MIN_BRAID_ANGLE, REST_LENGTH_RANGE, REST_RADIUS_RANGE,
+    WALL_THICKNESS_RANGE,
+};
+use crate::physics::rig::{
+    Rig, INERTIA_RANGE, PRECONTRACTION_RANGE, PULLEY_RADIUS_RANGE, SONIC_CONDUCTANCE_RANGE,
+    SUPPLY_PRESSURE_RANGE, VALVE_RATE_RANGE,
+};
 use crate::physics::sensor::{ANGLE_READ_LIMIT, PRESSURE_READ_RANGE};
 use crate::task::config::EnvConfig;
 use crate::task::target::MAX_TARGET_ANGLE;
@@ -53,6 +61,131 @@ pub const AVERAGED: [usize; 9] = [
 /// k * AVERAGED.len() + j` is `AVERAGED[j]`'s average with time constant `average_seconds[k]`.
 pub fn averages_start(config: &EnvConfig) -> usize {
     index::error_integral(config.preview_steps) + usize::from(config.has_error_integral())
+}
+
+/// Where the rig entries start (`EnvConfig::observe_rig`): after the averages.
+pub fn rig_start(config: &EnvConfig) -> usize {
+    averages_start(config) + config.average_seconds.len() * AVERAGED.len()
+}
+
+/// One rig parameter the observation can show (`EnvConfig::observe_rig`): its value is the
+/// parameter over the nominal rig's (`Rig::default()`), the same reference for every env,
+/// so one policy reads every rig alike.
+pub struct RigEntry {
+    pub name: &'static str,
+    pub unit: &'static str,
+    pub parameter: fn(&Rig) -> f64,
+    /// The parameter's plausible range (MODEL.md section 9), which `Rig::geometry` enforces.
+    pub range: (f64, f64),
+}
+
+/// The rig parameters a builder knows before the first valve switches: each muscle's
+/// geometry, the pulley and precontraction, the arm's inertia, the supply pressure and the
+/// valves' flow (datasheet or a fill test). Not shown: the bladder modulus, the joint damping
+/// and the sensor noise, which take a model fit (`mckibben fit`) to know.
+pub const RIG_ENTRIES: [RigEntry; 15] = [
+    rig_entry(
+        "muscle1_rest_length",
+        "m",
+        |rig| rig.muscle1.rest_length,
+        REST_LENGTH_RANGE,
+    ),
+    rig_entry(
+        "muscle1_rest_radius",
+        "m",
+        |rig| rig.muscle1.rest_radius,
+        REST_RADIUS_RANGE,
+    ),
+    rig_entry(
+        "muscle1_wall_thickness",
+        "m",
+        |rig| rig.muscle1.wall_thickness,
+        WALL_THICKNESS_RANGE,
+    ),
+    rig_entry(
+        "muscle1_rest_braid_angle",
+        "rad",
+        |rig| rig.muscle1.rest_braid_angle,
+        BRAID_ANGLE_RANGE,
+    ),
+    rig_entry(
+        "muscle2_rest_length",
+        "m",
+        |rig| rig.muscle2.rest_length,
+        REST_LENGTH_RANGE,
+    ),
+    rig_entry(
+        "muscle2_rest_radius",
+        "m",
+        |rig| rig.muscle2.rest_radius,
+        REST_RADIUS_RANGE,
+    ),
+    rig_entry(
+        "muscle2_wall_thickness",
+        "m",
+        |rig| rig.muscle2.wall_thickness,
+        WALL_THICKNESS_RANGE,
+    ),
+    rig_entry(
+        "muscle2_rest_braid_angle",
+        "rad",
+        |rig| rig.muscle2.rest_braid_angle,
+        BRAID_ANGLE_RANGE,
+    ),
+    rig_entry(
+        "pulley_radius",
+        "m",
+        |rig| rig.pulley_radius,
+        PULLEY_RADIUS_RANGE,
+    ),
+    rig_entry(
+        "precontraction",
+        "-",
+        |rig| rig.precontraction,
+        PRECONTRACTION_RANGE,
+    ),
+    rig_entry("inertia", "kg m^2", |rig| rig.inertia, INERTIA_RANGE),
+    rig_entry(
+        "supply_pressure",
+        "Pa",
+        |rig| rig.supply_pressure,
+        SUPPLY_PRESSURE_RANGE,
+    ),
+    rig_entry("fill_rate", "Pa/s", |rig| rig.fill_rate, VALVE_RATE_RANGE),
+    rig_entry("vent_rate", "Pa/s", |rig| rig.vent_rate, VALVE_RATE_RANGE),
+    rig_entry(
+        "sonic_conductance",
+        "m^3/(s Pa)",
+        |rig| rig.sonic_conductance,
+        SONIC_CONDUCTANCE_RANGE,
+    ),
+];
+
+const BRAID_ANGLE_RANGE: (f64, f64) = (MIN_BRAID_ANGLE, MAX_PLAUSIBLE_BRAID_ANGLE);
+
+const fn rig_entry(
+    name: &'static str,
+    unit: &'static str,
+    parameter: fn(&Rig) -> f64,
+    range: (f64, f64),
+) -> RigEntry {
+    RigEntry {
+        name,
+        unit,
+        parameter,
+        range,
+    }
+}
+
+impl RigEntry {
+    /// The nominal rig's value of the parameter: the entry's scale.
+    pub fn scale(&self) -> f64 {
+        (self.parameter)(&Rig::default())
+    }
+    /// The entry's value on `rig`: its parameter over the nominal one.
+    pub fn value(&self, rig: &Rig) -> f64 {
+        (self.parameter)(rig) / self.scale()
+    }
 }
 
 /// Scale of the error integral [rad s]: an offset of `ANGLE_SCALE` held for one second.
@@ -176,8 +309,9 @@ fn base_bounds(index: usize, config: &EnvConfig) -> (f32, f32) {
 
 /// Every entry of `config`'s observation, in order: the base entries, `preview_steps` preview
 /// targets (entry k, 1-based, named `preview_k`), the error integral's entry when `config` has
-/// one, and for each time constant T of `average_seconds` the averages of the `AVERAGED`
-/// entries (named `<entry>_average_<T>s`, in the entry's unit and scale).
+/// one, for each time constant T of `average_seconds` the averages of the `AVERAGED`
+/// entries (named `<entry>_average_<T>s`, in the entry's unit and scale), and with
+/// `observe_rig` the `RIG_ENTRIES` (named `rig_<parameter>`).
 pub fn layout(config: &EnvConfig) -> Vec<ObservationEntry> {
     let base_entry = |&(name, index, unit, scale, description): &(
         &'static str,
@@ -242,9 +376,27 @@ pub fn layout(config: &EnvConfig) -> Vec<ObservationEntry> {
                 }
             })
         });
+    let rig_first = rig_start(config);
+    let rig = RIG_ENTRIES
+        .iter()
+        .enumerate()
+        .filter(|_| config.observe_rig)
+        .map(move |(k, entry)| {
+            let scale = entry.scale();
+            ObservationEntry {
+                name: format!("rig_{}", entry.name),
+                index: rig_first + k,
+                unit: entry.unit,
+                scale,
+                description: "the episode's rig parameter over the nominal rig's (observe_rig)",
+                low: ((entry.range.0 / scale) as f32).next_down(),
+                high: ((entry.range.1 / scale) as f32).next_up(),
+            }
+        });
     base.chain(preview)
         .chain(integral)
         .chain(averages)
+        .chain(rig)
         .collect()
 }
 
@@ -310,5 +462,36 @@ mod tests {
         assert_eq!(pressure.scale, PRESSURE_SCALE);
         let base = &entries[index::MEASURED_PRESSURE1];
         assert_eq!((pressure.low, pressure.high), (base.low, base.high));
+    }
+
+    #[test]
+    fn rig_entries_close_the_layout_and_bound_every_plausible_rig() {
+        let config = EnvConfig {
+            preview_steps: 1,
+            average_seconds: vec![0.5],
+            observe_rig: true,
+            ..EnvConfig::default()
+        };
+        let entries = layout(&config);
+        assert_eq!(entries.len(), config.observation_size());
+        let first = rig_start(&config);
+        assert_eq!(first, averages_start(&config) + AVERAGED.len());
+        assert_eq!(entries.len(), first + RIG_ENTRIES.len());
+        for (k, entry) in entries[first..].iter().enumerate() {
+            assert_eq!(entry.index, first + k);
+            assert_eq!(entry.name, format!("rig_{}", RIG_ENTRIES[k].name));
+            // The nominal rig reads 1, inside the bounds; the bounds are the plausible range.
+            assert!(entry.low < 1.0 && 1.0 < entry.high, "{}", entry.name);
+            let (low, high) = RIG_ENTRIES[k].range;
+            assert!((entry.low as f64) <= low / entry.scale, "{}", entry.name);
+            assert!((entry.high as f64) >= high / entry.scale, "{}", entry.name);
+        }
+        assert_eq!(entries[first + 2].name, "rig_muscle1_wall_thickness");
+        assert_eq!(entries[first + 2].scale, 0.001);
+        let without = EnvConfig {
+            observe_rig: false,
+            ..config
+        };
+        assert_eq!(layout(&without).len(), first);
     }
 }
