@@ -286,6 +286,33 @@ def test_average_seconds_from_the_command_line_default_to_the_recipe_and_can_be_
     assert averages("--average-seconds") == []
 
 
+def test_observe_rig_from_the_command_line_defaults_to_the_recipe_and_reaches_the_env():
+    from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.train import DEFAULT_ENV
+
+    def observe_rig(*flags):
+        return _training_settings(build_parser().parse_args(["train", *flags])).env["observe_rig"]
+
+    assert observe_rig() is DEFAULT_ENV["observe_rig"] is False
+    assert observe_rig("--observe-rig") is True
+    assert observe_rig("--observe-rig", "--no-observe-rig") is False
+
+
+def test_entropy_bonus_fraction_defaults_to_the_recipe_and_takes_none(capsys):
+    from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.train import TrainSettings
+
+    def fraction(*flags):
+        return _training_settings(build_parser().parse_args(["train", *flags])).entropy_bonus_fraction
+
+    assert fraction() == TrainSettings().entropy_bonus_fraction
+    assert fraction("--entropy-bonus-fraction", "0.3") == 0.3
+    assert fraction("--entropy-bonus-fraction", "none") is None
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["train", "--entropy-bonus-fraction", "0"])
+    assert "must be 'none' or in (0, 1]" in capsys.readouterr().err
+
+
 def test_base_rig_probability_defaults_to_the_recipe_and_is_checked():
     from mckibben_env.experiments.cli import _training_settings
     from mckibben_env.experiments.train import DEFAULT_ENV
