@@ -188,6 +188,39 @@ def test_budget_schedule_falls_linearly_with_the_larger_of_the_step_and_time_fra
     assert instant(1.0) == pytest.approx(1e-4)  # a zero budget is used up at once
 
 
+def test_budget_schedule_reaches_its_final_value_at_the_end_fraction_and_stays():
+    bonus = BudgetSchedule(0.01, 0.0, max_seconds=None, end_fraction=0.3)
+    assert bonus(1.0) == pytest.approx(0.01)
+    assert bonus(0.85) == pytest.approx(0.005)  # 15 % of the budget: half of the way
+    assert bonus(0.7) == pytest.approx(0.0, abs=1e-15)
+    assert bonus(0.2) == 0.0
+
+
+@pytest.mark.parametrize(("fraction", "expected"), [(None, [0.01] * 4), (0.5, [0.005, 0.0, 0.0, 0.0])])
+def test_entropy_bonus_falls_to_zero_by_its_fraction_of_the_budget(tmp_path, monkeypatch, fraction, expected):
+    # 2048 steps = 4 rollouts of 8 lanes x 64 steps; each update reads ent_coef after its
+    # rollout: at 25 % of the budget the bonus of fraction 0.5 is half gone, from 50 % on 0.
+    from stable_baselines3 import PPO
+
+    seen = []
+    original = PPO.train
+
+    def recording_train(self):
+        seen.append(self.ent_coef)
+        original(self)
+
+    monkeypatch.setattr(PPO, "train", recording_train)
+    settings = TrainSettings(
+        timesteps=2048,
+        num_envs=8,
+        ppo={**TINY_PPO, "ent_coef": 0.01},
+        eval_timesteps=0,
+        entropy_bonus_fraction=fraction,
+    )
+    train(settings, tmp_path / "run", progress=False)
+    np.testing.assert_allclose(seen, expected, atol=1e-15)
+
+
 def test_training_settings_reject_schedules_and_initialisations_that_cannot_work():
     with pytest.raises(ValueError, match="final_learning_rate_fraction = 1.5 is invalid: must be in \\[0, 1\\]"):
         TrainSettings(final_learning_rate_fraction=1.5)
@@ -195,6 +228,9 @@ def test_training_settings_reject_schedules_and_initialisations_that_cannot_work
         TrainSettings(initial_open_probability=1.0)
     with pytest.raises(ValueError, match="needs action_mode = 'multibinary'"):
         TrainSettings(initial_open_probability=0.1, env={"action_mode": "discrete"})
+    for fraction in (0.0, 1.5):
+        with pytest.raises(ValueError, match=f"entropy_bonus_fraction = {fraction} is invalid: must be None"):
+            TrainSettings(entropy_bonus_fraction=fraction)
     with pytest.raises(ValueError, match="select_checkpoint needs a learning curve"):
         TrainSettings(select_checkpoint=True, eval_timesteps=0)
 

@@ -131,6 +131,16 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _entropy_fraction(text: str) -> float | None:
+    """``none`` or a number in (0, 1]."""
+    if text.strip().lower() == "none":
+        return None
+    value = _finite_float(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{value} is invalid: must be 'none' or in (0, 1]")
+    return value
+
+
 def _layer_sizes(text: str) -> list[int]:
     """Comma-separated hidden layer sizes, each >= 1 (e.g. 64,64)."""
     try:
@@ -383,6 +393,13 @@ def _add_training_arguments(
         "--ent-coef", type=_finite_float, default=DEFAULT_PPO["ent_coef"], help="entropy bonus (default %(default)s)"
     )
     group.add_argument(
+        "--entropy-bonus-fraction",
+        type=_entropy_fraction,
+        default=defaults.entropy_bonus_fraction,
+        help="make --ent-coef the start of a bonus falling linearly to 0 by this fraction of the "
+        "budget; none = constant (default %(default)s)",
+    )
+    group.add_argument(
         "--net-arch",
         type=_layer_sizes,
         default=",".join(str(size) for size in DEFAULT_PPO["net_arch"]),
@@ -448,6 +465,7 @@ def _training_settings(arguments):
         },
         max_seconds=None if arguments.max_minutes is None else 60.0 * arguments.max_minutes,
         final_learning_rate_fraction=arguments.final_learning_rate_fraction,
+        entropy_bonus_fraction=arguments.entropy_bonus_fraction,
         select_checkpoint=arguments.select_checkpoint,
         checkpoint_timesteps=arguments.checkpoint_timesteps,
         torch_threads=arguments.threads,

@@ -156,6 +156,13 @@ class TrainSettings:
         (docs/EXPERIMENTS.md). With ``max_seconds`` the rate follows the wall clock, so two
         time-limited runs of one seed differ throughout (before, only where they stopped); a
         budget of env steps alone stays reproducible.
+    entropy_bonus_fraction : float or None
+        None keeps ``ppo["ent_coef"]`` constant (stable-baselines3's way); a fraction in (0, 1]
+        makes it the starting value of a bonus that falls linearly to 0 by that fraction of
+        the budget (used as the learning rate's schedule measures it). Why: a bonus keeps
+        exploration alive while the policy first learns to track, when an air price can
+        otherwise shut every valve for good (docs/EXPERIMENTS.md, session 9), and a constant
+        bonus costs tracking later.
     initial_open_probability : float or None
         Probability of each valve being open under the untrained policy (multibinary actions:
         the bias of the valve logits); None keeps stable-baselines3's 0.5.
@@ -184,6 +191,7 @@ class TrainSettings:
     final_learning_rate_fraction: float = 0.1
     initial_open_probability: float | None = None
     select_checkpoint: bool = False
+    entropy_bonus_fraction: float | None = None
 
     def __post_init__(self):
         unknown = set(self.ppo) - set(DEFAULT_PPO)
@@ -199,6 +207,10 @@ class TrainSettings:
         if not 0.0 <= self.final_learning_rate_fraction <= 1.0:
             raise ValueError(
                 f"final_learning_rate_fraction = {self.final_learning_rate_fraction} is invalid: must be in [0, 1]"
+            )
+        if self.entropy_bonus_fraction is not None and not 0.0 < self.entropy_bonus_fraction <= 1.0:
+            raise ValueError(
+                f"entropy_bonus_fraction = {self.entropy_bonus_fraction} is invalid: must be None or in (0, 1]"
             )
         if self.select_checkpoint and (self.eval_timesteps < 1 or self.eval_rigs < 1):
             raise ValueError(
@@ -311,13 +323,16 @@ def _time_limit_callback(max_seconds: float):
 
 
 class BudgetSchedule:
-    """A learning rate falling linearly from ``initial`` to ``final`` as the budget is used:
-    the larger of the env steps' fraction (stable-baselines3's ``1 - progress_remaining``)
-    and the wall time's fraction of ``max_seconds`` since ``start()``. Why both: ``main``
-    trains for a wall-time budget, with a step cap it does not reach."""
+    """A value (the learning rate, the entropy bonus) falling linearly from ``initial`` to
+    ``final`` as the budget is used, reaching ``final`` at ``end_fraction`` of it and staying
+    there. The budget's used fraction is the larger of the env steps' (stable-baselines3's
+    ``1 - progress_remaining``) and the wall time's fraction of ``max_seconds`` since
+    ``start()``. Why both: ``main`` trains for a wall-time budget, with a step cap it does
+    not reach."""
 
-    def __init__(self, initial: float, final: float, max_seconds: float | None):
+    def __init__(self, initial: float, final: float, max_seconds: float | None, end_fraction: float = 1.0):
         self.initial, self.final, self.max_seconds = initial, final, max_seconds
+        self.end_fraction = end_fraction
         self.started: float | None = None
 
     def start(self) -> None:
@@ -331,7 +346,25 @@ class BudgetSchedule:
         return min(max(fraction, 0.0), 1.0)
 
     def __call__(self, progress_remaining: float) -> float:
-        return self.initial + (self.final - self.initial) * self.used(progress_remaining)
+        progress = min(self.used(progress_remaining) / self.end_fraction, 1.0)
+        return self.initial + (self.final - self.initial) * progress
+
+
+def _entropy_bonus_callback(schedule: BudgetSchedule, total_timesteps: int):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class EntropyBonus(BaseCallback):
+        """Sets PPO's entropy coefficient from ``schedule`` before each update (PPO reads
+        ``ent_coef`` in ``train``, which runs right after the rollout ends)."""
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            self.model.ent_coef = schedule(1.0 - self.model.num_timesteps / total_timesteps)
+            self.logger.record("train/ent_coef", self.model.ent_coef)
+
+    return EntropyBonus()
 
 
 def _set_initial_open_probability(model, probability: float) -> None:
@@ -422,6 +455,12 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     ]
     if settings.max_seconds is not None:
         callbacks.append(_time_limit_callback(settings.max_seconds))
+    entropy_schedule = None
+    if settings.entropy_bonus_fraction is not None:
+        entropy_schedule = BudgetSchedule(
+            ppo["ent_coef"], 0.0, settings.max_seconds, end_fraction=settings.entropy_bonus_fraction
+        )
+        callbacks.append(_entropy_bonus_callback(entropy_schedule, settings.timesteps))
     latest_point: dict = {}  # the learning curve's newest point, for the progress display
     curve = None
     if settings.eval_timesteps > 0:
@@ -443,8 +482,9 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
         callbacks.append(training_callback(settings.timesteps, settings.max_seconds, latest_point))
 
     started = time.perf_counter()
-    if schedule is not None:
-        schedule.start()
+    for budgeted in (schedule, entropy_schedule):
+        if budgeted is not None:
+            budgeted.start()
     model.learn(total_timesteps=settings.timesteps, callback=CallbackList(callbacks), tb_log_name="ppo")
     wall_seconds = time.perf_counter() - started
 
