@@ -83,82 +83,24 @@ pub struct RigEntry {
 /// geometry, the pulley and precontraction, the arm's inertia, the supply pressure and the
 /// valves' flow (datasheet or a fill test). Not shown: the bladder modulus, the joint damping
 /// and the sensor noise, which take a model fit (`mckibben fit`) to know.
+// One line per entry: a table reads better than rustfmt's blocks.
+#[rustfmt::skip]
 pub const RIG_ENTRIES: [RigEntry; 15] = [
-    rig_entry(
-        "muscle1_rest_length",
-        "m",
-        |rig| rig.muscle1.rest_length,
-        REST_LENGTH_RANGE,
-    ),
-    rig_entry(
-        "muscle1_rest_radius",
-        "m",
-        |rig| rig.muscle1.rest_radius,
-        REST_RADIUS_RANGE,
-    ),
-    rig_entry(
-        "muscle1_wall_thickness",
-        "m",
-        |rig| rig.muscle1.wall_thickness,
-        WALL_THICKNESS_RANGE,
-    ),
-    rig_entry(
-        "muscle1_rest_braid_angle",
-        "rad",
-        |rig| rig.muscle1.rest_braid_angle,
-        BRAID_ANGLE_RANGE,
-    ),
-    rig_entry(
-        "muscle2_rest_length",
-        "m",
-        |rig| rig.muscle2.rest_length,
-        REST_LENGTH_RANGE,
-    ),
-    rig_entry(
-        "muscle2_rest_radius",
-        "m",
-        |rig| rig.muscle2.rest_radius,
-        REST_RADIUS_RANGE,
-    ),
-    rig_entry(
-        "muscle2_wall_thickness",
-        "m",
-        |rig| rig.muscle2.wall_thickness,
-        WALL_THICKNESS_RANGE,
-    ),
-    rig_entry(
-        "muscle2_rest_braid_angle",
-        "rad",
-        |rig| rig.muscle2.rest_braid_angle,
-        BRAID_ANGLE_RANGE,
-    ),
-    rig_entry(
-        "pulley_radius",
-        "m",
-        |rig| rig.pulley_radius,
-        PULLEY_RADIUS_RANGE,
-    ),
-    rig_entry(
-        "precontraction",
-        "-",
-        |rig| rig.precontraction,
-        PRECONTRACTION_RANGE,
-    ),
+    rig_entry("muscle1_rest_length", "m", |rig| rig.muscle1.rest_length, REST_LENGTH_RANGE),
+    rig_entry("muscle1_rest_radius", "m", |rig| rig.muscle1.rest_radius, REST_RADIUS_RANGE),
+    rig_entry("muscle1_wall_thickness", "m", |rig| rig.muscle1.wall_thickness, WALL_THICKNESS_RANGE),
+    rig_entry("muscle1_rest_braid_angle", "rad", |rig| rig.muscle1.rest_braid_angle, BRAID_ANGLE_RANGE),
+    rig_entry("muscle2_rest_length", "m", |rig| rig.muscle2.rest_length, REST_LENGTH_RANGE),
+    rig_entry("muscle2_rest_radius", "m", |rig| rig.muscle2.rest_radius, REST_RADIUS_RANGE),
+    rig_entry("muscle2_wall_thickness", "m", |rig| rig.muscle2.wall_thickness, WALL_THICKNESS_RANGE),
+    rig_entry("muscle2_rest_braid_angle", "rad", |rig| rig.muscle2.rest_braid_angle, BRAID_ANGLE_RANGE),
+    rig_entry("pulley_radius", "m", |rig| rig.pulley_radius, PULLEY_RADIUS_RANGE),
+    rig_entry("precontraction", "-", |rig| rig.precontraction, PRECONTRACTION_RANGE),
     rig_entry("inertia", "kg m^2", |rig| rig.inertia, INERTIA_RANGE),
-    rig_entry(
-        "supply_pressure",
-        "Pa",
-        |rig| rig.supply_pressure,
-        SUPPLY_PRESSURE_RANGE,
-    ),
+    rig_entry("supply_pressure", "Pa", |rig| rig.supply_pressure, SUPPLY_PRESSURE_RANGE),
     rig_entry("fill_rate", "Pa/s", |rig| rig.fill_rate, VALVE_RATE_RANGE),
     rig_entry("vent_rate", "Pa/s", |rig| rig.vent_rate, VALVE_RATE_RANGE),
-    rig_entry(
-        "sonic_conductance",
-        "m^3/(s Pa)",
-        |rig| rig.sonic_conductance,
-        SONIC_CONDUCTANCE_RANGE,
-    ),
+    rig_entry("sonic_conductance", "m^3/(s Pa)", |rig| rig.sonic_conductance, SONIC_CONDUCTANCE_RANGE),
 ];
 
 const BRAID_ANGLE_RANGE: (f64, f64) = (MIN_BRAID_ANGLE, MAX_PLAUSIBLE_BRAID_ANGLE);
