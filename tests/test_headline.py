@@ -48,11 +48,13 @@ def test_committed_headline_policies_reproduce_their_nominal_results(metric):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_committed_benchmark_policies_reproduce_their_nominal_results(seed):
     # The README's benchmark table: each seed's policy (trained with the moving averages in its
-    # observation and the nominal rig in a quarter of its episodes) scores the committed nominal
+    # observation, the nominal rig in a quarter of its episodes and four minibatches per
+    # rollout) scores the committed nominal
     # medians again, bit for bit up to summation order.
     ppo = load_policy(BENCHMARK / f"ppo_seed{seed}")
     assert ppo.env_settings["average_seconds"] == [0.1, 0.3, 1.0]
     assert ppo.env_settings["randomize"] == {"base_probability": 0.25}
+    assert ppo.config["ppo"]["batch_size"] == 1024
     episodes = evaluate_policy(
         "ppo", ppo, evaluation_env_kwargs(ppo.env_settings), nominal_seeds=held_out_seeds(4), rig_count=0, record=False
     ).nominal
