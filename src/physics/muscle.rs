@@ -15,6 +15,8 @@ pub const MAX_BRAID_ANGLE: f64 = 0.955_316_618_124_509_3;
 /// Plausible rest braid angles (MODEL.md section 9): 5 to 50 degrees, below the neutral angle.
 pub const MIN_BRAID_ANGLE: f64 = 5.0 * PI / 180.0;
 pub const MAX_PLAUSIBLE_BRAID_ANGLE: f64 = 50.0 * PI / 180.0;
+/// The same bounds as a range [rad], as `Muscle::validate` checks them.
+pub const BRAID_ANGLE_RANGE: (f64, f64) = (MIN_BRAID_ANGLE, MAX_PLAUSIBLE_BRAID_ANGLE);
 /// Plausible rest lengths [m] (MODEL.md section 9).
 pub const REST_LENGTH_RANGE: (f64, f64) = (0.01, 2.0);
 /// Plausible rest radii [m] (MODEL.md section 9).
@@ -145,8 +147,8 @@ impl Muscle {
         check_range(
             &format!("{name}.rest_braid_angle"),
             self.rest_braid_angle,
-            MIN_BRAID_ANGLE,
-            MAX_PLAUSIBLE_BRAID_ANGLE,
+            BRAID_ANGLE_RANGE.0,
+            BRAID_ANGLE_RANGE.1,
             "rad (5 to 50 degrees)",
         )?;
         check_range(

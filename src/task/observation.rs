@@ -3,8 +3,7 @@
 //! Python side (policies, evaluation, spaces, docs) reads it from there.
 
 use crate::physics::muscle::{
-    MAX_PLAUSIBLE_BRAID_ANGLE, MIN_BRAID_ANGLE, REST_LENGTH_RANGE, REST_RADIUS_RANGE,
-    WALL_THICKNESS_RANGE,
+    BRAID_ANGLE_RANGE, REST_LENGTH_RANGE, REST_RADIUS_RANGE, WALL_THICKNESS_RANGE,
 };
 use crate::physics::rig::{
     Rig, INERTIA_RANGE, PRECONTRACTION_RANGE, PULLEY_RADIUS_RANGE, SONIC_CONDUCTANCE_RANGE,
@@ -102,8 +101,6 @@ pub const RIG_ENTRIES: [RigEntry; 15] = [
     rig_entry("vent_rate", "Pa/s", |rig| rig.vent_rate, VALVE_RATE_RANGE),
     rig_entry("sonic_conductance", "m^3/(s Pa)", |rig| rig.sonic_conductance, SONIC_CONDUCTANCE_RANGE),
 ];
-
-const BRAID_ANGLE_RANGE: (f64, f64) = (MIN_BRAID_ANGLE, MAX_PLAUSIBLE_BRAID_ANGLE);
 
 const fn rig_entry(
     name: &'static str,
