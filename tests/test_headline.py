@@ -45,20 +45,30 @@ def test_committed_headline_policies_reproduce_their_nominal_results(metric):
     )
 
 
+# The README's benchmark table (the recipe) and session 10's alternative beside it (the rig's
+# parameters in the observation, the nominal rig in half the episodes; not the recipe).
+BENCHMARK_RUNS = {
+    "recipe": (BENCHMARK, {"base_probability": 0.25}, False),
+    "observe_rig": (RESULTS / "benchmark_observe_rig", {"base_probability": 0.5}, True),
+}
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_committed_benchmark_policies_reproduce_their_nominal_results(seed):
-    # The README's benchmark table: each seed's policy (trained with the moving averages in its
-    # observation, the nominal rig in a quarter of its episodes and four minibatches per
-    # rollout) scores the committed nominal
-    # medians again, bit for bit up to summation order.
-    ppo = load_policy(BENCHMARK / f"ppo_seed{seed}")
+@pytest.mark.parametrize("run", sorted(BENCHMARK_RUNS))
+def test_committed_benchmark_policies_reproduce_their_nominal_results(run, seed):
+    # Each seed's policy (trained with the moving averages in its observation and four
+    # minibatches per rollout, with the run's rig share and rig entries) scores the committed
+    # nominal medians again, bit for bit up to summation order.
+    folder, randomize, observe_rig = BENCHMARK_RUNS[run]
+    ppo = load_policy(folder / f"ppo_seed{seed}")
     assert ppo.env_settings["average_seconds"] == [0.1, 0.3, 1.0]
-    assert ppo.env_settings["randomize"] == {"base_probability": 0.25}
+    assert ppo.env_settings["randomize"] == randomize
+    assert ppo.env_settings["observe_rig"] is observe_rig
     assert ppo.config["ppo"]["batch_size"] == 1024
     episodes = evaluate_policy(
         "ppo", ppo, evaluation_env_kwargs(ppo.env_settings), nominal_seeds=held_out_seeds(4), rig_count=0, record=False
     ).nominal
     for metric in ("iae", "air_used"):
         assert np.median([episode[metric] for episode in episodes]) == pytest.approx(
-            _reported_median(f"ppo_seed{seed}", metric, BENCHMARK), rel=1e-9
+            _reported_median(f"ppo_seed{seed}", metric, folder), rel=1e-9
         ), metric
