@@ -199,9 +199,16 @@ def test_pid_files_load_with_their_settings_or_as_bare_gains(pid_file, tmp_path)
 def test_compare_can_retune_the_pid_on_every_held_out_rig(run_dir, pid_file, tmp_path, monkeypatch):
     from mckibben_env.experiments import compare
 
-    # A tiny re-tuning budget: the test checks the plumbing, not the optimum.
-    monkeypatch.setattr(compare, "RETUNE_POPULATION", 4)
-    monkeypatch.setattr(compare, "RETUNE_ITERATIONS", 2)
+    # A tiny re-tuning budget, the one --population/--iterations give every tuning: the test
+    # checks the plumbing, not the optimum.
+    budgets = []
+    original = compare.tune_pid
+
+    def recording_tune_pid(**kwargs):
+        budgets.append((kwargs["population"], kwargs["iterations"]))
+        return original(**kwargs)
+
+    monkeypatch.setattr(compare, "tune_pid", recording_tune_pid)
     assert (
         main(
             [
@@ -215,12 +222,18 @@ def test_compare_can_retune_the_pid_on_every_held_out_rig(run_dir, pid_file, tmp
                 "--episodes",
                 "1",
                 "--retune-pid",
+                "--population",
+                "4",
+                "--iterations",
+                "2",
                 "--out",
                 str(tmp_path),
             ]
         )
         == 0
     )
+    # Each held-out rig's re-tuning got the budget asked for (the default is the nominal PIDs').
+    assert budgets[-4::2] == [(4, 2), (4, 2)]
     episodes = [row for row in read_csv(tmp_path / "episodes.csv") if row["policy"] == "pid_retuned"]
     assert [row["condition"] for row in episodes] == ["nominal", "held_out", "held_out"]
     pid_held_out = {
@@ -260,6 +273,23 @@ def test_main_with_seeds_trains_one_policy_per_seed_and_reports_medians_and_rang
     assert set(summary["learning_curve"]["seeds"]) == {"ppo_seed3", "ppo_seed4"}
     printed = capsys.readouterr().out
     assert "over 2 training seeds" in printed and "PPO, seed 3" in printed and "median over seeds" in printed
+
+    # --reuse-training compares the finished runs again without training: the same policies
+    # give the same rows, bit for bit, and the same training figures.
+    models = {seed: (out / f"ppo_seed{seed}" / "model.zip").read_bytes() for seed in (3, 4)}
+    assert main([*arguments, "--seeds", "3", "4", "--reuse-training"]) == 0
+    assert "reusing the trained PPO of seed 3" in capsys.readouterr().out
+    assert {seed: (out / f"ppo_seed{seed}" / "model.zip").read_bytes() for seed in (3, 4)} == models
+    again = json.loads((out / "summary.json").read_text())
+    assert again["summary"] == rows and again["training"] == summary["training"]
+
+    # Runs trained with other settings are refused, naming the setting; nothing is overwritten.
+    assert main([*arguments, "--seeds", "3", "4", "--reuse-training", "--air-weight", "7"]) == 2
+    error = capsys.readouterr().err
+    assert "trained with other settings" in error and "env.reward_weights.air = 20.0 (asked for 7.0)" in error
+    assert main([*arguments, "--seeds", "3", "5", "--reuse-training"]) == 2
+    assert "ppo_seed5" in capsys.readouterr().err
+    assert json.loads((out / "summary.json").read_text())["summary"] == rows
 
 
 def test_training_settings_from_the_command_line_keep_the_default_reward_weights():

@@ -71,23 +71,53 @@ def test_the_preview_pid_is_tuned_within_the_learners_preview():
     assert result.pid_settings["preview_steps"] == result.preview_steps
 
 
-def test_the_retuned_pid_keeps_the_reference_shift(monkeypatch):
-    monkeypatch.setattr(compare, "RETUNE_POPULATION", 4)
-    monkeypatch.setattr(compare, "RETUNE_ITERATIONS", 2)
-    seen = []
+def test_the_retuned_pid_gets_the_nominal_budget_and_searches_the_shift_within_the_learners_preview(monkeypatch):
+    seen, results = [], []
     original = compare.tune_pid
 
     def recording_tune_pid(**kwargs):
-        seen.append(kwargs["preview_steps"])
-        return original(**kwargs)
+        seen.append(kwargs)
+        # A tiny search: the plumbing, not the optimum.
+        results.append(original(**{**kwargs, "population": 4, "iterations": 2}))
+        return results[-1]
 
     monkeypatch.setattr(compare, "tune_pid", recording_tune_pid)
     reference = PIDPolicy(TUNED_GAINS, pwm_period=20, preview_steps=7)
     env_kwargs = compare.evaluation_env_kwargs(LEARNER_SETTINGS)
     nominal = evaluate_policy("pid_preview", reference, env_kwargs, nominal_seeds=[0], rig_count=0, record=False)
     retuned = evaluate_retuned_pid(nominal, reference, env_kwargs, rig_count=2)
-    assert seen == [7, 7]
-    assert len(retuned.held_out) == 2 and retuned.name == "pid_retuned"
+    assert len(seen) == 4 and len(retuned.held_out) == 2 and retuned.name == "pid_retuned"
+    for wide, narrow in (seen[0:2], seen[2:4]):
+        # The fair benchmark's protocol, as the nominal PIDs get it (issue 12: never less) ...
+        assert (wide["population"], wide["iterations"], wide["tune_modulation"]) == (64, 100, True)
+        # ... the shift searched, never past the learner's preview ...
+        assert wide["tune_preview"] is True and wide["max_preview"] == LEARNER_SETTINGS["preview_steps"]
+        # ... and a narrow search of the gains alone; both warm-started from the reference.
+        assert {name: narrow[name] for name in compare.LOCAL_REFINEMENT} == compare.LOCAL_REFINEMENT
+        assert "tune_preview" not in narrow
+        for kwargs in (wide, narrow):
+            assert kwargs["initial"] == reference.gains and kwargs["pwm_period"] == 20 and kwargs["preview_steps"] == 7
+    # Each rig keeps the search that tracked its tuning episode (its test episode) better.
+    for rig, episode in enumerate(retuned.held_out):
+        best = min(results[2 * rig : 2 * rig + 2], key=lambda result: result.iae_tuned)
+        assert episode["iae"] == pytest.approx(best.iae_tuned, rel=1e-12)
+
+
+def test_the_retuned_thesis_pid_keeps_no_preview(monkeypatch):
+    seen = []
+    original = compare.tune_pid
+
+    def recording_tune_pid(**kwargs):
+        seen.append(kwargs)
+        return original(**kwargs)
+
+    monkeypatch.setattr(compare, "tune_pid", recording_tune_pid)
+    reference = PIDPolicy(TUNED_GAINS)
+    env_kwargs = compare.evaluation_env_kwargs(LEARNER_SETTINGS)
+    nominal = evaluate_policy("pid", reference, env_kwargs, nominal_seeds=[0], rig_count=0, record=False)
+    evaluate_retuned_pid(nominal, reference, env_kwargs, rig_count=1, budget={"population": 4, "iterations": 2})
+    assert len(seen) == 2 and all(kwargs["preview_steps"] == 0 and "tune_preview" not in kwargs for kwargs in seen)
+    assert (seen[0]["population"], seen[0]["iterations"], seen[0]["tune_modulation"]) == (4, 2, True)
 
 
 def test_tables_show_the_three_pid_rows_and_the_tracking_quality_columns():

@@ -482,19 +482,36 @@ def _add_tuning_arguments(parser: argparse.ArgumentParser) -> None:
         default=[0, 1, 2, 3],
         help="env (noise) seeds of the tuning episodes (default %(default)s)",
     )
-    # Measured (4 seeds): 32 x 60 without the PWM period gives IAE 0.63 rad s and 0.30 std L
-    # on the evaluation seeds; 64 x 100 with it 0.565 rad s and 0.18 std L (period 20 steps),
-    # in about 30 s. The comparison deserves the stronger PID.
+    # The fair benchmark's protocol (compare.TUNING_BUDGET), for the nominal PIDs and for
+    # every per-rig re-tuning (--retune-pid).
+    budget = _tuning_budget()
     group.add_argument(
-        "--population", type=_population, default=64, help="CMA-ES candidates per generation (default %(default)s)"
+        "--population",
+        type=_population,
+        default=budget["population"],
+        help="CMA-ES candidates per generation, nominal and per-rig tunings (default %(default)s)",
     )
-    group.add_argument("--iterations", type=_positive_int, default=100, help="CMA-ES generations (default %(default)s)")
+    group.add_argument(
+        "--iterations",
+        type=_positive_int,
+        default=budget["iterations"],
+        help="CMA-ES generations, nominal and per-rig tunings (default %(default)s)",
+    )
     group.add_argument(
         "--tune-modulation",
         action=argparse.BooleanOptionalAction,
-        default=True,
-        help="also tune the PWM period (default on)",
+        default=budget["tune_modulation"],
+        help="also tune the PWM period, nominal and per rig (default on)",
     )
+
+
+def _tuning_budget(arguments=None) -> dict:
+    """The PID tuning budget: ``compare.TUNING_BUDGET``, or the one ``arguments`` ask for."""
+    from mckibben_env.experiments.compare import TUNING_BUDGET
+
+    if arguments is None:
+        return dict(TUNING_BUDGET)
+    return {name: getattr(arguments, name) for name in TUNING_BUDGET}
 
 
 def _tune_and_save(arguments, path: Path, valve_model: str = "ramp", preview_steps: int = 0, neighbourhood=None):
@@ -509,9 +526,7 @@ def _tune_and_save(arguments, path: Path, valve_model: str = "ramp", preview_ste
         "noise": True,
         "target": "steps",
         "seeds": list(arguments.tune_seeds),
-        "population": arguments.population,
-        "iterations": arguments.iterations,
-        "tune_modulation": arguments.tune_modulation,
+        **_tuning_budget(arguments),
         "seed": 0,
     }
     if preview_steps > 0:
@@ -659,7 +674,13 @@ def _evaluate_contenders(contenders, arguments, neighbourhood=None):
             progress = lambda pairs: _with_progress(pairs, "re-tuning the PID per rig", "rigs", quiet)  # noqa: E731
             evaluations.append(
                 compare.evaluate_retuned_pid(
-                    evaluations[-1], policy, env_kwargs, arguments.rigs, progress, neighbourhood
+                    evaluations[-1],
+                    policy,
+                    env_kwargs,
+                    arguments.rigs,
+                    progress,
+                    neighbourhood,
+                    _tuning_budget(arguments),
                 )
             )
     return evaluations
@@ -896,7 +917,7 @@ def command_main(arguments) -> int:
 
     from mckibben_env.experiments import compare
     from mckibben_env.experiments.rigsets import RigNeighbourhood
-    from mckibben_env.experiments.train import load_policy, train
+    from mckibben_env.experiments.train import finished_training, load_policy, train
 
     started = time.perf_counter()
     settings = _training_settings(arguments)  # a bad --rig fails here, before any folder
@@ -909,6 +930,10 @@ def command_main(arguments) -> int:
     names = ["ppo"] if len(seeds) == 1 else [f"{compare.SEED_PREFIX}{seed}" for seed in seeds]
     trainings = {}
     for index, (name, seed) in enumerate(zip(names, seeds, strict=True)):
+        if arguments.reuse_training:
+            trainings[name] = finished_training(out / name, dataclasses.replace(settings, seed=seed))
+            print(f"[1/3] reusing the trained PPO of seed {seed} in {out / name}", flush=True)
+            continue
         print(
             f"[1/3] training PPO, seed {seed} ({index + 1} of {len(seeds)}): up to {settings.timesteps} steps or "
             f"{settings.max_seconds or float('inf'):.0f} s on {settings.num_envs} lanes",
@@ -1054,7 +1079,8 @@ def build_parser() -> argparse.ArgumentParser:
     main.add_argument(
         "--retune-pid",
         action="store_true",
-        help="also re-tune the PID on every held-out rig (an upper bound for classical control; a few seconds per rig)",
+        help="also re-tune the PID on every held-out rig with the nominal PIDs' budget (an upper bound for "
+        "classical control; about 15 s per rig with the default budget on a 2-core machine)",
     )
     main.add_argument(
         "--seeds",
@@ -1063,6 +1089,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SEED",
         help="train one policy per seed, each with the full budget, and report medians and ranges over them "
         "(default: the one --seed)",
+    )
+    main.add_argument(
+        "--reuse-training",
+        action="store_true",
+        help="do not train: use the finished run folders under --out, which must have been trained with "
+        "the settings given (to compare again, e.g. after a change of the evaluation)",
     )
     main.set_defaults(handler=command_main)
 
@@ -1122,7 +1154,8 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument(
         "--retune-pid",
         action="store_true",
-        help="also re-tune the PID on every held-out rig (an upper bound for classical control)",
+        help="also re-tune the PID on every held-out rig with the --population/--iterations budget (an upper "
+        "bound for classical control)",
     )
     _add_tuning_arguments(compare)
     compare.set_defaults(handler=command_compare)

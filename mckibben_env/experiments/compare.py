@@ -109,9 +109,18 @@ POLICY_TITLES = {
     "pid_retuned": "PID re-tuned per rig",
     "bang_bang": "bang-bang",
 }
-# CMA-ES budget of each per-rig re-tuning, warm-started from the nominal PID's gains.
-RETUNE_POPULATION = 24
-RETUNE_ITERATIONS = 30
+# The PID tuning protocol of the fair benchmark (issue 12): CMA-ES candidates per generation,
+# generations, and the PWM period searched too. The nominal PIDs (the CLI's --population,
+# --iterations and --tune-modulation defaults) and every per-rig re-tuning get it, so that no
+# PID in a table is tuned with less than the issue asks. Measured on the nominal rig (4 noise
+# seeds): 32 x 60 without the PWM period gives IAE 0.63 rad s and 0.30 std L on the evaluation
+# seeds; 64 x 100 with it 0.565 rad s and 0.18 std L (period 20 steps).
+TUNING_BUDGET = {"population": 64, "iterations": 100, "tune_modulation": True}
+# The second search of each per-rig re-tuning: the gains alone, near the nominal PID's, its PWM
+# period and shift held. Why both: on the 50 held-out rigs of the benchmark the wide search of
+# TUNING_BUDGET beat this narrow one on 25 rigs and lost on 24 (CMA-ES finds other local optima
+# once the integer settings move), so the re-tuned PID keeps whichever tracks its rig better.
+LOCAL_REFINEMENT = {"population": 24, "iterations": 30, "tune_modulation": False}
 
 # Settings a trained policy's env has that evaluation replaces with its own.
 _EPISODE_SETTINGS = ("target", "target_kwargs", "randomize", "episode_seconds", "reward_weights", "action_mode", "rig")
@@ -290,35 +299,49 @@ def evaluate_retuned_pid(
     rig_count: int = 16,
     progress=None,
     neighbourhood: RigNeighbourhood | None = None,
+    budget: dict | None = None,
 ) -> Evaluation:
     """The PID re-tuned on each held-out rig: an upper bound for classical control.
 
-    On held-out rig i the PID's gains are tuned again (CMA-ES, ``RETUNE_POPULATION`` x
-    ``RETUNE_ITERATIONS``, warm-started from ``reference``'s gains, its other settings kept,
-    its setpoint shift among them: give the PID with preview to re-tune that one) on
-    that rig's own "steps" episode with the rig's sensor noise and evaluation seed, then
-    evaluated on that episode: its best case, as the nominal PID's tuning is on the nominal
-    rig. The rig is fixed rather than drawn, so its noise realisation differs from the other
-    controllers' episode on that rig (same noise level, other samples). On the nominal rig
-    the re-tuned PID is the nominal PID, so ``nominal``'s episodes are reused. The held-out
-    rigs are ``neighbourhood``'s (default ``Randomization()``'s).
+    On held-out rig i the PID is tuned again by two searches warm-started from ``reference``
+    (its gains, PWM period and setpoint shift), and keeps the better: the nominal PIDs'
+    protocol (``budget``, default ``TUNING_BUDGET``: CMA-ES population x iterations, the PWM
+    period searched, and the shift when ``reference`` has a preview: give the PID with preview
+    to re-tune that one; within the preview entries of ``env_kwargs``, the learner's, so that
+    it sees no further than the learner), and ``LOCAL_REFINEMENT`` of the gains alone. Both
+    tune on that rig's own "steps" episode with the rig's sensor noise and evaluation seed,
+    and the PID is evaluated on that episode: its best case, as the nominal PIDs' tuning is on
+    the nominal rig's test schedule. A search that does not beat the reference there keeps
+    it. The rig is fixed rather than drawn, so its noise realisation
+    differs from the other controllers' episode on that rig (same noise level, other
+    samples). On the nominal rig the re-tuned PID is the nominal PID, so ``nominal``'s
+    episodes are reused. The held-out rigs are ``neighbourhood``'s (default
+    ``Randomization()``'s).
     """
     neighbourhood = RigNeighbourhood() if neighbourhood is None else neighbourhood
     env_kwargs = {key: value for key, value in (env_kwargs or {}).items() if key not in ("rig", "noise", "randomize")}
+    budget = {**TUNING_BUDGET, **(budget or {})}
+    shift = {}
+    if reference.preview_steps > 0:
+        available = int(env_kwargs.get("preview_steps", reference.preview_steps))
+        shift = {"tune_preview": True, "max_preview": max(available, reference.preview_steps)}
     held_out = []
     seeds = held_out_seeds(rig_count)
     pairs = list(zip(neighbourhood.rigs(seeds), seeds, strict=False))
     for (rig, noise), seed in pairs if progress is None else progress(pairs):
-        tuning = tune_pid(
-            rig=rig,
-            valve_model=env_kwargs.get("valve_model", "ramp"),
-            noise=noise,
-            seeds=(seed,),
-            population=RETUNE_POPULATION,
-            iterations=RETUNE_ITERATIONS,
-            initial=reference.gains,
-            **{key: value for key, value in reference.settings.items()},
-        )
+        tunings = [
+            tune_pid(
+                rig=rig,
+                valve_model=env_kwargs.get("valve_model", "ramp"),
+                noise=noise,
+                seeds=(seed,),
+                initial=reference.gains,
+                **reference.settings,
+                **search,
+            )
+            for search in ({**budget, **shift}, LOCAL_REFINEMENT)
+        ]
+        tuning = min(tunings, key=lambda result: result.iae_tuned)
         held_out.extend(
             run_policy(tuning.policy(), env_kwargs={**env_kwargs, "rig": rig, "noise": noise}, seeds=[seed])
         )

@@ -274,7 +274,8 @@ def _library_versions() -> dict:
     }
 
 
-def write_config(run_dir: Path, settings: TrainSettings) -> dict:
+def settings_document(settings: TrainSettings) -> dict:
+    """``settings`` as ``config.json`` holds them (without the library versions), JSON-ready."""
     config = asdict(settings)
     config["env"] = env_settings_to_json(settings.env)
     config.pop("evaluation_rigs")
@@ -282,9 +283,46 @@ def write_config(run_dir: Path, settings: TrainSettings) -> dict:
         config["evaluation_rigs"] = settings.evaluation_rigs.to_json()
     # Every setting resolved, defaults included, so the run is reproducible even if a default changes.
     config["env_config"] = make_config(**settings.env).to_dict()
-    config["versions"] = _library_versions()
+    # Through JSON, so that a document compares equal to the file it was written to.
+    return json.loads(json.dumps(config))
+
+
+def write_config(run_dir: Path, settings: TrainSettings) -> dict:
+    config = {**settings_document(settings), "versions": _library_versions()}
     (run_dir / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
     return config
+
+
+def _differences(recorded: dict, expected: dict, prefix: str = "") -> list[str]:
+    """``name = recorded (asked for expected)`` for every entry of ``expected`` that
+    ``recorded`` does not match, nested dicts by dotted names."""
+    differing = []
+    for name, value in expected.items():
+        found = recorded.get(name) if isinstance(recorded, dict) else None
+        if isinstance(value, dict) and isinstance(found, dict):
+            differing += _differences(found, value, f"{prefix}{name}.")
+        elif found != value:
+            differing.append(f"{prefix}{name} = {found!r} (asked for {value!r})")
+    return differing
+
+
+def finished_training(run_dir, settings: TrainSettings) -> TrainingSummary:
+    """The summary of a finished run folder trained with exactly ``settings`` (``mckibben main
+    --reuse-training``: compare again without training again).
+
+    Raises FileNotFoundError if the folder has no config, training summary or final model,
+    and ValueError naming every setting whose recorded value differs from ``settings``'
+    (a table must not label a policy with settings it was not trained with)."""
+    run_dir = Path(run_dir)
+    recorded = read_config(run_dir)
+    for name in (TRAINING_FILE, MODEL_FILE, NORMALIZATION_FILE):
+        if not (run_dir / name).is_file():
+            raise FileNotFoundError(f"{run_dir / name} not found: {run_dir} holds no finished training")
+    differing = _differences(recorded, settings_document(settings))
+    if differing:
+        raise ValueError(f"{run_dir} was trained with other settings: " + "; ".join(differing))
+    summary = json.loads((run_dir / TRAINING_FILE).read_text())
+    return TrainingSummary(**{**summary, "run_dir": str(run_dir)})
 
 
 def read_config(run_dir) -> dict:
