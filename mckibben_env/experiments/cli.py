@@ -1080,7 +1080,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--retune-pid",
         action="store_true",
         help="also re-tune the PID on every held-out rig with the nominal PIDs' budget (an upper bound for "
-        "classical control; about 15 s per rig with the default budget on a 2-core machine)",
+        "classical control; about 20 s per rig with the default budget on a 2-core machine)",
     )
     main.add_argument(
         "--seeds",

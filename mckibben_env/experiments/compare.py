@@ -312,11 +312,10 @@ def evaluate_retuned_pid(
     tune on that rig's own "steps" episode with the rig's sensor noise and evaluation seed,
     and the PID is evaluated on that episode: its best case, as the nominal PIDs' tuning is on
     the nominal rig's test schedule. A search that does not beat the reference there keeps
-    it. The rig is fixed rather than drawn, so its noise realisation
-    differs from the other controllers' episode on that rig (same noise level, other
-    samples). On the nominal rig the re-tuned PID is the nominal PID, so ``nominal``'s
-    episodes are reused. The held-out rigs are ``neighbourhood``'s (default
-    ``Randomization()``'s).
+    it. The rig is fixed rather than drawn, so its noise realisation differs from the other
+    controllers' episode on that rig (same noise level, other samples). On the nominal rig
+    the re-tuned PID is the nominal PID, so ``nominal``'s episodes are reused. The held-out
+    rigs are ``neighbourhood``'s (default ``Randomization()``'s).
     """
     neighbourhood = RigNeighbourhood() if neighbourhood is None else neighbourhood
     env_kwargs = {key: value for key, value in (env_kwargs or {}).items() if key not in ("rig", "noise", "randomize")}
