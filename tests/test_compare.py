@@ -71,17 +71,23 @@ def test_the_preview_pid_is_tuned_within_the_learners_preview():
     assert result.pid_settings["preview_steps"] == result.preview_steps
 
 
-def test_the_retuned_pid_gets_the_nominal_budget_and_searches_the_shift_within_the_learners_preview(monkeypatch):
+def _record_tune_pid(monkeypatch, **overrides):
+    """Replaces compare.tune_pid by one that records its keyword arguments and results
+    (``overrides`` replace arguments, e.g. a tiny search: the plumbing, not the optimum)."""
     seen, results = [], []
     original = compare.tune_pid
 
     def recording_tune_pid(**kwargs):
         seen.append(kwargs)
-        # A tiny search: the plumbing, not the optimum.
-        results.append(original(**{**kwargs, "population": 4, "iterations": 2}))
+        results.append(original(**{**kwargs, **overrides}))
         return results[-1]
 
     monkeypatch.setattr(compare, "tune_pid", recording_tune_pid)
+    return seen, results
+
+
+def test_the_retuned_pid_gets_the_nominal_budget_and_searches_the_shift_within_the_learners_preview(monkeypatch):
+    seen, results = _record_tune_pid(monkeypatch, population=4, iterations=2)
     reference = PIDPolicy(TUNED_GAINS, pwm_period=20, preview_steps=7)
     env_kwargs = compare.evaluation_env_kwargs(LEARNER_SETTINGS)
     nominal = evaluate_policy("pid_preview", reference, env_kwargs, nominal_seeds=[0], rig_count=0, record=False)
@@ -104,14 +110,7 @@ def test_the_retuned_pid_gets_the_nominal_budget_and_searches_the_shift_within_t
 
 
 def test_the_retuned_thesis_pid_keeps_no_preview(monkeypatch):
-    seen = []
-    original = compare.tune_pid
-
-    def recording_tune_pid(**kwargs):
-        seen.append(kwargs)
-        return original(**kwargs)
-
-    monkeypatch.setattr(compare, "tune_pid", recording_tune_pid)
+    seen, _ = _record_tune_pid(monkeypatch)
     reference = PIDPolicy(TUNED_GAINS)
     env_kwargs = compare.evaluation_env_kwargs(LEARNER_SETTINGS)
     nominal = evaluate_policy("pid", reference, env_kwargs, nominal_seeds=[0], rig_count=0, record=False)

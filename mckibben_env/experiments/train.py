@@ -298,7 +298,7 @@ def _differences(recorded: dict, expected: dict, prefix: str = "") -> list[str]:
     ``recorded`` does not match, nested dicts by dotted names."""
     differing = []
     for name, value in expected.items():
-        found = recorded.get(name) if isinstance(recorded, dict) else None
+        found = recorded.get(name)
         if isinstance(value, dict) and isinstance(found, dict):
             differing += _differences(found, value, f"{prefix}{name}.")
         elif found != value:
