@@ -350,6 +350,21 @@ def test_base_rig_probability_defaults_to_the_recipe_and_is_checked():
     def randomize(*flags):
         return _training_settings(build_parser().parse_args(["train", *flags])).env["randomize"]
 
-    assert randomize() == DEFAULT_ENV["randomize"] == {"base_probability": 0.25}
-    assert randomize("--base-rig-probability", "0") == {"base_probability": 0.0}
+    recipe = {"base_probability": 0.25}
+    assert randomize() == DEFAULT_ENV["randomize"] == recipe
+    assert randomize("--base-rig-probability", "0") == {**recipe, "base_probability": 0.0}
     assert randomize("--no-randomize") is False
+
+
+def test_base_rig_probability_keeps_the_recipes_other_randomisation_fields(monkeypatch):
+    # The flag sets the share alone: a range the recipe's randomisation sets (session 13 tried
+    # a wider damping) reaches training with or without it.
+    from mckibben_env.experiments import train
+    from mckibben_env.experiments.cli import _training_settings
+
+    monkeypatch.setitem(train.DEFAULT_ENV, "randomize", {"base_probability": 0.25, "damping": [0.4, 1.6]})
+
+    def randomize(*flags):
+        return _training_settings(build_parser().parse_args(["train", *flags])).env["randomize"]
+
+    assert randomize("--base-rig-probability", "0.5") == {"base_probability": 0.5, "damping": [0.4, 1.6]}

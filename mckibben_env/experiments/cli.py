@@ -419,7 +419,7 @@ def _add_training_arguments(
 def _training_settings(arguments):
     """``TrainSettings`` of the training arguments; with ``--rig``, on that rig and, where
     randomised, around it (``_neighbourhood``), the neighbourhood recorded for evaluation."""
-    from mckibben_env.experiments.train import TrainSettings
+    from mckibben_env.experiments.train import DEFAULT_ENV, TrainSettings
 
     neighbourhood = _neighbourhood(arguments)
     rig_settings = {}
@@ -443,7 +443,9 @@ def _training_settings(arguments):
         num_envs=arguments.num_envs,
         seed=arguments.seed,
         env={
-            "randomize": {"base_probability": arguments.base_rig_probability} if arguments.randomize else False,
+            "randomize": {**DEFAULT_ENV["randomize"], "base_probability": arguments.base_rig_probability}
+            if arguments.randomize
+            else False,
             "target": arguments.target,
             "valve_model": arguments.valve_model,
             "action_mode": arguments.action_mode,
