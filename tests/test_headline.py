@@ -45,11 +45,15 @@ def test_committed_headline_policies_reproduce_their_nominal_results(metric):
     )
 
 
-# The README's benchmark table (the recipe) and session 10's alternative beside it (the rig's
-# parameters in the observation, the nominal rig in half the episodes; not the recipe).
+# The README's benchmark table (the recipe), the same command run again (session 12), and the
+# alternatives beside it (the rig's parameters in the observation, the nominal rig in half the
+# episodes, air priced at 20 in session 10 and at 25 in session 13; not the recipe):
+# folder, randomize, observe_rig, the air price.
 BENCHMARK_RUNS = {
-    "recipe": (BENCHMARK, {"base_probability": 0.25}, False),
-    "observe_rig": (RESULTS / "benchmark_observe_rig", {"base_probability": 0.5}, True),
+    "recipe": (BENCHMARK, {"base_probability": 0.25}, False, 20.0),
+    "recipe_rerun": (RESULTS / "benchmark_rerun", {"base_probability": 0.25}, False, 20.0),
+    "observe_rig": (RESULTS / "benchmark_observe_rig", {"base_probability": 0.5}, True, 20.0),
+    "observe_rig_air25": (RESULTS / "benchmark_observe_rig_air25", {"base_probability": 0.5}, True, 25.0),
 }
 
 
@@ -59,11 +63,12 @@ def test_committed_benchmark_policies_reproduce_their_nominal_results(run, seed)
     # Each seed's policy (trained with the moving averages in its observation and four
     # minibatches per rollout, with the run's rig share and rig entries) scores the committed
     # nominal medians again, bit for bit up to summation order.
-    folder, randomize, observe_rig = BENCHMARK_RUNS[run]
+    folder, randomize, observe_rig, air_weight = BENCHMARK_RUNS[run]
     ppo = load_policy(folder / f"ppo_seed{seed}")
     assert ppo.env_settings["average_seconds"] == [0.1, 0.3, 1.0]
     assert ppo.env_settings["randomize"] == randomize
     assert ppo.env_settings["observe_rig"] is observe_rig
+    assert ppo.env_settings["reward_weights"]["air"] == air_weight
     assert ppo.config["ppo"]["batch_size"] == 1024
     episodes = evaluate_policy(
         "ppo", ppo, evaluation_env_kwargs(ppo.env_settings), nominal_seeds=held_out_seeds(4), rig_count=0, record=False
