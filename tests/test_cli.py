@@ -343,28 +343,27 @@ def test_entropy_bonus_fraction_defaults_to_the_recipe_and_takes_none(capsys):
     assert "must be 'none' or in (0, 1]" in capsys.readouterr().err
 
 
-def test_base_rig_probability_defaults_to_the_recipe_and_is_checked():
+def _training_randomize(*flags):
+    """The ``randomize`` setting ``mckibben train *flags`` trains with."""
     from mckibben_env.experiments.cli import _training_settings
+
+    return _training_settings(build_parser().parse_args(["train", *flags])).env["randomize"]
+
+
+def test_base_rig_probability_defaults_to_the_recipe_and_is_checked():
     from mckibben_env.experiments.train import DEFAULT_ENV
 
-    def randomize(*flags):
-        return _training_settings(build_parser().parse_args(["train", *flags])).env["randomize"]
-
     recipe = {"base_probability": 0.25}
-    assert randomize() == DEFAULT_ENV["randomize"] == recipe
-    assert randomize("--base-rig-probability", "0") == {**recipe, "base_probability": 0.0}
-    assert randomize("--no-randomize") is False
+    assert _training_randomize() == DEFAULT_ENV["randomize"] == recipe
+    assert _training_randomize("--base-rig-probability", "0") == {**recipe, "base_probability": 0.0}
+    assert _training_randomize("--no-randomize") is False
 
 
 def test_base_rig_probability_keeps_the_recipes_other_randomisation_fields(monkeypatch):
     # The flag sets the share alone: a range the recipe's randomisation sets (session 13 tried
     # a wider damping) reaches training with or without it.
     from mckibben_env.experiments import train
-    from mckibben_env.experiments.cli import _training_settings
 
     monkeypatch.setitem(train.DEFAULT_ENV, "randomize", {"base_probability": 0.25, "damping": [0.4, 1.6]})
 
-    def randomize(*flags):
-        return _training_settings(build_parser().parse_args(["train", *flags])).env["randomize"]
-
-    assert randomize("--base-rig-probability", "0.5") == {"base_probability": 0.5, "damping": [0.4, 1.6]}
+    assert _training_randomize("--base-rig-probability", "0.5") == {"base_probability": 0.5, "damping": [0.4, 1.6]}
