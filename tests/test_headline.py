@@ -45,16 +45,17 @@ def test_committed_headline_policies_reproduce_their_nominal_results(metric):
     )
 
 
-# The README's benchmark table (the recipe), the same command run again (session 12) and on a
-# faster 2-core machine, twice (session 14, an AMD EPYC: about 15 M env steps in the 10 minutes), and the
-# alternatives beside it (the rig's parameters in the observation, the nominal rig in half the
-# episodes, air priced at 20 in session 10 and at 25 in session 13; not the recipe):
-# folder, randomize, observe_rig, the air price.
+# Every committed run of the README's benchmark command with the recipe (session 9; session 12
+# again; session 14 twice on a faster 2-core machine, an AMD EPYC, about 15 M env steps in the 10
+# minutes), and the alternatives beside it (the rig's parameters in the observation, the nominal
+# rig in half the episodes, air priced at 20 in session 10 and at 25 in session 13; not the
+# recipe): folder, then what its policies were trained with: randomize, observe_rig, the air price.
+RECIPE = ({"base_probability": 0.25}, False, 20.0)
 BENCHMARK_RUNS = {
-    "recipe": (BENCHMARK, {"base_probability": 0.25}, False, 20.0),
-    "recipe_rerun": (RESULTS / "benchmark_rerun", {"base_probability": 0.25}, False, 20.0),
-    "recipe_amd_epyc": (RESULTS / "benchmark_amd_epyc", {"base_probability": 0.25}, False, 20.0),
-    "recipe_amd_epyc_rerun": (RESULTS / "benchmark_amd_epyc_rerun", {"base_probability": 0.25}, False, 20.0),
+    "recipe": (BENCHMARK, *RECIPE),
+    "recipe_rerun": (RESULTS / "benchmark_rerun", *RECIPE),
+    "recipe_amd_epyc": (RESULTS / "benchmark_amd_epyc", *RECIPE),
+    "recipe_amd_epyc_rerun": (RESULTS / "benchmark_amd_epyc_rerun", *RECIPE),
     "observe_rig": (RESULTS / "benchmark_observe_rig", {"base_probability": 0.5}, True, 20.0),
     "observe_rig_air25": (RESULTS / "benchmark_observe_rig_air25", {"base_probability": 0.5}, True, 25.0),
 }
