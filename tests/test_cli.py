@@ -343,6 +343,17 @@ def test_entropy_bonus_fraction_defaults_to_the_recipe_and_takes_none(capsys):
     assert "must be 'none' or in (0, 1]" in capsys.readouterr().err
 
 
+def test_air_weight_schedule_defaults_to_a_constant_price_and_reaches_the_settings():
+    from mckibben_env.experiments.cli import _training_settings
+
+    def schedule(*flags):
+        settings = _training_settings(build_parser().parse_args(["train", *flags]))
+        return settings.final_air_weight_factor, settings.air_weight_end_fraction
+
+    assert schedule() == (1.0, 1.0)
+    assert schedule("--final-air-weight-factor", "2", "--air-weight-end-fraction", "0.8") == (2.0, 0.8)
+
+
 def _training_randomize(*flags):
     """The ``randomize`` setting ``mckibben train *flags`` trains with."""
     from mckibben_env.experiments.cli import _training_settings

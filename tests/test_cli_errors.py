@@ -105,6 +105,11 @@ CASES = {
         ["train", "--final-learning-rate-fraction", "1.5"],
         "--final-learning-rate-fraction",
     ),
+    "train: negative final air weight factor": (
+        ["train", "--final-air-weight-factor", "-1"],
+        "final_air_weight_factor",
+    ),
+    "train: air weight end fraction 0": (["train", "--air-weight-end-fraction", "0"], "--air-weight-end-fraction"),
     "train: base rig probability 1.5": (["train", "--base-rig-probability", "1.5"], "--base-rig-probability"),
     "train: negative time limit": (["train", "--max-minutes", "-1"], "--max-minutes"),
     "train: seed -1": (["train", "--seed", "-1"], "--seed"),

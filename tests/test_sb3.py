@@ -120,6 +120,34 @@ def test_attributes_methods_and_wrappers_are_answered_per_lane():
         envs.env_method("compute_reward")
 
 
+def test_new_reward_weights_reprice_the_next_steps_and_refuse_bad_values_by_name():
+    from mckibben_env import ParameterError
+
+    settings = {"randomize": True, "reward_weights": {"air": 20.0, "switch": 0.04, "air_per_muscle_volume": True}}
+    plain, repriced = (McKibbenVecEnv(num_envs=3, seed=5, **settings) for _ in range(2))
+    filling = np.array([[1, 0, 1, 0]] * 3, dtype=np.int8)
+    for envs in (plain, repriced):
+        envs.reset()
+        envs.step(filling)
+    repriced.set_reward_weights(air=50.0)
+    assert repriced.config.reward_weights["air"] == 50.0
+    assert repriced.config.reward_weights["switch"] == 0.04  # the others stay
+    (plain_obs, plain_rewards, _, plain_infos), (obs, rewards, _, infos) = (
+        envs.step(filling) for envs in (plain, repriced)
+    )
+    np.testing.assert_array_equal(obs, plain_obs)
+    for before, after in zip(plain_infos, infos, strict=True):
+        assert before["reward_air"] < 0.0
+        assert after["reward_air"] == pytest.approx(2.5 * before["reward_air"], rel=1e-12)
+        assert after["reward_tracking"] == before["reward_tracking"]
+    np.testing.assert_allclose(rewards - plain_rewards, [1.5 * info["reward_air"] for info in plain_infos], rtol=1e-5)
+    with pytest.raises(ParameterError, match=r"reward_weights\.air.*-1"):
+        repriced.set_reward_weights(air=-1.0)
+    with pytest.raises(ParameterError, match="colour"):
+        repriced.set_reward_weights(colour=1.0)
+    assert repriced.config.reward_weights["air"] == 50.0
+
+
 def test_vec_monitor_and_vec_normalize_wrap_and_record_episodes():
     envs = VecNormalize(VecMonitor(McKibbenVecEnv(num_envs=2, seed=0, **SHORT)))
     observations = envs.reset()

@@ -221,6 +221,36 @@ def test_entropy_bonus_falls_to_zero_by_its_fraction_of_the_budget(tmp_path, mon
     np.testing.assert_allclose(seen, expected, atol=1e-15)
 
 
+@pytest.mark.parametrize(("factor", "end_fraction", "expected"), [(1.0, 1.0, []), (3.0, 0.5, [20.0, 40.0, 60.0, 60.0])])
+def test_air_price_moves_to_its_final_factor_by_its_fraction_of_the_budget(
+    tmp_path, monkeypatch, factor, end_fraction, expected
+):
+    # 2048 steps = 4 rollouts of 8 lanes x 64 steps, starting at 0, 25, 50 and 75 % of the
+    # budget: from 20 to 3 x 20 by half the budget, then held there; factor 1 sets nothing.
+    from mckibben_env.envs.sb3 import McKibbenVecEnv
+
+    seen = []
+    original = McKibbenVecEnv.set_reward_weights
+
+    def recording(self, **weights):
+        original(self, **weights)
+        seen.append(self.config.reward_weights["air"])
+
+    monkeypatch.setattr(McKibbenVecEnv, "set_reward_weights", recording)
+    settings = TrainSettings(
+        timesteps=2048,
+        num_envs=8,
+        env={"reward_weights": {**DEFAULT_ENV["reward_weights"], "air": 20.0}},
+        ppo=TINY_PPO,
+        eval_timesteps=0,
+        final_air_weight_factor=factor,
+        air_weight_end_fraction=end_fraction,
+    )
+    train(settings, tmp_path / "run", progress=False)
+    np.testing.assert_allclose(seen, expected, rtol=1e-12)
+    assert read_config(tmp_path / "run")["final_air_weight_factor"] == factor
+
+
 def test_training_settings_reject_schedules_and_initialisations_that_cannot_work():
     with pytest.raises(ValueError, match="final_learning_rate_fraction = 1.5 is invalid: must be in \\[0, 1\\]"):
         TrainSettings(final_learning_rate_fraction=1.5)
@@ -233,6 +263,17 @@ def test_training_settings_reject_schedules_and_initialisations_that_cannot_work
             TrainSettings(entropy_bonus_fraction=fraction)
     with pytest.raises(ValueError, match="select_checkpoint needs a learning curve"):
         TrainSettings(select_checkpoint=True, eval_timesteps=0)
+    for factor in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match=f"final_air_weight_factor = {factor} is invalid"):
+            TrainSettings(final_air_weight_factor=factor)
+    from mckibben_env import ParameterError
+
+    # A final weight the core refuses is named before training starts.
+    with pytest.raises(ParameterError, match=r"reward_weights\.air"):
+        TrainSettings(final_air_weight_factor=1e6)
+    for fraction in (0.0, 1.5):
+        with pytest.raises(ValueError, match=f"air_weight_end_fraction = {fraction} is invalid: must be in"):
+            TrainSettings(air_weight_end_fraction=fraction)
 
 
 def test_initial_open_probability_sets_the_untrained_policys_valve_probabilities(tmp_path):

@@ -114,6 +114,15 @@ class McKibbenVecEnv(VecEnv):
             return None
         return super().render(mode)
 
+    def set_reward_weights(self, **weights: float | bool) -> None:
+        """Lays `weights` (names of `reward_weights`' fields, e.g. ``air=40.0``) over the
+        lanes' reward weights from the next step on; the episodes in progress go on, and
+        `config` shows the new weights. Why: a price that changes during training
+        (`TrainSettings.final_air_weight_factor`). Invalid weights raise `ParameterError`
+        naming the field, and leave the weights as they were."""
+        self._core.set_reward_weights(**weights)
+        self.config = self._core.config
+
     # The lanes live in Rust and share one configuration, so attributes are this object's,
     # repeated per lane, except `rig`, which randomisation makes per lane.
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:

@@ -131,14 +131,19 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _positive_fraction(text: str) -> float:
+    """A number in (0, 1]."""
+    value = _finite_float(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{value} is invalid: must be in (0, 1]")
+    return value
+
+
 def _entropy_fraction(text: str) -> float | None:
     """``none`` or a number in (0, 1]."""
     if text.strip().lower() == "none":
         return None
-    value = _finite_float(text)
-    if not 0.0 < value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{value} is invalid: must be 'none' or in (0, 1]")
-    return value
+    return _positive_fraction(text)
 
 
 def _layer_sizes(text: str) -> list[int]:
@@ -329,6 +334,19 @@ def _add_training_arguments(
         help="reward weight per standard litre of air (default %(default)s)",
     )
     group.add_argument(
+        "--final-air-weight-factor",
+        type=_finite_float,
+        default=defaults.final_air_weight_factor,
+        help="the air weight at the end of the budget as a multiple of --air-weight: it moves there "
+        "linearly as the budget is used; 1 = constant (default %(default)s)",
+    )
+    group.add_argument(
+        "--air-weight-end-fraction",
+        type=_positive_fraction,
+        default=defaults.air_weight_end_fraction,
+        help="the fraction of the budget by which the air weight reaches its final value (default %(default)s)",
+    )
+    group.add_argument(
         "--pressure-weight",
         type=_finite_float,
         default=weights["pressure"],
@@ -468,6 +486,8 @@ def _training_settings(arguments):
         max_seconds=None if arguments.max_minutes is None else 60.0 * arguments.max_minutes,
         final_learning_rate_fraction=arguments.final_learning_rate_fraction,
         entropy_bonus_fraction=arguments.entropy_bonus_fraction,
+        final_air_weight_factor=arguments.final_air_weight_factor,
+        air_weight_end_fraction=arguments.air_weight_end_fraction,
         select_checkpoint=arguments.select_checkpoint,
         checkpoint_timesteps=arguments.checkpoint_timesteps,
         torch_threads=arguments.threads,

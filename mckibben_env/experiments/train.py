@@ -31,10 +31,11 @@ stream; held-out evaluation rigs use seeds that training never uses (``rigsets``
 from __future__ import annotations
 
 import json
+import math
 import platform
 import time
 import warnings
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -168,6 +169,17 @@ class TrainSettings:
         exploration alive while the policy first learns to track, when an air price can
         otherwise shut every valve for good (docs/EXPERIMENTS.md, session 9), and a constant
         bonus costs tracking later.
+    final_air_weight_factor : float
+        The air price at the end of the budget, as a multiple of ``env``'s
+        ``reward_weights["air"]``: it moves linearly from that weight to this multiple of it as
+        the budget is used (the learning rate's measure of the budget), reaching it at
+        ``air_weight_end_fraction`` of the budget; 1 keeps it constant. Set on the training
+        lanes before each rollout; the learning curve and every evaluation report the air
+        itself, not its price. Why: a price that is high from the start stops the policy
+        learning to track (docs/EXPERIMENTS.md, sessions 4 and 14), one that stays low leaves it
+        spending more air than the PID; rising, it first learns to track, then to save.
+    air_weight_end_fraction : float
+        The fraction of the budget, in (0, 1], by which the air price reaches its final value.
     initial_open_probability : float or None
         Probability of each valve being open under the untrained policy (multibinary actions:
         the bias of the valve logits); None keeps stable-baselines3's 0.5.
@@ -197,6 +209,8 @@ class TrainSettings:
     initial_open_probability: float | None = None
     select_checkpoint: bool = False
     entropy_bonus_fraction: float | None = None
+    final_air_weight_factor: float = 1.0
+    air_weight_end_fraction: float = 1.0
 
     def __post_init__(self):
         unknown = set(self.ppo) - set(DEFAULT_PPO)
@@ -217,6 +231,15 @@ class TrainSettings:
             raise ValueError(
                 f"entropy_bonus_fraction = {self.entropy_bonus_fraction} is invalid: must be None or in (0, 1]"
             )
+        if not (math.isfinite(self.final_air_weight_factor) and self.final_air_weight_factor >= 0.0):
+            raise ValueError(
+                f"final_air_weight_factor = {self.final_air_weight_factor} is invalid: must be a finite number >= 0"
+            )
+        # The final weight must be one the core accepts: checked now, naming the field, not
+        # minutes into the training.
+        make_config(**{**self.env, "reward_weights": self.final_reward_weights()})
+        if not 0.0 < self.air_weight_end_fraction <= 1.0:
+            raise ValueError(f"air_weight_end_fraction = {self.air_weight_end_fraction} is invalid: must be in (0, 1]")
         if self.select_checkpoint and (self.eval_timesteps < 1 or self.eval_rigs < 1):
             raise ValueError(
                 "select_checkpoint needs a learning curve with validation rigs: eval_timesteps, eval_rigs >= 1"
@@ -240,9 +263,13 @@ class TrainSettings:
             )
             self.ppo["batch_size"] = fitted
 
+    # ---------------------------------------------------------------------------------------
+    # JSON form of the env settings (rigs, noise and randomisations are objects).
 
-# ---------------------------------------------------------------------------------------
-# JSON form of the env settings (rigs, noise and randomisations are objects).
+    def final_reward_weights(self) -> dict:
+        """The reward weights at the end of the budget (``final_air_weight_factor``)."""
+        weights = make_config(**self.env).reward_weights
+        return {**weights, "air": weights["air"] * self.final_air_weight_factor}
 
 
 def env_settings_to_json(env: dict) -> dict:
@@ -314,7 +341,9 @@ def finished_training(run_dir, settings: TrainSettings) -> TrainingSummary:
     and ValueError naming every setting whose recorded value differs from ``settings``'
     (a table must not label a policy with settings it was not trained with)."""
     run_dir = Path(run_dir)
-    recorded = read_config(run_dir)
+    # A setting added after a run was trained is missing from its config: it ran at the default.
+    added_since = {item.name: item.default for item in fields(TrainSettings) if item.default is not MISSING}
+    recorded = {**added_since, **read_config(run_dir)}
     for name in (TRAINING_FILE, MODEL_FILE, NORMALIZATION_FILE):
         if not (run_dir / name).is_file():
             raise FileNotFoundError(f"{run_dir / name} not found: {run_dir} holds no finished training")
@@ -366,8 +395,8 @@ def _time_limit_callback(max_seconds: float):
 
 
 class BudgetSchedule:
-    """A value (the learning rate, the entropy bonus) falling linearly from ``initial`` to
-    ``final`` as the budget is used, reaching ``final`` at ``end_fraction`` of it and staying
+    """A value (the learning rate, the entropy bonus, the air price) moving linearly from
+    ``initial`` to ``final`` as the budget is used, reaching ``final`` at ``end_fraction`` of it and staying
     there. The budget's used fraction is the larger of the env steps' (stable-baselines3's
     ``1 - progress_remaining``) and the wall time's fraction of ``max_seconds`` since
     ``start()``. Why both: ``main`` trains for a wall-time budget, with a step cap it does
@@ -408,6 +437,23 @@ def _entropy_bonus_callback(schedule: BudgetSchedule, total_timesteps: int):
             self.logger.record("train/ent_coef", self.model.ent_coef)
 
     return EntropyBonus()
+
+
+def _air_price_callback(schedule: BudgetSchedule, env, total_timesteps: int):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class AirPrice(BaseCallback):
+        """Sets the training lanes' air price from ``schedule`` before each rollout."""
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_start(self) -> None:
+            air = schedule(1.0 - self.model.num_timesteps / total_timesteps)
+            env.set_reward_weights(air=air)
+            self.logger.record("train/air_weight", air)
+
+    return AirPrice()
 
 
 def _set_initial_open_probability(model, probability: float) -> None:
@@ -504,6 +550,16 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
             ppo["ent_coef"], 0.0, settings.max_seconds, end_fraction=settings.entropy_bonus_fraction
         )
         callbacks.append(_entropy_bonus_callback(entropy_schedule, settings.timesteps))
+    air_schedule = None
+    if settings.final_air_weight_factor != 1.0:
+        initial_air = make_config(**settings.env).reward_weights["air"]
+        air_schedule = BudgetSchedule(
+            initial_air,
+            settings.final_reward_weights()["air"],
+            settings.max_seconds,
+            end_fraction=settings.air_weight_end_fraction,
+        )
+        callbacks.append(_air_price_callback(air_schedule, env.unwrapped, settings.timesteps))
     latest_point: dict = {}  # the learning curve's newest point, for the progress display
     curve = None
     if settings.eval_timesteps > 0:
@@ -525,7 +581,7 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
         callbacks.append(training_callback(settings.timesteps, settings.max_seconds, latest_point))
 
     started = time.perf_counter()
-    for budgeted in (schedule, entropy_schedule):
+    for budgeted in (schedule, entropy_schedule, air_schedule):
         if budgeted is not None:
             budgeted.start()
     model.learn(total_timesteps=settings.timesteps, callback=CallbackList(callbacks), tb_log_name="ppo")

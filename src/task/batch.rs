@@ -8,6 +8,7 @@ use crate::physics::plant::{advance_lanes, RigLanes, State};
 use crate::physics::simulator::Simulator;
 use crate::physics::valve::Valves;
 use crate::task::env::{EndReason, Env, EnvConfig, StepOutcome};
+use crate::task::reward::RewardWeights;
 use std::sync::{Arc, Mutex, OnceLock};
 
 /// Below this many lanes a helper thread's wake-up costs more than it saves: on the 2-core
@@ -162,6 +163,21 @@ impl Batch {
     pub fn lanes(&self) -> &[Env] {
         &self.lanes
     }
+    /// Replaces every lane's reward weights from the next step on; the episodes in progress go
+    /// on. Why: a price that changes as training goes (`TrainSettings.final_air_weight_factor`
+    /// in Python) without rebuilding the lanes, which would cut their episodes short.
+    pub fn set_reward_weights(&mut self, weights: RewardWeights) -> Result<()> {
+        weights.validate()?;
+        let config = Arc::new(EnvConfig {
+            reward_weights: weights,
+            ..self.lanes[0].config().clone()
+        });
+        for lane in &mut self.lanes {
+            lane.set_reward_config(Arc::clone(&config));
+        }
+        Ok(())
+    }
+
     /// Test hook: poisons one lane's state so that its next step ends with a numerical error.
     pub fn force_nonfinite(&mut self, lane: usize) -> Result<()> {
         let count = self.lanes.len();
@@ -475,6 +491,57 @@ fn step_group(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// New reward weights price the next step's air at the new rate (on a randomised rig,
+    /// per its muscle volume) and leave the physics and the other terms alone.
+    #[test]
+    fn new_reward_weights_price_the_next_step() {
+        let mut config = EnvConfig::default().with_episode_steps(50);
+        config.randomize = Some(Default::default());
+        config.reward_weights.air_per_muscle_volume = true;
+        let step_twice = |doubled: bool| {
+            let mut batch = Batch::new(3, config.clone(), Autoreset::NextStep).expect("valid");
+            batch
+                .reset(&[Some(1), Some(2), Some(3)], None)
+                .expect("reset");
+            let filling = vec![Valves([true, false, true, false]); 3];
+            batch.step(&filling).expect("step");
+            if doubled {
+                let weights = RewardWeights {
+                    air: 2.0 * config.reward_weights.air,
+                    ..config.reward_weights
+                };
+                batch.set_reward_weights(weights).expect("valid weights");
+            }
+            batch.step(&filling).expect("step");
+            (batch.observations.clone(), batch.outcomes.clone())
+        };
+        let (observations, outcomes) = step_twice(false);
+        let (doubled_observations, doubled_outcomes) = step_twice(true);
+        assert_eq!(observations, doubled_observations);
+        for (plain, doubled) in outcomes.iter().zip(&doubled_outcomes) {
+            let (plain, doubled) = (&plain.outcome.info, &doubled.outcome.info);
+            assert!(plain.terms.air < 0.0, "the filling step draws air");
+            assert_eq!(doubled.terms.air, 2.0 * plain.terms.air);
+            assert_eq!(doubled.terms.tracking, plain.terms.tracking);
+            assert_eq!(doubled.terms.switch, plain.terms.switch);
+        }
+    }
+
+    #[test]
+    fn invalid_reward_weights_are_refused_by_name() {
+        let mut batch = Batch::new(2, EnvConfig::default(), Autoreset::NextStep).expect("valid");
+        let weights = RewardWeights {
+            air: f64::NAN,
+            ..RewardWeights::default()
+        };
+        let message = batch.set_reward_weights(weights).unwrap_err().to_string();
+        assert!(message.contains("reward_weights.air"), "{message}");
+        assert_eq!(
+            batch.lanes()[0].config().reward_weights,
+            RewardWeights::default()
+        );
+    }
 
     /// A shared-out batch whose last claim holds only a partial group still steps it, as a
     /// single env with the lane's seed would.

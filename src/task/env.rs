@@ -183,6 +183,15 @@ impl Env {
     pub fn config(&self) -> &EnvConfig {
         &self.config
     }
+    /// Replaces the settings by `config`, which differs from them in its reward weights alone
+    /// (`Batch::set_reward_weights` checks that), from the next step on: the episode goes on,
+    /// and the current rig's air price follows the new weights.
+    pub(crate) fn set_reward_config(&mut self, config: Arc<EnvConfig>) {
+        self.air_price = config
+            .reward_weights
+            .air_price(&self.simulator.geometry().rig);
+        self.config = config;
+    }
     pub fn simulator(&self) -> &Simulator {
         &self.simulator
     }
