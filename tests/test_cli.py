@@ -323,9 +323,9 @@ def test_observe_rig_from_the_command_line_defaults_to_the_recipe_and_reaches_th
     def observe_rig(*flags):
         return _training_settings(build_parser().parse_args(["train", *flags])).env["observe_rig"]
 
-    assert observe_rig() is DEFAULT_ENV["observe_rig"] is False
-    assert observe_rig("--observe-rig") is True
-    assert observe_rig("--observe-rig", "--no-observe-rig") is False
+    assert observe_rig() is DEFAULT_ENV["observe_rig"] is True
+    assert observe_rig("--no-observe-rig") is False
+    assert observe_rig("--no-observe-rig", "--observe-rig") is True
 
 
 def test_entropy_bonus_fraction_defaults_to_the_recipe_and_takes_none(capsys):
@@ -343,14 +343,16 @@ def test_entropy_bonus_fraction_defaults_to_the_recipe_and_takes_none(capsys):
     assert "must be 'none' or in (0, 1]" in capsys.readouterr().err
 
 
-def test_air_weight_schedule_defaults_to_a_constant_price_and_reaches_the_settings():
+def test_air_weight_schedule_defaults_to_the_recipe_and_reaches_the_settings():
     from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.train import TrainSettings
 
     def schedule(*flags):
         settings = _training_settings(build_parser().parse_args(["train", *flags]))
         return settings.final_air_weight_factor, settings.air_weight_end_fraction
 
-    assert schedule() == (1.0, 1.0)
+    defaults = TrainSettings()
+    assert schedule() == (defaults.final_air_weight_factor, defaults.air_weight_end_fraction) == (1.75, 1.0)
     assert schedule("--final-air-weight-factor", "2", "--air-weight-end-fraction", "0.8") == (2.0, 0.8)
 
 

@@ -45,19 +45,22 @@ def test_committed_headline_policies_reproduce_their_nominal_results(metric):
     )
 
 
-# Every committed run of the README's benchmark command with the recipe (session 9; session 12
-# again; session 14 twice on a faster 2-core machine, an AMD EPYC, about 15 M env steps in the 10
-# minutes), and the alternatives beside it (the rig's parameters in the observation, the nominal
-# rig in half the episodes, air priced at 20 in session 10 and at 25 in session 13; not the
-# recipe): folder, then what its policies were trained with: randomize, observe_rig, the air price.
-RECIPE = ({"base_probability": 0.25}, False, 20.0)
+# Every committed run of the README's benchmark command: the recipe since session 15 (the rig's
+# parameters in the observation, the air price rising from 20 to 35 over the budget), the recipe
+# before it (session 9; session 12 again; session 14 twice on a faster 2-core machine, an AMD
+# EPYC, about 15 M env steps in the 10 minutes), and the alternatives beside them (the rig
+# observed with the nominal rig in half the episodes, air priced at 20 in session 10 and at 25 in
+# session 13): folder, then what its policies were trained with: randomize, observe_rig, the air
+# price, its final factor (missing from the folders before session 15: a constant price).
+EARLIER_RECIPE = ({"base_probability": 0.25}, False, 20.0, None)
 BENCHMARK_RUNS = {
-    "recipe": (BENCHMARK, *RECIPE),
-    "recipe_rerun": (RESULTS / "benchmark_rerun", *RECIPE),
-    "recipe_amd_epyc": (RESULTS / "benchmark_amd_epyc", *RECIPE),
-    "recipe_amd_epyc_rerun": (RESULTS / "benchmark_amd_epyc_rerun", *RECIPE),
-    "observe_rig": (RESULTS / "benchmark_observe_rig", {"base_probability": 0.5}, True, 20.0),
-    "observe_rig_air25": (RESULTS / "benchmark_observe_rig_air25", {"base_probability": 0.5}, True, 25.0),
+    "recipe": (RESULTS / "benchmark_air_schedule", {"base_probability": 0.25}, True, 20.0, 1.75),
+    "earlier_recipe": (BENCHMARK, *EARLIER_RECIPE),
+    "earlier_recipe_rerun": (RESULTS / "benchmark_rerun", *EARLIER_RECIPE),
+    "earlier_recipe_amd_epyc": (RESULTS / "benchmark_amd_epyc", *EARLIER_RECIPE),
+    "earlier_recipe_amd_epyc_rerun": (RESULTS / "benchmark_amd_epyc_rerun", *EARLIER_RECIPE),
+    "observe_rig": (RESULTS / "benchmark_observe_rig", {"base_probability": 0.5}, True, 20.0, None),
+    "observe_rig_air25": (RESULTS / "benchmark_observe_rig_air25", {"base_probability": 0.5}, True, 25.0, None),
 }
 
 
@@ -67,12 +70,13 @@ def test_committed_benchmark_policies_reproduce_their_nominal_results(run, seed)
     # Each seed's policy (trained with the moving averages in its observation and four
     # minibatches per rollout, with the run's rig share and rig entries) scores the committed
     # nominal medians again, bit for bit up to summation order.
-    folder, randomize, observe_rig, air_weight = BENCHMARK_RUNS[run]
+    folder, randomize, observe_rig, air_weight, final_air_weight_factor = BENCHMARK_RUNS[run]
     ppo = load_policy(folder / f"ppo_seed{seed}")
     assert ppo.env_settings["average_seconds"] == [0.1, 0.3, 1.0]
     assert ppo.env_settings["randomize"] == randomize
     assert ppo.env_settings["observe_rig"] is observe_rig
     assert ppo.env_settings["reward_weights"]["air"] == air_weight
+    assert ppo.config.get("final_air_weight_factor") == final_air_weight_factor
     assert ppo.config["ppo"]["batch_size"] == 1024
     episodes = evaluate_policy(
         "ppo", ppo, evaluation_env_kwargs(ppo.env_settings), nominal_seeds=held_out_seeds(4), rig_count=0, record=False

@@ -35,7 +35,7 @@ import math
 import platform
 import time
 import warnings
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -85,7 +85,12 @@ DEFAULT_REWARD_WEIGHTS = {
 # are tuned on, and not a test rig: held-out and validation rigs are drawn from the ranges
 # alone): at 20 M steps it cut the nominal IAE in each of three seeds (0.40-0.42 to 0.33-0.37
 # rad s) at no cost on the validation rigs; half the episodes did no better there and worse on
-# the validation rigs (docs/EXPERIMENTS.md, session 8).
+# the validation rigs (docs/EXPERIMENTS.md, session 8). ``observe_rig`` shows the policy the
+# rig's builder-known parameters (muscle geometry, pulley, precontraction, inertia, supply,
+# valve flow, each over the nominal rig's; not the bladder modulus, damping or noise): with the
+# air price rising over the budget (``TrainSettings.final_air_weight_factor``) it cut the
+# nominal IAE from 0.31 to 0.26 rad s and the validation rigs' air by a quarter, at the same
+# validation IAE (three seeds, docs/EXPERIMENTS.md, session 15).
 DEFAULT_ENV = {
     "target": "random_steps",
     "valve_model": "ramp",
@@ -98,7 +103,7 @@ DEFAULT_ENV = {
     "preview_steps": 10,
     "error_integral_seconds": 2.0,
     "average_seconds": [0.1, 0.3, 1.0],
-    "observe_rig": False,
+    "observe_rig": True,
     "reward_weights": DEFAULT_REWARD_WEIGHTS,
 }
 
@@ -121,6 +126,11 @@ DEFAULT_PPO = {
     "max_grad_norm": 0.5,
     "net_arch": [64, 64],
 }
+
+
+# What training did before each of these settings existed (a constant air price): what a run
+# folder that does not record one was trained with.
+SETTINGS_BEFORE_THEY_EXISTED = {"final_air_weight_factor": 1.0, "air_weight_end_fraction": 1.0}
 
 
 @dataclass
@@ -177,7 +187,10 @@ class TrainSettings:
         lanes before each rollout; the learning curve and every evaluation report the air
         itself, not its price. Why: a price that is high from the start stops the policy
         learning to track (docs/EXPERIMENTS.md, sessions 4 and 14), one that stays low leaves it
-        spending more air than the PID; rising, it first learns to track, then to save.
+        spending more air than the PID; rising, it first learns to track, then to save. The
+        default 1.75 (air 20 to 35) met every goal of the fair benchmark with the rig observed,
+        where 2 saved more air but tracked worse and 1 spent more than the preview PID
+        (docs/EXPERIMENTS.md, session 15).
     air_weight_end_fraction : float
         The fraction of the budget, in (0, 1], by which the air price reaches its final value.
     initial_open_probability : float or None
@@ -209,7 +222,7 @@ class TrainSettings:
     initial_open_probability: float | None = None
     select_checkpoint: bool = False
     entropy_bonus_fraction: float | None = None
-    final_air_weight_factor: float = 1.0
+    final_air_weight_factor: float = 1.75
     air_weight_end_fraction: float = 1.0
 
     def __post_init__(self):
@@ -341,9 +354,8 @@ def finished_training(run_dir, settings: TrainSettings) -> TrainingSummary:
     and ValueError naming every setting whose recorded value differs from ``settings``'
     (a table must not label a policy with settings it was not trained with)."""
     run_dir = Path(run_dir)
-    # A setting added after a run was trained is missing from its config: it ran at the default.
-    added_since = {item.name: item.default for item in fields(TrainSettings) if item.default is not MISSING}
-    recorded = {**added_since, **read_config(run_dir)}
+    # A setting added after a run was trained is missing from its config: it ran as before.
+    recorded = {**SETTINGS_BEFORE_THEY_EXISTED, **read_config(run_dir)}
     for name in (TRAINING_FILE, MODEL_FILE, NORMALIZATION_FILE):
         if not (run_dir / name).is_file():
             raise FileNotFoundError(f"{run_dir / name} not found: {run_dir} holds no finished training")
