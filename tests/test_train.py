@@ -75,7 +75,7 @@ def test_saved_policy_reproduces_the_in_memory_evaluation_exactly(trained):
 def test_loaded_policy_normalises_with_frozen_statistics_and_answers_valves(trained):
     policy = load_policy(trained.run_dir)
     assert policy.normalization.training is False and policy.normalization.norm_reward is False
-    observations = np.zeros((5, 12), dtype=np.float32)
+    observations = np.zeros((5, policy.model.observation_space.shape[0]), dtype=np.float32)
     before = policy.normalization.obs_rms.mean.copy()
     valves, state = policy.predict(observations)
     assert valves.shape == (5, 4) and valves.dtype == np.uint8 and state is None
@@ -87,7 +87,7 @@ def test_loaded_policy_normalises_with_frozen_statistics_and_answers_valves(trai
 
 def test_checkpoint_loads_by_its_timesteps(trained):
     policy = load_policy(trained.run_dir, checkpoint_timesteps=1024)
-    valves, _ = policy.predict(np.zeros((2, 12), dtype=np.float32))
+    valves, _ = policy.predict(np.zeros((2, policy.model.observation_space.shape[0]), dtype=np.float32))
     assert valves.shape == (2, 4)
     with pytest.raises(FileNotFoundError, match="ppo_999_steps.zip"):
         load_policy(trained.run_dir, checkpoint_timesteps=999)

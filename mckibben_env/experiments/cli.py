@@ -143,7 +143,10 @@ def _entropy_fraction(text: str) -> float | None:
     """``none`` or a number in (0, 1]."""
     if text.strip().lower() == "none":
         return None
-    return _positive_fraction(text)
+    try:
+        return _positive_fraction(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"{text} is invalid: must be 'none' or in (0, 1]") from None
 
 
 def _layer_sizes(text: str) -> list[int]:
