@@ -89,8 +89,8 @@ DEFAULT_REWARD_WEIGHTS = {
 # rig's builder-known parameters (muscle geometry, pulley, precontraction, inertia, supply,
 # valve flow, each over the nominal rig's; not the bladder modulus, damping or noise): with the
 # air price rising over the budget (``TrainSettings.final_air_weight_factor``) it cut the
-# nominal IAE from 0.31 to 0.26 rad s and the validation rigs' air by a quarter, at the same
-# validation IAE (three seeds, docs/EXPERIMENTS.md, session 15).
+# nominal IAE from 0.31 to 0.27 rad s and the validation rigs' air by a quarter, tracking them
+# as well (0.250 against 0.267 rad s; three seeds' medians, docs/EXPERIMENTS.md, session 15).
 DEFAULT_ENV = {
     "target": "random_steps",
     "valve_model": "ramp",
@@ -276,13 +276,14 @@ class TrainSettings:
             )
             self.ppo["batch_size"] = fitted
 
-    # ---------------------------------------------------------------------------------------
-    # JSON form of the env settings (rigs, noise and randomisations are objects).
-
     def final_reward_weights(self) -> dict:
         """The reward weights at the end of the budget (``final_air_weight_factor``)."""
         weights = make_config(**self.env).reward_weights
         return {**weights, "air": weights["air"] * self.final_air_weight_factor}
+
+
+# ---------------------------------------------------------------------------------------
+# JSON form of the env settings (rigs, noise and randomisations are objects).
 
 
 def env_settings_to_json(env: dict) -> dict:
