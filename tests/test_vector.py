@@ -267,3 +267,40 @@ def test_disabled_autoreset_leaves_ended_lanes_to_a_masked_reset():
     envs.reset(options={"reset_mask": np.array([True, True])})
     _, _, _, truncations, infos = envs.step(np.zeros((2, 4), dtype=np.int8))
     assert not truncations.any() and "autoreset" not in infos
+
+
+
+def _step_terms(envs, actions):
+    """(observations, rewards, air terms, tracking terms), one row per lane, of the single env
+    (one lane) or the vector env."""
+    if isinstance(envs, McKibbenEnv):
+        observation, reward, _, _, info = envs.step(actions[0])
+        return observation[None], np.array([reward]), np.array([info["reward_air"]]), np.array([info["reward_tracking"]])
+    observations, rewards, _, _, info = envs.step(actions)
+    return observations, rewards, info["reward_air"], info["reward_tracking"]
+
+
+@pytest.mark.parametrize("lanes", [None, 3], ids=["single", "vector"])
+def test_new_reward_weights_reprice_the_next_steps_of_the_episode_in_progress(lanes):
+    settings = {"randomize": True, "reward_weights": {"air": 20.0, "switch": 0.04, "air_per_muscle_volume": True}}
+    plain, repriced = (McKibbenEnv(**settings) if lanes is None else McKibbenVectorEnv(lanes, **settings) for _ in range(2))
+    filling = np.array([[1, 0, 1, 0]] * (lanes or 1), dtype=np.int8)
+    for envs in (plain, repriced):
+        envs.reset(seed=5)
+        _step_terms(envs, filling)
+    repriced.set_reward_weights(air=50.0)
+    assert repriced.config.reward_weights["air"] == 50.0
+    assert repriced.config.reward_weights["switch"] == 0.04  # the others stay
+    (plain_obs, plain_rewards, plain_air, plain_tracking), (obs, rewards, air, tracking) = (
+        _step_terms(envs, filling) for envs in (plain, repriced)
+    )
+    np.testing.assert_array_equal(obs, plain_obs)  # the physics and the episode go on unchanged
+    assert np.all(plain_air < 0.0)
+    np.testing.assert_allclose(air, 2.5 * plain_air, rtol=1e-12)
+    np.testing.assert_array_equal(tracking, plain_tracking)
+    np.testing.assert_allclose(rewards - plain_rewards, 1.5 * plain_air, rtol=1e-5)
+    with pytest.raises(ParameterError, match=r"reward_weights\.air = NaN.*\[0, 1e6\]"):
+        repriced.set_reward_weights(air=float("nan"))
+    with pytest.raises(ParameterError, match="colour"):
+        repriced.set_reward_weights(colour=1.0)
+    assert repriced.config.reward_weights["air"] == 50.0

@@ -191,6 +191,15 @@ class McKibbenEnv(gymnasium.Env):
         """Control steps per episode: `round(episode_seconds / control_dt)`."""
         return self._core.episode_steps
 
+    def set_reward_weights(self, **weights: float | bool) -> None:
+        """Lays `weights` (names of `reward_weights`' fields, e.g. ``air=40.0``) over the
+        reward weights from the next step on; the episode in progress goes on, and `config`
+        shows the new weights. Why: a price that changes during training, as
+        `TrainSettings.final_air_weight_factor` does. Invalid weights raise `ParameterError`
+        naming the field, and leave the weights as they were."""
+        self._core.set_reward_weights(**weights)
+        self.config = self._core.config
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         check_reset_options(options)
         # The core checks the seed first, so the single and the vector env refuse the same

@@ -137,6 +137,15 @@ class McKibbenVectorEnv(gymnasium.vector.VectorEnv):
         """Control steps per episode, after the `max_episode_steps` cap."""
         return self._core.episode_steps
 
+    def set_reward_weights(self, **weights: float | bool) -> None:
+        """Lays `weights` (names of `reward_weights`' fields, e.g. ``air=40.0``) over the
+        reward weights from the next step on; the episodes in progress go on, and `config`
+        shows the new weights. Why: a price that changes during training, as
+        `TrainSettings.final_air_weight_factor` does. Invalid weights raise `ParameterError`
+        naming the field, and leave the weights as they were."""
+        self._core.set_reward_weights(**weights)
+        self.config = self._core.config
+
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         check_reset_options(options, allowed=("reset_mask",))
         mask = _reset_mask(options, self.num_envs)

@@ -1,7 +1,7 @@
 //! The `BatchCore` class: N environments stepped in Rust with the GIL released.
 
 use super::actions::{batch_actions, ActionMode};
-use super::config::{config_from_settings, PyEnvConfig};
+use super::config::{reward_weights_over, PyEnvConfig};
 use super::convert::{
     array_argument, count_argument, describe, seed_argument, text_argument, text_or,
 };
@@ -14,7 +14,6 @@ use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyInt, PyList};
-use pythonize::pythonize;
 
 /// N environments stepped in Rust (the engine behind the vector envs).
 #[pyclass(module = "mckibben_env._core", name = "BatchCore")]
@@ -85,17 +84,8 @@ impl PyBatchCore {
         py: Python<'_>,
         weights: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<()> {
-        let current = self.inner.lanes()[0].config();
-        let merged = pythonize(py, &current.reward_weights)?.cast_into::<PyDict>()?;
-        if let Some(weights) = weights {
-            merged.update(weights.as_mapping())?;
-        }
-        let settings = PyDict::new(py);
-        settings.set_item("reward_weights", merged)?;
-        let config = config_from_settings(py, Some(current), Some(&settings))?;
-        self.inner
-            .set_reward_weights(config.reward_weights)
-            .py_err()
+        let weights = reward_weights_over(py, self.inner.lanes()[0].config(), weights)?;
+        self.inner.set_reward_weights(weights).py_err()
     }
 
     /// Resets lanes: `seeds` None (unseeded), an int s (lane i gets s + i), or a list of N

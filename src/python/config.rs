@@ -6,6 +6,7 @@ use super::convert::to_dict;
 use super::parameters::{PyMuscle, PyNoise, PyRandomization, PyRig};
 use super::{kind_error, IntoPy, ParameterError, TargetError};
 use crate::task::config::{EnvConfig, FIELD_DOCS};
+use crate::task::reward::RewardWeights;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple, PyType};
 use pythonize::{pythonize, Depythonizer};
@@ -128,6 +129,23 @@ fn check_kind(path: &str, value: &Bound<'_, PyAny>, default: &Bound<'_, PyAny>) 
         }
     }
     Ok(())
+}
+
+/// The reward weights of `current` with `weights` (names of `reward_weights`' fields) laid
+/// over them, checked as `EnvConfig` checks them: what `set_reward_weights` of the single env
+/// and of the batch take.
+pub(crate) fn reward_weights_over(
+    py: Python<'_>,
+    current: &EnvConfig,
+    weights: Option<&Bound<'_, PyDict>>,
+) -> PyResult<RewardWeights> {
+    let merged = pythonize(py, &current.reward_weights)?.cast_into::<PyDict>()?;
+    if let Some(weights) = weights {
+        merged.update(weights.as_mapping())?;
+    }
+    let settings = PyDict::new(py);
+    settings.set_item("reward_weights", merged)?;
+    Ok(config_from_settings(py, Some(current), Some(&settings))?.reward_weights)
 }
 
 /// The settings of `base` (the defaults when `None`) with `settings` (keyword arguments named

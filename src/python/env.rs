@@ -1,7 +1,7 @@
 //! The `EnvCore` class: one RL environment.
 
 use super::actions::{single_action, ActionMode};
-use super::config::{config_from_settings, PyEnvConfig};
+use super::config::{config_from_settings, reward_weights_over, PyEnvConfig};
 use super::convert::seed_argument;
 use super::parameters::{PyNoise, PyRig};
 use super::simulator::state_dict;
@@ -102,6 +102,18 @@ impl PyEnvCore {
         PyEnvConfig {
             inner: self.inner.config().clone(),
         }
+    }
+    /// Lays `weights` (names of `reward_weights`' fields) over the reward weights from the next
+    /// step on; the episode goes on. Invalid weights raise `ParameterError` naming the field
+    /// and leave the weights as they were.
+    #[pyo3(signature = (**weights))]
+    fn set_reward_weights(
+        &mut self,
+        py: Python<'_>,
+        weights: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<()> {
+        let weights = reward_weights_over(py, self.inner.config(), weights)?;
+        self.inner.set_reward_weights(weights).py_err()
     }
     /// Starts an episode; returns (observation, info).
     #[pyo3(signature = (seed = None))]

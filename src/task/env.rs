@@ -13,7 +13,7 @@ use crate::task::observation::{
     averages_start, index, rig_start, ANGLE_SCALE, AVERAGED, ERROR_INTEGRAL_SCALE,
     OBSERVATION_BASE_SIZE, PRESSURE_SCALE, RIG_ENTRIES, VELOCITY_SCALE, VELOCITY_SMOOTHING,
 };
-use crate::task::reward::RewardTerms;
+use crate::task::reward::{RewardTerms, RewardWeights};
 use rand::RngCore;
 use std::sync::Arc;
 
@@ -183,9 +183,20 @@ impl Env {
     pub fn config(&self) -> &EnvConfig {
         &self.config
     }
+    /// Replaces the reward weights from the next step on; the episode goes on. Why: a price
+    /// that changes during training without a new environment, which would cut the episode
+    /// short. Invalid weights are refused by field name and the weights stay as they were.
+    pub fn set_reward_weights(&mut self, weights: RewardWeights) -> Result<()> {
+        weights.validate()?;
+        self.set_reward_config(Arc::new(EnvConfig {
+            reward_weights: weights,
+            ..(*self.config).clone()
+        }));
+        Ok(())
+    }
     /// Replaces the settings by `config`, which differs from them in its reward weights alone
-    /// (`Batch::set_reward_weights` checks that), from the next step on: the episode goes on,
-    /// and the current rig's air price follows the new weights.
+    /// (`Batch::set_reward_weights` and `set_reward_weights` make it so), from the next step
+    /// on: the episode goes on, and the current rig's air price follows the new weights.
     pub(crate) fn set_reward_config(&mut self, config: Arc<EnvConfig>) {
         self.air_price = config
             .reward_weights
