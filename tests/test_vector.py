@@ -269,13 +269,17 @@ def test_disabled_autoreset_leaves_ended_lanes_to_a_masked_reset():
     assert not truncations.any() and "autoreset" not in infos
 
 
-
 def _step_terms(envs, actions):
     """(observations, rewards, air terms, tracking terms), one row per lane, of the single env
     (one lane) or the vector env."""
     if isinstance(envs, McKibbenEnv):
         observation, reward, _, _, info = envs.step(actions[0])
-        return observation[None], np.array([reward]), np.array([info["reward_air"]]), np.array([info["reward_tracking"]])
+        return (
+            observation[None],
+            np.array([reward]),
+            np.array([info["reward_air"]]),
+            np.array([info["reward_tracking"]]),
+        )
     observations, rewards, _, _, info = envs.step(actions)
     return observations, rewards, info["reward_air"], info["reward_tracking"]
 
@@ -283,7 +287,9 @@ def _step_terms(envs, actions):
 @pytest.mark.parametrize("lanes", [None, 3], ids=["single", "vector"])
 def test_new_reward_weights_reprice_the_next_steps_of_the_episode_in_progress(lanes):
     settings = {"randomize": True, "reward_weights": {"air": 20.0, "switch": 0.04, "air_per_muscle_volume": True}}
-    plain, repriced = (McKibbenEnv(**settings) if lanes is None else McKibbenVectorEnv(lanes, **settings) for _ in range(2))
+    plain, repriced = (
+        McKibbenEnv(**settings) if lanes is None else McKibbenVectorEnv(lanes, **settings) for _ in range(2)
+    )
     filling = np.array([[1, 0, 1, 0]] * (lanes or 1), dtype=np.int8)
     for envs in (plain, repriced):
         envs.reset(seed=5)
