@@ -23,12 +23,12 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from mckibben_env._core import BatchCore, EnvConfig
 from mckibben_env.envs.render import Window, check_render_mode
-from mckibben_env.envs.single import check_reset_options, make_config, with_settings_signature
+from mckibben_env.envs.single import RewardWeightsSetter, check_reset_options, make_config, with_settings_signature
 from mckibben_env.envs.spaces import action_space, observation_space
 from mckibben_env.envs.vector import TERMINATION_REASONS, lane_frame
 
 
-class McKibbenVecEnv(VecEnv):
+class McKibbenVecEnv(VecEnv, RewardWeightsSetter):
     """`num_envs` McKibben environments stepped together in Rust, for stable-baselines3.
 
     Takes every keyword argument of `McKibbenEnv` (all lanes share them) and `seed`: when
@@ -113,15 +113,6 @@ class McKibbenVecEnv(VecEnv):
             self._window.show(lane_frame(self._core.last_info(), self._core.rigs(), 0))
             return None
         return super().render(mode)
-
-    def set_reward_weights(self, **weights: float | bool) -> None:
-        """Lays `weights` (names of `reward_weights`' fields, e.g. ``air=40.0``) over the
-        lanes' reward weights from the next step on; the episodes in progress go on, and
-        `config` shows the new weights. Why: a price that changes during training
-        (`TrainSettings.final_air_weight_factor`). Invalid weights raise `ParameterError`
-        naming the field, and leave the weights as they were."""
-        self._core.set_reward_weights(**weights)
-        self.config = self._core.config
 
     # The lanes live in Rust and share one configuration, so attributes are this object's,
     # repeated per lane, except `rig`, which randomisation makes per lane.

@@ -54,7 +54,21 @@ def settings_table() -> str:
     return "\n".join(rows)
 
 
-class McKibbenEnv(gymnasium.Env):
+class RewardWeightsSetter:
+    """`set_reward_weights` for the envs over a Rust core (`_core`) that keep its `config`:
+    the single env, the gymnasium vector env and the SB3 VecEnv."""
+
+    def set_reward_weights(self, **weights: float | bool) -> None:
+        """Lays `weights` (names of `reward_weights`' fields, e.g. ``air=40.0``) over the
+        reward weights from the next step on; the episodes in progress go on, and `config`
+        shows the new weights. Why: a price that changes during training, as
+        `TrainSettings.final_air_weight_factor` does. Invalid weights raise `ParameterError`
+        naming the field, and leave the weights as they were."""
+        self._core.set_reward_weights(**weights)
+        self.config = self._core.config
+
+
+class McKibbenEnv(gymnasium.Env, RewardWeightsSetter):
     """Track a target angle with an opposed pair of McKibben pneumatic muscles.
 
     ## Description
@@ -190,15 +204,6 @@ class McKibbenEnv(gymnasium.Env):
     def episode_steps(self) -> int:
         """Control steps per episode: `round(episode_seconds / control_dt)`."""
         return self._core.episode_steps
-
-    def set_reward_weights(self, **weights: float | bool) -> None:
-        """Lays `weights` (names of `reward_weights`' fields, e.g. ``air=40.0``) over the
-        reward weights from the next step on; the episode in progress goes on, and `config`
-        shows the new weights. Why: a price that changes during training, as
-        `TrainSettings.final_air_weight_factor` does. Invalid weights raise `ParameterError`
-        naming the field, and leave the weights as they were."""
-        self._core.set_reward_weights(**weights)
-        self.config = self._core.config
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         check_reset_options(options)

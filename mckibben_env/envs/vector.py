@@ -21,7 +21,7 @@ from gymnasium.vector.utils import batch_space
 
 from mckibben_env._core import STEP_INFO_KEYS, BatchCore, EnvConfig, ParameterError
 from mckibben_env.envs.render import RENDER_MODES, Window, check_render_mode, draw_frame, warn_no_render_mode
-from mckibben_env.envs.single import check_reset_options, make_config, with_settings_signature
+from mckibben_env.envs.single import RewardWeightsSetter, check_reset_options, make_config, with_settings_signature
 from mckibben_env.envs.spaces import action_space, observation_space
 
 # BatchCore's termination_code, decoded; None where an episode did not end.
@@ -68,7 +68,7 @@ def lane_frame(info: dict[str, np.ndarray], rigs: list, lane: int) -> np.ndarray
     return draw_frame(rigs[lane], info["theta"][lane], info["target"][lane], info["p1"][lane], info["p2"][lane])
 
 
-class McKibbenVectorEnv(gymnasium.vector.VectorEnv):
+class McKibbenVectorEnv(gymnasium.vector.VectorEnv, RewardWeightsSetter):
     """`num_envs` McKibben environments stepped together in Rust.
 
     Arguments: `num_envs`; `max_episode_steps` (a cap on the episode length, in steps, like
@@ -136,15 +136,6 @@ class McKibbenVectorEnv(gymnasium.vector.VectorEnv):
     def episode_steps(self) -> int:
         """Control steps per episode, after the `max_episode_steps` cap."""
         return self._core.episode_steps
-
-    def set_reward_weights(self, **weights: float | bool) -> None:
-        """Lays `weights` (names of `reward_weights`' fields, e.g. ``air=40.0``) over the
-        reward weights from the next step on; the episodes in progress go on, and `config`
-        shows the new weights. Why: a price that changes during training, as
-        `TrainSettings.final_air_weight_factor` does. Invalid weights raise `ParameterError`
-        naming the field, and leave the weights as they were."""
-        self._core.set_reward_weights(**weights)
-        self.config = self._core.config
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         check_reset_options(options, allowed=("reset_mask",))

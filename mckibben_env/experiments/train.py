@@ -114,8 +114,12 @@ DEFAULT_ENV = {
 # through no do-little phase in five runs (seeds 0-2), and costs 25-30 % of the env steps per second;
 # in the 10-minute benchmark the first beat of the preview PID came after 92-248 s (median 167)
 # against 165-247 s and a seed that never learned (docs/EXPERIMENTS.md, session 9).
+# n_steps = 64 (session 16, from 32): rollouts of 0.64 s per lane, the step responses' length,
+# before bootstrapping; eight minibatches of 1024 per 8192-step rollout, so as many updates per
+# env step. Its benchmark met all six goals with every seed under the preview PID's nominal air
+# (0.171-0.176 std L against 0.199; with 32 one seed per run spent 1.12-1.21x).
 DEFAULT_PPO = {
-    "n_steps": 32,
+    "n_steps": 64,
     "batch_size": 1024,
     "n_epochs": 5,
     "gamma": 0.98,
