@@ -109,7 +109,7 @@ DEFAULT_ENV = {
 
 # PPO hyper-parameters. Many lanes and short rollouts keep the data fresh; gamma = 0.98 gives
 # a horizon of about 50 steps (0.5 s), a step response's length. batch_size = 1024 splits each
-# 4096-step rollout into four minibatches (20 updates per rollout, not 5): it learns far more
+# 4096-step rollout of 32 steps into four minibatches (20 updates per rollout, not 5): it learns far more
 # per env step (at 1 M steps nominal IAE 0.48-0.51 against 0.77-1.15 with one minibatch), went
 # through no do-little phase in five runs (seeds 0-2), and costs 25-30 % of the env steps per second;
 # in the 10-minute benchmark the first beat of the preview PID came after 92-248 s (median 167)
