@@ -167,11 +167,7 @@ impl Batch {
     /// on. Why: a price that changes as training goes (`TrainSettings.final_air_weight_factor`
     /// in Python) without rebuilding the lanes, which would cut their episodes short.
     pub fn set_reward_weights(&mut self, weights: RewardWeights) -> Result<()> {
-        weights.validate()?;
-        let config = Arc::new(EnvConfig {
-            reward_weights: weights,
-            ..self.lanes[0].config().clone()
-        });
+        let config = Arc::new(self.lanes[0].config().with_reward_weights(weights)?);
         for lane in &mut self.lanes {
             lane.set_reward_config(Arc::clone(&config));
         }

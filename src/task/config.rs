@@ -282,6 +282,16 @@ impl EnvConfig {
         self.episode_steps_checked().unwrap_or(1)
     }
 
+    /// A copy with `weights` for its reward weights, checked first (the only settings that
+    /// may change while episodes run: `Env::set_reward_weights`, `Batch::set_reward_weights`).
+    pub fn with_reward_weights(&self, weights: RewardWeights) -> Result<Self> {
+        weights.validate()?;
+        Ok(EnvConfig {
+            reward_weights: weights,
+            ..self.clone()
+        })
+    }
+
     /// A copy lasting `steps` control steps.
     pub fn with_episode_steps(mut self, steps: usize) -> Self {
         self.episode_seconds = steps as f64 * self.control_dt;

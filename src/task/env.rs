@@ -187,11 +187,8 @@ impl Env {
     /// that changes during training without a new environment, which would cut the episode
     /// short. Invalid weights are refused by field name and the weights stay as they were.
     pub fn set_reward_weights(&mut self, weights: RewardWeights) -> Result<()> {
-        weights.validate()?;
-        self.set_reward_config(Arc::new(EnvConfig {
-            reward_weights: weights,
-            ..(*self.config).clone()
-        }));
+        let config = self.config.with_reward_weights(weights)?;
+        self.set_reward_config(Arc::new(config));
         Ok(())
     }
     /// Replaces the settings by `config`, which differs from them in its reward weights alone
