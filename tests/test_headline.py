@@ -46,7 +46,7 @@ def test_committed_headline_policies_reproduce_their_nominal_results(metric):
 
 
 # Every committed run of the README's benchmark command: the recipe since session 16 (PPO's
-# rollouts of 64 steps per lane), session 15's before it (the rig's parameters in the
+# rollouts of 64 steps per lane; run in sessions 16 and 17), session 15's before it (the rig's parameters in the
 # observation, the air price rising from 20 to 35 over the budget; run in sessions 15 and 16,
 # with rollouts of 32 steps, which replaying does not need), the recipe before those (session 9; session 12 again; session 14 twice on a
 # faster 2-core machine, an AMD EPYC, about 15 M env steps in the 10 minutes), and the alternatives beside them (the rig
@@ -57,6 +57,7 @@ RECIPE = ({"base_probability": 0.25}, True, 20.0, 1.75)
 EARLIER_RECIPE = ({"base_probability": 0.25}, False, 20.0, None)
 BENCHMARK_RUNS = {
     "recipe": (RESULTS / "benchmark_rollout64", *RECIPE),
+    "recipe_rerun": (RESULTS / "benchmark_rollout64_rerun", *RECIPE),
     "air_schedule": (RESULTS / "benchmark_air_schedule", *RECIPE),
     "air_schedule_rerun": (RESULTS / "benchmark_air_schedule_rerun", *RECIPE),
     "earlier_recipe": (BENCHMARK, *EARLIER_RECIPE),
