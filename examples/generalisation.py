@@ -20,7 +20,7 @@ target and valves with the nominal PIDs' tuning seeds, on each randomised rig tu
 rig's own episode (its best case, as in the benchmark). PPO's ratios are against the better
 (by median IAE on these very episodes, which favours the PID) of the PID with preview and its
 re-tuning: a re-tuning on other episodes of a random target can score worse than the original.
-``--no-retune`` skips the re-tuning (seconds instead of about ten minutes on two cores).
+``--no-retune`` skips the re-tuning (seconds instead of about eleven minutes on two cores).
 """
 
 from __future__ import annotations
