@@ -30,8 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mckibben_env.baselines import tune_pid
-from mckibben_env.experiments.compare import LOCAL_REFINEMENT, TUNING_BUDGET, evaluation_env_kwargs, load_pid
+from mckibben_env.experiments.compare import evaluation_env_kwargs, load_pid, retune_pid
 from mckibben_env.experiments.evaluate import run_policy
 from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
 from mckibben_env.experiments.train import load_policy
@@ -64,40 +63,18 @@ def medians(episodes: list[dict]) -> tuple[float, float]:
     )
 
 
-def retuned(reference, settings: dict, preview_steps: int, rig=None, noise=True, seeds=NOMINAL_TUNING_SEEDS):
-    """The PID with preview tuned again for a condition (the benchmark's per-rig protocol:
-    both searches warm-started from ``reference``, the better kept), its shift within the
-    learner's preview."""
-    tunings = [
-        tune_pid(
-            rig=rig,
-            valve_model=settings.get("valve_model", "ramp"),
-            noise=noise,
-            target=settings["target"],
-            target_kwargs=settings.get("target_kwargs"),
-            seeds=seeds,
-            initial=reference.gains,
-            **{**reference.settings, **search},
-        )
-        for search in (
-            {**TUNING_BUDGET, "tune_preview": True, "max_preview": preview_steps},
-            LOCAL_REFINEMENT,
-        )
-    ]
-    return min(tunings, key=lambda tuning: tuning.iae_tuned).policy()
-
-
 def retuned_episodes(reference, base: dict, settings: dict, randomized: bool, seeds: list[int]) -> list[dict]:
-    """Episodes of the PID with preview re-tuned for the condition: once on the nominal rig, or
-    on each randomised rig alone (that rig, its noise and its seed, as the benchmark does)."""
-    preview_steps = int(base["preview_steps"])
+    """Episodes of the PID with preview re-tuned for the condition (``compare.retune_pid``):
+    once on the nominal rig with the nominal PIDs' tuning seeds, or on each randomised rig
+    alone (that rig, its noise and its seed, as the benchmark does)."""
+    kwargs = {**base, **settings}
     if not randomized:
-        policy = retuned(reference, settings, preview_steps)
-        return run_policy(policy, env_kwargs={**base, **settings}, seeds=seeds)
+        policy = retune_pid(reference, seeds=NOMINAL_TUNING_SEEDS, env_kwargs=kwargs)
+        return run_policy(policy, env_kwargs=kwargs, seeds=seeds)
     episodes = []
     for (rig, noise), seed in zip(RigNeighbourhood().rigs(seeds), seeds, strict=True):
-        policy = retuned(reference, settings, preview_steps, rig=rig, noise=noise, seeds=(seed,))
-        episodes.extend(run_policy(policy, env_kwargs={**base, **settings, "rig": rig, "noise": noise}, seeds=[seed]))
+        policy = retune_pid(reference, rig=rig, noise=noise, seeds=(seed,), env_kwargs=kwargs)
+        episodes.extend(run_policy(policy, env_kwargs={**kwargs, "rig": rig, "noise": noise}, seeds=[seed]))
     return episodes
 
 

@@ -292,6 +292,44 @@ def evaluate_policy(
     return Evaluation(name=name, nominal=nominal, held_out=held_out, trace=trace)
 
 
+def retune_pid(
+    reference: PIDPolicy,
+    rig=None,
+    noise=True,
+    seeds=(0,),
+    env_kwargs: dict | None = None,
+    budget: dict | None = None,
+) -> PIDPolicy:
+    """``reference`` tuned again for one rig (default the nominal ``Rig()``), its ``noise`` and
+    ``seeds``, on the target and valves of ``env_kwargs`` (default the "steps" schedule and the
+    ramp valves): two searches warm-started from its gains, PWM period and setpoint shift, the
+    better kept. One is the nominal PIDs' protocol (``budget``, default ``TUNING_BUDGET``: CMA-ES
+    population x iterations, the PWM period searched, and the shift when ``reference`` has a
+    preview, within the preview entries of ``env_kwargs`` so that it sees no further than the
+    learner); the other ``LOCAL_REFINEMENT`` of the gains alone."""
+    env_kwargs = env_kwargs or {}
+    budget = {**TUNING_BUDGET, **(budget or {})}
+    shift = {}
+    if reference.preview_steps > 0:
+        available = int(env_kwargs.get("preview_steps", reference.preview_steps))
+        shift = {"tune_preview": True, "max_preview": max(available, reference.preview_steps)}
+    tunings = [
+        tune_pid(
+            rig=rig,
+            valve_model=env_kwargs.get("valve_model", "ramp"),
+            noise=noise,
+            target=env_kwargs.get("target", "steps"),
+            target_kwargs=env_kwargs.get("target_kwargs"),
+            seeds=seeds,
+            initial=reference.gains,
+            **reference.settings,
+            **search,
+        )
+        for search in ({**budget, **shift}, LOCAL_REFINEMENT)
+    ]
+    return min(tunings, key=lambda result: result.iae_tuned).policy()
+
+
 def evaluate_retuned_pid(
     nominal: Evaluation,
     reference: PIDPolicy,
@@ -303,47 +341,23 @@ def evaluate_retuned_pid(
 ) -> Evaluation:
     """The PID re-tuned on each held-out rig: an upper bound for classical control.
 
-    On held-out rig i the PID is tuned again by two searches warm-started from ``reference``
-    (its gains, PWM period and setpoint shift), and keeps the better: the nominal PIDs'
-    protocol (``budget``, default ``TUNING_BUDGET``: CMA-ES population x iterations, the PWM
-    period searched, and the shift when ``reference`` has a preview: give the PID with preview
-    to re-tune that one; within the preview entries of ``env_kwargs``, the learner's, so that
-    it sees no further than the learner), and ``LOCAL_REFINEMENT`` of the gains alone. Both
-    tune on that rig's own "steps" episode with the rig's sensor noise and evaluation seed,
-    and the PID is evaluated on that episode: its best case, as the nominal PIDs' tuning is on
-    the nominal rig's test schedule. A search that does not beat the reference there keeps
-    it. The rig is fixed rather than drawn, so its noise realisation differs from the other
-    controllers' episode on that rig (same noise level, other samples). On the nominal rig
-    the re-tuned PID is the nominal PID, so ``nominal``'s episodes are reused. The held-out
-    rigs are ``neighbourhood``'s (default ``Randomization()``'s).
+    On held-out rig i the PID is ``retune_pid(reference, ...)`` (give the PID with preview to
+    re-tune that one), tuned on that rig's own "steps" episode with the rig's sensor noise and
+    evaluation seed, and evaluated on that episode: its best case, as the nominal PIDs' tuning
+    is on the nominal rig's test schedule. A search that does not beat the reference there
+    keeps it. The rig is fixed rather than drawn, so its noise realisation differs from the
+    other controllers' episode on that rig (same noise level, other samples). On the nominal
+    rig the re-tuned PID is the nominal PID, so ``nominal``'s episodes are reused. The
+    held-out rigs are ``neighbourhood``'s (default ``Randomization()``'s).
     """
     neighbourhood = RigNeighbourhood() if neighbourhood is None else neighbourhood
     env_kwargs = {key: value for key, value in (env_kwargs or {}).items() if key not in ("rig", "noise", "randomize")}
-    budget = {**TUNING_BUDGET, **(budget or {})}
-    shift = {}
-    if reference.preview_steps > 0:
-        available = int(env_kwargs.get("preview_steps", reference.preview_steps))
-        shift = {"tune_preview": True, "max_preview": max(available, reference.preview_steps)}
     held_out = []
     seeds = held_out_seeds(rig_count)
     pairs = list(zip(neighbourhood.rigs(seeds), seeds, strict=False))
     for (rig, noise), seed in pairs if progress is None else progress(pairs):
-        tunings = [
-            tune_pid(
-                rig=rig,
-                valve_model=env_kwargs.get("valve_model", "ramp"),
-                noise=noise,
-                seeds=(seed,),
-                initial=reference.gains,
-                **reference.settings,
-                **search,
-            )
-            for search in ({**budget, **shift}, LOCAL_REFINEMENT)
-        ]
-        tuning = min(tunings, key=lambda result: result.iae_tuned)
-        held_out.extend(
-            run_policy(tuning.policy(), env_kwargs={**env_kwargs, "rig": rig, "noise": noise}, seeds=[seed])
-        )
+        policy = retune_pid(reference, rig=rig, noise=noise, seeds=(seed,), env_kwargs=env_kwargs, budget=budget)
+        held_out.extend(run_policy(policy, env_kwargs={**env_kwargs, "rig": rig, "noise": noise}, seeds=[seed]))
     return Evaluation(name="pid_retuned", nominal=list(nominal.nominal), held_out=held_out, trace=None)
 
 
