@@ -194,6 +194,39 @@ fn batch_lane_equals_single_env_with_offset_seed_across_autoresets() {
 }
 
 #[test]
+fn lanes_with_drawn_valve_models_equal_single_envs() {
+    // Half the episodes draw the orifice model: lockstep groups then mix valve models and
+    // step lane by lane, which must give each lane the single env's trajectory.
+    let config = config(
+        Target::named("tracking", &[], None).unwrap(),
+        Some(Randomization {
+            orifice_probability: 0.5,
+            ..Randomization::default()
+        }),
+        40,
+    );
+    let actions = valve_sequence(130, 5);
+    let lanes = run_batch(&config, 9, 300, &actions);
+    for (i, lane) in lanes.iter().enumerate() {
+        let single = run_single(&config, 300 + i as u64, &actions);
+        assert_eq!(
+            lane,
+            &single,
+            "lane {i} differs from a single env seeded {}",
+            300 + i
+        );
+    }
+    let mut models = std::collections::BTreeSet::new();
+    let mut env = Env::new(Arc::new(config.clone())).unwrap();
+    let mut observation = vec![0.0; config.observation_size()];
+    for seed in 0..40 {
+        env.reset(Some(seed), &mut observation).unwrap();
+        models.insert(format!("{:?}", env.simulator().stepping().valve_model));
+    }
+    assert_eq!(models.len(), 2, "40 episodes drew only {models:?}");
+}
+
+#[test]
 fn lanes_do_not_depend_on_batch_size_or_thread_count() {
     let config = config(
         Target::Steps { hold: 0.1 },

@@ -202,6 +202,14 @@ impl Simulator {
         self.measure()
     }
 
+    /// Replaces the valve model (an episode's draw, `Randomization::orifice_probability`);
+    /// the control period and sub-steps stay. The caller checked that the sub-step resolves
+    /// the rigs under it and that the orifice model's valve delay fits the control period
+    /// (`EnvConfig::validate`), and restarts.
+    pub fn set_valve_model(&mut self, valve_model: ValveModel) {
+        self.stepping.valve_model = valve_model;
+    }
+
     /// Replaces the rig (for domain randomisation) and noise; the caller restarts.
     pub fn set_rig(&mut self, geometry: RigGeometry, noise: Noise) {
         self.constants = RigLanes::gather([&geometry]);

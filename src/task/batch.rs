@@ -448,7 +448,12 @@ fn step_group(
         <&[Env; LOCKSTEP_LANES]>::try_from(&*lanes),
         <&[Valves; LOCKSTEP_LANES]>::try_from(actions),
     ) {
-        if stepping.iter().all(|&steps| steps) {
+        // Lanes step together under one valve model: a group whose lanes drew different ones
+        // (`Randomization::orifice_probability`) steps one by one.
+        let one_model = group
+            .iter()
+            .all(|lane| lane.simulator().stepping() == group[0].simulator().stepping());
+        if one_model && stepping.iter().all(|&steps| steps) {
             let mut states = group.each_ref().map(|lane| *lane.simulator().state());
             let previous = group.each_ref().map(|lane| lane.simulator().valves());
             advance_lanes(

@@ -132,7 +132,8 @@ pub struct EnvConfig {
     /// Episode duration [s], rounded to whole control steps (at least one).
     pub episode_seconds: f64,
     /// What the angle must follow: a target name (`"steps"`, `"random_steps"`,
-    /// `"thesis_cycle"`, `"sine"`, `"chirp"`), a name with parameters
+    /// `"thesis_cycle"`, `"sine"`, `"chirp"`, `"triangle"`, or `"tracking"`: segments of
+    /// every shape drawn per episode), a name with parameters
     /// (`{"name": "sine", "frequency": 1.0}`), or angles [rad], one per control step.
     pub target: Target,
     /// Weights of the reward's terms (see `RewardWeights`).
@@ -196,14 +197,21 @@ impl EnvConfig {
         let geometry = self.rig.geometry()?;
         self.noise.validate()?;
         stepping(self.valve_model, self.control_dt, self.substep)?;
-        check_substep(&geometry, self.valve_model, self.substep)?;
+        if let Some(randomization) = &self.randomize {
+            randomization.validate()?;
+        }
+        let valve_models = self.valve_models();
+        for &valve_model in &valve_models {
+            check_substep(&geometry, valve_model, self.substep)?;
+        }
         self.episode_steps_checked()?;
         self.target.validate()?;
         self.target.check_resolved_by(self.control_dt)?;
         self.reward_weights.validate()?;
         if let Some(randomization) = &self.randomize {
-            randomization.validate()?;
-            randomization.check_resolved(&self.rig, &self.noise, self.valve_model, self.substep)?;
+            for &valve_model in &valve_models {
+                randomization.check_resolved(&self.rig, &self.noise, valve_model, self.substep)?;
+            }
         }
         if self.preview_steps > MAX_PREVIEW_STEPS {
             return Err(Error::parameter(
@@ -224,7 +232,7 @@ impl EnvConfig {
             ));
         }
         self.validate_averages()?;
-        if self.valve_model == ValveModel::Orifice && self.rig.valve_delay > self.control_dt {
+        if valve_models.contains(&ValveModel::Orifice) && self.rig.valve_delay > self.control_dt {
             return Err(Error::parameter(
                 "Rig.valve_delay",
                 self.rig.valve_delay,
@@ -232,6 +240,15 @@ impl EnvConfig {
             ));
         }
         Ok(())
+    }
+
+    /// The valve models an episode can have: `valve_model`, and the orifice one where the
+    /// randomisation draws it (`Randomization::orifice_probability`).
+    pub fn valve_models(&self) -> Vec<ValveModel> {
+        match &self.randomize {
+            Some(randomization) => randomization.valve_models(self.valve_model),
+            None => vec![self.valve_model],
+        }
     }
 
     fn validate_averages(&self) -> Result<()> {

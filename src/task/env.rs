@@ -232,11 +232,13 @@ impl Env {
         }
         let config = Arc::clone(&self.config);
         if let Some(randomization) = &config.randomize {
+            let valve_model = randomization.draw_valve_model(config.valve_model, &mut self.rng);
+            self.simulator.set_valve_model(valve_model);
             // Randomisation keeps the configured valve delay, which EnvConfig::validate checked.
             let (geometry, noise) = randomization.sample_resolved(
                 &config.rig,
                 &config.noise,
-                config.valve_model,
+                valve_model,
                 config.substep,
                 &mut self.rng,
             )?;

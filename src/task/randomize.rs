@@ -49,6 +49,11 @@ pub struct Randomization {
     /// mix the rig a controller is tuned for into the spread it must survive. At 0 (the
     /// default) no extra number is drawn, so the sequence of rigs is the one without it.
     pub base_probability: f64,
+    /// Probability [0, 1] that an episode's valves follow the orifice model (MODEL.md 3b)
+    /// instead of the env's `valve_model`: a controller trained on both cannot lean on one
+    /// valve model, as a builder does not know which describes a real valve best. Drawn
+    /// before the rig, and not observed. At 0 (the default) no number is drawn.
+    pub orifice_probability: f64,
 }
 
 impl Default for Randomization {
@@ -69,6 +74,7 @@ impl Default for Randomization {
             sonic_conductance: (0.5e-9, 2.0e-9),
             noise_scale: (0.5, 2.0),
             base_probability: 0.0,
+            orifice_probability: 0.0,
         }
     }
 }
@@ -139,14 +145,37 @@ impl Randomization {
                 "in [0, 0.5)",
             ));
         }
-        if !(0.0..=1.0).contains(&self.base_probability) {
-            return Err(Error::parameter(
-                "Randomization.base_probability",
-                self.base_probability,
-                "in [0, 1]",
-            ));
+        for (name, probability) in [
+            ("base_probability", self.base_probability),
+            ("orifice_probability", self.orifice_probability),
+        ] {
+            if !(0.0..=1.0).contains(&probability) {
+                return Err(Error::parameter(
+                    format!("Randomization.{name}"),
+                    probability,
+                    "in [0, 1]",
+                ));
+            }
         }
         Ok(())
+    }
+
+    /// The valve models an episode can have with the env's `configured` one.
+    pub fn valve_models(&self, configured: ValveModel) -> Vec<ValveModel> {
+        if self.orifice_probability > 0.0 && configured != ValveModel::Orifice {
+            vec![configured, ValveModel::Orifice]
+        } else {
+            vec![configured]
+        }
+    }
+
+    /// An episode's valve model: the orifice one with `orifice_probability`, else `configured`.
+    pub fn draw_valve_model(&self, configured: ValveModel, rng: &mut impl Rng) -> ValveModel {
+        if self.orifice_probability > 0.0 && rng.random::<f64>() < self.orifice_probability {
+            ValveModel::Orifice
+        } else {
+            configured
+        }
     }
 
     /// One rig and noise; `base` supplies every field not randomised (force model, orifice constants...).
@@ -342,5 +371,34 @@ mod tests {
         // Binomial standard deviation sqrt(0.25 * 0.75 / 4000) = 0.0068: 0.03 is over 4 of them.
         let fraction = base as f64 / count as f64;
         assert!((fraction - 0.25).abs() < 0.03, "fraction {fraction}");
+    }
+
+    #[test]
+    fn orifice_probability_is_the_fraction_of_orifice_episodes() {
+        let mixed = Randomization {
+            orifice_probability: 0.4,
+            ..Randomization::default()
+        };
+        let mut rng = generator(Some(3));
+        let count = 4000;
+        let orifice = (0..count)
+            .filter(|_| mixed.draw_valve_model(ValveModel::Ramp, &mut rng) == ValveModel::Orifice)
+            .count();
+        // Binomial standard deviation sqrt(0.4 * 0.6 / 4000) = 0.0077: 0.03 is about 4 of them.
+        let fraction = orifice as f64 / count as f64;
+        assert!((fraction - 0.4).abs() < 0.03, "fraction {fraction}");
+        assert_eq!(
+            mixed.valve_models(ValveModel::Ramp),
+            vec![ValveModel::Ramp, ValveModel::Orifice]
+        );
+    }
+
+    #[test]
+    fn orifice_probability_zero_draws_nothing() {
+        let mut drawn = generator(Some(5));
+        let mut untouched = generator(Some(5));
+        let model = Randomization::default().draw_valve_model(ValveModel::Ramp, &mut drawn);
+        assert_eq!(model, ValveModel::Ramp);
+        assert_eq!(drawn.random::<u64>(), untouched.random::<u64>());
     }
 }

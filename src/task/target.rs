@@ -40,6 +40,26 @@ pub enum Target {
         start_frequency: f64,
         end_frequency: f64,
     },
+    /// A triangle wave: `offset` plus a line from 0 up to `amplitude`, down to -`amplitude`
+    /// and back to 0 in each period 1 / `frequency` (the sine's phase, straight sides).
+    Triangle {
+        amplitude: f64,
+        frequency: f64,
+        offset: f64,
+    },
+    /// The tracking family: segments of `min_segment` to `max_segment` seconds, each a shape
+    /// drawn from `TRACKING_SHAPES` with parameters drawn from the ranges below; every angle
+    /// within +-`fraction` of the smaller stop angle and moving no faster than `max_speed`
+    /// [rad/s] between jumps; frequencies in [`min_frequency`, `max_frequency`] Hz. Drawn anew
+    /// each episode, for training a controller on tracking in general (`TrackingShape`).
+    Tracking {
+        fraction: f64,
+        min_segment: f64,
+        max_segment: f64,
+        min_frequency: f64,
+        max_frequency: f64,
+        max_speed: f64,
+    },
     /// User-given angles, one per control step; the last value is held past the end.
     Array(Vec<f64>),
 }
@@ -62,16 +82,27 @@ fn target_defaults(name: &str) -> Option<&'static [(&'static str, f64)]> {
             ("start_frequency", 0.1),
             ("end_frequency", 2.0),
         ],
+        "triangle" => &[("amplitude", 0.2), ("frequency", 0.5), ("offset", 0.0)],
+        "tracking" => &[
+            ("fraction", 0.625),
+            ("min_segment", 2.0),
+            ("max_segment", 5.0),
+            ("min_frequency", 0.05),
+            ("max_frequency", 2.5),
+            ("max_speed", 3.0),
+        ],
         _ => return None,
     })
 }
 
-pub const TARGET_NAMES: [&str; 6] = [
+pub const TARGET_NAMES: [&str; 8] = [
     "steps",
     "random_steps",
     "thesis_cycle",
     "sine",
     "chirp",
+    "triangle",
+    "tracking",
     "array",
 ];
 
@@ -122,10 +153,23 @@ impl Target {
                 frequency: values[1],
                 offset: values[2],
             },
-            _ => Target::Chirp {
+            "chirp" => Target::Chirp {
                 amplitude: values[0],
                 start_frequency: values[1],
                 end_frequency: values[2],
+            },
+            "triangle" => Target::Triangle {
+                amplitude: values[0],
+                frequency: values[1],
+                offset: values[2],
+            },
+            _ => Target::Tracking {
+                fraction: values[0],
+                min_segment: values[1],
+                max_segment: values[2],
+                min_frequency: values[3],
+                max_frequency: values[4],
+                max_speed: values[5],
             },
         };
         target.validate()?;
@@ -153,7 +197,38 @@ impl Target {
                 check_positive("target.large_hold", large_hold)?;
                 check_positive("target.neutral_hold", neutral_hold)
             }
-            Target::Sine { frequency, .. } => check_non_negative("target.frequency", frequency),
+            Target::Sine { frequency, .. } | Target::Triangle { frequency, .. } => {
+                check_non_negative("target.frequency", frequency)
+            }
+            Target::Tracking {
+                fraction,
+                min_segment,
+                max_segment,
+                min_frequency,
+                max_frequency,
+                max_speed,
+            } => {
+                if !(fraction > 0.0 && fraction <= 1.0) {
+                    return Err(Error::parameter("target.fraction", fraction, "in (0, 1]"));
+                }
+                check_positive("target.min_segment", min_segment)?;
+                if max_segment < min_segment {
+                    return Err(Error::parameter(
+                        "target.max_segment",
+                        max_segment,
+                        format!(">= target.min_segment = {min_segment} s"),
+                    ));
+                }
+                check_positive("target.min_frequency", min_frequency)?;
+                if max_frequency < min_frequency {
+                    return Err(Error::parameter(
+                        "target.max_frequency",
+                        max_frequency,
+                        format!(">= target.min_frequency = {min_frequency} Hz"),
+                    ));
+                }
+                check_positive("target.max_speed", max_speed)
+            }
             Target::Chirp {
                 start_frequency,
                 end_frequency,
@@ -205,11 +280,20 @@ impl Target {
         };
         match self {
             Target::Steps { .. } | Target::RandomSteps { .. } => Ok(()),
+            // Its angles stay within +-fraction (<= 1) of a stop angle.
+            Target::Tracking { max_frequency, .. } => {
+                frequency("target.max_frequency", *max_frequency)
+            }
             Target::ThesisCycle { small, large, .. } => {
                 angle("target.small", *small)?;
                 angle("target.large", *large)
             }
             Target::Sine {
+                amplitude,
+                frequency: hertz,
+                offset,
+            }
+            | Target::Triangle {
                 amplitude,
                 frequency: hertz,
                 offset,
@@ -262,6 +346,29 @@ impl Target {
                 start_frequency,
                 end_frequency,
             } => ("chirp", vec![*amplitude, *start_frequency, *end_frequency]),
+            Target::Triangle {
+                amplitude,
+                frequency,
+                offset,
+            } => ("triangle", vec![*amplitude, *frequency, *offset]),
+            Target::Tracking {
+                fraction,
+                min_segment,
+                max_segment,
+                min_frequency,
+                max_frequency,
+                max_speed,
+            } => (
+                "tracking",
+                vec![
+                    *fraction,
+                    *min_segment,
+                    *max_segment,
+                    *min_frequency,
+                    *max_frequency,
+                    *max_speed,
+                ],
+            ),
             Target::Array(_) => return ("array", Vec::new()),
         };
         let keys = target_defaults(name).expect("every named target has defaults");
@@ -270,7 +377,7 @@ impl Target {
 
     /// Whether generating this target draws random numbers.
     pub fn is_random(&self) -> bool {
-        matches!(self, Target::RandomSteps { .. })
+        matches!(self, Target::RandomSteps { .. } | Target::Tracking { .. })
     }
 
     /// Angles [rad] for control steps 0..count, where step k's target is judged at time
@@ -353,11 +460,267 @@ impl Target {
                     );
                 }
             }
+            Target::Triangle {
+                amplitude,
+                frequency,
+                offset,
+            } => {
+                for k in 0..count {
+                    out.push(offset + amplitude * triangle_wave(frequency * time(k)));
+                }
+            }
+            Target::Tracking {
+                fraction,
+                min_segment,
+                max_segment,
+                min_frequency,
+                max_frequency,
+                max_speed,
+            } => {
+                let limits = TrackingLimits {
+                    bound: fraction * stop_angle,
+                    min_frequency: *min_frequency,
+                    max_frequency: *max_frequency,
+                    max_speed: *max_speed,
+                    control_dt,
+                };
+                while out.len() < count {
+                    let seconds = rng.random_range(*min_segment..=*max_segment);
+                    let steps = ((seconds / control_dt).round() as usize)
+                        .max(1)
+                        .min(count - out.len());
+                    let shape = TrackingShape::draw(rng);
+                    shape.extend(&limits, steps, rng, out);
+                }
+            }
             Target::Array(values) => {
                 let last = *values.last().expect("validated non-empty");
                 out.extend((0..count).map(|k| values.get(k).copied().unwrap_or(last)));
             }
         }
+    }
+}
+
+/// A triangle wave of unit amplitude at `cycles` periods: 0 at 0, +1 at 1/4, -1 at 3/4.
+fn triangle_wave(cycles: f64) -> f64 {
+    let phase = (cycles + 0.25).rem_euclid(1.0);
+    1.0 - 4.0 * (phase - 0.5).abs()
+}
+
+/// The shapes of the tracking family and how often a segment is each, in that order: steps
+/// most (a level to reach and hold is the benchmark's task, and the hardest part of a
+/// waveform to track), then the smooth shapes and the piecewise-linear ones.
+pub const TRACKING_SHAPES: [(TrackingShape, f64); 7] = [
+    (TrackingShape::RandomSteps, 0.30),
+    (TrackingShape::ThesisCycle, 0.10),
+    (TrackingShape::Sine, 0.15),
+    (TrackingShape::Chirp, 0.10),
+    (TrackingShape::Triangle, 0.10),
+    (TrackingShape::Ramps, 0.10),
+    (TrackingShape::Smooth, 0.15),
+];
+
+/// Holds of the tracking family's steps and ramps [s].
+const TRACKING_HOLD: (f64, f64) = (0.3, 2.0);
+/// Sinusoids summed in a smooth random segment.
+const SMOOTH_COMPONENTS: usize = 4;
+
+/// One segment shape of the `"tracking"` target. Each draws its parameters within
+/// `TrackingLimits`: angles within +-bound, speed at most max_speed (amplitudes are cut to
+/// it), frequencies log-uniform in the band.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrackingShape {
+    /// Levels uniform in +-bound, each held a time uniform in `TRACKING_HOLD`.
+    RandomSteps,
+    /// The thesis's work cycle (Table 2) with its levels and holds scaled by U(0.5, 1.5)
+    /// (levels cut to the bound) and a random sign.
+    ThesisCycle,
+    /// A sine with a random frequency, amplitude, offset and phase.
+    Sine,
+    /// A linear chirp between two random frequencies over the segment.
+    Chirp,
+    /// A triangle wave with a random frequency, amplitude, offset and phase.
+    Triangle,
+    /// Ramps to random levels alternating with holds (each in `TRACKING_HOLD`).
+    Ramps,
+    /// A band-limited random waveform: `SMOOTH_COMPONENTS` sines of random frequencies,
+    /// phases and amplitudes.
+    Smooth,
+}
+
+/// What a tracking segment may do (see `Target::Tracking`).
+struct TrackingLimits {
+    /// Largest angle magnitude [rad].
+    bound: f64,
+    min_frequency: f64,
+    max_frequency: f64,
+    /// Largest speed between jumps [rad/s].
+    max_speed: f64,
+    control_dt: f64,
+}
+
+impl TrackingLimits {
+    fn frequency(&self, rng: &mut impl Rng) -> f64 {
+        let (low, high) = (self.min_frequency.ln(), self.max_frequency.ln());
+        if high > low {
+            rng.random_range(low..=high).exp()
+        } else {
+            self.min_frequency
+        }
+    }
+    /// An amplitude in [0.1, 1] x bound, cut so that `amplitude * speed_per_amplitude` stays
+    /// within max_speed, and an offset that keeps amplitude + |offset| within the bound.
+    fn amplitude_and_offset(&self, speed_per_amplitude: f64, rng: &mut impl Rng) -> (f64, f64) {
+        let amplitude =
+            (rng.random_range(0.1..=1.0) * self.bound).min(self.max_speed / speed_per_amplitude);
+        let room = self.bound - amplitude;
+        let offset = if room > 0.0 {
+            rng.random_range(-room..=room)
+        } else {
+            0.0
+        };
+        (amplitude, offset)
+    }
+    fn level(&self, rng: &mut impl Rng) -> f64 {
+        if self.bound > 0.0 {
+            rng.random_range(-self.bound..=self.bound)
+        } else {
+            0.0
+        }
+    }
+    fn hold_steps(&self, rng: &mut impl Rng) -> usize {
+        ((rng.random_range(TRACKING_HOLD.0..=TRACKING_HOLD.1) / self.control_dt).round() as usize)
+            .max(1)
+    }
+}
+
+impl TrackingShape {
+    /// A shape drawn with the weights of `TRACKING_SHAPES`.
+    pub fn draw(rng: &mut impl Rng) -> TrackingShape {
+        let mut pick = rng.random_range(0.0..1.0);
+        for (shape, weight) in TRACKING_SHAPES {
+            if pick < weight {
+                return shape;
+            }
+            pick -= weight;
+        }
+        TRACKING_SHAPES[TRACKING_SHAPES.len() - 1].0
+    }
+
+    /// Appends `steps` angles of this shape, its parameters drawn from `rng` within `limits`.
+    fn extend(self, limits: &TrackingLimits, steps: usize, rng: &mut impl Rng, out: &mut Vec<f64>) {
+        let dt = limits.control_dt;
+        let start = out.len();
+        let end = start + steps;
+        let tau = |k: usize| (k - start) as f64 * dt;
+        match self {
+            TrackingShape::RandomSteps => {
+                while out.len() < end {
+                    let level = limits.level(rng);
+                    let hold = limits.hold_steps(rng).min(end - out.len());
+                    out.extend(std::iter::repeat_n(level, hold));
+                }
+            }
+            TrackingShape::ThesisCycle => {
+                let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+                let scale: f64 = rng.random_range(0.5..=1.5);
+                let small = sign * (0.1 * scale).min(limits.bound);
+                let large = sign * (0.3 * scale).min(limits.bound);
+                let holds = [0.7, 1.4, 0.7].map(|hold: f64| hold * rng.random_range(0.5..=1.5));
+                let period = holds.iter().sum::<f64>();
+                for k in start..end {
+                    let phase = (tau(k) + 1e-9) % period;
+                    out.push(if phase < holds[0] {
+                        small
+                    } else if phase < holds[0] + holds[1] {
+                        large
+                    } else {
+                        0.0
+                    });
+                }
+            }
+            TrackingShape::Sine | TrackingShape::Triangle => {
+                let frequency = limits.frequency(rng);
+                // Peak speed per unit amplitude: 2 pi f for a sine, 4 f for a triangle.
+                let speed = if self == TrackingShape::Sine {
+                    2.0 * PI * frequency
+                } else {
+                    4.0 * frequency
+                };
+                let (amplitude, offset) = limits.amplitude_and_offset(speed, rng);
+                let phase = rng.random_range(0.0..1.0);
+                for k in start..end {
+                    let cycles = frequency * tau(k) + phase;
+                    out.push(
+                        offset
+                            + amplitude
+                                * if self == TrackingShape::Sine {
+                                    (2.0 * PI * cycles).sin()
+                                } else {
+                                    triangle_wave(cycles)
+                                },
+                    );
+                }
+            }
+            TrackingShape::Chirp => {
+                let (from, to) = (limits.frequency(rng), limits.frequency(rng));
+                let (amplitude, offset) = limits.amplitude_and_offset(2.0 * PI * from.max(to), rng);
+                let sweep = (to - from) / (steps as f64 * dt);
+                for k in start..end {
+                    let t = tau(k);
+                    out.push(
+                        offset + amplitude * (2.0 * PI * (from * t + 0.5 * sweep * t * t)).sin(),
+                    );
+                }
+            }
+            TrackingShape::Ramps => {
+                let mut level = limits.level(rng);
+                while out.len() < end {
+                    let hold = limits.hold_steps(rng).min(end - out.len());
+                    out.extend(std::iter::repeat_n(level, hold));
+                    let ramp = limits.hold_steps(rng).min(end - out.len());
+                    let reach = limits.max_speed * ramp as f64 * dt;
+                    let next = limits.level(rng).clamp(level - reach, level + reach);
+                    for j in 1..=ramp {
+                        out.push(level + (next - level) * j as f64 / ramp as f64);
+                    }
+                    level = next;
+                }
+            }
+            TrackingShape::Smooth => {
+                let components: Vec<(f64, f64, f64)> = (0..SMOOTH_COMPONENTS)
+                    .map(|_| {
+                        let frequency = limits.frequency(rng);
+                        (
+                            frequency,
+                            rng.random_range(0.1..=1.0),
+                            rng.random_range(0.0..1.0),
+                        )
+                    })
+                    .collect();
+                // Scaled so that the sum of amplitudes is in [0.3, 1] x bound and the sum of
+                // the components' peak speeds within max_speed.
+                let weights: f64 = components.iter().map(|(_, weight, _)| weight).sum();
+                let speeds: f64 = components
+                    .iter()
+                    .map(|(frequency, weight, _)| 2.0 * PI * frequency * weight)
+                    .sum();
+                let scale = (rng.random_range(0.3..=1.0) * limits.bound / weights)
+                    .min(limits.max_speed / speeds);
+                for k in start..end {
+                    let t = tau(k);
+                    out.push(
+                        components
+                            .iter()
+                            .map(|(frequency, weight, phase)| {
+                                scale * weight * (2.0 * PI * (frequency * t + phase)).sin()
+                            })
+                            .sum(),
+                    );
+                }
+            }
+        }
+        out.truncate(end);
     }
 }
 
