@@ -1,59 +1,79 @@
-"""examples/generalisation.py: the benchmark's controllers on targets, valves and rigs it never
-scored (README quotes its table)."""
+"""The generalisation benchmark (`mckibben benchmark`): the benchmark's controllers on target
+shapes, valve models and rigs that the fair benchmark never scores."""
 
+import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
-from example_modules import load_example
 
 from mckibben_env import Randomization
+from mckibben_env.experiments import generalisation
+from mckibben_env.experiments.cli import main
 from mckibben_env.experiments.learning_curve import validation_seeds
 from mckibben_env.experiments.rigsets import held_out_seeds
 
 BENCHMARK = Path(__file__).resolve().parents[1] / "docs" / "results" / "benchmark_rollout64_rerun"
 
 
-@pytest.fixture(scope="module")
-def generalisation():
-    return load_example("generalisation")
-
-
-def test_its_rigs_and_noise_seeds_are_no_benchmark_or_validation_seeds(generalisation):
-    # The benchmark draws up to 50 held-out rigs, the learning curve 8 validation rigs; the
-    # script's seeds must not reuse either set, however many rigs either draws.
-    ours = set(held_out_seeds(1000, offset=generalisation.UNUSED_SEED_OFFSET))
+def test_its_rigs_and_noise_seeds_are_no_benchmark_or_validation_seeds():
+    # The fair benchmark draws up to 50 held-out rigs, the learning curve 8 validation rigs; the
+    # test conditions' seeds must not reuse either set, however many rigs either draws.
+    ours = set(held_out_seeds(1000, offset=generalisation.TEST_SEED_OFFSET))
     assert not ours & set(held_out_seeds(100_000))
     assert not ours & set(validation_seeds(100_000))
     assert min(ours) > 1_000_000  # training lanes start from small seeds
 
 
-def test_each_condition_keeps_the_policys_observation_and_sets_target_valves_and_rigs(generalisation):
+def test_each_condition_keeps_the_policys_observation_and_sets_target_valves_and_rigs():
     base = {"preview_steps": 10, "valve_model": "ramp", "observe_rig": True}
-    orifice = {"target": "steps", "valve_model": "orifice"}
-    nominal = generalisation.condition_kwargs(base, orifice, randomized=False)
+    orifice = generalisation.Condition("x", {"target": "steps", "valve_model": "orifice"})
+    nominal = generalisation.condition_kwargs(base, orifice)
     assert nominal["valve_model"] == "orifice" and nominal["target"] == "steps"
     assert nominal["preview_steps"] == 10 and nominal["observe_rig"] is True
     assert nominal["rig"] is None and "randomize" not in nominal
-    randomized = generalisation.condition_kwargs(base, {"target": "sine"}, randomized=True)
+    randomized = generalisation.condition_kwargs(base, generalisation.Condition("y", {"target": "sine"}, True))
     assert isinstance(randomized["randomize"], Randomization) and randomized["valve_model"] == "ramp"
-    names = [name for name, _, _ in generalisation.CONDITIONS]
-    assert len(set(names)) == len(names)
+    for conditions in (generalisation.TEST_CONDITIONS, generalisation.VALIDATION_CONDITIONS):
+        names = [condition.name for condition in conditions]
+        assert len(set(names)) == len(names)
 
 
-def test_the_table_has_a_row_per_condition_and_ppo_beats_the_thesis_pid_everywhere(generalisation, capsys):
+def test_test_conditions_are_not_validation_conditions():
+    # Screen on some instances, test on other fixed held-out ones.
+    test = [(c.settings, c.randomized) for c in generalisation.TEST_CONDITIONS]
+    validation = [(c.settings, c.randomized) for c in generalisation.VALIDATION_CONDITIONS]
+    assert not [pair for pair in test if pair in validation]
+
+
+def test_stop_fraction_counts_the_samples_clamped_at_a_stop():
+    moving = np.linspace(0.0, 0.3, 100)
+    assert generalisation.stop_fraction(moving) == 0.0
+    stuck = np.concatenate([moving[:50], np.full(50, 0.56)])
+    assert generalisation.stop_fraction(stuck) == pytest.approx(49 / 99)
+
+
+def test_the_command_writes_a_row_per_condition_and_ppo_beats_the_thesis_pid(tmp_path, capsys):
     # One noise seed and one rig per condition, without the re-tuned PID (minutes of CMA-ES).
-    assert generalisation.main([str(BENCHMARK), "--episodes", "1", "--rigs", "1", "--no-retune"]) == 0
-    lines = capsys.readouterr().out.splitlines()
-    names = [name for name, _, _ in generalisation.CONDITIONS]
-    rows = {
-        line.split("|")[1].strip(): line.split("|")[2:-1]
-        for line in lines
-        if line.startswith("| ") and "---" not in line
-    }
-    assert set(names) <= set(rows)
-    for name in names:
-        ppo_iae = float(rows[name][0].split("[")[0])
-        thesis_iae = float(rows[name][2].split("/")[0])
-        assert math.isfinite(ppo_iae) and ppo_iae < thesis_iae, name
-        assert rows[name][4].strip() == "not run"
+    out = tmp_path / "page"
+    arguments = ["benchmark", str(BENCHMARK), "--episodes", "1", "--rigs", "1", "--no-retune", "--out", str(out)]
+    assert main(arguments) == 0
+    printed = capsys.readouterr().out
+    summary = json.loads((out / "generalisation.json").read_text())
+    page = (out / "generalisation.md").read_text()
+    names = [condition.name for condition in generalisation.TEST_CONDITIONS]
+    assert [row["condition"] for row in summary["rows"]] == names
+    assert summary["conditions"] == len(names) and not summary["retuned"]
+    for row in summary["rows"]:
+        assert f"| {row['condition']} |" in page and f"| {row['condition']} |" in printed
+        assert math.isfinite(row["ppo"]["iae"]) and row["ppo"]["iae"] < row["pid"]["iae"], row["condition"]
+        assert len(row["ppo_seeds"]) == 3 and "pid_preview_retuned" not in row
+        assert row["iae_ratio"] == pytest.approx(row["ppo"]["iae"] / row["pid_preview"]["iae"])
+        assert row["goals"]["iae"] == (row["iae_ratio"] <= generalisation.IAE_GOAL)
+    assert f"Conditions met: {summary['conditions_met']} of {len(names)}" in page
+
+
+def test_the_command_refuses_a_folder_without_seeds(tmp_path, capsys):
+    assert main(["benchmark", str(tmp_path), "--no-retune"]) == 2
+    assert "no ppo_seed* folders" in capsys.readouterr().err

@@ -1231,6 +1231,10 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--seed", type=_seed, default=0, help="noise / random-pattern seed (default %(default)s)")
     simulate.add_argument("--out", default="results/simulate", help="results folder (default %(default)s)")
     simulate.set_defaults(handler=command_simulate)
+
+    from mckibben_env.experiments import generalisation
+
+    generalisation.add_command(commands)
     from mckibben_env.experiments.fit import add_fit_command  # mckibben fit (issue 15)
 
     add_fit_command(commands)

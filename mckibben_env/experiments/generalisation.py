@@ -1,0 +1,324 @@
+"""The generalisation benchmark: a benchmark's controllers on every target shape, valve model
+and rig of the conditions below, against the PID with preview re-tuned for each condition.
+
+The fair benchmark (``mckibben main ... --seeds 0 1 2``) scores every controller on the "steps"
+schedule with the ramp valves. This benchmark takes such a folder (its ``ppo_seed*`` policies and
+its two PIDs tuned on the nominal rig's "steps" schedule) and runs them on each condition of
+``TEST_CONDITIONS``: fixed instances of target shapes, the orifice valve model (docs/MODEL.md
+3b), and rigs drawn from a seed range that no benchmark, validation or training episode uses
+(``TEST_SEED_OFFSET``; noise seeds from the same range).
+
+The PID with preview is re-tuned for each condition with the fair benchmark's per-rig protocol
+(``compare.retune_pid``: CMA-ES 64 x 100 with the PWM period and shift searched, and a narrow
+search of the gains alone, both warm-started from the benchmark's PID with preview, the better
+kept): on the nominal rig tuned on the condition's target and valves with the nominal PIDs'
+tuning seeds, on each randomised rig tuned on that rig's own episode (its best case). PPO's
+ratios are against the better, by median IAE on these very episodes (which favours the PID), of
+the PID with preview and its re-tuning.
+
+A condition's goal: the median over seeds of PPO's IAE <= ``IAE_GOAL`` x that PID's at <=
+``AIR_GOAL`` x its air; on the nominal rig no level end off by more than 0.05 rad; and no episode
+that sits at a joint stop for more than ``STOP_GOAL`` of its time.
+
+``VALIDATION_CONDITIONS`` are other instances, on the learning curve's validation rigs and
+seeds, for screening training recipes; they are never scored in a table.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mckibben_env.experiments.compare import evaluation_env_kwargs, load_pid, retune_pid
+from mckibben_env.experiments.evaluate import run_policy
+from mckibben_env.experiments.learning_curve import VALIDATION_SEED_OFFSET
+from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
+
+# Rig and noise seeds no benchmark (10_000_000 + i), validation (20_000_000 + i) or training
+# episode (small numbers and each lane's own stream) uses.
+TEST_SEED_OFFSET = 30_000_000
+# The noise seeds the benchmark tunes its nominal PIDs on (the CLI's --tune-seeds default).
+NOMINAL_TUNING_SEEDS = (0, 1, 2, 3)
+# A condition's goals: PPO's median IAE and air over the better PID with preview's.
+IAE_GOAL = 0.90
+AIR_GOAL = 1.0
+# Largest fraction of an episode the arm may sit at a joint stop.
+STOP_GOAL = 0.5
+# Level ends off by more than this [rad] on the nominal rig fail a condition (LEVEL_END_TOLERANCES).
+LEVEL_END_GOAL = "level_ends_off_50_mrad"
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One scored condition: ``settings`` (env settings over the policy's evaluation settings:
+    target, its parameters, valve model) on the nominal rig, or with ``randomized`` on rigs drawn
+    from the held-out neighbourhood's ranges."""
+
+    name: str
+    settings: dict = field(default_factory=dict)
+    randomized: bool = False
+
+
+def _sine(frequency: float, amplitude: float = 0.2, offset: float = 0.0) -> dict:
+    return {"target": "sine", "target_kwargs": {"frequency": frequency, "amplitude": amplitude, "offset": offset}}
+
+
+ORIFICE = {"valve_model": "orifice"}
+
+TEST_CONDITIONS = (
+    Condition("steps", {"target": "steps"}),
+    Condition("steps, orifice valves", {"target": "steps", **ORIFICE}),
+    Condition("thesis work cycle", {"target": "thesis_cycle"}),
+    Condition("random steps", {"target": "random_steps"}),
+    Condition("sine 0.5 Hz, 0.2 rad", _sine(0.5)),
+    Condition("sine 1 Hz, 0.2 rad", _sine(1.0)),
+    Condition("sine 0.2 Hz, 0.35 rad", _sine(0.2, amplitude=0.35)),
+    Condition("chirp 0.1-2 Hz, 0.2 rad", {"target": "chirp"}),
+    Condition("triangle 0.5 Hz, 0.25 rad", {"target": "triangle", "target_kwargs": {"amplitude": 0.25}}),
+    Condition("new rigs: steps", {"target": "steps"}, randomized=True),
+    Condition("new rigs: sine 0.5 Hz", _sine(0.5), randomized=True),
+    Condition("new rigs: steps, orifice valves", {"target": "steps", **ORIFICE}, randomized=True),
+    Condition("new rigs: triangle 0.5 Hz, orifice valves", {"target": "triangle", **ORIFICE}, randomized=True),
+)
+
+VALIDATION_CONDITIONS = (
+    Condition("random steps (hold 0.7 s)", {"target": "random_steps", "target_kwargs": {"hold": 0.7}}),
+    Condition("random steps, orifice valves", {"target": "random_steps", **ORIFICE}),
+    Condition("sine 0.7 Hz, 0.25 rad, offset 0.05", _sine(0.7, amplitude=0.25, offset=0.05)),
+    Condition(
+        "triangle 0.3 Hz, 0.3 rad", {"target": "triangle", "target_kwargs": {"amplitude": 0.3, "frequency": 0.3}}
+    ),
+    Condition(
+        "chirp 0.2-1.5 Hz, 0.15 rad",
+        {"target": "chirp", "target_kwargs": {"amplitude": 0.15, "start_frequency": 0.2, "end_frequency": 1.5}},
+    ),
+    Condition("validation rigs: random steps", {"target": "random_steps"}, randomized=True),
+    Condition("validation rigs: sine 0.7 Hz", _sine(0.7, amplitude=0.15), randomized=True),
+    Condition("validation rigs: random steps, orifice valves", {"target": "random_steps", **ORIFICE}, randomized=True),
+)
+
+
+def condition_kwargs(base: dict, condition: Condition) -> dict:
+    """``run_policy`` keyword arguments: the policy's sensors and observation (``base``), the
+    condition's target and valves, and the nominal rig or the held-out neighbourhood's ranges."""
+    neighbourhood = RigNeighbourhood()
+    rigs = neighbourhood.randomized_kwargs() if condition.randomized else {"rig": neighbourhood.rig}
+    return {**base, **condition.settings, **rigs}
+
+
+def condition_seeds(condition: Condition, episodes: int, rigs: int, offset: int = TEST_SEED_OFFSET) -> list[int]:
+    """Reset seeds of a condition: ``rigs`` randomised rigs or ``episodes`` nominal-rig noise seeds."""
+    return held_out_seeds(rigs if condition.randomized else episodes, offset=offset)
+
+
+def stop_fraction(theta: np.ndarray) -> float:
+    """The fraction of an episode the arm sits at a joint stop: the stops clamp the angle, so
+    it repeats exactly there and nowhere else."""
+    theta = np.asarray(theta)
+    if theta.size < 2:
+        return 0.0
+    return float(np.mean(theta[1:] == theta[:-1]))
+
+
+def scored(episodes: list[dict]) -> dict:
+    """Median IAE [rad s] and air [std L] of ``run_policy`` episodes (recorded), the level ends off
+    by more than 0.05 rad, and the largest fraction of an episode spent at a stop."""
+    return {
+        "iae": float(np.median([episode["iae"] for episode in episodes])),
+        "air": float(np.median([episode["air_used"] for episode in episodes])),
+        "level_ends_off": int(sum(episode[LEVEL_END_GOAL] for episode in episodes)),
+        "stop_fraction": max(stop_fraction(episode["trace"]["theta"]) for episode in episodes),
+    }
+
+
+def retuned_episodes(reference, kwargs: dict, condition: Condition, seeds: list[int]) -> list[dict]:
+    """Episodes of the PID with preview re-tuned for the condition (``compare.retune_pid``):
+    once on the nominal rig with the nominal PIDs' tuning seeds, or on each randomised rig alone
+    (that rig, its noise and its seed, as the fair benchmark does)."""
+    if not condition.randomized:
+        policy = retune_pid(reference, seeds=NOMINAL_TUNING_SEEDS, env_kwargs=kwargs)
+        return run_policy(policy, env_kwargs=kwargs, seeds=seeds, record=True)
+    fixed = {name: value for name, value in kwargs.items() if name != "randomize"}
+    episodes = []
+    for (rig, noise), seed in zip(RigNeighbourhood().rigs(seeds), seeds, strict=True):
+        policy = retune_pid(reference, rig=rig, noise=noise, seeds=(seed,), env_kwargs=fixed)
+        episodes.extend(run_policy(policy, env_kwargs={**fixed, "rig": rig, "noise": noise}, seeds=[seed], record=True))
+    return episodes
+
+
+def score_condition(learners, pids: dict, base: dict, condition: Condition, seeds: list[int], retune: bool) -> dict:
+    """One row: each learner's and PID's scores on the condition, PPO's ratios against the better
+    PID with preview, and which goals the median and each seed meet."""
+    kwargs = condition_kwargs(base, condition)
+    per_seed = [scored(run_policy(learner, env_kwargs=kwargs, seeds=seeds, record=True)) for learner in learners]
+    row = {"condition": condition.name, "randomized": condition.randomized, "ppo_seeds": per_seed}
+    row["ppo"] = {key: float(np.median([seed[key] for seed in per_seed])) for key in ("iae", "air")}
+    for name, pid in pids.items():
+        row[name] = scored(run_policy(pid, env_kwargs=kwargs, seeds=seeds, record=True))
+    best = row["pid_preview"]
+    if retune:
+        row["pid_preview_retuned"] = scored(retuned_episodes(pids["pid_preview"], kwargs, condition, seeds))
+        best = min(best, row["pid_preview_retuned"], key=lambda score: score["iae"])
+    row["best_pid"] = best
+
+    def goals(score: dict) -> dict:
+        met = {
+            "iae": score["iae"] / best["iae"] <= IAE_GOAL,
+            "air": score["air"] / best["air"] <= AIR_GOAL,
+        }
+        return met
+
+    row["iae_ratio"] = row["ppo"]["iae"] / best["iae"]
+    row["air_ratio"] = row["ppo"]["air"] / best["air"]
+    row["goals"] = goals(row["ppo"])
+    row["goals"]["level_ends"] = condition.randomized or all(seed["level_ends_off"] == 0 for seed in per_seed)
+    row["goals"]["stops"] = all(seed["stop_fraction"] <= STOP_GOAL for seed in per_seed)
+    row["seed_goals"] = [goals(seed) for seed in per_seed]
+    return row
+
+
+def run(
+    benchmark: Path,
+    conditions=TEST_CONDITIONS,
+    episodes: int = 4,
+    rigs: int = 16,
+    retune: bool = True,
+    offset: int = TEST_SEED_OFFSET,
+    progress=print,
+) -> dict:
+    """Scores a benchmark folder's controllers (``ppo_seed*/``, ``pid.json``, ``pid_preview.json``)
+    on ``conditions``; returns the rows and a summary."""
+    seed_folders = sorted(Path(benchmark).glob("ppo_seed*"))
+    if not seed_folders:
+        raise ValueError(f"{benchmark} has no ppo_seed* folders (a `mckibben main --seeds ...` output)")
+    summary = score_folders(seed_folders, Path(benchmark), conditions, episodes, rigs, retune, offset, progress)
+    return {"benchmark": str(benchmark), **summary}
+
+
+def score_folders(
+    policy_folders: list[Path],
+    pid_folder: Path,
+    conditions=VALIDATION_CONDITIONS,
+    episodes: int = 4,
+    rigs: int = 16,
+    retune: bool = False,
+    offset: int = VALIDATION_SEED_OFFSET,
+    progress=print,
+) -> dict:
+    """Scores the run folders ``policy_folders`` (one per training seed) and the PIDs of
+    ``pid_folder`` on ``conditions``: by default the validation conditions on the validation
+    seeds, which is how a training recipe is screened."""
+    from mckibben_env.experiments.train import load_policy
+
+    learners = [load_policy(folder) for folder in policy_folders]
+    base = evaluation_env_kwargs(learners[0].env_settings)
+    pids = {name: load_pid(Path(pid_folder) / f"{name}.json") for name in ("pid", "pid_preview")}
+    rows = []
+    for condition in conditions:
+        seeds = condition_seeds(condition, episodes, rigs, offset)
+        rows.append(score_condition(learners, pids, base, condition, seeds, retune))
+        progress(table_row(rows[-1]))
+    return {
+        "seeds": [Path(folder).name for folder in policy_folders],
+        "episodes": episodes,
+        "rigs": rigs,
+        "retuned": retune,
+        "rows": rows,
+        "conditions_met": sum(all(row["goals"].values()) for row in rows),
+        "conditions": len(rows),
+    }
+
+
+TABLE_HEADER = (
+    "| condition | PPO IAE (seeds) | PPO air | PID (thesis) IAE / air | PID with preview IAE / air "
+    "| PID with preview re-tuned IAE / air | PPO / the better PID: IAE, air | goals met |\n"
+    "|---|---:|---:|---:|---:|---:|---:|---|"
+)
+
+
+def _goal_text(row: dict) -> str:
+    missed = [name for name, met in row["goals"].items() if not met]
+    seeds = "".join("y" if all(goal.values()) else "n" for goal in row["seed_goals"])
+    return ("met" if not missed else "not met: " + ", ".join(missed)) + f" (seeds {seeds})"
+
+
+def table_row(row: dict) -> str:
+    """A markdown table row of ``score_condition``'s row."""
+    seeds = ", ".join(f"{seed['iae']:.3f}" for seed in row["ppo_seeds"])
+    retuned = row.get("pid_preview_retuned")
+    columns = [
+        f"{row['ppo']['iae']:.3f} ({seeds})",
+        f"{row['ppo']['air']:.3f}",
+        f"{row['pid']['iae']:.3f} / {row['pid']['air']:.3f}",
+        f"{row['pid_preview']['iae']:.3f} / {row['pid_preview']['air']:.3f}",
+        f"{retuned['iae']:.3f} / {retuned['air']:.3f}" if retuned else "not run",
+        f"{row['iae_ratio']:.2f}, {row['air_ratio']:.2f}",
+        _goal_text(row),
+    ]
+    return f"| {row['condition']} | " + " | ".join(columns) + " |"
+
+
+def report(summary: dict) -> str:
+    """The benchmark's markdown page."""
+    lines = [
+        "# Generalisation benchmark",
+        "",
+        f"Controllers of `{summary['benchmark']}` ({', '.join(summary['seeds'])}); {summary['episodes']} noise seeds per "
+        f"nominal-rig condition, {summary['rigs']} rigs per randomised one (seeds from {TEST_SEED_OFFSET}). "
+        f"Goal per condition: PPO's median IAE <= {IAE_GOAL}x the better PID with preview at <= {AIR_GOAL}x its air, "
+        f"no nominal level end off by more than 0.05 rad, no episode at a stop for over {STOP_GOAL:.0%} of it. "
+        "'seeds' lists per seed whether its IAE and air meet the goal (y/n).",
+        "",
+        TABLE_HEADER,
+        *(table_row(row) for row in summary["rows"]),
+        "",
+        f"Conditions met: {summary['conditions_met']} of {summary['conditions']}"
+        + ("" if summary["retuned"] else " (without the re-tuned PID: not the benchmark's protocol)")
+        + ".",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write(summary: dict, out: Path) -> None:
+    """``generalisation.md`` and ``generalisation.json`` in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "generalisation.md").write_text(report(summary))
+    (out / "generalisation.json").write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
+
+
+def add_command(commands) -> None:
+    """``mckibben benchmark``: registered on the CLI's sub-parsers."""
+    parser = commands.add_parser(
+        "benchmark",
+        help="score a benchmark folder's controllers on every target shape, valve model and rig condition",
+        description=__doc__.splitlines()[0],
+    )
+    parser.add_argument("folder", type=Path, help="a `mckibben main --seeds ...` output (ppo_seed*/, pid*.json)")
+    parser.add_argument("--episodes", type=int, default=4, help="nominal-rig episodes per condition (default 4)")
+    parser.add_argument("--rigs", type=int, default=16, help="randomised rigs per condition (default 16)")
+    parser.add_argument("--no-retune", dest="retune", action="store_false", help="skip the re-tuned PID (seconds)")
+    parser.add_argument("--out", type=Path, default=None, help="folder for generalisation.md/.json (default FOLDER)")
+    parser.set_defaults(handler=command)
+
+
+def command(arguments) -> int:
+    for name in ("episodes", "rigs"):
+        if getattr(arguments, name) < 1:
+            raise ValueError(f"--{name} = {getattr(arguments, name)} is invalid: must be >= 1")
+    print(TABLE_HEADER, flush=True)
+    summary = run(
+        arguments.folder,
+        episodes=arguments.episodes,
+        rigs=arguments.rigs,
+        retune=arguments.retune,
+        progress=lambda line: print(line, flush=True),
+    )
+    out = arguments.out or arguments.folder
+    write(summary, out)
+    print(
+        f"\nconditions met: {summary['conditions_met']} of {summary['conditions']}; written to {out}/generalisation.md"
+    )
+    return 0
