@@ -30,6 +30,16 @@ TARGET_KWARGS = {
     "thesis_cycle": {"small": angles, "large": angles, "small_hold": holds, "large_hold": holds, "neutral_hold": holds},
     "sine": {"amplitude": angles, "frequency": frequencies, "offset": st.floats(-0.2, 0.2)},
     "chirp": {"amplitude": angles, "start_frequency": frequencies, "end_frequency": frequencies},
+    "triangle": {"amplitude": angles, "frequency": frequencies, "offset": st.floats(-0.2, 0.2)},
+    # Ranges whose every combination is valid (min <= max).
+    "tracking": {
+        "fraction": st.floats(0.05, 1.0),
+        "min_segment": st.floats(0.05, 2.0),
+        "max_segment": st.floats(2.0, 6.0),
+        "min_frequency": st.floats(0.01, 0.5),
+        "max_frequency": st.floats(0.5, 5.0),
+        "max_speed": st.floats(0.1, 10.0),
+    },
 }
 
 
