@@ -8,7 +8,7 @@ Two `BatchCore`s, one per valve model, each drawing a new rig from the default
 commands. Episodes are short, so lanes reset (and re-randomise) constantly. Every step is
 checked: observations float32 and finite, rewards finite, the true pressures (info p1,
 p2) within [0, the largest supply of the ranges], no lane ending with a numerical error
-(which the core now raises as soon as a state leaves a physical bound: |omega| above twice
+(which the core raises as soon as a state leaves a physical bound: |omega| above twice
 the rig's energy bound, a pressure outside [0, supply]; MODEL.md section 9), no exception. Resident memory (VmRSS) is read after a warm-up and then after every further
 `--memory-resets` resets; it must grow by less than `--memory-limit-mb` over the run, so a
 leak per reset (a rig, a target buffer, an array kept alive) shows within 10^5 resets.

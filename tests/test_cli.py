@@ -373,8 +373,8 @@ def test_base_rig_probability_defaults_to_the_recipe_and_is_checked():
 
 
 def test_base_rig_probability_keeps_the_recipes_other_randomisation_fields(monkeypatch):
-    # The flag sets the share alone: a range the recipe's randomisation sets (session 13 tried
-    # a wider damping) reaches training with or without it.
+    # The flag sets the share alone: a range the recipe's randomisation sets (docs/EXPERIMENTS.md,
+    # 2026-12-22, tried a wider damping) reaches training with or without it.
     from mckibben_env.experiments import train
 
     monkeypatch.setitem(train.DEFAULT_ENV, "randomize", {"base_probability": 0.25, "damping": [0.4, 1.6]})

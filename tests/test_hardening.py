@@ -1,5 +1,5 @@
-"""Inputs at the edges (issue 16): each case was once an abort, a hang or a silent NaN and is
-now a clear McKibbenError naming the field. One table, so new cases are one line."""
+"""Inputs at the edges (issue 16): each case would abort, hang or give a silent NaN unless
+checked, and raises a clear McKibbenError naming the field. One table, so new cases are one line."""
 
 import math
 
@@ -67,8 +67,8 @@ CASES = {
     "observation_layout of a list": (lambda: _core.observation_layout([1]), KindError, "config"),
     "noise given as a number": (lambda: _core.Simulator(noise=3), KindError, "noise"),
     "unknown target name": (lambda: McKibbenEnv(target="spiral"), TargetError, "spiral"),
-    # The integrator: Rig(inertia=1e-6, damping=10) reached omega 5e139, then NaN, at the
-    # default sub-step; inertia 1e-6 is now out of range, the lightest plausible rig is not.
+    # The integrator: Rig(inertia=1e-6, damping=10) would reach omega 5e139, then NaN, at the
+    # default sub-step: inertia 1e-6 is out of range, the lightest plausible rig is not.
     "inertia below the plausible range": (lambda: McKibbenEnv(rig={"inertia": 1e-6}), ParameterError, "inertia"),
     "temperature 1e-310 K": (lambda: McKibbenEnv(rig={"temperature": 1e-310}), ParameterError, "temperature"),
     "precontraction 5e-324": (lambda: McKibbenEnv(rig={"precontraction": 5e-324}), ParameterError, "precontraction"),

@@ -45,15 +45,16 @@ def test_committed_headline_policies_reproduce_their_nominal_results(metric):
     )
 
 
-# Every committed run of the README's benchmark command: the recipe since session 16 (PPO's
-# rollouts of 64 steps per lane; run in sessions 16 and 17), session 15's before it (the rig's
-# parameters in the observation, the air price rising from 20 to 35 over the budget; run in
-# sessions 15 and 16, with rollouts of 32 steps, which replaying does not need), the recipe
-# before those (session 9; session 12 again; session 14 twice on a faster 2-core machine, an AMD
-# EPYC, about 15 M env steps in the 10 minutes), and the alternatives beside them (the rig
-# observed with the nominal rig in half the episodes, air priced at 20 in session 10 and at 25 in
-# session 13): folder, then what its policies were trained with: randomize, observe_rig, the air
-# price, its final factor (missing from the folders before session 15: a constant price).
+# Every committed run of the benchmark command (docs/BENCHMARK.md): the recipe (PPO's rollouts
+# of 64 steps per lane; benchmark_rollout64 and its rerun, 2026-12-22, AMD EPYC), the rig's
+# parameters observed and the air price rising from 20 to 35 with rollouts of 32 steps, which
+# replaying does not need (benchmark_air_schedule and its rerun, 2026-12-22, AMD EPYC), the rig
+# not observed at a constant air price (benchmark, 2026-12-21, and benchmark_rerun, 2026-12-22,
+# on an Intel Xeon; benchmark_amd_epyc twice, 2026-12-22, about 15 M env steps in the 10
+# minutes), and the alternatives beside them (the rig observed with the nominal rig in half the
+# episodes, air priced at 20, benchmark_observe_rig, and at 25, benchmark_observe_rig_air25):
+# folder, then what its policies were trained with: randomize, observe_rig, the air price, its
+# final factor (None where the run folder has none: a constant price).
 RECIPE = ({"base_probability": 0.25}, True, 20.0, 1.75)
 EARLIER_RECIPE = ({"base_probability": 0.25}, False, 20.0, None)
 BENCHMARK_RUNS = {

@@ -80,17 +80,17 @@ DEFAULT_REWARD_WEIGHTS = {
 # averages of the measured entries and valve states (a memory of the last second without a
 # recurrent network): with them every seed so far (9 tries, the benchmark's 3) holds the arm
 # well below the supply pressure, at about half the air, where without them one seed in seven
-# did, at the same or better validation IAE (docs/EXPERIMENTS.md, session 7). ``randomize``
+# did, at the same or better validation IAE (docs/EXPERIMENTS.md, the moving averages, 2026-12-15). ``randomize``
 # keeps the nominal rig in a quarter of the episodes (``base_probability``; the rig the PIDs
 # are tuned on, and not a test rig: held-out and validation rigs are drawn from the ranges
 # alone): at 20 M steps it cut the nominal IAE in each of three seeds (0.40-0.42 to 0.33-0.37
 # rad s) at no cost on the validation rigs; half the episodes did no better there and worse on
-# the validation rigs (docs/EXPERIMENTS.md, session 8). ``observe_rig`` shows the policy the
+# the validation rigs (docs/EXPERIMENTS.md, the nominal rig in the training mix, 2026-12-21). ``observe_rig`` shows the policy the
 # rig's builder-known parameters (muscle geometry, pulley, precontraction, inertia, supply,
 # valve flow, each over the nominal rig's; not the bladder modulus, damping or noise): with the
 # air price rising over the budget (``TrainSettings.final_air_weight_factor``) it cut the
 # nominal IAE from 0.31 to 0.27 rad s and the validation rigs' air by a quarter, tracking them
-# as well (0.250 against 0.267 rad s; three seeds' medians, docs/EXPERIMENTS.md, session 15).
+# as well (0.250 against 0.267 rad s; three seeds' medians, docs/EXPERIMENTS.md, the rising air price, 2026-12-22).
 DEFAULT_ENV = {
     "target": "random_steps",
     "valve_model": "ramp",
@@ -113,11 +113,12 @@ DEFAULT_ENV = {
 # per env step (at 1 M steps nominal IAE 0.48-0.51 against 0.77-1.15 with one minibatch), went
 # through no do-little phase in five runs (seeds 0-2), and costs 25-30 % of the env steps per second;
 # in the 10-minute benchmark the first beat of the preview PID came after 92-248 s (median 167)
-# against 165-247 s and a seed that never learned (docs/EXPERIMENTS.md, session 9).
-# n_steps = 64 (session 16, from 32): rollouts of 0.64 s per lane, the step responses' length,
+# against 165-247 s and a seed that never learned (docs/EXPERIMENTS.md, 2026-12-21).
+# n_steps = 64: rollouts of 0.64 s per lane, the step responses' length,
 # before bootstrapping; eight minibatches of 1024 per 8192-step rollout, so as many updates per
 # env step. Its benchmark met all six goals with every seed under the preview PID's nominal air
-# (0.171-0.176 std L against 0.199; with 32 one seed per run spent 1.12-1.21x).
+# (0.171-0.176 std L against 0.199; with 32, docs/results/benchmark_air_schedule*, one seed per run
+# spent 1.12-1.21x).
 DEFAULT_PPO = {
     "n_steps": 64,
     "batch_size": 1024,
@@ -181,7 +182,7 @@ class TrainSettings:
         makes it the starting value of a bonus that falls linearly to 0 by that fraction of
         the budget (used as the learning rate's schedule measures it). Why: a bonus keeps
         exploration alive while the policy first learns to track, when an air price can
-        otherwise shut every valve for good (docs/EXPERIMENTS.md, session 9), and a constant
+        otherwise shut every valve for good (docs/EXPERIMENTS.md, 2026-12-21), and a constant
         bonus costs tracking later.
     final_air_weight_factor : float
         The air price at the end of the budget, as a multiple of ``env``'s
@@ -190,11 +191,11 @@ class TrainSettings:
         ``air_weight_end_fraction`` of the budget; 1 keeps it constant. Set on the training
         lanes before each rollout; the learning curve and every evaluation report the air
         itself, not its price. Why: a price that is high from the start stops the policy
-        learning to track (docs/EXPERIMENTS.md, sessions 4 and 14), one that stays low leaves it
+        learning to track (docs/EXPERIMENTS.md, 2026-12-15 and 2026-12-22), one that stays low leaves it
         spending more air than the PID; rising, it first learns to track, then to save. The
         default 1.75 (air 20 to 35) met every goal of the fair benchmark with the rig observed,
         where 2 saved more air but tracked worse and 1 spent more than the preview PID
-        (docs/EXPERIMENTS.md, session 15).
+        (docs/EXPERIMENTS.md, the rising air price, 2026-12-22).
     air_weight_end_fraction : float
         The fraction of the budget, in (0, 1], by which the air price reaches its final value.
     initial_open_probability : float or None
@@ -478,7 +479,7 @@ def _set_initial_open_probability(model, probability: float) -> None:
     ``probability``: its weights start near zero (SB3's orthogonal init, gain 0.01), so the
     logit is the bias. Why it exists: at SB3's 0.5 exploration keeps both muscles pressurised,
     and most seeds settle in that air-hungry co-contraction; starting at 0.1 did not change
-    that (docs/EXPERIMENTS.md, session 5), so the default keeps 0.5."""
+    that (docs/EXPERIMENTS.md, 2026-12-15), so the default keeps 0.5."""
     import torch
 
     with torch.no_grad():

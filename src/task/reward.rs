@@ -22,7 +22,7 @@ pub struct RewardWeights {
     /// (2 supply), in [0, 1]; >= 0. A price on co-contraction: why it exists is that PPO,
     /// priced for air alone, mostly settles with both muscles held near the supply, where an
     /// open inlet costs no air but every move is paid back by a refill against a stiff arm
-    /// (docs/EXPERIMENTS.md, session 5). 0 by default.
+    /// (docs/EXPERIMENTS.md, 2026-12-15). 0 by default.
     pub pressure: f64,
     /// Charge air per muscle volume: the air term is scaled by (the default rig's muscle
     /// volume / this rig's), so that every randomised rig is asked for the same economy
