@@ -113,7 +113,9 @@ def test_committed_metric_csvs_name_every_unit_and_read_back(path):
         assert curve and all({"timesteps", "wall_seconds", "nominal_iae"} <= set(row) <= set(COLUMNS) for row in curve)
 
 
-def test_the_readme_names_every_metric_column():
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+def test_the_docs_name_every_metric_column():
+    # docs/BENCHMARK.md (the output files) and docs/TRAINING.md (eval.csv) name every column.
+    docs = Path(__file__).resolve().parent.parent / "docs"
+    text = (docs / "BENCHMARK.md").read_text() + (docs / "TRAINING.md").read_text()
     for header in [metric.column for metric in compare.METRICS] + [csv_column(key) for key in COLUMNS]:
-        assert f"`{header}`" in readme, header
+        assert f"`{header}`" in text, header
