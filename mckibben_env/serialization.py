@@ -37,11 +37,23 @@ def save_json(value, path):
     Path(path).write_text(json.dumps(to_json_dict(value), indent=2) + "\n")
 
 
+# A parameter or gains file is small JSON: anything larger, or anything that is not a regular
+# file (/dev/zero, a pipe, a folder), is refused before a byte is read.
+MAX_JSON_FILE_BYTES = 16 * 2**20
+
+
 def read_json_object(path, kind: str) -> dict:
     """The JSON object in ``path``; a file that is not one is a ParameterError naming the path
     and the ``kind`` of file expected (the one check every file loader shares)."""
+    path = Path(path)
+    if path.exists() and not path.is_file():
+        raise ParameterError(f"{path}: not a {kind} (not a regular file)")
+    if path.is_file() and path.stat().st_size > MAX_JSON_FILE_BYTES:
+        raise ParameterError(
+            f"{path}: not a {kind} ({path.stat().st_size} bytes; at most {MAX_JSON_FILE_BYTES} are read)"
+        )
     try:
-        data = json.loads(Path(path).read_text())
+        data = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as error:
         raise ParameterError(f"{path}: not a {kind} (not valid JSON: {error})") from error
     if not isinstance(data, dict):

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -57,10 +58,11 @@ def test_every_subcommand_has_help(command, capsys):
     assert "usage: mckibben " + command in capsys.readouterr().out
 
 
-def test_no_subcommand_prints_help_and_fails(capsys):
-    assert main([]) == 1
-    printed = capsys.readouterr().out
-    assert all(command in printed for command in SUBCOMMANDS)
+def test_no_subcommand_is_a_usage_error_listing_the_commands(capsys):
+    # exit 2, as argparse's own usage errors, with the commands on stderr
+    assert main([]) == 2
+    printed = capsys.readouterr()
+    assert printed.out == "" and all(command in printed.err for command in SUBCOMMANDS)
 
 
 def test_train_defaults_follow_the_protocol():
@@ -295,7 +297,7 @@ def test_main_with_seeds_trains_one_policy_per_seed_and_reports_medians_and_rang
 def test_training_settings_from_the_command_line_keep_the_default_reward_weights():
     # A regression: the CLI's weights once replaced the defaults' air_per_muscle_volume, and
     # PPO then learnt to leave the valves shut on large randomised rigs.
-    from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.arguments import training_settings as _training_settings
     from mckibben_env.experiments.train import DEFAULT_REWARD_WEIGHTS
 
     settings = _training_settings(build_parser().parse_args(["train"]))
@@ -305,7 +307,7 @@ def test_training_settings_from_the_command_line_keep_the_default_reward_weights
 
 
 def test_average_seconds_from_the_command_line_default_to_the_recipe_and_can_be_turned_off():
-    from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.arguments import training_settings as _training_settings
     from mckibben_env.experiments.train import DEFAULT_ENV
 
     def averages(*flags):
@@ -317,7 +319,7 @@ def test_average_seconds_from_the_command_line_default_to_the_recipe_and_can_be_
 
 
 def test_observe_rig_from_the_command_line_defaults_to_the_recipe_and_reaches_the_env():
-    from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.arguments import training_settings as _training_settings
     from mckibben_env.experiments.train import DEFAULT_ENV
 
     def observe_rig(*flags):
@@ -329,7 +331,7 @@ def test_observe_rig_from_the_command_line_defaults_to_the_recipe_and_reaches_th
 
 
 def test_entropy_bonus_fraction_defaults_to_the_recipe_and_takes_none(capsys):
-    from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.arguments import training_settings as _training_settings
     from mckibben_env.experiments.train import TrainSettings
 
     def fraction(*flags):
@@ -344,7 +346,7 @@ def test_entropy_bonus_fraction_defaults_to_the_recipe_and_takes_none(capsys):
 
 
 def test_air_weight_schedule_defaults_to_the_recipe_and_reaches_the_settings():
-    from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.arguments import training_settings as _training_settings
     from mckibben_env.experiments.train import TrainSettings
 
     def schedule(*flags):
@@ -358,7 +360,7 @@ def test_air_weight_schedule_defaults_to_the_recipe_and_reaches_the_settings():
 
 def _training_randomize(*flags):
     """The ``randomize`` setting ``mckibben train *flags`` trains with."""
-    from mckibben_env.experiments.cli import _training_settings
+    from mckibben_env.experiments.arguments import training_settings as _training_settings
 
     return _training_settings(build_parser().parse_args(["train", *flags])).env["randomize"]
 
@@ -380,3 +382,34 @@ def test_base_rig_probability_keeps_the_recipes_other_randomisation_fields(monke
     monkeypatch.setitem(train.DEFAULT_ENV, "randomize", {"base_probability": 0.25, "damping": [0.4, 1.6]})
 
     assert _training_randomize("--base-rig-probability", "0.5") == {"base_probability": 0.5, "damping": [0.4, 1.6]}
+
+
+def test_set_gives_any_env_setting_over_the_flags():
+    from mckibben_env.experiments.arguments import training_settings
+
+    arguments = build_parser().parse_args(
+        ["train", "--target", "steps", "--set", "substep=0.0005", "--set", 'target={"name": "sine", "frequency": 0.5}']
+    )
+    env = training_settings(arguments).env
+    assert env["substep"] == 0.0005
+    assert env["target"] == {"name": "sine", "frequency": 0.5}  # the last word, over --target
+
+
+def test_ppo_flags_reach_the_settings_in_their_ranges():
+    from mckibben_env.experiments.arguments import training_settings
+
+    arguments = build_parser().parse_args(["train", "--gae-lambda", "0.9", "--clip-range", "0.1", "--gamma", "1"])
+    ppo = training_settings(arguments).ppo
+    assert (ppo["gae_lambda"], ppo["clip_range"], ppo["gamma"]) == (0.9, 0.1, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "allowed"),
+    [("gamma", 2.0, "[0, 1]"), ("gae_lambda", -0.1, "[0, 1]"), ("clip_range", 0.0, "(0, 1]"), ("n_steps", 2.5, "[1")],
+)
+def test_train_settings_check_ppo_settings_in_their_ranges(name, value, allowed):
+    from mckibben_env import ParameterError
+    from mckibben_env.experiments.train import TrainSettings
+
+    with pytest.raises(ParameterError, match=rf"{name} = {value} is invalid: must be .*{re.escape(allowed)}"):
+        TrainSettings(ppo={name: value})

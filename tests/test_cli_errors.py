@@ -120,6 +120,26 @@ CASES = {
     "train: negative pressure weight": (["train", "--pressure-weight", "-0.5"], "pressure"),
     "train: learning rate 0": (["train", "--learning-rate", "0"], "--learning-rate"),
     "train: unknown valve model": (["train", "--valve-model", "piston"], "--valve-model"),
+    # PPO's settings in their ranges (train.PPO_RANGES), named with the range
+    "train: discount 2": (["train", "--gamma", "2"], "--gamma: PPO setting gamma = 2 is invalid: must be in [0, 1]"),
+    "train: discount -5": (["train", "--gamma", "-5"], "gamma = -5 is invalid: must be in [0, 1]"),
+    "train: discount nan": (["train", "--gamma", "nan"], "--gamma"),
+    "train: GAE lambda 1.5": (["train", "--gae-lambda", "1.5"], "gae_lambda = 1.5 is invalid: must be in [0, 1]"),
+    "train: clip range 0": (["train", "--clip-range", "0"], "clip_range = 0 is invalid: must be in (0, 1]"),
+    "train: negative entropy bonus": (["train", "--ent-coef", "-0.1"], "ent_coef"),
+    "train: rollout of 2.5 steps": (["train", "--n-steps", "2.5"], "n_steps"),
+    "train: 0 epochs": (["train", "--n-epochs", "0"], "n_epochs"),
+    # files that are no files, and names that are no names
+    "train: rig /dev/zero": (["train", "--rig", "/dev/zero"], "not a regular file"),
+    "main: rig /dev/zero": (["main", "--rig", "/dev/zero"], "not a regular file"),
+    "simulate: rig /dev/zero": (["simulate", "--rig", "/dev/zero"], "not a regular file"),
+    "evaluate: gains /dev/zero": (["evaluate", "--pid", "/dev/zero"], "not a regular file"),
+    "train: rig that is a folder": (["train", "--rig", "{empty_run/}"], "not a regular file"),
+    # --set NAME=VALUE: any EnvConfig field, checked by the core before any work
+    "train: --set an unknown field": (["train", "--set", "dampening=1"], "--set"),
+    "train: --set without a value": (["train", "--set", "substep"], "NAME=VALUE"),
+    "train: --set substep nan": (["train", "--set", "substep=NaN"], "substep"),
+    "train: --set a target of the wrong kind": (["train", "--set", "preview_steps=true"], "preview_steps"),
     # main
     "main: negative time limit": (["main", "--max-minutes", "-1"], "--max-minutes"),
     "main: seed -1 among seeds": (["main", "--seeds", "0", "-1"], "--seeds"),
@@ -186,6 +206,24 @@ def test_a_mistake_is_one_line_exit_2_and_leaves_nothing_behind(case, tmp_path):
     assert sorted(work.rglob("*")) == [], f"{case} left {sorted(work.rglob('*'))}"
     # Checked before the work: no case trains, tunes or simulates first.
     assert elapsed < 30, f"{case} took {elapsed:.1f} s before failing"
+
+
+def test_no_command_is_a_usage_error(tmp_path):
+    result = _run([], cwd=tmp_path)
+    assert result.returncode == 2 and "COMMAND" in result.stderr and result.stdout == "", result
+
+
+@pytest.mark.parametrize(
+    "command",
+    [["main"], ["train"], ["tune-pid"], ["evaluate", "--bang-bang"], ["compare", "--policy", str(HEADLINE_POLICY)]]
+    + [["simulate"], ["fit", "--recording", str(EXAMPLE)]],
+    ids=lambda command: command[0],
+)
+def test_an_empty_out_is_refused_before_any_work(command, tmp_path):
+    result = _run([*command, "--out", ""], cwd=tmp_path)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == 2 and len(lines) == 1, result.stderr
+    assert "--out" in lines[0] and sorted(tmp_path.rglob("*")) == [], result.stderr
 
 
 def test_an_unknown_subcommand_is_one_line(tmp_path):

@@ -14,7 +14,8 @@ import pytest
 from mckibben_env import _core
 from mckibben_env.baselines import BangBangPolicy
 from mckibben_env.experiments import fit, learning_curve
-from mckibben_env.experiments.cli import _training_settings, build_parser
+from mckibben_env.experiments.arguments import training_settings as _training_settings
+from mckibben_env.experiments.cli import build_parser
 from mckibben_env.experiments.compare import evaluation_env_kwargs, load_pid
 from mckibben_env.experiments.evaluate import run_policy
 from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds

@@ -127,7 +127,7 @@ def evaluation_callback(
     from stable_baselines3.common.callbacks import BaseCallback
 
     from mckibben_env.experiments.compare import evaluation_env_kwargs
-    from mckibben_env.experiments.train import MODEL_FILE, NORMALIZATION_FILE, TrainedPolicy
+    from mckibben_env.experiments.run_layout import MODEL_FILE, NORMALIZATION_FILE, TrainedPolicy
 
     path = Path(run_dir) / EVAL_FILE
     env_kwargs = evaluation_env_kwargs(env_settings)

@@ -1,27 +1,6 @@
-"""PPO training on the native batch env, the run folder it writes, and loading a trained policy.
-
-A run folder holds everything needed to use or rebuild a policy:
-
-=====================  ==================================================================
-``config.json``        the env keyword arguments (``McKibbenEnv``'s), PPO hyper-parameters,
-                       lane count, seed, time limit, library versions; trained around a
-                       rig (``--rig``), the ``evaluation_rigs`` (``rigsets.RigNeighbourhood``)
-``model.zip``          the run's PPO model (stable-baselines3): the final one, or with
-                       ``select_checkpoint`` the learning-curve point's of the best
-                       validation return (``training.json``'s ``selected_timesteps``)
-``vecnormalize.pkl``   the observation (and reward) normalisation statistics of ``model.zip``
-``final/``             with ``select_checkpoint``: the final model and statistics
-``training.json``      what happened: timesteps done, wall time [s], env steps per second
-``eval.csv``           the learning curve (``learning_curve``): IAE and air of the deterministic
-                       policy on the nominal benchmark and validation rigs, every
-                       ``eval_timesteps`` env steps
-``checkpoints/``       ``ppo_<steps>_steps.zip`` with ``ppo_vecnormalize_<steps>_steps.pkl``
-``tensorboard/``       TensorBoard logs (``tensorboard --logdir RUN_DIR/tensorboard``)
-=====================  ==================================================================
-
-``load_policy(run_dir)`` returns an object with stable-baselines3's ``predict`` that
-normalises observations with the saved statistics (frozen) and always answers with the four
-valve states, whatever the action encoding the policy was trained with.
+"""PPO training on the native batch env into a run folder: its settings (``TrainSettings``,
+the recipe's defaults and why), ``train`` and the folder's ``config.json``. The folder's files
+and loading a trained policy from it (``load_policy``) are ``run_layout``'s, re-exported here.
 
 Protocol: training targets are ``"random_steps"``; the fixed ``"steps"`` schedule is kept for
 evaluation. With ``randomize`` every training episode draws its own rig from the lane's random
@@ -42,16 +21,21 @@ import numpy as np
 
 from mckibben_env.envs.single import make_config
 from mckibben_env.experiments.rigsets import RigNeighbourhood
-
-MODEL_FILE = "model.zip"
-NORMALIZATION_FILE = "vecnormalize.pkl"
-CONFIG_FILE = "config.json"
-TRAINING_FILE = "training.json"
-CHECKPOINT_FOLDER = "checkpoints"
-TENSORBOARD_FOLDER = "tensorboard"
-CHECKPOINT_PREFIX = "ppo"
-FINAL_FOLDER = "final"
-SELECTED_FOLDER = "selected"  # where the learning curve keeps its best point while training
+from mckibben_env.experiments.run_layout import (  # noqa: F401 (the run folder's names, re-exported)
+    CHECKPOINT_FOLDER,
+    CHECKPOINT_PREFIX,
+    CONFIG_FILE,
+    FINAL_FOLDER,
+    MODEL_FILE,
+    NORMALIZATION_FILE,
+    SELECTED_FOLDER,
+    TENSORBOARD_FOLDER,
+    TRAINING_FILE,
+    TrainedPolicy,
+    load_policy,
+    read_config,
+    valves_from_discrete,
+)
 
 # Reward weights of training (the env's defaults are tracking 1.0, switch 0.002, air 0.5 per
 # standard litre). Measured in 150 s trials (nominal rig, "steps"): at the env's weights PPO
@@ -131,6 +115,48 @@ DEFAULT_PPO = {
     "max_grad_norm": 0.5,
     "net_arch": [64, 64],
 }
+
+# The range of each numeric PPO setting: (lowest, highest, lowest allowed, highest allowed).
+# TrainSettings checks ``ppo`` against it and the command line's flags parse with it, so a
+# discount of 2 or a negative clip range is refused before any work, naming the field.
+PPO_RANGES = {
+    "n_steps": (1, math.inf, True, False),
+    "batch_size": (1, math.inf, True, False),
+    "n_epochs": (1, math.inf, True, False),
+    "gamma": (0.0, 1.0, True, True),
+    "gae_lambda": (0.0, 1.0, True, True),
+    "learning_rate": (0.0, math.inf, False, False),
+    "ent_coef": (0.0, math.inf, True, False),
+    "clip_range": (0.0, 1.0, False, True),
+    "max_grad_norm": (0.0, math.inf, False, False),
+}
+
+
+def ppo_range_text(name: str) -> str:
+    """``PPO_RANGES[name]`` as an interval, e.g. ``[0, 1]`` or ``(0, inf)``."""
+    low, high, low_allowed, high_allowed = PPO_RANGES[name]
+    return f"{'[' if low_allowed else '('}{low:g}, {high:g}{']' if high_allowed else ')'}"
+
+
+def check_ppo_setting(name: str, value):
+    """``value`` if it is a number in ``PPO_RANGES[name]`` (an integer for the integer ones),
+    else a ``ParameterError`` naming the setting, the value and the range."""
+    from mckibben_env import ParameterError
+
+    low, high, low_allowed, high_allowed = PPO_RANGES[name]
+    integer = isinstance(DEFAULT_PPO[name], int)
+    kind_ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind_ok and integer and value != int(value):
+        kind_ok = False
+    if not kind_ok:
+        kind = "an integer" if integer else "a number"
+        raise ParameterError(
+            f"PPO setting {name} = {str(value)[:40]!s} is invalid: must be {kind} in {ppo_range_text(name)}"
+        )
+    inside = (low < value or (low_allowed and value == low)) and (value < high or (high_allowed and value == high))
+    if not (math.isfinite(value) and inside):
+        raise ParameterError(f"PPO setting {name} = {value} is invalid: must be in {ppo_range_text(name)}")
+    return int(value) if integer else float(value)
 
 
 # What training did before each of these settings existed (a constant air price): what a run
@@ -238,6 +264,8 @@ class TrainSettings:
         # The core checks every setting here, naming the field, rather than at the first step.
         make_config(**self.env)
         self.ppo = {**DEFAULT_PPO, **self.ppo}
+        for name in PPO_RANGES:
+            check_ppo_setting(name, self.ppo[name])
         for name in ("timesteps", "num_envs", "checkpoint_timesteps", "torch_threads"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} = {getattr(self, name)} is invalid: must be >= 1")
@@ -370,14 +398,6 @@ def finished_training(run_dir, settings: TrainSettings) -> TrainingSummary:
         raise ValueError(f"{run_dir} was trained with other settings: " + "; ".join(differing))
     summary = json.loads((run_dir / TRAINING_FILE).read_text())
     return TrainingSummary(**{**summary, "run_dir": str(run_dir)})
-
-
-def read_config(run_dir) -> dict:
-    """The ``config.json`` of a run folder; its ``env`` holds ``McKibbenEnv`` keyword arguments."""
-    path = Path(run_dir) / CONFIG_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: {run_dir} is not a training run folder")
-    return json.loads(path.read_text())
 
 
 # ---------------------------------------------------------------------------------------
@@ -637,75 +657,3 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     )
     (run_dir / TRAINING_FILE).write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
     return summary
-
-
-# ---------------------------------------------------------------------------------------
-# Loading.
-
-
-def valves_from_discrete(actions) -> np.ndarray:
-    """(N,) or () integers 0..15 -> (N, 4) or (4,) valve states; bit i is valve i."""
-    actions = np.asarray(actions, dtype=np.int64)
-    return ((actions[..., None] >> np.arange(4)) & 1).astype(np.uint8)
-
-
-class TrainedPolicy:
-    """A trained PPO model behind stable-baselines3's ``predict``, observations normalised with
-    the run's frozen statistics, answering valve states (uint8, (N, 4) or (4,)).
-
-    Attributes
-    ----------
-    model : stable_baselines3.PPO
-    normalization : stable_baselines3.common.vec_env.VecNormalize
-        The saved statistics (``training`` off, no venv attached).
-    config : dict
-        The run's ``config.json`` (env settings decoded).
-    """
-
-    def __init__(self, model, normalization, config: dict):
-        self.model = model
-        self.normalization = normalization
-        self.config = config
-        if config["env"].get("action_mode", "multibinary") == "discrete":
-            self._to_valves = valves_from_discrete
-        else:
-            self._to_valves = lambda actions: np.asarray(actions, dtype=np.uint8)
-
-    @property
-    def env_settings(self) -> dict:
-        """The ``McKibbenEnv`` keyword arguments the policy was trained with."""
-        return dict(self.config["env"])
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        """Valve states for (D,) or (N, D) observations in the env's layout; SB3's signature."""
-        normalized = self.normalization.normalize_obs(np.asarray(observation, dtype=np.float32))
-        actions, state = self.model.predict(
-            normalized, state=state, episode_start=episode_start, deterministic=deterministic
-        )
-        return self._to_valves(actions), state
-
-
-def load_policy(run_dir, checkpoint_timesteps: int | None = None) -> TrainedPolicy:
-    """The final policy of a run folder, or the checkpoint at ``checkpoint_timesteps``."""
-    import pickle
-
-    from stable_baselines3 import PPO
-
-    run_dir = Path(run_dir)
-    config = read_config(run_dir)
-    if checkpoint_timesteps is None:
-        model_path, normalization_path = run_dir / MODEL_FILE, run_dir / NORMALIZATION_FILE
-    else:
-        folder = run_dir / CHECKPOINT_FOLDER
-        model_path = folder / f"{CHECKPOINT_PREFIX}_{checkpoint_timesteps}_steps.zip"
-        normalization_path = folder / f"{CHECKPOINT_PREFIX}_vecnormalize_{checkpoint_timesteps}_steps.pkl"
-    for path in (model_path, normalization_path):
-        if not path.is_file():
-            raise FileNotFoundError(f"{path} not found")
-    model = PPO.load(model_path, device="cpu")
-    # VecNormalize pickles without its venv; the statistics alone normalise observations.
-    with open(normalization_path, "rb") as file:
-        normalization = pickle.load(file)
-    normalization.training = False
-    normalization.norm_reward = False
-    return TrainedPolicy(model, normalization, config)
