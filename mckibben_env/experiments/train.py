@@ -177,7 +177,9 @@ class TrainSettings:
     seed : int
         Seed of the env lanes (lane i starts from seed + i) and of PPO.
     env : dict
-        ``McKibbenEnv`` keyword arguments, over ``DEFAULT_ENV``.
+        ``McKibbenEnv`` keyword arguments, over ``DEFAULT_ENV``. Validated once, by the core,
+        when the settings are built: ``config`` (an attribute, not an argument) is the
+        ``EnvConfig`` they give, which the run folder's ``config.json`` records.
     ppo : dict
         PPO hyper-parameters, over ``DEFAULT_PPO`` (``net_arch`` is the hidden layer sizes of
         both the policy and the value network).
@@ -261,8 +263,9 @@ class TrainSettings:
         if unknown:
             raise ValueError(f"PPO settings {sorted(unknown)} are unknown: must be among {sorted(DEFAULT_PPO)}")
         self.env = {**DEFAULT_ENV, **self.env}
-        # The core checks every setting here, naming the field, rather than at the first step.
-        make_config(**self.env)
+        # The core checks every setting here, naming the field, rather than at the first step;
+        # the EnvConfig it builds is the one the run folder records (``config``, not a field).
+        self.config = make_config(**self.env)
         self.ppo = {**DEFAULT_PPO, **self.ppo}
         for name in PPO_RANGES:
             check_ppo_setting(name, self.ppo[name])
@@ -283,7 +286,7 @@ class TrainSettings:
             )
         # The final weight must be one the core accepts: checked now, naming the field, not
         # minutes into the training.
-        make_config(**{**self.env, "reward_weights": self.final_reward_weights()})
+        self.config.replace(reward_weights=self.final_reward_weights())
         if not 0.0 < self.air_weight_end_fraction <= 1.0:
             raise ValueError(f"air_weight_end_fraction = {self.air_weight_end_fraction} is invalid: must be in (0, 1]")
         if self.select_checkpoint and (self.eval_timesteps < 1 or self.eval_rigs < 1):
@@ -311,7 +314,7 @@ class TrainSettings:
 
     def final_reward_weights(self) -> dict:
         """The reward weights at the end of the budget (``final_air_weight_factor``)."""
-        weights = make_config(**self.env).reward_weights
+        weights = self.config.reward_weights
         return {**weights, "air": weights["air"] * self.final_air_weight_factor}
 
 
@@ -356,7 +359,7 @@ def settings_document(settings: TrainSettings) -> dict:
     if settings.evaluation_rigs is not None:
         config["evaluation_rigs"] = settings.evaluation_rigs.to_json()
     # Every setting resolved, defaults included, so the run is reproducible even if a default changes.
-    config["env_config"] = make_config(**settings.env).to_dict()
+    config["env_config"] = settings.config.to_dict()
     # Through JSON, so that a document compares equal to the file it was written to.
     return json.loads(json.dumps(config))
 
