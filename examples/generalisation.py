@@ -1,6 +1,6 @@
 """Does a benchmark's win survive targets, rigs and valves it was never scored on?
 
-The benchmark (README, `mckibben main ... --seeds 0 1 2`) scores every controller on the
+The benchmark (docs/BENCHMARK.md, `mckibben main ... --seeds 0 1 2`) scores every controller on the
 "steps" schedule with the ramp valves. This script takes a committed benchmark folder (its PPO
 seeds and its two PIDs tuned on the nominal rig's "steps" schedule) and runs them on what none
 of them trained or was tuned on: other target shapes (a sine at two frequencies, a chirp, the

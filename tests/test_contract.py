@@ -5,7 +5,7 @@ Expected values come from the documented definitions (README "The environment", 
 test: the reward formula with non-default weights, every observation entry (the pressures
 as noisy measurements, the velocity filter, the previous valves, the preview), every info
 key, `valve_switches`, the per-muscle validation, "a bad action leaves the environment as it
-was" for the single, vector and SB3 environments, and the PID step response the README
+was" for the single, vector and SB3 environments, and the PID step response docs/BENCHMARK.md
 reports. Rigs are asymmetric so that a formula applied to the wrong muscle or stop shows.
 """
 
@@ -588,7 +588,7 @@ def test_a_rejected_action_leaves_every_lane_of_the_sb3_vec_env_as_it_was():
 
 
 # ---------------------------------------------------------------------------------------
-# The PID step response the README reports: "On a single 0.35 rad step it rises in 0.15 s
+# The PID step response docs/BENCHMARK.md reports (the PIDs): "On a single 0.35 rad step it rises in 0.15 s
 # (10-90 %) and overshoots 33 % (Fig. 19 below)". Fig. 19 draws the gains saved with the
 # figures (docs/figures/pid_gains.json, the other PIDPolicy settings at their defaults),
 # sensor noise on, seed 0 (examples/thesis_figures.py).
@@ -617,8 +617,8 @@ def test_fig19_pid_rises_in_about_0_15_s_and_overshoots_about_33_percent():
     policy = PIDPolicy(PIDGains.from_json(DOCS / "figures" / "pid_gains.json"))
     rise, overshoot = step_response(policy)
     # Bands: one control step either side of 0.15 s; 33 % +- 8 points.
-    assert 0.13 <= rise <= 0.17, f"rise time {rise} s, README: 0.15 s"
-    assert 25 <= overshoot <= 41, f"overshoot {overshoot} %, README: 33 %"
+    assert 0.13 <= rise <= 0.17, f"rise time {rise} s, docs/BENCHMARK.md: 0.15 s"
+    assert 25 <= overshoot <= 41, f"overshoot {overshoot} %, docs/BENCHMARK.md: 33 %"
 
 
 def test_headline_pid_step_response_is_fast_and_moderately_damped():

@@ -1,5 +1,5 @@
 """examples/generalisation.py: the benchmark's controllers on targets, valves and rigs it never
-scored (README quotes its table)."""
+scored (docs/BENCHMARK.md quotes its table)."""
 
 import math
 from pathlib import Path

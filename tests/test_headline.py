@@ -1,4 +1,4 @@
-"""The committed headline policy still scores what the README reports on the nominal rig.
+"""The committed headline policy still scores what docs/BENCHMARK.md reports on the nominal rig.
 
 A change to the dynamics moves these numbers; then the env id's version is bumped and the
 headline re-run (README, Version history)."""
