@@ -16,6 +16,22 @@ fn valve_sequence(length: usize, salt: u32) -> Vec<Valves> {
         .collect()
 }
 
+/// The default rig with ramp valves, 10 ms control steps of 1 ms sub-steps, its generator
+/// seeded with `seed` and reset.
+fn seeded_ramp_simulator(noise: Noise, seed: u64) -> Simulator {
+    let mut simulator = Simulator::new(
+        &Rig::default(),
+        ValveModel::Ramp,
+        noise,
+        0.01,
+        0.001,
+        Some(seed),
+    )
+    .unwrap();
+    simulator.reset(None);
+    simulator
+}
+
 fn measured_trajectory(seed: u64, noise: Noise) -> Vec<[f64; 3]> {
     let mut simulator =
         Simulator::new(&Rig::default(), ValveModel::Ramp, noise, 0.01, 0.001, None).unwrap();
@@ -54,16 +70,7 @@ fn noise_off_gives_measurement_equal_to_truth() {
 #[test]
 fn measurement_noise_has_the_configured_deviation() {
     let noise = Noise::default();
-    let mut simulator = Simulator::new(
-        &Rig::default(),
-        ValveModel::Ramp,
-        noise,
-        0.01,
-        0.001,
-        Some(5),
-    )
-    .unwrap();
-    simulator.reset(None);
+    let mut simulator = seeded_ramp_simulator(noise, 5);
     let samples: Vec<f64> = (0..20_000).map(|_| simulator.measure().angle).collect();
     let mean = samples.iter().sum::<f64>() / samples.len() as f64;
     let deviation =
@@ -83,16 +90,7 @@ fn quantisation_rounds_readings_to_the_step() {
         pressure_quantum: 5e3,
         ..Noise::default()
     };
-    let mut simulator = Simulator::new(
-        &Rig::default(),
-        ValveModel::Ramp,
-        noise,
-        0.01,
-        0.001,
-        Some(5),
-    )
-    .unwrap();
-    simulator.reset(None);
+    let mut simulator = seeded_ramp_simulator(noise, 5);
     for valves in valve_sequence(50, 2) {
         let m = simulator.step(valves);
         assert!(
