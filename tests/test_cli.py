@@ -1,11 +1,11 @@
 """The ``mckibben`` command: every subcommand on a tiny budget, into temporary folders."""
 
-import csv
 import json
 import re
 from pathlib import Path
 
 import pytest
+from helpers import read_csv
 
 from mckibben_env.experiments.cli import build_parser, main
 from mckibben_env.experiments.compare import METRICS
@@ -29,11 +29,6 @@ TINY_TRAINING = [
 TINY_TUNING = ["--population", "4", "--iterations", "2", "--tune-seeds", "0"]
 TINY_EVALUATION = ["--rigs", "3", "--episodes", "2"]
 SUBCOMMANDS = ("main", "train", "tune-pid", "evaluate", "compare", "simulate")
-
-
-def read_csv(path):
-    with open(path, newline="") as file:
-        return list(csv.DictReader(file))
 
 
 @pytest.fixture(scope="module")

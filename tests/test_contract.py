@@ -16,6 +16,7 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 import pytest
+from helpers import seeded_episode as episode
 
 import mckibben_env
 from mckibben_env import ActionError, McKibbenEnv, Muscle, ParameterError, Rig, Simulator
@@ -90,18 +91,6 @@ def stop_angle(rig: Rig) -> float:
     return min(rig.precontraction * rig.muscle2.rest_length, rig.precontraction * rig.muscle1.rest_length) / (
         rig.pulley_radius
     )
-
-
-def episode(env, seed, actions):
-    """Reset with `seed`, then `actions`: (observations incl. the reset's, rewards, infos incl. the reset's)."""
-    observation, info = env.reset(seed=seed)
-    observations, rewards, infos = [observation], [], [info]
-    for action in actions:
-        observation, reward, _, _, info = env.step(action)
-        observations.append(observation)
-        rewards.append(reward)
-        infos.append(info)
-    return np.array(observations), np.array(rewards), infos
 
 
 TARGETS = 0.3 - 0.013 * np.arange(12)

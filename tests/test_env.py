@@ -8,24 +8,13 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from helpers import seeded_episode as rollout
 
 import mckibben_env
 from mckibben_env import STEP_LEVELS, McKibbenEnv, ParameterError
 
 SHUT = np.zeros(4, dtype=np.int8)
 FILL_1_VENT_2 = np.array([1, 0, 0, 1], dtype=np.int8)
-
-
-def rollout(env, seed, actions):
-    """Observations, rewards and infos of one seeded reset followed by `actions`."""
-    observation, info = env.reset(seed=seed)
-    observations, rewards, infos = [observation], [], [info]
-    for action in actions:
-        observation, reward, terminated, truncated, info = env.step(action)
-        observations.append(observation)
-        rewards.append(reward)
-        infos.append(info)
-    return np.array(observations), np.array(rewards), infos
 
 
 def targets_over_episode(**settings):

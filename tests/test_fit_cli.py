@@ -2,7 +2,6 @@
 a fitted rig reaches the run's config.json, the PID tuning, the learning curve and the
 comparison's nominal and held-out rows; a bad rig file is one error line, exit 2, nothing left."""
 
-import csv
 import json
 import subprocess
 import sys
@@ -10,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import read_csv
 
 from mckibben_env import _core
 from mckibben_env.baselines import BangBangPolicy
@@ -39,11 +39,6 @@ def mckibben(*arguments, timeout=300):
         text=True,
         timeout=timeout,
     )
-
-
-def read_csv(path):
-    with open(path, newline="") as file:
-        return list(csv.DictReader(file))
 
 
 @pytest.fixture(scope="module")
