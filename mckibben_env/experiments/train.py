@@ -414,7 +414,7 @@ def make_training_env(settings: TrainSettings):
 
     from mckibben_env.envs.sb3 import McKibbenVecEnv
 
-    env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, **settings.env)
+    env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, config=settings.config)
     return VecNormalize(
         VecMonitor(env), norm_obs=True, norm_reward=settings.normalize_reward, gamma=settings.ppo["gamma"]
     )
@@ -593,7 +593,7 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
         callbacks.append(_entropy_bonus_callback(entropy_schedule, settings.timesteps))
     air_schedule = None
     if settings.final_air_weight_factor != 1.0:
-        initial_air = make_config(**settings.env).reward_weights["air"]
+        initial_air = settings.config.reward_weights["air"]
         air_schedule = BudgetSchedule(
             initial_air,
             settings.final_reward_weights()["air"],
