@@ -2,7 +2,6 @@
 a fitted rig reaches the run's config.json, the PID tuning, the learning curve and the
 comparison's nominal and held-out rows; a bad rig file is one error line, exit 2, nothing left."""
 
-import csv
 import json
 import subprocess
 import sys
@@ -10,11 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import read_csv
 
 from mckibben_env import _core
 from mckibben_env.baselines import BangBangPolicy
 from mckibben_env.experiments import fit, learning_curve
-from mckibben_env.experiments.cli import _training_settings, build_parser
+from mckibben_env.experiments.arguments import training_settings as _training_settings
+from mckibben_env.experiments.cli import build_parser
 from mckibben_env.experiments.compare import evaluation_env_kwargs, load_pid
 from mckibben_env.experiments.evaluate import run_policy
 from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
@@ -38,11 +39,6 @@ def mckibben(*arguments, timeout=300):
         text=True,
         timeout=timeout,
     )
-
-
-def read_csv(path):
-    with open(path, newline="") as file:
-        return list(csv.DictReader(file))
 
 
 @pytest.fixture(scope="module")

@@ -1,27 +1,6 @@
-"""PPO training on the native batch env, the run folder it writes, and loading a trained policy.
-
-A run folder holds everything needed to use or rebuild a policy:
-
-=====================  ==================================================================
-``config.json``        the env keyword arguments (``McKibbenEnv``'s), PPO hyper-parameters,
-                       lane count, seed, time limit, library versions; trained around a
-                       rig (``--rig``), the ``evaluation_rigs`` (``rigsets.RigNeighbourhood``)
-``model.zip``          the run's PPO model (stable-baselines3): the final one, or with
-                       ``select_checkpoint`` the learning-curve point's of the best
-                       validation return (``training.json``'s ``selected_timesteps``)
-``vecnormalize.pkl``   the observation (and reward) normalisation statistics of ``model.zip``
-``final/``             with ``select_checkpoint``: the final model and statistics
-``training.json``      what happened: timesteps done, wall time [s], env steps per second
-``eval.csv``           the learning curve (``learning_curve``): IAE and air of the deterministic
-                       policy on the nominal benchmark and validation rigs, every
-                       ``eval_timesteps`` env steps
-``checkpoints/``       ``ppo_<steps>_steps.zip`` with ``ppo_vecnormalize_<steps>_steps.pkl``
-``tensorboard/``       TensorBoard logs (``tensorboard --logdir RUN_DIR/tensorboard``)
-=====================  ==================================================================
-
-``load_policy(run_dir)`` returns an object with stable-baselines3's ``predict`` that
-normalises observations with the saved statistics (frozen) and always answers with the four
-valve states, whatever the action encoding the policy was trained with.
+"""PPO training on the native batch env into a run folder: its settings (``TrainSettings``,
+the recipe's defaults and why), ``train`` and the folder's ``config.json``. The folder's files
+and loading a trained policy from it (``load_policy``) are ``run_layout``'s, re-exported here.
 
 Protocol: training targets are ``"random_steps"``; the fixed ``"steps"`` schedule is kept for
 evaluation. With ``randomize`` every training episode draws its own rig from the lane's random
@@ -42,16 +21,21 @@ import numpy as np
 
 from mckibben_env.envs.single import make_config
 from mckibben_env.experiments.rigsets import RigNeighbourhood
-
-MODEL_FILE = "model.zip"
-NORMALIZATION_FILE = "vecnormalize.pkl"
-CONFIG_FILE = "config.json"
-TRAINING_FILE = "training.json"
-CHECKPOINT_FOLDER = "checkpoints"
-TENSORBOARD_FOLDER = "tensorboard"
-CHECKPOINT_PREFIX = "ppo"
-FINAL_FOLDER = "final"
-SELECTED_FOLDER = "selected"  # where the learning curve keeps its best point while training
+from mckibben_env.experiments.run_layout import (  # noqa: F401 (the run folder's names, re-exported)
+    CHECKPOINT_FOLDER,
+    CHECKPOINT_PREFIX,
+    CONFIG_FILE,
+    FINAL_FOLDER,
+    MODEL_FILE,
+    NORMALIZATION_FILE,
+    SELECTED_FOLDER,
+    TENSORBOARD_FOLDER,
+    TRAINING_FILE,
+    TrainedPolicy,
+    load_policy,
+    read_config,
+    valves_from_discrete,
+)
 
 # Reward weights of training (the env's defaults are tracking 1.0, switch 0.002, air 0.5 per
 # standard litre). Measured in 150 s trials (nominal rig, "steps"): at the env's weights PPO
@@ -80,17 +64,17 @@ DEFAULT_REWARD_WEIGHTS = {
 # averages of the measured entries and valve states (a memory of the last second without a
 # recurrent network): with them every seed so far (9 tries, the benchmark's 3) holds the arm
 # well below the supply pressure, at about half the air, where without them one seed in seven
-# did, at the same or better validation IAE (docs/EXPERIMENTS.md, session 7). ``randomize``
+# did, at the same or better validation IAE (docs/EXPERIMENTS.md, the moving averages, 2026-12-15). ``randomize``
 # keeps the nominal rig in a quarter of the episodes (``base_probability``; the rig the PIDs
 # are tuned on, and not a test rig: held-out and validation rigs are drawn from the ranges
 # alone): at 20 M steps it cut the nominal IAE in each of three seeds (0.40-0.42 to 0.33-0.37
 # rad s) at no cost on the validation rigs; half the episodes did no better there and worse on
-# the validation rigs (docs/EXPERIMENTS.md, session 8). ``observe_rig`` shows the policy the
+# the validation rigs (docs/EXPERIMENTS.md, the nominal rig in the training mix, 2026-12-21). ``observe_rig`` shows the policy the
 # rig's builder-known parameters (muscle geometry, pulley, precontraction, inertia, supply,
 # valve flow, each over the nominal rig's; not the bladder modulus, damping or noise): with the
 # air price rising over the budget (``TrainSettings.final_air_weight_factor``) it cut the
 # nominal IAE from 0.31 to 0.27 rad s and the validation rigs' air by a quarter, tracking them
-# as well (0.250 against 0.267 rad s; three seeds' medians, docs/EXPERIMENTS.md, session 15).
+# as well (0.250 against 0.267 rad s; three seeds' medians, docs/EXPERIMENTS.md, the rising air price, 2026-12-22).
 DEFAULT_ENV = {
     "target": "random_steps",
     "valve_model": "ramp",
@@ -113,11 +97,12 @@ DEFAULT_ENV = {
 # per env step (at 1 M steps nominal IAE 0.48-0.51 against 0.77-1.15 with one minibatch), went
 # through no do-little phase in five runs (seeds 0-2), and costs 25-30 % of the env steps per second;
 # in the 10-minute benchmark the first beat of the preview PID came after 92-248 s (median 167)
-# against 165-247 s and a seed that never learned (docs/EXPERIMENTS.md, session 9).
-# n_steps = 64 (session 16, from 32): rollouts of 0.64 s per lane, the step responses' length,
+# against 165-247 s and a seed that never learned (docs/EXPERIMENTS.md, 2026-12-21).
+# n_steps = 64: rollouts of 0.64 s per lane, the step responses' length,
 # before bootstrapping; eight minibatches of 1024 per 8192-step rollout, so as many updates per
 # env step. Its benchmark met all six goals with every seed under the preview PID's nominal air
-# (0.171-0.176 std L against 0.199; with 32 one seed per run spent 1.12-1.21x).
+# (0.171-0.176 std L against 0.199; with 32, docs/results/benchmark_air_schedule*, one seed per run
+# spent 1.12-1.21x).
 DEFAULT_PPO = {
     "n_steps": 64,
     "batch_size": 1024,
@@ -130,6 +115,48 @@ DEFAULT_PPO = {
     "max_grad_norm": 0.5,
     "net_arch": [64, 64],
 }
+
+# The range of each numeric PPO setting: (lowest, highest, lowest allowed, highest allowed).
+# TrainSettings checks ``ppo`` against it and the command line's flags parse with it, so a
+# discount of 2 or a negative clip range is refused before any work, naming the field.
+PPO_RANGES = {
+    "n_steps": (1, math.inf, True, False),
+    "batch_size": (1, math.inf, True, False),
+    "n_epochs": (1, math.inf, True, False),
+    "gamma": (0.0, 1.0, True, True),
+    "gae_lambda": (0.0, 1.0, True, True),
+    "learning_rate": (0.0, math.inf, False, False),
+    "ent_coef": (0.0, math.inf, True, False),
+    "clip_range": (0.0, 1.0, False, True),
+    "max_grad_norm": (0.0, math.inf, False, False),
+}
+
+
+def ppo_range_text(name: str) -> str:
+    """``PPO_RANGES[name]`` as an interval, e.g. ``[0, 1]`` or ``(0, inf)``."""
+    low, high, low_allowed, high_allowed = PPO_RANGES[name]
+    return f"{'[' if low_allowed else '('}{low:g}, {high:g}{']' if high_allowed else ')'}"
+
+
+def check_ppo_setting(name: str, value):
+    """``value`` if it is a number in ``PPO_RANGES[name]`` (an integer for the integer ones),
+    else a ``ParameterError`` naming the setting, the value and the range."""
+    from mckibben_env import ParameterError
+
+    low, high, low_allowed, high_allowed = PPO_RANGES[name]
+    integer = isinstance(DEFAULT_PPO[name], int)
+    kind_ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind_ok and integer and value != int(value):
+        kind_ok = False
+    if not kind_ok:
+        kind = "an integer" if integer else "a number"
+        raise ParameterError(
+            f"PPO setting {name} = {str(value)[:40]!s} is invalid: must be {kind} in {ppo_range_text(name)}"
+        )
+    inside = (low < value or (low_allowed and value == low)) and (value < high or (high_allowed and value == high))
+    if not (math.isfinite(value) and inside):
+        raise ParameterError(f"PPO setting {name} = {value} is invalid: must be in {ppo_range_text(name)}")
+    return int(value) if integer else float(value)
 
 
 # What training did before each of these settings existed (a constant air price): what a run
@@ -150,7 +177,9 @@ class TrainSettings:
     seed : int
         Seed of the env lanes (lane i starts from seed + i) and of PPO.
     env : dict
-        ``McKibbenEnv`` keyword arguments, over ``DEFAULT_ENV``.
+        ``McKibbenEnv`` keyword arguments, over ``DEFAULT_ENV``. Validated once, by the core,
+        when the settings are built: ``config`` (an attribute, not an argument) is the
+        ``EnvConfig`` they give, which the run folder's ``config.json`` records.
     ppo : dict
         PPO hyper-parameters, over ``DEFAULT_PPO`` (``net_arch`` is the hidden layer sizes of
         both the policy and the value network).
@@ -181,7 +210,7 @@ class TrainSettings:
         makes it the starting value of a bonus that falls linearly to 0 by that fraction of
         the budget (used as the learning rate's schedule measures it). Why: a bonus keeps
         exploration alive while the policy first learns to track, when an air price can
-        otherwise shut every valve for good (docs/EXPERIMENTS.md, session 9), and a constant
+        otherwise shut every valve for good (docs/EXPERIMENTS.md, 2026-12-21), and a constant
         bonus costs tracking later.
     final_air_weight_factor : float
         The air price at the end of the budget, as a multiple of ``env``'s
@@ -190,11 +219,11 @@ class TrainSettings:
         ``air_weight_end_fraction`` of the budget; 1 keeps it constant. Set on the training
         lanes before each rollout; the learning curve and every evaluation report the air
         itself, not its price. Why: a price that is high from the start stops the policy
-        learning to track (docs/EXPERIMENTS.md, sessions 4 and 14), one that stays low leaves it
+        learning to track (docs/EXPERIMENTS.md, 2026-12-15 and 2026-12-22), one that stays low leaves it
         spending more air than the PID; rising, it first learns to track, then to save. The
         default 1.75 (air 20 to 35) met every goal of the fair benchmark with the rig observed,
         where 2 saved more air but tracked worse and 1 spent more than the preview PID
-        (docs/EXPERIMENTS.md, session 15).
+        (docs/EXPERIMENTS.md, the rising air price, 2026-12-22).
     air_weight_end_fraction : float
         The fraction of the budget, in (0, 1], by which the air price reaches its final value.
     initial_open_probability : float or None
@@ -234,9 +263,12 @@ class TrainSettings:
         if unknown:
             raise ValueError(f"PPO settings {sorted(unknown)} are unknown: must be among {sorted(DEFAULT_PPO)}")
         self.env = {**DEFAULT_ENV, **self.env}
-        # The core checks every setting here, naming the field, rather than at the first step.
-        make_config(**self.env)
+        # The core checks every setting here, naming the field, rather than at the first step;
+        # the EnvConfig it builds is the one the run folder records (``config``, not a field).
+        self.config = make_config(**self.env)
         self.ppo = {**DEFAULT_PPO, **self.ppo}
+        for name in PPO_RANGES:
+            check_ppo_setting(name, self.ppo[name])
         for name in ("timesteps", "num_envs", "checkpoint_timesteps", "torch_threads"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} = {getattr(self, name)} is invalid: must be >= 1")
@@ -254,7 +286,7 @@ class TrainSettings:
             )
         # The final weight must be one the core accepts: checked now, naming the field, not
         # minutes into the training.
-        make_config(**{**self.env, "reward_weights": self.final_reward_weights()})
+        self.config.replace(reward_weights=self.final_reward_weights())
         if not 0.0 < self.air_weight_end_fraction <= 1.0:
             raise ValueError(f"air_weight_end_fraction = {self.air_weight_end_fraction} is invalid: must be in (0, 1]")
         if self.select_checkpoint and (self.eval_timesteps < 1 or self.eval_rigs < 1):
@@ -282,7 +314,7 @@ class TrainSettings:
 
     def final_reward_weights(self) -> dict:
         """The reward weights at the end of the budget (``final_air_weight_factor``)."""
-        weights = make_config(**self.env).reward_weights
+        weights = self.config.reward_weights
         return {**weights, "air": weights["air"] * self.final_air_weight_factor}
 
 
@@ -327,7 +359,7 @@ def settings_document(settings: TrainSettings) -> dict:
     if settings.evaluation_rigs is not None:
         config["evaluation_rigs"] = settings.evaluation_rigs.to_json()
     # Every setting resolved, defaults included, so the run is reproducible even if a default changes.
-    config["env_config"] = make_config(**settings.env).to_dict()
+    config["env_config"] = settings.config.to_dict()
     # Through JSON, so that a document compares equal to the file it was written to.
     return json.loads(json.dumps(config))
 
@@ -371,14 +403,6 @@ def finished_training(run_dir, settings: TrainSettings) -> TrainingSummary:
     return TrainingSummary(**{**summary, "run_dir": str(run_dir)})
 
 
-def read_config(run_dir) -> dict:
-    """The ``config.json`` of a run folder; its ``env`` holds ``McKibbenEnv`` keyword arguments."""
-    path = Path(run_dir) / CONFIG_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: {run_dir} is not a training run folder")
-    return json.loads(path.read_text())
-
-
 # ---------------------------------------------------------------------------------------
 # Training.
 
@@ -390,7 +414,7 @@ def make_training_env(settings: TrainSettings):
 
     from mckibben_env.envs.sb3 import McKibbenVecEnv
 
-    env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, **settings.env)
+    env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, config=settings.config)
     return VecNormalize(
         VecMonitor(env), norm_obs=True, norm_reward=settings.normalize_reward, gamma=settings.ppo["gamma"]
     )
@@ -478,7 +502,7 @@ def _set_initial_open_probability(model, probability: float) -> None:
     ``probability``: its weights start near zero (SB3's orthogonal init, gain 0.01), so the
     logit is the bias. Why it exists: at SB3's 0.5 exploration keeps both muscles pressurised,
     and most seeds settle in that air-hungry co-contraction; starting at 0.1 did not change
-    that (docs/EXPERIMENTS.md, session 5), so the default keeps 0.5."""
+    that (docs/EXPERIMENTS.md, 2026-12-15), so the default keeps 0.5."""
     import torch
 
     with torch.no_grad():
@@ -569,7 +593,7 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
         callbacks.append(_entropy_bonus_callback(entropy_schedule, settings.timesteps))
     air_schedule = None
     if settings.final_air_weight_factor != 1.0:
-        initial_air = make_config(**settings.env).reward_weights["air"]
+        initial_air = settings.config.reward_weights["air"]
         air_schedule = BudgetSchedule(
             initial_air,
             settings.final_reward_weights()["air"],
@@ -636,75 +660,3 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     )
     (run_dir / TRAINING_FILE).write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
     return summary
-
-
-# ---------------------------------------------------------------------------------------
-# Loading.
-
-
-def valves_from_discrete(actions) -> np.ndarray:
-    """(N,) or () integers 0..15 -> (N, 4) or (4,) valve states; bit i is valve i."""
-    actions = np.asarray(actions, dtype=np.int64)
-    return ((actions[..., None] >> np.arange(4)) & 1).astype(np.uint8)
-
-
-class TrainedPolicy:
-    """A trained PPO model behind stable-baselines3's ``predict``, observations normalised with
-    the run's frozen statistics, answering valve states (uint8, (N, 4) or (4,)).
-
-    Attributes
-    ----------
-    model : stable_baselines3.PPO
-    normalization : stable_baselines3.common.vec_env.VecNormalize
-        The saved statistics (``training`` off, no venv attached).
-    config : dict
-        The run's ``config.json`` (env settings decoded).
-    """
-
-    def __init__(self, model, normalization, config: dict):
-        self.model = model
-        self.normalization = normalization
-        self.config = config
-        if config["env"].get("action_mode", "multibinary") == "discrete":
-            self._to_valves = valves_from_discrete
-        else:
-            self._to_valves = lambda actions: np.asarray(actions, dtype=np.uint8)
-
-    @property
-    def env_settings(self) -> dict:
-        """The ``McKibbenEnv`` keyword arguments the policy was trained with."""
-        return dict(self.config["env"])
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        """Valve states for (D,) or (N, D) observations in the env's layout; SB3's signature."""
-        normalized = self.normalization.normalize_obs(np.asarray(observation, dtype=np.float32))
-        actions, state = self.model.predict(
-            normalized, state=state, episode_start=episode_start, deterministic=deterministic
-        )
-        return self._to_valves(actions), state
-
-
-def load_policy(run_dir, checkpoint_timesteps: int | None = None) -> TrainedPolicy:
-    """The final policy of a run folder, or the checkpoint at ``checkpoint_timesteps``."""
-    import pickle
-
-    from stable_baselines3 import PPO
-
-    run_dir = Path(run_dir)
-    config = read_config(run_dir)
-    if checkpoint_timesteps is None:
-        model_path, normalization_path = run_dir / MODEL_FILE, run_dir / NORMALIZATION_FILE
-    else:
-        folder = run_dir / CHECKPOINT_FOLDER
-        model_path = folder / f"{CHECKPOINT_PREFIX}_{checkpoint_timesteps}_steps.zip"
-        normalization_path = folder / f"{CHECKPOINT_PREFIX}_vecnormalize_{checkpoint_timesteps}_steps.pkl"
-    for path in (model_path, normalization_path):
-        if not path.is_file():
-            raise FileNotFoundError(f"{path} not found")
-    model = PPO.load(model_path, device="cpu")
-    # VecNormalize pickles without its venv; the statistics alone normalise observations.
-    with open(normalization_path, "rb") as file:
-        normalization = pickle.load(file)
-    normalization.training = False
-    normalization.norm_reward = False
-    return TrainedPolicy(model, normalization, config)
