@@ -65,6 +65,27 @@ def test_lanes_match_a_dummy_vec_env_of_single_envs_including_terminal_observati
     assert ends == 2 * num_envs
 
 
+END_KEYS = {"terminal_observation", "TimeLimit.truncated", "termination_reason", "episode_return", "episode_length"}
+
+
+def test_without_step_infos_the_lanes_step_alike_and_infos_keep_only_the_episode_end_keys():
+    full, lean = (
+        McKibbenVecEnv(num_envs=3, seed=4, randomize=True, step_infos=flag, **SHORT) for flag in (True, False)
+    )
+    np.testing.assert_array_equal(full.reset(), lean.reset())
+    ends = 0
+    for action in random_actions(12, 3, seed=2):
+        expected, got = full.step(action), lean.step(action)
+        for expected_array, array in zip(expected[:3], got[:3], strict=True):
+            np.testing.assert_array_equal(array, expected_array)
+        for expected_info, info in zip(expected[3], got[3], strict=True):
+            assert set(info) == set(expected_info) & END_KEYS
+            for key in info:
+                np.testing.assert_array_equal(info[key], expected_info[key])
+            ends += "terminal_observation" in info
+    assert ends == 2 * 3
+
+
 def test_step_returns_float32_rewards_bool_dones_and_fresh_arrays():
     envs = McKibbenVecEnv(num_envs=2, seed=0)
     first = envs.reset()

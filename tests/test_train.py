@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from mckibben_env import _core
 from mckibben_env.experiments import rigsets
@@ -121,6 +122,24 @@ def test_train_settings_reject_unknown_names():
         TrainSettings(ppo={"lr": 1e-3})
     with pytest.raises(ValueError, match="num_envs"):
         TrainSettings(num_envs=0)
+
+
+def test_the_lean_path_trains_the_same_model_bit_for_bit_and_restores_distribution_checks(tmp_path):
+    from torch.distributions import Distribution
+
+    settings = TrainSettings(timesteps=1024, num_envs=8, seed=5, ppo=TINY_PPO, eval_timesteps=512, eval_rigs=1)
+    checks = Distribution._validate_args
+    models = {}
+    for lean in (False, True):
+        summary = train(settings, tmp_path / str(lean), progress=False, lean=lean)
+        assert Distribution._validate_args == checks
+        models[lean] = summary.policy.model.policy.state_dict()
+        curve = read_curve(tmp_path / str(lean))
+        models[lean]["curve"] = [[row[key] for key in sorted(row) if key != "wall_seconds"] for row in curve]
+    assert models[True]["curve"] == models[False]["curve"] and len(models[True]["curve"]) == 3
+    for name, value in models[False].items():
+        if name != "curve":
+            assert torch.equal(models[True][name], value), name
 
 
 def test_held_out_rigs_are_what_randomised_batch_lanes_draw():

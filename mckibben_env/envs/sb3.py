@@ -40,6 +40,11 @@ class McKibbenVecEnv(VecEnv, RewardWeightsSetter):
     observation), `TimeLimit.truncated` (ended by the time limit, not terminated),
     `termination_reason`, `episode_return` and `episode_length`. Every returned array is
     fresh, since SB3 keeps references to them.
+
+    `step_infos=False` leaves out the per-step keys (each `infos[i]` is an empty dict, with
+    the episode-end keys where lane i ended): what stable-baselines3's learners read is the
+    episode-end keys alone, and the per-step dicts cost as much as the physics
+    (docs/PERFORMANCE.md, "Where a training second goes"). Trajectories are the same.
     """
 
     def __init__(
@@ -49,6 +54,7 @@ class McKibbenVecEnv(VecEnv, RewardWeightsSetter):
         *,
         render_mode: str | None = None,
         config: EnvConfig | None = None,
+        step_infos: bool = True,
         **settings: "Unpack[EnvSettings]",
     ):
         check_render_mode(render_mode)
@@ -63,6 +69,7 @@ class McKibbenVecEnv(VecEnv, RewardWeightsSetter):
         )
         self._actions = None
         self._window = None
+        self.step_infos = bool(step_infos)
         if seed is not None:
             self.seed(seed)
 
@@ -80,7 +87,7 @@ class McKibbenVecEnv(VecEnv, RewardWeightsSetter):
 
     def step_wait(self) -> VecEnvStepReturn:
         observations, rewards, terminations, truncations = self._core.step(self._actions)
-        infos = self._core.lane_infos()
+        infos = self._core.lane_infos() if self.step_infos else [{} for _ in range(self.num_envs)]
         dones = terminations | truncations
         ended = np.flatnonzero(dones)
         # The per-lane arrays (final observations, episode statistics) only where lanes ended.
@@ -153,5 +160,6 @@ with_settings_signature(
         inspect.Parameter("seed", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=None),
         inspect.Parameter("render_mode", inspect.Parameter.KEYWORD_ONLY, default=None),
         inspect.Parameter("config", inspect.Parameter.KEYWORD_ONLY, default=None),
+        inspect.Parameter("step_infos", inspect.Parameter.KEYWORD_ONLY, default=True),
     ],
 )

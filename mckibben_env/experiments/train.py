@@ -35,6 +35,7 @@ import math
 import platform
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -383,14 +384,15 @@ def read_config(run_dir) -> dict:
 # Training.
 
 
-def make_training_env(settings: TrainSettings):
+def make_training_env(settings: TrainSettings, step_infos: bool = False):
     """The native batch env of ``settings`` (its reward is the env's own, computed in Rust),
-    VecMonitor (returns for the logs) and VecNormalize."""
+    VecMonitor (returns for the logs) and VecNormalize. Without ``step_infos`` the lanes'
+    info dicts hold only the episode-end keys, the ones stable-baselines3 reads."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from mckibben_env.envs.sb3 import McKibbenVecEnv
 
-    env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, **settings.env)
+    env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, step_infos=step_infos, **settings.env)
     return VecNormalize(
         VecMonitor(env), norm_obs=True, norm_reward=settings.normalize_reward, gamma=settings.ppo["gamma"]
     )
@@ -504,7 +506,23 @@ class TrainingSummary:
         return {item.name: getattr(self, item.name) for item in fields(self) if item.name != "policy"}
 
 
-def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int = 0) -> TrainingSummary:
+@contextmanager
+def _distribution_checks(enabled: bool):
+    """torch.distributions' argument checks on or off (a process-wide default), restored on
+    exit. They only raise on invalid parameters and values, and change no number."""
+    from torch.distributions import Distribution
+
+    previous = Distribution._validate_args
+    Distribution.set_default_validate_args(enabled)
+    try:
+        yield
+    finally:
+        Distribution.set_default_validate_args(previous)
+
+
+def train(
+    settings: TrainSettings, run_dir, progress: bool = True, verbose: int = 0, lean: bool = True
+) -> TrainingSummary:
     """Trains PPO per ``settings`` and writes the run folder (see the module docs).
 
     Parameters
@@ -517,6 +535,12 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
         terminal, a log line every few seconds otherwise.
     verbose : int
         stable-baselines3's verbosity (0 silent, 1 training statistics).
+    lean : bool
+        Leave out what the learner never reads: the lanes' per-step info dicts and the argument
+        checks of torch's distributions (each rollout step builds a Bernoulli distribution, each
+        update step another). The same seed trains the same model bit for bit either way;
+        False trains through stable-baselines3's default path, for speed comparisons
+        (``examples/train_speed.py``, docs/PERFORMANCE.md).
 
     Returns
     -------
@@ -531,7 +555,7 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     write_config(run_dir, settings)
     torch.set_num_threads(settings.torch_threads)
 
-    env = make_training_env(settings)
+    env = make_training_env(settings, step_infos=not lean)
     ppo = dict(settings.ppo)
     net_arch = list(ppo.pop("net_arch"))
     schedule = None
@@ -601,7 +625,8 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
     for budgeted in (schedule, entropy_schedule, air_schedule):
         if budgeted is not None:
             budgeted.start()
-    model.learn(total_timesteps=settings.timesteps, callback=CallbackList(callbacks), tb_log_name="ppo")
+    with _distribution_checks(not lean):
+        model.learn(total_timesteps=settings.timesteps, callback=CallbackList(callbacks), tb_log_name="ppo")
     wall_seconds = time.perf_counter() - started
 
     selected_timesteps = None
