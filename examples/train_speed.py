@@ -11,7 +11,9 @@ with preview's nominal IAE, the first point that beats it, and the env steps per
 recipes train the same model bit for bit from the same seed when the budget is in env steps
 (the default), so their curves differ only in wall time; ``--max-seconds`` gives a wall-time
 budget instead, where the learning rate and the air price follow the clock and the runs part.
-``--repeats`` alternates the recipes (A B A B ...), since other jobs move a single run's speed.
+``--repeats`` alternates the recipes (A B A B ...), since other jobs move a single run's speed;
+each run also reports this process's CPU time, which the other jobs move far less than the
+wall time.
 
 Then the compute bound: one rollout's arithmetic timed alone (``compute_bound``): the env's
 steps of ``num_envs x n_steps`` samples, the networks' forward pass for them in batches of
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -146,7 +149,9 @@ def train_recipes(settings: TrainSettings, repeats: int, folder: Path, progress:
     for repeat in range(repeats):
         for name, lean in RECIPES.items():
             run_dir = folder / f"{'lean' if lean else 'default'}_{repeat}"
+            cpu = time.process_time()
             summary = train(settings, run_dir, progress=progress, lean=lean)
+            cpu = time.process_time() - cpu
             runs.append(
                 {
                     "recipe": name,
@@ -154,6 +159,11 @@ def train_recipes(settings: TrainSettings, repeats: int, folder: Path, progress:
                     "timesteps": summary.timesteps,
                     "wall_seconds": summary.wall_seconds,
                     "steps_per_second": summary.steps_per_second,
+                    # This process's CPU time in train() (set-up and learning-curve points included):
+                    # on a shared machine the wall time is mostly the other jobs'.
+                    "cpu_seconds": cpu,
+                    "steps_per_cpu_second": summary.timesteps / cpu,
+                    "load_average": os.getloadavg()[0],
                     "curve": learning_curve.read_curve(run_dir),
                     "parameters": _parameters(summary.policy.model),
                 }
@@ -171,7 +181,8 @@ def report(runs: list[dict], bounds: list[dict], reference: float | None) -> str
     for run in runs:
         lines.append(
             f"{run['recipe']} (run {run['repeat'] + 1}): {run['timesteps']:,} env steps in {run['wall_seconds']:.1f} s, "
-            f"{run['steps_per_second']:,.0f} env steps/s"
+            f"{run['steps_per_second']:,.0f} env steps/s; {run['cpu_seconds']:.1f} CPU s, "
+            f"{run['steps_per_cpu_second']:,.0f} env steps per CPU s (load average {run['load_average']:.1f})"
         )
         lines.append("  env steps    wall [s]   nominal IAE [rad s]   validation IAE [rad s]")
         for point in run["curve"]:
@@ -195,14 +206,16 @@ def report(runs: list[dict], bounds: list[dict], reference: float | None) -> str
     names = list(by_recipe)
     if len(names) == 2:
         (first_name, first_runs), (second_name, second_runs) = by_recipe.items()
-        ratio = statistics.median(run["steps_per_second"] for run in second_runs) / statistics.median(
-            run["steps_per_second"] for run in first_runs
-        )
+        ratios = {
+            key: statistics.median(run[key] for run in second_runs) / statistics.median(run[key] for run in first_runs)
+            for key in ("steps_per_second", "steps_per_cpu_second")
+        }
         same = all(
             np.array_equal(a["parameters"], b["parameters"]) for a, b in zip(first_runs, second_runs, strict=True)
         )
         lines.append(
-            f"{second_name} / {first_name}: {ratio:.2f}x the env steps/s (medians); "
+            f"{second_name} / {first_name}: {ratios['steps_per_second']:.2f}x the env steps per wall second, "
+            f"{ratios['steps_per_cpu_second']:.2f}x per CPU second (medians); "
             + ("the same final model bit for bit" if same else "different final models")
         )
     for bound in bounds:

@@ -73,6 +73,7 @@ def test_without_step_infos_the_lanes_step_alike_and_infos_keep_only_the_episode
         McKibbenVecEnv(num_envs=3, seed=4, randomize=True, step_infos=flag, **SHORT) for flag in (True, False)
     )
     np.testing.assert_array_equal(full.reset(), lean.reset())
+    assert lean.reset_infos == [{}, {}, {}] and set(full.reset_infos[0]) > {"theta"}
     ends = 0
     for action in random_actions(12, 3, seed=2):
         expected, got = full.step(action), lean.step(action)

@@ -21,7 +21,7 @@ def test_tiny_run_reports_both_recipes_the_same_model_and_the_compute_bounds(tmp
     assert [run["recipe"] for run in results["runs"]] == list(script.RECIPES)
     for run in results["runs"]:
         assert [point["timesteps"] for point in run["curve"]] == [16, 2048]
-        assert run["steps_per_second"] > 0
+        assert run["steps_per_second"] > 0 and run["steps_per_cpu_second"] > 0
     assert [bound["threads"] for bound in results["compute_bounds"]] == [1, 2]
     for bound in results["compute_bounds"]:
         assert bound["samples_per_rollout"] == 16 * 64

@@ -41,10 +41,10 @@ class McKibbenVecEnv(VecEnv, RewardWeightsSetter):
     `termination_reason`, `episode_return` and `episode_length`. Every returned array is
     fresh, since SB3 keeps references to them.
 
-    `step_infos=False` leaves out the per-step keys (each `infos[i]` is an empty dict, with
-    the episode-end keys where lane i ended): what stable-baselines3's learners read is the
-    episode-end keys alone, and the per-step dicts cost as much as the physics
-    (docs/PERFORMANCE.md, "Where a training second goes"). Trajectories are the same.
+    `step_infos=False` leaves out the per-step keys (each `infos[i]` and `reset_infos[i]` is
+    an empty dict, with the episode-end keys where lane i ended): stable-baselines3's learners
+    read the episode-end keys alone, and at 128 lanes the per-step dicts cost 1.5x the
+    physics (docs/PERFORMANCE.md, "Training: where a second goes"). Trajectories are the same.
     """
 
     def __init__(
@@ -77,17 +77,21 @@ class McKibbenVecEnv(VecEnv, RewardWeightsSetter):
         for options in self._options:
             check_reset_options(options)
         observations = self._core.reset(seeds=self._seeds)
-        self.reset_infos = self._core.lane_infos()
+        self.reset_infos = self._lane_infos()
         self._reset_seeds()
         self._reset_options()
         return observations
+
+    def _lane_infos(self) -> list[dict]:
+        """A fresh dict per lane: the per-step keys with ``step_infos``, else empty."""
+        return self._core.lane_infos() if self.step_infos else [{} for _ in range(self.num_envs)]
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
         observations, rewards, terminations, truncations = self._core.step(self._actions)
-        infos = self._core.lane_infos() if self.step_infos else [{} for _ in range(self.num_envs)]
+        infos = self._lane_infos()
         dones = terminations | truncations
         ended = np.flatnonzero(dones)
         # The per-lane arrays (final observations, episode statistics) only where lanes ended.
