@@ -32,6 +32,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -145,6 +146,10 @@ def train_recipes(settings: TrainSettings, repeats: int, folder: Path, progress:
     learning curve (``learning_curve.read_curve``) and training summary."""
     from mckibben_env.experiments import learning_curve
 
+    # A first training pays the process's one-time costs (imports, torch's first calls); a
+    # rollout's worth, unreported, keeps them out of the first recipe's numbers.
+    warm_up = replace(settings, timesteps=settings.num_envs * int(settings.ppo["n_steps"]), eval_timesteps=0)
+    train(warm_up, folder / "warm_up", progress=False)
     runs = []
     for repeat in range(repeats):
         for name, lean in RECIPES.items():
