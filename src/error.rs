@@ -25,6 +25,25 @@ pub enum Error {
 
 pub type Result<T> = std::result::Result<T, Error>;
 
+/// The most characters of a value an error message shows; a longer value is cut.
+pub const MAX_VALUE_CHARS: usize = 200;
+
+/// The most characters of an error message: one bounded line, whatever the input.
+pub const MAX_MESSAGE_CHARS: usize = 1000;
+
+/// `text` if it has at most `limit` characters, else its first `limit` characters followed by
+/// how many were cut.
+pub fn cut(text: &str, limit: usize) -> String {
+    match text.char_indices().nth(limit) {
+        None => text.to_owned(),
+        Some((end, _)) => format!(
+            "{}... ({} more characters)",
+            &text[..end],
+            text.chars().count() - limit
+        ),
+    }
+}
+
 impl Error {
     pub fn parameter(
         field: impl Into<String>,
@@ -33,7 +52,7 @@ impl Error {
     ) -> Self {
         Error::Parameter {
             field: field.into(),
-            value: value.to_string(),
+            value: cut(&value.to_string(), MAX_VALUE_CHARS),
             allowed: allowed.into(),
         }
     }

@@ -2,11 +2,13 @@
 now a clear McKibbenError naming the field. One table, so new cases are one line."""
 
 import math
+import pickle
 
+import cloudpickle
 import numpy as np
 import pytest
 
-from mckibben_env import EnvConfig, KindError, McKibbenEnv, McKibbenError, ParameterError, TargetError, _core
+from mckibben_env import ActionError, EnvConfig, KindError, McKibbenEnv, McKibbenError, ParameterError, TargetError, _core
 
 CASES = {
     # Sizes before allocation: these aborted the interpreter ("memory allocation failed").
@@ -78,6 +80,59 @@ CASES = {
         "supply_pressure",
     ),
     "angle noise 1e38 rad": (lambda: McKibbenEnv(noise={"angle_noise": 1e38}), ParameterError, "angle_noise"),
+    # Issue 38: bools are not numbers at any depth of the settings.
+    "a target parameter given as True": (
+        lambda: McKibbenEnv(target={"name": "sine", "frequency": True}),
+        KindError,
+        "target.frequency",
+    ),
+    "target_kwargs holding True": (
+        lambda: McKibbenEnv(target="sine", target_kwargs={"frequency": True}),
+        KindError,
+        "target_kwargs.frequency",
+    ),
+    "target angles given as bools": (lambda: McKibbenEnv(target=[True, False]), KindError, "target[0]"),
+    "target angles given as a bool array": (
+        lambda: McKibbenEnv(target=np.array([0.1, True, False], dtype=bool)),
+        KindError,
+        "target[0]",
+    ),
+    "a randomised range of bools": (
+        lambda: McKibbenEnv(randomize={"inertia": (True, True)}),
+        KindError,
+        "randomize.inertia[0]",
+    ),
+    "a randomised range given as a number": (lambda: McKibbenEnv(randomize={"inertia": 0.1}), KindError, "inertia"),
+    "a muscle field given as True": (
+        lambda: McKibbenEnv(rig={"muscle1": {"rest_length": True}}),
+        KindError,
+        "rig.muscle1.rest_length",
+    ),
+    # Sizes before any copy: this array aborted the process in its conversion to a list.
+    "target of 150 M angles": (lambda: EnvConfig(target=np.zeros(150_000_000)), ParameterError, "at most"),
+    # Ranges that cannot give a valid rig name the field and the bound, when built.
+    "randomised inertia beyond its bound": (
+        lambda: _core.Randomization(inertia=(1e3, 1e4)),
+        ParameterError,
+        "Randomization.inertia = (1000, 10000) is invalid: must be a range that meets Rig.inertia",
+    ),
+    "randomised inertia beyond its bound in an env": (
+        lambda: McKibbenEnv(randomize={"inertia": (1e3, 1e4)}),
+        ParameterError,
+        "upper bound 10",
+    ),
+    "randomised supply below its bound": (
+        lambda: _core.Randomization(supply_pressure=(1e3, 1e4)),
+        ParameterError,
+        "Randomization.supply_pressure",
+    ),
+    # Physics functions called directly.
+    "torque at a NaN pressure": (lambda: _core.Rig().torque(0, 1e5, math.nan), ParameterError, "pressure2"),
+    "torque at an infinite angle": (lambda: _core.Rig().torque(math.inf, 1e5, 1e5), ParameterError, "theta"),
+    "force at a NaN length": (lambda: _core.Muscle().force(1e5, math.nan), ParameterError, "length"),
+    "force at an infinite pressure": (lambda: _core.Muscle().force(math.inf, 0.13), ParameterError, "pressure"),
+    "radius at a NaN length": (lambda: _core.Muscle().radius(math.nan), ParameterError, "length"),
+    "lengths at a NaN angle": (lambda: _core.Rig().lengths(math.nan), ParameterError, "theta"),
     "sub-step RK4 cannot resolve": (
         lambda: McKibbenEnv(rig={"inertia": 1e-5, "damping": 100.0}),
         ParameterError,
@@ -95,6 +150,41 @@ def test_edge_input_raises_a_mckibben_error_naming_the_field(case):
     assert named in str(raised.value), str(raised.value)
     # Only a wrong kind is a TypeError; a wrong value of the right kind is not.
     assert isinstance(raised.value, TypeError) == (error is KindError), type(raised.value)
+
+
+def test_a_discrete_action_of_2_to_the_70_is_an_action_error():
+    env = McKibbenEnv(action_mode="discrete")
+    env.reset(seed=0)
+    before = env._core.state
+    with pytest.raises(ActionError, match="1180591620717411303424"):
+        env.step(2**70)
+    assert env._core.state == before
+
+
+@pytest.mark.parametrize("width", [np.float16, np.float32, np.float64, np.longdouble])
+def test_floats_of_any_numpy_width_stand_for_the_decimal_they_print_as(width):
+    config = EnvConfig(control_dt=width(0.01), average_seconds=np.array([0.01, 0.5], dtype=width))
+    assert config.control_dt == 0.01
+    assert config.average_seconds == [0.01, 0.5]
+    assert EnvConfig(target=np.array([0.1, -0.2], dtype=width)).target == [0.1, -0.2]
+
+
+def test_an_error_message_shows_a_long_value_cut():
+    with pytest.raises(ParameterError) as raised:
+        EnvConfig(average_seconds=list(np.arange(1, 1_000_001) * 0.01))
+    message = str(raised.value)
+    assert "average_seconds" in message and "more characters" in message
+    assert len(message) < 500 and "\n" not in message
+    with pytest.raises(KindError) as raised:
+        EnvConfig(target={"name": "sine", "frequency": [True] * 1_000_000})
+    assert len(str(raised.value)) < 500
+
+
+def test_bool_flags_still_switch_noise_and_randomisation():
+    config = EnvConfig(noise=False, randomize=True, reward_weights={"air_per_muscle_volume": True})
+    assert config.randomize == _core.Randomization()
+    assert config.noise == _core.Noise.off()
+    assert config.reward_weights["air_per_muscle_volume"] is True
 
 
 def test_the_largest_valid_settings_still_build():
@@ -197,6 +287,59 @@ def test_the_info_of_a_numerical_error_step_is_finite_and_reports_the_last_finit
 
 
 # ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("dumps, loads", [(pickle.dumps, pickle.loads), (cloudpickle.dumps, cloudpickle.loads)])
+@pytest.mark.parametrize("autoreset_mode", ["next_step", "same_step", "disabled"])
+def test_a_pickled_vector_env_continues_bit_identically_after_a_seeded_reset(dumps, loads, autoreset_mode):
+    from mckibben_env.envs.vector import McKibbenVectorEnv
+
+    env = McKibbenVectorEnv(
+        3, target="sine", randomize=True, episode_seconds=0.1, preview_steps=2, autoreset_mode=autoreset_mode
+    )
+    env.reset(seed=1)
+    env.step(np.ones((3, 4), dtype=np.uint8))
+    env.set_reward_weights(air=3.0)
+    copy = loads(dumps(env))
+    assert copy.config == env.config and copy.num_envs == 3 and copy.autoreset_mode == env.autoreset_mode
+    actions = np.array([[1, 0, 0, 1], [0, 1, 1, 0], [1, 1, 0, 0]], dtype=np.uint8)
+    first, _ = env.reset(seed=5)
+    again, _ = copy.reset(seed=5)
+    np.testing.assert_array_equal(first, again)
+    # Past the episode's end (10 steps), where the lanes reset themselves.
+    for _ in range(10 if autoreset_mode == "disabled" else 25):
+        original, restored = env.step(actions), copy.step(actions)
+        for a, b in zip(original[:4], restored[:4], strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("dumps, loads", [(pickle.dumps, pickle.loads), (cloudpickle.dumps, cloudpickle.loads)])
+def test_a_pickled_sb3_vec_env_keeps_its_pending_seeds_and_continues_bit_identically(dumps, loads):
+    pytest.importorskip("stable_baselines3")
+    from mckibben_env.envs.sb3 import McKibbenVecEnv
+
+    env = McKibbenVecEnv(2, seed=4, randomize=True, episode_seconds=0.1)
+    copy = loads(dumps(env))
+    np.testing.assert_array_equal(env.reset(), copy.reset())
+    actions = np.array([[1, 0, 0, 1], [0, 1, 1, 0]], dtype=np.uint8)
+    for _ in range(25):
+        original, restored = env.step(actions), copy.step(actions)
+        for a, b in zip(original[:3], restored[:3], strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_a_recording_saved_with_a_byte_order_mark_is_read(tmp_path):
+    from mckibben_env.experiments import replay
+
+    plain, marked = tmp_path / "plain.csv", tmp_path / "marked.csv"
+    text = "time_s,p1_pa,p2_pa,theta_rad\n0.0,2e5,2e5,0.0\n0.01,2.1e5,1.9e5,0.001\n0.02,2.2e5,1.8e5,0.002\n"
+    plain.write_text(text, encoding="utf-8")
+    marked.write_text(text, encoding="utf-8-sig")
+    assert marked.read_bytes().startswith(b"\xef\xbb\xbf")
+    a, b = replay.read_recording(plain), replay.read_recording(marked)
+    np.testing.assert_array_equal(a.time, b.time)
+    np.testing.assert_array_equal(a.theta, b.theta)
+    np.testing.assert_array_equal(a.p1, b.p1)
+
+
 # No input aborts the process (issue 16, item 2): every `_core` binding (constructors,
 # methods, functions) is called with arbitrary values in a child process, which must
 # survive (no abort, no panic) and see only McKibbenError subclasses. The child is this file

@@ -144,6 +144,23 @@ class McKibbenVecEnv(VecEnv, RewardWeightsSetter):
         # The lanes are bare environments in Rust: no gymnasium wrapper (Monitor, ...) wraps them.
         return [False for _ in self._get_indices(indices)]
 
+    # The Rust core does not pickle; as the single env, the VecEnv pickles as its arguments and
+    # the seeds and options its next reset() will use (`seed()`, `set_options()`), and comes
+    # back freshly constructed: its first reset() starts the episodes the original's would.
+    def __getstate__(self) -> dict[str, Any]:
+        return {
+            "num_envs": self.num_envs,
+            "config": self.config,
+            "render_mode": self.render_mode,
+            "seeds": list(self._seeds),
+            "options": [dict(options) for options in self._options],
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["num_envs"], config=state["config"], render_mode=state["render_mode"])
+        self._seeds = list(state["seeds"])
+        self._options = list(state["options"])
+
 
 with_settings_signature(
     McKibbenVecEnv.__init__,

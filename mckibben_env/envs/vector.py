@@ -226,6 +226,27 @@ class McKibbenVectorEnv(gymnasium.vector.VectorEnv, RewardWeightsSetter):
             self._window.close()
             self._window = None
 
+    # The Rust core does not pickle; as the single env, a vector env pickles as its arguments
+    # (its config already holds the episode cap and the current reward weights) and comes back
+    # freshly constructed, needing a reset like a new one.
+    def __getstate__(self) -> dict[str, Any]:
+        return {
+            "num_envs": self.num_envs,
+            "config": self.config,
+            "render_mode": self.render_mode,
+            "autoreset_mode": self.autoreset_mode,
+            "spec": getattr(self, "spec", None),
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(
+            state["num_envs"],
+            config=state["config"],
+            render_mode=state["render_mode"],
+            autoreset_mode=state["autoreset_mode"],
+        )
+        self.spec = state["spec"]
+
 
 def _reset_mask(options: dict[str, Any] | None, num_envs: int) -> np.ndarray | None:
     """The `reset_mask` option, checked as gymnasium's vector envs check it."""

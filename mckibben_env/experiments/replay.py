@@ -116,7 +116,8 @@ def _read_table(path) -> _Table:
     """Reads a CSV of numbers with a header row; ``#`` lines and blank lines are skipped."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        # utf-8-sig: a spreadsheet's byte-order mark is no part of the first column's name.
+        text = path.read_text(encoding="utf-8-sig")
     except OSError as error:
         raise ReplayError(f"{path}: cannot read: {error.strerror}") from error
     except UnicodeDecodeError as error:

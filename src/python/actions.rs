@@ -94,9 +94,12 @@ pub(crate) fn single_action(object: &Bound<'_, PyAny>, mode: ActionMode) -> PyRe
                 describe(object)
             )));
         }
+        // An int that did not fit an i64 above (2**70) is out of range, not an overflow.
         if object.is_instance_of::<PyInt>() && !object.is_instance_of::<PyBool>() {
-            let value: i64 = object.extract()?;
-            return discrete_value(value as f64, None);
+            return Err(action_error(format!(
+                "expected an integer in [0, 16) (bit i = valve i); got {}",
+                describe(object)
+            )));
         }
         return Err(action_error(format!(
             "expected an integer in [0, 16); got {}",

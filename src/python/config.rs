@@ -2,7 +2,8 @@
 //! the core's settings: `config_from_settings`. Fields go through serde straight from the
 //! Python objects (pythonize), so every setting is named once, in `task::config::EnvConfig`.
 
-use super::convert::to_dict;
+use super::convert::{describe, shown, to_dict};
+use crate::task::randomize::Randomization;
 use super::parameters::{PyMuscle, PyNoise, PyRandomization, PyRig};
 use super::{kind_error, IntoPy, ParameterError, TargetError};
 use crate::task::config::{EnvConfig, FIELD_DOCS};
@@ -15,8 +16,9 @@ use pythonize::{pythonize, Depythonizer};
 const TARGET_KWARGS: &str = "target_kwargs";
 
 /// A Python value as serde should see it: parameter objects become their field dicts, numpy
-/// arrays and scalars plain lists and numbers, dicts are converted entry by entry.
-fn plain<'py>(value: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+/// arrays and scalars plain lists and numbers, dicts are converted entry by entry. Sizes are
+/// checked before anything is copied (`checked_size`).
+fn plain<'py>(path: &str, value: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
     let py = value.py();
     if let Ok(rig) = value.cast::<PyRig>() {
         return Ok(to_dict(py, &rig.get().inner)?.into_any());
@@ -34,19 +36,73 @@ fn plain<'py>(value: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         return Ok(pythonize(py, &config.get().inner)?);
     }
     if let Ok(dict) = value.cast::<PyDict>() {
+        checked_size(path, value, dict.len())?;
         let converted = PyDict::new(py);
         for (key, item) in dict.iter() {
-            converted.set_item(key, plain(&item)?)?;
+            converted.set_item(&key, plain(&format!("{path}.{key}"), &item)?)?;
         }
         return Ok(converted.into_any());
     }
+    if let Ok(list) = value.cast::<PyList>() {
+        checked_size(path, value, list.len())?;
+    }
+    if let Ok(tuple) = value.cast::<PyTuple>() {
+        checked_size(path, value, tuple.len())?;
+    }
     // numpy arrays and numpy scalars (an int64 is no Python int).
     if !value.is_instance_of::<PyString>() && value.hasattr("tolist")? {
-        return value.call_method0("tolist");
+        if let Ok(size) = value.getattr("size").and_then(|size| size.extract::<usize>()) {
+            checked_size(path, value, size)?;
+        }
+        return narrow_floats_as_written(value)?.call_method0("tolist");
     }
     Ok(value.clone())
 }
 
+/// The most entries a setting's list or array may hold: the most target angles any
+/// environment takes (a batch's, over all its lanes). Checked before a copy, so that an
+/// oversized array is an error, not an aborted allocation.
+const MAX_SETTING_ENTRIES: usize = crate::task::batch::MAX_BATCH_TARGETS;
+
+fn checked_size(path: &str, value: &Bound<'_, PyAny>, size: usize) -> PyResult<()> {
+    if size <= MAX_SETTING_ENTRIES {
+        return Ok(());
+    }
+    Err(ParameterError::new_err(format!(
+        "EnvConfig.{path} = {} is invalid: must have at most {MAX_SETTING_ENTRIES} entries, \
+         not {size}",
+        describe(value)
+    )))
+}
+
+/// A numpy float narrower than float64 (float32, float16) as the decimal it prints as:
+/// `np.float32(0.01)` stands for 0.01, not for its binary value 0.009999999776..., which
+/// would no longer be a multiple of the sub-step; a wider one (long double) as the nearest
+/// float64. Other values are returned unchanged.
+fn narrow_floats_as_written<'py>(value: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    let Ok(dtype) = value.getattr("dtype") else {
+        return Ok(value.clone());
+    };
+    let kind: String = dtype
+        .getattr("kind")
+        .and_then(|kind| kind.extract())
+        .unwrap_or_default();
+    let width: usize = dtype
+        .getattr("itemsize")
+        .and_then(|width| width.extract())
+        .unwrap_or(8);
+    if kind != "f" || width == 8 {
+        return Ok(value.clone());
+    }
+    if width > 8 {
+        // A long double: the nearest float64 (its `tolist` would keep the long double).
+        return value.call_method1("astype", ("float64",));
+    }
+    // numpy prints a float as the shortest decimal that reads back as the same value.
+    value
+        .call_method1("astype", ("U32",))?
+        .call_method1("astype", ("float64",))
+}
 /// `target` (a name, a dict or angles) with the legacy `target_kwargs` merged in:
 /// `{"name": target, **target_kwargs}`.
 fn merge_target_kwargs<'py>(
@@ -57,7 +113,7 @@ fn merge_target_kwargs<'py>(
     let kwargs = kwargs.cast::<PyDict>().map_err(|_| {
         kind_error(format!(
             "target_kwargs = {} is invalid: must be a dict of the target's parameters",
-            kwargs.repr().map(|r| r.to_string()).unwrap_or_default()
+            shown(kwargs)
         ))
     })?;
     let merged = PyDict::new(py);
@@ -77,18 +133,16 @@ fn merge_target_kwargs<'py>(
 }
 
 /// Checks that `value` has the kind of `default` (the field's default, as pythonize gives it):
-/// a bool or a string is not a number, a number is not a string; dicts are checked entry by
-/// entry. Serde would take `True` as 1.0, and its messages name Rust types, not Python ones.
+/// a bool or a string is not a number, a number is not a string; dicts and lists are checked
+/// entry by entry, and where no default shows the kind (a target's parameters, angles) no
+/// entry at any depth may be a bool. Serde would take `True` as 1.0, and its messages name
+/// Rust types, not Python ones.
 fn check_kind(path: &str, value: &Bound<'_, PyAny>, default: &Bound<'_, PyAny>) -> PyResult<()> {
     let invalid = |kind: &str| {
         kind_error(format!(
             "EnvConfig.{path} = {} is invalid: must be {kind}",
-            value.repr().map(|r| r.to_string()).unwrap_or_default()
+            shown(value)
         ))
-    };
-    let is_number = |object: &Bound<'_, PyAny>| {
-        (object.is_instance_of::<PyFloat>() || object.is_instance_of::<PyInt>())
-            && !object.is_instance_of::<PyBool>()
     };
     if default.is_instance_of::<PyBool>() {
         if !value.is_instance_of::<PyBool>() {
@@ -102,33 +156,102 @@ fn check_kind(path: &str, value: &Bound<'_, PyAny>, default: &Bound<'_, PyAny>) 
         if value.lt(0)? {
             return Err(ParameterError::new_err(format!(
                 "EnvConfig.{path} = {} is invalid: must be a non-negative integer",
-                value.repr()?
+                shown(value)
             )));
         }
     } else if default.is_instance_of::<PyFloat>() {
         if !is_number(value) {
             return Err(invalid("a real number"));
         }
-    } else if default.is_instance_of::<PyString>() && !value.is_instance_of::<PyString>() {
-        return Err(invalid("a string"));
-    } else if default.is_instance_of::<PyList>() {
-        // Every list setting is a list of numbers (`average_seconds`).
-        let items = value
-            .cast::<PyList>()
-            .map(|list| list.iter().collect::<Vec<_>>())
-            .or_else(|_| value.cast::<PyTuple>().map(|tuple| tuple.iter().collect()));
-        match items {
-            Ok(items) if items.iter().all(is_number) => {}
-            _ => return Err(invalid("a list of real numbers")),
+    } else if default.is_instance_of::<PyString>() {
+        if !value.is_instance_of::<PyString>() {
+            return Err(invalid("a string"));
+        }
+    } else if let Some(defaults) = sequence(default) {
+        // Every list setting is a list of numbers (`average_seconds`, a range's (low, high)).
+        let Some(items) = sequence(value) else {
+            return Err(invalid(if defaults.is_empty() {
+                "a list of real numbers"
+            } else {
+                "a (low, high) pair of real numbers"
+            }));
+        };
+        for (index, item) in items.iter().enumerate() {
+            if !is_number(item) {
+                return Err(kind_error(format!(
+                    "EnvConfig.{path}[{index}] = {} is invalid: must be a real number",
+                    shown(item)
+                )));
+            }
         }
     } else if let (Ok(defaults), Ok(values)) = (default.cast::<PyDict>(), value.cast::<PyDict>()) {
         for (key, item) in values.iter() {
-            if let Some(default_item) = defaults.get_item(&key)? {
-                check_kind(&format!("{path}.{key}"), &item, &default_item)?;
+            match defaults.get_item(&key)? {
+                Some(default_item) => check_kind(&format!("{path}.{key}"), &item, &default_item)?,
+                None => check_no_bools(&format!("{path}.{key}"), &item)?,
             }
+        }
+    } else {
+        check_no_bools(path, value)?;
+    }
+    Ok(())
+}
+
+/// The items of a list or a tuple; None for anything else.
+fn sequence<'py>(object: &Bound<'py, PyAny>) -> Option<Vec<Bound<'py, PyAny>>> {
+    if let Ok(list) = object.cast::<PyList>() {
+        return Some(list.iter().collect());
+    }
+    object
+        .cast::<PyTuple>()
+        .ok()
+        .map(|tuple| tuple.iter().collect())
+}
+
+fn is_number(object: &Bound<'_, PyAny>) -> bool {
+    (object.is_instance_of::<PyFloat>() || object.is_instance_of::<PyInt>())
+        && !object.is_instance_of::<PyBool>()
+}
+
+/// A KindError for the first bool in `value` (at any depth): no setting without a default to
+/// show its kind takes a flag (a target's parameters and angles are numbers).
+fn check_no_bools(path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+    if value.is_instance_of::<PyBool>() {
+        return Err(kind_error(format!(
+            "EnvConfig.{path} = {} is invalid: must be a real number",
+            shown(value)
+        )));
+    }
+    if let Ok(dict) = value.cast::<PyDict>() {
+        for (key, item) in dict.iter() {
+            check_no_bools(&format!("{path}.{key}"), &item)?;
+        }
+    } else if let Ok(list) = value.cast::<PyList>() {
+        for (index, item) in list.iter().enumerate() {
+            check_no_bools(&format!("{path}[{index}]"), &item)?;
+        }
+    } else if let Ok(tuple) = value.cast::<PyTuple>() {
+        for (index, item) in tuple.iter().enumerate() {
+            check_no_bools(&format!("{path}[{index}]"), &item)?;
         }
     }
     Ok(())
+}
+
+/// The settings given as a bool (`noise=False`, `randomize=True`) besides the bool fields.
+const FLAG_SETTINGS: [&str; 2] = ["noise", "randomize"];
+
+/// The kind template `check_kind` compares a setting with: the field's default, or for
+/// `randomize` (off, None, by default) the default ranges.
+fn kind_template<'py>(
+    py: Python<'py>,
+    key: &str,
+    defaults: &Bound<'py, PyDict>,
+) -> PyResult<Option<Bound<'py, PyAny>>> {
+    if key == "randomize" {
+        return Ok(Some(to_dict(py, &Randomization::default())?.into_any()));
+    }
+    defaults.get_item(key)
 }
 
 /// The reward weights of `current` with `weights` (names of `reward_weights`' fields) laid
@@ -176,8 +299,9 @@ pub(crate) fn config_from_settings(
                 }
                 continue;
             }
-            let value = plain(&value)?;
-            if let Some(default) = defaults.get_item(&key)? {
+            let value = plain(&key, &value)?;
+            let flag = FLAG_SETTINGS.contains(&key.as_str()) && value.is_instance_of::<PyBool>();
+            if let (false, Some(default)) = (flag, kind_template(py, &key, &defaults)?) {
                 check_kind(&key, &value, &default)?;
             }
             merged.set_item(&key, value)?;
@@ -188,7 +312,9 @@ pub(crate) fn config_from_settings(
                     Some(target) => target,
                     None => pythonize(py, &EnvConfig::default().target)?,
                 };
-                merged.set_item("target", merge_target_kwargs(target, &plain(&kwargs)?)?)?;
+                let kwargs = plain(TARGET_KWARGS, &kwargs)?;
+                check_no_bools(TARGET_KWARGS, &kwargs)?;
+                merged.set_item("target", merge_target_kwargs(target, &kwargs)?)?;
             }
         }
     }

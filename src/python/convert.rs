@@ -332,6 +332,16 @@ pub(crate) fn attribute_fields<T: Serialize>(py: Python<'_>, value: &T) -> PyRes
     Ok(fields.unbind())
 }
 
+/// `repr(object)`, cut to `crate::error::MAX_VALUE_CHARS` characters: an error message shows
+/// a value, not a million-entry list.
+pub(crate) fn shown(object: &Bound<'_, PyAny>) -> String {
+    let text = object
+        .repr()
+        .map(|r| r.to_string())
+        .unwrap_or_else(|_| "an unprintable object".into());
+    crate::error::cut(&text, crate::error::MAX_VALUE_CHARS)
+}
+
 pub(crate) fn describe(object: &Bound<'_, PyAny>) -> String {
     if let Ok(shape) = object.getattr("shape") {
         let dtype = object
@@ -343,10 +353,7 @@ pub(crate) fn describe(object: &Bound<'_, PyAny>) -> String {
             shape.repr().map(|r| r.to_string()).unwrap_or_default()
         );
     }
-    object
-        .repr()
-        .map(|r| r.to_string())
-        .unwrap_or_else(|_| "an unprintable object".into())
+    shown(object)
 }
 
 pub(crate) fn noise_argument(noise: &Bound<'_, PyAny>) -> PyResult<Noise> {

@@ -73,6 +73,7 @@ static KIND_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
 /// A `KindError` with `message` (a `ParameterError` before the module has made the class).
 pub(crate) fn kind_error(message: String) -> PyErr {
+    let message = crate::error::cut(&message, crate::error::MAX_MESSAGE_CHARS);
     Python::attach(|py| match KIND_ERROR.get(py) {
         Some(kind) => PyErr::from_type(kind.bind(py).clone(), message),
         None => ParameterError::new_err(message),
@@ -101,7 +102,7 @@ fn make_kind_error(py: Python<'_>) -> PyResult<Bound<'_, PyType>> {
 }
 
 pub(crate) fn to_python_error(error: Error) -> PyErr {
-    let message = error.to_string();
+    let message = crate::error::cut(&error.to_string(), crate::error::MAX_MESSAGE_CHARS);
     match error {
         Error::Parameter { .. } => ParameterError::new_err(message),
         Error::Action(_) => ActionError::new_err(message),

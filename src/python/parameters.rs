@@ -13,6 +13,19 @@ use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyTuple};
 
+/// A real argument of a physics function, which must also be finite: the model has no
+/// meaning at an infinite or NaN pressure, length or angle.
+fn finite_argument(field: &str, object: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let value = float_field(field, object)?;
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(ParameterError::new_err(format!(
+            "{field} = {value} is invalid: must be finite"
+        )))
+    }
+}
+
 /// The methods every parameter class shares: attribute access to fields, `replace`,
 /// `to_dict`, `from_dict`, `repr`, `==` and pickling by keyword arguments.
 macro_rules! parameter_methods {
@@ -140,18 +153,18 @@ impl PyMuscle {
         length: &Bound<'_, PyAny>,
         force_model: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<f64> {
-        let pressure = float_field("pressure", pressure)?;
-        let length = float_field("length", length)?;
+        let pressure = finite_argument("pressure", pressure)?;
+        let length = finite_argument("length", length)?;
         let model = ForceModel::parse(&text_or("force_model", force_model, "thesis")?).py_err()?;
         Ok(self.inner.geometry().force(model, pressure, length))
     }
     /// Radius at length [m].
     fn radius(&self, length: &Bound<'_, PyAny>) -> PyResult<f64> {
-        Ok(self.inner.geometry().radius(float_field("length", length)?))
+        Ok(self.inner.geometry().radius(finite_argument("length", length)?))
     }
     /// Enclosed volume at length [m^3].
     fn volume(&self, length: &Bound<'_, PyAny>) -> PyResult<f64> {
-        Ok(self.inner.geometry().volume(float_field("length", length)?))
+        Ok(self.inner.geometry().volume(finite_argument("length", length)?))
     }
 }
 parameter_methods!(PyMuscle, Muscle, "Muscle");
@@ -181,7 +194,7 @@ impl PyRig {
     }
     /// Muscle lengths (L1, L2) at joint angle theta [m].
     fn lengths(&self, theta: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
-        let theta = float_field("theta", theta)?;
+        let theta = finite_argument("theta", theta)?;
         Ok(self.inner.geometry().py_err()?.joint.lengths(theta))
     }
     /// Net muscle torque on the pulley at theta [rad] and gauge pressures [Pa] [N m].
@@ -191,9 +204,9 @@ impl PyRig {
         pressure1: &Bound<'_, PyAny>,
         pressure2: &Bound<'_, PyAny>,
     ) -> PyResult<f64> {
-        let theta = float_field("theta", theta)?;
-        let pressure1 = float_field("pressure1", pressure1)?;
-        let pressure2 = float_field("pressure2", pressure2)?;
+        let theta = finite_argument("theta", theta)?;
+        let pressure1 = finite_argument("pressure1", pressure1)?;
+        let pressure2 = finite_argument("pressure2", pressure2)?;
         Ok(self
             .inner
             .geometry()

@@ -1,0 +1,250 @@
+//! Edges of the core found by hostile use (issue 38): ranges that can never give a valid
+//! rig are refused when built, naming the field and the bound; error messages stay bounded
+//! whatever the value; every randomised field of every draw lies in its own range.
+
+use mckibben_env::error::{Error, MAX_MESSAGE_CHARS, MAX_VALUE_CHARS};
+use mckibben_env::physics::muscle::{
+    Muscle, BLADDER_MODULUS_RANGE, BRAID_ANGLE_RANGE, REST_LENGTH_RANGE, REST_RADIUS_RANGE,
+    WALL_THICKNESS_RANGE,
+};
+use mckibben_env::physics::rig::{
+    Noise, Rig, DAMPING_RANGE, INERTIA_RANGE, PRECONTRACTION_RANGE, PULLEY_RADIUS_RANGE,
+    SONIC_CONDUCTANCE_RANGE, SUPPLY_PRESSURE_RANGE, VALVE_RATE_RANGE,
+};
+use mckibben_env::physics::simulator::generator;
+use mckibben_env::task::config::EnvConfig;
+use mckibben_env::task::randomize::Randomization;
+
+fn rejection(randomization: Randomization) -> String {
+    randomization
+        .validate()
+        .expect_err("ranges that give no valid rig must be refused")
+        .to_string()
+}
+
+#[test]
+fn ranges_beyond_a_plausible_bound_are_refused_naming_the_field_and_the_bound() {
+    let default = Randomization::default();
+    let cases = [
+        (
+            Randomization {
+                inertia: (1e3, 1e4),
+                ..default
+            },
+            "Randomization.inertia",
+            "upper bound 10",
+        ),
+        (
+            Randomization {
+                supply_pressure: (1e3, 2e4),
+                ..default
+            },
+            "Randomization.supply_pressure",
+            "lower bound 50000",
+        ),
+        (
+            Randomization {
+                rest_length: (3.0, 4.0),
+                ..default
+            },
+            "Randomization.rest_length",
+            "upper bound 2",
+        ),
+        (
+            Randomization {
+                bladder_modulus: (1e9, 2e9),
+                ..default
+            },
+            "Randomization.bladder_modulus",
+            "upper bound 100000000",
+        ),
+        (
+            Randomization {
+                valve_rate: (1e10, 1e11),
+                ..default
+            },
+            "Randomization.valve_rate",
+            "upper bound 1000000000",
+        ),
+        (
+            // Pulley radius e0 L0 / theta_max of at most 0.1 * 0.25 / 1e3 m: below 1 mm.
+            Randomization {
+                stop_angle: (1e3, 2e3),
+                ..default
+            },
+            "Randomization.stop_angle",
+            "Rig.pulley_radius",
+        ),
+        (
+            Randomization {
+                wall_thickness: (0.03, 0.04),
+                rest_radius: (0.004, 0.006),
+                ..default
+            },
+            "Randomization.wall_thickness",
+            "thinner than the largest rest_radius",
+        ),
+    ];
+    for (randomization, field, bound) in cases {
+        let message = rejection(randomization);
+        assert!(message.contains(field), "{message:?} names {field:?}");
+        assert!(message.contains(bound), "{message:?} names {bound:?}");
+        // What validate refuses, sampling could never have given.
+        let mut rng = generator(Some(0));
+        assert!(randomization
+            .sample(&Rig::default(), &Noise::default(), &mut rng)
+            .is_err());
+    }
+}
+
+#[test]
+fn ranges_that_only_partly_cross_a_bound_are_kept_and_redrawn() {
+    // Half of these inertias are plausible: the draws beyond 10 kg m^2 are re-drawn.
+    let partly = Randomization {
+        inertia: (5.0, 15.0),
+        ..Randomization::default()
+    };
+    partly.validate().expect("a range meeting the bound is valid");
+    let mut rng = generator(Some(3));
+    for _ in 0..50 {
+        let (rig, _) = partly
+            .sample(&Rig::default(), &Noise::default(), &mut rng)
+            .expect("a valid rig");
+        assert!((5.0..=INERTIA_RANGE.1).contains(&rig.inertia));
+    }
+    Randomization::default()
+        .validate()
+        .expect("the default ranges are valid");
+}
+
+#[test]
+fn an_error_message_shows_a_long_value_cut() {
+    let config = EnvConfig {
+        average_seconds: (1..=1_000_000).map(|k| k as f64 * 0.01).collect(),
+        ..EnvConfig::default()
+    };
+    let message = config.validate().expect_err("too many averages").to_string();
+    assert!(message.contains("average_seconds"), "{message}");
+    assert!(message.contains("more characters"), "{message}");
+    assert!(message.chars().count() < MAX_VALUE_CHARS + 200, "{message}");
+    let long = Error::parameter("field", "x".repeat(10 * MAX_MESSAGE_CHARS), "anything");
+    assert!(long.to_string().chars().count() < MAX_VALUE_CHARS + 100);
+}
+
+fn widened((low, high): (f64, f64), mismatch: f64) -> (f64, f64) {
+    (low * (1.0 - mismatch), high * (1.0 + mismatch))
+}
+
+fn assert_within(field: &str, value: f64, (low, high): (f64, f64)) {
+    assert!(
+        (low..=high).contains(&value),
+        "{field} = {value} outside [{low}, {high}]"
+    );
+}
+
+/// Each muscle field lies in its range widened by the mismatch, and in the plausible range.
+fn assert_muscle_within(name: &str, muscle: &Muscle, ranges: &Randomization) {
+    let m = ranges.mismatch;
+    for (field, value, range, plausible) in [
+        (
+            "rest_length",
+            muscle.rest_length,
+            ranges.rest_length,
+            REST_LENGTH_RANGE,
+        ),
+        (
+            "rest_radius",
+            muscle.rest_radius,
+            ranges.rest_radius,
+            REST_RADIUS_RANGE,
+        ),
+        (
+            "rest_braid_angle",
+            muscle.rest_braid_angle,
+            ranges.rest_braid_angle,
+            BRAID_ANGLE_RANGE,
+        ),
+        (
+            "wall_thickness",
+            muscle.wall_thickness,
+            ranges.wall_thickness,
+            WALL_THICKNESS_RANGE,
+        ),
+        (
+            "bladder_modulus",
+            muscle.bladder_modulus,
+            ranges.bladder_modulus,
+            BLADDER_MODULUS_RANGE,
+        ),
+    ] {
+        assert_within(&format!("{name}.{field}"), value, widened(range, m));
+        assert_within(&format!("{name}.{field}"), value, plausible);
+    }
+    assert!(muscle.wall_thickness < muscle.rest_radius);
+}
+
+#[test]
+fn every_randomised_field_of_every_draw_lies_in_its_own_range() {
+    let ranges = Randomization::default();
+    let base = Rig::default();
+    let base_noise = Noise::default();
+    let mut rng = generator(Some(11));
+    for _ in 0..2000 {
+        let (rig, noise) = ranges
+            .sample(&base, &base_noise, &mut rng)
+            .expect("default ranges give valid rigs");
+        assert_muscle_within("muscle1", &rig.muscle1, &ranges);
+        assert_muscle_within("muscle2", &rig.muscle2, &ranges);
+        assert_within("precontraction", rig.precontraction, ranges.precontraction);
+        assert_within("inertia", rig.inertia, ranges.inertia);
+        assert_within("damping", rig.damping, ranges.damping);
+        assert_within(
+            "supply_pressure",
+            rig.supply_pressure,
+            ranges.supply_pressure,
+        );
+        assert_eq!(rig.initial_pressure, 0.5 * rig.supply_pressure);
+        assert_within("fill_rate", rig.fill_rate, ranges.valve_rate);
+        assert_within("vent_rate", rig.vent_rate, ranges.valve_rate);
+        assert_within(
+            "sonic_conductance",
+            rig.sonic_conductance,
+            ranges.sonic_conductance,
+        );
+        // The stop angle sets the pulley: theta_max = e0 min(L0) / Rp lies in its range.
+        let stop = rig.precontraction * rig.muscle1.rest_length.min(rig.muscle2.rest_length)
+            / rig.pulley_radius;
+        assert_within(
+            "stop_angle",
+            stop,
+            (ranges.stop_angle.0 * (1.0 - 1e-12), ranges.stop_angle.1 * (1.0 + 1e-12)),
+        );
+        assert_within("pulley_radius", rig.pulley_radius, PULLEY_RADIUS_RANGE);
+        for (field, value, plausible) in [
+            ("inertia", rig.inertia, INERTIA_RANGE),
+            ("damping", rig.damping, DAMPING_RANGE),
+            ("precontraction", rig.precontraction, PRECONTRACTION_RANGE),
+            ("supply_pressure", rig.supply_pressure, SUPPLY_PRESSURE_RANGE),
+            ("fill_rate", rig.fill_rate, VALVE_RATE_RANGE),
+            ("vent_rate", rig.vent_rate, VALVE_RATE_RANGE),
+            ("sonic_conductance", rig.sonic_conductance, SONIC_CONDUCTANCE_RANGE),
+        ] {
+            assert_within(field, value, plausible);
+        }
+        // The fields randomisation leaves alone are the base rig's.
+        assert_eq!(rig.force_model, base.force_model);
+        assert_eq!(rig.critical_ratio, base.critical_ratio);
+        assert_eq!(rig.laminar_ratio, base.laminar_ratio);
+        assert_eq!(rig.polytropic_index, base.polytropic_index);
+        assert_eq!(rig.dead_volume, base.dead_volume);
+        assert_eq!(rig.temperature, base.temperature);
+        assert_eq!(rig.atmosphere, base.atmosphere);
+        assert_eq!(rig.valve_delay, base.valve_delay);
+        // The noise scales both standard deviations by one factor in its range.
+        let scale = noise.angle_noise / base_noise.angle_noise;
+        assert_within("noise_scale", scale, ranges.noise_scale);
+        assert!((noise.pressure_noise / base_noise.pressure_noise - scale).abs() < 1e-12);
+        noise.validate().expect("a drawn noise is valid");
+        rig.geometry().expect("a drawn rig is valid");
+    }
+}
