@@ -134,6 +134,32 @@ class Randomization(_Parameters):
     def sample(self, seed: int, rig: Rig | None = None, noise: Noise | None = None) -> tuple[Rig, Noise]: ...
 
 @final
+class ControllerSettings(_Parameters):
+    """Every setting of the two-PID controller but its gains; `PidCore` and `PIDPolicy` take
+    their defaults and checks from it."""
+
+    def __new__(
+        cls,
+        *,
+        modulation: Literal["pwm", "sigma_delta"] = ...,
+        pwm_period: int = ...,
+        derivative_filter: float = ...,
+        integral_limit: float = ...,
+        dead_band: float = ...,
+        control_dt: float = ...,
+        preview_steps: int = ...,
+    ) -> Self: ...
+    @staticmethod
+    def field_docs() -> list[tuple[str, str]]: ...
+    modulation: str
+    pwm_period: int
+    derivative_filter: float
+    integral_limit: float
+    dead_band: float
+    control_dt: float
+    preview_steps: int
+
+@final
 class Simulator:
     def __new__(
         cls,
@@ -259,12 +285,12 @@ class PidCore:
         cls,
         num_envs: int,
         gains: npt.ArrayLike,
-        control_dt: float = 0.01,
-        modulation: str = "pwm",
+        control_dt: float | None = None,
+        modulation: str | None = None,
         pwm_period: int | Sequence[int] | None = None,
-        derivative_filter: float = 0.02,
-        integral_limit: float = 1.0,
-        dead_band: float = 0.0,
+        derivative_filter: float | None = None,
+        integral_limit: float | None = None,
+        dead_band: float | None = None,
         preview_steps: int | Sequence[int] | None = None,
     ) -> Self: ...
     def act(

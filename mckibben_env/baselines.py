@@ -31,12 +31,14 @@ from pathlib import Path
 import numpy as np
 from cmaes import CMA
 
-from mckibben_env import _core
+from mckibben_env import _core, arguments
 from mckibben_env.rollout import run_episodes
 
 GAIN_NAMES = ("kp_a", "ki_a", "kd_a", "kp_b", "ki_b", "kd_b")
 
 # Search box of the tuner in gain space; gains below the floor act as zero.
+# The controller's settings and defaults are defined once, in the core's ControllerSettings.
+CONTROLLER_DEFAULTS = _core.ControllerSettings()
 GAIN_FLOOR = 1e-4
 GAIN_CEILING = 1e3
 PWM_PERIOD_RANGE = (1, 20)  # [control steps]
@@ -81,9 +83,9 @@ class PIDGains:
     kd_b: float = 0.1
 
     def __post_init__(self):
-        for name, value in zip(GAIN_NAMES, self.as_array(), strict=False):
-            if not np.isfinite(value) or value < 0:
-                raise _core.ParameterError(f"PIDGains.{name} = {value} is invalid: must be finite and >= 0")
+        for name in GAIN_NAMES:
+            # A str or a bool is no gain, though numpy would read '1' and True as 1.0.
+            object.__setattr__(self, name, arguments.real(f"PIDGains.{name}", getattr(self, name), low=0.0))
 
     def as_array(self) -> np.ndarray:
         """Returns the gains as float64 ``[kp_a, ki_a, kd_a, kp_b, ki_b, kd_b]``, the layout of ``_core.PidCore``."""
@@ -243,25 +245,31 @@ class PIDPolicy(_AngleFeedbackPolicy):
     def __init__(
         self,
         gains: PIDGains | None = None,
-        modulation: str = "pwm",
-        pwm_period: int = 5,
-        derivative_filter: float = 0.02,
-        integral_limit: float = 1.0,
-        dead_band: float = 0.0,
-        control_dt: float = 0.01,
-        preview_steps: int = 0,
+        modulation: str = CONTROLLER_DEFAULTS.modulation,
+        pwm_period: int = CONTROLLER_DEFAULTS.pwm_period,
+        derivative_filter: float = CONTROLLER_DEFAULTS.derivative_filter,
+        integral_limit: float = CONTROLLER_DEFAULTS.integral_limit,
+        dead_band: float = CONTROLLER_DEFAULTS.dead_band,
+        control_dt: float = CONTROLLER_DEFAULTS.control_dt,
+        preview_steps: int = CONTROLLER_DEFAULTS.preview_steps,
     ):
         super().__init__()
-        self.gains = PIDGains() if gains is None else gains
-        self.settings = dict(
+        self.gains = PIDGains() if gains is None else arguments.instance(
+            "gains", gains, PIDGains, "a PIDGains (PIDGains.from_array makes one from six numbers)"
+        )
+        # Checked (kinds included: a PWM period of 2.7 is an error, not 2) by ControllerSettings.
+        checked = _core.ControllerSettings(
             control_dt=control_dt,
             modulation=modulation,
-            pwm_period=int(pwm_period),
+            pwm_period=pwm_period,
             derivative_filter=derivative_filter,
             integral_limit=integral_limit,
             dead_band=dead_band,
-            preview_steps=int(preview_steps),
-        )
+            preview_steps=preview_steps,
+        ).to_dict()
+        # This order, which pid.json files keep.
+        names = ("control_dt", "modulation", "pwm_period", "derivative_filter", "integral_limit", "dead_band")
+        self.settings = {name: checked[name] for name in (*names, "preview_steps")}
         # Validate now rather than on the first predict call.
         self._make_bank(1)
 
@@ -299,8 +307,8 @@ class PIDCandidates(_AngleFeedbackPolicy):
         self.gains = np.ascontiguousarray(np.atleast_2d(np.asarray(gains, dtype=np.float64)))
         lanes = len(self.gains)
         shared = dict(settings)
-        default_period = shared.pop("pwm_period", 5)
-        default_shift = shared.pop("preview_steps", 0)
+        default_period = shared.pop("pwm_period", CONTROLLER_DEFAULTS.pwm_period)
+        default_shift = shared.pop("preview_steps", CONTROLLER_DEFAULTS.preview_steps)
         periods = default_period if pwm_periods is None else pwm_periods
         shifts = default_shift if preview_steps is None else preview_steps
         self._settings = shared
@@ -518,13 +526,13 @@ def tune_pid(
     target_kwargs: dict | None = None,
     episode_steps: int | None = None,
     step_size: float = 0.5,
-    modulation: str = "pwm",
-    pwm_period: int = 5,
-    derivative_filter: float = 0.02,
-    integral_limit: float = 1.0,
-    dead_band: float = 0.0,
-    control_dt: float = 0.01,
-    preview_steps: int = 0,
+    modulation: str = CONTROLLER_DEFAULTS.modulation,
+    pwm_period: int = CONTROLLER_DEFAULTS.pwm_period,
+    derivative_filter: float = CONTROLLER_DEFAULTS.derivative_filter,
+    integral_limit: float = CONTROLLER_DEFAULTS.integral_limit,
+    dead_band: float = CONTROLLER_DEFAULTS.dead_band,
+    control_dt: float = CONTROLLER_DEFAULTS.control_dt,
+    preview_steps: int = CONTROLLER_DEFAULTS.preview_steps,
     tune_preview: bool = False,
     max_preview: int | None = None,
     progress=None,
@@ -594,10 +602,22 @@ def tune_pid(
             f"method = {method!r} is invalid: must be one of {list(TUNING_METHODS)} "
             "(Nelder-Mead was removed; CMA-ES comes from the maintained cmaes package)"
         )
-    if population < 2:
-        raise ValueError(f"population = {population} is invalid: CMA-ES needs >= 2")
-    if iterations < 1:
-        raise ValueError(f"iterations = {iterations} is invalid: must be >= 1")
+    # The search's own settings, checked before any episode runs (cmaes would assert).
+    population = arguments.count("population", population, low=2)
+    iterations = arguments.count("iterations", iterations, low=1)
+    step_size = arguments.real("step_size", step_size, low=0.0, above=True)
+    seed = arguments.count("seed", seed)
+    initial = arguments.instance("initial", initial, (PIDGains, type(None)), "None or a PIDGains")
+    # The controller's settings, checked as PIDPolicy checks them.
+    _core.ControllerSettings(
+        modulation=modulation,
+        pwm_period=pwm_period,
+        derivative_filter=derivative_filter,
+        integral_limit=integral_limit,
+        dead_band=dead_band,
+        control_dt=control_dt,
+        preview_steps=preview_steps,
+    )
     if tune_modulation and modulation != "pwm":
         raise ValueError("tune_modulation searches the PWM period; it needs modulation='pwm'")
     if preview_steps < 0:

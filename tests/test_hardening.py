@@ -10,6 +10,19 @@ import pytest
 
 from mckibben_env import ActionError, EnvConfig, KindError, McKibbenEnv, McKibbenError, ParameterError, TargetError, _core
 
+def _baselines():
+    from mckibben_env import baselines
+
+    return baselines
+
+
+def _fit_rig(**options):
+    from mckibben_env.experiments import fit
+
+    # The options are checked before the recording is read: no recording is needed.
+    return fit.fit_rig("no-such-recording.csv", **options)
+
+
 CASES = {
     # Sizes before allocation: these aborted the interpreter ("memory allocation failed").
     "episode of 1e17 steps": (lambda: McKibbenEnv(episode_seconds=1e15), ParameterError, "episode_seconds"),
@@ -133,6 +146,34 @@ CASES = {
     "force at an infinite pressure": (lambda: _core.Muscle().force(math.inf, 0.13), ParameterError, "pressure"),
     "radius at a NaN length": (lambda: _core.Muscle().radius(math.nan), ParameterError, "length"),
     "lengths at a NaN angle": (lambda: _core.Rig().lengths(math.nan), ParameterError, "theta"),
+    # The controllers' and the fit's Python API: the env's errors, naming the field.
+    "a PWM period of 2.7": (lambda: _baselines().PIDPolicy(pwm_period=2.7), KindError, "pwm_period = 2.7"),
+    "a PWM period of 0": (lambda: _baselines().PIDPolicy(pwm_period=0), ParameterError, "pwm_period"),
+    "a modulation given as a number": (lambda: _baselines().PIDPolicy(modulation=1), KindError, "modulation"),
+    "an unknown modulation": (lambda: _baselines().PIDPolicy(modulation="pdm"), ParameterError, "modulation"),
+    "an integral limit of NaN": (
+        lambda: _baselines().PIDPolicy(integral_limit=math.nan),
+        ParameterError,
+        "integral_limit",
+    ),
+    "a gain given as a string": (lambda: _baselines().PIDGains(kp_a="1"), KindError, "PIDGains.kp_a"),
+    "a gain given as True": (lambda: _baselines().PIDGains(kd_b=True), KindError, "PIDGains.kd_b"),
+    "a negative gain": (lambda: _baselines().PIDGains(ki_a=-1.0), ParameterError, "PIDGains.ki_a"),
+    "gains given as a list": (lambda: _baselines().PIDPolicy(gains=[1.0] * 6), KindError, "gains"),
+    "controller settings of an unknown field": (
+        lambda: _core.ControllerSettings(pwm_periods=5),
+        ParameterError,
+        "pwm_periods",
+    ),
+    "tuning with a NaN step size": (lambda: _baselines().tune_pid(step_size=math.nan), ParameterError, "step_size"),
+    "tuning with a population of 1": (lambda: _baselines().tune_pid(population=1), ParameterError, "population"),
+    "tuning with 2.5 iterations": (lambda: _baselines().tune_pid(iterations=2.5), KindError, "iterations"),
+    "tuning with a PWM period of 2.7": (lambda: _baselines().tune_pid(pwm_period=2.7), KindError, "pwm_period"),
+    "fitting with a population of 1": (lambda: _fit_rig(population=1), ParameterError, "population"),
+    "fitting at a sub-step of 0": (lambda: _fit_rig(substep=0), ParameterError, "substep"),
+    "fitting a rig given as a string": (lambda: _fit_rig(rig="x"), KindError, "rig"),
+    "fitting with a NaN step size": (lambda: _fit_rig(step_size=math.nan), ParameterError, "step_size"),
+    "fitting with 0 restarts": (lambda: _fit_rig(restarts=0), ParameterError, "restarts"),
     "sub-step RK4 cannot resolve": (
         lambda: McKibbenEnv(rig={"inertia": 1e-5, "damping": 100.0}),
         ParameterError,

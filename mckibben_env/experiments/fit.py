@@ -56,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mckibben_env import _core
+from mckibben_env import _core, arguments
 from mckibben_env.experiments import replay
 
 # Units of the cost: the default sensor noise standard deviations (Noise()).
@@ -497,6 +497,20 @@ def fit_rig(
     from mckibben_env.baselines import cma_minimize
 
     started = time.perf_counter()
+    # The search's options, checked before the recording is read (cmaes would assert, a zero
+    # sub-step divide).
+    rig = arguments.instance("rig", rig, (_core.Rig, type(None)), "None or a Rig")
+    if population is not None:
+        population = arguments.count("population", population, low=2)
+    iterations = arguments.count("iterations", iterations, low=1)
+    restarts = arguments.count("restarts", restarts, low=1)
+    step_size = arguments.real("step_size", step_size, low=0.0, above=True)
+    tolerance = arguments.real("tolerance", tolerance, low=0.0)
+    substep = arguments.real("substep", substep, low=0.0, above=True)
+    pressure_weight = arguments.real("pressure_weight", pressure_weight, low=0.0)
+    seed = arguments.count("seed", seed)
+    if threads is not None:
+        threads = arguments.count("threads", threads, low=1)
     if not isinstance(recording, replay.Recording):
         recording = replay.read_recording(recording)
     if valve_model not in ("ramp", "orifice"):

@@ -3,6 +3,8 @@
 //! setpoint is the next step's target, or with a [`Preview`] a target further ahead, read from
 //! the same observation entries a learned policy gets.
 
+pub mod settings;
+
 use crate::error::{check_non_negative, check_positive, Error, Result};
 use crate::physics::valve::Valves;
 use crate::task::config::MAX_PREVIEW_STEPS;

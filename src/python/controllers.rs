@@ -6,6 +6,7 @@ use crate::control::{
     check_bank_size, validate_gains, AngleFeedback, BangBang, Gains, Modulation, PidMemory,
     PidSettings, Preview,
 };
+use crate::control::settings::ControllerSettings;
 use crate::physics::valve::Valves;
 use numpy::ndarray::{Array2, ArrayView2};
 use numpy::{
@@ -243,7 +244,7 @@ impl PyPidCore {
     #[new]
     #[pyo3(
         signature = (num_envs, gains, control_dt = None, modulation = None, pwm_period = None, derivative_filter = None, integral_limit = None, dead_band = None, preview_steps = None),
-        text_signature = "(num_envs, gains, control_dt=0.01, modulation='pwm', pwm_period=None, derivative_filter=0.02, integral_limit=1.0, dead_band=0.0, preview_steps=None)"
+        text_signature = "(num_envs, gains, control_dt=None, modulation=None, pwm_period=None, derivative_filter=None, integral_limit=None, dead_band=None, preview_steps=None)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -259,12 +260,15 @@ impl PyPidCore {
     ) -> PyResult<Self> {
         let num_envs = count_argument("num_envs", num_envs)?;
         check_bank_size(num_envs).py_err()?;
-        let control_dt = float_or("control_dt", control_dt, 0.01)?;
-        let modulation = text_or("modulation", modulation, "pwm")?;
+        // Every default is `ControllerSettings`'s.
+        let defaults = ControllerSettings::default();
+        let control_dt = float_or("control_dt", control_dt, defaults.control_dt)?;
+        let modulation = text_or("modulation", modulation, defaults.modulation.as_str())?;
         let modulation = modulation.as_str();
-        let derivative_filter = float_or("derivative_filter", derivative_filter, 0.02)?;
-        let integral_limit = float_or("integral_limit", integral_limit, 1.0)?;
-        let dead_band = float_or("dead_band", dead_band, 0.0)?;
+        let derivative_filter =
+            float_or("derivative_filter", derivative_filter, defaults.derivative_filter)?;
+        let integral_limit = float_or("integral_limit", integral_limit, defaults.integral_limit)?;
+        let dead_band = float_or("dead_band", dead_band, defaults.dead_band)?;
         let numpy = gains.py().import("numpy")?;
         let array = numpy
             .call_method1("asarray", (gains, "float64"))
@@ -299,7 +303,7 @@ impl PyPidCore {
         }
         let periods = match pwm_period {
             Some(object) => per_lane_counts("pwm_period", object, num_envs)?,
-            None => vec![DEFAULT_PWM_PERIOD; num_envs],
+            None => vec![defaults.pwm_period; num_envs],
         };
         let settings = periods
             .into_iter()
@@ -317,7 +321,7 @@ impl PyPidCore {
             .py_err()?;
         let previews = match preview_steps {
             Some(object) => per_lane_counts("preview_steps", object, num_envs)?,
-            None => vec![0; num_envs],
+            None => vec![defaults.preview_steps; num_envs],
         };
         Ok(PyPidCore {
             gains: rows,
@@ -441,6 +445,3 @@ impl PyPidCore {
             .collect()
     }
 }
-
-/// The PWM period when none is given [control steps] (the thesis's controller).
-const DEFAULT_PWM_PERIOD: usize = 5;

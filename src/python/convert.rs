@@ -17,7 +17,11 @@ pub(crate) fn value_to_python<'py>(py: Python<'py>, value: &Value) -> PyResult<B
     Ok(match value {
         Value::Null => py.None().into_bound(py),
         Value::Bool(b) => PyBool::new(py, *b).to_owned().into_any(),
-        Value::Number(n) => PyFloat::new(py, n.as_f64().unwrap_or(f64::NAN)).into_any(),
+        // An integer field (a count) stays an int; every other number is a float.
+        Value::Number(n) => match n.as_u64() {
+            Some(count) => count.into_pyobject(py)?.into_any(),
+            None => PyFloat::new(py, n.as_f64().unwrap_or(f64::NAN)).into_any(),
+        },
         Value::String(s) => PyString::new(py, s).into_any(),
         Value::Array(items) => {
             let converted: PyResult<Vec<_>> =
@@ -116,7 +120,7 @@ pub(crate) fn float_field(field: &str, object: &Bound<'_, PyAny>) -> PyResult<f6
     {
         return Err(kind_error(format!(
             "{field} = {} is invalid: must be a real number",
-            object.repr()?
+            shown(object)
         )));
     }
     object.extract::<f64>().map_err(|_| {
@@ -134,6 +138,12 @@ pub(crate) fn python_to_value(
     template: &Value,
 ) -> PyResult<Value> {
     match template {
+        // An integer field (a count): an int, not a float nor a bool; a negative or huge one
+        // is a wrong value, named by the field's check.
+        Value::Number(number) if number.is_u64() => {
+            let count = count_argument(field, object)?;
+            Ok(Value::Number(serde_json::Number::from(count as u64)))
+        }
         Value::Number(_) => {
             let number = float_field(field, object)?;
             // JSON has no NaN or infinity: carry them as strings, rejected below by validation.
@@ -142,9 +152,9 @@ pub(crate) fn python_to_value(
                 .unwrap_or_else(|| Value::String(format!("{number}"))))
         }
         Value::String(_) => object.extract::<String>().map(Value::String).map_err(|_| {
-            ParameterError::new_err(format!(
+            kind_error(format!(
                 "{field} = {} is invalid: must be a string",
-                object.repr().map(|r| r.to_string()).unwrap_or_default()
+                shown(object)
             ))
         }),
         Value::Array(items) => {

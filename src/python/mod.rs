@@ -18,7 +18,7 @@ use config::PyEnvConfig;
 use controllers::{PyBangBangCore, PyPidCore};
 use env::PyEnvCore;
 use layout::observation_layout;
-use parameters::{PyMuscle, PyNoise, PyRandomization, PyRig};
+use parameters::{PyControllerSettings, PyMuscle, PyNoise, PyRandomization, PyRig};
 use replay::replay_pressures;
 use simulator::PySimulator;
 
@@ -129,6 +129,7 @@ pub(crate) fn _core(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_class::<PyRandomization>()?;
     module.add_class::<PySimulator>()?;
     module.add_class::<PyEnvConfig>()?;
+    module.add_class::<PyControllerSettings>()?;
     module.add_class::<PyEnvCore>()?;
     module.add_class::<PyBatchCore>()?;
     module.add_class::<PyBangBangCore>()?;

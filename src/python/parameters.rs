@@ -5,6 +5,7 @@ use super::convert::{
     attribute_fields, build, class_argument, float_field, repr_of, text_or, to_dict,
 };
 use super::{IntoPy, ParameterError};
+use crate::control::settings::{ControllerSettings, FIELD_DOCS as CONTROLLER_FIELD_DOCS};
 use crate::physics::muscle::{ForceModel, Muscle};
 use crate::physics::rig::{Noise, Rig};
 use crate::physics::simulator::generator;
@@ -288,3 +289,30 @@ impl PyRandomization {
     }
 }
 parameter_methods!(PyRandomization, Randomization, "Randomization");
+
+/// Every setting of the two-PID controller but its gains (modulation, PWM period, derivative
+/// filter, anti-windup, dead band, control period, setpoint shift); `PidCore` and the Python
+/// `PIDPolicy` take their defaults and checks from it. See `ControllerSettings.field_docs()`.
+#[pyclass(frozen, module = "mckibben_env._core", name = "ControllerSettings")]
+pub struct PyControllerSettings {
+    pub(crate) inner: ControllerSettings,
+    /// The fields as Python values, made on the first attribute read.
+    fields: PyOnceLock<Py<PyDict>>,
+}
+
+#[pymethods]
+impl PyControllerSettings {
+    #[new]
+    #[pyo3(signature = (**fields))]
+    fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let inner: ControllerSettings = build("ControllerSettings", fields)?;
+        inner.validate().py_err()?;
+        Ok(PyControllerSettings::from(inner))
+    }
+    /// (name, meaning with unit) of every field, in order.
+    #[staticmethod]
+    fn field_docs() -> Vec<(&'static str, &'static str)> {
+        CONTROLLER_FIELD_DOCS.to_vec()
+    }
+}
+parameter_methods!(PyControllerSettings, ControllerSettings, "ControllerSettings");
