@@ -1,8 +1,12 @@
 """Inputs at the edges (issue 16): each case was once an abort, a hang or a silent NaN and is
 now a clear McKibbenError naming the field. One table, so new cases are one line."""
 
+import dataclasses
+import json
 import math
 import pickle
+import subprocess
+import sys
 
 import cloudpickle
 import numpy as np
@@ -379,6 +383,69 @@ def test_a_recording_saved_with_a_byte_order_mark_is_read(tmp_path):
     np.testing.assert_array_equal(a.time, b.time)
     np.testing.assert_array_equal(a.theta, b.theta)
     np.testing.assert_array_equal(a.p1, b.p1)
+
+
+def _recording(commands=None, seconds=5.0):
+    from mckibben_env.experiments import fit
+
+    return fit.synthetic_recording(_core.Rig(), seconds=seconds, commands=commands)
+
+
+@pytest.mark.parametrize(
+    "spoil, named",
+    [
+        (lambda recording: _recording(np.zeros((500, 4), dtype=np.uint8)), "cannot identify any of the parameters"),
+        (lambda recording: dataclasses.replace(recording, theta=np.full_like(recording.theta, 0.1)), "stuck"),
+        (lambda recording: dataclasses.replace(recording, theta=recording.theta * 1e6), "implausible"),
+    ],
+    ids=["valves that never open", "a stuck angle sensor", "an angle scaled by 1e6"],
+)
+def test_a_fit_refuses_a_recording_that_identifies_nothing_before_it_searches(spoil, named, tmp_path):
+    from mckibben_env.experiments import fit, replay
+
+    spoiled = spoil(_recording())
+    with pytest.raises(fit.FitError, match=named):
+        fit.fit_rig(spoiled, iterations=3, restarts=1)
+    # The command line: one line, exit 2, no output folder.
+    path = tmp_path / "recording.csv"
+    replay.write_recording(path, spoiled)
+    out = tmp_path / "fit"
+    result = subprocess.run(
+        [sys.executable, "-m", "mckibben_env.experiments.cli", "fit", str(path), "--out", str(out), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert not out.exists()
+
+
+def test_a_fit_names_the_parameter_a_recording_cannot_identify_and_writes_no_nan(tmp_path):
+    from mckibben_env.experiments import fit
+
+    # Only muscle 1's inlet ever opens: no exhaust vents, so the vent rate changes nothing.
+    commands = np.tile(np.array([[1, 0, 0, 0]], dtype=np.uint8), (500, 1))
+    result = fit.fit_rig(_recording(commands), ("inertia", "vent_rate"), iterations=5, restarts=1)
+    assert list(result.unidentifiable) == ["vent_rate"], result.unidentifiable
+    assert result.standard_errors["vent_rate"] is None
+    assert result.standard_errors["inertia"] > 0
+    assert any("vent_rate is unidentifiable" in warning for warning in result.warnings)
+    assert "warning: vent_rate is unidentifiable" in result.report()
+    fit.write_fit(tmp_path, result)
+    text = (tmp_path / "fit.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    document = json.loads(text)
+    assert document["parameters"]["vent_rate"]["standard_error"] is None
+    assert "vent_rate" in document["unidentifiable"]
+
+
+def test_a_recording_that_excites_the_rig_fits_with_no_warning():
+    from mckibben_env.experiments import fit
+
+    result = fit.fit_rig(_recording(), iterations=5, restarts=1)
+    assert result.unidentifiable == {} and result.warnings == []
+    assert all(error is not None and error > 0 for error in result.standard_errors.values())
 
 
 # No input aborts the process (issue 16, item 2): every `_core` binding (constructors,

@@ -162,6 +162,7 @@ def _check_recording(recording: replay.Recording, substep: float) -> _Drive:
     if recording.valves is None:
         if not recording.has_pressures:
             raise replay.ReplayError(f"{source}: has neither valve commands nor pressures to drive the simulation")
+        _check_sensor(source, measured, measures_length)
         return _Drive(recording, None, 0.0, substep, measured, measures_length)
     valves = np.asarray(recording.valves)
     if not np.all((valves == 0) | (valves == 1)):
@@ -178,7 +179,34 @@ def _check_recording(recording: replay.Recording, substep: float) -> _Drive:
         )
     # The RK4 step divides the control period.
     substep = control_dt / math.ceil(control_dt / substep - 1e-9)
+    _check_sensor(source, measured, measures_length)
     return _Drive(recording, valves[:-1].astype(np.uint8), control_dt, substep, measured, measures_length)
+
+
+def _check_sensor(source: str, measured: np.ndarray, measures_length: bool) -> None:
+    """Refuses a measured motion that can identify nothing: a sensor stuck at one value, or
+    readings no rig can give (an angle beyond half a turn, a length beyond the longest muscle:
+    a wrong unit or scale)."""
+    name, unit = ("length", "m") if measures_length else ("theta", "rad")
+    if np.ptp(measured) == 0.0:
+        raise FitError(
+            f"{source}: the measured {name} never changes (it stays {measured[0]:.6g} {unit}: a stuck "
+            "sensor?); a recording without motion identifies none of the parameters"
+        )
+    if measures_length:
+        low, high = 0.0, PARAMETERS["rest_length"].high
+        plausible = bool(np.all((measured > low) & (measured <= high)))
+        allowed = f"in (0, {high}] m, the lengths a muscle can have"
+    else:
+        high = math.pi  # half a turn of the pulley, the largest angle a target may ask for
+        plausible = bool(np.all(np.abs(measured) <= high))
+        allowed = f"within +-{high:.6g} rad (half a turn of the pulley)"
+    if not plausible:
+        row = int(np.argmax(np.abs(measured)))
+        raise FitError(
+            f"{source}: sample {row}: the measured {name} = {measured[row]:.6g} {unit} is implausible: must be "
+            f"{allowed}; is the sensor's unit or scale wrong?"
+        )
 
 
 def _simulate_one(rig: _core.Rig | None, drive: _Drive, valve_model: str) -> dict | None:
@@ -284,9 +312,9 @@ class FitResult:
     spreads : dict
         Standard deviation of each parameter over the restarts (same unit; 0 with one restart).
     standard_errors : dict
-        Each parameter's standard error from the cost's curvature at the fit (same unit; NaN
-        on a bound or where the curvature is not positive): the spread white sensor noise
-        alone would give. Model error adds to it.
+        Each parameter's standard error from the cost's curvature at the fit (same unit; None
+        on a bound, where the curvature is not positive or the parameter is unidentifiable):
+        the spread white sensor noise alone would give. Model error adds to it.
     restart_values : list of dict
         Each restart's result.
     cost_before, cost_after : float
@@ -300,6 +328,12 @@ class FitResult:
     traces : dict
         ``time`` [s], ``measured`` and the ``before``/``after`` simulations (``error_summary``'s
         trace dicts) for ``write_fit``.
+    unidentifiable : dict
+        ``{name: why}`` for each parameter the recording cannot identify (checked at the start
+        from the sensitivities of the simulated recording; a fit where none is identifiable is
+        refused with a FitError).
+    warnings : list of str
+        What the fit's numbers should not be trusted for (printed by ``report``).
     """
 
     rig: _core.Rig
@@ -319,6 +353,8 @@ class FitResult:
     valve_model: str
     traces: dict = field(repr=False)
     measures_length: bool = False
+    unidentifiable: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
 
     def summary(self) -> dict:
         """JSON-ready: values with units and spreads, errors before/after, wall time."""
@@ -341,6 +377,8 @@ class FitResult:
             "error_after": self.error_after,
             "wall_seconds": self.wall_seconds,
             "evaluations": self.evaluations,
+            "unidentifiable": dict(self.unidentifiable),
+            "warnings": list(self.warnings),
         }
 
     def report(self) -> str:
@@ -348,9 +386,11 @@ class FitResult:
         lines = [f"fitted {len(self.parameters)} parameters ({self.valve_model} valves) in {self.wall_seconds:.1f} s:"]
         for name in self.parameters:
             unit = PARAMETERS[name].unit
+            error = self.standard_errors[name]
             lines.append(
                 f"  {name:18s} {self.values[name]:.6g} {unit}: spread over restarts {self.spreads[name]:.2g}, "
-                f"standard error {self.standard_errors[name]:.2g} (start {self.initial_values[name]:.6g})"
+                f"standard error {'unknown' if error is None else f'{error:.2g}'} "
+                f"(start {self.initial_values[name]:.6g})"
             )
         before, after = self.error_before, self.error_after
         lines.append(
@@ -363,6 +403,7 @@ class FitResult:
                 f"pressure error RMS: {before['rms_pressure_error_pa'] / 1e3:.2f} -> "
                 f"{after['rms_pressure_error_pa'] / 1e3:.2f} kPa"
             )
+        lines += [f"warning: {warning}" for warning in self.warnings]
         return "\n".join(lines)
 
 
@@ -555,6 +596,12 @@ def fit_rig(
     simulations = _Simulations(drive, valve_model, threads)
     evaluations = 0
 
+    def rig_at(point: np.ndarray) -> _core.Rig | None:
+        return _with_values(rig, decode(point))
+
+    def weigh(trace: dict) -> np.ndarray:
+        return _weighted_trace(trace, drive, pressure_weight, length_unit)
+
     def objective(points: np.ndarray) -> np.ndarray:
         nonlocal evaluations
         rigs = [_with_values(rig, decode(point)) for point in points]
@@ -566,6 +613,16 @@ def fit_rig(
 
     try:
         cost_before = float(objective(start[None, :])[0])
+        # Identifiability at the start, before the search: the recording must move with what is asked.
+        sensitivities = _sensitivities(simulations, start, lower, upper, specs, rig_at, weigh)
+        evaluations += 2 * len(names)
+        unidentifiable = _unidentifiable(sensitivities, names)
+        if len(unidentifiable) == len(names):
+            reasons = "; ".join(f"{name}: {reason}" for name, reason in unidentifiable.items())
+            raise FitError(
+                f"{recording.source or 'the recording'} cannot identify any of the parameters asked ({reasons}); "
+                "a recording must excite the rig: valves that open and close, a sensor that follows the motion"
+            )
         results = []
         generator = np.random.default_rng(seed)
         for restart in range(restarts):
@@ -581,17 +638,28 @@ def fit_rig(
         cost_after, best_point = min(results, key=lambda item: item[0])
         if not cost_after < cost_before:
             cost_after, best_point = cost_before, start
-        covariance = _curvature_covariance(objective, best_point, cost_after, len(recording.time), lower, upper, specs)
+        identifiable = [index for index, name in enumerate(names) if name not in unidentifiable]
+        covariance = _curvature_covariance(
+            objective, best_point, cost_after, len(recording.time), lower, upper, specs, identifiable
+        )
     finally:
         simulations.close()
     values = decode(best_point)
-    # Standard errors from the curvature: log-searched parameters' are relative.
+    # Standard errors from the curvature: log-searched parameters' are relative. None (null
+    # in fit.json) where the curvature gives none or the parameter is unidentifiable.
     standard_errors = {
         name: float(math.sqrt(covariance[index, index]) * (values[name] if spec.log else 1.0))
-        if covariance[index, index] >= 0
-        else math.nan
+        if covariance[index, index] >= 0 and name not in unidentifiable
+        else None
         for index, (name, spec) in enumerate(zip(names, specs, strict=True))
     }
+    warnings = [f"{name} is unidentifiable from this recording: {reason}" for name, reason in unidentifiable.items()]
+    missing = [name for name in names if standard_errors[name] is None and name not in unidentifiable]
+    if missing:
+        warnings.append(
+            f"no standard error for {', '.join(missing)}: the cost's curvature at the fit is not positive definite "
+            "(a value on its bound, or parameters the recording cannot tell apart)"
+        )
     restart_values = [dict(decode(point), cost=cost) for cost, point in results]
     spreads = {
         name: float(np.std([values_[name] for values_ in restart_values])) if restarts > 1 else 0.0 for name in names
@@ -627,20 +695,97 @@ def fit_rig(
             "measured_pressures": (recording.p1, recording.p2) if recording.has_pressures else None,
         },
         measures_length=drive.measures_length,
+        unidentifiable=unidentifiable,
+        warnings=warnings,
     )
 
 
-def _curvature_covariance(objective, point, cost, samples, lower, upper, specs) -> np.ndarray:
+# A parameter is unidentifiable when the simulated recording hardly moves with it: its
+# sensitivity (the RMS change of the recording, in the cost's units, per unit of its search
+# coordinate) is below SENSITIVITY_FLOOR or RELATIVE_SENSITIVITY_FLOOR of the largest one. Or
+# when its effect is (almost) a combination of the others': the smallest singular value of the
+# sensitivities, each column scaled to length 1, below COLLINEARITY_FLOOR.
+SENSITIVITY_FLOOR = 1e-9
+RELATIVE_SENSITIVITY_FLOOR = 1e-6
+COLLINEARITY_FLOOR = 1e-4
+# Step of the sensitivities' central differences: 1 % of a log-searched value, 1 % of a linear box.
+SENSITIVITY_STEP = 1e-2
+
+
+def _weighted_trace(trace: dict, drive: _Drive, pressure_weight: float, length_unit: float) -> np.ndarray:
+    """The simulated recording in the cost's units, so that its squared distance to the
+    measurement's is the cost (module docs)."""
+    samples = len(trace["theta"])
+    parts = [trace["length1"] / length_unit if drive.measures_length else trace["theta"] / ANGLE_UNIT]
+    if pressure_weight > 0 and drive.valves is not None and drive.recording.has_pressures:
+        weight = math.sqrt(0.5 * pressure_weight) / PRESSURE_UNIT
+        parts += [weight * trace["p1"], weight * trace["p2"]]
+    return np.concatenate(parts) / math.sqrt(samples)
+
+
+def _sensitivities(simulations, point, lower, upper, specs, rig_at, weigh) -> np.ndarray:
+    """(M, d) derivatives of the weighted simulated recording by each search coordinate at
+    ``point``, by central differences (one-sided at a bound); a NaN column where a shifted
+    rig cannot be simulated."""
+    steps = np.array(
+        [SENSITIVITY_STEP * (1.0 if spec.log else high - low) for spec, low, high in zip(specs, lower, upper, strict=True)]
+    )
+    shifted = []
+    for index, step in enumerate(steps):
+        for sign in (1.0, -1.0):
+            moved = point.copy()
+            moved[index] = np.clip(point[index] + sign * step, lower[index], upper[index])
+            shifted.append(moved)
+    traces = simulations.run([rig_at(moved) for moved in shifted])
+    columns = []
+    for index in range(len(steps)):
+        plus, minus = traces[2 * index], traces[2 * index + 1]
+        width = shifted[2 * index][index] - shifted[2 * index + 1][index]
+        if plus is None or minus is None or width <= 0:
+            columns.append(None)
+        else:
+            columns.append((weigh(plus) - weigh(minus)) / width)
+    size = next((len(column) for column in columns if column is not None), 0)
+    return np.column_stack([np.full(size, np.nan) if column is None else column for column in columns])
+
+
+def _unidentifiable(sensitivities: np.ndarray, names: list) -> dict:
+    """``{name: why}`` for every parameter the sensitivities cannot identify (the floors above)."""
+    norms = np.linalg.norm(sensitivities, axis=0)
+    judged = [index for index in range(len(names)) if np.isfinite(norms[index])]
+    largest = max((norms[index] for index in judged), default=0.0)
+    reasons = {}
+    for index in judged:
+        if norms[index] <= SENSITIVITY_FLOOR or norms[index] <= RELATIVE_SENSITIVITY_FLOOR * largest:
+            reasons[names[index]] = "the simulated recording does not change with it"
+    rest = [index for index in judged if names[index] not in reasons]
+    if len(rest) >= 2:
+        scaled = sensitivities[:, rest] / norms[rest]
+        _, singular, directions = np.linalg.svd(scaled, full_matrices=False)
+        if singular[-1] < COLLINEARITY_FLOOR:
+            involved = [names[rest[k]] for k in np.flatnonzero(np.abs(directions[-1]) > 0.1)]
+            for name in involved:
+                reasons[name] = (
+                    f"only a combination of {', '.join(involved)} changes the simulated recording "
+                    f"(smallest singular value of the scaled sensitivities {singular[-1]:.1e})"
+                )
+    return reasons
+
+
+def _curvature_covariance(objective, point, cost, samples, lower, upper, specs, keep=None) -> np.ndarray:
     """Covariance of the search coordinates from the cost's curvature at its minimum: for a
     least-squares cost J = mean(r^2) over N samples with white residuals, Cov = 2 J / N H^-1
-    (H the Hessian of J, by central differences in one batch of 2 d^2 simulations). NaN where
-    the point is on a bound or H is not positive definite. Model error (correlated residuals)
-    makes the true uncertainty larger than this."""
+    (H the Hessian of J, by central differences in one batch of 2 d^2 simulations). Only the
+    coordinates ``keep`` (default all; the identifiable ones) are inverted, the others held:
+    NaN for those, and everywhere where the point is on a bound or H is not positive definite.
+    Model error (correlated residuals) makes the true uncertainty larger than this."""
     d = len(point)
     steps = np.array(
         [1e-3 if spec.log else 1e-3 * (high - low) for spec, low, high in zip(specs, lower, upper, strict=True)]
     )
-    if np.any(point - steps < lower) or np.any(point + steps > upper) or not (cost > 0 and math.isfinite(cost)):
+    keep = list(range(d)) if keep is None else list(keep)
+    on_bound = (point - steps < lower) | (point + steps > upper)
+    if np.any(on_bound[keep]) or not (cost > 0 and math.isfinite(cost)):
         return np.full((d, d), math.nan)
     offsets = []
     for i in range(d):
@@ -661,9 +806,12 @@ def _curvature_covariance(objective, point, cost, samples, lower, upper, specs) 
     # A shifted point that failed (inf) makes its entries NaN, and the result NaN, quietly.
     with np.errstate(invalid="ignore"):
         _fill_hessian(hessian, costs, cost, steps)
-    if not np.all(np.isfinite(hessian)) or np.any(np.linalg.eigvalsh(hessian) <= 0):
-        return np.full((d, d), math.nan)
-    return 2.0 * cost / samples * np.linalg.inv(hessian)
+    block = hessian[np.ix_(keep, keep)]
+    covariance = np.full((d, d), math.nan)
+    if not keep or not np.all(np.isfinite(block)) or np.any(np.linalg.eigvalsh(block) <= 0):
+        return covariance
+    covariance[np.ix_(keep, keep)] = 2.0 * cost / samples * np.linalg.inv(block)
+    return covariance
 
 
 def _fill_hessian(hessian: np.ndarray, costs: dict, cost: float, steps: np.ndarray) -> None:
