@@ -254,8 +254,12 @@ class PIDPolicy(_AngleFeedbackPolicy):
         preview_steps: int = CONTROLLER_DEFAULTS.preview_steps,
     ):
         super().__init__()
-        self.gains = PIDGains() if gains is None else arguments.instance(
-            "gains", gains, PIDGains, "a PIDGains (PIDGains.from_array makes one from six numbers)"
+        self.gains = (
+            PIDGains()
+            if gains is None
+            else arguments.instance(
+                "gains", gains, PIDGains, "a PIDGains (PIDGains.from_array makes one from six numbers)"
+            )
         )
         # Checked (kinds included: a PWM period of 2.7 is an error, not 2) by ControllerSettings.
         checked = _core.ControllerSettings(

@@ -12,7 +12,17 @@ import cloudpickle
 import numpy as np
 import pytest
 
-from mckibben_env import ActionError, EnvConfig, KindError, McKibbenEnv, McKibbenError, ParameterError, TargetError, _core
+from mckibben_env import (
+    ActionError,
+    EnvConfig,
+    KindError,
+    McKibbenEnv,
+    McKibbenError,
+    ParameterError,
+    TargetError,
+    _core,
+)
+
 
 def _baselines():
     from mckibben_env import baselines
@@ -411,13 +421,24 @@ def test_a_fit_refuses_a_recording_that_identifies_nothing_before_it_searches(sp
     replay.write_recording(path, spoiled)
     out = tmp_path / "fit"
     result = subprocess.run(
-        [sys.executable, "-m", "mckibben_env.experiments.cli", "fit", str(path), "--out", str(out), "--no-progress"],
+        [
+            sys.executable,
+            "-m",
+            "mckibben_env.experiments.cli",
+            "fit",
+            "--recording",
+            str(path),
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
         capture_output=True,
         text=True,
         timeout=120,
     )
     assert result.returncode == 2, result.stderr
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert named in result.stderr, result.stderr
     assert not out.exists()
 
 

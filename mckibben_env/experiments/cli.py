@@ -50,6 +50,8 @@ import sys
 import time
 from pathlib import Path
 
+from mckibben_env.experiments import run_folder
+
 DEFAULT_RIG_COUNT = 32
 DEFAULT_NOMINAL_EPISODES = 4
 # Seeds are unsigned 64-bit integers in the core (ChaCha8's seed_from_u64).
@@ -624,7 +626,7 @@ def _write_comparison(
     compare.write_rows_csv(out / "comparison.csv", rows)
     compare.write_rows_csv(out / "episodes.csv", compare.episode_rows(evaluations))
     (neighbourhood or rigsets.RigNeighbourhood()).save_rigs(out / "rigs.json", rig_count)
-    (out / "summary.json").write_text(json.dumps({"summary": rows, "headline": ratios, **extra}, indent=2) + "\n")
+    run_folder.write_json(out / "summary.json", {"summary": rows, "headline": ratios, **extra})
     compare.plot_tracking(out / "tracking_steps.png", evaluations)
     if rig_count > 0:
         compare.plot_error_distribution(out / "error_distribution.png", evaluations)
@@ -844,7 +846,7 @@ def command_evaluate(arguments) -> int:
     compare.write_rows_csv(out / "evaluation.csv", rows)
     compare.write_rows_csv(out / "episodes.csv", compare.episode_rows(evaluations))
     document = {"summary": rows} if neighbourhood.is_default else {"summary": rows, "rigs": neighbourhood.to_json()}
-    (out / "evaluation.json").write_text(json.dumps(document, indent=2) + "\n")
+    run_folder.write_json(out / "evaluation.json", document)
     neighbourhood.save_rigs(out / "rigs.json", arguments.rigs)
     if not neighbourhood.is_default:
         print(_neighbourhood_line(neighbourhood), end="")
@@ -895,7 +897,7 @@ def command_simulate(arguments) -> int:
         replay.write_replay_csv(out / "replay.csv", result)
         replay.plot_replay(out / "replay.png", result)
         summary = result.summary()
-        (out / "replay.json").write_text(json.dumps(summary, indent=2) + "\n")
+        run_folder.write_json(out / "replay.json", summary)
         if "max_error_percent" in summary:
             print(
                 f"replayed {summary['samples']} samples ({summary['duration_s']:.2f} s): error max {summary['max_error_percent']:.3f}%, RMS {summary['rms_error_percent']:.3f}% of muscle length (thesis: within 5%)"
@@ -1266,7 +1268,8 @@ def main(argv=None) -> int:
     # on bad input it goes again, so a failed command leaves nothing new behind.
     created = _first_missing(Path(out)) if out is not None else None
     try:
-        return arguments.handler(arguments)
+        with run_folder.claimed_if(out, arguments.command, single_file=arguments.command == "tune-pid"):
+            return arguments.handler(arguments)
     except KeyboardInterrupt:
         print(f"mckibben {arguments.command}: interrupted", file=sys.stderr)
         return 130

@@ -25,16 +25,15 @@ comparison is where a tuned PID is used.
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
 from mckibben_env.baselines import GAIN_NAMES, BangBangPolicy, PIDGains, PIDPolicy, tune_pid
 from mckibben_env.envs.single import make_config
+from mckibben_env.experiments import run_folder
 from mckibben_env.experiments.evaluate import run_policy, summarize
 from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
 from mckibben_env.serialization import read_json_object
@@ -211,7 +210,7 @@ def save_pid(path, tuning, tuning_settings: dict | None = None) -> None:
         },
         "tuning": tuning_settings or {},
     }
-    Path(path).write_text(json.dumps(document, indent=2) + "\n")
+    run_folder.write_json(path, document)
 
 
 def load_pid(path) -> PIDPolicy:

@@ -46,7 +46,6 @@ a standard error from the cost's curvature at the fit (``FitResult.standard_erro
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import time
@@ -57,7 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from mckibben_env import _core, arguments
-from mckibben_env.experiments import replay
+from mckibben_env.experiments import replay, run_folder
 
 # Units of the cost: the default sensor noise standard deviations (Noise()).
 ANGLE_UNIT = 0.003  # [rad]
@@ -728,7 +727,10 @@ def _sensitivities(simulations, point, lower, upper, specs, rig_at, weigh) -> np
     ``point``, by central differences (one-sided at a bound); a NaN column where a shifted
     rig cannot be simulated."""
     steps = np.array(
-        [SENSITIVITY_STEP * (1.0 if spec.log else high - low) for spec, low, high in zip(specs, lower, upper, strict=True)]
+        [
+            SENSITIVITY_STEP * (1.0 if spec.log else high - low)
+            for spec, low, high in zip(specs, lower, upper, strict=True)
+        ]
     )
     shifted = []
     for index, step in enumerate(steps):
@@ -922,7 +924,7 @@ def write_fit(out, result: FitResult) -> None:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     save_json(result.rig, out / "rig.json")
-    (out / "fit.json").write_text(json.dumps(result.summary(), indent=2) + "\n")
+    run_folder.write_json(out / "fit.json", result.summary())
     traces = result.traces
     quantity = "length1_m" if result.measures_length else "theta_rad"
     key = "length1" if result.measures_length else "theta"

@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from mckibben_env.envs.single import make_config
+from mckibben_env.experiments import run_folder
 from mckibben_env.experiments.rigsets import RigNeighbourhood
 
 MODEL_FILE = "model.zip"
@@ -334,7 +335,7 @@ def settings_document(settings: TrainSettings) -> dict:
 
 def write_config(run_dir: Path, settings: TrainSettings) -> dict:
     config = {**settings_document(settings), "versions": _library_versions()}
-    (run_dir / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
+    run_folder.write_json(run_dir / CONFIG_FILE, config)
     return config
 
 
@@ -374,6 +375,7 @@ def finished_training(run_dir, settings: TrainSettings) -> TrainingSummary:
 def read_config(run_dir) -> dict:
     """The ``config.json`` of a run folder; its ``env`` holds ``McKibbenEnv`` keyword arguments."""
     path = Path(run_dir) / CONFIG_FILE
+    run_folder.check_finished(run_dir, "training run folder")
     if not path.is_file():
         raise FileNotFoundError(f"{path} not found: {run_dir} is not a training run folder")
     return json.loads(path.read_text())
@@ -505,7 +507,13 @@ class TrainingSummary:
 
 
 def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int = 0) -> TrainingSummary:
-    """Trains PPO per ``settings`` and writes the run folder (see the module docs).
+    with run_folder.claimed(run_dir, "train", option="run_dir"):
+        return _train_into(settings, run_dir, progress, verbose)
+
+
+def _train_into(settings: TrainSettings, run_dir, progress: bool = True, verbose: int = 0) -> TrainingSummary:
+    """Trains PPO per ``settings`` and writes the run folder (see the module docs), which is
+    locked while it trains and marked partial until it is finished (``run_folder``).
 
     Parameters
     ----------
@@ -634,8 +642,11 @@ def train(settings: TrainSettings, run_dir, progress: bool = True, verbose: int 
         selected_timesteps=selected_timesteps,
         policy=policy,
     )
-    (run_dir / TRAINING_FILE).write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
+    run_folder.write_json(run_dir / TRAINING_FILE, summary.to_dict())
     return summary
+
+
+train.__doc__ = _train_into.__doc__
 
 
 # ---------------------------------------------------------------------------------------
