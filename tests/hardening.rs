@@ -104,7 +104,9 @@ fn ranges_that_only_partly_cross_a_bound_are_kept_and_redrawn() {
         inertia: (5.0, 15.0),
         ..Randomization::default()
     };
-    partly.validate().expect("a range meeting the bound is valid");
+    partly
+        .validate()
+        .expect("a range meeting the bound is valid");
     let mut rng = generator(Some(3));
     for _ in 0..50 {
         let (rig, _) = partly
@@ -123,7 +125,10 @@ fn an_error_message_shows_a_long_value_cut() {
         average_seconds: (1..=1_000_000).map(|k| k as f64 * 0.01).collect(),
         ..EnvConfig::default()
     };
-    let message = config.validate().expect_err("too many averages").to_string();
+    let message = config
+        .validate()
+        .expect_err("too many averages")
+        .to_string();
     assert!(message.contains("average_seconds"), "{message}");
     assert!(message.contains("more characters"), "{message}");
     assert!(message.chars().count() < MAX_VALUE_CHARS + 200, "{message}");
@@ -217,17 +222,28 @@ fn every_randomised_field_of_every_draw_lies_in_its_own_range() {
         assert_within(
             "stop_angle",
             stop,
-            (ranges.stop_angle.0 * (1.0 - 1e-12), ranges.stop_angle.1 * (1.0 + 1e-12)),
+            (
+                ranges.stop_angle.0 * (1.0 - 1e-12),
+                ranges.stop_angle.1 * (1.0 + 1e-12),
+            ),
         );
         assert_within("pulley_radius", rig.pulley_radius, PULLEY_RADIUS_RANGE);
         for (field, value, plausible) in [
             ("inertia", rig.inertia, INERTIA_RANGE),
             ("damping", rig.damping, DAMPING_RANGE),
             ("precontraction", rig.precontraction, PRECONTRACTION_RANGE),
-            ("supply_pressure", rig.supply_pressure, SUPPLY_PRESSURE_RANGE),
+            (
+                "supply_pressure",
+                rig.supply_pressure,
+                SUPPLY_PRESSURE_RANGE,
+            ),
             ("fill_rate", rig.fill_rate, VALVE_RATE_RANGE),
             ("vent_rate", rig.vent_rate, VALVE_RATE_RANGE),
-            ("sonic_conductance", rig.sonic_conductance, SONIC_CONDUCTANCE_RANGE),
+            (
+                "sonic_conductance",
+                rig.sonic_conductance,
+                SONIC_CONDUCTANCE_RANGE,
+            ),
         ] {
             assert_within(field, value, plausible);
         }

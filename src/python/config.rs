@@ -3,10 +3,10 @@
 //! Python objects (pythonize), so every setting is named once, in `task::config::EnvConfig`.
 
 use super::convert::{describe, shown, to_dict};
-use crate::task::randomize::Randomization;
 use super::parameters::{PyMuscle, PyNoise, PyRandomization, PyRig};
 use super::{kind_error, IntoPy, ParameterError, TargetError};
 use crate::task::config::{EnvConfig, FIELD_DOCS};
+use crate::task::randomize::Randomization;
 use crate::task::reward::RewardWeights;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple, PyType};
@@ -51,7 +51,10 @@ fn plain<'py>(path: &str, value: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAn
     }
     // numpy arrays and numpy scalars (an int64 is no Python int).
     if !value.is_instance_of::<PyString>() && value.hasattr("tolist")? {
-        if let Ok(size) = value.getattr("size").and_then(|size| size.extract::<usize>()) {
+        if let Ok(size) = value
+            .getattr("size")
+            .and_then(|size| size.extract::<usize>())
+        {
             checked_size(path, value, size)?;
         }
         return narrow_floats_as_written(value)?.call_method0("tolist");

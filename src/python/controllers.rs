@@ -2,11 +2,11 @@
 
 use super::convert::{array_argument, count_argument, describe, float_or, text_or};
 use super::{IntoPy, ParameterError};
+use crate::control::settings::ControllerSettings;
 use crate::control::{
     check_bank_size, validate_gains, AngleFeedback, BangBang, Gains, Modulation, PidMemory,
     PidSettings, Preview,
 };
-use crate::control::settings::ControllerSettings;
 use crate::physics::valve::Valves;
 use numpy::ndarray::{Array2, ArrayView2};
 use numpy::{
@@ -265,8 +265,11 @@ impl PyPidCore {
         let control_dt = float_or("control_dt", control_dt, defaults.control_dt)?;
         let modulation = text_or("modulation", modulation, defaults.modulation.as_str())?;
         let modulation = modulation.as_str();
-        let derivative_filter =
-            float_or("derivative_filter", derivative_filter, defaults.derivative_filter)?;
+        let derivative_filter = float_or(
+            "derivative_filter",
+            derivative_filter,
+            defaults.derivative_filter,
+        )?;
         let integral_limit = float_or("integral_limit", integral_limit, defaults.integral_limit)?;
         let dead_band = float_or("dead_band", dead_band, defaults.dead_band)?;
         let numpy = gains.py().import("numpy")?;

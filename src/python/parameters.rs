@@ -161,11 +161,17 @@ impl PyMuscle {
     }
     /// Radius at length [m].
     fn radius(&self, length: &Bound<'_, PyAny>) -> PyResult<f64> {
-        Ok(self.inner.geometry().radius(finite_argument("length", length)?))
+        Ok(self
+            .inner
+            .geometry()
+            .radius(finite_argument("length", length)?))
     }
     /// Enclosed volume at length [m^3].
     fn volume(&self, length: &Bound<'_, PyAny>) -> PyResult<f64> {
-        Ok(self.inner.geometry().volume(finite_argument("length", length)?))
+        Ok(self
+            .inner
+            .geometry()
+            .volume(finite_argument("length", length)?))
     }
 }
 parameter_methods!(PyMuscle, Muscle, "Muscle");
@@ -315,4 +321,8 @@ impl PyControllerSettings {
         CONTROLLER_FIELD_DOCS.to_vec()
     }
 }
-parameter_methods!(PyControllerSettings, ControllerSettings, "ControllerSettings");
+parameter_methods!(
+    PyControllerSettings,
+    ControllerSettings,
+    "ControllerSettings"
+);

@@ -4,7 +4,7 @@
 //! - [`config`]: `EnvConfig`, every setting of an environment, defined once;
 //! - [`target`]: reference trajectories;
 //! - [`reward`]: reward weights and terms;
-//! - [`randomize`]: domain randomisation of rigs;
+//! - [`randomize`]: domain randomisation of rigs (`reachable`: ranges that give no valid rig);
 //! - [`observation`]: the observation's layout;
 //! - [`env`]: one environment (observation, reward, episode end);
 //! - [`batch`]: N environments stepped together.
@@ -14,5 +14,6 @@ pub mod config;
 pub mod env;
 pub mod observation;
 pub mod randomize;
+mod reachable;
 pub mod reward;
 pub mod target;

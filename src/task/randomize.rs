@@ -1,14 +1,8 @@
 //! Domain randomisation (MODEL.md section 8): distributions of rigs and sensor noise.
 
 use crate::error::{Error, Result};
-use crate::physics::muscle::{
-    Muscle, BLADDER_MODULUS_RANGE, BRAID_ANGLE_RANGE, REST_LENGTH_RANGE, REST_RADIUS_RANGE,
-    WALL_THICKNESS_RANGE,
-};
-use crate::physics::rig::{
-    Noise, Rig, RigGeometry, DAMPING_RANGE, INERTIA_RANGE, PRECONTRACTION_RANGE,
-    PULLEY_RADIUS_RANGE, SONIC_CONDUCTANCE_RANGE, SUPPLY_PRESSURE_RANGE, VALVE_RATE_RANGE,
-};
+use crate::physics::muscle::Muscle;
+use crate::physics::rig::{Noise, Rig, RigGeometry};
 use crate::physics::simulator::generator;
 use crate::physics::stability::{largest_substep, resolves};
 use crate::physics::valve::ValveModel;
@@ -152,68 +146,7 @@ impl Randomization {
                 "in [0, 1]",
             ));
         }
-        self.check_reaches_valid_rigs()
-    }
-
-    /// Checks that every range can give a field `Rig::geometry` accepts: a range lying wholly
-    /// beyond a plausible bound (MODEL.md section 9) would make every draw invalid, found only
-    /// at the first reset. The error names the field and the bound every draw crosses. Muscle
-    /// fields are widened by the mismatch, and the stop angle is checked through the pulley
-    /// radius it sets.
-    fn check_reaches_valid_rigs(&self) -> Result<()> {
-        let spread = (1.0 - self.mismatch, 1.0 + self.mismatch);
-        let widened = |(low, high): Range| (low * spread.0, high * spread.1);
-        let pulley = (
-            self.precontraction.0 * widened(self.rest_length).0 / self.stop_angle.1,
-            self.precontraction.1 * widened(self.rest_length).1 / self.stop_angle.0,
-        );
-        let checks: [(&str, Range, &str, (f64, f64), &str); 12] = [
-            ("rest_length", widened(self.rest_length), "Muscle.rest_length", REST_LENGTH_RANGE, "m"),
-            ("rest_radius", widened(self.rest_radius), "Muscle.rest_radius", REST_RADIUS_RANGE, "m"),
-            ("rest_braid_angle", widened(self.rest_braid_angle), "Muscle.rest_braid_angle", BRAID_ANGLE_RANGE, "rad"),
-            ("wall_thickness", widened(self.wall_thickness), "Muscle.wall_thickness", WALL_THICKNESS_RANGE, "m"),
-            ("bladder_modulus", widened(self.bladder_modulus), "Muscle.bladder_modulus", BLADDER_MODULUS_RANGE, "Pa"),
-            ("precontraction", self.precontraction, "Rig.precontraction", PRECONTRACTION_RANGE, ""),
-            ("stop_angle", pulley, "Rig.pulley_radius (precontraction * rest_length / stop_angle)", PULLEY_RADIUS_RANGE, "m"),
-            ("inertia", self.inertia, "Rig.inertia", INERTIA_RANGE, "kg m^2"),
-            ("damping", self.damping, "Rig.damping", DAMPING_RANGE, "N m s/rad"),
-            ("supply_pressure", self.supply_pressure, "Rig.supply_pressure", SUPPLY_PRESSURE_RANGE, "Pa gauge"),
-            ("valve_rate", self.valve_rate, "Rig.fill_rate and Rig.vent_rate", VALVE_RATE_RANGE, "Pa/s"),
-            ("sonic_conductance", self.sonic_conductance, "Rig.sonic_conductance", SONIC_CONDUCTANCE_RANGE, "m^3/(s Pa)"),
-        ];
-        for (name, (low, high), bounded, (lowest, highest), unit) in checks {
-            let crossed = if low > highest {
-                Some(format!("its upper bound {highest} {unit}"))
-            } else if high < lowest {
-                Some(format!("its lower bound {lowest} {unit}"))
-            } else {
-                None
-            };
-            if let Some(crossed) = crossed {
-                let range = self.ranges().into_iter().find(|(n, _)| *n == name).map(|(_, r)| r);
-                let (given_low, given_high) = range.unwrap_or((low, high));
-                return Err(Error::parameter(
-                    format!("Randomization.{name}"),
-                    format!("({given_low}, {given_high})"),
-                    format!(
-                        "a range that meets {bounded}'s plausible [{lowest}, {highest}] {unit}: \
-                         every draw would cross {crossed}"
-                    ),
-                ));
-            }
-        }
-        // A bladder wall must be thinner than the muscle's radius.
-        if widened(self.wall_thickness).0 >= widened(self.rest_radius).1 {
-            return Err(Error::parameter(
-                "Randomization.wall_thickness",
-                format!("({}, {})", self.wall_thickness.0, self.wall_thickness.1),
-                format!(
-                    "a range with walls thinner than the largest rest_radius drawn ({} m)",
-                    widened(self.rest_radius).1
-                ),
-            ));
-        }
-        Ok(())
+        super::reachable::check_reaches_valid_rigs(self)
     }
 
     /// One rig and noise; `base` supplies every field not randomised (force model, orifice constants...).
