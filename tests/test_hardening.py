@@ -469,6 +469,127 @@ def test_a_recording_that_excites_the_rig_fits_with_no_warning():
     assert all(error is not None and error > 0 for error in result.standard_errors.values())
 
 
+# Promises past the first episode (issue 38, item 8): whatever a previous episode left behind
+# (ended or not, its averages, integral, preview, randomised rig), reset(seed=s) starts the
+# episode a fresh env starts with s, bit for bit.
+EXTRA_SETTINGS = {
+    "defaults": {},
+    "every extra": dict(
+        preview_steps=3,
+        error_integral_seconds=0.5,
+        average_seconds=[0.05, 0.5],
+        observe_rig=True,
+        randomize=True,
+        target="random_steps",
+    ),
+    "discrete sine on orifice valves": dict(action_mode="discrete", target="sine", valve_model="orifice"),
+}
+EPISODE = dict(episode_seconds=0.3)
+
+
+
+def _single_trajectory(env, seed, steps, discrete):
+    observation, _ = env.reset(seed=seed)
+    rows, rewards = [observation], []
+    generator = np.random.default_rng(seed + 1)
+    for _ in range(steps):
+        valves = generator.integers(0, 2, 4)
+        action = int(valves @ (1 << np.arange(4))) if discrete else valves.astype(np.uint8)
+        observation, reward, terminated, truncated, _ = env.step(action)
+        rows.append(observation)
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    return np.array(rows), np.array(rewards)
+
+
+@pytest.mark.parametrize("settings", sorted(EXTRA_SETTINGS))
+@pytest.mark.parametrize("played", [5, 30, 100], ids=["mid-episode", "episode ended", "after the end"])
+def test_a_single_env_reset_after_any_episode_is_a_fresh_reset(settings, played):
+    kwargs = {**EXTRA_SETTINGS[settings], **EPISODE}
+    discrete = kwargs.get("action_mode") == "discrete"
+    used = McKibbenEnv(**kwargs)
+    _single_trajectory(used, 3, played, discrete)
+    if played > 30:  # and a second episode on top, from another seed
+        _single_trajectory(used, 4, played, discrete)
+    again = _single_trajectory(used, 11, 40, discrete)
+    fresh = _single_trajectory(McKibbenEnv(**kwargs), 11, 40, discrete)
+    np.testing.assert_array_equal(again[0], fresh[0])
+    np.testing.assert_array_equal(again[1], fresh[1])
+    assert used.config == McKibbenEnv(**kwargs).config
+
+
+@pytest.mark.parametrize("settings", sorted(EXTRA_SETTINGS))
+@pytest.mark.parametrize("autoreset_mode", ["next_step", "same_step", "disabled"])
+def test_every_lane_of_a_vector_env_resets_after_any_episode_as_a_fresh_one(settings, autoreset_mode):
+    from mckibben_env.envs.vector import McKibbenVectorEnv
+
+    kwargs = {**EXTRA_SETTINGS[settings], **EPISODE, "autoreset_mode": autoreset_mode}
+    discrete = kwargs.get("action_mode") == "discrete"
+    lanes = 3
+
+    def actions(generator):
+        valves = generator.integers(0, 2, (lanes, 4))
+        return valves @ (1 << np.arange(4)) if discrete else valves.astype(np.uint8)
+
+    def trajectory(env, steps):
+        observation, _ = env.reset(seed=21)
+        rows, rewards = [observation], []
+        generator = np.random.default_rng(5)
+        for _ in range(steps):
+            observation, reward, *_ = env.step(actions(generator))
+            rows.append(observation)
+            rewards.append(reward)
+        return np.array(rows), np.array(rewards)
+
+    used = McKibbenVectorEnv(lanes, **kwargs)
+    used.reset(seed=2)
+    generator = np.random.default_rng(9)
+    # Lanes mid-episode and ended (30 steps is the episode): lane-varied histories.
+    for _ in range(30 if autoreset_mode == "disabled" else 47):
+        used.step(actions(generator))
+    steps = 30 if autoreset_mode == "disabled" else 45
+    again, fresh = trajectory(used, steps), trajectory(McKibbenVectorEnv(lanes, **kwargs), steps)
+    np.testing.assert_array_equal(again[0], fresh[0])
+    np.testing.assert_array_equal(again[1], fresh[1])
+
+
+def test_every_randomised_field_lies_in_its_own_range_through_the_bindings():
+    ranges = _core.Randomization()
+    mismatch = ranges.mismatch
+    base, base_noise = _core.Rig(), _core.Noise()
+    muscle_fields = ("rest_length", "rest_radius", "rest_braid_angle", "wall_thickness", "bladder_modulus")
+
+    def within(name, value, low, high):
+        assert low <= value <= high, f"{name} = {value} outside [{low}, {high}]"
+
+    for seed in range(300):
+        rig, noise = ranges.sample(seed)
+        for muscle in (rig.muscle1, rig.muscle2):
+            for field in muscle_fields:
+                low, high = getattr(ranges, field)
+                within(field, getattr(muscle, field), low * (1 - mismatch), high * (1 + mismatch))
+        for field, drawn in (
+            ("precontraction", "precontraction"),
+            ("inertia", "inertia"),
+            ("damping", "damping"),
+            ("supply_pressure", "supply_pressure"),
+            ("valve_rate", "fill_rate"),
+            ("valve_rate", "vent_rate"),
+            ("sonic_conductance", "sonic_conductance"),
+        ):
+            within(drawn, getattr(rig, drawn), *getattr(ranges, field))
+        assert rig.initial_pressure == 0.5 * rig.supply_pressure
+        stop = rig.precontraction * min(rig.muscle1.rest_length, rig.muscle2.rest_length) / rig.pulley_radius
+        low, high = ranges.stop_angle
+        within("stop_angle", stop, low * (1 - 1e-12), high * (1 + 1e-12))
+        scale = noise.angle_noise / base_noise.angle_noise
+        within("noise_scale", scale, *ranges.noise_scale)
+        assert noise.pressure_noise / base_noise.pressure_noise == pytest.approx(scale, rel=1e-12)
+        for field in ("temperature", "atmosphere", "valve_delay", "critical_ratio", "dead_volume", "force_model"):
+            assert getattr(rig, field) == getattr(base, field), field
+
+
 # No input aborts the process (issue 16, item 2): every `_core` binding (constructors,
 # methods, functions) is called with arbitrary values in a child process, which must
 # survive (no abort, no panic) and see only McKibbenError subclasses. The child is this file
