@@ -487,7 +487,6 @@ EXTRA_SETTINGS = {
 EPISODE = dict(episode_seconds=0.3)
 
 
-
 def _single_trajectory(env, seed, steps, discrete):
     observation, _ = env.reset(seed=seed)
     rows, rewards = [observation], []
