@@ -626,9 +626,12 @@ def _no_abort_child(examples: int) -> int:
         | set(_core.Muscle().to_dict())
         | set(_core.Noise().to_dict())
         | set(_core.Randomization().to_dict())
+        | set(_core.ControllerSettings().to_dict())
         | {"name", "parameters", "frequency", "hold", "amplitude", "tracking", "switch", "air"}
     )
-    parameter_objects = st.sampled_from([_core.Rig(), _core.Muscle(), _core.Noise(), _core.Randomization()])
+    parameter_objects = st.sampled_from(
+        [_core.Rig(), _core.Muscle(), _core.Noise(), _core.Randomization(), _core.ControllerSettings()]
+    )
     scalars = st.none() | st.booleans() | integers | floats | st.text(max_size=8) | st.binary(max_size=8)
     values = st.recursive(
         scalars | arrays | non_contiguous | parameter_objects | st.sampled_from([_core.EnvConfig(), "ramp", "orifice"]),
@@ -646,6 +649,7 @@ def _no_abort_child(examples: int) -> int:
             "Rig": _core.Rig(),
             "Noise": _core.Noise(),
             "Randomization": _core.Randomization(),
+            "ControllerSettings": _core.ControllerSettings(),
             "EnvConfig": _core.EnvConfig(),
             "Simulator": _core.Simulator(),
             "EnvCore": _core.EnvCore(),

@@ -2,10 +2,8 @@
 //! built from keyword arguments over the Rust defaults, so every field is named once (in the
 //! Rust struct) and errors name the field.
 
-use super::parameters::{PyMuscle, PyNoise};
 use super::{kind_error, ParameterError};
 use crate::physics::muscle::Muscle;
-use crate::physics::rig::Noise;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString, PyTuple};
@@ -180,11 +178,9 @@ pub(crate) fn python_to_value(
             Ok(Value::Array(converted?))
         }
         Value::Object(_) => {
-            // A nested parameter object (Rig.muscle1): a Muscle or a dict of its fields.
-            if let Ok(muscle) = object.cast::<PyMuscle>() {
-                return serde_json::to_value(muscle.get().inner)
-                    .map_err(|e| PyValueError::new_err(e.to_string()));
-            }
+            // A nested parameter object (Rig.muscle1) as a dict of its fields: the class
+            // that owns the field turns a parameter object into one first
+            // (`parameters::nested_as_dicts`), so that this module knows no binding class.
             let dict = object.cast::<PyDict>().map_err(|_| {
                 ParameterError::new_err(format!(
                     "{field} is invalid: must be a Muscle or a dict of its fields"
@@ -323,25 +319,6 @@ pub(crate) fn repr_of_object(value: &Value) -> String {
         .unwrap_or_default()
 }
 
-/// A parameter object's fields as a dict of Python values for attribute access; a nested
-/// object (a `Rig`'s muscles) becomes a `Muscle`.
-pub(crate) fn attribute_fields<T: Serialize>(py: Python<'_>, value: &T) -> PyResult<Py<PyDict>> {
-    let json = serde_json::to_value(value).map_err(|e| PyValueError::new_err(e.to_string()))?;
-    let fields = PyDict::new(py);
-    for (name, field) in json.as_object().into_iter().flatten() {
-        let converted = match field {
-            Value::Object(_) => {
-                let muscle: Muscle = serde_json::from_value(field.clone())
-                    .map_err(|e| PyValueError::new_err(e.to_string()))?;
-                Bound::new(py, PyMuscle::from(muscle))?.into_any()
-            }
-            _ => value_to_python(py, field)?,
-        };
-        fields.set_item(name, converted)?;
-    }
-    Ok(fields.unbind())
-}
-
 /// `repr(object)`, cut to `crate::error::MAX_VALUE_CHARS` characters: an error message shows
 /// a value, not a million-entry list.
 pub(crate) fn shown(object: &Bound<'_, PyAny>) -> String {
@@ -364,23 +341,6 @@ pub(crate) fn describe(object: &Bound<'_, PyAny>) -> String {
         );
     }
     shown(object)
-}
-
-pub(crate) fn noise_argument(noise: &Bound<'_, PyAny>) -> PyResult<Noise> {
-    if let Ok(flag) = noise.cast::<PyBool>() {
-        return Ok(if flag.is_true() {
-            Noise::default()
-        } else {
-            Noise::off()
-        });
-    }
-    if let Ok(noise) = noise.cast::<PyNoise>() {
-        return Ok(noise.get().inner);
-    }
-    Err(kind_error(format!(
-        "noise = {} is invalid: must be True, False or a Noise",
-        noise.repr()?
-    )))
 }
 
 pub(crate) fn seed_argument(seed: Option<&Bound<'_, PyAny>>) -> PyResult<Option<u64>> {

@@ -2,17 +2,76 @@
 //! serde structs with the same fields.
 
 use super::convert::{
-    attribute_fields, build, class_argument, float_field, repr_of, text_or, to_dict,
+    build, class_argument, float_field, repr_of, text_or, to_dict, value_to_python,
 };
-use super::{IntoPy, ParameterError};
+use super::{kind_error, IntoPy, ParameterError};
 use crate::control::settings::{ControllerSettings, FIELD_DOCS as CONTROLLER_FIELD_DOCS};
 use crate::physics::muscle::{ForceModel, Muscle};
 use crate::physics::rig::{Noise, Rig};
 use crate::physics::simulator::generator;
 use crate::task::randomize::Randomization;
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
+use pyo3::types::PyBool;
 use pyo3::types::{PyDict, PyTuple};
+use serde::Serialize;
+use serde_json::Value;
+
+/// A parameter object's fields as a dict of Python values for attribute access; a nested
+/// object (a `Rig`'s muscles) becomes a `Muscle`.
+pub(crate) fn attribute_fields<T: Serialize>(py: Python<'_>, value: &T) -> PyResult<Py<PyDict>> {
+    let json = serde_json::to_value(value).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let fields = PyDict::new(py);
+    for (name, field) in json.as_object().into_iter().flatten() {
+        let converted = match field {
+            Value::Object(_) => {
+                let muscle: Muscle = serde_json::from_value(field.clone())
+                    .map_err(|e| PyValueError::new_err(e.to_string()))?;
+                Bound::new(py, PyMuscle::from(muscle))?.into_any()
+            }
+            _ => value_to_python(py, field)?,
+        };
+        fields.set_item(name, converted)?;
+    }
+    Ok(fields.unbind())
+}
+
+/// A parameter object given for a nested field (`Rig(muscle1=Muscle(...))`) as the dict of
+/// its fields, which `build` reads like any dict of fields.
+fn nested_as_dicts<'py>(
+    fields: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Option<Bound<'py, PyDict>>> {
+    let Some(fields) = fields else {
+        return Ok(None);
+    };
+    let converted = PyDict::new(fields.py());
+    for (key, value) in fields.iter() {
+        match value.cast::<PyMuscle>() {
+            Ok(muscle) => converted.set_item(key, to_dict(fields.py(), &muscle.get().inner)?)?,
+            Err(_) => converted.set_item(key, value)?,
+        }
+    }
+    Ok(Some(converted))
+}
+
+/// The `noise` argument of a simulator: True (the default noise), False (none) or a `Noise`.
+pub(crate) fn noise_argument(noise: &Bound<'_, PyAny>) -> PyResult<Noise> {
+    if let Ok(flag) = noise.cast::<PyBool>() {
+        return Ok(if flag.is_true() {
+            Noise::default()
+        } else {
+            Noise::off()
+        });
+    }
+    if let Ok(noise) = noise.cast::<PyNoise>() {
+        return Ok(noise.get().inner);
+    }
+    Err(kind_error(format!(
+        "noise = {} is invalid: must be True, False or a Noise",
+        noise.repr()?
+    )))
+}
 
 /// A real argument of a physics function, which must also be finite: the model has no
 /// meaning at an infinite or NaN pressure, length or angle.
@@ -189,7 +248,7 @@ impl PyRig {
     #[new]
     #[pyo3(signature = (**fields))]
     fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let inner: Rig = build("Rig", fields)?;
+        let inner: Rig = build("Rig", nested_as_dicts(fields)?.as_ref())?;
         inner.geometry().py_err()?;
         Ok(PyRig::from(inner))
     }

@@ -1,8 +1,8 @@
 //! The `Simulator` class: one apparatus stepped by valve commands.
 
 use super::actions::{batch_actions, single_action, ActionMode};
-use super::convert::{class_argument, describe, float_or, noise_argument, seed_argument, text_or};
-use super::parameters::{PyNoise, PyRig};
+use super::convert::{class_argument, describe, float_or, seed_argument, text_or};
+use super::parameters::{noise_argument, PyNoise, PyRig};
 use super::{ActionError, IntoPy};
 use crate::physics::rig::Rig;
 use crate::physics::sensor::Measurement;
