@@ -1,12 +1,41 @@
 """Inputs at the edges (issue 16): each case would abort, hang or give a silent NaN unless
 checked, and raises a clear McKibbenError naming the field. One table, so new cases are one line."""
 
+import dataclasses
+import json
 import math
+import pickle
+import subprocess
+import sys
 
+import cloudpickle
 import numpy as np
 import pytest
 
-from mckibben_env import EnvConfig, KindError, McKibbenEnv, McKibbenError, ParameterError, TargetError, _core
+from mckibben_env import (
+    ActionError,
+    EnvConfig,
+    KindError,
+    McKibbenEnv,
+    McKibbenError,
+    ParameterError,
+    TargetError,
+    _core,
+)
+
+
+def _baselines():
+    from mckibben_env import baselines
+
+    return baselines
+
+
+def _fit_rig(**options):
+    from mckibben_env.experiments import fit
+
+    # The options are checked before the recording is read: no recording is needed.
+    return fit.fit_rig("no-such-recording.csv", **options)
+
 
 CASES = {
     # Sizes before allocation: these aborted the interpreter ("memory allocation failed").
@@ -78,6 +107,87 @@ CASES = {
         "supply_pressure",
     ),
     "angle noise 1e38 rad": (lambda: McKibbenEnv(noise={"angle_noise": 1e38}), ParameterError, "angle_noise"),
+    # Issue 38: bools are not numbers at any depth of the settings.
+    "a target parameter given as True": (
+        lambda: McKibbenEnv(target={"name": "sine", "frequency": True}),
+        KindError,
+        "target.frequency",
+    ),
+    "target_kwargs holding True": (
+        lambda: McKibbenEnv(target="sine", target_kwargs={"frequency": True}),
+        KindError,
+        "target_kwargs.frequency",
+    ),
+    "target angles given as bools": (lambda: McKibbenEnv(target=[True, False]), KindError, "target[0]"),
+    "target angles given as a bool array": (
+        lambda: McKibbenEnv(target=np.array([0.1, True, False], dtype=bool)),
+        KindError,
+        "target[0]",
+    ),
+    "a randomised range of bools": (
+        lambda: McKibbenEnv(randomize={"inertia": (True, True)}),
+        KindError,
+        "randomize.inertia[0]",
+    ),
+    "a randomised range given as a number": (lambda: McKibbenEnv(randomize={"inertia": 0.1}), KindError, "inertia"),
+    "a muscle field given as True": (
+        lambda: McKibbenEnv(rig={"muscle1": {"rest_length": True}}),
+        KindError,
+        "rig.muscle1.rest_length",
+    ),
+    # Sizes before any copy: this array aborted the process in its conversion to a list.
+    "target of 150 M angles": (lambda: EnvConfig(target=np.zeros(150_000_000)), ParameterError, "at most"),
+    # Ranges that cannot give a valid rig name the field and the bound, when built.
+    "randomised inertia beyond its bound": (
+        lambda: _core.Randomization(inertia=(1e3, 1e4)),
+        ParameterError,
+        "Randomization.inertia = (1000, 10000) is invalid: must be a range that meets Rig.inertia",
+    ),
+    "randomised inertia beyond its bound in an env": (
+        lambda: McKibbenEnv(randomize={"inertia": (1e3, 1e4)}),
+        ParameterError,
+        "upper bound 10",
+    ),
+    "randomised supply below its bound": (
+        lambda: _core.Randomization(supply_pressure=(1e3, 1e4)),
+        ParameterError,
+        "Randomization.supply_pressure",
+    ),
+    # Physics functions called directly.
+    "torque at a NaN pressure": (lambda: _core.Rig().torque(0, 1e5, math.nan), ParameterError, "pressure2"),
+    "torque at an infinite angle": (lambda: _core.Rig().torque(math.inf, 1e5, 1e5), ParameterError, "theta"),
+    "force at a NaN length": (lambda: _core.Muscle().force(1e5, math.nan), ParameterError, "length"),
+    "force at an infinite pressure": (lambda: _core.Muscle().force(math.inf, 0.13), ParameterError, "pressure"),
+    "radius at a NaN length": (lambda: _core.Muscle().radius(math.nan), ParameterError, "length"),
+    "lengths at a NaN angle": (lambda: _core.Rig().lengths(math.nan), ParameterError, "theta"),
+    # The controllers' and the fit's Python API: the env's errors, naming the field.
+    "a PWM period of 2.7": (lambda: _baselines().PIDPolicy(pwm_period=2.7), KindError, "pwm_period = 2.7"),
+    "a PWM period of 0": (lambda: _baselines().PIDPolicy(pwm_period=0), ParameterError, "pwm_period"),
+    "a modulation given as a number": (lambda: _baselines().PIDPolicy(modulation=1), KindError, "modulation"),
+    "an unknown modulation": (lambda: _baselines().PIDPolicy(modulation="pdm"), ParameterError, "modulation"),
+    "an integral limit of NaN": (
+        lambda: _baselines().PIDPolicy(integral_limit=math.nan),
+        ParameterError,
+        "integral_limit",
+    ),
+    "a gain given as a string": (lambda: _baselines().PIDGains(kp_a="1"), KindError, "PIDGains.kp_a"),
+    "a gain given as True": (lambda: _baselines().PIDGains(kd_b=True), KindError, "PIDGains.kd_b"),
+    "a negative gain": (lambda: _baselines().PIDGains(ki_a=-1.0), ParameterError, "PIDGains.ki_a"),
+    "gains given as a list": (lambda: _baselines().PIDPolicy(gains=[1.0] * 6), KindError, "gains"),
+    "controller settings of an unknown field": (
+        lambda: _core.ControllerSettings(pwm_periods=5),
+        ParameterError,
+        "pwm_periods",
+    ),
+    "tuning with a NaN step size": (lambda: _baselines().tune_pid(step_size=math.nan), ParameterError, "step_size"),
+    "tuning with a population of 1": (lambda: _baselines().tune_pid(population=1), ParameterError, "population"),
+    "tuning with 2.5 iterations": (lambda: _baselines().tune_pid(iterations=2.5), KindError, "iterations"),
+    "tuning with a PWM period of 2.7": (lambda: _baselines().tune_pid(pwm_period=2.7), KindError, "pwm_period"),
+    "fitting with a population of 1": (lambda: _fit_rig(population=1), ParameterError, "population"),
+    "fitting at a sub-step of 0": (lambda: _fit_rig(substep=0), ParameterError, "substep"),
+    "fitting a rig given as a string": (lambda: _fit_rig(rig="x"), KindError, "rig"),
+    "fitting with a NaN step size": (lambda: _fit_rig(step_size=math.nan), ParameterError, "step_size"),
+    "fitting with 0 restarts": (lambda: _fit_rig(restarts=0), ParameterError, "restarts"),
     "sub-step RK4 cannot resolve": (
         lambda: McKibbenEnv(rig={"inertia": 1e-5, "damping": 100.0}),
         ParameterError,
@@ -95,6 +205,41 @@ def test_edge_input_raises_a_mckibben_error_naming_the_field(case):
     assert named in str(raised.value), str(raised.value)
     # Only a wrong kind is a TypeError; a wrong value of the right kind is not.
     assert isinstance(raised.value, TypeError) == (error is KindError), type(raised.value)
+
+
+def test_a_discrete_action_of_2_to_the_70_is_an_action_error():
+    env = McKibbenEnv(action_mode="discrete")
+    env.reset(seed=0)
+    before = env._core.state
+    with pytest.raises(ActionError, match="1180591620717411303424"):
+        env.step(2**70)
+    assert env._core.state == before
+
+
+@pytest.mark.parametrize("width", [np.float16, np.float32, np.float64, np.longdouble])
+def test_floats_of_any_numpy_width_stand_for_the_decimal_they_print_as(width):
+    config = EnvConfig(control_dt=width(0.01), average_seconds=np.array([0.01, 0.5], dtype=width))
+    assert config.control_dt == 0.01
+    assert config.average_seconds == [0.01, 0.5]
+    assert EnvConfig(target=np.array([0.1, -0.2], dtype=width)).target == [0.1, -0.2]
+
+
+def test_an_error_message_shows_a_long_value_cut():
+    with pytest.raises(ParameterError) as raised:
+        EnvConfig(average_seconds=list(np.arange(1, 1_000_001) * 0.01))
+    message = str(raised.value)
+    assert "average_seconds" in message and "more characters" in message
+    assert len(message) < 500 and "\n" not in message
+    with pytest.raises(KindError) as raised:
+        EnvConfig(target={"name": "sine", "frequency": [True] * 1_000_000})
+    assert len(str(raised.value)) < 500
+
+
+def test_bool_flags_still_switch_noise_and_randomisation():
+    config = EnvConfig(noise=False, randomize=True, reward_weights={"air_per_muscle_volume": True})
+    assert config.randomize == _core.Randomization()
+    assert config.noise == _core.Noise.off()
+    assert config.reward_weights["air_per_muscle_volume"] is True
 
 
 def test_the_largest_valid_settings_still_build():
@@ -197,6 +342,253 @@ def test_the_info_of_a_numerical_error_step_is_finite_and_reports_the_last_finit
 
 
 # ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("dumps, loads", [(pickle.dumps, pickle.loads), (cloudpickle.dumps, cloudpickle.loads)])
+@pytest.mark.parametrize("autoreset_mode", ["next_step", "same_step", "disabled"])
+def test_a_pickled_vector_env_continues_bit_identically_after_a_seeded_reset(dumps, loads, autoreset_mode):
+    from mckibben_env.envs.vector import McKibbenVectorEnv
+
+    env = McKibbenVectorEnv(
+        3, target="sine", randomize=True, episode_seconds=0.1, preview_steps=2, autoreset_mode=autoreset_mode
+    )
+    env.reset(seed=1)
+    env.step(np.ones((3, 4), dtype=np.uint8))
+    env.set_reward_weights(air=3.0)
+    copy = loads(dumps(env))
+    assert copy.config == env.config and copy.num_envs == 3 and copy.autoreset_mode == env.autoreset_mode
+    actions = np.array([[1, 0, 0, 1], [0, 1, 1, 0], [1, 1, 0, 0]], dtype=np.uint8)
+    first, _ = env.reset(seed=5)
+    again, _ = copy.reset(seed=5)
+    np.testing.assert_array_equal(first, again)
+    # Past the episode's end (10 steps), where the lanes reset themselves.
+    for _ in range(10 if autoreset_mode == "disabled" else 25):
+        original, restored = env.step(actions), copy.step(actions)
+        for a, b in zip(original[:4], restored[:4], strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("dumps, loads", [(pickle.dumps, pickle.loads), (cloudpickle.dumps, cloudpickle.loads)])
+def test_a_pickled_sb3_vec_env_keeps_its_pending_seeds_and_continues_bit_identically(dumps, loads):
+    pytest.importorskip("stable_baselines3")
+    from mckibben_env.envs.sb3 import McKibbenVecEnv
+
+    env = McKibbenVecEnv(2, seed=4, randomize=True, episode_seconds=0.1)
+    copy = loads(dumps(env))
+    np.testing.assert_array_equal(env.reset(), copy.reset())
+    actions = np.array([[1, 0, 0, 1], [0, 1, 1, 0]], dtype=np.uint8)
+    for _ in range(25):
+        original, restored = env.step(actions), copy.step(actions)
+        for a, b in zip(original[:3], restored[:3], strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_a_recording_saved_with_a_byte_order_mark_is_read(tmp_path):
+    from mckibben_env.experiments import replay
+
+    plain, marked = tmp_path / "plain.csv", tmp_path / "marked.csv"
+    text = "time_s,p1_pa,p2_pa,theta_rad\n0.0,2e5,2e5,0.0\n0.01,2.1e5,1.9e5,0.001\n0.02,2.2e5,1.8e5,0.002\n"
+    plain.write_text(text, encoding="utf-8")
+    marked.write_text(text, encoding="utf-8-sig")
+    assert marked.read_bytes().startswith(b"\xef\xbb\xbf")
+    a, b = replay.read_recording(plain), replay.read_recording(marked)
+    np.testing.assert_array_equal(a.time, b.time)
+    np.testing.assert_array_equal(a.theta, b.theta)
+    np.testing.assert_array_equal(a.p1, b.p1)
+
+
+def _recording(commands=None, seconds=5.0):
+    from mckibben_env.experiments import fit
+
+    return fit.synthetic_recording(_core.Rig(), seconds=seconds, commands=commands)
+
+
+@pytest.mark.parametrize(
+    "spoil, named",
+    [
+        (lambda recording: _recording(np.zeros((500, 4), dtype=np.uint8)), "cannot identify any of the parameters"),
+        (lambda recording: dataclasses.replace(recording, theta=np.full_like(recording.theta, 0.1)), "stuck"),
+        (lambda recording: dataclasses.replace(recording, theta=recording.theta * 1e6), "implausible"),
+    ],
+    ids=["valves that never open", "a stuck angle sensor", "an angle scaled by 1e6"],
+)
+def test_a_fit_refuses_a_recording_that_identifies_nothing_before_it_searches(spoil, named, tmp_path):
+    from mckibben_env.experiments import fit, replay
+
+    spoiled = spoil(_recording())
+    with pytest.raises(fit.FitError, match=named):
+        fit.fit_rig(spoiled, iterations=3, restarts=1)
+    # The command line: one line, exit 2, no output folder.
+    path = tmp_path / "recording.csv"
+    replay.write_recording(path, spoiled)
+    out = tmp_path / "fit"
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mckibben_env.experiments.cli",
+            "fit",
+            "--recording",
+            str(path),
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert named in result.stderr, result.stderr
+    assert not out.exists()
+
+
+def test_a_fit_names_the_parameter_a_recording_cannot_identify_and_writes_no_nan(tmp_path):
+    from mckibben_env.experiments import fit
+
+    # Only muscle 1's inlet ever opens: no exhaust vents, so the vent rate changes nothing.
+    commands = np.tile(np.array([[1, 0, 0, 0]], dtype=np.uint8), (500, 1))
+    result = fit.fit_rig(_recording(commands), ("inertia", "vent_rate"), iterations=5, restarts=1)
+    assert list(result.unidentifiable) == ["vent_rate"], result.unidentifiable
+    assert result.standard_errors["vent_rate"] is None
+    assert result.standard_errors["inertia"] > 0
+    assert any("vent_rate is unidentifiable" in warning for warning in result.warnings)
+    assert "warning: vent_rate is unidentifiable" in result.report()
+    fit.write_fit(tmp_path, result)
+    text = (tmp_path / "fit.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    document = json.loads(text)
+    assert document["parameters"]["vent_rate"]["standard_error"] is None
+    assert "vent_rate" in document["unidentifiable"]
+
+
+def test_a_recording_that_excites_the_rig_fits_with_no_warning():
+    from mckibben_env.experiments import fit
+
+    result = fit.fit_rig(_recording(), iterations=5, restarts=1)
+    assert result.unidentifiable == {} and result.warnings == []
+    assert all(error is not None and error > 0 for error in result.standard_errors.values())
+
+
+# Promises past the first episode (issue 38, item 8): whatever a previous episode left behind
+# (ended or not, its averages, integral, preview, randomised rig), reset(seed=s) starts the
+# episode a fresh env starts with s, bit for bit.
+EXTRA_SETTINGS = {
+    "defaults": {},
+    "every extra": dict(
+        preview_steps=3,
+        error_integral_seconds=0.5,
+        average_seconds=[0.05, 0.5],
+        observe_rig=True,
+        randomize=True,
+        target="random_steps",
+    ),
+    "discrete sine on orifice valves": dict(action_mode="discrete", target="sine", valve_model="orifice"),
+}
+EPISODE = dict(episode_seconds=0.3)
+
+
+def _single_trajectory(env, seed, steps, discrete):
+    observation, _ = env.reset(seed=seed)
+    rows, rewards = [observation], []
+    generator = np.random.default_rng(seed + 1)
+    for _ in range(steps):
+        valves = generator.integers(0, 2, 4)
+        action = int(valves @ (1 << np.arange(4))) if discrete else valves.astype(np.uint8)
+        observation, reward, terminated, truncated, _ = env.step(action)
+        rows.append(observation)
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    return np.array(rows), np.array(rewards)
+
+
+@pytest.mark.parametrize("settings", sorted(EXTRA_SETTINGS))
+@pytest.mark.parametrize("played", [5, 30, 100], ids=["mid-episode", "episode ended", "after the end"])
+def test_a_single_env_reset_after_any_episode_is_a_fresh_reset(settings, played):
+    kwargs = {**EXTRA_SETTINGS[settings], **EPISODE}
+    discrete = kwargs.get("action_mode") == "discrete"
+    used = McKibbenEnv(**kwargs)
+    _single_trajectory(used, 3, played, discrete)
+    if played > 30:  # and a second episode on top, from another seed
+        _single_trajectory(used, 4, played, discrete)
+    again = _single_trajectory(used, 11, 40, discrete)
+    fresh = _single_trajectory(McKibbenEnv(**kwargs), 11, 40, discrete)
+    np.testing.assert_array_equal(again[0], fresh[0])
+    np.testing.assert_array_equal(again[1], fresh[1])
+    assert used.config == McKibbenEnv(**kwargs).config
+
+
+@pytest.mark.parametrize("settings", sorted(EXTRA_SETTINGS))
+@pytest.mark.parametrize("autoreset_mode", ["next_step", "same_step", "disabled"])
+def test_every_lane_of_a_vector_env_resets_after_any_episode_as_a_fresh_one(settings, autoreset_mode):
+    from mckibben_env.envs.vector import McKibbenVectorEnv
+
+    kwargs = {**EXTRA_SETTINGS[settings], **EPISODE, "autoreset_mode": autoreset_mode}
+    discrete = kwargs.get("action_mode") == "discrete"
+    lanes = 3
+
+    def actions(generator):
+        valves = generator.integers(0, 2, (lanes, 4))
+        return valves @ (1 << np.arange(4)) if discrete else valves.astype(np.uint8)
+
+    def trajectory(env, steps):
+        observation, _ = env.reset(seed=21)
+        rows, rewards = [observation], []
+        generator = np.random.default_rng(5)
+        for _ in range(steps):
+            observation, reward, *_ = env.step(actions(generator))
+            rows.append(observation)
+            rewards.append(reward)
+        return np.array(rows), np.array(rewards)
+
+    used = McKibbenVectorEnv(lanes, **kwargs)
+    used.reset(seed=2)
+    generator = np.random.default_rng(9)
+    # Lanes mid-episode and ended (30 steps is the episode): lane-varied histories.
+    for _ in range(30 if autoreset_mode == "disabled" else 47):
+        used.step(actions(generator))
+    steps = 30 if autoreset_mode == "disabled" else 45
+    again, fresh = trajectory(used, steps), trajectory(McKibbenVectorEnv(lanes, **kwargs), steps)
+    np.testing.assert_array_equal(again[0], fresh[0])
+    np.testing.assert_array_equal(again[1], fresh[1])
+
+
+def test_every_randomised_field_lies_in_its_own_range_through_the_bindings():
+    ranges = _core.Randomization()
+    mismatch = ranges.mismatch
+    base, base_noise = _core.Rig(), _core.Noise()
+    muscle_fields = ("rest_length", "rest_radius", "rest_braid_angle", "wall_thickness", "bladder_modulus")
+
+    def within(name, value, low, high):
+        assert low <= value <= high, f"{name} = {value} outside [{low}, {high}]"
+
+    for seed in range(300):
+        rig, noise = ranges.sample(seed)
+        for muscle in (rig.muscle1, rig.muscle2):
+            for field in muscle_fields:
+                low, high = getattr(ranges, field)
+                within(field, getattr(muscle, field), low * (1 - mismatch), high * (1 + mismatch))
+        for field, drawn in (
+            ("precontraction", "precontraction"),
+            ("inertia", "inertia"),
+            ("damping", "damping"),
+            ("supply_pressure", "supply_pressure"),
+            ("valve_rate", "fill_rate"),
+            ("valve_rate", "vent_rate"),
+            ("sonic_conductance", "sonic_conductance"),
+        ):
+            within(drawn, getattr(rig, drawn), *getattr(ranges, field))
+        assert rig.initial_pressure == 0.5 * rig.supply_pressure
+        stop = rig.precontraction * min(rig.muscle1.rest_length, rig.muscle2.rest_length) / rig.pulley_radius
+        low, high = ranges.stop_angle
+        within("stop_angle", stop, low * (1 - 1e-12), high * (1 + 1e-12))
+        scale = noise.angle_noise / base_noise.angle_noise
+        within("noise_scale", scale, *ranges.noise_scale)
+        assert noise.pressure_noise / base_noise.pressure_noise == pytest.approx(scale, rel=1e-12)
+        for field in ("temperature", "atmosphere", "valve_delay", "critical_ratio", "dead_volume", "force_model"):
+            assert getattr(rig, field) == getattr(base, field), field
+
+
 # No input aborts the process (issue 16, item 2): every `_core` binding (constructors,
 # methods, functions) is called with arbitrary values in a child process, which must
 # survive (no abort, no panic) and see only McKibbenError subclasses. The child is this file
@@ -234,9 +626,12 @@ def _no_abort_child(examples: int) -> int:
         | set(_core.Muscle().to_dict())
         | set(_core.Noise().to_dict())
         | set(_core.Randomization().to_dict())
+        | set(_core.ControllerSettings().to_dict())
         | {"name", "parameters", "frequency", "hold", "amplitude", "tracking", "switch", "air"}
     )
-    parameter_objects = st.sampled_from([_core.Rig(), _core.Muscle(), _core.Noise(), _core.Randomization()])
+    parameter_objects = st.sampled_from(
+        [_core.Rig(), _core.Muscle(), _core.Noise(), _core.Randomization(), _core.ControllerSettings()]
+    )
     scalars = st.none() | st.booleans() | integers | floats | st.text(max_size=8) | st.binary(max_size=8)
     values = st.recursive(
         scalars | arrays | non_contiguous | parameter_objects | st.sampled_from([_core.EnvConfig(), "ramp", "orifice"]),
@@ -254,6 +649,7 @@ def _no_abort_child(examples: int) -> int:
             "Rig": _core.Rig(),
             "Noise": _core.Noise(),
             "Randomization": _core.Randomization(),
+            "ControllerSettings": _core.ControllerSettings(),
             "EnvConfig": _core.EnvConfig(),
             "Simulator": _core.Simulator(),
             "EnvCore": _core.EnvCore(),

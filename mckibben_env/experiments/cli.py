@@ -48,6 +48,7 @@ import json
 import sys
 from pathlib import Path
 
+from mckibben_env.experiments import run_folder
 from mckibben_env.experiments.arguments import (
     DEFAULT_NOMINAL_EPISODES,
     DEFAULT_RIG_COUNT,
@@ -334,7 +335,8 @@ def main(argv=None) -> int:
     # on bad input it goes again, so a failed command leaves nothing new behind.
     created = first_missing(Path(out)) if out is not None else None
     try:
-        return arguments.handler(arguments)
+        with run_folder.claimed_if(out, arguments.command, single_file=arguments.command == "tune-pid"):
+            return arguments.handler(arguments)
     except KeyboardInterrupt:
         print(f"mckibben {arguments.command}: interrupted", file=sys.stderr)
         return 130

@@ -4,9 +4,9 @@ folder, then runs (``pipeline``) and writes (``report``). ``cli`` parses and dis
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
+from mckibben_env.experiments import run_folder
 from mckibben_env.experiments.arguments import (
     rig_neighbourhood,
     training_settings,
@@ -57,7 +57,7 @@ def command_evaluate(arguments) -> int:
     compare.write_rows_csv(out / "evaluation.csv", rows)
     compare.write_rows_csv(out / "episodes.csv", compare.episode_rows(evaluations))
     document = {"summary": rows} if neighbourhood.is_default else {"summary": rows, "rigs": neighbourhood.to_json()}
-    (out / "evaluation.json").write_text(json.dumps(document, indent=2) + "\n")
+    run_folder.write_json(out / "evaluation.json", document)
     neighbourhood.save_rigs(out / "rigs.json", arguments.rigs)
     if not neighbourhood.is_default:
         print(neighbourhood_line(neighbourhood), end="")
@@ -108,7 +108,7 @@ def command_simulate(arguments) -> int:
         replay.write_replay_csv(out / "replay.csv", result)
         replay.plot_replay(out / "replay.png", result)
         summary = result.summary()
-        (out / "replay.json").write_text(json.dumps(summary, indent=2) + "\n")
+        run_folder.write_json(out / "replay.json", summary)
         if "max_error_percent" in summary:
             print(
                 f"replayed {summary['samples']} samples ({summary['duration_s']:.2f} s): error max {summary['max_error_percent']:.3f}%, RMS {summary['rms_error_percent']:.3f}% of muscle length (thesis: within 5%)"

@@ -26,12 +26,12 @@ seeds, for screening training recipes; they are never scored in a table.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from mckibben_env.experiments import run_folder
 from mckibben_env.experiments.compare import evaluation_env_kwargs, load_pid, retune_pid
 from mckibben_env.experiments.evaluate import run_policy
 from mckibben_env.experiments.learning_curve import VALIDATION_SEED_OFFSET
@@ -286,7 +286,7 @@ def write(summary: dict, out: Path) -> None:
     """``generalisation.md`` and ``generalisation.json`` in ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "generalisation.md").write_text(report(summary))
-    (out / "generalisation.json").write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
+    run_folder.write_json(out / "generalisation.json", summary)
 
 
 def add_command(commands) -> None:

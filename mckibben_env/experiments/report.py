@@ -3,9 +3,10 @@ summary.json, rigs.json and the plots (``write_comparison``), and the progress l
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
+
+from mckibben_env.experiments import run_folder
 
 
 def print_training(summary) -> None:
@@ -57,7 +58,7 @@ def write_comparison(
     compare.write_rows_csv(out / "comparison.csv", rows)
     compare.write_rows_csv(out / "episodes.csv", compare.episode_rows(evaluations))
     (neighbourhood or rigsets.RigNeighbourhood()).save_rigs(out / "rigs.json", rig_count)
-    (out / "summary.json").write_text(json.dumps({"summary": rows, "headline": ratios, **extra}, indent=2) + "\n")
+    run_folder.write_json(out / "summary.json", {"summary": rows, "headline": ratios, **extra})
     compare.plot_tracking(out / "tracking_steps.png", evaluations)
     if rig_count > 0:
         compare.plot_error_distribution(out / "error_distribution.png", evaluations)

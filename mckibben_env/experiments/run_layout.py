@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mckibben_env.experiments import run_folder
+
 MODEL_FILE = "model.zip"
 NORMALIZATION_FILE = "vecnormalize.pkl"
 CONFIG_FILE = "config.json"
@@ -45,6 +47,7 @@ SELECTED_FOLDER = "selected"  # where the learning curve keeps its best point wh
 def read_config(run_dir) -> dict:
     """The ``config.json`` of a run folder; its ``env`` holds ``McKibbenEnv`` keyword arguments."""
     path = Path(run_dir) / CONFIG_FILE
+    run_folder.check_finished(run_dir, "training run folder")
     if not path.is_file():
         raise FileNotFoundError(f"{path} not found: {run_dir} is not a training run folder")
     return json.loads(path.read_text())

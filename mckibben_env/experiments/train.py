@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mckibben_env.envs.single import make_config
+from mckibben_env.experiments import run_folder
 from mckibben_env.experiments.rigsets import RigNeighbourhood
 from mckibben_env.experiments.run_layout import (  # noqa: F401 (the run folder's names, re-exported)
     CHECKPOINT_FOLDER,
@@ -367,7 +368,7 @@ def settings_document(settings: TrainSettings) -> dict:
 
 def write_config(run_dir: Path, settings: TrainSettings) -> dict:
     config = {**settings_document(settings), "versions": _library_versions()}
-    (run_dir / CONFIG_FILE).write_text(json.dumps(config, indent=2) + "\n")
+    run_folder.write_json(run_dir / CONFIG_FILE, config)
     return config
 
 
@@ -416,9 +417,7 @@ def make_training_env(settings: TrainSettings, step_infos: bool = False):
 
     from mckibben_env.envs.sb3 import McKibbenVecEnv
 
-    env = McKibbenVecEnv(
-        num_envs=settings.num_envs, seed=settings.seed, step_infos=step_infos, config=settings.config
-    )
+    env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, step_infos=step_infos, config=settings.config)
     return VecNormalize(
         VecMonitor(env), norm_obs=True, norm_reward=settings.normalize_reward, gamma=settings.ppo["gamma"]
     )
@@ -549,7 +548,15 @@ def _distribution_checks(enabled: bool):
 def train(
     settings: TrainSettings, run_dir, progress: bool = True, verbose: int = 0, lean: bool = True
 ) -> TrainingSummary:
-    """Trains PPO per ``settings`` and writes the run folder (see the module docs).
+    with run_folder.claimed(run_dir, "train", option="run_dir"):
+        return _train_into(settings, run_dir, progress, verbose, lean)
+
+
+def _train_into(
+    settings: TrainSettings, run_dir, progress: bool = True, verbose: int = 0, lean: bool = True
+) -> TrainingSummary:
+    """Trains PPO per ``settings`` and writes the run folder (see the module docs), which is
+    locked while it trains and marked partial until it is finished (``run_folder``).
 
     Parameters
     ----------
@@ -685,5 +692,8 @@ def train(
         selected_timesteps=selected_timesteps,
         policy=policy,
     )
-    (run_dir / TRAINING_FILE).write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
+    run_folder.write_json(run_dir / TRAINING_FILE, summary.to_dict())
     return summary
+
+
+train.__doc__ = _train_into.__doc__

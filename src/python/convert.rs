@@ -2,10 +2,8 @@
 //! built from keyword arguments over the Rust defaults, so every field is named once (in the
 //! Rust struct) and errors name the field.
 
-use super::parameters::{PyMuscle, PyNoise};
 use super::{kind_error, ParameterError};
 use crate::physics::muscle::Muscle;
-use crate::physics::rig::Noise;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString, PyTuple};
@@ -17,7 +15,11 @@ pub(crate) fn value_to_python<'py>(py: Python<'py>, value: &Value) -> PyResult<B
     Ok(match value {
         Value::Null => py.None().into_bound(py),
         Value::Bool(b) => PyBool::new(py, *b).to_owned().into_any(),
-        Value::Number(n) => PyFloat::new(py, n.as_f64().unwrap_or(f64::NAN)).into_any(),
+        // An integer field (a count) stays an int; every other number is a float.
+        Value::Number(n) => match n.as_u64() {
+            Some(count) => count.into_pyobject(py)?.into_any(),
+            None => PyFloat::new(py, n.as_f64().unwrap_or(f64::NAN)).into_any(),
+        },
         Value::String(s) => PyString::new(py, s).into_any(),
         Value::Array(items) => {
             let converted: PyResult<Vec<_>> =
@@ -116,7 +118,7 @@ pub(crate) fn float_field(field: &str, object: &Bound<'_, PyAny>) -> PyResult<f6
     {
         return Err(kind_error(format!(
             "{field} = {} is invalid: must be a real number",
-            object.repr()?
+            shown(object)
         )));
     }
     object.extract::<f64>().map_err(|_| {
@@ -134,6 +136,12 @@ pub(crate) fn python_to_value(
     template: &Value,
 ) -> PyResult<Value> {
     match template {
+        // An integer field (a count): an int, not a float nor a bool; a negative or huge one
+        // is a wrong value, named by the field's check.
+        Value::Number(number) if number.is_u64() => {
+            let count = count_argument(field, object)?;
+            Ok(Value::Number(serde_json::Number::from(count as u64)))
+        }
         Value::Number(_) => {
             let number = float_field(field, object)?;
             // JSON has no NaN or infinity: carry them as strings, rejected below by validation.
@@ -142,9 +150,9 @@ pub(crate) fn python_to_value(
                 .unwrap_or_else(|| Value::String(format!("{number}"))))
         }
         Value::String(_) => object.extract::<String>().map(Value::String).map_err(|_| {
-            ParameterError::new_err(format!(
+            kind_error(format!(
                 "{field} = {} is invalid: must be a string",
-                object.repr().map(|r| r.to_string()).unwrap_or_default()
+                shown(object)
             ))
         }),
         Value::Array(items) => {
@@ -170,11 +178,9 @@ pub(crate) fn python_to_value(
             Ok(Value::Array(converted?))
         }
         Value::Object(_) => {
-            // A nested parameter object (Rig.muscle1): a Muscle or a dict of its fields.
-            if let Ok(muscle) = object.cast::<PyMuscle>() {
-                return serde_json::to_value(muscle.get().inner)
-                    .map_err(|e| PyValueError::new_err(e.to_string()));
-            }
+            // A nested parameter object (Rig.muscle1) as a dict of its fields: the class
+            // that owns the field turns a parameter object into one first
+            // (`parameters::nested_as_dicts`), so that this module knows no binding class.
             let dict = object.cast::<PyDict>().map_err(|_| {
                 ParameterError::new_err(format!(
                     "{field} is invalid: must be a Muscle or a dict of its fields"
@@ -313,23 +319,14 @@ pub(crate) fn repr_of_object(value: &Value) -> String {
         .unwrap_or_default()
 }
 
-/// A parameter object's fields as a dict of Python values for attribute access; a nested
-/// object (a `Rig`'s muscles) becomes a `Muscle`.
-pub(crate) fn attribute_fields<T: Serialize>(py: Python<'_>, value: &T) -> PyResult<Py<PyDict>> {
-    let json = serde_json::to_value(value).map_err(|e| PyValueError::new_err(e.to_string()))?;
-    let fields = PyDict::new(py);
-    for (name, field) in json.as_object().into_iter().flatten() {
-        let converted = match field {
-            Value::Object(_) => {
-                let muscle: Muscle = serde_json::from_value(field.clone())
-                    .map_err(|e| PyValueError::new_err(e.to_string()))?;
-                Bound::new(py, PyMuscle::from(muscle))?.into_any()
-            }
-            _ => value_to_python(py, field)?,
-        };
-        fields.set_item(name, converted)?;
-    }
-    Ok(fields.unbind())
+/// `repr(object)`, cut to `crate::error::MAX_VALUE_CHARS` characters: an error message shows
+/// a value, not a million-entry list.
+pub(crate) fn shown(object: &Bound<'_, PyAny>) -> String {
+    let text = object
+        .repr()
+        .map(|r| r.to_string())
+        .unwrap_or_else(|_| "an unprintable object".into());
+    crate::error::cut(&text, crate::error::MAX_VALUE_CHARS)
 }
 
 pub(crate) fn describe(object: &Bound<'_, PyAny>) -> String {
@@ -343,27 +340,7 @@ pub(crate) fn describe(object: &Bound<'_, PyAny>) -> String {
             shape.repr().map(|r| r.to_string()).unwrap_or_default()
         );
     }
-    object
-        .repr()
-        .map(|r| r.to_string())
-        .unwrap_or_else(|_| "an unprintable object".into())
-}
-
-pub(crate) fn noise_argument(noise: &Bound<'_, PyAny>) -> PyResult<Noise> {
-    if let Ok(flag) = noise.cast::<PyBool>() {
-        return Ok(if flag.is_true() {
-            Noise::default()
-        } else {
-            Noise::off()
-        });
-    }
-    if let Ok(noise) = noise.cast::<PyNoise>() {
-        return Ok(noise.get().inner);
-    }
-    Err(kind_error(format!(
-        "noise = {} is invalid: must be True, False or a Noise",
-        noise.repr()?
-    )))
+    shown(object)
 }
 
 pub(crate) fn seed_argument(seed: Option<&Bound<'_, PyAny>>) -> PyResult<Option<u64>> {

@@ -2,16 +2,89 @@
 //! serde structs with the same fields.
 
 use super::convert::{
-    attribute_fields, build, class_argument, float_field, repr_of, text_or, to_dict,
+    build, class_argument, float_field, repr_of, text_or, to_dict, value_to_python,
 };
-use super::{IntoPy, ParameterError};
+use super::{kind_error, IntoPy, ParameterError};
+use crate::control::settings::{ControllerSettings, FIELD_DOCS as CONTROLLER_FIELD_DOCS};
 use crate::physics::muscle::{ForceModel, Muscle};
 use crate::physics::rig::{Noise, Rig};
 use crate::physics::simulator::generator;
 use crate::task::randomize::Randomization;
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
+use pyo3::types::PyBool;
 use pyo3::types::{PyDict, PyTuple};
+use serde::Serialize;
+use serde_json::Value;
+
+/// A parameter object's fields as a dict of Python values for attribute access; a nested
+/// object (a `Rig`'s muscles) becomes a `Muscle`.
+pub(crate) fn attribute_fields<T: Serialize>(py: Python<'_>, value: &T) -> PyResult<Py<PyDict>> {
+    let json = serde_json::to_value(value).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let fields = PyDict::new(py);
+    for (name, field) in json.as_object().into_iter().flatten() {
+        let converted = match field {
+            Value::Object(_) => {
+                let muscle: Muscle = serde_json::from_value(field.clone())
+                    .map_err(|e| PyValueError::new_err(e.to_string()))?;
+                Bound::new(py, PyMuscle::from(muscle))?.into_any()
+            }
+            _ => value_to_python(py, field)?,
+        };
+        fields.set_item(name, converted)?;
+    }
+    Ok(fields.unbind())
+}
+
+/// A parameter object given for a nested field (`Rig(muscle1=Muscle(...))`) as the dict of
+/// its fields, which `build` reads like any dict of fields.
+fn nested_as_dicts<'py>(
+    fields: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Option<Bound<'py, PyDict>>> {
+    let Some(fields) = fields else {
+        return Ok(None);
+    };
+    let converted = PyDict::new(fields.py());
+    for (key, value) in fields.iter() {
+        match value.cast::<PyMuscle>() {
+            Ok(muscle) => converted.set_item(key, to_dict(fields.py(), &muscle.get().inner)?)?,
+            Err(_) => converted.set_item(key, value)?,
+        }
+    }
+    Ok(Some(converted))
+}
+
+/// The `noise` argument of a simulator: True (the default noise), False (none) or a `Noise`.
+pub(crate) fn noise_argument(noise: &Bound<'_, PyAny>) -> PyResult<Noise> {
+    if let Ok(flag) = noise.cast::<PyBool>() {
+        return Ok(if flag.is_true() {
+            Noise::default()
+        } else {
+            Noise::off()
+        });
+    }
+    if let Ok(noise) = noise.cast::<PyNoise>() {
+        return Ok(noise.get().inner);
+    }
+    Err(kind_error(format!(
+        "noise = {} is invalid: must be True, False or a Noise",
+        noise.repr()?
+    )))
+}
+
+/// A real argument of a physics function, which must also be finite: the model has no
+/// meaning at an infinite or NaN pressure, length or angle.
+fn finite_argument(field: &str, object: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let value = float_field(field, object)?;
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(ParameterError::new_err(format!(
+            "{field} = {value} is invalid: must be finite"
+        )))
+    }
+}
 
 /// The methods every parameter class shares: attribute access to fields, `replace`,
 /// `to_dict`, `from_dict`, `repr`, `==` and pickling by keyword arguments.
@@ -140,18 +213,24 @@ impl PyMuscle {
         length: &Bound<'_, PyAny>,
         force_model: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<f64> {
-        let pressure = float_field("pressure", pressure)?;
-        let length = float_field("length", length)?;
+        let pressure = finite_argument("pressure", pressure)?;
+        let length = finite_argument("length", length)?;
         let model = ForceModel::parse(&text_or("force_model", force_model, "thesis")?).py_err()?;
         Ok(self.inner.geometry().force(model, pressure, length))
     }
     /// Radius at length [m].
     fn radius(&self, length: &Bound<'_, PyAny>) -> PyResult<f64> {
-        Ok(self.inner.geometry().radius(float_field("length", length)?))
+        Ok(self
+            .inner
+            .geometry()
+            .radius(finite_argument("length", length)?))
     }
     /// Enclosed volume at length [m^3].
     fn volume(&self, length: &Bound<'_, PyAny>) -> PyResult<f64> {
-        Ok(self.inner.geometry().volume(float_field("length", length)?))
+        Ok(self
+            .inner
+            .geometry()
+            .volume(finite_argument("length", length)?))
     }
 }
 parameter_methods!(PyMuscle, Muscle, "Muscle");
@@ -169,7 +248,7 @@ impl PyRig {
     #[new]
     #[pyo3(signature = (**fields))]
     fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let inner: Rig = build("Rig", fields)?;
+        let inner: Rig = build("Rig", nested_as_dicts(fields)?.as_ref())?;
         inner.geometry().py_err()?;
         Ok(PyRig::from(inner))
     }
@@ -181,7 +260,7 @@ impl PyRig {
     }
     /// Muscle lengths (L1, L2) at joint angle theta [m].
     fn lengths(&self, theta: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
-        let theta = float_field("theta", theta)?;
+        let theta = finite_argument("theta", theta)?;
         Ok(self.inner.geometry().py_err()?.joint.lengths(theta))
     }
     /// Net muscle torque on the pulley at theta [rad] and gauge pressures [Pa] [N m].
@@ -191,9 +270,9 @@ impl PyRig {
         pressure1: &Bound<'_, PyAny>,
         pressure2: &Bound<'_, PyAny>,
     ) -> PyResult<f64> {
-        let theta = float_field("theta", theta)?;
-        let pressure1 = float_field("pressure1", pressure1)?;
-        let pressure2 = float_field("pressure2", pressure2)?;
+        let theta = finite_argument("theta", theta)?;
+        let pressure1 = finite_argument("pressure1", pressure1)?;
+        let pressure2 = finite_argument("pressure2", pressure2)?;
         Ok(self
             .inner
             .geometry()
@@ -275,3 +354,34 @@ impl PyRandomization {
     }
 }
 parameter_methods!(PyRandomization, Randomization, "Randomization");
+
+/// Every setting of the two-PID controller but its gains (modulation, PWM period, derivative
+/// filter, anti-windup, dead band, control period, setpoint shift); `PidCore` and the Python
+/// `PIDPolicy` take their defaults and checks from it. See `ControllerSettings.field_docs()`.
+#[pyclass(frozen, module = "mckibben_env._core", name = "ControllerSettings")]
+pub struct PyControllerSettings {
+    pub(crate) inner: ControllerSettings,
+    /// The fields as Python values, made on the first attribute read.
+    fields: PyOnceLock<Py<PyDict>>,
+}
+
+#[pymethods]
+impl PyControllerSettings {
+    #[new]
+    #[pyo3(signature = (**fields))]
+    fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let inner: ControllerSettings = build("ControllerSettings", fields)?;
+        inner.validate().py_err()?;
+        Ok(PyControllerSettings::from(inner))
+    }
+    /// (name, meaning with unit) of every field, in order.
+    #[staticmethod]
+    fn field_docs() -> Vec<(&'static str, &'static str)> {
+        CONTROLLER_FIELD_DOCS.to_vec()
+    }
+}
+parameter_methods!(
+    PyControllerSettings,
+    ControllerSettings,
+    "ControllerSettings"
+);

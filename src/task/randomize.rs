@@ -157,7 +157,7 @@ impl Randomization {
                 ));
             }
         }
-        Ok(())
+        super::reachable::check_reaches_valid_rigs(self)
     }
 
     /// The valve models an episode can have with the env's `configured` one.
