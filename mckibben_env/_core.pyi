@@ -211,6 +211,8 @@ class EnvCore:
     time: float
     step_index: int
     targets: npt.NDArray[np.float64]
+    measurement: npt.NDArray[np.float64]
+    targets_ahead: npt.NDArray[np.float64]
     state: dict[str, float]
     valves: list[bool]
 
@@ -279,6 +281,24 @@ class PidCore:
     pwm_periods: npt.NDArray[np.uint32]
     preview_steps: npt.NDArray[np.uint64]
     num_envs: int
+
+@final
+class Controller:
+    """An exported controller (``mckibben export``): readings and targets in, valve states out."""
+
+    @staticmethod
+    def from_json(text: str) -> Controller: ...
+    def to_json(self) -> str: ...
+    def reset(self) -> None: ...
+    def set_rig(self, rig: Rig) -> None: ...
+    def step(
+        self, angle: float, pressure1: float, pressure2: float, targets: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.uint8]: ...
+    kind: str
+    targets_needed: int
+    control_dt: float
+    config: EnvConfig
+    observation: npt.NDArray[np.float32]
 
 def replay_pressures(
     rig: Rig,

@@ -19,9 +19,11 @@
 //!   replay of recorded pressures);
 //! - [`task`]: targets, reward, domain randomisation, one RL environment and batches of them;
 //! - [`control`]: the thesis's bang-bang and two-PID controllers;
+//! - [`deploy`]: a trained policy or a PID exported to a file and run on a rig;
 //! - `python` (feature `python`): the pyo3 bindings, which only convert.
 
 pub mod control;
+pub mod deploy;
 pub mod error;
 pub mod physics;
 pub mod task;

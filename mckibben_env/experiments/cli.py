@@ -1234,6 +1234,9 @@ def build_parser() -> argparse.ArgumentParser:
     from mckibben_env.experiments.fit import add_fit_command  # mckibben fit (issue 15)
 
     add_fit_command(commands)
+    from mckibben_env.rig.commands import add_commands as add_rig_commands  # export, run, sim-rig
+
+    add_rig_commands(commands)
     return parser
 
 

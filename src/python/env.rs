@@ -4,7 +4,7 @@ use super::actions::{single_action, ActionMode};
 use super::config::{config_from_settings, reward_weights_over, PyEnvConfig};
 use super::convert::seed_argument;
 use super::parameters::{PyNoise, PyRig};
-use super::simulator::state_dict;
+use super::simulator::{measurement_array, state_dict};
 use super::IntoPy;
 use crate::task::env::{Env, EnvConfig, InfoValue, StepInfo, StepOutcome, STEP_INFO_KEYS};
 use numpy::PyArray1;
@@ -185,6 +185,16 @@ impl PyEnvCore {
     #[getter]
     fn targets<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         PyArray1::from_slice(py, self.inner.targets())
+    }
+    /// The last reading (the reset's or the last step's): [angle rad, p1 Pa, p2 Pa], float64.
+    #[getter]
+    fn measurement<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        measurement_array(py, self.inner.measurement())
+    }
+    /// The targets the next observation shows: the next step's and the preview [rad].
+    #[getter]
+    fn targets_ahead<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.targets_ahead())
     }
     /// True state: dict(theta, omega, p1, p2).
     #[getter]

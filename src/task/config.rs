@@ -8,7 +8,6 @@ use crate::physics::rig::{Noise, Rig};
 use crate::physics::simulator::stepping;
 use crate::physics::stability::check_substep;
 use crate::physics::valve::ValveModel;
-use crate::task::observation::{AVERAGED, OBSERVATION_BASE_SIZE, RIG_ENTRIES};
 use crate::task::randomize::Randomization;
 use crate::task::reward::RewardWeights;
 use crate::task::target::Target;
@@ -296,18 +295,6 @@ impl EnvConfig {
     pub fn with_episode_steps(mut self, steps: usize) -> Self {
         self.episode_seconds = steps as f64 * self.control_dt;
         self
-    }
-
-    pub fn observation_size(&self) -> usize {
-        OBSERVATION_BASE_SIZE
-            + self.preview_steps
-            + usize::from(self.has_error_integral())
-            + self.average_seconds.len() * AVERAGED.len()
-            + if self.observe_rig {
-                RIG_ENTRIES.len()
-            } else {
-                0
-            }
     }
 
     /// The averages' weights of the newest value per control step, `1 - exp(-control_dt / T)`

@@ -9,10 +9,7 @@ use crate::physics::sensor::Measurement;
 use crate::physics::simulator::{generator, Generator, Simulator};
 use crate::physics::valve::Valves;
 pub use crate::task::config::EnvConfig;
-use crate::task::observation::{
-    averages_start, index, rig_start, ANGLE_SCALE, AVERAGED, ERROR_INTEGRAL_SCALE,
-    OBSERVATION_BASE_SIZE, PRESSURE_SCALE, RIG_ENTRIES, VELOCITY_SCALE, VELOCITY_SMOOTHING,
-};
+use crate::task::pipeline::ObservationPipeline;
 use crate::task::reward::{RewardTerms, RewardWeights};
 use rand::RngCore;
 use std::sync::Arc;
@@ -124,18 +121,8 @@ pub struct Env {
     targets: Vec<f64>,
     step_index: usize,
     measurement: Measurement,
-    previous_angle: f64,
-    velocity: f64,
-    /// Leaky integral of (target - measured angle) [rad s] (`EnvConfig::error_integral_seconds`).
-    error_integral: f64,
-    /// Its factor per control step, `exp(-control_dt / error_integral_seconds)`.
-    error_integral_decay: f64,
-    /// The observation's moving averages (`EnvConfig::average_seconds`), in its order and scale.
-    averages: Vec<f64>,
-    /// Their weights of the newest value, `EnvConfig::average_weights`.
-    average_weights: Vec<f64>,
-    /// The observation's rig entries of the current episode (`EnvConfig::observe_rig`).
-    rig_values: Vec<f64>,
+    /// The observation's memory and rig entries, shared with `deploy::Controller`.
+    pipeline: ObservationPipeline,
     episode_return: f64,
     done: bool,
     /// `config.episode_steps()`, computed once.
@@ -164,13 +151,7 @@ impl Env {
             targets: Vec::new(),
             step_index: 0,
             measurement: Measurement::default(),
-            previous_angle: 0.0,
-            velocity: 0.0,
-            error_integral: 0.0,
-            error_integral_decay: config.error_integral_decay(),
-            averages: vec![0.0; config.average_seconds.len() * AVERAGED.len()],
-            average_weights: config.average_weights(),
-            rig_values: Vec::new(),
+            pipeline: ObservationPipeline::new(&config),
             episode_return: 0.0,
             done: true,
             episode_steps: config.episode_steps(),
@@ -213,6 +194,16 @@ impl Env {
     pub fn targets(&self) -> &[f64] {
         &self.targets[..self.episode_steps.min(self.targets.len())]
     }
+    /// The last reading: the reset's or the last step's (what a controller on a rig reads).
+    pub fn measurement(&self) -> &Measurement {
+        &self.measurement
+    }
+    /// The targets the next observation shows: the next step's target and the preview
+    /// (`deploy::Controller::step` takes them); empty before the first reset.
+    pub fn targets_ahead(&self) -> &[f64] {
+        let end = self.step_index + 1 + self.config.preview_steps;
+        self.targets.get(self.step_index..end).unwrap_or(&[])
+    }
     /// The smaller stop magnitude of the current rig [rad]; scales the tracking reward.
     pub fn stop_angle(&self) -> f64 {
         let joint = &self.simulator.geometry().joint;
@@ -243,10 +234,7 @@ impl Env {
             self.air_price = config.reward_weights.air_price(&geometry.rig);
             self.simulator.set_rig(geometry, noise);
         }
-        if config.observe_rig {
-            let rig = &self.simulator.geometry().rig;
-            self.rig_values = RIG_ENTRIES.iter().map(|entry| entry.value(rig)).collect();
-        }
+        self.pipeline.set_rig(&self.simulator.geometry().rig);
         let stop_angle = self.stop_angle();
         let count = self.episode_steps + config.preview_steps + 1;
         config.target.generate(
@@ -259,14 +247,14 @@ impl Env {
         let noise_seed = self.rng.next_u64();
         self.measurement = self.simulator.reset(Some(noise_seed));
         self.step_index = 0;
-        self.previous_angle = self.measurement.angle;
-        self.velocity = 0.0;
-        self.error_integral = 0.0;
         self.episode_return = 0.0;
         self.done = false;
-        let values = self.base_values();
-        self.update_averages(&values, true);
-        self.write_observation(&values, observation);
+        self.pipeline.start(
+            &self.measurement,
+            self.simulator.valves(),
+            &self.targets,
+            observation,
+        );
         let state = *self.simulator.state();
         self.last_finite_state = state;
         Ok(StepInfo {
@@ -317,12 +305,7 @@ impl Env {
         let switches = valves.switches_from(&previous_valves);
         // A state past a physical bound (MODEL.md section 9) ends the episode before it is NaN.
         let (reward, terms, reason) = if self.simulator.state_is_physical() {
-            let raw_velocity =
-                (self.measurement.angle - self.previous_angle) / self.config.control_dt;
-            self.velocity += VELOCITY_SMOOTHING * (raw_velocity - self.velocity);
-            self.previous_angle = self.measurement.angle;
-            self.error_integral = self.error_integral * self.error_integral_decay
-                + self.config.control_dt * (target - self.measurement.angle);
+            self.pipeline.track(&self.measurement, target);
             let air_litres = standard_litres(state.air_mass - air_before);
             let terms = RewardTerms::compute(
                 &self.config.reward_weights,
@@ -347,9 +330,12 @@ impl Env {
         };
         self.episode_return += reward;
         self.done = reason != EndReason::None;
-        let values = self.base_values();
-        self.update_averages(&values, false);
-        self.write_observation(&values, observation);
+        self.pipeline.observe(
+            &self.measurement,
+            self.simulator.valves(),
+            &self.targets[self.step_index..],
+            observation,
+        );
         // The info shows the last finite state where this one is not (a numerical error).
         let (state, air_used) = if reason == EndReason::NumericalError {
             let last = self.last_finite_state;
@@ -376,66 +362,6 @@ impl Env {
                 episode_length: self.step_index,
             },
         })
-    }
-
-    /// The base entries of the observation (before the preview), scaled, in f64.
-    fn base_values(&self) -> [f64; OBSERVATION_BASE_SIZE] {
-        let m = &self.measurement;
-        let next_target = self.targets[self.step_index];
-        let mut values = [0.0; OBSERVATION_BASE_SIZE];
-        values[index::MEASURED_ANGLE] = m.angle / ANGLE_SCALE;
-        values[index::TARGET] = next_target / ANGLE_SCALE;
-        values[index::ERROR] = (next_target - m.angle) / ANGLE_SCALE;
-        values[index::VELOCITY] = self.velocity / VELOCITY_SCALE;
-        values[index::MEASURED_PRESSURE1] = m.pressure1 / PRESSURE_SCALE;
-        values[index::MEASURED_PRESSURE2] = m.pressure2 / PRESSURE_SCALE;
-        for (i, open) in self.simulator.valves().0.iter().enumerate() {
-            values[index::VALVES + i] = if *open { 1.0 } else { 0.0 };
-        }
-        values
-    }
-
-    /// Moves each average towards its entry's new value in `values` (`base_values`); `start`
-    /// sets it to the value (an episode's first observation).
-    fn update_averages(&mut self, values: &[f64; OBSERVATION_BASE_SIZE], start: bool) {
-        let count = AVERAGED.len();
-        for (k, &weight) in self.average_weights.iter().enumerate() {
-            for (j, &entry) in AVERAGED.iter().enumerate() {
-                let average = &mut self.averages[k * count + j];
-                let value = values[entry];
-                *average = if start {
-                    value
-                } else {
-                    *average + weight * (value - *average)
-                };
-            }
-        }
-    }
-
-    /// Writes the observation in the layout of `task::observation`, its base entries from
-    /// `values` (`base_values`, computed once per step for the averages and the observation).
-    fn write_observation(&self, values: &[f64; OBSERVATION_BASE_SIZE], observation: &mut [f32]) {
-        // A non-finite measurement is written as 0 so that no NaN reaches a learner.
-        let finite = |value: f64| if value.is_finite() { value as f32 } else { 0.0 };
-        for (slot, &value) in observation.iter_mut().zip(values) {
-            *slot = finite(value);
-        }
-        for k in 0..self.config.preview_steps {
-            observation[index::PREVIEW + k] =
-                (self.targets[self.step_index + 1 + k] / ANGLE_SCALE) as f32;
-        }
-        if self.config.has_error_integral() {
-            observation[index::error_integral(self.config.preview_steps)] =
-                finite(self.error_integral / ERROR_INTEGRAL_SCALE);
-        }
-        let start = averages_start(&self.config);
-        for (slot, &average) in observation[start..].iter_mut().zip(&self.averages) {
-            *slot = finite(average);
-        }
-        let start = rig_start(&self.config);
-        for (slot, &value) in observation[start..].iter_mut().zip(&self.rig_values) {
-            *slot = value as f32;
-        }
     }
 
     /// Test hook: poisons the state so that the next step ends with a numerical error.

@@ -6,6 +6,7 @@
 //! - [`reward`]: reward weights and terms;
 //! - [`randomize`]: domain randomisation of rigs;
 //! - [`observation`]: the observation's layout;
+//! - [`pipeline`]: the observation from readings and targets (the env's and a deployed controller's);
 //! - [`env`]: one environment (observation, reward, episode end);
 //! - [`batch`]: N environments stepped together.
 
@@ -13,6 +14,7 @@ pub mod batch;
 pub mod config;
 pub mod env;
 pub mod observation;
+pub mod pipeline;
 pub mod randomize;
 pub mod reward;
 pub mod target;

@@ -127,6 +127,24 @@ impl RigEntry {
     }
 }
 
+// The observation's size is a property of its layout, so it lives here: `config` knows nothing
+// of the layout, which reads `config` (one direction, no import circle).
+impl EnvConfig {
+    /// Entries of the observation: the base entries, the preview, the error integral, the
+    /// averages and the rig entries.
+    pub fn observation_size(&self) -> usize {
+        OBSERVATION_BASE_SIZE
+            + self.preview_steps
+            + usize::from(self.has_error_integral())
+            + self.average_seconds.len() * AVERAGED.len()
+            + if self.observe_rig {
+                RIG_ENTRIES.len()
+            } else {
+                0
+            }
+    }
+}
+
 /// Scale of the error integral [rad s]: an offset of `ANGLE_SCALE` held for one second.
 pub const ERROR_INTEGRAL_SCALE: f64 = ANGLE_SCALE * 1.0;
 

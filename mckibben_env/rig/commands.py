@@ -1,0 +1,168 @@
+"""The rig's ``mckibben`` commands: ``export``, ``run`` and ``sim-rig`` (docs/RIG.md).
+
+``add_commands(subparsers)`` registers all three; each sets its ``handler``, which
+``mckibben``'s ``main`` calls (exit 0, 1 when the watchdog stopped a run, 2 on bad input).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from mckibben_env import _core
+
+
+def add_commands(commands) -> None:
+    """Adds ``export``, ``run`` and ``sim-rig`` to the ``mckibben`` subparsers."""
+    export = commands.add_parser(
+        "export",
+        help="write a trained policy or a tuned PID as one controller file for a rig",
+        description="Writes everything that turns readings into valve states (observation pipeline settings, "
+        "normalisation, network, action decoding; or the PID) to one JSON file that mckibben run and the Rust "
+        "Controller load.",
+    )
+    source = export.add_mutually_exclusive_group(required=True)
+    source.add_argument("--policy", metavar="RUN", help="a training run folder (mckibben train)")
+    source.add_argument("--pid", metavar="PID_JSON", help="a tuned PID (mckibben tune-pid's JSON)")
+    export.add_argument("--rig", metavar="RIG_JSON", help="the rig it will drive (default the run's nominal rig)")
+    export.add_argument(
+        "--target",
+        metavar="JSON",
+        help="the target mckibben run tracks, as EnvConfig's target: a name or a JSON object (default the run's)",
+    )
+    export.add_argument("--out", required=True, metavar="FILE", help="the controller file to write")
+    export.set_defaults(handler=command_export)
+
+    run = commands.add_parser(
+        "run",
+        help="drive a rig over a serial port with an exported controller, behind a watchdog",
+        description="Drives a rig over a serial port (docs/RIG.md's line protocol) at the control rate; a watchdog "
+        "puts the valves in the safe state on a stale, malformed or out-of-range reading, a missed deadline, "
+        "a lost port or Ctrl-C. Writes recording.csv (mckibben fit's format), timing.csv and run.json.",
+    )
+    run.add_argument("--port", required=True, help="the serial port (a device path or a pyserial URL)")
+    run.add_argument(
+        "--controller", required=True, metavar="FILE", help="a controller file (mckibben export) or a PID JSON"
+    )
+    run.add_argument("--seconds", type=float, default=10.0, help="run length [s] (default %(default)s)")
+    run.add_argument("--baud", type=int, default=115200, help="baud rate (default %(default)s)")
+    run.add_argument("--target-seed", type=int, default=0, help="seed of a random target (default %(default)s)")
+    run.add_argument("--max-angle", type=float, default=1.0, help="angle limit [rad] (default %(default)s)")
+    run.add_argument("--min-pressure", type=float, default=-50e3, help="pressure floor [Pa] (default %(default)s)")
+    run.add_argument("--max-pressure", type=float, default=800e3, help="pressure limit [Pa] (default %(default)s)")
+    run.add_argument(
+        "--reply-timeout-ms", type=float, default=None, help="wait for a reading [ms] (default half a period)"
+    )
+    run.add_argument("--deadline-ms", type=float, default=None, help="command deadline [ms] (default 0.8 period)")
+    run.add_argument("--out", default="results/run", help="output folder (default %(default)s)")
+    run.set_defaults(handler=command_run)
+
+    sim = commands.add_parser(
+        "sim-rig",
+        help="a simulated rig behind a pseudo-terminal, speaking the rig protocol",
+        description="Runs the simulator behind a pty and prints its path; mckibben run --port PATH drives it. "
+        "Runs until Ctrl-C or --seconds.",
+    )
+    sim.add_argument("--rig", metavar="RIG_JSON", help="the simulated rig (default the nominal rig)")
+    sim.add_argument("--valve-model", choices=("ramp", "orifice"), default="ramp")
+    sim.add_argument("--noise", action=argparse.BooleanOptionalAction, default=True, help="sensor noise")
+    sim.add_argument("--angle-quantum", type=float, default=0.0, help="ADC step of the angle [rad]")
+    sim.add_argument("--pressure-quantum", type=float, default=0.0, help="ADC step of the pressures [Pa]")
+    sim.add_argument("--control-dt", type=float, default=0.01, help="control period [s] (default %(default)s)")
+    sim.add_argument("--latency-ms", type=float, default=0.0, help="reply delay [ms]")
+    sim.add_argument("--jitter-ms", type=float, default=0.0, help="half-width of a uniform extra delay [ms]")
+    sim.add_argument("--drop", type=float, default=0.0, help="probability that a reply is dropped")
+    sim.add_argument("--garble", type=float, default=0.0, help="probability that a reply has a wrong byte")
+    sim.add_argument("--seed", type=int, default=0, help="noise and fault seed (default %(default)s)")
+    sim.add_argument("--seconds", type=float, default=None, help="stop after this long [s] (default: Ctrl-C)")
+    sim.set_defaults(handler=command_sim_rig)
+
+
+def command_export(arguments) -> int:
+    from mckibben_env.rig.export import pid_artefact, policy_artefact, write_artefact
+    from mckibben_env.serialization import load_rig
+
+    rig = load_rig(arguments.rig) if arguments.rig else None
+    if arguments.policy:
+        artefact = policy_artefact(arguments.policy, rig=rig)
+    else:
+        artefact = pid_artefact(arguments.pid, {"rig": rig} if rig is not None else None)
+    if arguments.target:
+        try:
+            target = json.loads(arguments.target)
+        except json.JSONDecodeError:
+            target = arguments.target
+        env = dict(artefact["env"], target=target)
+        artefact["env"] = json.loads(json.dumps(_core.EnvConfig(**env).to_dict()))
+    controller = write_artefact(artefact, arguments.out)
+    print(f"wrote {arguments.out}: a {controller.kind} controller, {controller.targets_needed} targets per step")
+    return 0
+
+
+def command_run(arguments) -> int:
+    from mckibben_env.rig.export import load_any_controller
+    from mckibben_env.rig.loop import Limits, open_port, run_controller, run_targets, write_run
+
+    controller = load_any_controller(arguments.controller)
+    steps = round(arguments.seconds / controller.control_dt)
+    if not 1 <= steps <= 10**7:
+        raise _core.ParameterError(f"--seconds = {arguments.seconds} is invalid: must give 1 to 1e7 control periods")
+    targets = run_targets(controller.config, steps, seed=arguments.target_seed)
+    limits = Limits(arguments.max_angle, arguments.min_pressure, arguments.max_pressure)
+    milliseconds = {
+        name: None if value is None else value / 1e3
+        for name, value in (("reply_timeout_s", arguments.reply_timeout_ms), ("deadline_s", arguments.deadline_ms))
+    }
+    port = open_port(arguments.port, arguments.baud)
+    try:
+        result = run_controller(port, controller, targets, steps, limits, **milliseconds)
+    finally:
+        port.close()
+    summary = write_run(arguments.out, result)
+    print(json.dumps(summary, indent=2))
+    if result.reason == "interrupted":
+        print("mckibben run: interrupted; valves in the safe state", file=sys.stderr)
+        return 130
+    if result.reason != "completed":
+        print(f"mckibben run: watchdog: {result.reason} ({result.detail}); valves in the safe state", file=sys.stderr)
+        return 1
+    return 0
+
+
+def command_sim_rig(arguments) -> int:
+    from mckibben_env.rig.simrig import SimRig, SimRigSettings
+    from mckibben_env.serialization import load_rig
+
+    noise = _core.Noise() if arguments.noise else _core.Noise(angle_noise=0.0, pressure_noise=0.0)
+    noise = _core.Noise(
+        angle_noise=noise.angle_noise,
+        pressure_noise=noise.pressure_noise,
+        angle_quantum=arguments.angle_quantum,
+        pressure_quantum=arguments.pressure_quantum,
+    )
+    settings = SimRigSettings(
+        rig=load_rig(arguments.rig) if arguments.rig else _core.Rig(),
+        valve_model=arguments.valve_model,
+        noise=noise,
+        control_dt=arguments.control_dt,
+        seed=arguments.seed,
+        latency_s=arguments.latency_ms / 1e3,
+        jitter_s=arguments.jitter_ms / 1e3,
+        drop_probability=arguments.drop,
+        garble_probability=arguments.garble,
+    )
+    rig = SimRig(settings)
+    print(rig.port, flush=True)
+    rig.start()
+    ended = None if arguments.seconds is None else time.monotonic() + arguments.seconds
+    try:
+        while ended is None or time.monotonic() < ended:
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        rig.stop()
+    print(f"sim-rig: {rig.samples} samples served", file=sys.stderr)
+    return 0

@@ -1,0 +1,51 @@
+"""Timing of ``mckibben run``'s loop over a pty at 100 Hz against the simulated rig (issue 36's
+goal: no late step past 2 ms, p99 period jitter < 1 ms over 10 minutes).
+
+    .venv/bin/python scripts/rig_timing.py                    # 600 s, the committed PID
+    .venv/bin/python scripts/rig_timing.py --seconds 60 --controller controller.json
+
+Prints the run's timing summary (``RunResult.timing``) as JSON and whether the goal is met.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PID = ROOT / "docs" / "results" / "benchmark_rollout64_rerun" / "pid_preview.json"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=600.0, help="run length [s] (default 600)")
+    parser.add_argument("--controller", default=str(PID), help="controller file or PID JSON (default the PID)")
+    parser.add_argument("--out", default=None, help="also write the run's folder here")
+    arguments = parser.parse_args()
+
+    from mckibben_env.rig.export import load_any_controller
+    from mckibben_env.rig.loop import Limits, open_port, run_controller, run_targets, write_run
+    from mckibben_env.rig.simrig import SimRig, SimRigSettings
+
+    controller = load_any_controller(arguments.controller)
+    steps = round(arguments.seconds / controller.control_dt)
+    targets = run_targets(controller.config, steps)
+    with SimRig(SimRigSettings(control_dt=controller.control_dt)) as rig:
+        port = open_port(rig.port)
+        try:
+            result = run_controller(port, controller, targets, steps, Limits())
+        finally:
+            port.close()
+    summary = {"reason": result.reason, "detail": result.detail, **result.timing()}
+    if arguments.out:
+        write_run(arguments.out, result)
+    met = result.reason == "completed" and summary["command_delay_max_ms"] <= 2.0 and summary["jitter_p99_ms"] < 1.0
+    print(json.dumps(summary, indent=2))
+    print(f"goal (no step later than 2 ms, p99 jitter < 1 ms): {'met' if met else 'not met'}")
+    return 0 if met else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

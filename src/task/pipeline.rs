@@ -1,0 +1,197 @@
+//! The observation pipeline: what turns raw readings (the measured angle and pressures), the
+//! valve states last applied and the targets ahead into one observation in the layout of
+//! `task::observation`, with its memory (the velocity filter, the error integral, the moving
+//! averages) and the rig entries. The env observes through it, and so does an exported
+//! controller on a rig (`deploy::Controller`), so that both see exactly the same numbers.
+
+use crate::physics::rig::Rig;
+use crate::physics::sensor::Measurement;
+use crate::physics::valve::Valves;
+use crate::task::config::EnvConfig;
+use crate::task::observation::{
+    averages_start, index, rig_start, ANGLE_SCALE, AVERAGED, ERROR_INTEGRAL_SCALE,
+    OBSERVATION_BASE_SIZE, PRESSURE_SCALE, RIG_ENTRIES, VELOCITY_SCALE, VELOCITY_SMOOTHING,
+};
+
+/// The pipeline's settings and memory for one episode at a time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObservationPipeline {
+    /// Seconds between readings [s] (`EnvConfig::control_dt`).
+    control_dt: f64,
+    /// Targets after the next one in the observation (`EnvConfig::preview_steps`).
+    preview_steps: usize,
+    /// Where the error integral sits, when the observation has one.
+    integral_index: Option<usize>,
+    /// Where the averages and the rig entries start.
+    averages_start: usize,
+    rig_start: usize,
+    /// Entries of one observation.
+    size: usize,
+    previous_angle: f64,
+    velocity: f64,
+    /// Leaky integral of (target - measured angle) [rad s] (`EnvConfig::error_integral_seconds`).
+    error_integral: f64,
+    /// Its factor per control step, `exp(-control_dt / error_integral_seconds)`.
+    error_integral_decay: f64,
+    /// The observation's moving averages (`EnvConfig::average_seconds`), in its order and scale.
+    averages: Vec<f64>,
+    /// Their weights of the newest value, `EnvConfig::average_weights`.
+    average_weights: Vec<f64>,
+    /// Whether the observation shows the rig (`EnvConfig::observe_rig`).
+    observe_rig: bool,
+    /// The rig entries of the rig driven (`set_rig`); empty without `observe_rig`.
+    rig_values: Vec<f64>,
+}
+
+impl ObservationPipeline {
+    /// The pipeline of `config`'s observation (which `EnvConfig::validate` has checked).
+    pub fn new(config: &EnvConfig) -> Self {
+        ObservationPipeline {
+            control_dt: config.control_dt,
+            preview_steps: config.preview_steps,
+            integral_index: config
+                .has_error_integral()
+                .then(|| index::error_integral(config.preview_steps)),
+            averages_start: averages_start(config),
+            rig_start: rig_start(config),
+            size: config.observation_size(),
+            previous_angle: 0.0,
+            velocity: 0.0,
+            error_integral: 0.0,
+            error_integral_decay: config.error_integral_decay(),
+            averages: vec![0.0; config.average_seconds.len() * AVERAGED.len()],
+            average_weights: config.average_weights(),
+            observe_rig: config.observe_rig,
+            rig_values: Vec::new(),
+        }
+    }
+
+    /// Entries of one observation.
+    pub fn size(&self) -> usize {
+        self.size
+    }
+    /// Targets an observation needs, the next one and the preview: `targets` passed to
+    /// `start` and `observe` must hold at least this many.
+    pub fn targets_needed(&self) -> usize {
+        1 + self.preview_steps
+    }
+
+    /// Shows `rig`'s parameters in the rig entries from here on (nothing without
+    /// `observe_rig`).
+    pub fn set_rig(&mut self, rig: &Rig) {
+        if self.observe_rig {
+            self.rig_values = RIG_ENTRIES.iter().map(|entry| entry.value(rig)).collect();
+        }
+    }
+
+    /// An episode's first observation from its first `reading`, with `valves` the state the
+    /// valves rest in and `targets` the next step's target followed by the preview.
+    pub fn start(
+        &mut self,
+        reading: &Measurement,
+        valves: Valves,
+        targets: &[f64],
+        observation: &mut [f32],
+    ) {
+        self.previous_angle = reading.angle;
+        self.velocity = 0.0;
+        self.error_integral = 0.0;
+        let values = self.base_values(reading, valves, targets[0]);
+        self.update_averages(&values, true);
+        self.write(&values, targets, observation);
+    }
+
+    /// Moves the velocity filter and the error integral on by the step that ended with
+    /// `reading`, which tracked `tracked_target` (the previous observation's next target).
+    pub fn track(&mut self, reading: &Measurement, tracked_target: f64) {
+        let raw_velocity = (reading.angle - self.previous_angle) / self.control_dt;
+        self.velocity += VELOCITY_SMOOTHING * (raw_velocity - self.velocity);
+        self.previous_angle = reading.angle;
+        self.error_integral = self.error_integral * self.error_integral_decay
+            + self.control_dt * (tracked_target - reading.angle);
+    }
+
+    /// The observation after a step (`track` called first, unless the step's state was
+    /// unphysical), from its `reading`, the `valves` it applied and the `targets` ahead.
+    pub fn observe(
+        &mut self,
+        reading: &Measurement,
+        valves: Valves,
+        targets: &[f64],
+        observation: &mut [f32],
+    ) {
+        let values = self.base_values(reading, valves, targets[0]);
+        self.update_averages(&values, false);
+        self.write(&values, targets, observation);
+    }
+
+    /// The base entries of the observation (before the preview), scaled, in f64.
+    fn base_values(
+        &self,
+        reading: &Measurement,
+        valves: Valves,
+        next_target: f64,
+    ) -> [f64; OBSERVATION_BASE_SIZE] {
+        let mut values = [0.0; OBSERVATION_BASE_SIZE];
+        values[index::MEASURED_ANGLE] = reading.angle / ANGLE_SCALE;
+        values[index::TARGET] = next_target / ANGLE_SCALE;
+        values[index::ERROR] = (next_target - reading.angle) / ANGLE_SCALE;
+        values[index::VELOCITY] = self.velocity / VELOCITY_SCALE;
+        values[index::MEASURED_PRESSURE1] = reading.pressure1 / PRESSURE_SCALE;
+        values[index::MEASURED_PRESSURE2] = reading.pressure2 / PRESSURE_SCALE;
+        for (i, open) in valves.0.iter().enumerate() {
+            values[index::VALVES + i] = if *open { 1.0 } else { 0.0 };
+        }
+        values
+    }
+
+    /// Moves each average towards its entry's new value in `values` (`base_values`); `start`
+    /// sets it to the value (an episode's first observation).
+    fn update_averages(&mut self, values: &[f64; OBSERVATION_BASE_SIZE], start: bool) {
+        let count = AVERAGED.len();
+        for (k, &weight) in self.average_weights.iter().enumerate() {
+            for (j, &entry) in AVERAGED.iter().enumerate() {
+                let average = &mut self.averages[k * count + j];
+                let value = values[entry];
+                *average = if start {
+                    value
+                } else {
+                    *average + weight * (value - *average)
+                };
+            }
+        }
+    }
+
+    /// Writes the observation, its base entries from `values` (`base_values`, computed once
+    /// per step for the averages and the observation).
+    fn write(
+        &self,
+        values: &[f64; OBSERVATION_BASE_SIZE],
+        targets: &[f64],
+        observation: &mut [f32],
+    ) {
+        // A non-finite measurement is written as 0 so that no NaN reaches a learner.
+        let finite = |value: f64| if value.is_finite() { value as f32 } else { 0.0 };
+        for (slot, &value) in observation.iter_mut().zip(values) {
+            *slot = finite(value);
+        }
+        for k in 0..self.preview_steps {
+            observation[index::PREVIEW + k] = (targets[1 + k] / ANGLE_SCALE) as f32;
+        }
+        if let Some(position) = self.integral_index {
+            observation[position] = finite(self.error_integral / ERROR_INTEGRAL_SCALE);
+        }
+        for (slot, &average) in observation[self.averages_start..]
+            .iter_mut()
+            .zip(&self.averages)
+        {
+            *slot = finite(average);
+        }
+        for (slot, &value) in observation[self.rig_start..]
+            .iter_mut()
+            .zip(&self.rig_values)
+        {
+            *slot = value as f32;
+        }
+    }
+}

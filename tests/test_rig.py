@@ -1,0 +1,179 @@
+"""The rig's line protocol, ``mckibben run``'s loop and watchdog over a pty, and the simulated
+rig behind it: every fault puts the valves in the safe state within one control period."""
+
+import json
+import os
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mckibben_env import _core
+from mckibben_env.rig import protocol
+from mckibben_env.rig.export import pid_artefact
+from mckibben_env.rig.protocol import SAFE_VALVES, ProtocolError, Reading
+
+serial = pytest.importorskip("serial")
+
+from mckibben_env.rig.loop import Limits, open_port, run_controller, run_targets, write_run  # noqa: E402
+from mckibben_env.rig.simrig import SimRig, SimRigSettings  # noqa: E402
+
+PID = Path(__file__).resolve().parents[1] / "docs" / "results" / "benchmark_rollout64_rerun" / "pid_preview.json"
+# 20 Hz: a test machine shared with other work wakes a thread several milliseconds late, which
+# would make a 100 Hz loop's replies miss their half-period timeout. The 100 Hz timing is
+# measured by scripts/rig_timing.py.
+CONTROL_DT = 0.05
+
+
+def pid_controller() -> _core.Controller:
+    """The committed PID with the preview, at the tests' control period."""
+    document = json.loads(PID.read_text())
+    settings = dict(document["settings"], control_dt=CONTROL_DT, pwm_period=2, preview_steps=2)
+    artefact = pid_artefact(PID, {"control_dt": CONTROL_DT, "preview_steps": 2})
+    artefact["controller"]["settings"] = settings
+    return _core.Controller.from_json(json.dumps(artefact))
+
+
+def run_on_sim_rig(steps: int, on_step=None, **settings):
+    controller = pid_controller()
+    targets = run_targets(controller.config, steps)
+    rig = SimRig(SimRigSettings(control_dt=CONTROL_DT, **settings)).start()
+    try:
+        port = open_port(rig.port)
+        try:
+            result = run_controller(port, controller, targets, steps, on_step=on_step)
+        finally:
+            port.close()
+    finally:
+        rig.stop()
+    return result, rig
+
+
+def safe_after(rig: SimRig, since: float):
+    """The first time at or after ``since`` that the rig's valves went to the safe state."""
+    return next(
+        (event.time for event in rig.events if event.time >= since and event.valves == SAFE_VALVES),
+        None,
+    )
+
+
+# -- protocol ---------------------------------------------------------------------------------
+
+
+def test_crc8_matches_the_smbus_check_value():
+    # The catalogue's check value of CRC-8/SMBUS over b"123456789".
+    assert protocol.crc8(b"123456789") == 0xF4
+
+
+def test_a_reading_round_trips_and_every_one_byte_change_is_caught():
+    reading = Reading(41, -0.123456, 251234.5, 199876.0, (1, 0, 0, 1))
+    line = protocol.reading_line(reading)
+    assert protocol.parse_reading(line) == reading
+    for position in range(len(line) - 1):
+        garbled = bytearray(line)
+        garbled[position] ^= 0x04
+        with pytest.raises(ProtocolError):
+            protocol.parse_reading(bytes(garbled))
+
+
+@pytest.mark.parametrize(
+    "line",
+    [
+        b"R 1 0.1 0 0 0101",
+        protocol.frame("R 1 0.1 0 0101"),
+        protocol.frame("R x 0.1 0 0 0101"),
+        protocol.frame("R 1 a 0 0 0101"),
+        protocol.frame("R 1 0.1 0 0 0121"),
+    ],
+)
+def test_malformed_readings_are_protocol_errors(line):
+    with pytest.raises(ProtocolError):
+        protocol.parse_reading(line)
+
+
+def test_commands_parse_back():
+    assert protocol.parse_command(protocol.sample_line(7)) == ("S", 7, None)
+    assert protocol.parse_command(protocol.valve_line(8, (1, 0, 1, 0))) == ("V", 8, (1, 0, 1, 0))
+
+
+# -- the loop over a pty ------------------------------------------------------------------------
+
+
+def test_a_short_run_over_the_pty_completes_and_logs_a_recording_fit_reads(tmp_path):
+    from mckibben_env.experiments.replay import read_recording
+
+    result, rig = run_on_sim_rig(100)
+    assert result.reason == "completed", result.detail
+    assert result.time.size == 101
+    # The rig applied exactly the logged commands, then the safe state.
+    applied = [event.valves for event in rig.events if event.kind == "valves"]
+    assert applied[:100] == [tuple(row) for row in result.valves[:100].tolist()]
+    assert rig.valves == SAFE_VALVES
+    summary = write_run(tmp_path, result)
+    recording = read_recording(tmp_path / "recording.csv")
+    np.testing.assert_allclose(recording.theta, result.angle, atol=1e-9)
+    np.testing.assert_array_equal(recording.valves, result.valves)
+    assert summary["steps"] == 100 and summary["reason"] == "completed"
+    # The PID moved the arm towards the target (a still arm would prove nothing).
+    assert np.ptp(result.angle) > 0.05
+
+
+@pytest.mark.parametrize(
+    ("fault", "reason"),
+    [("silent", "stale"), ("stale", "stale"), ("garbage", "malformed"), ("out_of_range", "out_of_range")],
+)
+def test_a_faulty_reading_reaches_the_safe_state_within_one_period(fault, reason):
+    result, rig = run_on_sim_rig(60, faults={20: fault})
+    assert result.reason == reason, result.detail
+    injected = rig.first(f"fault_{fault}")
+    assert injected is not None
+    safe = safe_after(rig, injected.time)
+    assert safe is not None and safe - injected.time <= CONTROL_DT, (injected, safe)
+    assert rig.valves == SAFE_VALVES
+
+
+def test_an_unplugged_line_stops_the_run_within_one_period_and_the_rig_vents():
+    result, rig = run_on_sim_rig(60, faults={20: "unplug"})
+    assert result.reason == "unplugged", result.detail
+    injected = rig.first("fault_unplug")
+    assert result.fault_time - injected.time <= CONTROL_DT
+    assert rig.valves == SAFE_VALVES
+
+
+def test_ctrl_c_reaches_the_safe_state_within_one_period():
+    import time
+
+    sent = {}
+
+    def interrupt(step):
+        if step == 20:
+            sent["time"] = time.perf_counter()
+            os.kill(os.getpid(), signal.SIGINT)
+
+    result, rig = run_on_sim_rig(60, on_step=interrupt)
+    assert result.reason == "interrupted", result.detail
+    safe = safe_after(rig, sent["time"])
+    assert safe is not None and safe - sent["time"] <= CONTROL_DT
+
+
+def test_a_missed_deadline_reaches_the_safe_state_within_one_period():
+    import time
+
+    stalled = {}
+
+    def stall(step):
+        # The host stalls past the next tick's deadline (an overloaded machine).
+        if step == 20:
+            time.sleep(2.5 * CONTROL_DT)
+            stalled["end"] = time.perf_counter()
+
+    result, rig = run_on_sim_rig(60, on_step=stall)
+    assert result.reason == "missed_deadline", result.detail
+    safe = safe_after(rig, stalled["end"])
+    assert safe is not None and safe - stalled["end"] <= CONTROL_DT
+
+
+def test_limits_name_the_reading_that_broke_them():
+    with pytest.raises(Exception, match="p2"):
+        Limits(max_pressure_pa=1e5).check(Reading(0, 0.0, 0.0, 2e5, SAFE_VALVES))
