@@ -177,3 +177,38 @@ def test_a_missed_deadline_reaches_the_safe_state_within_one_period():
 def test_limits_name_the_reading_that_broke_them():
     with pytest.raises(Exception, match="p2"):
         Limits(max_pressure_pa=1e5).check(Reading(0, 0.0, 0.0, 2e5, SAFE_VALVES))
+
+
+def test_the_run_command_drives_a_sim_rig_and_writes_its_folder(tmp_path):
+    from mckibben_env.experiments.cli import main
+
+    controller = tmp_path / "controller.json"
+    controller.write_text(pid_controller().to_json())
+    with SimRig(SimRigSettings(control_dt=CONTROL_DT)) as rig:
+        status = main(
+            [
+                "run",
+                "--port",
+                rig.port,
+                "--controller",
+                str(controller),
+                "--seconds",
+                "1",
+                "--out",
+                str(tmp_path / "run"),
+            ]
+        )
+    assert status == 0
+    summary = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert summary["reason"] == "completed" and summary["steps"] == 20
+    assert (tmp_path / "run" / "recording.csv").is_file()
+
+
+def test_the_run_command_refuses_a_malformed_controller_file_with_exit_2(tmp_path, capsys):
+    from mckibben_env.experiments.cli import main
+
+    bad = tmp_path / "controller.json"
+    bad.write_text(json.dumps({"format": "mckibben-controller", "version": 1, "env": {}, "controller": {"kind": "x"}}))
+    assert main(["run", "--port", "/dev/null", "--controller", str(bad), "--out", str(tmp_path / "run")]) == 2
+    assert "controller" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

@@ -12,7 +12,8 @@ use crate::task::config::ActionMode;
 struct Dense {
     inputs: usize,
     outputs: usize,
-    /// Row-major, `weight[output * inputs + input]`.
+    /// Input-major (torch's weight transposed), `weight[input * outputs + output]`, so that
+    /// `apply` adds one input's column to every output at once, which the compiler vectorises.
     weight: Vec<f64>,
     bias: Vec<f64>,
 }
@@ -36,11 +37,8 @@ impl Dense {
                 ));
             }
         }
-        let weight: Vec<f64> = layer
-            .weight
-            .iter()
-            .flatten()
-            .map(|&w| f64::from(w))
+        let weight: Vec<f64> = (0..inputs)
+            .flat_map(|input| layer.weight.iter().map(move |row| f64::from(row[input])))
             .collect();
         let bias: Vec<f64> = layer.bias.iter().map(|&b| f64::from(b)).collect();
         if let Some(bad) = weight.iter().chain(&bias).find(|value| !value.is_finite()) {
@@ -54,12 +52,19 @@ impl Dense {
         })
     }
 
-    /// `output = weight @ input + bias`.
+    /// `output = weight @ input + bias`, in float64 (torch sums float32 in its own order; the
+    /// decisions agree unless a logit sits within float32 rounding of its threshold).
     fn apply(&self, input: &[f64], output: &mut [f64]) {
-        for (o, slot) in output.iter_mut().enumerate().take(self.outputs) {
-            let row = &self.weight[o * self.inputs..(o + 1) * self.inputs];
-            let sum: f64 = row.iter().zip(input).map(|(w, x)| w * x).sum();
-            *slot = sum + self.bias[o];
+        let output = &mut output[..self.outputs];
+        output.copy_from_slice(&self.bias);
+        for (column, &x) in self
+            .weight
+            .chunks_exact(self.outputs)
+            .zip(&input[..self.inputs])
+        {
+            for (slot, &w) in output.iter_mut().zip(column) {
+                *slot += w * x;
+            }
         }
     }
 }
