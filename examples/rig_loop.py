@@ -31,8 +31,10 @@ PID = ROOT / "docs" / "results" / "benchmark_rollout64_rerun" / "pid_preview.jso
 HIDDEN = {"damping": 1.05, "inertia": 0.125, "precontraction": 0.072, "fill_rate": 8.5e5, "vent_rate": 1.2e6}
 
 
-def run_over_pty(controller, rig: _core.Rig, seconds: float, seed: int, reply_timeout_s: float):
-    """``controller`` driving a simulated ``rig`` over a pty along its own target settings."""
+def run_over_pty(controller, rig: _core.Rig, seconds: float, seed: int, slow_motion: float):
+    """``controller`` driving a simulated ``rig`` over a pty along its own target settings,
+    ``slow_motion`` times slower than the control rate (the simulated rig's time follows the
+    protocol, so its motion is the same)."""
     from mckibben_env.rig.loop import open_port, run_controller, run_targets
     from mckibben_env.rig.simrig import SimRig, SimRigSettings
 
@@ -41,14 +43,7 @@ def run_over_pty(controller, rig: _core.Rig, seconds: float, seed: int, reply_ti
     with SimRig(SimRigSettings(rig=rig, control_dt=controller.control_dt, seed=seed)) as simulated:
         port = open_port(simulated.port)
         try:
-            result = run_controller(
-                port,
-                controller,
-                targets,
-                steps,
-                reply_timeout_s=reply_timeout_s,
-                deadline_s=0.95 * controller.control_dt,
-            )
+            result = run_controller(port, controller, targets, steps, wall_period_s=slow_motion * controller.control_dt)
         finally:
             port.close()
     if result.reason != "completed":
@@ -93,17 +88,18 @@ def main(argv=None) -> int:
     parser.add_argument("--record-seconds", type=float, default=20.0, help="the PID's recording (default 20)")
     parser.add_argument("--run-seconds", type=float, default=20.0, help="the policy's run (default 20)")
     parser.add_argument("--iterations", type=int, default=80, help="fit generations per restart (default 80)")
-    parser.add_argument("--reply-timeout-ms", type=float, default=8.0, help="a loaded machine needs more than 5")
+    parser.add_argument(
+        "--slow-motion", type=float, default=1.0, help="wall period over the control period (a busy machine: 3)"
+    )
     parser.add_argument("--out", default="runs/rig_loop")
     arguments = parser.parse_args(argv)
     out = Path(arguments.out)
     out.mkdir(parents=True, exist_ok=True)
     hidden = _core.Rig(**HIDDEN)
-    timeout = arguments.reply_timeout_ms / 1e3
 
     # 1. Record the PID on the hidden rig.
     pid = _core.Controller.from_json(json.dumps(pid_artefact(PID)))
-    recorded = run_over_pty(pid, hidden, arguments.record_seconds, seed=1, reply_timeout_s=timeout)
+    recorded = run_over_pty(pid, hidden, arguments.record_seconds, seed=1, slow_motion=arguments.slow_motion)
     write_run(out / "pid_run", recorded)
     print(f"1. recorded {recorded.time.size} samples with the PID over the pty")
 
@@ -122,7 +118,7 @@ def main(argv=None) -> int:
 
     # 4. Export and run over the pty.
     controller = write_artefact(policy_artefact(out / "ppo", rig=fitted.rig), out / "controller.json")
-    run = run_over_pty(controller, hidden, arguments.run_seconds, seed=2, reply_timeout_s=timeout)
+    run = run_over_pty(controller, hidden, arguments.run_seconds, seed=2, slow_motion=arguments.slow_motion)
     timing = write_run(out / "policy_run", run)
     steps = run.targets.size - 1
     rig_iae = float(np.sum(np.abs(run.targets[:steps] - run.angle[1 : steps + 1])) * controller.control_dt)

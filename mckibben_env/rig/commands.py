@@ -56,6 +56,13 @@ def add_commands(commands) -> None:
         "--reply-timeout-ms", type=float, default=None, help="wait for a reading [ms] (default half a period)"
     )
     run.add_argument("--deadline-ms", type=float, default=None, help="command deadline [ms] (default 0.8 period)")
+    run.add_argument(
+        "--wall-period-ms",
+        type=float,
+        default=None,
+        help="the loop's wall-clock period [ms] (default the control period); longer only for mckibben sim-rig, "
+        "whose time follows the protocol (slow motion on a busy machine)",
+    )
     run.add_argument("--out", default="results/run", help="output folder (default %(default)s)")
     run.set_defaults(handler=command_run)
 
@@ -117,7 +124,8 @@ def command_run(arguments) -> int:
     }
     port = open_port(arguments.port, arguments.baud)
     try:
-        result = run_controller(port, controller, targets, steps, limits, **milliseconds)
+        wall_period = None if arguments.wall_period_ms is None else arguments.wall_period_ms / 1e3
+        result = run_controller(port, controller, targets, steps, limits, wall_period_s=wall_period, **milliseconds)
     finally:
         port.close()
     summary = write_run(arguments.out, result)

@@ -73,6 +73,8 @@ class RunResult:
     reason: str
     detail: str
     control_dt: float
+    #: The loop's wall-clock period [s] (``control_dt`` but in slow motion).
+    wall_period: float
     time: np.ndarray
     angle: np.ndarray
     p1: np.ndarray
@@ -90,12 +92,13 @@ class RunResult:
 
     def timing(self, late_seconds: float = LATE_STEP_SECONDS) -> dict:
         """Period, jitter and late steps, in milliseconds."""
-        starts = np.arange(self.start_delay.size) * self.control_dt + self.start_delay
+        starts = np.arange(self.start_delay.size) * self.wall_period + self.start_delay
         periods = np.diff(starts)
-        jitter = np.abs(periods - self.control_dt)
+        jitter = np.abs(periods - self.wall_period)
         summary = {
             "steps": int(self.command_delay.size),
             "control_dt_ms": self.control_dt * 1e3,
+            "wall_period_ms": self.wall_period * 1e3,
             "late_threshold_ms": late_seconds * 1e3,
             "late_steps": int(np.sum(self.command_delay > late_seconds)),
         }
@@ -191,16 +194,26 @@ def run_controller(
     deadline_s: float | None = None,
     stop: threading.Event | None = None,
     on_step=None,
+    wall_period_s: float | None = None,
 ) -> RunResult:
     """Drives the rig on ``port`` (an open pyserial port, ``timeout=0``) for ``steps`` control
     periods; see the module docs. ``targets`` holds at least ``steps - 1 +
     controller.targets_needed`` angles [rad]. ``reply_timeout_s`` defaults to half a control
     period, ``deadline_s`` to 0.8 of one. Ctrl-C (SIGINT, when called from the main thread)
-    sets ``stop``. ``on_step(k)`` is called after each command (a test's hook)."""
+    sets ``stop``. ``on_step(k)`` is called after each command (a test's hook).
+
+    ``wall_period_s`` (default ``control_dt``) is the loop's wall-clock period, which the
+    timeouts default to fractions of: longer than ``control_dt`` only for a simulated rig whose
+    time follows the protocol (``SimRig``), to run in slow motion on a busy machine."""
     dt = controller.control_dt
+    period = dt if wall_period_s is None else wall_period_s
+    if not (math.isfinite(period) and dt <= period <= 100 * dt):
+        raise _core.ParameterError(
+            f"wall_period_s = {period} is invalid: must be in [control_dt = {dt}, 100 control_dt]"
+        )
     limits = limits or Limits()
-    reply_timeout = 0.5 * dt if reply_timeout_s is None else reply_timeout_s
-    deadline = 0.8 * dt if deadline_s is None else deadline_s
+    reply_timeout = 0.5 * period if reply_timeout_s is None else reply_timeout_s
+    deadline = 0.8 * period if deadline_s is None else deadline_s
     needed = controller.targets_needed
     targets = np.ascontiguousarray(targets, dtype=np.float64)
     if steps < 1 or targets.size < steps - 1 + needed:
@@ -217,11 +230,11 @@ def run_controller(
     controller_seconds: list[float] = []
     reason, detail, fault_time, safe_time = "completed", f"{steps} steps", None, None
     controller.reset()
-    start = time.perf_counter() + dt
+    start = time.perf_counter() + period
     k = 0
     try:
         for k in range(steps + 1):
-            scheduled = start + k * dt
+            scheduled = start + k * period
             wait_until(scheduled, stop)
             began = time.perf_counter()
             if began - scheduled > deadline:
@@ -272,6 +285,7 @@ def run_controller(
         reason=reason,
         detail=detail,
         control_dt=dt,
+        wall_period=period,
         time=np.asarray(columns[0], dtype=np.float64),
         angle=np.asarray(columns[1], dtype=np.float64),
         p1=np.asarray(columns[2], dtype=np.float64),
