@@ -36,14 +36,19 @@ def run_over_pty(controller, rig: _core.Rig, seconds: float, seed: int, slow_mot
     ``slow_motion`` times slower than the control rate (the simulated rig's time follows the
     protocol, so its motion is the same)."""
     from mckibben_env.rig.loop import open_port, run_controller, run_targets
+    from mckibben_env.rig.protocol import SAFE_AFTER_PERIODS
     from mckibben_env.rig.simrig import SimRig, SimRigSettings
 
     steps = round(seconds / controller.control_dt)
     targets = run_targets(controller.config, steps, seed=seed)
-    with SimRig(SimRigSettings(rig=rig, control_dt=controller.control_dt, seed=seed)) as simulated:
+    wall_period = slow_motion * controller.control_dt
+    settings = SimRigSettings(
+        rig=rig, control_dt=controller.control_dt, seed=seed, watchdog_s=SAFE_AFTER_PERIODS * wall_period
+    )
+    with SimRig(settings) as simulated:
         port = open_port(simulated.port)
         try:
-            result = run_controller(port, controller, targets, steps, wall_period_s=slow_motion * controller.control_dt)
+            result = run_controller(port, controller, targets, steps, wall_period_s=wall_period)
         finally:
             port.close()
     if result.reason != "completed":

@@ -109,6 +109,8 @@ def test_a_short_run_over_the_pty_completes_and_logs_a_recording_fit_reads(tmp_p
     # The rig applied exactly the logged commands, then the safe state.
     applied = [event.valves for event in rig.events if event.kind == "valves"]
     assert applied[:100] == [tuple(row) for row in result.valves[:100].tolist()]
+    # ... and its own watchdog never had to step in.
+    assert rig.first("watchdog") is None
     assert rig.valves == SAFE_VALVES
     summary = write_run(tmp_path, result)
     recording = read_recording(tmp_path / "recording.csv")

@@ -83,6 +83,13 @@ def add_commands(commands) -> None:
     sim.add_argument("--drop", type=float, default=0.0, help="probability that a reply is dropped")
     sim.add_argument("--garble", type=float, default=0.0, help="probability that a reply has a wrong byte")
     sim.add_argument("--seed", type=int, default=0, help="noise and fault seed (default %(default)s)")
+    sim.add_argument(
+        "--watchdog-ms",
+        type=float,
+        default=None,
+        help="safe state after this long without a command [ms] "
+        "(default 3 control periods; longer for mckibben run --wall-period-ms)",
+    )
     sim.add_argument("--seconds", type=float, default=None, help="stop after this long [s] (default: Ctrl-C)")
     sim.set_defaults(handler=command_sim_rig)
 
@@ -160,6 +167,7 @@ def command_sim_rig(arguments) -> int:
         jitter_s=arguments.jitter_ms / 1e3,
         drop_probability=arguments.drop,
         garble_probability=arguments.garble,
+        watchdog_s=None if arguments.watchdog_ms is None else arguments.watchdog_ms / 1e3,
     )
     rig = SimRig(settings)
     print(rig.port, flush=True)

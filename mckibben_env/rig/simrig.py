@@ -5,8 +5,8 @@ without hardware.
 Time on the simulated rig is the protocol's: each ``S`` after the first advances the simulator
 by one control period under the valve states in force, then reads the sensors (the first ``S``
 reads the rig at rest). The wall clock only delays replies (``latency_s``, ``jitter_s``) and
-drives the rig's own watchdog: no ``V`` for ``SAFE_AFTER_PERIODS`` control periods puts the
-valves in the safe state, as a rig's firmware should. ADC quantisation and sensor noise are
+drives the rig's own watchdog: no ``V`` for ``watchdog_s`` (``SAFE_AFTER_PERIODS`` control
+periods) puts the valves in the safe state, as a rig's firmware should. ADC quantisation and sensor noise are
 the simulator's own (``Noise(angle_quantum=..., pressure_quantum=...)``). Faults are injected
 at chosen sample numbers (``faults``) or at random (``drop_probability``,
 ``garble_probability``, per reply).
@@ -53,6 +53,9 @@ class SimRigSettings:
     garble_probability: float = 0.0
     #: sample number -> one of ``FAULTS``.
     faults: dict = field(default_factory=dict)
+    #: The rig's own watchdog: no ``V`` for this long [s] puts the valves in the safe state;
+    #: None = ``SAFE_AFTER_PERIODS`` control periods (a slow-motion run needs it longer).
+    watchdog_s: float | None = None
 
     def __post_init__(self):
         for name in ("latency_s", "jitter_s"):
@@ -63,6 +66,10 @@ class SimRigSettings:
             value = getattr(self, name)
             if not (0.0 <= value <= 1.0):
                 raise _core.ParameterError(f"{name} = {value} is invalid: must be in [0, 1]")
+        if self.watchdog_s is None:
+            self.watchdog_s = SAFE_AFTER_PERIODS * self.control_dt
+        if not (np.isfinite(self.watchdog_s) and self.watchdog_s > 0):
+            raise _core.ParameterError(f"watchdog_s = {self.watchdog_s} is invalid: must be > 0 s")
         for sample, fault in self.faults.items():
             if fault not in FAULTS:
                 raise _core.ParameterError(f"faults[{sample}] = {fault!r} is invalid: must be one of {FAULTS}")
@@ -145,7 +152,7 @@ class SimRig:
                 if len(buffer) > protocol.MAX_LINE_BYTES:
                     buffer = b""
                     self.events.append(Event(time.perf_counter(), "malformed"))
-            if time.perf_counter() - self._last_command > SAFE_AFTER_PERIODS * period:
+            if time.perf_counter() - self._last_command > self.settings.watchdog_s:
                 self._go_safe("watchdog")
 
     def _go_safe(self, kind: str) -> None:
