@@ -13,7 +13,7 @@ use crate::task::pipeline::ObservationPipeline;
 
 #[derive(Debug, Clone, PartialEq)]
 enum Policy {
-    Mlp(Box<Network>),
+    Mlp(Network),
     Pid {
         gains: Gains,
         settings: PidSettings,
@@ -51,11 +51,9 @@ impl Controller {
         let mut pipeline = ObservationPipeline::new(config);
         pipeline.set_rig(&config.rig);
         let policy = match &artefact.controller {
-            ControllerSpec::Mlp(spec) => Policy::Mlp(Box::new(Network::new(
-                spec,
-                pipeline.size(),
-                config.action_mode,
-            )?)),
+            ControllerSpec::Mlp(spec) => {
+                Policy::Mlp(Network::new(spec, pipeline.size(), config.action_mode)?)
+            }
             ControllerSpec::Pid(spec) => pid_policy(spec, config)?,
         };
         Ok(Controller {
