@@ -214,3 +214,37 @@ def test_the_run_command_refuses_a_malformed_controller_file_with_exit_2(tmp_pat
     assert main(["run", "--port", "/dev/null", "--controller", str(bad), "--out", str(tmp_path / "run")]) == 2
     assert "controller" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.slow
+def test_a_recording_over_the_pty_fits_back_to_the_hidden_rig():
+    """The loop's last step: the run's own recording (the PID over the pty, in slow motion on
+    a busy machine: the simulated rig's time follows the protocol) fits the hidden parameters
+    within 5 %."""
+    from mckibben_env.experiments import fit
+    from mckibben_env.rig.protocol import SAFE_AFTER_PERIODS
+
+    hidden = {"damping": 1.05, "inertia": 0.125, "precontraction": 0.072, "fill_rate": 8.5e5, "vent_rate": 1.2e6}
+    controller = _core.Controller.from_json(json.dumps(pid_artefact(PID)))
+    steps, wall_period = 600, 0.06
+    targets = run_targets(controller.config, steps, seed=1)
+    settings = SimRigSettings(rig=_core.Rig(**hidden), seed=1, watchdog_s=SAFE_AFTER_PERIODS * wall_period)
+    with SimRig(settings) as rig:
+        port = open_port(rig.port)
+        try:
+            # Generous timeouts: this test is about the fit, the watchdog has its own tests.
+            result = run_controller(
+                port,
+                controller,
+                targets,
+                steps,
+                wall_period_s=wall_period,
+                reply_timeout_s=0.8 * wall_period,
+                deadline_s=0.9 * wall_period,
+            )
+        finally:
+            port.close()
+    assert result.reason == "completed", result.detail
+    fitted = fit.fit_rig(result.recording(), iterations=30, restarts=1, seed=0)
+    for name, truth in hidden.items():
+        assert fitted.values[name] == pytest.approx(truth, rel=0.05), name
