@@ -248,3 +248,13 @@ def test_a_recording_over_the_pty_fits_back_to_the_hidden_rig():
     fitted = fit.fit_rig(result.recording(), iterations=30, restarts=1, seed=0)
     for name, truth in hidden.items():
         assert fitted.values[name] == pytest.approx(truth, rel=0.05), name
+
+
+@pytest.mark.parametrize("command", ["export", "run", "sim-rig"])
+def test_the_rig_commands_have_help(command, capsys):
+    from mckibben_env.experiments.cli import main
+
+    with pytest.raises(SystemExit) as exit_status:
+        main([command, "--help"])
+    assert exit_status.value.code == 0
+    assert "usage: mckibben " + command in capsys.readouterr().out

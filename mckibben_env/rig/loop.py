@@ -161,6 +161,16 @@ class LineReader:
         return line
 
 
+def send(port, line: bytes) -> None:
+    """Writes one line; Fault ``unplugged`` where the port is gone."""
+    import serial
+
+    try:
+        port.write(line)
+    except (OSError, serial.SerialException, ValueError) as error:
+        raise Fault("unplugged", f"writing to the port: {error}") from None
+
+
 def wait_until(deadline: float, stop: threading.Event, spin_seconds: float = SPIN_SECONDS) -> None:
     """Sleeps until ``deadline`` (``perf_counter``) in slices, then waits actively; Fault
     ``interrupted`` as soon as ``stop`` is set."""
@@ -239,7 +249,7 @@ def run_controller(
             began = time.perf_counter()
             if began - scheduled > deadline:
                 raise Fault("missed_deadline", f"tick {k} started {1e3 * (began - scheduled):.2f} ms late")
-            port.write(protocol.sample_line(k))
+            send(port, protocol.sample_line(k))
             line = reader.readline(began + reply_timeout, stop)
             arrived = time.perf_counter()
             if line is None:
@@ -261,7 +271,7 @@ def run_controller(
             controller_seconds.append(after - before)
             if after - scheduled > deadline:
                 raise Fault("missed_deadline", f"command {k} ready {1e3 * (after - scheduled):.2f} ms after its tick")
-            port.write(protocol.valve_line(k, valves))
+            send(port, protocol.valve_line(k, valves))
             sent = time.perf_counter()
             rows.append((k * dt, reading.angle, reading.pressure1, reading.pressure2, tuple(valves), ahead[0]))
             timing.append((began - scheduled, arrived - began, sent - scheduled))
