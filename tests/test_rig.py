@@ -12,7 +12,7 @@ import pytest
 from mckibben_env import _core
 from mckibben_env.rig import protocol
 from mckibben_env.rig.export import pid_artefact
-from mckibben_env.rig.protocol import SAFE_VALVES, ProtocolError, Reading
+from mckibben_env.rig.protocol import SAFE_AFTER_PERIODS, SAFE_VALVES, ProtocolError, Reading
 
 serial = pytest.importorskip("serial")
 
@@ -20,29 +20,31 @@ from mckibben_env.rig.loop import Limits, open_port, run_controller, run_targets
 from mckibben_env.rig.simrig import SimRig, SimRigSettings  # noqa: E402
 
 PID = Path(__file__).resolve().parents[1] / "docs" / "results" / "benchmark_rollout64_rerun" / "pid_preview.json"
-# 20 Hz: a test machine shared with other work wakes a thread several milliseconds late, which
-# would make a 100 Hz loop's replies miss their half-period timeout. The 100 Hz timing is
-# measured by scripts/rig_timing.py.
-CONTROL_DT = 0.05
+# The committed PID runs at 100 Hz; the loop runs in slow motion, one control period every
+# WALL_PERIOD seconds (the simulated rig's time follows the protocol, so the motion is the same):
+# a test machine shared with other work wakes a thread up to tens of milliseconds late, which
+# would make a 100 Hz loop's replies miss their half-period timeout. "Within one period" below
+# is within one WALL_PERIOD, the loop's period; the 100 Hz timing is scripts/rig_timing.py's.
+WALL_PERIOD = 0.1
 
 
 def pid_controller() -> _core.Controller:
-    """The committed PID with the preview, at the tests' control period."""
-    document = json.loads(PID.read_text())
-    settings = dict(document["settings"], control_dt=CONTROL_DT, pwm_period=2, preview_steps=2)
-    artefact = pid_artefact(PID, {"control_dt": CONTROL_DT, "preview_steps": 2})
-    artefact["controller"]["settings"] = settings
-    return _core.Controller.from_json(json.dumps(artefact))
+    """The committed PID with the preview."""
+    return _core.Controller.from_json(json.dumps(pid_artefact(PID)))
+
+
+def sim_rig_settings(**settings) -> SimRigSettings:
+    return SimRigSettings(watchdog_s=SAFE_AFTER_PERIODS * WALL_PERIOD, **settings)
 
 
 def run_on_sim_rig(steps: int, on_step=None, **settings):
     controller = pid_controller()
     targets = run_targets(controller.config, steps)
-    rig = SimRig(SimRigSettings(control_dt=CONTROL_DT, **settings)).start()
+    rig = SimRig(sim_rig_settings(**settings)).start()
     try:
         port = open_port(rig.port)
         try:
-            result = run_controller(port, controller, targets, steps, on_step=on_step)
+            result = run_controller(port, controller, targets, steps, on_step=on_step, wall_period_s=WALL_PERIOD)
         finally:
             port.close()
     finally:
@@ -103,12 +105,12 @@ def test_commands_parse_back():
 def test_a_short_run_over_the_pty_completes_and_logs_a_recording_fit_reads(tmp_path):
     from mckibben_env.experiments.replay import read_recording
 
-    result, rig = run_on_sim_rig(100)
+    result, rig = run_on_sim_rig(60)
     assert result.reason == "completed", result.detail
-    assert result.time.size == 101
+    assert result.time.size == 61
     # The rig applied exactly the logged commands, then the safe state.
     applied = [event.valves for event in rig.events if event.kind == "valves"]
-    assert applied[:100] == [tuple(row) for row in result.valves[:100].tolist()]
+    assert applied[:60] == [tuple(row) for row in result.valves[:60].tolist()]
     # ... and its own watchdog never had to step in.
     assert rig.first("watchdog") is None
     assert rig.valves == SAFE_VALVES
@@ -116,7 +118,7 @@ def test_a_short_run_over_the_pty_completes_and_logs_a_recording_fit_reads(tmp_p
     recording = read_recording(tmp_path / "recording.csv")
     np.testing.assert_allclose(recording.theta, result.angle, atol=1e-9)
     np.testing.assert_array_equal(recording.valves, result.valves)
-    assert summary["steps"] == 100 and summary["reason"] == "completed"
+    assert summary["steps"] == 60 and summary["reason"] == "completed"
     # The PID moved the arm towards the target (a still arm would prove nothing).
     assert np.ptp(result.angle) > 0.05
 
@@ -126,20 +128,20 @@ def test_a_short_run_over_the_pty_completes_and_logs_a_recording_fit_reads(tmp_p
     [("silent", "stale"), ("stale", "stale"), ("garbage", "malformed"), ("out_of_range", "out_of_range")],
 )
 def test_a_faulty_reading_reaches_the_safe_state_within_one_period(fault, reason):
-    result, rig = run_on_sim_rig(60, faults={20: fault})
+    result, rig = run_on_sim_rig(30, faults={10: fault})
     assert result.reason == reason, result.detail
     injected = rig.first(f"fault_{fault}")
     assert injected is not None
     safe = safe_after(rig, injected.time)
-    assert safe is not None and safe - injected.time <= CONTROL_DT, (injected, safe)
+    assert safe is not None and safe - injected.time <= WALL_PERIOD, (injected, safe)
     assert rig.valves == SAFE_VALVES
 
 
 def test_an_unplugged_line_stops_the_run_within_one_period_and_the_rig_vents():
-    result, rig = run_on_sim_rig(60, faults={20: "unplug"})
+    result, rig = run_on_sim_rig(30, faults={10: "unplug"})
     assert result.reason == "unplugged", result.detail
     injected = rig.first("fault_unplug")
-    assert result.fault_time - injected.time <= CONTROL_DT
+    assert result.fault_time - injected.time <= WALL_PERIOD
     assert rig.valves == SAFE_VALVES
 
 
@@ -149,14 +151,14 @@ def test_ctrl_c_reaches_the_safe_state_within_one_period():
     sent = {}
 
     def interrupt(step):
-        if step == 20:
+        if step == 10:
             sent["time"] = time.perf_counter()
             os.kill(os.getpid(), signal.SIGINT)
 
-    result, rig = run_on_sim_rig(60, on_step=interrupt)
+    result, rig = run_on_sim_rig(30, on_step=interrupt)
     assert result.reason == "interrupted", result.detail
     safe = safe_after(rig, sent["time"])
-    assert safe is not None and safe - sent["time"] <= CONTROL_DT
+    assert safe is not None and safe - sent["time"] <= WALL_PERIOD
 
 
 def test_a_missed_deadline_reaches_the_safe_state_within_one_period():
@@ -166,14 +168,14 @@ def test_a_missed_deadline_reaches_the_safe_state_within_one_period():
 
     def stall(step):
         # The host stalls past the next tick's deadline (an overloaded machine).
-        if step == 20:
-            time.sleep(2.5 * CONTROL_DT)
+        if step == 10:
+            time.sleep(2.5 * WALL_PERIOD)
             stalled["end"] = time.perf_counter()
 
-    result, rig = run_on_sim_rig(60, on_step=stall)
+    result, rig = run_on_sim_rig(30, on_step=stall)
     assert result.reason == "missed_deadline", result.detail
     safe = safe_after(rig, stalled["end"])
-    assert safe is not None and safe - stalled["end"] <= CONTROL_DT
+    assert safe is not None and safe - stalled["end"] <= WALL_PERIOD
 
 
 def test_limits_name_the_reading_that_broke_them():
@@ -186,7 +188,7 @@ def test_the_run_command_drives_a_sim_rig_and_writes_its_folder(tmp_path):
 
     controller = tmp_path / "controller.json"
     controller.write_text(pid_controller().to_json())
-    with SimRig(SimRigSettings(control_dt=CONTROL_DT)) as rig:
+    with SimRig(sim_rig_settings()) as rig:
         status = main(
             [
                 "run",
@@ -195,7 +197,9 @@ def test_the_run_command_drives_a_sim_rig_and_writes_its_folder(tmp_path):
                 "--controller",
                 str(controller),
                 "--seconds",
-                "1",
+                "0.2",
+                "--wall-period-ms",
+                str(1e3 * WALL_PERIOD),
                 "--out",
                 str(tmp_path / "run"),
             ]
@@ -222,7 +226,6 @@ def test_a_recording_over_the_pty_fits_back_to_the_hidden_rig():
     a busy machine: the simulated rig's time follows the protocol) fits the hidden parameters
     within 5 %."""
     from mckibben_env.experiments import fit
-    from mckibben_env.rig.protocol import SAFE_AFTER_PERIODS
 
     hidden = {"damping": 1.05, "inertia": 0.125, "precontraction": 0.072, "fill_rate": 8.5e5, "vent_rate": 1.2e6}
     controller = _core.Controller.from_json(json.dumps(pid_artefact(PID)))

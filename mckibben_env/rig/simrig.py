@@ -133,27 +133,37 @@ class SimRig:
         self.stop()
 
     def serve(self) -> None:
-        buffer = b""
         period = self.settings.control_dt
+        self._buffer = b""
         while not self._stopping.is_set() and not self.unplugged:
-            ready, _, _ = select.select([self._master], [], [], period / 4)
-            if ready:
-                try:
-                    data = os.read(self._master, 4096)
-                except OSError:
-                    data = b""
-                if not data:
-                    self._go_safe("host_gone")
-                    return
-                buffer += data
-                while b"\n" in buffer:
-                    line, buffer = buffer.split(b"\n", 1)
-                    self._handle(line)
-                if len(buffer) > protocol.MAX_LINE_BYTES:
-                    buffer = b""
-                    self.events.append(Event(time.perf_counter(), "malformed"))
+            if not self._receive(period / 4):
+                self._go_safe("host_gone")
+                return
             if time.perf_counter() - self._last_command > self.settings.watchdog_s:
                 self._go_safe("watchdog")
+        if not self.unplugged:
+            # What the host wrote before it stopped us (its last command: the safe state).
+            self._receive(0.0)
+
+    def _receive(self, timeout: float) -> bool:
+        """Handles the lines that arrive within ``timeout`` [s]; False when the host is gone."""
+        ready, _, _ = select.select([self._master], [], [], timeout)
+        if not ready:
+            return True
+        try:
+            data = os.read(self._master, 4096)
+        except OSError:
+            data = b""
+        if not data:
+            return False
+        self._buffer += data
+        while b"\n" in self._buffer:
+            line, self._buffer = self._buffer.split(b"\n", 1)
+            self._handle(line)
+        if len(self._buffer) > protocol.MAX_LINE_BYTES:
+            self._buffer = b""
+            self.events.append(Event(time.perf_counter(), "malformed"))
+        return True
 
     def _go_safe(self, kind: str) -> None:
         if self.valves != SAFE_VALVES:
