@@ -3,6 +3,7 @@ goal: no late step past 2 ms, p99 period jitter < 1 ms over 10 minutes).
 
     .venv/bin/python scripts/rig_timing.py                    # 600 s, the committed PID
     .venv/bin/python scripts/rig_timing.py --seconds 60 --controller controller.json
+    sudo .venv/bin/python scripts/rig_timing.py --realtime 50   # SCHED_FIFO (Linux, root)
 
 Prints the run's timing summary (``RunResult.timing``) as JSON and whether the goal is met.
 """
@@ -23,16 +24,22 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=600.0, help="run length [s] (default 600)")
     parser.add_argument("--controller", default=str(PID), help="controller file or PID JSON (default the PID)")
     parser.add_argument("--out", default=None, help="also write the run's folder here")
+    parser.add_argument(
+        "--realtime", type=int, default=None, metavar="PRIORITY", help="SCHED_FIFO priority of host and rig threads"
+    )
     arguments = parser.parse_args()
 
     from mckibben_env.rig.export import load_any_controller
-    from mckibben_env.rig.loop import Limits, open_port, run_controller, run_targets, write_run
+    from mckibben_env.rig.loop import Limits, open_port, run_controller, run_targets, set_realtime, write_run
     from mckibben_env.rig.simrig import SimRig, SimRigSettings
 
     controller = load_any_controller(arguments.controller)
     steps = round(arguments.seconds / controller.control_dt)
     targets = run_targets(controller.config, steps)
-    with SimRig(SimRigSettings(control_dt=controller.control_dt)) as rig:
+    if arguments.realtime is not None:
+        set_realtime(arguments.realtime)
+    settings = SimRigSettings(control_dt=controller.control_dt, realtime_priority=arguments.realtime)
+    with SimRig(settings) as rig:
         port = open_port(rig.port)
         try:
             result = run_controller(port, controller, targets, steps, Limits())

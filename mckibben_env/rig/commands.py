@@ -63,6 +63,13 @@ def add_commands(commands) -> None:
         help="the loop's wall-clock period [ms] (default the control period); longer only for mckibben sim-rig, "
         "whose time follows the protocol (slow motion on a busy machine)",
     )
+    run.add_argument(
+        "--realtime",
+        type=int,
+        default=None,
+        metavar="PRIORITY",
+        help="run the loop under SCHED_FIFO at this priority (1-99; Linux, root or CAP_SYS_NICE)",
+    )
     run.add_argument("--out", default="results/run", help="output folder (default %(default)s)")
     run.set_defaults(handler=command_run)
 
@@ -129,6 +136,10 @@ def command_run(arguments) -> int:
         name: None if value is None else value / 1e3
         for name, value in (("reply_timeout_s", arguments.reply_timeout_ms), ("deadline_s", arguments.deadline_ms))
     }
+    if arguments.realtime is not None:
+        from mckibben_env.rig.loop import set_realtime
+
+        set_realtime(arguments.realtime)
     port = open_port(arguments.port, arguments.baud)
     try:
         wall_period = None if arguments.wall_period_ms is None else arguments.wall_period_ms / 1e3

@@ -161,6 +161,22 @@ class LineReader:
         return line
 
 
+def set_realtime(priority: int = 50) -> None:
+    """Runs the calling thread under Linux's SCHED_FIFO at ``priority`` (1-99), so that the
+    scheduler wakes it on time on a busy machine; needs root or CAP_SYS_NICE. McKibbenError
+    where the system refuses."""
+    import os
+
+    if not hasattr(os, "sched_setscheduler"):
+        raise _core.McKibbenError("real-time scheduling needs Linux (os.sched_setscheduler)")
+    if not 1 <= priority <= 99:
+        raise _core.ParameterError(f"priority = {priority} is invalid: must be in [1, 99]")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError:
+        raise _core.McKibbenError("real-time scheduling was refused: run as root or grant CAP_SYS_NICE") from None
+
+
 def send(port, line: bytes) -> None:
     """Writes one line; Fault ``unplugged`` where the port is gone."""
     import serial

@@ -56,6 +56,8 @@ class SimRigSettings:
     #: The rig's own watchdog: no ``V`` for this long [s] puts the valves in the safe state;
     #: None = ``SAFE_AFTER_PERIODS`` control periods (a slow-motion run needs it longer).
     watchdog_s: float | None = None
+    #: SCHED_FIFO priority of the serving thread (``loop.set_realtime``); None = the default.
+    realtime_priority: int | None = None
 
     def __post_init__(self):
         for name in ("latency_s", "jitter_s"):
@@ -133,6 +135,10 @@ class SimRig:
         self.stop()
 
     def serve(self) -> None:
+        if self.settings.realtime_priority is not None:
+            from mckibben_env.rig.loop import set_realtime
+
+            set_realtime(self.settings.realtime_priority)
         period = self.settings.control_dt
         self._buffer = b""
         while not self._stopping.is_set() and not self.unplugged:
