@@ -278,6 +278,12 @@ def _add_fit(commands) -> None:
     add_fit_command(commands)
 
 
+def _add_rig(commands) -> None:
+    from mckibben_env.rig.commands import add_commands  # export, run, sim-rig (issue 36)
+
+    add_commands(commands)
+
+
 def _add_benchmark(commands) -> None:
     from mckibben_env.experiments.generalisation import add_command  # mckibben benchmark (issue 34)
 
@@ -296,6 +302,7 @@ COMMAND_REGISTRATIONS = (
     _add_simulate,
     _add_fit,
     _add_benchmark,
+    _add_rig,
 )
 
 
