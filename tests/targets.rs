@@ -2,7 +2,7 @@
 //! bounds, speed limit, variety and reproducibility.
 
 use mckibben_env::physics::simulator::generator;
-use mckibben_env::task::target::{Target, TrackingShape, TRACKING_SHAPES};
+use mckibben_env::task::target::{Target, TrackingRanges, TrackingShape, TRACKING_SHAPES};
 
 const CONTROL_DT: f64 = 0.01;
 const STOP_ANGLE: f64 = 0.55;
@@ -47,11 +47,11 @@ fn triangle_rises_and_falls_at_four_amplitudes_per_period() {
 #[test]
 fn tracking_stays_within_its_bound_and_speed_limit() {
     let target = Target::named("tracking", &[], None).unwrap();
-    let Target::Tracking {
+    let Target::Tracking(TrackingRanges {
         fraction,
         max_speed,
         ..
-    } = target
+    }) = target
     else {
         unreachable!()
     };

@@ -47,19 +47,9 @@ pub enum Target {
         frequency: f64,
         offset: f64,
     },
-    /// The tracking family: segments of `min_segment` to `max_segment` seconds, each a shape
-    /// drawn from `TRACKING_SHAPES` with parameters drawn from the ranges below; every angle
-    /// within +-`fraction` of the smaller stop angle and moving no faster than `max_speed`
-    /// [rad/s] between jumps; frequencies in [`min_frequency`, `max_frequency`] Hz. Drawn anew
-    /// each episode, for training a controller on tracking in general (`TrackingShape`).
-    Tracking {
-        fraction: f64,
-        min_segment: f64,
-        max_segment: f64,
-        min_frequency: f64,
-        max_frequency: f64,
-        max_speed: f64,
-    },
+    /// The tracking family (`TrackingRanges`): segments of every shape, drawn anew each episode,
+    /// for training a controller on tracking in general.
+    Tracking(TrackingRanges),
     /// User-given angles, one per control step; the last value is held past the end.
     Array(Vec<f64>),
 }
@@ -163,14 +153,7 @@ impl Target {
                 frequency: values[1],
                 offset: values[2],
             },
-            _ => Target::Tracking {
-                fraction: values[0],
-                min_segment: values[1],
-                max_segment: values[2],
-                min_frequency: values[3],
-                max_frequency: values[4],
-                max_speed: values[5],
-            },
+            _ => Target::Tracking(TrackingRanges::from_values(&values)),
         };
         target.validate()?;
         Ok(target)
@@ -200,35 +183,7 @@ impl Target {
             Target::Sine { frequency, .. } | Target::Triangle { frequency, .. } => {
                 check_non_negative("target.frequency", frequency)
             }
-            Target::Tracking {
-                fraction,
-                min_segment,
-                max_segment,
-                min_frequency,
-                max_frequency,
-                max_speed,
-            } => {
-                if !(fraction > 0.0 && fraction <= 1.0) {
-                    return Err(Error::parameter("target.fraction", fraction, "in (0, 1]"));
-                }
-                check_positive("target.min_segment", min_segment)?;
-                if max_segment < min_segment {
-                    return Err(Error::parameter(
-                        "target.max_segment",
-                        max_segment,
-                        format!(">= target.min_segment = {min_segment} s"),
-                    ));
-                }
-                check_positive("target.min_frequency", min_frequency)?;
-                if max_frequency < min_frequency {
-                    return Err(Error::parameter(
-                        "target.max_frequency",
-                        max_frequency,
-                        format!(">= target.min_frequency = {min_frequency} Hz"),
-                    ));
-                }
-                check_positive("target.max_speed", max_speed)
-            }
+            Target::Tracking(ranges) => ranges.validate(),
             Target::Chirp {
                 start_frequency,
                 end_frequency,
@@ -281,9 +236,7 @@ impl Target {
         match self {
             Target::Steps { .. } | Target::RandomSteps { .. } => Ok(()),
             // Its angles stay within +-fraction (<= 1) of a stop angle.
-            Target::Tracking { max_frequency, .. } => {
-                frequency("target.max_frequency", *max_frequency)
-            }
+            Target::Tracking(ranges) => frequency("target.max_frequency", ranges.max_frequency),
             Target::ThesisCycle { small, large, .. } => {
                 angle("target.small", *small)?;
                 angle("target.large", *large)
@@ -351,24 +304,7 @@ impl Target {
                 frequency,
                 offset,
             } => ("triangle", vec![*amplitude, *frequency, *offset]),
-            Target::Tracking {
-                fraction,
-                min_segment,
-                max_segment,
-                min_frequency,
-                max_frequency,
-                max_speed,
-            } => (
-                "tracking",
-                vec![
-                    *fraction,
-                    *min_segment,
-                    *max_segment,
-                    *min_frequency,
-                    *max_frequency,
-                    *max_speed,
-                ],
-            ),
+            Target::Tracking(ranges) => ("tracking", ranges.values().to_vec()),
             Target::Array(_) => return ("array", Vec::new()),
         };
         let keys = target_defaults(name).expect("every named target has defaults");
@@ -377,7 +313,7 @@ impl Target {
 
     /// Whether generating this target draws random numbers.
     pub fn is_random(&self) -> bool {
-        matches!(self, Target::RandomSteps { .. } | Target::Tracking { .. })
+        matches!(self, Target::RandomSteps { .. } | Target::Tracking(_))
     }
 
     /// Angles [rad] for control steps 0..count, where step k's target is judged at time
@@ -469,34 +405,105 @@ impl Target {
                     out.push(offset + amplitude * triangle_wave(frequency * time(k)));
                 }
             }
-            Target::Tracking {
-                fraction,
-                min_segment,
-                max_segment,
-                min_frequency,
-                max_frequency,
-                max_speed,
-            } => {
-                let limits = TrackingLimits {
-                    bound: fraction * stop_angle,
-                    min_frequency: *min_frequency,
-                    max_frequency: *max_frequency,
-                    max_speed: *max_speed,
-                    control_dt,
-                };
-                while out.len() < count {
-                    let seconds = rng.random_range(*min_segment..=*max_segment);
-                    let steps = ((seconds / control_dt).round() as usize)
-                        .max(1)
-                        .min(count - out.len());
-                    let shape = TrackingShape::draw(rng);
-                    shape.extend(&limits, steps, rng, out);
-                }
-            }
+            Target::Tracking(ranges) => ranges.generate(count, control_dt, stop_angle, rng, out),
             Target::Array(values) => {
                 let last = *values.last().expect("validated non-empty");
                 out.extend((0..count).map(|k| values.get(k).copied().unwrap_or(last)));
             }
+        }
+    }
+}
+
+/// The ranges of the `"tracking"` target: segments of `min_segment` to `max_segment` seconds,
+/// each a shape drawn from `TRACKING_SHAPES` with parameters drawn within these ranges: every
+/// angle within +-`fraction` of the smaller stop angle, moving no faster than `max_speed`
+/// [rad/s] between jumps, frequencies log-uniform in [`min_frequency`, `max_frequency`] Hz.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackingRanges {
+    pub fraction: f64,
+    pub min_segment: f64,
+    pub max_segment: f64,
+    pub min_frequency: f64,
+    pub max_frequency: f64,
+    pub max_speed: f64,
+}
+
+impl TrackingRanges {
+    /// From `target_defaults("tracking")`'s order.
+    fn from_values(values: &[f64]) -> Self {
+        TrackingRanges {
+            fraction: values[0],
+            min_segment: values[1],
+            max_segment: values[2],
+            min_frequency: values[3],
+            max_frequency: values[4],
+            max_speed: values[5],
+        }
+    }
+    /// In `target_defaults("tracking")`'s order.
+    fn values(&self) -> [f64; 6] {
+        [
+            self.fraction,
+            self.min_segment,
+            self.max_segment,
+            self.min_frequency,
+            self.max_frequency,
+            self.max_speed,
+        ]
+    }
+    /// Fraction in (0, 1], segments and frequencies > 0 with max >= min, speed > 0.
+    fn validate(&self) -> Result<()> {
+        let TrackingRanges {
+            fraction,
+            min_segment,
+            max_segment,
+            min_frequency,
+            max_frequency,
+            max_speed,
+        } = *self;
+        if !(fraction > 0.0 && fraction <= 1.0) {
+            return Err(Error::parameter("target.fraction", fraction, "in (0, 1]"));
+        }
+        check_positive("target.min_segment", min_segment)?;
+        if max_segment < min_segment {
+            return Err(Error::parameter(
+                "target.max_segment",
+                max_segment,
+                format!(">= target.min_segment = {min_segment} s"),
+            ));
+        }
+        check_positive("target.min_frequency", min_frequency)?;
+        if max_frequency < min_frequency {
+            return Err(Error::parameter(
+                "target.max_frequency",
+                max_frequency,
+                format!(">= target.min_frequency = {min_frequency} Hz"),
+            ));
+        }
+        check_positive("target.max_speed", max_speed)
+    }
+    /// `count` angles of segments drawn from `rng` (see `Target::generate`).
+    fn generate(
+        &self,
+        count: usize,
+        control_dt: f64,
+        stop_angle: f64,
+        rng: &mut impl Rng,
+        out: &mut Vec<f64>,
+    ) {
+        let limits = TrackingLimits {
+            bound: self.fraction * stop_angle,
+            min_frequency: self.min_frequency,
+            max_frequency: self.max_frequency,
+            max_speed: self.max_speed,
+            control_dt,
+        };
+        while out.len() < count {
+            let seconds = rng.random_range(self.min_segment..=self.max_segment);
+            let steps = ((seconds / control_dt).round() as usize)
+                .max(1)
+                .min(count - out.len());
+            TrackingShape::draw(rng).extend(&limits, steps, rng, out);
         }
     }
 }
