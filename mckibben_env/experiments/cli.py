@@ -166,6 +166,7 @@ def _add_tune_pid(commands) -> None:
         "results/pid.json",
         "gains JSON",
     )
+    tune.set_defaults(out_is_file=True)
     tune.add_argument(
         "--valve-model", choices=("ramp", "orifice"), default="ramp", help="valve model (default %(default)s)"
     )
@@ -290,7 +291,8 @@ def _add_benchmark(commands) -> None:
     add_command(commands)
 
 
-# The commands, in the order of ``mckibben --help``: one registration function each, which adds
+# The commands, in the order of ``mckibben --help``. A command whose ``--out`` names one file,
+# not a folder, sets ``out_is_file`` (its lock then sits beside the file).: one registration function each, which adds
 # its subparser and sets ``handler`` (the function that does the work, returning the exit
 # status). A new command is one line here.
 COMMAND_REGISTRATIONS = (
@@ -342,7 +344,7 @@ def main(argv=None) -> int:
     # on bad input it goes again, so a failed command leaves nothing new behind.
     created = first_missing(Path(out)) if out is not None else None
     try:
-        with run_folder.claimed_if(out, arguments.command, single_file=arguments.command == "tune-pid"):
+        with run_folder.claimed_if(out, arguments.command, single_file=getattr(arguments, "out_is_file", False)):
             return arguments.handler(arguments)
     except KeyboardInterrupt:
         print(f"mckibben {arguments.command}: interrupted", file=sys.stderr)

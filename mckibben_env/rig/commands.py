@@ -33,7 +33,7 @@ def add_commands(commands) -> None:
         help="the target mckibben run tracks, as EnvConfig's target: a name or a JSON object (default the run's)",
     )
     export.add_argument("--out", required=True, metavar="FILE", help="the controller file to write")
-    export.set_defaults(handler=command_export)
+    export.set_defaults(handler=command_export, out_is_file=True)
 
     run = commands.add_parser(
         "run",
