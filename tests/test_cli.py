@@ -28,7 +28,19 @@ TINY_TRAINING = [
 ]
 TINY_TUNING = ["--population", "4", "--iterations", "2", "--tune-seeds", "0"]
 TINY_EVALUATION = ["--rigs", "3", "--episodes", "2"]
-SUBCOMMANDS = ("main", "train", "tune-pid", "evaluate", "compare", "simulate", "fit", "benchmark", "export", "run", "sim-rig")
+SUBCOMMANDS = (
+    "main",
+    "train",
+    "tune-pid",
+    "evaluate",
+    "compare",
+    "simulate",
+    "fit",
+    "benchmark",
+    "export",
+    "run",
+    "sim-rig",
+)
 
 
 @pytest.fixture(scope="module")

@@ -7,6 +7,7 @@ import math
 import pickle
 import subprocess
 import sys
+from pathlib import Path
 
 import cloudpickle
 import numpy as np
@@ -22,6 +23,7 @@ from mckibben_env import (
     TargetError,
     _core,
 )
+from mckibben_env.rig.export import pid_artefact
 
 
 def _baselines():
@@ -594,6 +596,13 @@ def test_every_randomised_field_lies_in_its_own_range_through_the_bindings():
 # survive (no abort, no panic) and see only McKibbenError subclasses. The child is this file
 # run as a script; hypothesis draws the calls (derandomized under CI=true, tests/conftest.py).
 
+# A controller of the committed benchmark's PID with preview (mckibben export --pid), for the
+# no-abort suite's Controller instance.
+PID_CONTROLLER = json.dumps(
+    pid_artefact(
+        Path(__file__).resolve().parents[1] / "docs" / "results" / "benchmark_rollout64_rerun" / "pid_preview.json"
+    )
+)
 NO_ABORT_EXAMPLES = 40  # per binding; about 50 bindings
 
 
@@ -656,6 +665,7 @@ def _no_abort_child(examples: int) -> int:
             "BatchCore": _core.BatchCore(5),
             "BangBangCore": _core.BangBangCore(5),
             "PidCore": _core.PidCore(5, [1.0] * 6),
+            "Controller": _core.Controller(PID_CONTROLLER),
         }
 
     def reset_first(name, instance):

@@ -1,7 +1,7 @@
 //! The `Controller` class: an exported controller (`deploy::Controller`) stepped from Python.
 
 use super::config::PyEnvConfig;
-use super::convert::{array_argument, class_argument};
+use super::convert::{array_argument, class_argument, float_field, text_argument};
 use super::parameters::PyRig;
 use super::IntoPy;
 use crate::deploy::Controller;
@@ -17,11 +17,17 @@ pub struct PyController {
 
 #[pymethods]
 impl PyController {
+    /// Loads and checks a controller from the text of its JSON file (as `from_json`).
+    #[new]
+    fn new(text: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Self::from_json(text)
+    }
     /// Loads and checks a controller from the text of its JSON file.
     #[staticmethod]
-    fn from_json(text: &str) -> PyResult<Self> {
+    fn from_json(text: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let text = text_argument("text", text)?;
         Ok(PyController {
-            inner: Controller::from_json(text).py_err()?,
+            inner: Controller::from_json(&text).py_err()?,
         })
     }
     /// The artefact as JSON text.
@@ -42,17 +48,17 @@ impl PyController {
     fn step<'py>(
         &mut self,
         py: Python<'py>,
-        angle: f64,
-        pressure1: f64,
-        pressure2: f64,
+        angle: &Bound<'py, PyAny>,
+        pressure1: &Bound<'py, PyAny>,
+        pressure2: &Bound<'py, PyAny>,
         targets: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<u8>>> {
-        let targets: PyReadonlyArray1<'_, f64> = array_argument("targets", "float64", targets)?;
         let reading = Measurement {
-            angle,
-            pressure1,
-            pressure2,
+            angle: float_field("angle", angle)?,
+            pressure1: float_field("pressure1", pressure1)?,
+            pressure2: float_field("pressure2", pressure2)?,
         };
+        let targets: PyReadonlyArray1<'_, f64> = array_argument("targets", "float64", targets)?;
         let valves = match targets.as_slice() {
             Ok(contiguous) => self.inner.step(&reading, contiguous),
             Err(_) => {
