@@ -195,7 +195,34 @@ def run(
     if not seed_folders:
         raise ValueError(f"{benchmark} has no ppo_seed* folders (a `mckibben main --seeds ...` output)")
     summary = score_folders(seed_folders, Path(benchmark), conditions, episodes, rigs, retune, offset, progress)
-    return {"benchmark": str(benchmark), **summary}
+    return {"benchmark": str(benchmark), **provenance(), **summary}
+
+
+def provenance() -> dict:
+    """When, at which commit and on what machine a benchmark ran (the commit is None outside a
+    git checkout)."""
+    import datetime
+    import os
+    import platform
+    import subprocess
+
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True, timeout=10
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    processor = platform.processor() or platform.machine()
+    try:  # Linux names the processor model here; platform.processor() does not.
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+        processor = next(line.split(":", 1)[1].strip() for line in lines if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {
+        "date": datetime.date.today().isoformat(),
+        "commit": commit,
+        "machine": f"{processor}, {os.cpu_count()} cores",
+    }
 
 
 def score_folders(
@@ -266,6 +293,7 @@ def report(summary: dict) -> str:
     lines = [
         "# Generalisation benchmark",
         "",
+        f"Run on {summary.get('date')} at commit {summary.get('commit')} on {summary.get('machine')}. "
         f"Controllers of `{summary['benchmark']}` ({', '.join(summary['seeds'])}); {summary['episodes']} noise seeds per "
         f"nominal-rig condition, {summary['rigs']} rigs per randomised one (seeds from {TEST_SEED_OFFSET}). "
         f"Goal per condition: PPO's median IAE <= {IAE_GOAL}x the better PID with preview at <= {AIR_GOAL}x its air, "
