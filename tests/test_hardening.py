@@ -43,6 +43,11 @@ CASES = {
     # Sizes before allocation: these aborted the interpreter ("memory allocation failed").
     "episode of 1e17 steps": (lambda: McKibbenEnv(episode_seconds=1e15), ParameterError, "episode_seconds"),
     "bank of 2**40 PIDs": (lambda: _core.PidCore(2**40, [1.0] * 6), ParameterError, "num_envs"),
+    "randomised noise beyond its bounds": (
+        lambda: _core.EnvConfig(randomize={"noise_scale": (1.0, 100.0)}),
+        ParameterError,
+        "Randomization.noise_scale",
+    ),
     "bank of 2**70 PIDs": (lambda: _core.PidCore(2**70, [1.0] * 6), ParameterError, "num_envs"),
     "bank of no bang-bang controllers": (lambda: _core.BangBangCore(0), ParameterError, "num_envs"),
     "batch of 2**62 lanes": (lambda: _core.BatchCore(2**62), ParameterError, "num_envs"),

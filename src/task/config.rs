@@ -198,6 +198,7 @@ impl EnvConfig {
         stepping(self.valve_model, self.control_dt, self.substep)?;
         if let Some(randomization) = &self.randomize {
             randomization.validate()?;
+            randomization.check_noise(&self.noise)?;
         }
         let valve_models = self.valve_models();
         for &valve_model in &valve_models {

@@ -160,6 +160,25 @@ impl Randomization {
         super::reachable::check_reaches_valid_rigs(self)
     }
 
+    /// Checks that every noise the ranges draw over `base_noise` is a valid `Noise`: its
+    /// deviations times the largest `noise_scale` within `Noise`'s bounds. Why here: a drawn
+    /// noise is never validated again, and an env would otherwise measure with it.
+    pub fn check_noise(&self, base_noise: &Noise) -> Result<()> {
+        let (low, high) = self.noise_scale;
+        let largest = Noise {
+            angle_noise: base_noise.angle_noise * high,
+            pressure_noise: base_noise.pressure_noise * high,
+            ..*base_noise
+        };
+        largest.validate().map_err(|error| {
+            Error::parameter(
+                "Randomization.noise_scale",
+                format!("({low}, {high})"),
+                format!("a range whose largest draw keeps the base noise valid ({error})"),
+            )
+        })
+    }
+
     /// The valve models an episode can have with the env's `configured` one.
     pub fn valve_models(&self, configured: ValveModel) -> Vec<ValveModel> {
         if self.orifice_probability > 0.0 && configured != ValveModel::Orifice {
@@ -185,6 +204,7 @@ impl Randomization {
         base_noise: &Noise,
         rng: &mut impl Rng,
     ) -> Result<(Rig, Noise)> {
+        self.check_noise(base_noise)?;
         let (geometry, noise) = self.sample_where(base, base_noise, rng, |_| true)?;
         Ok((geometry.rig, noise))
     }
@@ -391,6 +411,27 @@ mod tests {
             mixed.valve_models(ValveModel::Ramp),
             vec![ValveModel::Ramp, ValveModel::Orifice]
         );
+    }
+
+    #[test]
+    fn a_noise_scale_beyond_the_noise_bounds_is_refused_by_name() {
+        let loud = Randomization {
+            noise_scale: (1.0, 100.0),
+            ..Randomization::default()
+        };
+        // 100 x the default 0.003 rad is 0.3 rad, beyond Noise.angle_noise's 0.1.
+        let error = loud.check_noise(&Noise::default()).unwrap_err().to_string();
+        assert!(
+            error.contains("Randomization.noise_scale") && error.contains("Noise.angle_noise"),
+            "{error}"
+        );
+        let mut rng = generator(Some(1));
+        assert!(loud
+            .sample(&Rig::default(), &Noise::default(), &mut rng)
+            .is_err());
+        assert!(Randomization::default()
+            .check_noise(&Noise::default())
+            .is_ok());
     }
 
     #[test]
