@@ -449,10 +449,12 @@ fn step_group(
         <&[Valves; LOCKSTEP_LANES]>::try_from(actions),
     ) {
         // Lanes step together under one valve model: a group whose lanes drew different ones
-        // (`Randomization::orifice_probability`) steps one by one.
+        // (`Randomization::orifice_probability`) steps one by one. Only the model can differ:
+        // the control period and sub-steps are the batch's config.
+        let model = group[0].simulator().stepping().valve_model;
         let one_model = group
             .iter()
-            .all(|lane| lane.simulator().stepping() == group[0].simulator().stepping());
+            .all(|lane| lane.simulator().stepping().valve_model == model);
         if one_model && stepping.iter().all(|&steps| steps) {
             let mut states = group.each_ref().map(|lane| *lane.simulator().state());
             let previous = group.each_ref().map(|lane| lane.simulator().valves());
