@@ -464,22 +464,20 @@ impl TrackingRanges {
         if !(fraction > 0.0 && fraction <= 1.0) {
             return Err(Error::parameter("target.fraction", fraction, "in (0, 1]"));
         }
-        check_positive("target.min_segment", min_segment)?;
-        if max_segment < min_segment {
-            return Err(Error::parameter(
-                "target.max_segment",
-                max_segment,
-                format!(">= target.min_segment = {min_segment} s"),
-            ));
-        }
-        check_positive("target.min_frequency", min_frequency)?;
-        if max_frequency < min_frequency {
-            return Err(Error::parameter(
-                "target.max_frequency",
-                max_frequency,
-                format!(">= target.min_frequency = {min_frequency} Hz"),
-            ));
-        }
+        // A range [min, max]: min > 0 and max >= min, each named.
+        let range = |name: &str, min: f64, max: f64, unit: &str| -> Result<()> {
+            check_positive(&format!("target.min_{name}"), min)?;
+            if max < min {
+                return Err(Error::parameter(
+                    format!("target.max_{name}"),
+                    max,
+                    format!(">= target.min_{name} = {min} {unit}"),
+                ));
+            }
+            Ok(())
+        };
+        range("segment", min_segment, max_segment, "s")?;
+        range("frequency", min_frequency, max_frequency, "Hz")?;
         check_positive("target.max_speed", max_speed)
     }
     /// `count` angles of segments drawn from `rng` (see `Target::generate`).
