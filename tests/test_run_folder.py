@@ -172,3 +172,28 @@ def test_json_is_written_atomically_and_without_nan(tmp_path):
         run_folder.write_json(path, {"x": object()})
     assert json.loads(path.read_text())["c"] == {"d": 2}
     assert os.listdir(tmp_path) == ["summary.json"]
+
+
+def test_an_atomic_write_gets_a_plain_files_mode_and_leaves_no_temporary(tmp_path):
+    # Threads writing at once: each file gets the mode open() would give (0666 less the umask)
+    # and no temporary sibling is left behind.
+    import threading
+
+    umask = os.umask(0o027)
+    try:
+        threads = [
+            threading.Thread(target=run_folder.write_text, args=(tmp_path / f"file{index}.txt", f"{index}\n"))
+            for index in range(16)
+        ]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    finally:
+        os.umask(umask)
+    names = sorted(path.name for path in tmp_path.iterdir())
+    assert names == sorted(f"file{index}.txt" for index in range(16))
+    for index in range(16):
+        path = tmp_path / f"file{index}.txt"
+        assert path.read_text() == f"{index}\n"
+        assert path.stat().st_mode & 0o777 == 0o640

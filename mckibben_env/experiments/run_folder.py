@@ -25,7 +25,7 @@ import json
 import math
 import os
 import socket
-import tempfile
+import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -179,17 +179,23 @@ def check_finished(folder, what: str = "run folder") -> None:
 def write_text(path, text: str) -> None:
     """Writes ``text`` to ``path`` atomically: into a temporary sibling, then renamed."""
     path = Path(path)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    # Created as a plain open() creates a file (mode 0666 less the process's umask, applied by
+    # the kernel), not as mkstemp does (0600); O_EXCL with a random name keeps it our own file.
+    for _ in range(100):
+        temporary = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+        try:
+            descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise FileExistsError(f"no free temporary name beside {path}")
     try:
         with os.fdopen(descriptor, "w") as file:
             file.write(text)
-        # mkstemp makes the file private (0600); give it the mode a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
         os.replace(temporary, path)
     except BaseException:
-        Path(temporary).unlink(missing_ok=True)
+        temporary.unlink(missing_ok=True)
         raise
 
 
