@@ -1,7 +1,7 @@
 """Type stubs for the Rust extension ``mckibben_env._core`` (see docs/CORE_API.md)."""
 
 from collections.abc import Sequence
-from typing import Any, Literal, TypedDict, final
+from typing import Any, ClassVar, Literal, TypedDict, final
 
 import numpy as np
 import numpy.typing as npt
@@ -269,7 +269,8 @@ class BatchCore:
 
 @final
 class BangBangCore:
-    def __new__(cls, num_envs: int, band: float = 0.02, preview_steps: int | None = None) -> Self: ...
+    DEFAULT_BAND: ClassVar[float]
+    def __new__(cls, num_envs: int, band: float | None = None, preview_steps: int | None = None) -> Self: ...
     def act(
         self, measured_angle: npt.NDArray[np.float64], target: npt.NDArray[np.float64]
     ) -> npt.NDArray[np.uint8]: ...

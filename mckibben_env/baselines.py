@@ -196,14 +196,14 @@ class BangBangPolicy(_AngleFeedbackPolicy):
     Parameters
     ----------
     band : float
-        Half-width of the hold band [rad].
+        Half-width of the hold band [rad] (default ``BangBangCore.DEFAULT_BAND``).
     preview_steps : int
         Setpoint shift [control steps]: the logic steers to the target this many steps after
         the next step's target (0 = the apparatus logic itself); the env must have at least
         that many preview entries.
     """
 
-    def __init__(self, band: float = 0.02, preview_steps: int = 0):
+    def __init__(self, band: float = _core.BangBangCore.DEFAULT_BAND, preview_steps: int = 0):
         super().__init__()
         # Validate now rather than on the first predict call.
         _core.BangBangCore(1, band=band, preview_steps=preview_steps)

@@ -264,3 +264,73 @@ fn every_randomised_field_of_every_draw_lies_in_its_own_range() {
         rig.geometry().expect("a drawn rig is valid");
     }
 }
+
+/// With `observe_rig`, after every reset (the first and later ones, each on a freshly drawn
+/// rig) the observation's rig entries hold the driven rig's values over the nominal rig's,
+/// within the entries' bounds, and nothing else.
+#[test]
+fn the_observed_rig_entries_are_the_values_of_the_rig_driven_after_every_reset() {
+    use mckibben_env::physics::valve::Valves;
+    use mckibben_env::task::env::Env;
+    use mckibben_env::task::observation::{layout, rig_start, RIG_ENTRIES};
+    use std::sync::Arc;
+
+    let config = EnvConfig {
+        randomize: Some(Randomization::default()),
+        observe_rig: true,
+        episode_seconds: 0.2,
+        ..EnvConfig::default()
+    };
+    let entries = layout(&config);
+    let first = rig_start(&config);
+    let mut env = Env::new(Arc::new(config.clone())).expect("a valid configuration");
+    let mut observation = vec![0.0f32; config.observation_size()];
+    let inertia = RIG_ENTRIES
+        .iter()
+        .position(|entry| entry.name == "inertia")
+        .expect("an inertia entry");
+    let mut distinct = std::collections::BTreeSet::new();
+    for episode in 0..40u64 {
+        env.reset(
+            if episode % 3 == 0 {
+                Some(episode)
+            } else {
+                None
+            },
+            &mut observation,
+        )
+        .expect("reset");
+        let rig = &env.simulator().geometry().rig;
+        for (k, entry) in RIG_ENTRIES.iter().enumerate() {
+            let observed = observation[first + k];
+            assert_eq!(
+                observed,
+                entry.value(rig) as f32,
+                "{} at episode {episode}",
+                entry.name
+            );
+            let bounds = &entries[first + k];
+            assert!(
+                bounds.low <= observed && observed <= bounds.high,
+                "{} = {observed}",
+                entry.name
+            );
+        }
+        distinct.insert(observation[first + inertia].to_bits());
+        // Play part of the episode so that the next reset starts from a used env.
+        for _ in 0..(episode % 25) {
+            if env
+                .step(Valves::from_bits(episode as u8 & 15), &mut observation)
+                .is_err()
+                || env.is_done()
+            {
+                break;
+            }
+        }
+    }
+    assert!(
+        distinct.len() > 20,
+        "the rigs drawn differ: {} inertias",
+        distinct.len()
+    );
+}

@@ -25,6 +25,8 @@ from mckibben_env import (
 )
 from mckibben_env.rig.export import pid_artefact
 
+TARGET_NAMES = _core.TARGET_NAMES
+
 
 def _baselines():
     from mckibben_env import baselines
@@ -490,8 +492,28 @@ EXTRA_SETTINGS = {
         target="random_steps",
     ),
     "discrete sine on orifice valves": dict(action_mode="discrete", target="sine", valve_model="orifice"),
+    "tracking on drawn valve models": dict(
+        target="tracking", randomize={"orifice_probability": 0.5, "base_probability": 0.25}, observe_rig=True
+    ),
+    "another rig, period, noise and reward": dict(
+        rig={"inertia": 0.12, "damping": 0.6},
+        noise=False,
+        control_dt=0.02,
+        substep=0.002,
+        reward_weights={"tracking": 2.0, "air": 1.0, "switch": 0.1},
+    ),
+    **{f"{name} target": dict(target=name, preview_steps=2) for name in TARGET_NAMES if name != "array"},
+    "an array target": dict(target=np.linspace(-0.2, 0.3, 25), preview_steps=4),
 }
 EPISODE = dict(episode_seconds=0.3)
+
+
+def test_the_settings_past_the_first_episode_cover_every_env_setting_and_target():
+    # A setting added to EnvConfig (or a target to the core) without a case here fails this.
+    covered = {name for settings in EXTRA_SETTINGS.values() for name in settings} | set(EPISODE)
+    assert covered >= set(EnvConfig().to_dict())
+    targets = {settings["target"] for settings in EXTRA_SETTINGS.values() if isinstance(settings.get("target"), str)}
+    assert targets | {"array"} == set(TARGET_NAMES)
 
 
 def _single_trajectory(env, seed, steps, discrete):
@@ -551,10 +573,11 @@ def test_every_lane_of_a_vector_env_resets_after_any_episode_as_a_fresh_one(sett
     used = McKibbenVectorEnv(lanes, **kwargs)
     used.reset(seed=2)
     generator = np.random.default_rng(9)
-    # Lanes mid-episode and ended (30 steps is the episode): lane-varied histories.
-    for _ in range(30 if autoreset_mode == "disabled" else 47):
+    # Lanes mid-episode and ended: lane-varied histories.
+    episode = used.config.episode_steps
+    for _ in range(episode if autoreset_mode == "disabled" else episode * 3 // 2 + 2):
         used.step(actions(generator))
-    steps = 30 if autoreset_mode == "disabled" else 45
+    steps = episode if autoreset_mode == "disabled" else episode * 3 // 2
     again, fresh = trajectory(used, steps), trajectory(McKibbenVectorEnv(lanes, **kwargs), steps)
     np.testing.assert_array_equal(again[0], fresh[0])
     np.testing.assert_array_equal(again[1], fresh[1])

@@ -93,6 +93,10 @@ pub struct BangBang {
 }
 
 impl BangBang {
+    /// The default hold band [rad]: about the PWM controllers' limit cycle, so the apparatus
+    /// logic holds where a tuned PID settles.
+    pub const DEFAULT_BAND: f64 = 0.02;
+
     pub fn new(band: f64) -> Result<Self> {
         check_non_negative("band", band)?;
         Ok(BangBang { band })

@@ -150,7 +150,7 @@ impl PyBangBangCore {
     #[new]
     #[pyo3(
         signature = (num_envs, band = None, preview_steps = None),
-        text_signature = "(num_envs, band=0.02, preview_steps=None)"
+        text_signature = "(num_envs, band=None, preview_steps=None)"
     )]
     fn new(
         num_envs: &Bound<'_, PyAny>,
@@ -163,13 +163,16 @@ impl PyBangBangCore {
         };
         let num_envs = count_argument("num_envs", num_envs)?;
         check_bank_size(num_envs).py_err()?;
-        let band = float_or("band", band, 0.02)?;
+        let band = float_or("band", band, BangBang::DEFAULT_BAND)?;
         Ok(PyBangBangCore {
             controller: BangBang::new(band).py_err()?,
             preview: Preview::new(preview_steps).py_err()?,
             num_envs,
         })
     }
+    /// The hold band [rad] a bank gets when `band` is None.
+    #[classattr]
+    const DEFAULT_BAND: f64 = BangBang::DEFAULT_BAND;
     /// Valve states (N, 4) uint8 from measured angles and targets [rad] (no preview: the
     /// caller chose the targets).
     fn act<'py>(
