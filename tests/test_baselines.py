@@ -348,7 +348,4 @@ def test_tune_preview_arguments_are_checked():
 
 
 def test_the_bang_bang_band_has_one_default_for_the_bank_and_the_policy():
-    from mckibben_env import _core
-    from mckibben_env.baselines import BangBangPolicy
-
     assert _core.BangBangCore(1).band == _core.BangBangCore.DEFAULT_BAND == BangBangPolicy().band == 0.02

@@ -24,8 +24,8 @@ import datetime
 import json
 import math
 import os
-import socket
 import secrets
+import socket
 from collections.abc import Iterator
 from pathlib import Path
 
