@@ -46,7 +46,9 @@ def read_json_object(path, kind: str) -> dict:
     """The JSON object in ``path``; a file that is not one is a ParameterError naming the path
     and the ``kind`` of file expected (the one check every file loader shares)."""
     path = Path(path)
-    if path.exists() and not path.is_file():
+    if not path.exists():
+        raise ParameterError(f"{path}: no such file (a {kind} is expected)")
+    if not path.is_file():
         raise ParameterError(f"{path}: not a {kind} (not a regular file)")
     if path.is_file() and path.stat().st_size > MAX_JSON_FILE_BYTES:
         raise ParameterError(

@@ -30,6 +30,7 @@ FILES = {
     "rig_out_of_range.json": lambda: json.dumps({"damping": -1.0}),
     "rig_unknown_field.json": lambda: json.dumps({"dampening": 1.0}),
     "gains_wrong_keys.json": lambda: json.dumps({"gains": {"kp": 1.0}}),
+    "pid.json": lambda: (ROOT / "docs" / "results" / "headline" / "pid.json").read_text(),
     "valves_bad.csv": lambda: "inlet1,exhaust1,inlet2,exhaust2\n1,0,2,1\n",
     "empty_run/": None,
 }
@@ -146,6 +147,44 @@ CASES = {
     "main: unknown target": (["main", "--target", "bogus"], "bogus"),
     "main: population 1": (["main", "--population", "1"], "--population"),
     "main: -1 rigs": (["main", "--rigs", "-1"], "--rigs"),
+    # the rig loop and the generalisation benchmark
+    "run: a missing controller file": (["run", "--port", "/dev/null", "--controller", "no/such.json"], "no/such.json"),
+    "run: a controller that is not JSON": (
+        ["run", "--port", "/dev/null", "--controller", "{garbage.json}"],
+        "not a controller file",
+    ),
+    "run: a controller that is a list": (["run", "--port", "/dev/null", "--controller", "{list.json}"], "list.json"),
+    "run: a folder as the controller": (["run", "--port", "/dev/null", "--controller", "{empty_run/}"], "empty_run"),
+    "run: 0 s": (["run", "--port", "no/such/port", "--controller", "{pid.json}", "--seconds", "0"], "--seconds"),
+    "run: nan s": (["run", "--port", "no/such/port", "--controller", "{pid.json}", "--seconds", "nan"], "--seconds"),
+    "run: baud 0": (["run", "--port", "no/such/port", "--controller", "{pid.json}", "--baud", "0"], "--baud"),
+    "run: an angle limit nan": (
+        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--max-angle", "nan"],
+        "max_angle_rad",
+    ),
+    "run: a negative angle limit": (
+        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--max-angle", "-1"],
+        "max_angle_rad",
+    ),
+    "run: a pressure floor above the limit": (
+        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--min-pressure", "1e9"],
+        "max_pressure_pa",
+    ),
+    "run: a negative reply timeout": (
+        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--reply-timeout-ms", "-5"],
+        "reply_timeout_s",
+    ),
+    "run: a deadline nan": (
+        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--deadline-ms", "nan"],
+        "deadline_s",
+    ),
+    "run: a wall period below the control period": (
+        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--wall-period-ms", "1"],
+        "wall_period_s",
+    ),
+    "export: a missing policy": (["export", "--policy", "no/such"], "no/such"),
+    "benchmark: 0 rigs": (["benchmark", "{empty_run/}", "--rigs", "0"], "--rigs"),
+    "benchmark: a folder with no policies": (["benchmark", "{empty_run/}"], "ppo_seed"),
 }
 
 

@@ -34,13 +34,18 @@ def test_the_exported_policy_decides_as_the_python_policy_on_randomised_rigs(pol
     assert result.decision_differences == 0
 
 
-def test_the_exported_pid_decides_as_pid_policy(tmp_path):
+# A PID file written before its settings had preview_steps takes the default, as PIDPolicy does.
+HEADLINE_PID = ROOT / "docs" / "results" / "headline" / "pid.json"
+
+
+@pytest.mark.parametrize("pid_file", [PID, HEADLINE_PID], ids=["pid with preview", "pid file without preview_steps"])
+def test_the_exported_pid_decides_as_pid_policy(pid_file, tmp_path):
     from mckibben_env.baselines import PIDGains, PIDPolicy
 
-    document = json.loads(PID.read_text())
+    document = json.loads(pid_file.read_text())
     policy = PIDPolicy(PIDGains(**document["gains"]), **document["settings"])
-    settings = {"randomize": True, "preview_steps": document["settings"]["preview_steps"], "episode_seconds": 5.0}
-    artefact = export.pid_artefact(PID, settings)
+    settings = {"randomize": True, "preview_steps": policy.preview_steps, "episode_seconds": 5.0}
+    artefact = export.pid_artefact(pid_file, settings)
     controller = export.write_artefact(artefact, tmp_path / "pid_controller.json")
     assert controller.kind == "pid"
     result = parity.compare(controller, policy, settings, 2000, seed=3)

@@ -12,6 +12,7 @@ import sys
 import time
 
 from mckibben_env import _core
+from mckibben_env.arguments import count, real
 
 
 def add_commands(commands) -> None:
@@ -124,26 +125,33 @@ def command_export(arguments) -> int:
 
 def command_run(arguments) -> int:
     from mckibben_env.rig.export import load_any_controller
-    from mckibben_env.rig.loop import Limits, open_port, run_controller, run_targets, write_run
+    from mckibben_env.rig.loop import Limits, loop_timing, open_port, run_controller, run_targets, write_run
 
     controller = load_any_controller(arguments.controller)
-    steps = round(arguments.seconds / controller.control_dt)
+    seconds = real("--seconds", arguments.seconds, low=0.0, above=True)
+    steps = round(seconds / controller.control_dt)
     if not 1 <= steps <= 10**7:
-        raise _core.ParameterError(f"--seconds = {arguments.seconds} is invalid: must give 1 to 1e7 control periods")
+        raise _core.ParameterError(f"--seconds = {seconds} is invalid: must give 1 to 1e7 control periods")
+    count("--baud", arguments.baud, low=1)
     targets = run_targets(controller.config, steps, seed=arguments.target_seed)
+    # Every setting is checked before the port opens (loop_timing checks them again, as the API).
     limits = Limits(arguments.max_angle, arguments.min_pressure, arguments.max_pressure)
-    milliseconds = {
+    timing = {
         name: None if value is None else value / 1e3
-        for name, value in (("reply_timeout_s", arguments.reply_timeout_ms), ("deadline_s", arguments.deadline_ms))
+        for name, value in (
+            ("wall_period_s", arguments.wall_period_ms),
+            ("reply_timeout_s", arguments.reply_timeout_ms),
+            ("deadline_s", arguments.deadline_ms),
+        )
     }
+    loop_timing(controller.control_dt, **timing)
     if arguments.realtime is not None:
         from mckibben_env.rig.loop import set_realtime
 
         set_realtime(arguments.realtime)
     port = open_port(arguments.port, arguments.baud)
     try:
-        wall_period = None if arguments.wall_period_ms is None else arguments.wall_period_ms / 1e3
-        result = run_controller(port, controller, targets, steps, limits, wall_period_s=wall_period, **milliseconds)
+        result = run_controller(port, controller, targets, steps, limits, **timing)
     finally:
         port.close()
     summary = write_run(arguments.out, result)

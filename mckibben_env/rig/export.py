@@ -17,6 +17,7 @@ from pathlib import Path
 
 from mckibben_env import _core
 from mckibben_env._core import ParameterError
+from mckibben_env.serialization import read_json_object
 
 FORMAT = "mckibben-controller"
 VERSION = 1
@@ -107,8 +108,8 @@ def pid_artefact(pid_file, env_settings: dict | None = None) -> dict:
 
     ``env_settings`` are the env's (the target a run tracks, the rig); its ``control_dt`` and
     ``preview_steps`` default to the PID's own."""
-    document = json.loads(Path(pid_file).read_text())
-    if not isinstance(document, dict) or "gains" not in document or "settings" not in document:
+    document = read_json_object(pid_file, "PID file")
+    if "gains" not in document or "settings" not in document:
         raise ParameterError(f"{pid_file}: a PID file must be a JSON object with 'gains' and 'settings'")
     settings = {key: value for key, value in document["settings"].items()}
     env = dict(env_settings or {})
@@ -136,8 +137,9 @@ def write_artefact(artefact: dict, out) -> _core.Controller:
 def load_controller(path) -> _core.Controller:
     """The Rust ``Controller`` of an artefact file; a malformed file is a ParameterError naming it."""
     path = Path(path)
+    document = read_json_object(path, "controller file")
     try:
-        return _core.Controller.from_json(path.read_text())
+        return _core.Controller.from_json(json.dumps(document))
     except _core.McKibbenError as error:
         raise type(error)(f"{path}: {error}") from error
 
@@ -145,7 +147,7 @@ def load_controller(path) -> _core.Controller:
 def load_any_controller(path) -> _core.Controller:
     """A controller file (``mckibben export``) or a tuned PID's JSON (exported on the fly with
     the default env settings and the PID's own control period and preview)."""
-    document = json.loads(Path(path).read_text())
-    if isinstance(document, dict) and "format" in document:
+    document = read_json_object(path, "controller file or PID file")
+    if "format" in document:
         return load_controller(path)
     return _core.Controller.from_json(json.dumps(pid_artefact(path)))

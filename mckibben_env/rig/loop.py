@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mckibben_env import _core
+from mckibben_env import _core, arguments
 from mckibben_env.rig import protocol
 from mckibben_env.rig.protocol import SAFE_VALVES, ProtocolError
 
@@ -47,6 +47,23 @@ class Fault(Exception):
         self.detail = detail
 
 
+def loop_timing(control_dt: float, wall_period_s=None, reply_timeout_s=None, deadline_s=None) -> tuple:
+    """The loop's wall period, reply timeout and command deadline [s], each checked, with
+    their defaults (``run_controller``'s docs)."""
+    if wall_period_s is None:
+        period = control_dt
+    else:
+        period = arguments.real("wall_period_s", wall_period_s)
+        if not control_dt <= period <= 100 * control_dt:
+            raise _core.ParameterError(
+                f"wall_period_s = {period} is invalid: must be in [control_dt = {control_dt}, 100 control_dt]"
+            )
+    resolved = []
+    for name, value, default in (("reply_timeout_s", reply_timeout_s, 0.5), ("deadline_s", deadline_s, 0.8)):
+        resolved.append(default * period if value is None else arguments.real(name, value, low=0.0, above=True))
+    return (period, *resolved)
+
+
 @dataclass
 class Limits:
     """Readings beyond these end the run in the safe state."""
@@ -54,6 +71,11 @@ class Limits:
     max_angle_rad: float = 1.0
     min_pressure_pa: float = -50e3
     max_pressure_pa: float = 800e3
+
+    def __post_init__(self):
+        arguments.real("max_angle_rad", self.max_angle_rad, low=0.0, above=True)
+        arguments.real("min_pressure_pa", self.min_pressure_pa)
+        arguments.real("max_pressure_pa", self.max_pressure_pa, low=self.min_pressure_pa, above=True)
 
     def check(self, reading: protocol.Reading) -> None:
         if not abs(reading.angle) <= self.max_angle_rad:
@@ -231,15 +253,8 @@ def run_controller(
     ``wall_period_s`` (default ``control_dt``) is the loop's wall-clock period, which the
     timeouts default to fractions of: longer than ``control_dt`` only for a simulated rig whose
     time follows the protocol (``SimRig``), to run in slow motion on a busy machine."""
-    dt = controller.control_dt
-    period = dt if wall_period_s is None else wall_period_s
-    if not (math.isfinite(period) and dt <= period <= 100 * dt):
-        raise _core.ParameterError(
-            f"wall_period_s = {period} is invalid: must be in [control_dt = {dt}, 100 control_dt]"
-        )
+    period, reply_timeout, deadline = loop_timing(controller.control_dt, wall_period_s, reply_timeout_s, deadline_s)
     limits = limits or Limits()
-    reply_timeout = 0.5 * period if reply_timeout_s is None else reply_timeout_s
-    deadline = 0.8 * period if deadline_s is None else deadline_s
     needed = controller.targets_needed
     targets = np.ascontiguousarray(targets, dtype=np.float64)
     if steps < 1 or targets.size < steps - 1 + needed:

@@ -2,6 +2,7 @@
 //! for (the observation's settings, the target settings a run replays, the rig the rig entries
 //! describe) and the controller itself, a policy network or a PID.
 
+use crate::control::settings::ControllerSettings;
 use crate::error::{Error, Result};
 use crate::task::config::EnvConfig;
 use serde::{Deserialize, Serialize};
@@ -79,7 +80,9 @@ pub struct Layer {
 #[serde(deny_unknown_fields)]
 pub struct PidSpec {
     pub gains: PidGains,
-    pub settings: PidFileSettings,
+    /// `PIDPolicy.settings`: every setting but the gains; a field left out (a PID file written
+    /// before the field existed) takes `ControllerSettings`' default, as `PIDPolicy` does.
+    pub settings: ControllerSettings,
 }
 
 /// The six gains by name (duty per rad, per rad s, per rad/s).
@@ -100,20 +103,6 @@ impl PidGains {
             self.kp_a, self.ki_a, self.kd_a, self.kp_b, self.ki_b, self.kd_b,
         ]
     }
-}
-
-/// `PIDPolicy.settings`: every argument but the gains.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PidFileSettings {
-    pub control_dt: f64,
-    /// `"pwm"` or `"sigma_delta"`.
-    pub modulation: String,
-    pub pwm_period: usize,
-    pub derivative_filter: f64,
-    pub integral_limit: f64,
-    pub dead_band: f64,
-    pub preview_steps: usize,
 }
 
 impl Artefact {

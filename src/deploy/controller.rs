@@ -1,7 +1,7 @@
 //! One exported controller driving one rig: raw readings and the targets ahead in, four valve
 //! states out, through the env's observation pipeline.
 
-use crate::control::{validate_gains, Gains, Modulation, PidMemory, PidSettings, Preview};
+use crate::control::{validate_gains, Gains, PidMemory, PidSettings, Preview};
 use crate::deploy::artefact::{Artefact, ControllerSpec, PidSpec};
 use crate::deploy::network::Network;
 use crate::error::{Error, Result};
@@ -170,14 +170,7 @@ fn pid_policy(spec: &PidSpec, config: &EnvConfig) -> Result<Policy> {
     let file = &spec.settings;
     let gains = spec.gains.as_array();
     validate_gains(&gains)?;
-    let settings = PidSettings {
-        control_dt: file.control_dt,
-        modulation: Modulation::parse(&file.modulation, file.pwm_period)?,
-        derivative_filter: file.derivative_filter,
-        integral_limit: file.integral_limit,
-        dead_band: file.dead_band,
-    };
-    settings.validate()?;
+    let settings = file.pid_settings()?;
     if file.control_dt != config.control_dt {
         return Err(Error::parameter(
             "controller.settings.control_dt",
@@ -185,7 +178,7 @@ fn pid_policy(spec: &PidSpec, config: &EnvConfig) -> Result<Policy> {
             format!("the env's control_dt = {}", config.control_dt),
         ));
     }
-    let preview = Preview::new(file.preview_steps)?;
+    let preview = file.preview()?;
     preview.check_fits(config.observation_size())?;
     Ok(Policy::Pid {
         gains,
@@ -198,7 +191,8 @@ fn pid_policy(spec: &PidSpec, config: &EnvConfig) -> Result<Policy> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::deploy::artefact::{PidFileSettings, PidGains, FORMAT, VERSION};
+    use crate::control::settings::{ControllerSettings, ModulationName};
+    use crate::deploy::artefact::{PidGains, FORMAT, VERSION};
     use crate::task::env::Env;
     use crate::task::randomize::Randomization;
     use std::sync::Arc;
@@ -216,9 +210,9 @@ mod tests {
                     ki_b: 0.23,
                     kd_b: 0.09,
                 },
-                settings: PidFileSettings {
+                settings: ControllerSettings {
                     control_dt: env.control_dt,
-                    modulation: "pwm".into(),
+                    modulation: ModulationName::Pwm,
                     pwm_period: 10,
                     derivative_filter: 0.02,
                     integral_limit: 1.0,
