@@ -10,9 +10,10 @@
 //! `cargo bench --bench controller`; issue 36 asks for under 20 us a step.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use mckibben_env::control::settings::{ControllerSettings, ModulationName};
 use mckibben_env::deploy::artefact::{
-    Activation, Artefact, ControllerSpec, Layer, MlpSpec, Normalization, PidFileSettings, PidGains,
-    PidSpec, FORMAT, VERSION,
+    Activation, Artefact, ControllerSpec, Layer, MlpSpec, Normalization, PidGains, PidSpec, FORMAT,
+    VERSION,
 };
 use mckibben_env::deploy::Controller;
 use mckibben_env::physics::sensor::Measurement;
@@ -84,9 +85,9 @@ fn pid_controller() -> Controller {
                 ki_b: 0.23,
                 kd_b: 0.09,
             },
-            settings: PidFileSettings {
+            settings: ControllerSettings {
                 control_dt: 0.01,
-                modulation: "pwm".into(),
+                modulation: ModulationName::Pwm,
                 pwm_period: 10,
                 derivative_filter: 0.02,
                 integral_limit: 1.0,

@@ -253,7 +253,8 @@ def run_controller(
     ``wall_period_s`` (default ``control_dt``) is the loop's wall-clock period, which the
     timeouts default to fractions of: longer than ``control_dt`` only for a simulated rig whose
     time follows the protocol (``SimRig``), to run in slow motion on a busy machine."""
-    period, reply_timeout, deadline = loop_timing(controller.control_dt, wall_period_s, reply_timeout_s, deadline_s)
+    dt = controller.control_dt
+    period, reply_timeout, deadline = loop_timing(dt, wall_period_s, reply_timeout_s, deadline_s)
     limits = limits or Limits()
     needed = controller.targets_needed
     targets = np.ascontiguousarray(targets, dtype=np.float64)
