@@ -77,3 +77,21 @@ def test_the_command_writes_a_row_per_condition_and_ppo_beats_the_thesis_pid(tmp
 def test_the_command_refuses_a_folder_without_seeds(tmp_path, capsys):
     assert main(["benchmark", str(tmp_path), "--no-retune"]) == 2
     assert "no ppo_seed* folders" in capsys.readouterr().err
+
+
+def test_an_earlier_runs_retuned_pid_is_reused_only_for_the_same_pids(tmp_path):
+    # The committed page's "steps" row, scored again with its re-tuned PID taken from the page:
+    # the PIDs' rows equal the page's bit for bit, so the whole row does.
+    earlier = BENCHMARK / "generalisation.json"
+    steps = generalisation.TEST_CONDITIONS[:1]
+    summary = generalisation.run(BENCHMARK, steps, progress=lambda line: None, pid_scores=earlier)
+    committed = json.loads(earlier.read_text())["rows"][0]
+    assert summary["rows"][0] == committed and summary["pid_scores"] == str(earlier)
+    # PIDs that score otherwise than the earlier run's are refused, naming the PID and condition.
+    doctored = json.loads(earlier.read_text())
+    doctored["rows"][0]["pid_preview"]["iae"] *= 1.0 + 1e-12
+    (tmp_path / "doctored.json").write_text(json.dumps(doctored))
+    with pytest.raises(generalisation.PidScoresError, match="pid_preview on 'steps'"):
+        generalisation.run(BENCHMARK, steps, progress=lambda line: None, pid_scores=tmp_path / "doctored.json")
+    with pytest.raises(generalisation.PidScoresError, match="rigs = 16, here 8"):
+        generalisation.run(BENCHMARK, steps, rigs=8, progress=lambda line: None, pid_scores=earlier)

@@ -149,18 +149,31 @@ def retuned_episodes(reference, kwargs: dict, condition: Condition, seeds: list[
     return episodes
 
 
-def score_condition(learners, pids: dict, base: dict, condition: Condition, seeds: list[int], retune: bool) -> dict:
+def score_condition(
+    learners, pids: dict, base: dict, condition: Condition, seeds: list[int], retune: bool, earlier: dict | None = None
+) -> dict:
     """One row: each learner's and PID's scores on the condition, PPO's ratios against the better
-    PID with preview, and which goals the median and each seed meet."""
+    PID with preview, and which goals the median and each seed meet. ``earlier`` is this
+    condition's row of an earlier run of the same PIDs (``reused_pid_rows``): its re-tuned PID
+    is taken instead of re-tuned, once the PIDs' rows here equal its own."""
     kwargs = condition_kwargs(base, condition)
     per_seed = [scored(run_policy(learner, env_kwargs=kwargs, seeds=seeds, record=True)) for learner in learners]
     row = {"condition": condition.name, "randomized": condition.randomized, "ppo_seeds": per_seed}
     row["ppo"] = {key: float(np.median([seed[key] for seed in per_seed])) for key in ("iae", "air")}
     for name, pid in pids.items():
         row[name] = scored(run_policy(pid, env_kwargs=kwargs, seeds=seeds, record=True))
+        if earlier is not None and earlier[name] != row[name]:
+            raise PidScoresError(
+                f"the earlier run's {name} on {condition.name!r} scored {earlier[name]}, here {row[name]}: "
+                "not the same PIDs, episodes or rigs, so its re-tuned PID cannot be reused"
+            )
     best = row["pid_preview"]
     if retune:
-        row["pid_preview_retuned"] = scored(retuned_episodes(pids["pid_preview"], kwargs, condition, seeds))
+        row["pid_preview_retuned"] = (
+            earlier["pid_preview_retuned"]
+            if earlier is not None
+            else scored(retuned_episodes(pids["pid_preview"], kwargs, condition, seeds))
+        )
         best = min(best, row["pid_preview_retuned"], key=lambda score: score["iae"])
     row["best_pid"] = best
 
@@ -180,6 +193,31 @@ def score_condition(learners, pids: dict, base: dict, condition: Condition, seed
     return row
 
 
+class PidScoresError(ValueError):
+    """An earlier benchmark's PID rows that do not belong to this benchmark's PIDs and episodes."""
+
+
+def reused_pid_rows(path: Path, conditions, episodes: int, rigs: int) -> dict:
+    """``{condition name: row}`` of an earlier ``generalisation.json`` to take the re-tuned PID
+    from (``--pid-scores``). Re-tuning is deterministic (seeded CMA-ES on seeded episodes), so
+    the re-tuned PID of the same PIDs on the same episodes is the same; ``score_condition``
+    checks the two PIDs' rows bit for bit before it takes it. The file must have re-tuned, with
+    the same episodes and rigs, every condition asked."""
+    from mckibben_env.serialization import read_json_object
+
+    document = read_json_object(path, "generalisation.json")
+    for name, value in (("episodes", episodes), ("rigs", rigs)):
+        if document.get(name) != value:
+            raise PidScoresError(f"--pid-scores {path}: {name} = {document.get(name)}, here {value}: must be equal")
+    if not document.get("retuned"):
+        raise PidScoresError(f"--pid-scores {path}: that run did not re-tune the PID")
+    rows = {row["condition"]: row for row in document.get("rows", [])}
+    missing = [condition.name for condition in conditions if condition.name not in rows]
+    if missing:
+        raise PidScoresError(f"--pid-scores {path}: has no row for {', '.join(missing)}")
+    return rows
+
+
 def run(
     benchmark: Path,
     conditions=TEST_CONDITIONS,
@@ -188,14 +226,20 @@ def run(
     retune: bool = True,
     offset: int = TEST_SEED_OFFSET,
     progress=print,
+    pid_scores: Path | None = None,
 ) -> dict:
     """Scores a benchmark folder's controllers (``ppo_seed*/``, ``pid.json``, ``pid_preview.json``)
-    on ``conditions``; returns the rows and a summary."""
+    on ``conditions``; returns the rows and a summary. ``pid_scores``: an earlier
+    ``generalisation.json`` of the same PIDs whose re-tuned PID is reused (``reused_pid_rows``)."""
     seed_folders = sorted(Path(benchmark).glob("ppo_seed*"))
     if not seed_folders:
         raise ValueError(f"{benchmark} has no ppo_seed* folders (a `mckibben main --seeds ...` output)")
-    summary = score_folders(seed_folders, Path(benchmark), conditions, episodes, rigs, retune, offset, progress)
-    return {"benchmark": str(benchmark), **provenance(), **summary}
+    earlier = None if pid_scores is None else reused_pid_rows(pid_scores, conditions, episodes, rigs)
+    summary = score_folders(
+        seed_folders, Path(benchmark), conditions, episodes, rigs, retune, offset, progress, earlier=earlier
+    )
+    provenance_of_pids = {} if pid_scores is None else {"pid_scores": str(pid_scores)}
+    return {"benchmark": str(benchmark), **provenance(), **provenance_of_pids, **summary}
 
 
 def provenance() -> dict:
@@ -234,6 +278,7 @@ def score_folders(
     retune: bool = False,
     offset: int = VALIDATION_SEED_OFFSET,
     progress=print,
+    earlier: dict | None = None,
 ) -> dict:
     """Scores the run folders ``policy_folders`` (one per training seed) and the PIDs of
     ``pid_folder`` on ``conditions``: by default the validation conditions on the validation
@@ -246,7 +291,8 @@ def score_folders(
     rows = []
     for condition in conditions:
         seeds = condition_seeds(condition, episodes, rigs, offset)
-        rows.append(score_condition(learners, pids, base, condition, seeds, retune))
+        previous = None if earlier is None else earlier[condition.name]
+        rows.append(score_condition(learners, pids, base, condition, seeds, retune, previous))
         progress(table_row(rows[-1]))
     return {
         "seeds": [Path(folder).name for folder in policy_folders],
@@ -298,7 +344,13 @@ def report(summary: dict) -> str:
         f"nominal-rig condition, {summary['rigs']} rigs per randomised one (seeds from {TEST_SEED_OFFSET}). "
         f"Goal per condition: PPO's median IAE <= {IAE_GOAL}x the better PID with preview at <= {AIR_GOAL}x its air, "
         f"no nominal level end off by more than 0.05 rad, no episode at a stop for over {STOP_GOAL:.0%} of it. "
-        "'seeds' lists per seed whether its IAE and air meet the goal (y/n).",
+        "'seeds' lists per seed whether its IAE and air meet the goal (y/n)."
+        + (
+            f" The re-tuned PID's rows are those of {summary['pid_scores']} (the same PIDs: their other rows "
+            "were scored again and equal its own)."
+            if summary.get("pid_scores")
+            else ""
+        ),
         "",
         TABLE_HEADER,
         *(table_row(row) for row in summary["rows"]),
@@ -322,12 +374,20 @@ def add_command(commands) -> None:
     parser = commands.add_parser(
         "benchmark",
         help="score a benchmark folder's controllers on every target shape, valve model and rig condition",
-        description=__doc__.splitlines()[0],
+        description=__doc__.split("\n\n")[0].replace("\n", " "),
     )
     parser.add_argument("folder", type=Path, help="a `mckibben main --seeds ...` output (ppo_seed*/, pid*.json)")
     parser.add_argument("--episodes", type=int, default=4, help="nominal-rig episodes per condition (default 4)")
     parser.add_argument("--rigs", type=int, default=16, help="randomised rigs per condition (default 16)")
     parser.add_argument("--no-retune", dest="retune", action="store_false", help="skip the re-tuned PID (seconds)")
+    parser.add_argument(
+        "--pid-scores",
+        type=Path,
+        default=None,
+        metavar="JSON",
+        help="an earlier generalisation.json of the same PIDs, episodes and rigs: its re-tuned PID is reused "
+        "(checked: the PIDs' rows must equal its own) instead of re-tuned, which takes most of the run",
+    )
     parser.add_argument("--out", type=Path, default=None, help="folder for generalisation.md/.json (default FOLDER)")
     parser.set_defaults(handler=command)
 
@@ -343,6 +403,7 @@ def command(arguments) -> int:
         rigs=arguments.rigs,
         retune=arguments.retune,
         progress=lambda line: print(line, flush=True),
+        pid_scores=arguments.pid_scores,
     )
     out = arguments.out or arguments.folder
     write(summary, out)
