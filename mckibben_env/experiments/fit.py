@@ -13,11 +13,14 @@ A recording CSV as ``replay.read_recording`` reads it (columns and units in
 ``mckibben_env.experiments.replay``): ``time`` [s], a measured ``theta`` [rad] (or ``length``
 of muscle 1 [m]), and either the four valve commands ``inlet1, exhaust1, inlet2, exhaust2``
 (0/1, held from each sample to the next) with optional pressures ``p1, p2`` [Pa] (or
-``p1_kpa, p2_kpa``), or only the pressures. With commands the samples must be uniformly
-spaced (the sample period is the control period, within ``UNIFORM_TOLERANCE``); the
-simulation starts at rest at theta = 0 at the first sample, both muscles at
-``initial_pressure`` (when pressures are recorded and ``initial_pressure`` is not fitted: the
-mean of both muscles' pressures before the first valve opens).
+``p1_kpa, p2_kpa``), or only the pressures. Row k holds the readings taken before row k's
+command is applied: row 0 is the rig before the first command, and the command of the last
+row is not used. With commands the samples must be uniformly spaced (the sample period is the
+control period, within ``UNIFORM_TOLERANCE``); the simulation starts at rest at theta = 0 at
+the first sample, both muscles at ``initial_pressure`` (when pressures are recorded and
+``initial_pressure`` is not fitted: the mean of both muscles' pressures before the first valve
+opens; that start is the simulation's alone, the fitted rig keeps the ``initial_pressure``
+given, as every field not fitted).
 
 The error minimised
 -------------------
@@ -30,6 +33,23 @@ recording has commands and pressures). The units are the default sensor noise (`
 lengths of muscle 1 (in units of ``ANGLE_UNIT`` times the starting rig's pulley radius).
 Reported errors are the thesis's: |simulated - measured| length of muscle 1 as a percentage of
 its rest length (RMS and max), with the rig's own pulley radius and muscle length.
+
+The noise floor
+---------------
+``noise_floor(noise)`` is the cost a perfect model reaches given the rig's sensor noise
+(``noise``, a ``Noise``; MODEL.md section 4): each residual is then the sensor's error, of
+variance sigma^2 + quantum^2 / 12, so the floor is (angle_noise^2 + angle_quantum^2 / 12) /
+ANGLE_UNIT^2 + pressure_weight (pressure_noise^2 + pressure_quantum^2 / 12) / PRESSURE_UNIT^2
+(2 for ``Noise()``). Every fit reports its cost as a multiple of it (``FitResult.cost_ratio``;
+held-out costs likewise) and warns above ``FLOOR_FACTOR`` (3) times it.
+
+Choosing the valve model
+------------------------
+``select_valve_model`` (``fit_rig(valve_model="auto")``, the ``mckibben fit`` default) fits
+both valve models, each with its own flow parameters (``parameters_for``), and keeps the one
+with the lower held-out cost: on a held-out recording, or else on the final
+``HELD_OUT_SHARE`` (25 %) of the recording, both fitted on the samples before it and the whole
+recording simulated from its start (the held-out samples are the fit's prediction).
 
 The search
 ----------
@@ -50,7 +70,7 @@ import math
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -114,6 +134,22 @@ PARAMETERS = {
 }
 # The issue's five: what a user of the thesis's rig cannot read off a drawing or a gauge.
 DEFAULT_PARAMETERS = ("damping", "fill_rate", "vent_rate", "precontraction", "inertia")
+
+# The valve models a fit can use (MODEL.md section 3), and the choice between them ("auto", the
+# command's default: a rig builder cannot tell which model describes a real valve best).
+VALVE_MODELS = ("ramp", "orifice")
+AUTO = "auto"
+DEFAULT_VALVE_MODEL = AUTO
+# The flow parameters each valve model fits where the parameters asked name the other model's.
+FLOW_PARAMETERS = {"ramp": ("fill_rate", "vent_rate"), "orifice": ("sonic_conductance",)}
+# Without a held-out recording, the valve model is chosen on this final share of the recording,
+# both models fitted on the rest.
+HELD_OUT_SHARE = 0.25
+# A cost (or held-out cost) above this multiple of the sensor-noise floor is warned about. At a
+# perfect fit the ratio is 1 within a few % (sqrt(2 / samples)); a ratio r means the model's own
+# error is sqrt(r - 1) times the sensor noise's RMS: at 3, sqrt(2) times, more than any noise
+# estimate's error explains, where the simulation visibly misses the recording.
+FLOOR_FACTOR = 3.0
 
 
 class FitError(ValueError):
@@ -253,6 +289,11 @@ class _Simulations:
             self._pool.shutdown()
 
 
+def _has_pressure_term(drive: _Drive, pressure_weight: float) -> bool:
+    """Whether the cost compares pressures: weighted, simulated from commands and recorded."""
+    return pressure_weight > 0 and drive.valves is not None and drive.recording.has_pressures
+
+
 def _cost(trace: dict | None, drive: _Drive, pressure_weight: float, length_unit: float) -> float:
     if trace is None:
         return math.inf
@@ -262,10 +303,82 @@ def _cost(trace: dict | None, drive: _Drive, pressure_weight: float, length_unit
     else:
         angle_term = np.mean((trace["theta"] - drive.measured) ** 2) / ANGLE_UNIT**2
     cost = float(angle_term)
-    if pressure_weight > 0 and drive.valves is not None and recording.has_pressures:
+    if _has_pressure_term(drive, pressure_weight):
         pressure_term = 0.5 * (np.mean((trace["p1"] - recording.p1) ** 2) + np.mean((trace["p2"] - recording.p2) ** 2))
         cost += pressure_weight * float(pressure_term) / PRESSURE_UNIT**2
     return cost if math.isfinite(cost) else math.inf
+
+
+def noise_floor(noise: _core.Noise | None = None, pressure_weight: float = 1.0, pressures: bool = True) -> float:
+    """The cost (module docs) a perfect model reaches on a recording whose sensors have the noise
+    ``noise`` (default ``Noise()``): every residual is then the sensor's error, of variance
+    sigma^2 + quantum^2 / 12 (white noise plus a uniform rounding error), in the cost's units. The
+    angle term's (a measured length's too: its unit is the angle's times the pulley radius); the
+    pressure term's with ``pressures`` (a recording with commands and pressures). A pressure
+    replay's floor is higher than this: the recorded pressures that drive it are noisy too."""
+    noise = _core.Noise() if noise is None else noise
+    angle = (noise.angle_noise**2 + noise.angle_quantum**2 / 12.0) / ANGLE_UNIT**2
+    if not (pressures and pressure_weight > 0):
+        return angle
+    pressure = (noise.pressure_noise**2 + noise.pressure_quantum**2 / 12.0) / PRESSURE_UNIT**2
+    return angle + pressure_weight * pressure
+
+
+def _drive_noise_floor(noise: _core.Noise, drive: _Drive, pressure_weight: float) -> float:
+    return noise_floor(noise, pressure_weight, pressures=_has_pressure_term(drive, pressure_weight))
+
+
+def _rows(recording: replay.Recording, rows: slice) -> replay.Recording:
+    """The samples ``rows`` of a recording (the columns it has)."""
+    columns = ("time", "p1", "p2", "theta", "length", "valves")
+    return replace(
+        recording, **{name: getattr(recording, name)[rows] for name in columns if getattr(recording, name) is not None}
+    )
+
+
+def _simulation_of(rig: _core.Rig, drive: _Drive, valve_model: str, recorded_start: bool = True):
+    """(the rig simulated, its trace) on a recording: starting at the recording's own pressures
+    (``_starting_where_recorded``) where it has commands and pressures and ``recorded_start``."""
+    if recorded_start and drive.valves is not None and drive.recording.has_pressures:
+        rig = _starting_where_recorded(rig, drive)
+    trace = _simulate_one(rig, drive, valve_model)
+    if trace is None:
+        raise FitError(
+            f"the rig cannot be simulated on {drive.recording.source or 'the recording'} "
+            "(invalid or unstable at the sub-step)"
+        )
+    return rig, trace
+
+
+def _score(
+    trace: dict, drive: _Drive, rig: _core.Rig, pressure_weight: float, noise: _core.Noise, length_unit: float, first=0
+) -> dict:
+    """``error_summary`` of a simulation over the samples from ``first`` on, with their cost, the
+    sensor-noise floor and the cost's ratio to it."""
+    if first:
+        trace = {name: values[first:] for name, values in trace.items()}
+        drive = replace(drive, recording=_rows(drive.recording, slice(first, None)), measured=drive.measured[first:])
+    cost = _cost(trace, drive, pressure_weight, length_unit)
+    floor = _drive_noise_floor(noise, drive, pressure_weight)
+    return dict(
+        error_summary(trace, drive, rig),
+        cost=cost,
+        noise_floor=floor,
+        cost_ratio=cost / floor,
+        samples=len(drive.measured),
+        source=drive.recording.source,
+    )
+
+
+def _floor_warning(what: str, cost: float, floor: float) -> list:
+    """A warning where ``cost`` is beyond ``FLOOR_FACTOR`` times the noise floor."""
+    if cost <= FLOOR_FACTOR * floor:
+        return []
+    return [
+        f"{what} {cost:.4g} is {cost / floor:.3g} times the sensor-noise floor {floor:.4g} (more than "
+        f"{FLOOR_FACTOR:g}): the simulation misses the recording by more than its sensors' noise (the wrong valve "
+        "model, a parameter not fitted that is wrong, a sensor noisier than the noise given)"
+    ]
 
 
 def error_summary(trace: dict, drive_or_recording, rig: _core.Rig) -> dict:
@@ -303,7 +416,9 @@ class FitResult:
     Attributes
     ----------
     rig, initial_rig : Rig
-        The fitted rig and the rig the search started from.
+        The fitted rig and the rig given: every field not fitted keeps its given value (the
+        simulation of a recording with commands and pressures starts at the recorded
+        pressures, ``initial_pressure`` of neither rig).
     parameters : list of str
         The fitted parameters, in the search's order.
     values, initial_values : dict
@@ -333,6 +448,19 @@ class FitResult:
         refused with a FitError).
     warnings : list of str
         What the fit's numbers should not be trusted for (printed by ``report``).
+    noise_floor : float
+        The cost a perfect model would reach given the sensor noise (``noise_floor``); the
+        fit's ``cost_ratio`` is ``cost_after`` over it.
+    noise : dict
+        The sensor noise (``Noise`` fields) the floor is computed for.
+    pressure_weight : float
+        The weight of the cost's pressure term.
+    held_out : dict or None
+        The fitted rig scored on samples the fit did not see (``evaluate_rig``'s keys, plus
+        ``what``): a held-out recording, or the final part of the recording when
+        ``select_valve_model`` held it out. None where nothing was held out.
+    selection : dict or None
+        ``ValveModelSelection.summary`` where the valve model was chosen (``valve_model="auto"``).
     """
 
     rig: _core.Rig
@@ -354,6 +482,16 @@ class FitResult:
     measures_length: bool = False
     unidentifiable: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
+    noise_floor: float = math.nan
+    noise: dict = field(default_factory=dict)
+    pressure_weight: float = 1.0
+    held_out: dict | None = None
+    selection: dict | None = None
+
+    @property
+    def cost_ratio(self) -> float:
+        """``cost_after`` over the sensor-noise floor: about 1 where only the noise is left."""
+        return self.cost_after / self.noise_floor
 
     def summary(self) -> dict:
         """JSON-ready: values with units and spreads, errors before/after, wall time."""
@@ -372,6 +510,12 @@ class FitResult:
             "restarts": self.restart_values,
             "cost_before": self.cost_before,
             "cost_after": self.cost_after,
+            "noise_floor": self.noise_floor,
+            "cost_ratio": self.cost_ratio,
+            "noise": dict(self.noise),
+            "pressure_weight": self.pressure_weight,
+            "held_out": None if self.held_out is None else dict(self.held_out),
+            "selection": self.selection,
             "error_before": self.error_before,
             "error_after": self.error_after,
             "wall_seconds": self.wall_seconds,
@@ -402,6 +546,19 @@ class FitResult:
                 f"pressure error RMS: {before['rms_pressure_error_pa'] / 1e3:.2f} -> "
                 f"{after['rms_pressure_error_pa'] / 1e3:.2f} kPa"
             )
+        lines.append(
+            f"cost {self.cost_before:.4g} -> {self.cost_after:.4g}: {self.cost_ratio:.3g} x the sensor-noise floor "
+            f"{self.noise_floor:.4g} (what a perfect model reaches; above {FLOOR_FACTOR:g} x is warned about)"
+        )
+        if self.held_out is not None:
+            held = self.held_out
+            lines.append(
+                f"held out ({held['what']}): angle error RMS {held['rms_error_percent']:.3f}%, max "
+                f"{held['max_error_percent']:.3f}% of muscle length; cost {held['cost']:.4g} = "
+                f"{held['cost_ratio']:.3g} x the noise floor {held['noise_floor']:.4g}"
+            )
+        if self.selection is not None:
+            lines.append(_selection_line(self.selection))
         lines += [f"warning: {warning}" for warning in self.warnings]
         return "\n".join(lines)
 
@@ -454,6 +611,11 @@ def _starting_where_recorded(rig: _core.Rig, drive: _Drive) -> _core.Rig:
     return rig.replace(initial_pressure=float(np.clip(start, 0.0, rig.supply_pressure)))
 
 
+def _default_population(parameters: int) -> int:
+    """CMA-ES candidates per generation for ``parameters`` parameters."""
+    return max(16, 4 + int(3 * math.log(parameters)))
+
+
 def _rig_value(rig: _core.Rig, name: str) -> float:
     return float(getattr(rig.muscle1, name) if PARAMETERS[name].muscle else getattr(rig, name))
 
@@ -492,6 +654,8 @@ def fit_rig(
     seed: int = 0,
     threads: int | None = None,
     progress=None,
+    noise: _core.Noise | None = None,
+    heldout=None,
 ) -> FitResult:
     """Fits the named ``Rig`` parameters to a recording (module docs: the error, the search).
 
@@ -504,9 +668,12 @@ def fit_rig(
         vent_rate, precontraction, inertia). A muscle field (``rest_length``...) sets both
         muscles, keeping their ratio.
     rig : Rig, optional
-        The starting rig; every field not fitted keeps its value (default ``Rig()``).
-    valve_model : {"ramp", "orifice"}
-        The model fitted (its parameters only: ``fill_rate`` is a ramp parameter).
+        The starting rig; every field not fitted keeps its value in the fitted rig (default
+        ``Rig()``). The simulation of a recording with commands and pressures starts at the
+        recorded pressures instead of its ``initial_pressure`` (unless that is fitted).
+    valve_model : {"ramp", "orifice", "auto"}
+        The model fitted (its parameters only: ``fill_rate`` is a ramp parameter); ``"auto"``
+        fits both and returns the one with the lower held-out cost (``select_valve_model``).
     bounds : dict, optional
         ``{name: (low, high)}`` narrower search boxes, inside the validation range.
     pressure_weight : float
@@ -529,6 +696,11 @@ def fit_rig(
         Simulation threads (default one per core).
     progress : callable, optional
         Called with the number of simulations after each generation (e.g. ``Progress.update``).
+    noise : Noise, optional
+        The rig's sensor noise (default ``Noise()``), for the cost's floor (``noise_floor``).
+    heldout : Recording or path, optional
+        A recording the fit does not see, on which the fitted rig is scored
+        (``FitResult.held_out``); with ``"auto"`` the one that chooses the valve model.
 
     Returns
     -------
@@ -551,19 +723,41 @@ def fit_rig(
     seed = arguments.count("seed", seed)
     if threads is not None:
         threads = arguments.count("threads", threads, low=1)
+    noise = _check_noise(noise)
+    valve_model = _check_valve_model(valve_model, (*VALVE_MODELS, AUTO))
+    if valve_model == AUTO:
+        return select_valve_model(
+            recording,
+            parameters,
+            rig,
+            bounds,
+            heldout=heldout,
+            noise=noise,
+            pressure_weight=pressure_weight,
+            substep=substep,
+            population=population,
+            iterations=iterations,
+            restarts=restarts,
+            step_size=step_size,
+            tolerance=tolerance,
+            seed=seed,
+            threads=threads,
+            progress=progress,
+        ).result
     if not isinstance(recording, replay.Recording):
         recording = replay.read_recording(recording)
-    if valve_model not in ("ramp", "orifice"):
-        raise FitError(f"valve_model = {valve_model!r} is invalid: must be 'ramp' or 'orifice'")
+    held_drive = _held_out_drive(heldout, substep)
     if not (pressure_weight >= 0 and math.isfinite(pressure_weight)):
         raise FitError(f"pressure_weight = {pressure_weight} is invalid: must be finite and >= 0")
     if restarts < 1 or iterations < 1:
         raise FitError(f"restarts = {restarts}, iterations = {iterations}: both must be >= 1")
     drive = _check_recording(recording, substep)
     names, box = _resolve_parameters(parameters, bounds, valve_model, drive)
-    rig = _core.Rig() if rig is None else rig
+    given = _core.Rig() if rig is None else rig
+    # The simulation starts where the recording does; the fitted rig keeps the given start.
+    rig = given
     if drive.valves is not None and recording.has_pressures and "initial_pressure" not in names:
-        rig = _starting_where_recorded(rig, drive)
+        rig = _starting_where_recorded(given, drive)
     specs = [PARAMETERS[name] for name in names]
     lower = np.array([spec.search_bounds(*box[name])[0] for name, spec in zip(names, specs, strict=True)])
     upper = np.array([spec.search_bounds(*box[name])[1] for name, spec in zip(names, specs, strict=True)])
@@ -590,7 +784,7 @@ def fit_rig(
     step_sizes = np.array(
         [step_size if spec.log else (high - low) / 4 for spec, low, high in zip(specs, lower, upper, strict=True)]
     )
-    population = population or max(16, 4 + int(3 * math.log(len(names))))
+    population = population or _default_population(len(names))
     length_unit = ANGLE_UNIT * rig.pulley_radius
     simulations = _Simulations(drive, valve_model, threads)
     evaluations = 0
@@ -663,16 +857,34 @@ def fit_rig(
     spreads = {
         name: float(np.std([values_[name] for values_ in restart_values])) if restarts > 1 else 0.0 for name in names
     }
-    fitted = _with_values(rig, values)
-    assert fitted is not None  # the best candidate simulated, so it is a valid rig
+    simulated = _with_values(rig, values)
+    assert simulated is not None  # the best candidate simulated, so it is a valid rig
+    fitted = _with_values(given, values)
+    if fitted is None:
+        # The given start is above a fitted supply pressure: the recorded start (within it) stays.
+        fitted = simulated
+        warnings.append(
+            f"the given initial_pressure = {given.initial_pressure:.6g} Pa is above the fitted supply_pressure "
+            f"= {fitted.supply_pressure:.6g} Pa: the fitted rig starts at the recorded {fitted.initial_pressure:.6g} Pa"
+        )
     before = _simulate_one(rig, drive, valve_model)
-    after = _simulate_one(fitted, drive, valve_model)
+    after = _simulate_one(simulated, drive, valve_model)
     if before is None:
         raise FitError("the starting rig cannot be simulated on this recording (invalid or unstable at the sub-step)")
     assert after is not None
+    floor = _drive_noise_floor(noise, drive, pressure_weight)
+    warnings += _floor_warning("the fit's cost", float(cost_after), floor)
+    held_out = None
+    if held_drive is not None:
+        held_rig, held_trace = _simulation_of(fitted, held_drive, valve_model)
+        held_out = dict(
+            _score(held_trace, held_drive, held_rig, pressure_weight, noise, length_unit),
+            what=held_drive.recording.source or "a held-out recording",
+        )
+        warnings += _floor_warning("the held-out cost", held_out["cost"], held_out["noise_floor"])
     return FitResult(
         rig=fitted,
-        initial_rig=rig,
+        initial_rig=given,
         parameters=names,
         values=values,
         initial_values=initial_values,
@@ -682,7 +894,7 @@ def fit_rig(
         cost_before=cost_before,
         cost_after=float(cost_after),
         error_before=error_summary(before, drive, rig),
-        error_after=error_summary(after, drive, fitted),
+        error_after=error_summary(after, drive, simulated),
         wall_seconds=time.perf_counter() - started,
         evaluations=evaluations + 2,
         valve_model=valve_model,
@@ -696,6 +908,10 @@ def fit_rig(
         measures_length=drive.measures_length,
         unidentifiable=unidentifiable,
         warnings=warnings,
+        noise_floor=floor,
+        noise=noise.to_dict(),
+        pressure_weight=pressure_weight,
+        held_out=held_out,
     )
 
 
@@ -716,7 +932,7 @@ def _weighted_trace(trace: dict, drive: _Drive, pressure_weight: float, length_u
     measurement's is the cost (module docs)."""
     samples = len(trace["theta"])
     parts = [trace["length1"] / length_unit if drive.measures_length else trace["theta"] / ANGLE_UNIT]
-    if pressure_weight > 0 and drive.valves is not None and drive.recording.has_pressures:
+    if _has_pressure_term(drive, pressure_weight):
         weight = math.sqrt(0.5 * pressure_weight) / PRESSURE_UNIT
         parts += [weight * trace["p1"], weight * trace["p2"]]
     return np.concatenate(parts) / math.sqrt(samples)
@@ -831,18 +1047,264 @@ def _fill_hessian(hessian: np.ndarray, costs: dict, cost: float, steps: np.ndarr
             position += 4
 
 
-def evaluate_rig(recording, rig: _core.Rig, valve_model: str = "ramp", substep: float = DEFAULT_SUBSTEP) -> dict:
-    """``error_summary`` of ``rig`` on a recording (e.g. a held-out one) with no fitting; the
-    initial pressure comes from the recording as in ``fit_rig``."""
+def evaluate_rig(
+    recording,
+    rig: _core.Rig,
+    valve_model: str = "ramp",
+    substep: float = DEFAULT_SUBSTEP,
+    *,
+    pressure_weight: float = 1.0,
+    noise: _core.Noise | None = None,
+) -> dict:
+    """``error_summary`` of ``rig`` on a recording (e.g. a held-out one) with no fitting, with the
+    recording's ``cost`` (module docs), the sensor-noise floor (``noise_floor``, for ``noise``,
+    default ``Noise()``), the cost's ``cost_ratio`` to it, the ``samples`` scored and their
+    ``source``; the simulation starts at the recorded pressures as in ``fit_rig``."""
+    rig = arguments.instance("rig", rig, _core.Rig, "a Rig")
+    valve_model = _check_valve_model(valve_model, VALVE_MODELS)
+    noise = _check_noise(noise)
+    pressure_weight = arguments.real("pressure_weight", pressure_weight, low=0.0)
+    substep = arguments.real("substep", substep, low=0.0, above=True)
+    drive = _held_out_drive(recording, substep)
+    simulated, trace = _simulation_of(rig, drive, valve_model)
+    return _score(trace, drive, simulated, pressure_weight, noise, ANGLE_UNIT * rig.pulley_radius)
+
+
+def _check_valve_model(valve_model, allowed) -> str:
+    if valve_model not in allowed:
+        raise FitError(f"valve_model = {valve_model!r} is invalid: must be one of {', '.join(map(repr, allowed))}")
+    return valve_model
+
+
+def _check_noise(noise) -> _core.Noise:
+    return (
+        _core.Noise()
+        if arguments.instance("noise", noise, (_core.Noise, type(None)), "None or a Noise") is None
+        else noise
+    )
+
+
+def _held_out_drive(heldout, substep: float) -> _Drive | None:
+    """The checked held-out recording (a ``Recording`` or a path), or None."""
+    if heldout is None:
+        return None
+    if not isinstance(heldout, replay.Recording):
+        heldout = replay.read_recording(heldout)
+    return _check_recording(heldout, substep)
+
+
+# ---------------------------------------------------------------------------------------
+# Choosing the valve model.
+
+
+def parameters_for(parameters, valve_model: str) -> list:
+    """The parameters asked, for a fit with ``valve_model``: another model's valve parameters
+    give way to this model's flow parameters (``FLOW_PARAMETERS``: ``fill_rate`` and
+    ``vent_rate`` for the ramp, ``sonic_conductance`` for the orifice), at the first one's place."""
+    _check_valve_model(valve_model, VALVE_MODELS)
+    names = [parameters] if isinstance(parameters, str) else list(parameters)
+    chosen = []
+    for name in names:
+        spec = PARAMETERS.get(name)
+        if spec is not None and spec.valve_model not in (None, valve_model):
+            chosen += [flow for flow in FLOW_PARAMETERS[valve_model] if flow not in chosen and flow not in names]
+        else:
+            chosen.append(name)
+    return chosen
+
+
+@dataclass
+class ValveModelSelection:
+    """What ``select_valve_model`` found.
+
+    Attributes
+    ----------
+    chosen : str
+        The valve model with the lower held-out cost.
+    fits : dict
+        ``{valve model: FitResult}``, each with its ``held_out`` score.
+    held_out : str
+        What was held out (a recording, or the final part of the recording and its samples).
+    reason : str
+        Why ``chosen`` was chosen.
+    """
+
+    chosen: str
+    fits: dict
+    held_out: str
+    reason: str
+
+    @property
+    def result(self) -> FitResult:
+        """The chosen model's fit."""
+        return self.fits[self.chosen]
+
+    def summary(self) -> dict:
+        """JSON-ready: the choice, and each model's parameters, cost against the noise floor and
+        held-out score."""
+        return {
+            "chosen": self.chosen,
+            "reason": self.reason,
+            "held_out": self.held_out,
+            "candidates": {
+                model: {
+                    "parameters": list(result.parameters),
+                    "cost": result.cost_after,
+                    "noise_floor": result.noise_floor,
+                    "cost_ratio": result.cost_ratio,
+                    "held_out": None if result.held_out is None else dict(result.held_out),
+                }
+                for model, result in self.fits.items()
+            },
+        }
+
+
+def _selection_line(selection: dict) -> str:
+    """One line per valve model of a selection's summary, for ``FitResult.report``."""
+    lines = [f"valve model {selection['chosen']!r}: {selection['reason']}"]
+    for model, candidate in selection["candidates"].items():
+        held = candidate["held_out"]
+        scored = (
+            ""
+            if held is None
+            else f"; held out: cost {held['cost']:.4g} = {held['cost_ratio']:.3g} x floor, angle error RMS "
+            f"{held['rms_error_percent']:.3f}% of muscle length"
+        )
+        lines.append(
+            f"  {model:8s} cost {candidate['cost']:.4g} = {candidate['cost_ratio']:.3g} x the noise floor "
+            f"{candidate['noise_floor']:.4g}{scored}"
+        )
+    return "\n".join(lines)
+
+
+def select_valve_model(
+    recording,
+    parameters=DEFAULT_PARAMETERS,
+    rig: _core.Rig | None = None,
+    bounds: dict | None = None,
+    *,
+    heldout=None,
+    noise: _core.Noise | None = None,
+    pressure_weight: float = 1.0,
+    substep: float = DEFAULT_SUBSTEP,
+    **options,
+) -> ValveModelSelection:
+    """Fits both valve models and chooses the one whose fitted rig predicts held-out samples
+    better: the lower held-out cost (module docs' cost, angle and pressures).
+
+    Each model fits ``parameters_for(parameters, model)`` (its own flow parameters; ``bounds``
+    apply to the parameters each fit has). Held out is ``heldout`` (a recording or path; both
+    models are then fitted on the whole ``recording``), or else the final ``HELD_OUT_SHARE`` of
+    ``recording``: both models are fitted on the samples before it, and the whole recording is
+    simulated open loop from its first sample, so the held-out samples are the fitted rig's
+    prediction beyond what it saw (each part needs ``MIN_SAMPLES``). The chosen fit's
+    ``traces`` then cover the whole recording (``held_out_from``: the first held-out sample).
+    A recording without valve commands (a pressure replay, in which no valve model takes part)
+    is fitted once, as ``"ramp"``. ``noise``, ``pressure_weight``, ``substep`` and every other
+    keyword (``options``: ``restarts``, ``iterations``, ``population``, ``seed``, ``progress``...)
+    are ``fit_rig``'s.
+    """
+    rig = arguments.instance("rig", rig, (_core.Rig, type(None)), "None or a Rig")
+    noise = _check_noise(noise)
+    pressure_weight = arguments.real("pressure_weight", pressure_weight, low=0.0)
+    substep = arguments.real("substep", substep, low=0.0, above=True)
     if not isinstance(recording, replay.Recording):
         recording = replay.read_recording(recording)
     drive = _check_recording(recording, substep)
-    if drive.valves is not None and recording.has_pressures:
-        rig = _starting_where_recorded(rig, drive)
-    trace = _simulate_one(rig, drive, valve_model)
-    if trace is None:
-        raise FitError("the rig cannot be simulated on this recording (invalid or unstable at the sub-step)")
-    return error_summary(trace, drive, rig)
+    held_drive = _held_out_drive(heldout, substep)
+    candidates = _candidates(parameters, bounds, AUTO, drive)
+    common = dict(options, noise=noise, pressure_weight=pressure_weight, substep=substep)
+    held = None if held_drive is None else held_drive.recording
+    if drive.valves is None:
+        model, (names, bounds) = next(iter(candidates.items()))
+        result = fit_rig(recording, names, rig, model, bounds, heldout=held, **common)
+        reason = "the recording has no valve commands: its pressures drive the mechanics and no valve model takes part"
+        selection = ValveModelSelection(model, {model: result}, held.source if held else "nothing", reason)
+        result.selection = selection.summary()
+        return selection
+    source = recording.source or "the recording"
+    count = len(recording.time)
+    first = count - int(round(HELD_OUT_SHARE * count))  # the first held-out sample
+    if held_drive is None:
+        if min(first, count - first) < MIN_SAMPLES:
+            raise FitError(
+                f"{source}: {count} samples are too few to choose the valve model on its final {HELD_OUT_SHARE:.0%}: "
+                f"the fitted and the held-out part need {MIN_SAMPLES} samples each "
+                f"({math.ceil(MIN_SAMPLES / HELD_OUT_SHARE)} in all); give a held-out recording or a valve model"
+            )
+        what = (
+            f"the final {HELD_OUT_SHARE:.0%} of {source} (samples {first}-{count - 1}, from "
+            f"{recording.time[first]:.6g} s; fitted on the samples before)"
+        )
+    else:
+        what = held_drive.recording.source or "a held-out recording"
+    fits = {}
+    for model, (model_names, model_bounds) in candidates.items():
+        if held_drive is not None:
+            fits[model] = fit_rig(recording, model_names, rig, model, model_bounds, heldout=held, **common)
+            continue
+        result = fit_rig(_rows(recording, slice(0, first)), model_names, rig, model, model_bounds, **common)
+        _hold_out_the_rest(result, drive, first, what)
+        fits[model] = result
+    chosen = min(VALVE_MODELS, key=lambda model: fits[model].held_out["cost"])
+    other = next(model for model in VALVE_MODELS if model != chosen)
+    reason = (
+        f"its held-out cost {fits[chosen].held_out['cost']:.4g} is below the {other} model's "
+        f"{fits[other].held_out['cost']:.4g}"
+    )
+    if all(result.held_out["cost_ratio"] > FLOOR_FACTOR for result in fits.values()):
+        ratios = ", ".join(f"{model} {result.held_out['cost_ratio']:.3g} x" for model, result in fits.items())
+        fits[chosen].warnings.append(
+            f"neither valve model comes within {FLOOR_FACTOR:g} x the sensor-noise floor held out ({ratios}): the "
+            "choice compares two misfits; fit more parameters, or check the fixed ones"
+        )
+    selection = ValveModelSelection(chosen, fits, what, reason)
+    for result in fits.values():
+        result.selection = selection.summary()
+    return selection
+
+
+def _candidates(parameters, bounds, valve_model: str, drive: _Drive) -> dict:
+    """``{valve model: (parameters, bounds)}`` of each fit that ``valve_model`` asks for, every one
+    checked (``_resolve_parameters``) before any runs: ``"auto"`` gives both models, each with
+    ``parameters_for``'s parameters and the bounds of those (a pressure replay: the ramp's alone)."""
+    names = [parameters] if isinstance(parameters, str) else list(parameters)
+    bounds = dict(bounds or {})
+    if valve_model != AUTO:
+        _resolve_parameters(names, bounds, valve_model, drive)
+        return {valve_model: (names, bounds)}
+    models = VALVE_MODELS if drive.valves is not None else VALVE_MODELS[:1]
+    fits = {model: parameters_for(names, model) for model in models}
+    unknown = sorted(set(bounds) - {name for model_names in fits.values() for name in model_names})
+    if unknown:
+        raise FitError(f"bounds name {unknown}, which are not among the fitted parameters {fits}")
+    candidates = {}
+    for model, model_names in fits.items():
+        model_bounds = {name: box for name, box in bounds.items() if name in model_names}
+        _resolve_parameters(model_names, model_bounds, model, drive)
+        candidates[model] = (model_names, model_bounds)
+    return candidates
+
+
+def _hold_out_the_rest(result: FitResult, drive: _Drive, first: int, what: str) -> None:
+    """Scores a fit of the samples before ``first`` on the rest of the recording (the whole
+    recording simulated from its start), and gives it the whole recording's traces."""
+    recorded_start = "initial_pressure" not in result.parameters
+    pressure_weight, noise = result.pressure_weight, _core.Noise.from_dict(result.noise)
+    length_unit = ANGLE_UNIT * result.initial_rig.pulley_radius
+    held_rig, after = _simulation_of(result.rig, drive, result.valve_model, recorded_start)
+    result.held_out = dict(_score(after, drive, held_rig, pressure_weight, noise, length_unit, first), what=what)
+    result.warnings += _floor_warning("the held-out cost", result.held_out["cost"], result.held_out["noise_floor"])
+    _, before = _simulation_of(result.initial_rig, drive, result.valve_model, recorded_start)
+    recording = drive.recording
+    result.traces = {
+        "time": np.asarray(recording.time),
+        "measured": drive.measured,
+        "before": before,
+        "after": after,
+        "measured_pressures": (recording.p1, recording.p2) if recording.has_pressures else None,
+        "held_out_from": first,
+    }
 
 
 # ---------------------------------------------------------------------------------------
@@ -918,7 +1380,8 @@ def synthetic_recording(
 def write_fit(out, result: FitResult) -> None:
     """Writes ``rig.json`` (``save_json``: ``load_rig``/``--rig`` read it), ``fit.json``
     (``FitResult.summary``), ``traces.csv`` (measured vs simulated before and after, units in
-    the headers) and ``fit.png`` (before/after plot) into ``out``."""
+    the headers; a ``held_out`` column, 1 on the samples held out, where the fit's traces go on
+    past the samples fitted) and ``fit.png`` (before/after plot) into ``out``."""
     from mckibben_env.serialization import save_json
 
     out = Path(out)
@@ -937,6 +1400,9 @@ def write_fit(out, result: FitResult) -> None:
                 columns.append(traces["measured_pressures"][index])
             names += [f"before_{muscle}_pa", f"fitted_{muscle}_pa"]
             columns += [traces["before"][muscle], traces["after"][muscle]]
+    if "held_out_from" in traces:
+        names.append("held_out")
+        columns.append((np.arange(len(traces["time"])) >= traces["held_out_from"]).astype(np.float64))
     np.savetxt(
         out / "traces.csv", np.column_stack(columns), delimiter=",", header=",".join(names), comments="", fmt="%.9g"
     )
@@ -962,6 +1428,10 @@ def plot_fit(path, result: FitResult) -> None:
     axes[0].set_ylabel(label)
     axes[0].legend(fontsize=8)
     axes[0].set_title(f"fit of {', '.join(result.parameters)} ({result.valve_model} valves)")
+    if "held_out_from" in traces:
+        for axis in axes:
+            axis.axvline(traces["time"][traces["held_out_from"]], color="0.5", linestyle="--", linewidth=1)
+        axes[0].text(traces["time"][traces["held_out_from"]], axes[0].get_ylim()[1], " held out", va="top", fontsize=8)
     if has_pressure:
         for index, muscle in enumerate(("p1", "p2")):
             if traces["measured_pressures"] is not None:
@@ -1051,9 +1521,28 @@ def add_fit_command(commands) -> argparse.ArgumentParser:
         default=",".join(DEFAULT_PARAMETERS),
         help=f"comma-separated Rig parameters to fit (default %(default)s; any of {', '.join(PARAMETERS)})",
     )
-    fit.add_argument("--rig", metavar="RIG_JSON", help="the starting rig (default the nominal rig)")
     fit.add_argument(
-        "--valve-model", choices=("ramp", "orifice"), default="ramp", help="valve model fitted (default %(default)s)"
+        "--rig", metavar="RIG_JSON", help="the starting rig; fields not fitted are written as given (default Rig())"
+    )
+    fit.add_argument(
+        "--valve-model",
+        choices=(AUTO, *VALVE_MODELS),
+        default=DEFAULT_VALVE_MODEL,
+        help="valve model fitted; auto (the default: which model describes a real valve best is not known "
+        f"beforehand) fits both and keeps the one with the lower held-out cost, held out being --heldout or "
+        f"else the final {HELD_OUT_SHARE:.0%}% of the recording (both fitted on the rest); each model fits "
+        "its own flow parameters in place of the other's (ramp: fill_rate, vent_rate; orifice: sonic_conductance)",
+    )
+    fit.add_argument(
+        "--heldout",
+        metavar="CSV",
+        help="a second recording of the rig (same format) on which the fitted rig is scored (printed, fit.json)",
+    )
+    fit.add_argument(
+        "--noise",
+        metavar="NOISE_JSON",
+        help="the rig's sensor noise, a Noise file (save_json's format or a JSON object of Noise fields: "
+        "angle_noise [rad], pressure_noise [Pa], ...; default Noise()): the cost's floor",
     )
     fit.add_argument(
         "--bounds",
@@ -1073,6 +1562,20 @@ def add_fit_command(commands) -> argparse.ArgumentParser:
     fit.add_argument("--out", default="results/fit", help="output folder (default %(default)s)")
     fit.set_defaults(handler=command_fit)
     return fit
+
+
+def _load_noise(path) -> _core.Noise:
+    """A ``Noise`` from ``path``: a file written by ``save_json``, or a bare JSON object of its fields."""
+    from mckibben_env.serialization import from_json_dict, read_json_object
+
+    data = read_json_object(path, "noise file")
+    try:
+        noise = from_json_dict(data) if "type" in data else _core.Noise.from_dict(data)
+    except _core.McKibbenError as error:
+        raise type(error)(f"{path}: {error}") from error
+    if not isinstance(noise, _core.Noise):
+        raise FitError(f"{path}: holds a {type(noise).__name__}, not a Noise")
+    return noise
 
 
 def _parse_bounds(items) -> dict:
@@ -1095,13 +1598,20 @@ def command_fit(arguments) -> int:
     names = [name.strip() for name in arguments.params.split(",") if name.strip()]
     bounds = _parse_bounds(arguments.bounds)
     recording = replay.read_recording(arguments.recording)
+    heldout = replay.read_recording(arguments.heldout) if arguments.heldout else None
     rig = load_rig(arguments.rig) if arguments.rig else None
-    # Fail on names, bounds and the recording before any work or any file.
-    _resolve_parameters(names, bounds, arguments.valve_model, _check_recording(recording, DEFAULT_SUBSTEP))
-    population = arguments.population or max(16, 4 + int(3 * math.log(len(names))))
-    with Progress(
-        arguments.restarts * arguments.iterations * population, "fit", "sims", disable=arguments.no_progress
-    ) as bar:
+    noise = _load_noise(arguments.noise) if arguments.noise else None
+    # Fail on names, bounds and the recordings before any work or any file.
+    drive = _check_recording(recording, DEFAULT_SUBSTEP)
+    if heldout is not None:
+        _check_recording(heldout, DEFAULT_SUBSTEP)
+    candidates = _candidates(names, bounds, arguments.valve_model, drive)
+    # The most simulations each fit may run (CMA-ES may stop earlier: the bar ends at its count).
+    most = 0
+    for model_names, _ in candidates.values():
+        population = arguments.population or _default_population(len(model_names))
+        most += arguments.restarts * arguments.iterations * population + 1 + 2 * len(model_names) ** 2
+    with Progress(most, "fit", "sims", disable=arguments.no_progress) as bar:
         result = fit_rig(
             recording,
             names,
@@ -1109,12 +1619,15 @@ def command_fit(arguments) -> int:
             valve_model=arguments.valve_model,
             bounds=bounds,
             pressure_weight=arguments.pressure_weight,
-            population=population,
+            population=arguments.population,
             iterations=arguments.iterations,
             restarts=arguments.restarts,
             seed=arguments.seed,
             progress=bar.update,
+            noise=noise,
+            heldout=heldout,
         )
+        bar.finish()
     write_fit(arguments.out, result)
     print(result.report())
     print(f"written to {arguments.out} (rig.json: use it with --rig)")

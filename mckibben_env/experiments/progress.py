@@ -14,7 +14,9 @@ class Progress:
     """Progress towards ``total`` (in ``unit``), shown as ``description``.
 
     ``update(amount)`` adds to the position, ``set(position)`` moves it; both take
-    ``postfix`` items shown after the bar. A context manager; ``disable`` shows nothing.
+    ``postfix`` items shown after the bar. ``finish()`` says the work is done: a ``total``
+    that was only an upper bound (a search that may stop early) becomes the count reached, so
+    the display ends at 100 %. A context manager; ``disable`` shows nothing.
     """
 
     def __init__(
@@ -56,6 +58,14 @@ class Progress:
         self.position = position
         if self._bar is None and time.perf_counter() - self._last_line >= self.interval:
             self._write_line()
+
+    def finish(self) -> None:
+        if self._disabled:
+            return
+        self.total = self.position
+        if self._bar is not None:
+            self._bar.total = self.position
+            self._bar.update(self.position - self._bar.n)
 
     def _write_line(self) -> None:
         self._last_line = time.perf_counter()
