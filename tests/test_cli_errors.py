@@ -292,3 +292,23 @@ def test_a_failed_command_keeps_an_existing_output_folder(tmp_path):
 def test_debug_shows_the_traceback(tmp_path):
     result = _run(["--debug", "evaluate", "--pid", str(README)], cwd=tmp_path)
     assert result.returncode != 0 and "Traceback" in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("arguments", "named"),
+    [
+        (["--control-dt", "nan"], "control_dt"),
+        (["--control-dt", "0"], "control_dt"),
+        (["--seconds", "-1"], "--seconds"),
+        (["--seconds", "nan"], "--seconds"),
+        (["--latency-ms", "nan"], "latency_s"),
+        (["--drop", "2"], "drop_probability"),
+        (["--rig", "no/such.json"], "no/such.json"),
+    ],
+    ids=lambda value: " ".join(value) if isinstance(value, list) else None,
+)
+def test_a_simulated_rig_with_a_bad_setting_is_refused_before_its_port_opens(arguments, named, tmp_path):
+    result = _run(["sim-rig", *arguments], cwd=tmp_path)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == 2 and len(lines) == 1 and named in lines[0], result.stderr
+    assert result.stdout == "", "no port was printed"

@@ -188,10 +188,11 @@ def command_sim_rig(arguments) -> int:
         garble_probability=arguments.garble,
         watchdog_s=None if arguments.watchdog_ms is None else arguments.watchdog_ms / 1e3,
     )
+    seconds = None if arguments.seconds is None else real("--seconds", arguments.seconds, low=0.0, above=True)
     rig = SimRig(settings)
     print(rig.port, flush=True)
     rig.start()
-    ended = None if arguments.seconds is None else time.monotonic() + arguments.seconds
+    ended = None if seconds is None else time.monotonic() + seconds
     try:
         while ended is None or time.monotonic() < ended:
             time.sleep(0.1)

@@ -60,6 +60,8 @@ class SimRigSettings:
     realtime_priority: int | None = None
 
     def __post_init__(self):
+        # The simulator's settings first, by the core (the watchdog's default derives from control_dt).
+        self.simulator()
         for name in ("latency_s", "jitter_s"):
             value = getattr(self, name)
             if not (np.isfinite(value) and 0.0 <= value <= 1.0):
@@ -75,6 +77,17 @@ class SimRigSettings:
         for sample, fault in self.faults.items():
             if fault not in FAULTS:
                 raise _core.ParameterError(f"faults[{sample}] = {fault!r} is invalid: must be one of {FAULTS}")
+
+    def simulator(self) -> _core.Simulator:
+        """A simulator of these settings (the core checks them)."""
+        return _core.Simulator(
+            rig=self.rig,
+            valve_model=self.valve_model,
+            noise=self.noise,
+            control_dt=self.control_dt,
+            substep=self.substep,
+            seed=self.seed,
+        )
 
 
 @dataclass
@@ -94,9 +107,7 @@ class SimRig:
     def __init__(self, settings: SimRigSettings | None = None):
         self.settings = settings or SimRigSettings()
         s = self.settings
-        self.simulator = _core.Simulator(
-            rig=s.rig, valve_model=s.valve_model, noise=s.noise, control_dt=s.control_dt, substep=s.substep, seed=s.seed
-        )
+        self.simulator = s.simulator()
         self._random = random.Random(s.seed)
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
