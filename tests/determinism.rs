@@ -168,6 +168,28 @@ fn run_batch(
     out
 }
 
+/// Each of `lanes` lanes of a batch seeded `first_seed` follows, under `actions`, the
+/// trajectory of a single env seeded `first_seed + i`.
+fn assert_lanes_are_single_envs(
+    config: &EnvConfig,
+    lanes: usize,
+    first_seed: u64,
+    actions: &[Valves],
+) {
+    for (i, lane) in run_batch(config, lanes, first_seed, actions)
+        .iter()
+        .enumerate()
+    {
+        let single = run_single(config, first_seed + i as u64, actions);
+        assert_eq!(
+            lane,
+            &single,
+            "lane {i} differs from a single env seeded {}",
+            first_seed + i as u64
+        );
+    }
+}
+
 #[test]
 fn batch_lane_equals_single_env_with_offset_seed_across_autoresets() {
     let config = config(
@@ -179,16 +201,7 @@ fn batch_lane_equals_single_env_with_offset_seed_across_autoresets() {
         40,
     );
     let actions = valve_sequence(130, 3);
-    let lanes = run_batch(&config, 5, 100, &actions);
-    for (i, lane) in lanes.iter().enumerate() {
-        let single = run_single(&config, 100 + i as u64, &actions);
-        assert_eq!(
-            lane,
-            &single,
-            "lane {i} differs from a single env seeded {}",
-            100 + i
-        );
-    }
+    assert_lanes_are_single_envs(&config, 5, 100, &actions);
 }
 
 #[test]
@@ -204,16 +217,7 @@ fn lanes_with_drawn_valve_models_equal_single_envs() {
         40,
     );
     let actions = valve_sequence(130, 5);
-    let lanes = run_batch(&config, 9, 300, &actions);
-    for (i, lane) in lanes.iter().enumerate() {
-        let single = run_single(&config, 300 + i as u64, &actions);
-        assert_eq!(
-            lane,
-            &single,
-            "lane {i} differs from a single env seeded {}",
-            300 + i
-        );
-    }
+    assert_lanes_are_single_envs(&config, 9, 300, &actions);
     let mut models = std::collections::BTreeSet::new();
     let mut env = Env::new(Arc::new(config.clone())).unwrap();
     let mut observation = vec![0.0; config.observation_size()];

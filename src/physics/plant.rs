@@ -188,30 +188,20 @@ fn advance_ramp_kernel<const L: usize>(
     // (callgrind), and the lanes' kernel as many.
     let joint = rigs.joint;
     let (supply, mass_per_pascal_volume) = (rigs.supply, rigs.mass_per_pascal_volume);
-    let ramp1 = PressureRamp {
-        start: Lanes::from_fn(|j| states[j].pressure1),
+    // Muscle i's pressure ramp over the control step, from its pressure and valves i.
+    let ramp = |pressure: fn(&State) -> f64, muscle: usize| PressureRamp {
+        start: Lanes::from_fn(|j| pressure(&states[j])),
         rate: Lanes::from_fn(|j| {
             ramp_rate(
                 rigs.fill_rate[j],
                 rigs.vent_rate[j],
-                valves[j].inlet(0),
-                valves[j].exhaust(0),
+                valves[j].inlet(muscle),
+                valves[j].exhaust(muscle),
             )
         }),
         supply,
     };
-    let ramp2 = PressureRamp {
-        start: Lanes::from_fn(|j| states[j].pressure2),
-        rate: Lanes::from_fn(|j| {
-            ramp_rate(
-                rigs.fill_rate[j],
-                rigs.vent_rate[j],
-                valves[j].inlet(1),
-                valves[j].exhaust(1),
-            )
-        }),
-        supply,
-    };
+    let (ramp1, ramp2) = (ramp(|s| s.pressure1, 0), ramp(|s| s.pressure2, 1));
     let inlet1 = LaneMask::from_fn(|j| valves[j].inlet(0));
     let inlet2 = LaneMask::from_fn(|j| valves[j].inlet(1));
     let mut theta = Lanes::from_fn(|j| states[j].theta);

@@ -422,22 +422,5 @@ impl PyEnvConfig {
             .collect();
         Ok(format!("EnvConfig({})", parts?.join(", ")))
     }
-    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
-        other
-            .cast::<PyEnvConfig>()
-            .map(|o| o.get().inner == self.inner)
-            .unwrap_or(false)
-    }
-    fn __getnewargs_ex__<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<(Bound<'py, PyTuple>, Bound<'py, PyAny>)> {
-        Ok((PyTuple::empty(py), pythonize(py, &self.inner)?))
-    }
-    fn __copy__(slf: Py<Self>) -> Py<Self> {
-        slf
-    }
-    fn __deepcopy__(slf: Py<Self>, _memo: &Bound<'_, PyAny>) -> Py<Self> {
-        slf
-    }
 }
+frozen_value_methods!(PyEnvConfig, pythonize);

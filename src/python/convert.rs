@@ -67,8 +67,8 @@ pub(crate) fn text_or(
     })
 }
 
-/// An instance of a binding class `T` (`what` names it), else a ParameterError.
-pub(crate) fn class_argument<'py, T: pyo3::PyClass>(
+/// An instance of the Python type `T` (`what` names it), else a ParameterError.
+pub(crate) fn class_argument<'py, T: pyo3::type_object::PyTypeCheck>(
     field: &str,
     what: &str,
     object: &Bound<'py, PyAny>,
@@ -86,12 +86,7 @@ pub(crate) fn dict_argument<'py>(
     field: &str,
     object: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    object.cast::<PyDict>().cloned().map_err(|_| {
-        kind_error(format!(
-            "{field} = {} is invalid: must be a dict of field names to values",
-            describe(object)
-        ))
-    })
+    class_argument::<PyDict>(field, "dict of field names to values", object)
 }
 
 /// A 1-D numpy array of `T` (float64 or bool), else a ParameterError naming the field.

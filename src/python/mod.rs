@@ -2,6 +2,43 @@
 //! bindings only convert: every check lives in the core. Rust errors become Python
 //! exceptions in one place (`to_python_error`); the contract is docs/CORE_API.md.
 
+/// `==` by the core value, and copying and pickling by keyword arguments, of a frozen binding
+/// class `$class` whose `inner` the keyword arguments `$kwargs(py, &inner)` rebuild.
+macro_rules! frozen_value_methods {
+    ($class:ident, $kwargs:path) => {
+        #[pyo3::pymethods]
+        impl $class {
+            fn __eq__(&self, other: &pyo3::Bound<'_, pyo3::PyAny>) -> bool {
+                other
+                    .cast::<$class>()
+                    .map(|o| o.get().inner == self.inner)
+                    .unwrap_or(false)
+            }
+            fn __getnewargs_ex__<'py>(
+                &self,
+                py: pyo3::Python<'py>,
+            ) -> pyo3::PyResult<(
+                pyo3::Bound<'py, pyo3::types::PyTuple>,
+                pyo3::Bound<'py, pyo3::PyAny>,
+            )> {
+                Ok((
+                    pyo3::types::PyTuple::empty(py),
+                    $kwargs(py, &self.inner)?.into_any(),
+                ))
+            }
+            fn __copy__(slf: pyo3::Py<Self>) -> pyo3::Py<Self> {
+                slf
+            }
+            fn __deepcopy__(
+                slf: pyo3::Py<Self>,
+                _memo: &pyo3::Bound<'_, pyo3::PyAny>,
+            ) -> pyo3::Py<Self> {
+                slf
+            }
+        }
+    };
+}
+
 mod actions;
 mod batch;
 mod config;
@@ -122,21 +159,31 @@ impl<T> IntoPy<T> for crate::error::Result<T> {
     }
 }
 
+/// `module.add_class::<T>()?` for each class `T`.
+macro_rules! add_classes {
+    ($module:ident, $($class:ty),+ $(,)?) => {
+        $($module.add_class::<$class>()?;)+
+    };
+}
+
 #[pymodule]
 pub(crate) fn _core(module: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = module.py();
-    module.add_class::<PyMuscle>()?;
-    module.add_class::<PyRig>()?;
-    module.add_class::<PyNoise>()?;
-    module.add_class::<PyRandomization>()?;
-    module.add_class::<PySimulator>()?;
-    module.add_class::<PyEnvConfig>()?;
-    module.add_class::<PyControllerSettings>()?;
-    module.add_class::<PyEnvCore>()?;
-    module.add_class::<PyBatchCore>()?;
-    module.add_class::<PyBangBangCore>()?;
-    module.add_class::<PyPidCore>()?;
-    module.add_class::<PyController>()?;
+    add_classes!(
+        module,
+        PyMuscle,
+        PyRig,
+        PyNoise,
+        PyRandomization,
+        PySimulator,
+        PyEnvConfig,
+        PyControllerSettings,
+        PyEnvCore,
+        PyBatchCore,
+        PyBangBangCore,
+        PyPidCore,
+        PyController
+    );
     module.add_function(wrap_pyfunction!(replay_pressures, module)?)?;
     module.add_function(wrap_pyfunction!(observation_layout, module)?)?;
     module.add("McKibbenError", py.get_type::<McKibbenError>())?;

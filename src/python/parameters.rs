@@ -14,7 +14,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::PyBool;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::types::PyDict;
 use serde::Serialize;
 use serde_json::Value;
 
@@ -55,6 +55,11 @@ fn nested_as_dicts<'py>(
     Ok(Some(converted))
 }
 
+/// The fields of a class without nested parameter objects, as given.
+fn no_nesting<'py>(fields: Option<&Bound<'py, PyDict>>) -> PyResult<Option<Bound<'py, PyDict>>> {
+    Ok(fields.cloned())
+}
+
 /// The `noise` argument of a simulator: True (the default noise), False (none) or a `Noise`.
 pub(crate) fn noise_argument(noise: &Bound<'_, PyAny>) -> PyResult<Noise> {
     if let Ok(flag) = noise.cast::<PyBool>() {
@@ -86,10 +91,20 @@ fn finite_argument(field: &str, object: &Bound<'_, PyAny>) -> PyResult<f64> {
     }
 }
 
-/// The methods every parameter class shares: attribute access to fields, `replace`,
-/// `to_dict`, `from_dict`, `repr`, `==` and pickling by keyword arguments.
-macro_rules! parameter_methods {
-    ($class:ident, $inner:ty, $name:literal) => {
+/// A parameter class: a frozen wrapper of the core struct `$inner`, built from keyword
+/// arguments (`$fields` prepares them for `build`, `$check` validates the result), with the
+/// methods every parameter class shares: attribute access to fields, `replace`, `to_dict`,
+/// `from_dict`, `repr`, `==` and pickling by keyword arguments.
+macro_rules! parameter_class {
+    ($(#[$doc:meta])* $class:ident($inner:ty, $name:literal), $fields:expr, $check:expr) => {
+        $(#[$doc])*
+        #[pyclass(frozen, module = "mckibben_env._core", name = $name)]
+        pub struct $class {
+            pub(crate) inner: $inner,
+            /// The fields as Python values, made on the first attribute read.
+            fields: PyOnceLock<Py<PyDict>>,
+        }
+
         impl From<$inner> for $class {
             fn from(inner: $inner) -> Self {
                 $class {
@@ -101,6 +116,13 @@ macro_rules! parameter_methods {
 
         #[pymethods]
         impl $class {
+            #[new]
+            #[pyo3(signature = (**fields))]
+            fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+                let inner: $inner = build($name, ($fields)(fields)?.as_ref())?;
+                ($check)(&inner).py_err()?;
+                Ok($class::from(inner))
+            }
             /// A field's value, from a dict of the fields made on the first read (a
             /// frozen object's fields never change).
             fn __getattr__<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
@@ -143,45 +165,20 @@ macro_rules! parameter_methods {
             fn __repr__(&self) -> String {
                 repr_of($name, &self.inner)
             }
-            fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
-                other
-                    .cast::<$class>()
-                    .map(|o| o.get().inner == self.inner)
-                    .unwrap_or(false)
-            }
-            fn __getnewargs_ex__<'py>(
-                &self,
-                py: Python<'py>,
-            ) -> PyResult<(Bound<'py, PyTuple>, Bound<'py, PyDict>)> {
-                Ok((PyTuple::empty(py), to_dict(py, &self.inner)?))
-            }
-            fn __copy__(slf: Py<Self>) -> Py<Self> {
-                slf
-            }
-            fn __deepcopy__(slf: Py<Self>, _memo: &Bound<'_, PyAny>) -> Py<Self> {
-                slf
-            }
         }
+        frozen_value_methods!($class, to_dict);
     };
 }
 
-/// One McKibben muscle's parameters; see MODEL.md section 1 for fields and ranges.
-#[pyclass(frozen, module = "mckibben_env._core", name = "Muscle")]
-pub struct PyMuscle {
-    pub(crate) inner: Muscle,
-    /// The fields as Python values, made on the first attribute read.
-    fields: PyOnceLock<Py<PyDict>>,
-}
+parameter_class!(
+    /// One McKibben muscle's parameters; see MODEL.md section 1 for fields and ranges.
+    PyMuscle(Muscle, "Muscle"),
+    no_nesting,
+    |inner: &Muscle| inner.validate("Muscle")
+);
 
 #[pymethods]
 impl PyMuscle {
-    #[new]
-    #[pyo3(signature = (**fields))]
-    fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let inner: Muscle = build("Muscle", fields)?;
-        inner.validate("Muscle").py_err()?;
-        Ok(PyMuscle::from(inner))
-    }
     /// Braid length b = L0 / cos(a0) [m].
     #[getter]
     fn braid_length(&self) -> f64 {
@@ -233,25 +230,16 @@ impl PyMuscle {
             .volume(finite_argument("length", length)?))
     }
 }
-parameter_methods!(PyMuscle, Muscle, "Muscle");
 
-/// The muscle pair on its pulley, supply and valves; MODEL.md sections 2-3.
-#[pyclass(frozen, module = "mckibben_env._core", name = "Rig")]
-pub struct PyRig {
-    pub(crate) inner: Rig,
-    /// The fields as Python values, made on the first attribute read.
-    fields: PyOnceLock<Py<PyDict>>,
-}
+parameter_class!(
+    /// The muscle pair on its pulley, supply and valves; MODEL.md sections 2-3.
+    PyRig(Rig, "Rig"),
+    nested_as_dicts,
+    |inner: &Rig| inner.geometry().map(drop)
+);
 
 #[pymethods]
 impl PyRig {
-    #[new]
-    #[pyo3(signature = (**fields))]
-    fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let inner: Rig = build("Rig", nested_as_dicts(fields)?.as_ref())?;
-        inner.geometry().py_err()?;
-        Ok(PyRig::from(inner))
-    }
     /// (theta_min, theta_max): the joint stops [rad].
     #[getter]
     fn angle_limits(&self) -> (f64, f64) {
@@ -281,50 +269,32 @@ impl PyRig {
             .muscle_torque(theta, pressure1, pressure2))
     }
 }
-parameter_methods!(PyRig, Rig, "Rig");
 
-/// Sensor noise standard deviations and quantisation; MODEL.md section 4.
-#[pyclass(frozen, module = "mckibben_env._core", name = "Noise")]
-pub struct PyNoise {
-    pub(crate) inner: Noise,
-    /// The fields as Python values, made on the first attribute read.
-    fields: PyOnceLock<Py<PyDict>>,
-}
+parameter_class!(
+    /// Sensor noise standard deviations and quantisation; MODEL.md section 4.
+    PyNoise(Noise, "Noise"),
+    no_nesting,
+    Noise::validate
+);
 
 #[pymethods]
 impl PyNoise {
-    #[new]
-    #[pyo3(signature = (**fields))]
-    fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let inner: Noise = build("Noise", fields)?;
-        inner.validate().py_err()?;
-        Ok(PyNoise::from(inner))
-    }
     /// No noise and no quantisation: measurements equal the truth.
     #[staticmethod]
     fn off() -> Self {
         PyNoise::from(Noise::off())
     }
 }
-parameter_methods!(PyNoise, Noise, "Noise");
 
-/// Ranges of domain randomisation (low, high); MODEL.md section 8.
-#[pyclass(frozen, module = "mckibben_env._core", name = "Randomization")]
-pub struct PyRandomization {
-    pub(crate) inner: Randomization,
-    /// The fields as Python values, made on the first attribute read.
-    fields: PyOnceLock<Py<PyDict>>,
-}
+parameter_class!(
+    /// Ranges of domain randomisation (low, high); MODEL.md section 8.
+    PyRandomization(Randomization, "Randomization"),
+    no_nesting,
+    Randomization::validate
+);
 
 #[pymethods]
 impl PyRandomization {
-    #[new]
-    #[pyo3(signature = (**fields))]
-    fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let inner: Randomization = build("Randomization", fields)?;
-        inner.validate().py_err()?;
-        Ok(PyRandomization::from(inner))
-    }
     /// One valid (Rig, Noise) drawn with `seed`, other fields from `rig` and `noise`.
     #[pyo3(signature = (seed, rig = None, noise = None))]
     fn sample(
@@ -353,35 +323,21 @@ impl PyRandomization {
         Ok((PyRig::from(rig), PyNoise::from(noise)))
     }
 }
-parameter_methods!(PyRandomization, Randomization, "Randomization");
 
-/// Every setting of the two-PID controller but its gains (modulation, PWM period, derivative
-/// filter, anti-windup, dead band, control period, setpoint shift); `PidCore` and the Python
-/// `PIDPolicy` take their defaults and checks from it. See `ControllerSettings.field_docs()`.
-#[pyclass(frozen, module = "mckibben_env._core", name = "ControllerSettings")]
-pub struct PyControllerSettings {
-    pub(crate) inner: ControllerSettings,
-    /// The fields as Python values, made on the first attribute read.
-    fields: PyOnceLock<Py<PyDict>>,
-}
+parameter_class!(
+    /// Every setting of the two-PID controller but its gains (modulation, PWM period, derivative
+    /// filter, anti-windup, dead band, control period, setpoint shift); `PidCore` and the Python
+    /// `PIDPolicy` take their defaults and checks from it. See `ControllerSettings.field_docs()`.
+    PyControllerSettings(ControllerSettings, "ControllerSettings"),
+    no_nesting,
+    ControllerSettings::validate
+);
 
 #[pymethods]
 impl PyControllerSettings {
-    #[new]
-    #[pyo3(signature = (**fields))]
-    fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let inner: ControllerSettings = build("ControllerSettings", fields)?;
-        inner.validate().py_err()?;
-        Ok(PyControllerSettings::from(inner))
-    }
     /// (name, meaning with unit) of every field, in order.
     #[staticmethod]
     fn field_docs() -> Vec<(&'static str, &'static str)> {
         CONTROLLER_FIELD_DOCS.to_vec()
     }
 }
-parameter_methods!(
-    PyControllerSettings,
-    ControllerSettings,
-    "ControllerSettings"
-);
