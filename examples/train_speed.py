@@ -65,7 +65,6 @@ def compute_bound(settings: TrainSettings, threads: int, repeats: int = 5) -> di
     import torch
 
     from mckibben_env._core import BatchCore
-    from mckibben_env.envs.single import make_config
 
     previous_threads = torch.get_num_threads()
     torch.set_num_threads(threads)
@@ -73,7 +72,7 @@ def compute_bound(settings: TrainSettings, threads: int, repeats: int = 5) -> di
         lanes, steps = settings.num_envs, int(settings.ppo["n_steps"])
         batch, epochs = int(settings.ppo["batch_size"]), int(settings.ppo["n_epochs"])
         samples = lanes * steps
-        core = BatchCore(lanes, make_config(**settings.env), autoreset_mode="same_step")
+        core = BatchCore(lanes, settings.env, autoreset_mode="same_step")
         core.reset(seeds=[settings.seed + lane for lane in range(lanes)])
         size = core.observation_size
         generator = np.random.default_rng(settings.seed)
@@ -138,7 +137,9 @@ def reference_iae(pid_path, settings: TrainSettings) -> float | None:
     from mckibben_env.experiments import learning_curve
     from mckibben_env.experiments.compare import evaluation_env_kwargs, load_pid
 
-    return learning_curve.score(load_pid(pid_path), evaluation_env_kwargs(settings.env), rigs=0)["nominal_iae"]
+    return learning_curve.score(load_pid(pid_path), evaluation_env_kwargs(settings.env.to_dict()), rigs=0)[
+        "nominal_iae"
+    ]
 
 
 def train_recipes(settings: TrainSettings, repeats: int, folder: Path, progress: bool = False) -> list[dict]:

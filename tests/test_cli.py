@@ -73,8 +73,10 @@ def test_no_subcommand_is_a_usage_error_listing_the_commands(capsys):
 
 
 def test_train_defaults_follow_the_protocol():
+    from mckibben_env.experiments.arguments import training_settings
+
     arguments = build_parser().parse_args(["train"])
-    assert arguments.target == "random_steps" and arguments.randomize is True
+    assert training_settings(arguments).env.target["name"] == "random_steps" and arguments.randomize is True
     assert build_parser().parse_args(["train", "--no-randomize"]).randomize is False
     assert build_parser().parse_args(["main"]).max_minutes == 5.0
 
@@ -308,9 +310,9 @@ def test_training_settings_from_the_command_line_keep_the_default_reward_weights
     from mckibben_env.experiments.train import DEFAULT_REWARD_WEIGHTS
 
     settings = _training_settings(build_parser().parse_args(["train"]))
-    assert settings.env["reward_weights"] == DEFAULT_REWARD_WEIGHTS
+    assert settings.env.reward_weights == DEFAULT_REWARD_WEIGHTS
     off = _training_settings(build_parser().parse_args(["train", "--no-air-per-muscle-volume"]))
-    assert off.env["reward_weights"]["air_per_muscle_volume"] is False
+    assert off.env.reward_weights == {**DEFAULT_REWARD_WEIGHTS, "air_per_muscle_volume": False}
 
 
 def test_average_seconds_from_the_command_line_default_to_the_recipe_and_can_be_turned_off():
@@ -318,7 +320,7 @@ def test_average_seconds_from_the_command_line_default_to_the_recipe_and_can_be_
     from mckibben_env.experiments.train import DEFAULT_ENV
 
     def averages(*flags):
-        return _training_settings(build_parser().parse_args(["train", *flags])).env["average_seconds"]
+        return _training_settings(build_parser().parse_args(["train", *flags])).env.average_seconds
 
     assert averages() == DEFAULT_ENV["average_seconds"] == [0.1, 0.3, 1.0]
     assert averages("--average-seconds", "0.2", "2") == [0.2, 2.0]
@@ -330,7 +332,7 @@ def test_observe_rig_from_the_command_line_defaults_to_the_recipe_and_reaches_th
     from mckibben_env.experiments.train import DEFAULT_ENV
 
     def observe_rig(*flags):
-        return _training_settings(build_parser().parse_args(["train", *flags])).env["observe_rig"]
+        return _training_settings(build_parser().parse_args(["train", *flags])).env.observe_rig
 
     assert observe_rig() is DEFAULT_ENV["observe_rig"] is True
     assert observe_rig("--no-observe-rig") is False
@@ -369,16 +371,17 @@ def _training_randomize(*flags):
     """The ``randomize`` setting ``mckibben train *flags`` trains with."""
     from mckibben_env.experiments.arguments import training_settings as _training_settings
 
-    return _training_settings(build_parser().parse_args(["train", *flags])).env["randomize"]
+    return _training_settings(build_parser().parse_args(["train", *flags])).env.randomize
 
 
 def test_base_rig_probability_defaults_to_the_recipe_and_is_checked():
+    from mckibben_env import Randomization
     from mckibben_env.experiments.train import DEFAULT_ENV
 
-    recipe = {"base_probability": 0.25}
-    assert _training_randomize() == DEFAULT_ENV["randomize"] == recipe
-    assert _training_randomize("--base-rig-probability", "0") == {**recipe, "base_probability": 0.0}
-    assert _training_randomize("--no-randomize") is False
+    assert DEFAULT_ENV["randomize"] == {"base_probability": 0.25}
+    assert _training_randomize() == Randomization(base_probability=0.25)
+    assert _training_randomize("--base-rig-probability", "0") == Randomization(base_probability=0.0)
+    assert _training_randomize("--no-randomize") is None
 
 
 def test_base_rig_probability_keeps_the_recipes_other_randomisation_fields(monkeypatch):
@@ -388,7 +391,11 @@ def test_base_rig_probability_keeps_the_recipes_other_randomisation_fields(monke
 
     monkeypatch.setitem(train.DEFAULT_ENV, "randomize", {"base_probability": 0.25, "damping": [0.4, 1.6]})
 
-    assert _training_randomize("--base-rig-probability", "0.5") == {"base_probability": 0.5, "damping": [0.4, 1.6]}
+    from mckibben_env import Randomization
+
+    assert _training_randomize("--base-rig-probability", "0.5") == Randomization(
+        base_probability=0.5, damping=(0.4, 1.6)
+    )
 
 
 def test_set_gives_any_env_setting_over_the_flags():
@@ -398,8 +405,8 @@ def test_set_gives_any_env_setting_over_the_flags():
         ["train", "--target", "steps", "--set", "substep=0.0005", "--set", 'target={"name": "sine", "frequency": 0.5}']
     )
     env = training_settings(arguments).env
-    assert env["substep"] == 0.0005
-    assert env["target"] == {"name": "sine", "frequency": 0.5}  # the last word, over --target
+    assert env.substep == 0.0005
+    assert env.target["name"] == "sine" and env.target["frequency"] == 0.5  # the last word, over --target
 
 
 def test_ppo_flags_reach_the_settings_in_their_ranges():
@@ -420,3 +427,22 @@ def test_train_settings_check_ppo_settings_in_their_ranges(name, value, allowed)
 
     with pytest.raises(ParameterError, match=rf"{name} = {value} is invalid: must be .*{re.escape(allowed)}"):
         TrainSettings(ppo={name: value})
+
+
+def test_every_env_field_has_its_flag_derived_from_the_core():
+    from mckibben_env import EnvConfig, Noise
+    from mckibben_env.experiments.arguments import ENV_FIELDS_WITHOUT_FLAG, env_flags, integer_value, training_settings
+
+    names = {name for name, _ in EnvConfig.field_docs()} - set(ENV_FIELDS_WITHOUT_FLAG)
+    assert names <= {field for _, field, _ in env_flags()}
+    # A field the core gains gets its flag, meaning, kind and default from the core alone.
+    docs = [*EnvConfig.field_docs(), ("delay_steps", "control steps of delay")]
+    flags = {flag: keywords for flag, _, keywords in env_flags(docs, {**EnvConfig().to_dict(), "delay_steps": 0})}
+    assert flags["--delay-steps"]["type"] is integer_value
+    assert flags["--delay-steps"]["help"] == "control steps of delay (default 0)"
+    # Each flag reaches the EnvConfig; the core checks the value.
+    arguments = build_parser().parse_args(
+        ["train", "--noise", "false", "--control-dt", "0.02", "--switch-weight", "0.1"]
+    )
+    env = training_settings(arguments).env
+    assert env.noise == Noise.off() and env.control_dt == 0.02 and env.reward_weights["switch"] == 0.1

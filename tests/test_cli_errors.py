@@ -119,7 +119,9 @@ CASES = {
     "train: negative switch weight": (["train", "--switch-weight", "-1"], "switch"),
     "train: negative pressure weight": (["train", "--pressure-weight", "-0.5"], "pressure"),
     "train: learning rate 0": (["train", "--learning-rate", "0"], "--learning-rate"),
-    "train: unknown valve model": (["train", "--valve-model", "piston"], "--valve-model"),
+    # An env flag's value is the core's to check, as --set's is: the message names the field.
+    "train: unknown valve model": (["train", "--valve-model", "piston"], "valve_model: unknown variant `piston`"),
+    "train: negative preview": (["train", "--preview-steps", "-1"], "preview_steps = -1 is invalid"),
     # PPO's settings in their ranges (train.PPO_RANGES), named with the range
     "train: discount 2": (["train", "--gamma", "2"], "--gamma: PPO setting gamma = 2 is invalid: must be in [0, 1]"),
     "train: discount -5": (["train", "--gamma", "-5"], "gamma = -5 is invalid: must be in [0, 1]"),

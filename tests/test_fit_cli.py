@@ -65,7 +65,7 @@ def test_main_trains_on_the_rig_and_around_it_and_records_both(main_job):
     # the evaluation rigs are drawn from the ranges alone.
     training = around.replace(base_probability=DEFAULT_ENV["randomize"]["base_probability"])
     assert _core.Randomization.from_dict(config["env"]["randomize"]) == training
-    assert config["env_config"]["rig"] == FITTED.to_dict()
+    assert config["env"]["rig"] == FITTED.to_dict()
     recorded = RigNeighbourhood.from_json(config["evaluation_rigs"])
     assert recorded.rig == FITTED and recorded.randomization == around and recorded.spread == SPREAD
 
@@ -133,16 +133,16 @@ def test_main_learning_curve_scores_on_the_rig_and_its_validation_rigs(main_job)
 
 def test_train_no_randomize_trains_on_the_rig_alone_and_keeps_the_neighbourhood(rig_file):
     settings = _training_settings(build_parser().parse_args(["train", "--rig", str(rig_file), "--no-randomize"]))
-    assert settings.env["rig"] == FITTED and settings.env["randomize"] is False
+    assert settings.env.rig == FITTED and settings.env.randomize is None
     assert settings.evaluation_rigs.randomization == fit.randomization_around(FITTED, fit.DEFAULT_SPREAD)
     default = _training_settings(build_parser().parse_args(["train"]))
-    assert "rig" not in default.env and default.env["randomize"] == DEFAULT_ENV["randomize"]
+    assert default.env.rig == _core.Rig() and default.env.randomize == _core.Randomization(**DEFAULT_ENV["randomize"])
     assert default.evaluation_rigs is None
     around = _training_settings(build_parser().parse_args(["train", "--rig", str(rig_file)]))
     expected = fit.randomization_around(FITTED, fit.DEFAULT_SPREAD).replace(
         base_probability=DEFAULT_ENV["randomize"]["base_probability"]
     )
-    assert around.env["rig"] == FITTED and around.env["randomize"] == expected
+    assert around.env.rig == FITTED and around.env.randomize == expected
 
 
 def test_evaluate_of_a_run_trained_around_a_rig_uses_its_rig(main_job, tmp_path):

@@ -26,10 +26,9 @@ from mckibben_env.experiments.train import (
 TINY_PPO = {"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16, 16]}
 
 
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("run")
-    settings = TrainSettings(
+def trained_settings() -> TrainSettings:
+    """The settings of the ``trained`` fixture's run."""
+    return TrainSettings(
         timesteps=2048,
         num_envs=8,
         seed=3,
@@ -37,7 +36,11 @@ def trained(tmp_path_factory):
         ppo=TINY_PPO,
         checkpoint_timesteps=1024,
     )
-    return train(settings, run_dir, progress=False)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    return train(trained_settings(), tmp_path_factory.mktemp("run"), progress=False)
 
 
 def test_run_folder_holds_model_statistics_config_checkpoints_and_logs(trained):
@@ -55,8 +58,11 @@ def test_run_folder_holds_model_statistics_config_checkpoints_and_logs(trained):
     assert training["timesteps"] == 2048 and training["steps_per_second"] > 0
     config = read_config(run_dir)
     assert config["num_envs"] == 8 and config["seed"] == 3
-    assert config["env"]["target"] == "random_steps" and config["env"]["randomize"] == DEFAULT_ENV["randomize"]
-    assert config["env"]["preview_steps"] == 2
+    # The env is recorded once, every field resolved: the EnvConfig trained on.
+    assert "env_config" not in config
+    assert _core.EnvConfig(**config["env"]) == trained_settings().env
+    assert config["env"]["target"]["name"] == "random_steps" and config["env"]["preview_steps"] == 2
+    assert _core.Randomization.from_dict(config["env"]["randomize"]) == _core.Randomization(**DEFAULT_ENV["randomize"])
     assert config["ppo"]["n_steps"] == 64 and config["ppo"]["gamma"] == 0.98
     assert "stable_baselines3" in config["versions"]
 
@@ -113,6 +119,18 @@ def test_discrete_actions_decode_to_valve_bits():
         valves_from_discrete(np.array([0, 1, 9, 15])), [[0, 0, 0, 0], [1, 0, 0, 0], [1, 0, 0, 1], [1, 1, 1, 1]]
     )
     np.testing.assert_array_equal(valves_from_discrete(6), [0, 1, 1, 0])
+
+
+def test_train_settings_hold_one_env_config_built_once_from_the_recipe():
+    from dataclasses import replace
+
+    settings = TrainSettings(env={"preview_steps": 2})
+    assert settings.env == _core.EnvConfig(**{**DEFAULT_ENV, "preview_steps": 2})
+    assert TrainSettings().env == _core.EnvConfig(**DEFAULT_ENV)
+    # A copy with another seed keeps the validated EnvConfig itself.
+    assert replace(settings, seed=1).env is settings.env
+    with pytest.raises(ValueError, match="env = 3 is invalid: must be an EnvConfig or a dict"):
+        TrainSettings(env=3)
 
 
 def test_train_settings_reject_unknown_names():
@@ -332,7 +350,7 @@ def test_selected_checkpoint_is_the_learning_curve_point_of_best_validation_retu
     assert (tmp_path / "final" / "model.zip").is_file() and (tmp_path / "final" / "vecnormalize.pkl").is_file()
     assert not (tmp_path / "selected").exists()
     # The run's model.zip scores exactly the selected point (the same deterministic episodes).
-    env_kwargs = evaluation_env_kwargs(settings.env)
+    env_kwargs = evaluation_env_kwargs(settings.env.to_dict())
     rescored = score(load_policy(tmp_path), env_kwargs, rigs=2)
     for key in ("nominal_iae", "validation_iae", "validation_return"):
         assert rescored[key] == pytest.approx(best[key], rel=1e-12), key

@@ -25,59 +25,46 @@ def integer_value(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
 
 
-def positive_int(text: str) -> int:
-    value = integer_value(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is invalid: must be >= 1")
-    return value
-
-
-def population_size(text: str) -> int:
-    value = integer_value(text)
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"{value} is invalid: CMA-ES needs >= 2 candidates per generation")
-    return value
-
-
-def seed_value(text: str) -> int:
-    value = integer_value(text)
-    if not 0 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"{value} is invalid: a seed is an integer in [0, 2**64 - 1]")
-    return value
-
-
-def finite_float(text: str) -> float:
+def number(text: str) -> float:
     try:
-        value = float(text)
+        return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{value} is invalid: must be finite")
-    return value
 
 
-def positive_float(text: str) -> float:
-    """A finite number > 0 (a duration, a period)."""
-    value = finite_float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"{value} is invalid: must be finite and > 0")
-    return value
+def checked(parse, accepts, requirement: str, name: str):
+    """An argparse type: ``parse(text)``, refused with ``VALUE is invalid: <requirement>``
+    unless ``accepts(value)``; ``name`` is its name in argparse's messages."""
+
+    def check(text: str):
+        value = parse(text)
+        if not accepts(value):
+            raise argparse.ArgumentTypeError(f"{value} is invalid: {requirement}")
+        return value
+
+    check.__name__ = name
+    return check
 
 
-def unit_fraction(text: str) -> float:
-    """A number in [0, 1]."""
-    value = finite_float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{value} is invalid: must be in [0, 1]")
-    return value
-
-
-def positive_fraction(text: str) -> float:
-    """A number in (0, 1]."""
-    value = finite_float(text)
-    if not 0.0 < value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{value} is invalid: must be in (0, 1]")
-    return value
+positive_int = checked(integer_value, lambda value: value >= 1, "must be >= 1", "positive_int")
+non_negative_int = checked(integer_value, lambda value: value >= 0, "must be >= 0", "non_negative_int")
+population_size = checked(
+    integer_value, lambda value: value >= 2, "CMA-ES needs >= 2 candidates per generation", "population_size"
+)
+seed_value = checked(
+    integer_value, lambda value: 0 <= value <= MAX_SEED, "a seed is an integer in [0, 2**64 - 1]", "seed_value"
+)
+finite_float = checked(number, math.isfinite, "must be finite", "finite_float")
+#: A finite number > 0 (a duration, a period).
+positive_float = checked(finite_float, lambda value: value > 0, "must be finite and > 0", "positive_float")
+#: A number in [0, 1].
+unit_fraction = checked(finite_float, lambda value: 0.0 <= value <= 1.0, "must be in [0, 1]", "unit_fraction")
+#: A number in (0, 1].
+positive_fraction = checked(finite_float, lambda value: 0.0 < value <= 1.0, "must be in (0, 1]", "positive_fraction")
+#: A relative range in [0, 1).
+spread_fraction = checked(
+    number, lambda value: math.isfinite(value) and 0.0 <= value < 1.0, "must be in [0, 1)", "spread_fraction"
+)
 
 
 def entropy_fraction(text: str) -> float | None:
@@ -112,10 +99,18 @@ def ppo_setting(name: str):
     return parse
 
 
+def json_or_text(text: str):
+    """A value given on the command line: JSON (a number, true/false, a list, an object), else
+    the text itself (``steps``, ``ramp``). The core checks it, with the other env settings."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
 def env_setting(text: str) -> tuple[str, object]:
     """``NAME=VALUE`` of ``--set``: NAME a field of ``EnvConfig`` (``EnvConfig.field_docs``),
-    VALUE JSON (a number, true/false, a list, an object) or else a bare string. The value
-    itself is the core's to check, with the other settings."""
+    VALUE as ``json_or_text`` reads it."""
     from mckibben_env import EnvConfig
 
     name, separator, value = text.partition("=")
@@ -125,11 +120,92 @@ def env_setting(text: str) -> tuple[str, object]:
         raise argparse.ArgumentTypeError(
             f"{shown!r} is invalid: must be NAME=VALUE with NAME one of {', '.join(names)}"
         )
-    try:
-        parsed = json.loads(value)
-    except json.JSONDecodeError:
-        parsed = value
-    return name.strip(), parsed
+    return name.strip(), json_or_text(value)
+
+
+# EnvConfig fields without a flag of their own name: ``--rig`` names a rig file
+# (``add_rig_arguments``), ``--randomize`` and ``--base-rig-probability`` set the
+# randomisation (around that rig), and each reward weight has a flag (REWARD_WEIGHT_MEANINGS).
+# ``--set NAME=VALUE`` reaches every field.
+ENV_FIELDS_WITHOUT_FLAG = ("rig", "randomize", "reward_weights")
+
+# The flags of the reward's weights (RewardWeights in src/task/reward.rs): ``--NAME-weight``
+# for a number, ``--NAME`` for a switch; the default is the recipe's (DEFAULT_REWARD_WEIGHTS).
+REWARD_WEIGHT_MEANINGS = {
+    "tracking": "reward weight of |error| / stop angle",
+    "air": "reward weight per standard litre of air",
+    "pressure": "reward weight per step of the muscles' mean pressure over the supply, a price on co-contraction",
+    "switch": "reward weight per valve switch",
+    "air_per_muscle_volume": "price air relative to the rig's muscle volume, so that large randomised rigs ask "
+    "for the same economy as the default rig",
+}
+
+
+def _value_flag(meaning: str, kind_of, default) -> dict:
+    """``add_argument`` keywords of a flag that sets one env setting when given (else the
+    namespace lacks it and the recipe's value stands): parsed by the kind of ``kind_of`` (the
+    core's default), its range left to the core; the help shows the recipe's ``default``."""
+    keywords: dict = {"default": argparse.SUPPRESS, "help": f"{meaning} (default {default})".replace("%", "%%")}
+    if isinstance(kind_of, bool):
+        keywords["action"] = argparse.BooleanOptionalAction
+    elif isinstance(kind_of, int):
+        keywords["type"] = integer_value
+    elif isinstance(kind_of, float):
+        keywords["type"] = finite_float
+    elif isinstance(kind_of, list):
+        keywords.update(type=finite_float, nargs="*", metavar="VALUE")
+    else:
+        keywords.update(type=json_or_text, metavar="VALUE")
+    return keywords
+
+
+def env_flags(field_docs=None, core_defaults=None, recipe=None) -> list[tuple[str, str, dict]]:
+    """(flag, field, ``add_argument`` keywords) of every env setting's flag, derived from the
+    core: one ``--NAME`` per ``EnvConfig`` field (``EnvConfig.field_docs``: the name and its
+    meaning; the kind of ``EnvConfig()``'s value) but ``ENV_FIELDS_WITHOUT_FLAG``, and one per
+    reward weight, each showing the training recipe's default (``train.DEFAULT_ENV`` over
+    ``EnvConfig()``). A field added to the core gets its flag here, with no change of the CLI."""
+    from mckibben_env import EnvConfig
+    from mckibben_env.experiments.train import DEFAULT_ENV
+
+    field_docs = EnvConfig.field_docs() if field_docs is None else field_docs
+    core_defaults = EnvConfig().to_dict() if core_defaults is None else core_defaults
+    recipe = {**core_defaults, **DEFAULT_ENV} if recipe is None else recipe
+    flags = [
+        (f"--{name.replace('_', '-')}", name, _value_flag(meaning, core_defaults[name], recipe[name]))
+        for name, meaning in field_docs
+        if name not in ENV_FIELDS_WITHOUT_FLAG
+    ]
+    for name, meaning in REWARD_WEIGHT_MEANINGS.items():
+        default = recipe["reward_weights"][name]
+        flag = name if isinstance(default, bool) else f"{name}_weight"
+        flags.append((f"--{flag.replace('_', '-')}", flag, _value_flag(meaning, default, default)))
+    return flags
+
+
+def env_overrides(arguments, neighbourhood) -> dict:
+    """The env settings the command line gives, to lay over the recipe (``train.training_env``):
+    each env flag given (``env_flags``), the randomisation of ``--randomize`` and
+    ``--base-rig-probability`` (around the ``RigNeighbourhood`` of ``--rig``), then ``--set``
+    (the last word)."""
+    from mckibben_env.experiments.train import DEFAULT_ENV
+
+    given = {field: getattr(arguments, field) for _, field, _ in env_flags() if hasattr(arguments, field)}
+    weights = {
+        name: given.pop(name if name in given else f"{name}_weight")
+        for name in REWARD_WEIGHT_MEANINGS
+        if name in given or f"{name}_weight" in given
+    }
+    if weights:
+        given["reward_weights"] = {**DEFAULT_ENV["reward_weights"], **weights}
+    if neighbourhood.is_default:
+        drawing = {**DEFAULT_ENV["randomize"], "base_probability": arguments.base_rig_probability}
+    else:
+        given["rig"] = neighbourhood.rig
+        drawing = neighbourhood.drawing().replace(base_probability=arguments.base_rig_probability)
+    given["randomize"] = drawing if arguments.randomize else False
+    given.update(dict(getattr(arguments, "set", None) or []))
+    return given
 
 
 def layer_sizes(text: str) -> list[int]:
@@ -141,24 +217,6 @@ def layer_sizes(text: str) -> list[int]:
     if not sizes or min(sizes) < 1:
         raise argparse.ArgumentTypeError(f"{text!r} is invalid: needs at least one layer, each of size >= 1")
     return sizes
-
-
-def non_negative_int(text: str) -> int:
-    value = integer_value(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} is invalid: must be >= 0")
-    return value
-
-
-def spread_fraction(text: str) -> float:
-    """A relative range in [0, 1)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and 0.0 <= value < 1.0):
-        raise argparse.ArgumentTypeError(f"{value} is invalid: must be in [0, 1)")
-    return value
 
 
 def add_rig_arguments(parser: argparse.ArgumentParser, spread: bool = True) -> None:
@@ -220,13 +278,7 @@ def add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
 def add_training_arguments(
     parser: argparse.ArgumentParser, default_timesteps: int, default_minutes: float | None
 ) -> None:
-    from mckibben_env.experiments.train import (
-        DEFAULT_ENV,
-        DEFAULT_PPO,
-        DEFAULT_REWARD_WEIGHTS,
-        TrainSettings,
-        ppo_range_text,
-    )
+    from mckibben_env.experiments.train import DEFAULT_ENV, DEFAULT_PPO, TrainSettings, ppo_range_text
 
     defaults = TrainSettings()
     group = parser.add_argument_group("training")
@@ -265,66 +317,6 @@ def add_training_arguments(
         "instead of drawing one (default %(default)s)",
     )
     group.add_argument(
-        "--target",
-        default=DEFAULT_ENV["target"],
-        help="training target: one of steps, random_steps, thesis_cycle, sine, chirp (default %(default)s; keep 'steps' for evaluation)",
-    )
-    group.add_argument(
-        "--valve-model",
-        choices=("ramp", "orifice"),
-        default=DEFAULT_ENV["valve_model"],
-        help="valve model (default %(default)s)",
-    )
-    group.add_argument(
-        "--action-mode",
-        choices=("multibinary", "discrete"),
-        default=DEFAULT_ENV["action_mode"],
-        help="four valve bits or one of 16 combinations (default %(default)s)",
-    )
-    group.add_argument(
-        "--preview-steps",
-        type=non_negative_int,
-        default=DEFAULT_ENV["preview_steps"],
-        help="future targets in the observation (default %(default)s)",
-    )
-    group.add_argument(
-        "--error-integral-seconds",
-        type=float,
-        default=DEFAULT_ENV["error_integral_seconds"],
-        help="time constant [s] of the leaky error integral in the observation; 0 = none (default %(default)s)",
-    )
-    group.add_argument(
-        "--average-seconds",
-        type=float,
-        nargs="*",
-        default=DEFAULT_ENV["average_seconds"],
-        metavar="SECONDS",
-        help="time constants [s] of the moving averages of the measured entries in the observation; "
-        "none given = no averages (default %(default)s)",
-    )
-    group.add_argument(
-        "--observe-rig",
-        action=argparse.BooleanOptionalAction,
-        default=DEFAULT_ENV["observe_rig"],
-        help="show the policy each episode's rig parameters that a builder knows (muscle geometry, "
-        "pulley, inertia, supply, valve flow; not the bladder modulus, damping or noise) "
-        "(default %(default)s)",
-    )
-    # The reward's weights (RewardWeights in src/task/reward.rs), each a number the core checks.
-    for flag, key, meaning in (
-        ("--tracking-weight", "tracking", "reward weight of |error| / stop angle"),
-        ("--air-weight", "air", "reward weight per standard litre of air"),
-        (
-            "--pressure-weight",
-            "pressure",
-            "reward weight per step of the muscles' mean pressure over the supply, a price on co-contraction",
-        ),
-        ("--switch-weight", "switch", "reward weight per valve switch"),
-    ):
-        group.add_argument(
-            flag, type=finite_float, default=DEFAULT_REWARD_WEIGHTS[key], help=f"{meaning} (default %(default)s)"
-        )
-    group.add_argument(
         "--final-air-weight-factor",
         type=finite_float,
         default=defaults.final_air_weight_factor,
@@ -336,22 +328,6 @@ def add_training_arguments(
         type=positive_fraction,
         default=defaults.air_weight_end_fraction,
         help="the fraction of the budget by which the air weight reaches its final value (default %(default)s)",
-    )
-    group.add_argument(
-        "--air-per-muscle-volume",
-        action=argparse.BooleanOptionalAction,
-        default=DEFAULT_REWARD_WEIGHTS["air_per_muscle_volume"],
-        help="price air relative to the rig's muscle volume, so that large randomised rigs ask for the "
-        "same economy as the default rig (default on)",
-    )
-    group.add_argument(
-        "--set",
-        type=env_setting,
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="any env setting, a field of EnvConfig (docs/CLI.md lists them), VALUE as JSON, over the "
-        'flags above; repeatable, e.g. --set substep=0.0005 --set \'target={"name": "sine"}\'',
     )
     group.add_argument(
         "--learning-rate",
@@ -425,70 +401,48 @@ def add_training_arguments(
     group.add_argument(
         "--threads", type=positive_int, default=defaults.torch_threads, help="torch threads (default %(default)s)"
     )
+    env = parser.add_argument_group(
+        "env", "the env trained on: the recipe (train.DEFAULT_ENV) with these settings of EnvConfig's fields over it"
+    )
+    for flag, field, keywords in env_flags():
+        env.add_argument(flag, dest=field, **keywords)
+    env.add_argument(
+        "--set",
+        type=env_setting,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="any env setting, a field of EnvConfig (docs/CLI.md lists them), VALUE as JSON, over the "
+        'env flags; repeatable, e.g. --set substep=0.0005 --set \'target={"name": "sine"}\'',
+    )
+
+
+# The TrainSettings fields that a training flag of the same name sets.
+TRAINING_FLAG_FIELDS = (
+    "timesteps",
+    "num_envs",
+    "seed",
+    "final_learning_rate_fraction",
+    "entropy_bonus_fraction",
+    "final_air_weight_factor",
+    "air_weight_end_fraction",
+    "select_checkpoint",
+    "checkpoint_timesteps",
+)
 
 
 def training_settings(arguments):
-    """``TrainSettings`` of the training arguments; with ``--rig``, on that rig and, where
-    randomised, around it (``rig_neighbourhood``), the neighbourhood recorded for evaluation."""
-    from mckibben_env.experiments.train import DEFAULT_ENV, TrainSettings
+    """``TrainSettings`` of the training arguments: the env is the recipe with the command
+    line's settings laid over it once (``env_overrides``), which the core validates once;
+    with ``--rig``, the neighbourhood (``rig_neighbourhood``) is recorded for evaluation."""
+    from mckibben_env.experiments.train import DEFAULT_PPO, TrainSettings
 
     neighbourhood = rig_neighbourhood(arguments)
-    rig_settings = {}
-    if not neighbourhood.is_default:
-        rig_settings = {
-            "rig": neighbourhood.rig,
-            "randomize": neighbourhood.drawing().replace(base_probability=arguments.base_rig_probability)
-            if arguments.randomize
-            else False,
-        }
-
-    weights = {
-        "tracking": arguments.tracking_weight,
-        "switch": arguments.switch_weight,
-        "air": arguments.air_weight,
-        "pressure": arguments.pressure_weight,
-        "air_per_muscle_volume": arguments.air_per_muscle_volume,
-    }
-    env = {
-        "randomize": {**DEFAULT_ENV["randomize"], "base_probability": arguments.base_rig_probability}
-        if arguments.randomize
-        else False,
-        "target": arguments.target,
-        "valve_model": arguments.valve_model,
-        "action_mode": arguments.action_mode,
-        "preview_steps": arguments.preview_steps,
-        "error_integral_seconds": arguments.error_integral_seconds,
-        "average_seconds": list(arguments.average_seconds),
-        "observe_rig": arguments.observe_rig,
-        "reward_weights": weights,
-        **rig_settings,
-    }
-    # --set NAME=VALUE: any EnvConfig field, over the flags (the last one given wins). The
-    # settings are validated once, by the core, when TrainSettings builds its EnvConfig.
-    env.update(dict(getattr(arguments, "set", None) or []))
     return TrainSettings(
-        timesteps=arguments.timesteps,
-        num_envs=arguments.num_envs,
-        seed=arguments.seed,
-        env=env,
-        ppo={
-            "learning_rate": arguments.learning_rate,
-            "n_steps": arguments.n_steps,
-            "batch_size": arguments.batch_size,
-            "n_epochs": arguments.n_epochs,
-            "gamma": arguments.gamma,
-            "gae_lambda": arguments.gae_lambda,
-            "clip_range": arguments.clip_range,
-            "ent_coef": arguments.ent_coef,
-            "net_arch": list(arguments.net_arch),
-        },
+        **{field: getattr(arguments, field) for field in TRAINING_FLAG_FIELDS},
+        env=env_overrides(arguments, neighbourhood),
+        ppo={name: getattr(arguments, name) for name in DEFAULT_PPO if hasattr(arguments, name)},
         max_seconds=None if arguments.max_minutes is None else 60.0 * arguments.max_minutes,
-        final_learning_rate_fraction=arguments.final_learning_rate_fraction,
-        entropy_bonus_fraction=arguments.entropy_bonus_fraction,
-        final_air_weight_factor=arguments.final_air_weight_factor,
-        air_weight_end_fraction=arguments.air_weight_end_fraction,
-        select_checkpoint=arguments.select_checkpoint,
-        checkpoint_timesteps=arguments.checkpoint_timesteps,
         torch_threads=arguments.threads,
         evaluation_rigs=None if neighbourhood.is_default else neighbourhood,
     )

@@ -154,12 +154,12 @@ def run_main(arguments) -> int:
         )
         print_training(trainings[name])
     print(f"[2/3] tuning the PID on {nominal_name(neighbourhood)}'s 'steps' target", flush=True)
-    tune_and_save(arguments, out / "pid.json", settings.env["valve_model"], neighbourhood=neighbourhood)
-    preview_steps = settings.env["preview_steps"]
+    tune_and_save(arguments, out / "pid.json", settings.env.valve_model, neighbourhood=neighbourhood)
+    preview_steps = settings.env.preview_steps
     preview_pid_path = None
     if preview_steps > 0:
         preview_pid_path = out / "pid_preview.json"
-        tune_and_save(arguments, preview_pid_path, settings.env["valve_model"], preview_steps, neighbourhood)
+        tune_and_save(arguments, preview_pid_path, settings.env.valve_model, preview_steps, neighbourhood)
     print(f"[3/3] comparing on {nominal_name(neighbourhood)} and {arguments.rigs} held-out rigs", flush=True)
     classical = [
         contender

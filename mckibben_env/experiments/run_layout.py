@@ -45,7 +45,9 @@ SELECTED_FOLDER = "selected"  # where the learning curve keeps its best point wh
 
 
 def read_config(run_dir) -> dict:
-    """The ``config.json`` of a run folder; its ``env`` holds ``McKibbenEnv`` keyword arguments."""
+    """The ``config.json`` of a run folder; its ``env`` holds ``McKibbenEnv`` keyword arguments:
+    the ``EnvConfig``'s fields (a folder that has an ``env_config`` beside it records in ``env``
+    the arguments laid over the defaults of its day, and ``env_config`` the fields they gave)."""
     path = Path(run_dir) / CONFIG_FILE
     run_folder.check_finished(run_dir, "training run folder")
     if not path.is_file():

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mckibben_env._core import EnvConfig
 from mckibben_env.envs.single import make_config
 from mckibben_env.experiments import run_folder
 from mckibben_env.experiments.rigsets import RigNeighbourhood
@@ -161,6 +162,13 @@ def check_ppo_setting(name: str, value):
     return int(value) if integer else float(value)
 
 
+def training_env(overrides: dict | None = None) -> EnvConfig:
+    """The env a run trains on: ``DEFAULT_ENV`` (the recipe) with ``overrides`` (``McKibbenEnv``
+    keyword arguments: the command line's flags, ``--set``) laid over it, validated once, by
+    the core, which names a bad field."""
+    return make_config(**{**DEFAULT_ENV, **(overrides or {})})
+
+
 # What training did before each of these settings existed (a constant air price): what a run
 # folder that does not record one was trained with.
 SETTINGS_BEFORE_THEY_EXISTED = {"final_air_weight_factor": 1.0, "air_weight_end_fraction": 1.0}
@@ -178,10 +186,10 @@ class TrainSettings:
         Lanes of the native batch env.
     seed : int
         Seed of the env lanes (lane i starts from seed + i) and of PPO.
-    env : dict
-        ``McKibbenEnv`` keyword arguments, over ``DEFAULT_ENV``. Validated once, by the core,
-        when the settings are built: ``config`` (an attribute, not an argument) is the
-        ``EnvConfig`` they give, which the run folder's ``config.json`` records.
+    env : EnvConfig
+        The env of every lane, the run's one record of its env settings (``config.json``'s
+        ``env``). Default ``training_env()``, the recipe; a dict is taken as ``McKibbenEnv``
+        keyword arguments over the recipe (``training_env(env)``).
     ppo : dict
         PPO hyper-parameters, over ``DEFAULT_PPO`` (``net_arch`` is the hidden layer sizes of
         both the policy and the value network).
@@ -244,7 +252,7 @@ class TrainSettings:
     timesteps: int = 2_000_000
     num_envs: int = 128
     seed: int = 0
-    env: dict = field(default_factory=dict)
+    env: EnvConfig = field(default_factory=training_env)
     ppo: dict = field(default_factory=dict)
     max_seconds: float | None = None
     checkpoint_timesteps: int = 1_000_000
@@ -264,10 +272,11 @@ class TrainSettings:
         unknown = set(self.ppo) - set(DEFAULT_PPO)
         if unknown:
             raise ValueError(f"PPO settings {sorted(unknown)} are unknown: must be among {sorted(DEFAULT_PPO)}")
-        self.env = {**DEFAULT_ENV, **self.env}
-        # The core checks every setting here, naming the field, rather than at the first step;
-        # the EnvConfig it builds is the one the run folder records (``config``, not a field).
-        self.config = make_config(**self.env)
+        if isinstance(self.env, dict):
+            # The core checks every setting here, naming the field, rather than at the first step.
+            self.env = training_env(self.env)
+        elif not isinstance(self.env, EnvConfig):
+            raise ValueError(f"env = {self.env!r} is invalid: must be an EnvConfig or a dict of its fields")
         self.ppo = {**DEFAULT_PPO, **self.ppo}
         for name in PPO_RANGES:
             check_ppo_setting(name, self.ppo[name])
@@ -288,7 +297,7 @@ class TrainSettings:
             )
         # The final weight must be one the core accepts: checked now, naming the field, not
         # minutes into the training.
-        self.config.replace(reward_weights=self.final_reward_weights())
+        self.env.replace(reward_weights=self.final_reward_weights())
         if not 0.0 < self.air_weight_end_fraction <= 1.0:
             raise ValueError(f"air_weight_end_fraction = {self.air_weight_end_fraction} is invalid: must be in (0, 1]")
         if self.select_checkpoint and (self.eval_timesteps < 1 or self.eval_rigs < 1):
@@ -300,7 +309,7 @@ class TrainSettings:
                 raise ValueError(
                     f"initial_open_probability = {self.initial_open_probability} is invalid: must be in (0, 1)"
                 )
-            if self.env["action_mode"] != "multibinary":
+            if self.env.action_mode != "multibinary":
                 raise ValueError("initial_open_probability needs action_mode = 'multibinary' (one logit per valve)")
         rollout = int(self.ppo["n_steps"]) * int(self.num_envs)
         batch = int(self.ppo["batch_size"])
@@ -316,24 +325,8 @@ class TrainSettings:
 
     def final_reward_weights(self) -> dict:
         """The reward weights at the end of the budget (``final_air_weight_factor``)."""
-        weights = self.config.reward_weights
+        weights = self.env.reward_weights
         return {**weights, "air": weights["air"] * self.final_air_weight_factor}
-
-
-# ---------------------------------------------------------------------------------------
-# JSON form of the env settings (rigs, noise and randomisations are objects).
-
-
-def env_settings_to_json(env: dict) -> dict:
-    """``McKibbenEnv`` keyword arguments as JSON-ready values (parameter objects as their
-    ``to_dict``, arrays as lists); ``EnvConfig`` reads them back as they are."""
-    encoded = dict(env)
-    for name, value in encoded.items():
-        if hasattr(value, "to_dict"):
-            encoded[name] = value.to_dict()
-        elif isinstance(value, np.ndarray):
-            encoded[name] = value.tolist()
-    return encoded
 
 
 def _library_versions() -> dict:
@@ -356,12 +349,12 @@ def _library_versions() -> dict:
 def settings_document(settings: TrainSettings) -> dict:
     """``settings`` as ``config.json`` holds them (without the library versions), JSON-ready."""
     config = asdict(settings)
-    config["env"] = env_settings_to_json(settings.env)
+    # Every env setting resolved, defaults included, so the run is reproducible even if a
+    # default changes.
+    config["env"] = settings.env.to_dict()
     config.pop("evaluation_rigs")
     if settings.evaluation_rigs is not None:
         config["evaluation_rigs"] = settings.evaluation_rigs.to_json()
-    # Every setting resolved, defaults included, so the run is reproducible even if a default changes.
-    config["env_config"] = settings.config.to_dict()
     # Through JSON, so that a document compares equal to the file it was written to.
     return json.loads(json.dumps(config))
 
@@ -395,6 +388,10 @@ def finished_training(run_dir, settings: TrainSettings) -> TrainingSummary:
     run_dir = Path(run_dir)
     # A setting added after a run was trained is missing from its config: it ran as before.
     recorded = {**SETTINGS_BEFORE_THEY_EXISTED, **read_config(run_dir)}
+    if "env_config" in recorded:
+        # A folder that records the env's keyword arguments (``env``) beside the EnvConfig
+        # they gave (``env_config``): the EnvConfig is the settings compared.
+        recorded["env"] = recorded.pop("env_config")
     for name in (TRAINING_FILE, MODEL_FILE, NORMALIZATION_FILE):
         if not (run_dir / name).is_file():
             raise FileNotFoundError(f"{run_dir / name} not found: {run_dir} holds no finished training")
@@ -417,7 +414,7 @@ def make_training_env(settings: TrainSettings, step_infos: bool = False):
 
     from mckibben_env.envs.sb3 import McKibbenVecEnv
 
-    env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, step_infos=step_infos, config=settings.config)
+    env = McKibbenVecEnv(num_envs=settings.num_envs, seed=settings.seed, step_infos=step_infos, config=settings.env)
     return VecNormalize(
         VecMonitor(env), norm_obs=True, norm_reward=settings.normalize_reward, gamma=settings.ppo["gamma"]
     )
@@ -626,7 +623,7 @@ def _train_into(
         callbacks.append(_entropy_bonus_callback(entropy_schedule, settings.timesteps))
     air_schedule = None
     if settings.final_air_weight_factor != 1.0:
-        initial_air = settings.config.reward_weights["air"]
+        initial_air = settings.env.reward_weights["air"]
         air_schedule = BudgetSchedule(
             initial_air,
             settings.final_reward_weights()["air"],
@@ -641,7 +638,7 @@ def _train_into(
 
         curve = evaluation_callback(
             run_dir,
-            settings.env,
+            settings.env.to_dict(),
             settings.eval_timesteps,
             settings.eval_rigs,
             latest_point,
