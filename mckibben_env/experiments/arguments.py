@@ -275,6 +275,59 @@ def add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+# The training flags of TrainSettings' fields: (flag, field, value type, meaning), the default
+# TrainSettings()'s; a type None is a switch (--NAME, --no-NAME).
+TRAINING_FLAGS = (
+    ("--num-envs", "num_envs", positive_int, "lanes of the native batch env"),
+    ("--seed", "seed", seed_value, "seed of the env lanes and of PPO"),
+    (
+        "--final-air-weight-factor",
+        "final_air_weight_factor",
+        finite_float,
+        "the air weight at the end of the budget as a multiple of --air-weight: it moves there linearly as the "
+        "budget is used; 1 = constant",
+    ),
+    (
+        "--air-weight-end-fraction",
+        "air_weight_end_fraction",
+        positive_fraction,
+        "the fraction of the budget by which the air weight reaches its final value",
+    ),
+    (
+        "--final-learning-rate-fraction",
+        "final_learning_rate_fraction",
+        unit_fraction,
+        "learning rate at the end of the budget as a fraction of --learning-rate, reached linearly; 1 = constant",
+    ),
+    (
+        "--select-checkpoint",
+        "select_checkpoint",
+        None,
+        "keep the learning-curve point of the best validation return as the run's policy, not the final one",
+    ),
+    (
+        "--entropy-bonus-fraction",
+        "entropy_bonus_fraction",
+        entropy_fraction,
+        "make --ent-coef the start of a bonus falling linearly to 0 by this fraction of the budget; none = constant",
+    ),
+    ("--checkpoint-timesteps", "checkpoint_timesteps", positive_int, "env steps between checkpoints"),
+    ("--threads", "torch_threads", positive_int, "torch threads"),
+)
+
+# The flag of each numeric PPO setting (``--NAME``, parsed in its range: ``ppo_setting``).
+PPO_FLAG_MEANINGS = {
+    "learning_rate": "PPO learning rate",
+    "n_steps": "PPO rollout length per lane",
+    "batch_size": "PPO minibatch",
+    "n_epochs": "PPO epochs per rollout",
+    "gamma": "discount",
+    "gae_lambda": "GAE's lambda",
+    "clip_range": "PPO's clip range",
+    "ent_coef": "entropy bonus",
+}
+
+
 def add_training_arguments(
     parser: argparse.ArgumentParser, default_timesteps: int, default_minutes: float | None
 ) -> None:
@@ -283,25 +336,13 @@ def add_training_arguments(
     defaults = TrainSettings()
     group = parser.add_argument_group("training")
     group.add_argument(
-        "--timesteps",
-        type=positive_int,
-        default=default_timesteps,
-        help="env steps to train for (default %(default)s)",
+        "--timesteps", type=positive_int, default=default_timesteps, help="env steps to train for (default %(default)s)"
     )
     group.add_argument(
         "--max-minutes",
         type=positive_float,
         default=default_minutes,
         help="wall-time limit of the training [min] (default %(default)s)",
-    )
-    group.add_argument(
-        "--num-envs",
-        type=positive_int,
-        default=defaults.num_envs,
-        help="lanes of the native batch env (default %(default)s)",
-    )
-    group.add_argument(
-        "--seed", type=seed_value, default=defaults.seed, help="seed of the env lanes and of PPO (default %(default)s)"
     )
     group.add_argument(
         "--randomize",
@@ -316,90 +357,23 @@ def add_training_arguments(
         help="with --randomize, the probability that an episode keeps the nominal rig (or --rig) "
         "instead of drawing one (default %(default)s)",
     )
-    group.add_argument(
-        "--final-air-weight-factor",
-        type=finite_float,
-        default=defaults.final_air_weight_factor,
-        help="the air weight at the end of the budget as a multiple of --air-weight: it moves there "
-        "linearly as the budget is used; 1 = constant (default %(default)s)",
-    )
-    group.add_argument(
-        "--air-weight-end-fraction",
-        type=positive_fraction,
-        default=defaults.air_weight_end_fraction,
-        help="the fraction of the budget by which the air weight reaches its final value (default %(default)s)",
-    )
-    group.add_argument(
-        "--learning-rate",
-        type=ppo_setting("learning_rate"),
-        default=DEFAULT_PPO["learning_rate"],
-        help="PPO learning rate (default %(default)s)",
-    )
-    group.add_argument(
-        "--final-learning-rate-fraction",
-        type=unit_fraction,
-        default=defaults.final_learning_rate_fraction,
-        help="learning rate at the end of the budget as a fraction of --learning-rate, reached "
-        "linearly; 1 = constant (default %(default)s)",
-    )
-    group.add_argument(
-        "--select-checkpoint",
-        action=argparse.BooleanOptionalAction,
-        default=defaults.select_checkpoint,
-        help="keep the learning-curve point of the best validation return as the run's policy, "
-        "not the final one (default %(default)s)",
-    )
-    group.add_argument(
-        "--n-steps",
-        type=ppo_setting("n_steps"),
-        default=DEFAULT_PPO["n_steps"],
-        help="PPO rollout length per lane (default %(default)s)",
-    )
-    group.add_argument(
-        "--batch-size",
-        type=ppo_setting("batch_size"),
-        default=DEFAULT_PPO["batch_size"],
-        help="PPO minibatch (default %(default)s)",
-    )
-    group.add_argument(
-        "--n-epochs",
-        type=ppo_setting("n_epochs"),
-        default=DEFAULT_PPO["n_epochs"],
-        help="PPO epochs per rollout (default %(default)s)",
-    )
-    for flag, name, meaning in (
-        ("--gamma", "gamma", "discount"),
-        ("--gae-lambda", "gae_lambda", "GAE's lambda"),
-        ("--clip-range", "clip_range", "PPO's clip range"),
-        ("--ent-coef", "ent_coef", "entropy bonus"),
-    ):
+    for flag, field, parse, meaning in TRAINING_FLAGS:
+        kind = {"action": argparse.BooleanOptionalAction} if parse is None else {"type": parse}
         group.add_argument(
-            flag,
+            flag, dest=field, default=getattr(defaults, field), help=f"{meaning} (default %(default)s)", **kind
+        )
+    for name, meaning in PPO_FLAG_MEANINGS.items():
+        group.add_argument(
+            f"--{name.replace('_', '-')}",
             type=ppo_setting(name),
             default=DEFAULT_PPO[name],
             help=f"{meaning}, in {ppo_range_text(name)} (default %(default)s)",
         )
     group.add_argument(
-        "--entropy-bonus-fraction",
-        type=entropy_fraction,
-        default=defaults.entropy_bonus_fraction,
-        help="make --ent-coef the start of a bonus falling linearly to 0 by this fraction of the "
-        "budget; none = constant (default %(default)s)",
-    )
-    group.add_argument(
         "--net-arch",
         type=layer_sizes,
         default=",".join(str(size) for size in DEFAULT_PPO["net_arch"]),
         help="hidden layer sizes (default %(default)s)",
-    )
-    group.add_argument(
-        "--checkpoint-timesteps",
-        type=positive_int,
-        default=defaults.checkpoint_timesteps,
-        help="env steps between checkpoints (default %(default)s)",
-    )
-    group.add_argument(
-        "--threads", type=positive_int, default=defaults.torch_threads, help="torch threads (default %(default)s)"
     )
     env = parser.add_argument_group(
         "env", "the env trained on: the recipe (train.DEFAULT_ENV) with these settings of EnvConfig's fields over it"
@@ -417,20 +391,6 @@ def add_training_arguments(
     )
 
 
-# The TrainSettings fields that a training flag of the same name sets.
-TRAINING_FLAG_FIELDS = (
-    "timesteps",
-    "num_envs",
-    "seed",
-    "final_learning_rate_fraction",
-    "entropy_bonus_fraction",
-    "final_air_weight_factor",
-    "air_weight_end_fraction",
-    "select_checkpoint",
-    "checkpoint_timesteps",
-)
-
-
 def training_settings(arguments):
     """``TrainSettings`` of the training arguments: the env is the recipe with the command
     line's settings laid over it once (``env_overrides``), which the core validates once;
@@ -439,11 +399,11 @@ def training_settings(arguments):
 
     neighbourhood = rig_neighbourhood(arguments)
     return TrainSettings(
-        **{field: getattr(arguments, field) for field in TRAINING_FLAG_FIELDS},
+        timesteps=arguments.timesteps,
+        **{field: getattr(arguments, field) for _, field, _, _ in TRAINING_FLAGS},
         env=env_overrides(arguments, neighbourhood),
         ppo={name: getattr(arguments, name) for name in DEFAULT_PPO if hasattr(arguments, name)},
         max_seconds=None if arguments.max_minutes is None else 60.0 * arguments.max_minutes,
-        torch_threads=arguments.threads,
         evaluation_rigs=None if neighbourhood.is_default else neighbourhood,
     )
 
