@@ -575,14 +575,19 @@ fn angle_target_and_error_entries_are_measured_angle_next_target_and_their_diffe
     }
 }
 
+/// The asymmetric rig holding angle 0 for `steps` steps, with the default sensor noise.
+fn noisy_config(steps: usize) -> EnvConfig {
+    EnvConfig {
+        noise: Noise::default(),
+        ..quiet_config(asymmetric_rig(), &[0.0], steps)
+    }
+}
+
 #[test]
 fn velocity_entry_is_the_documented_low_pass_of_measured_angle_differences() {
     // With sensor noise, so that the filter must run on the measured angles (recovered from
     // the angle entry; its f32 rounding gives at most ~3e-8 rad, 6e-6 rad/s in a difference).
-    let config = EnvConfig {
-        noise: Noise::default(),
-        ..quiet_config(asymmetric_rig(), &[0.0], 40)
-    };
+    let config = noisy_config(40);
     let sequence: Vec<Valves> = (0..40)
         .map(|k| if k < 15 { FILL1_VENT2 } else { VENT1_FILL2 })
         .collect();
@@ -620,10 +625,7 @@ fn velocity_entry_is_the_documented_low_pass_of_measured_angle_differences() {
 fn pressure_entries_are_each_muscles_measured_pressure_not_the_truth() {
     // Noise on: entry = (true p_i + N(0, 2 kPa)) / 500 kPa. The muscles are driven ~250 kPa
     // apart, so a swapped or shared entry is off by far more than the noise.
-    let config = EnvConfig {
-        noise: Noise::default(),
-        ..quiet_config(asymmetric_rig(), &[0.0], 200)
-    };
+    let config = noisy_config(200);
     let sequence: Vec<Valves> = (0..200)
         .map(|k| {
             if (k / 40) % 2 == 0 {

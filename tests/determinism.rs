@@ -125,10 +125,16 @@ fn config(target: Target, randomization: Option<Randomization>, episode_steps: u
     .with_episode_steps(episode_steps)
 }
 
-fn run_single(config: &EnvConfig, seed: u64, actions: &[Valves]) -> Vec<(Vec<f32>, f64)> {
+/// An env of `config` reset with `seed`, and its observation buffer.
+fn reset_env(config: &EnvConfig, seed: u64) -> (Env, Vec<f32>) {
     let mut env = Env::new(Arc::new(config.clone())).unwrap();
     let mut observation = vec![0.0; config.observation_size()];
     env.reset(Some(seed), &mut observation).unwrap();
+    (env, observation)
+}
+
+fn run_single(config: &EnvConfig, seed: u64, actions: &[Valves]) -> Vec<(Vec<f32>, f64)> {
+    let (mut env, mut observation) = reset_env(config, seed);
     let mut out = vec![(observation.clone(), 0.0)];
     for action in actions {
         if env.is_done() {
@@ -282,9 +288,7 @@ fn same_step_autoreset_keeps_the_final_observation() {
 #[test]
 fn non_finite_state_ends_the_episode_with_a_finite_observation() {
     let config = config(Target::Steps { hold: 1.0 }, None, 100);
-    let mut env = Env::new(Arc::new(config.clone())).unwrap();
-    let mut observation = vec![0.0; config.observation_size()];
-    env.reset(Some(1), &mut observation).unwrap();
+    let (mut env, mut observation) = reset_env(&config, 1);
     env.step(Valves::default(), &mut observation).unwrap();
     env.force_nonfinite();
     let outcome = env.step(Valves::default(), &mut observation).unwrap();
@@ -306,9 +310,7 @@ fn non_finite_state_ends_the_episode_with_a_finite_observation() {
 #[test]
 fn steps_target_follows_the_benchmark_schedule() {
     let config = config(Target::Steps { hold: 1.0 }, None, 1000);
-    let mut env = Env::new(Arc::new(config.clone())).unwrap();
-    let mut observation = vec![0.0; config.observation_size()];
-    env.reset(Some(0), &mut observation).unwrap();
+    let (env, _) = reset_env(&config, 0);
     let targets = env.targets();
     for (level_index, level) in mckibben_env::task::target::STEP_LEVELS.iter().enumerate() {
         for (k, target) in targets.iter().enumerate().skip(level_index * 100).take(100) {

@@ -22,72 +22,55 @@ fn rejection(randomization: Randomization) -> String {
         .to_string()
 }
 
+/// A change of a default value, one case of a table of invalid values.
+type Change<T> = fn(&mut T);
+
 #[test]
 fn ranges_beyond_a_plausible_bound_are_refused_naming_the_field_and_the_bound() {
-    let default = Randomization::default();
-    let cases = [
+    // (change, field of Randomization named, bound named)
+    let cases: [(Change<Randomization>, &str, &str); 7] = [
+        (|r| r.inertia = (1e3, 1e4), "inertia", "upper bound 10"),
         (
-            Randomization {
-                inertia: (1e3, 1e4),
-                ..default
-            },
-            "Randomization.inertia",
-            "upper bound 10",
-        ),
-        (
-            Randomization {
-                supply_pressure: (1e3, 2e4),
-                ..default
-            },
-            "Randomization.supply_pressure",
+            |r| r.supply_pressure = (1e3, 2e4),
+            "supply_pressure",
             "lower bound 50000",
         ),
         (
-            Randomization {
-                rest_length: (3.0, 4.0),
-                ..default
-            },
-            "Randomization.rest_length",
+            |r| r.rest_length = (3.0, 4.0),
+            "rest_length",
             "upper bound 2",
         ),
         (
-            Randomization {
-                bladder_modulus: (1e9, 2e9),
-                ..default
-            },
-            "Randomization.bladder_modulus",
+            |r| r.bladder_modulus = (1e9, 2e9),
+            "bladder_modulus",
             "upper bound 100000000",
         ),
         (
-            Randomization {
-                valve_rate: (1e10, 1e11),
-                ..default
-            },
-            "Randomization.valve_rate",
+            |r| r.valve_rate = (1e10, 1e11),
+            "valve_rate",
             "upper bound 1000000000",
         ),
+        // Pulley radius e0 L0 / theta_max of at most 0.1 * 0.25 / 1e3 m: below 1 mm.
         (
-            // Pulley radius e0 L0 / theta_max of at most 0.1 * 0.25 / 1e3 m: below 1 mm.
-            Randomization {
-                stop_angle: (1e3, 2e3),
-                ..default
-            },
-            "Randomization.stop_angle",
+            |r| r.stop_angle = (1e3, 2e3),
+            "stop_angle",
             "Rig.pulley_radius",
         ),
         (
-            Randomization {
-                wall_thickness: (0.03, 0.04),
-                rest_radius: (0.004, 0.006),
-                ..default
+            |r| {
+                r.wall_thickness = (0.03, 0.04);
+                r.rest_radius = (0.004, 0.006)
             },
-            "Randomization.wall_thickness",
+            "wall_thickness",
             "thinner than the largest rest_radius",
         ),
     ];
-    for (randomization, field, bound) in cases {
+    for (change, field, bound) in cases {
+        let mut randomization = Randomization::default();
+        change(&mut randomization);
         let message = rejection(randomization);
-        assert!(message.contains(field), "{message:?} names {field:?}");
+        let field = format!("Randomization.{field}");
+        assert!(message.contains(&field), "{message:?} names {field:?}");
         assert!(message.contains(bound), "{message:?} names {bound:?}");
         // What validate refuses, sampling could never have given.
         let mut rng = generator(Some(0));

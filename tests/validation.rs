@@ -9,6 +9,9 @@ use mckibben_env::physics::valve::ValveModel;
 use mckibben_env::task::randomize::Randomization;
 use mckibben_env::task::target::Target;
 
+/// A change of a default value, one case of a table of invalid values.
+type Change<T> = fn(&mut T);
+
 fn message_of(result: Result<impl std::fmt::Debug, Error>) -> String {
     result.expect_err("must be rejected").to_string()
 }
@@ -24,108 +27,49 @@ fn assert_names(message: &str, parts: &[&str]) {
 
 #[test]
 fn muscle_fields_out_of_range_are_named() {
-    let cases = [
+    let cases: [(Change<Muscle>, &str); 5] = [
+        (|m| m.rest_length = -0.1, "Rig.muscle1.rest_length"),
+        (|m| m.rest_radius = f64::NAN, "Rig.muscle1.rest_radius"),
+        (|m| m.wall_thickness = 0.005, "Rig.muscle1.wall_thickness"),
         (
-            Muscle {
-                rest_length: -0.1,
-                ..Muscle::default()
-            },
-            "Rig.muscle1.rest_length",
-        ),
-        (
-            Muscle {
-                rest_radius: f64::NAN,
-                ..Muscle::default()
-            },
-            "Rig.muscle1.rest_radius",
-        ),
-        (
-            Muscle {
-                wall_thickness: 0.005,
-                ..Muscle::default()
-            },
-            "Rig.muscle1.wall_thickness",
-        ),
-        (
-            Muscle {
-                rest_braid_angle: 54.7357_f64.to_radians(),
-                ..Muscle::default()
-            },
+            |m| m.rest_braid_angle = 54.7357_f64.to_radians(),
             "Rig.muscle1.rest_braid_angle",
         ),
-        (
-            Muscle {
-                bladder_modulus: 0.0,
-                ..Muscle::default()
-            },
-            "Rig.muscle1.bladder_modulus",
-        ),
+        (|m| m.bladder_modulus = 0.0, "Rig.muscle1.bladder_modulus"),
     ];
-    for (muscle, field) in cases {
-        let message = message_of(
-            Rig {
-                muscle1: muscle,
-                ..Rig::default()
-            }
-            .geometry(),
-        );
+    for (change, field) in cases {
+        let mut rig = Rig::default();
+        change(&mut rig.muscle1);
+        let message = message_of(rig.geometry());
         assert_names(&message, &[field, "must be"]);
     }
 }
 
 #[test]
 fn rig_fields_out_of_range_are_named() {
-    let cases = [
+    let cases: [(Change<Rig>, &str, &str); 6] = [
+        (|r| r.inertia = 0.0, "Rig.inertia", "[1e-5, 10] kg m^2"),
+        (|r| r.damping = -1.0, "Rig.damping", "[0, 100] N m s/rad"),
         (
-            Rig {
-                inertia: 0.0,
-                ..Rig::default()
-            },
-            "Rig.inertia",
-            "[1e-5, 10] kg m^2",
-        ),
-        (
-            Rig {
-                damping: -1.0,
-                ..Rig::default()
-            },
-            "Rig.damping",
-            "[0, 100] N m s/rad",
-        ),
-        (
-            Rig {
-                initial_pressure: 600e3,
-                ..Rig::default()
-            },
+            |r| r.initial_pressure = 600e3,
             "Rig.initial_pressure",
             "supply_pressure",
         ),
         (
-            Rig {
-                supply_pressure: f64::INFINITY,
-                ..Rig::default()
-            },
+            |r| r.supply_pressure = f64::INFINITY,
             "Rig.supply_pressure",
             "finite",
         ),
         (
-            Rig {
-                polytropic_index: 2.0,
-                ..Rig::default()
-            },
+            |r| r.polytropic_index = 2.0,
             "Rig.polytropic_index",
             "[1.0, 1.4]",
         ),
-        (
-            Rig {
-                laminar_ratio: 0.2,
-                ..Rig::default()
-            },
-            "Rig.laminar_ratio",
-            "0.3",
-        ),
+        (|r| r.laminar_ratio = 0.2, "Rig.laminar_ratio", "0.3"),
     ];
-    for (rig, field, range) in cases {
+    for (change, field, range) in cases {
+        let mut rig = Rig::default();
+        change(&mut rig);
         assert_names(&message_of(rig.geometry()), &[field, range]);
     }
 }

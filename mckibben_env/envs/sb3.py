@@ -9,7 +9,6 @@ stable-baselines3, which `import mckibben_env` never loads.
     model = PPO("MlpPolicy", McKibbenVecEnv(num_envs=8, seed=0)).learn(100_000)
 """
 
-import inspect
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -173,14 +172,4 @@ class McKibbenVecEnv(VecEnv, RewardWeightsSetter):
         self._options = list(state["options"])
 
 
-with_settings_signature(
-    McKibbenVecEnv.__init__,
-    [
-        inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD),
-        inspect.Parameter("num_envs", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=8),
-        inspect.Parameter("seed", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=None),
-        inspect.Parameter("render_mode", inspect.Parameter.KEYWORD_ONLY, default=None),
-        inspect.Parameter("config", inspect.Parameter.KEYWORD_ONLY, default=None),
-        inspect.Parameter("step_infos", inspect.Parameter.KEYWORD_ONLY, default=True),
-    ],
-)
+with_settings_signature(McKibbenVecEnv.__init__)

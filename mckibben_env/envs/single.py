@@ -254,10 +254,15 @@ class McKibbenEnv(gymnasium.Env, RewardWeightsSetter):
         self.spec = state["spec"]
 
 
-def with_settings_signature(function, leading: list[inspect.Parameter]):
+def with_settings_signature(function):
     """``function`` with a signature that lists `EnvConfig`'s fields as keyword arguments
-    after ``leading`` (help(), IPython and editors that ask at run time show them), instead
-    of ``**settings``; the function itself still takes any keyword and EnvConfig checks it."""
+    after its own parameters (help(), IPython and editors that ask at run time show them),
+    instead of ``**settings``; the function itself still takes any keyword and EnvConfig checks it."""
+    leading = [
+        parameter
+        for parameter in inspect.signature(function).parameters.values()
+        if parameter.kind is not inspect.Parameter.VAR_KEYWORD
+    ]
     defaults = EnvConfig().to_dict()
     # Structured defaults (the rig, noise, target, weights) show as None: "the default".
     fields = [
@@ -273,11 +278,4 @@ def with_settings_signature(function, leading: list[inspect.Parameter]):
 
 
 McKibbenEnv.__doc__ = McKibbenEnv.__doc__.replace("{settings}", settings_table().replace("\n", "\n    "))
-with_settings_signature(
-    McKibbenEnv.__init__,
-    [
-        inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD),
-        inspect.Parameter("config", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=None),
-        inspect.Parameter("render_mode", inspect.Parameter.KEYWORD_ONLY, default=None),
-    ],
-)
+with_settings_signature(McKibbenEnv.__init__)

@@ -5,7 +5,6 @@
 reset with seed s + i, across autoresets too.
 """
 
-import inspect
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -266,14 +265,4 @@ def _reset_mask(options: dict[str, Any] | None, num_envs: int) -> np.ndarray | N
     return mask
 
 
-with_settings_signature(
-    McKibbenVectorEnv.__init__,
-    [
-        inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD),
-        inspect.Parameter("num_envs", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=1),
-        inspect.Parameter("max_episode_steps", inspect.Parameter.KEYWORD_ONLY, default=None),
-        inspect.Parameter("render_mode", inspect.Parameter.KEYWORD_ONLY, default=None),
-        inspect.Parameter("autoreset_mode", inspect.Parameter.KEYWORD_ONLY, default=AutoresetMode.NEXT_STEP),
-        inspect.Parameter("config", inspect.Parameter.KEYWORD_ONLY, default=None),
-    ],
-)
+with_settings_signature(McKibbenVectorEnv.__init__)

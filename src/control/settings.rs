@@ -142,38 +142,20 @@ mod tests {
         );
     }
 
+    /// A change of a default value, one case of a table of invalid values.
+    type Change<T> = fn(&mut T);
+
     #[test]
     fn out_of_range_settings_are_named() {
-        for (settings, field) in [
-            (
-                ControllerSettings {
-                    pwm_period: 0,
-                    ..ControllerSettings::default()
-                },
-                "pwm_period",
-            ),
-            (
-                ControllerSettings {
-                    integral_limit: 0.0,
-                    ..ControllerSettings::default()
-                },
-                "integral_limit",
-            ),
-            (
-                ControllerSettings {
-                    derivative_filter: f64::NAN,
-                    ..ControllerSettings::default()
-                },
-                "derivative_filter",
-            ),
-            (
-                ControllerSettings {
-                    preview_steps: 1 << 40,
-                    ..ControllerSettings::default()
-                },
-                "preview_steps",
-            ),
-        ] {
+        let cases: [(Change<ControllerSettings>, &str); 4] = [
+            (|s| s.pwm_period = 0, "pwm_period"),
+            (|s| s.integral_limit = 0.0, "integral_limit"),
+            (|s| s.derivative_filter = f64::NAN, "derivative_filter"),
+            (|s| s.preview_steps = 1 << 40, "preview_steps"),
+        ];
+        for (change, field) in cases {
+            let mut settings = ControllerSettings::default();
+            change(&mut settings);
             let message = settings.validate().expect_err("invalid").to_string();
             assert!(message.starts_with(field), "{message}");
         }

@@ -73,14 +73,19 @@ mod tests {
     use super::*;
     use crate::physics::simulator::generator;
 
+    /// A state at angle `theta` [rad] and gauge pressures [Pa], at rest.
+    fn at(theta: f64, pressure1: f64, pressure2: f64) -> State {
+        State {
+            theta,
+            pressure1,
+            pressure2,
+            ..State::default()
+        }
+    }
+
     #[test]
     fn readings_saturate_at_the_sensor_ranges() {
-        let state = State {
-            theta: 4.0,
-            pressure1: 3e6,
-            pressure2: -2e5,
-            ..State::default()
-        };
+        let state = at(4.0, 3e6, -2e5);
         let reading = measure(&state, &Noise::off(), &mut generator(Some(1)));
         assert_eq!(reading.angle, ANGLE_READ_LIMIT);
         assert_eq!(reading.pressure1, PRESSURE_READ_RANGE.1);
@@ -100,12 +105,7 @@ mod tests {
         // MODEL.md 4: each reading is true + N(0, sigma^2), drawn in the order angle, P1, P2
         // from the env's generator; a sensor with sigma = 0 reads the truth and draws nothing,
         // so the other sensors' noise is the same stream as without it.
-        let state = State {
-            theta: 0.2,
-            pressure1: 3e5,
-            pressure2: 1.5e5,
-            ..State::default()
-        };
+        let state = at(0.2, 3e5, 1.5e5);
         let draws = |count: usize| -> Vec<f64> {
             let mut rng = generator(Some(7));
             (0..count)
@@ -142,12 +142,7 @@ mod tests {
     #[test]
     fn quantised_readings_are_the_nearest_multiple_of_the_quantum() {
         // MODEL.md 4: "optionally quantised to a step": round(x / q) q, noise off.
-        let state = State {
-            theta: 0.1234,
-            pressure1: 123_456.0,
-            pressure2: -1_560.0,
-            ..State::default()
-        };
+        let state = at(0.1234, 123_456.0, -1_560.0);
         let quantised = Noise {
             angle_quantum: 0.01,
             pressure_quantum: 1_000.0,
