@@ -208,6 +208,19 @@ impl<const L: usize> Neg for Lanes<L> {
     }
 }
 
+/// `$name { field: Lanes::gather($items, |item| item.field), ..., other: value, ... }`: a
+/// struct of lanes from `L` structs of numbers, lane j of each listed field from `$items[j]`,
+/// and any `other: value` fields after the `;` as given.
+macro_rules! gather_fields {
+    ($name:ident from $items:ident: $($field:ident),+ $(; $($other:ident: $value:expr),+)?) => {
+        $name {
+            $($field: $crate::physics::lanes::Lanes::gather($items, |item| item.$field),)+
+            $($($other: $value,)+)?
+        }
+    };
+}
+pub(crate) use gather_fields;
+
 /// Lane-by-lane arithmetic operators.
 macro_rules! lane_operator {
     ($trait:ident, $method:ident, $operator:tt) => {

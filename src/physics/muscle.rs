@@ -5,7 +5,7 @@
 //! are constants of the muscle; everything else follows from them.
 
 use crate::error::{check_open_interval, check_range, Error, Result};
-use crate::physics::lanes::{Lanes, Real};
+use crate::physics::lanes::{gather_fields, Lanes, Real};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -201,21 +201,11 @@ impl MuscleGeometry {
 
     /// The same muscle of `L` rigs side by side, lane j from `muscles[j]`.
     pub fn gather<const L: usize>(muscles: [&MuscleGeometry; L]) -> MuscleGeometry<Lanes<L>> {
-        MuscleGeometry {
-            rest_length: Lanes::gather(muscles, |m| m.rest_length),
-            rest_radius: Lanes::gather(muscles, |m| m.rest_radius),
-            braid_length: Lanes::gather(muscles, |m| m.braid_length),
-            turns: Lanes::gather(muscles, |m| m.turns),
-            bladder_volume: Lanes::gather(muscles, |m| m.bladder_volume),
-            braid_length_squared: Lanes::gather(muscles, |m| m.braid_length_squared),
-            inverse_four_pi_n2: Lanes::gather(muscles, |m| m.inverse_four_pi_n2),
-            hoop_coefficient: Lanes::gather(muscles, |m| m.hoop_coefficient),
-            axial_coefficient: Lanes::gather(muscles, |m| m.axial_coefficient),
-            bladder_modulus: Lanes::gather(muscles, |m| m.bladder_modulus),
-            inverse_rest_radius: Lanes::gather(muscles, |m| m.inverse_rest_radius),
-            inverse_rest_length: Lanes::gather(muscles, |m| m.inverse_rest_length),
-            two_pi_turns: Lanes::gather(muscles, |m| m.two_pi_turns),
-        }
+        gather_fields!(MuscleGeometry from muscles:
+            rest_length, rest_radius, braid_length, turns, bladder_volume, braid_length_squared,
+            inverse_four_pi_n2, hoop_coefficient, axial_coefficient, bladder_modulus,
+            inverse_rest_radius, inverse_rest_length, two_pi_turns
+        )
     }
 }
 

@@ -3,7 +3,7 @@
 //! once here; the derived constants in `RigGeometry` are what the integrator uses.
 
 use crate::error::{check_open_interval, check_range, Error, Result};
-use crate::physics::lanes::{Lanes, Real};
+use crate::physics::lanes::{gather_fields, Lanes, Real};
 use crate::physics::muscle::{ForceModel, Muscle, MuscleGeometry};
 use serde::{Deserialize, Serialize};
 
@@ -258,18 +258,13 @@ impl Joint {
         debug_assert!(joints
             .iter()
             .all(|joint| joint.force_model == joints[0].force_model));
-        Joint {
+        gather_fields!(Joint from joints:
+            pulley_radius, damping, inverse_inertia, theta_min, theta_max, neutral_length1,
+            neutral_length2;
             muscle1: MuscleGeometry::gather(joints.map(|joint| &joint.muscle1)),
             muscle2: MuscleGeometry::gather(joints.map(|joint| &joint.muscle2)),
-            pulley_radius: Lanes::gather(joints, |joint| joint.pulley_radius),
-            damping: Lanes::gather(joints, |joint| joint.damping),
-            inverse_inertia: Lanes::gather(joints, |joint| joint.inverse_inertia),
-            theta_min: Lanes::gather(joints, |joint| joint.theta_min),
-            theta_max: Lanes::gather(joints, |joint| joint.theta_max),
-            neutral_length1: Lanes::gather(joints, |joint| joint.neutral_length1),
-            neutral_length2: Lanes::gather(joints, |joint| joint.neutral_length2),
-            force_model: joints[0].force_model,
-        }
+            force_model: joints[0].force_model
+        )
     }
 }
 

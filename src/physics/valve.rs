@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::physics::gas::{REFERENCE_DENSITY, REFERENCE_TEMPERATURE};
-use crate::physics::lanes::{Lanes, Real};
+use crate::physics::lanes::{gather_fields, Lanes, Real};
 use serde::{Deserialize, Serialize};
 
 /// Which valve model drives the muscle pressures.
@@ -122,13 +122,9 @@ impl OrificeConstants {
 
     /// The constants of `L` rigs side by side, lane j from `constants[j]`.
     pub fn gather<const L: usize>(constants: [&OrificeConstants; L]) -> OrificeConstants<Lanes<L>> {
-        OrificeConstants {
-            choked_per_pascal: Lanes::gather(constants, |c| c.choked_per_pascal),
-            critical_ratio: Lanes::gather(constants, |c| c.critical_ratio),
-            inverse_subsonic_span: Lanes::gather(constants, |c| c.inverse_subsonic_span),
-            laminar_ratio: Lanes::gather(constants, |c| c.laminar_ratio),
-            laminar_slope: Lanes::gather(constants, |c| c.laminar_slope),
-        }
+        gather_fields!(OrificeConstants from constants:
+            choked_per_pascal, critical_ratio, inverse_subsonic_span, laminar_ratio, laminar_slope
+        )
     }
 }
 
