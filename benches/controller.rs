@@ -10,7 +10,7 @@
 //! `cargo bench --bench controller`; issue 36 asks for under 20 us a step.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use mckibben_env::control::settings::{ControllerSettings, ModulationName};
+use mckibben_env::control::settings::ControllerSettings;
 use mckibben_env::deploy::artefact::{
     Activation, Artefact, ControllerSpec, Layer, MlpSpec, Normalization, PidGains, PidSpec, FORMAT,
     VERSION,
@@ -77,22 +77,11 @@ fn pid_controller() -> Controller {
         version: VERSION,
         env: observation_config(),
         controller: ControllerSpec::Pid(PidSpec {
-            gains: PidGains {
-                kp_a: 1.5,
-                ki_a: 0.2,
-                kd_a: 0.12,
-                kp_b: 0.9,
-                ki_b: 0.23,
-                kd_b: 0.09,
-            },
+            gains: PidGains::from_array([1.5, 0.2, 0.12, 0.9, 0.23, 0.09]),
             settings: ControllerSettings {
-                control_dt: 0.01,
-                modulation: ModulationName::Pwm,
                 pwm_period: 10,
-                derivative_filter: 0.02,
-                integral_limit: 1.0,
-                dead_band: 0.0,
                 preview_steps: 10,
+                ..ControllerSettings::default()
             },
         }),
     })

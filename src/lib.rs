@@ -32,3 +32,21 @@ pub mod task;
 mod python;
 
 pub use error::{Error, Result};
+
+/// Checks the crate's unit tests share.
+#[cfg(test)]
+pub(crate) mod testing {
+    /// Asserts that `docs` names exactly the fields `value` serialises, in their order: a
+    /// field added without its doc (or a doc left for a removed field) fails.
+    pub fn assert_docs_name_every_field<T: serde::Serialize>(value: &T, docs: &[(&str, &str)]) {
+        let json = serde_json::to_value(value).expect("serialises");
+        let fields: Vec<&str> = json
+            .as_object()
+            .expect("a struct")
+            .keys()
+            .map(String::as_str)
+            .collect();
+        let documented: Vec<&str> = docs.iter().map(|(name, _)| *name).collect();
+        assert_eq!(documented, fields);
+    }
+}

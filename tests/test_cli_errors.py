@@ -157,33 +157,20 @@ CASES = {
     ),
     "run: a controller that is a list": (["run", "--port", "/dev/null", "--controller", "{list.json}"], "list.json"),
     "run: a folder as the controller": (["run", "--port", "/dev/null", "--controller", "{empty_run/}"], "empty_run"),
-    "run: 0 s": (["run", "--port", "no/such/port", "--controller", "{pid.json}", "--seconds", "0"], "--seconds"),
-    "run: nan s": (["run", "--port", "no/such/port", "--controller", "{pid.json}", "--seconds", "nan"], "--seconds"),
-    "run: baud 0": (["run", "--port", "no/such/port", "--controller", "{pid.json}", "--baud", "0"], "--baud"),
-    "run: an angle limit nan": (
-        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--max-angle", "nan"],
-        "max_angle_rad",
-    ),
-    "run: a negative angle limit": (
-        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--max-angle", "-1"],
-        "max_angle_rad",
-    ),
-    "run: a pressure floor above the limit": (
-        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--min-pressure", "1e9"],
-        "max_pressure_pa",
-    ),
-    "run: a negative reply timeout": (
-        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--reply-timeout-ms", "-5"],
-        "reply_timeout_s",
-    ),
-    "run: a deadline nan": (
-        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--deadline-ms", "nan"],
-        "deadline_s",
-    ),
-    "run: a wall period below the control period": (
-        ["run", "--port", "no/such/port", "--controller", "{pid.json}", "--wall-period-ms", "1"],
-        "wall_period_s",
-    ),
+    **{
+        f"run: {name}": (["run", "--port", "no/such/port", "--controller", "{pid.json}", flag, value], named)
+        for name, flag, value, named in (
+            ("0 s", "--seconds", "0", "--seconds"),
+            ("nan s", "--seconds", "nan", "--seconds"),
+            ("baud 0", "--baud", "0", "--baud"),
+            ("an angle limit nan", "--max-angle", "nan", "max_angle_rad"),
+            ("a negative angle limit", "--max-angle", "-1", "max_angle_rad"),
+            ("a pressure floor above the limit", "--min-pressure", "1e9", "max_pressure_pa"),
+            ("a negative reply timeout", "--reply-timeout-ms", "-5", "reply_timeout_s"),
+            ("a deadline nan", "--deadline-ms", "nan", "deadline_s"),
+            ("a wall period below the control period", "--wall-period-ms", "1", "wall_period_s"),
+        )
+    },
     "export: a missing policy": (["export", "--policy", "no/such"], "no/such"),
     "benchmark: 0 rigs": (["benchmark", "{empty_run/}", "--rigs", "0"], "--rigs"),
     "benchmark: a folder with no policies": (["benchmark", "{empty_run/}"], "ppo_seed"),

@@ -80,14 +80,8 @@ class SimRigSettings:
 
     def simulator(self) -> _core.Simulator:
         """A simulator of these settings (the core checks them)."""
-        return _core.Simulator(
-            rig=self.rig,
-            valve_model=self.valve_model,
-            noise=self.noise,
-            control_dt=self.control_dt,
-            substep=self.substep,
-            seed=self.seed,
-        )
+        names = ("rig", "valve_model", "noise", "control_dt", "substep", "seed")
+        return _core.Simulator(**{name: getattr(self, name) for name in names})
 
 
 @dataclass

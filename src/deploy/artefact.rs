@@ -98,6 +98,17 @@ pub struct PidGains {
 }
 
 impl PidGains {
+    /// The gains from `[kp_a, ki_a, kd_a, kp_b, ki_b, kd_b]` (`as_array`'s order).
+    pub fn from_array([kp_a, ki_a, kd_a, kp_b, ki_b, kd_b]: [f64; 6]) -> Self {
+        PidGains {
+            kp_a,
+            ki_a,
+            kd_a,
+            kp_b,
+            ki_b,
+            kd_b,
+        }
+    }
     pub fn as_array(&self) -> [f64; 6] {
         [
             self.kp_a, self.ki_a, self.kd_a, self.kp_b, self.ki_b, self.kd_b,

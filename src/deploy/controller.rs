@@ -191,7 +191,7 @@ fn pid_policy(spec: &PidSpec, config: &EnvConfig) -> Result<Policy> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::settings::{ControllerSettings, ModulationName};
+    use crate::control::settings::ControllerSettings;
     use crate::deploy::artefact::{PidGains, FORMAT, VERSION};
     use crate::task::env::Env;
     use crate::task::randomize::Randomization;
@@ -202,22 +202,12 @@ mod tests {
             format: FORMAT.into(),
             version: VERSION,
             controller: ControllerSpec::Pid(PidSpec {
-                gains: PidGains {
-                    kp_a: 1.5,
-                    ki_a: 0.2,
-                    kd_a: 0.12,
-                    kp_b: 0.9,
-                    ki_b: 0.23,
-                    kd_b: 0.09,
-                },
+                gains: PidGains::from_array([1.5, 0.2, 0.12, 0.9, 0.23, 0.09]),
                 settings: ControllerSettings {
                     control_dt: env.control_dt,
-                    modulation: ModulationName::Pwm,
                     pwm_period: 10,
-                    derivative_filter: 0.02,
-                    integral_limit: 1.0,
-                    dead_band: 0.0,
                     preview_steps: 3,
+                    ..ControllerSettings::default()
                 },
             }),
             env,

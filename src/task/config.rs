@@ -420,15 +420,7 @@ mod tests {
 
     #[test]
     fn field_docs_name_exactly_the_fields_in_order() {
-        let json = serde_json::to_value(EnvConfig::default()).expect("serialises");
-        let fields: Vec<&str> = json
-            .as_object()
-            .expect("a struct")
-            .keys()
-            .map(String::as_str)
-            .collect();
-        let documented: Vec<&str> = FIELD_DOCS.iter().map(|(name, _)| *name).collect();
-        assert_eq!(documented, fields);
+        crate::testing::assert_docs_name_every_field(&EnvConfig::default(), &FIELD_DOCS);
     }
 
     #[test]
