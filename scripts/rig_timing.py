@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -31,20 +33,28 @@ def main() -> int:
 
     from mckibben_env.rig.export import load_any_controller
     from mckibben_env.rig.loop import Limits, open_port, run_controller, run_targets, set_realtime, write_run
-    from mckibben_env.rig.simrig import SimRig, SimRigSettings
 
     controller = load_any_controller(arguments.controller)
     steps = round(arguments.seconds / controller.control_dt)
     targets = run_targets(controller.config, steps)
     if arguments.realtime is not None:
         set_realtime(arguments.realtime)
-    settings = SimRigSettings(control_dt=controller.control_dt, realtime_priority=arguments.realtime)
-    with SimRig(settings) as rig:
-        port = open_port(rig.port)
+    # The simulated rig runs in a process of its own, as a rig is a device of its own: in this
+    # process its thread would share the interpreter's lock with the loop that is timed.
+    rig = subprocess.Popen(
+        [sys.executable, "-m", "mckibben_env.experiments.cli", "sim-rig", "--control-dt", str(controller.control_dt)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        port = open_port(rig.stdout.readline().strip())
         try:
             result = run_controller(port, controller, targets, steps, Limits())
         finally:
             port.close()
+    finally:
+        rig.send_signal(signal.SIGINT)
+        rig.wait(timeout=30)
     summary = {"reason": result.reason, "detail": result.detail, **result.timing()}
     if arguments.out:
         write_run(arguments.out, result)

@@ -19,6 +19,7 @@ expects; the last row's command is the safe state).
 
 from __future__ import annotations
 
+import gc
 import math
 import select
 import signal
@@ -266,6 +267,13 @@ def run_controller(
     previous_handler = None
     if threading.current_thread() is threading.main_thread():
         previous_handler = signal.signal(signal.SIGINT, lambda *_: stop.set())
+    # No cyclic garbage collection while the loop runs: its lists grow by a few objects a tick,
+    # and the full collection that this growth triggers, at the same tick every run, stopped the
+    # loop for more than a reply timeout (at tick 8,186 of a 100 Hz run). The loop makes no
+    # reference cycles; what they free is freed at the end.
+    collecting = gc.isenabled()
+    gc.collect()
+    gc.disable()
     reader = LineReader(port)
     rows: list[tuple] = []
     timing: list[tuple] = []
@@ -315,6 +323,8 @@ def run_controller(
         reason, detail, fault_time = "interrupted", "KeyboardInterrupt", time.perf_counter()
     finally:
         safe_time = _send_safe(port, k)
+        if collecting:
+            gc.enable()
         if previous_handler is not None:
             signal.signal(signal.SIGINT, previous_handler)
     if reason != "completed" and rows:

@@ -14,6 +14,7 @@ at chosen sample numbers (``faults``) or at random (``drop_probability``,
 
 from __future__ import annotations
 
+import gc
 import os
 import random
 import select
@@ -146,6 +147,16 @@ class SimRig:
             set_realtime(self.settings.realtime_priority)
         period = self.settings.control_dt
         self._buffer = b""
+        # As in loop.run_controller: no cyclic collection pauses a reply (its events grow a tick).
+        collecting = gc.isenabled()
+        gc.disable()
+        try:
+            self._serve(period)
+        finally:
+            if collecting:
+                gc.enable()
+
+    def _serve(self, period: float) -> None:
         while not self._stopping.is_set() and not self.unplugged:
             if not self._receive(period / 4):
                 self._go_safe("host_gone")
