@@ -53,8 +53,13 @@ def main() -> int:
         finally:
             port.close()
     finally:
+        # The figures are the loop's: the rig process is only stopped, by Ctrl-C or else killed.
         rig.send_signal(signal.SIGINT)
-        rig.wait(timeout=30)
+        try:
+            rig.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            rig.kill()
+            rig.wait()
     summary = {"reason": result.reason, "detail": result.detail, **result.timing()}
     if arguments.out:
         write_run(arguments.out, result)
