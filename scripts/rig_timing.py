@@ -5,20 +5,50 @@ goal: no late step past 2 ms, p99 period jitter < 1 ms over 10 minutes).
     .venv/bin/python scripts/rig_timing.py --seconds 60 --controller controller.json
     sudo .venv/bin/python scripts/rig_timing.py --realtime 50   # SCHED_FIFO (Linux, root)
 
-Prints the run's timing summary (``RunResult.timing``) as JSON and whether the goal is met.
+Prints the run's timing summary (``RunResult.timing``) as JSON, each late step's parts (start
+after its tick, the reading's round trip, the command after its tick), the time the hypervisor
+gave this machine's CPUs to others during the run (``steal_ms``, Linux's /proc/stat; a virtual
+machine stalls its guest for that long, whatever the guest does), and whether the goal is met.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 PID = ROOT / "docs" / "results" / "benchmark_rollout64_rerun" / "pid_preview.json"
+
+
+def steal_ms() -> float | None:
+    """The CPUs' steal time so far [ms] (/proc/stat's eighth field, in USER_HZ ticks), or None."""
+    try:
+        with open("/proc/stat") as file:
+            fields = file.readline().split()
+        return 1e3 * int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def late_parts(result, late_seconds: float) -> list[dict]:
+    """Each late step's start delay, round trip and command delay [ms]."""
+    late = np.flatnonzero(result.command_delay > late_seconds)
+    return [
+        {
+            "step": int(k),
+            "start_delay_ms": round(1e3 * result.start_delay[k], 3),
+            "reply_ms": round(1e3 * result.reply_seconds[k], 3),
+            "command_delay_ms": round(1e3 * result.command_delay[k], 3),
+        }
+        for k in late
+    ]
 
 
 def main() -> int:
@@ -32,7 +62,15 @@ def main() -> int:
     arguments = parser.parse_args()
 
     from mckibben_env.rig.export import load_any_controller
-    from mckibben_env.rig.loop import Limits, open_port, run_controller, run_targets, set_realtime, write_run
+    from mckibben_env.rig.loop import (
+        LATE_STEP_SECONDS,
+        Limits,
+        open_port,
+        run_controller,
+        run_targets,
+        set_realtime,
+        write_run,
+    )
 
     controller = load_any_controller(arguments.controller)
     steps = round(arguments.seconds / controller.control_dt)
@@ -48,9 +86,11 @@ def main() -> int:
     )
     try:
         port = open_port(rig.stdout.readline().strip())
+        steal_before = steal_ms()
         try:
             result = run_controller(port, controller, targets, steps, Limits())
         finally:
+            steal_after = steal_ms()
             port.close()
     finally:
         # The figures are the loop's: the rig process is only stopped, by Ctrl-C or else killed.
@@ -61,6 +101,9 @@ def main() -> int:
             rig.kill()
             rig.wait()
     summary = {"reason": result.reason, "detail": result.detail, **result.timing()}
+    summary["late_steps_parts"] = late_parts(result, LATE_STEP_SECONDS)
+    if steal_before is not None and steal_after is not None:
+        summary["steal_ms"] = steal_after - steal_before
     if arguments.out:
         write_run(arguments.out, result)
     met = result.reason == "completed" and summary["command_delay_max_ms"] <= 2.0 and summary["jitter_p99_ms"] < 1.0
