@@ -15,6 +15,15 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyInt, PyList};
 
+/// What `BatchCore.step` returns: fresh arrays of every lane's observation (N, D) float32,
+/// reward (N,) float64, terminated (N,) and truncated (N,).
+type LaneSteps<'py> = (
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+);
+
 /// N environments stepped in Rust (the engine behind the vector envs).
 #[pyclass(module = "mckibben_env._core", name = "BatchCore")]
 pub struct PyBatchCore {
@@ -66,13 +75,6 @@ impl PyBatchCore {
             inner: Batch::new(num_envs, config, autoreset).py_err()?,
             action_mode,
         })
-    }
-    /// The settings every lane shares.
-    #[getter]
-    fn config(&self) -> PyEnvConfig {
-        PyEnvConfig {
-            inner: self.inner.lanes()[0].config().clone(),
-        }
     }
 
     /// Replaces the reward weights of every lane from the next step on: `weights` (names of
@@ -153,17 +155,11 @@ impl PyBatchCore {
 
     /// Steps every lane (GIL released); returns fresh arrays (obs (N, D) f32, reward (N,) f64,
     /// terminated (N,) bool, truncated (N,) bool).
-    #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: &Bound<'_, PyAny>,
-    ) -> PyResult<(
-        Bound<'py, PyArray2<f32>>,
-        Bound<'py, PyArray1<f64>>,
-        Bound<'py, PyArray1<bool>>,
-        Bound<'py, PyArray1<bool>>,
-    )> {
+    ) -> PyResult<LaneSteps<'py>> {
         let n = self.inner.num_envs();
         let actions = batch_actions(actions, n, self.action_mode)?;
         let batch = &mut self.inner;
@@ -246,22 +242,6 @@ impl PyBatchCore {
         PyList::new(py, dicts?)
     }
     #[getter]
-    fn num_envs(&self) -> usize {
-        self.inner.num_envs()
-    }
-    #[getter]
-    fn observation_size(&self) -> usize {
-        self.inner.observation_size()
-    }
-    #[getter]
-    fn episode_steps(&self) -> usize {
-        self.inner.lanes()[0].config().episode_steps()
-    }
-    #[getter]
-    fn control_dt(&self) -> f64 {
-        self.inner.lanes()[0].config().control_dt
-    }
-    #[getter]
     fn autoreset_mode(&self) -> &'static str {
         match self.inner.autoreset {
             Autoreset::NextStep => "next_step",
@@ -313,3 +293,12 @@ impl PyBatchCore {
         Ok(())
     }
 }
+
+getters!(PyBatchCore, |batch| {
+    /// The settings every lane shares.
+    config: PyEnvConfig => PyEnvConfig::from(batch.inner.lanes()[0].config().clone());
+    num_envs: usize => batch.inner.num_envs();
+    observation_size: usize => batch.inner.observation_size();
+    episode_steps: usize => batch.inner.lanes()[0].config().episode_steps();
+    control_dt: f64 => batch.inner.lanes()[0].config().control_dt;
+});

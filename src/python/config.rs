@@ -1,111 +1,42 @@
 //! `EnvConfig` for Python, and the one place where an environment's keyword arguments become
 //! the core's settings: `config_from_settings`. Fields go through serde straight from the
-//! Python objects (pythonize), so every setting is named once, in `task::config::EnvConfig`.
+//! Python objects (`fields`, pythonize), so every setting is named once, in
+//! `task::config::EnvConfig`.
 
-use super::convert::{describe, shown, to_dict};
+use super::convert::shown;
+use super::fields::{check_kind, check_no_bools, from_python, plain, repr_of, to_dict};
 use super::parameters::{PyMuscle, PyNoise, PyRandomization, PyRig};
 use super::{kind_error, IntoPy, ParameterError, TargetError};
 use crate::task::config::{EnvConfig, FIELD_DOCS};
 use crate::task::randomize::Randomization;
 use crate::task::reward::RewardWeights;
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple, PyType};
-use pythonize::{pythonize, Depythonizer};
+use pyo3::types::{PyBool, PyDict, PyString, PyType};
+use pythonize::pythonize;
 
 /// Keyword accepted for compatibility: the named target's parameters, merged into `target`.
 const TARGET_KWARGS: &str = "target_kwargs";
 
-/// A Python value as serde should see it: parameter objects become their field dicts, numpy
-/// arrays and scalars plain lists and numbers, dicts are converted entry by entry. Sizes are
-/// checked before anything is copied (`checked_size`).
-fn plain<'py>(path: &str, value: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+/// A binding object given for a setting (`rig=Rig(...)`) as the dict of its fields; None for
+/// any other value.
+fn binding_fields<'py>(value: &Bound<'py, PyAny>) -> PyResult<Option<Bound<'py, PyAny>>> {
     let py = value.py();
-    if let Ok(rig) = value.cast::<PyRig>() {
-        return Ok(to_dict(py, &rig.get().inner)?.into_any());
-    }
-    if let Ok(muscle) = value.cast::<PyMuscle>() {
-        return Ok(to_dict(py, &muscle.get().inner)?.into_any());
-    }
-    if let Ok(noise) = value.cast::<PyNoise>() {
-        return Ok(to_dict(py, &noise.get().inner)?.into_any());
-    }
-    if let Ok(ranges) = value.cast::<PyRandomization>() {
-        return Ok(to_dict(py, &ranges.get().inner)?.into_any());
-    }
-    if let Ok(config) = value.cast::<PyEnvConfig>() {
-        return Ok(pythonize(py, &config.get().inner)?);
-    }
-    if let Ok(dict) = value.cast::<PyDict>() {
-        checked_size(path, value, dict.len())?;
-        let converted = PyDict::new(py);
-        for (key, item) in dict.iter() {
-            converted.set_item(&key, plain(&format!("{path}.{key}"), &item)?)?;
-        }
-        return Ok(converted.into_any());
-    }
-    if let Ok(list) = value.cast::<PyList>() {
-        checked_size(path, value, list.len())?;
-    }
-    if let Ok(tuple) = value.cast::<PyTuple>() {
-        checked_size(path, value, tuple.len())?;
-    }
-    // numpy arrays and numpy scalars (an int64 is no Python int).
-    if !value.is_instance_of::<PyString>() && value.hasattr("tolist")? {
-        if let Ok(size) = value
-            .getattr("size")
-            .and_then(|size| size.extract::<usize>())
-        {
-            checked_size(path, value, size)?;
-        }
-        return narrow_floats_as_written(value)?.call_method0("tolist");
-    }
-    Ok(value.clone())
-}
-
-/// The most entries a setting's list or array may hold: the most target angles any
-/// environment takes (a batch's, over all its lanes). Checked before a copy, so that an
-/// oversized array is an error, not an aborted allocation.
-const MAX_SETTING_ENTRIES: usize = crate::task::batch::MAX_BATCH_TARGETS;
-
-fn checked_size(path: &str, value: &Bound<'_, PyAny>, size: usize) -> PyResult<()> {
-    if size <= MAX_SETTING_ENTRIES {
-        return Ok(());
-    }
-    Err(ParameterError::new_err(format!(
-        "EnvConfig.{path} = {} is invalid: must have at most {MAX_SETTING_ENTRIES} entries, \
-         not {size}",
-        describe(value)
-    )))
-}
-
-/// A numpy float narrower than float64 (float32, float16) as the decimal it prints as:
-/// `np.float32(0.01)` stands for 0.01, not for its binary value 0.009999999776..., which
-/// would no longer be a multiple of the sub-step; a wider one (long double) as the nearest
-/// float64. Other values are returned unchanged.
-fn narrow_floats_as_written<'py>(value: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
-    let Ok(dtype) = value.getattr("dtype") else {
-        return Ok(value.clone());
+    let fields = if let Ok(rig) = value.cast::<PyRig>() {
+        to_dict(py, &rig.get().inner)?
+    } else if let Ok(muscle) = value.cast::<PyMuscle>() {
+        to_dict(py, &muscle.get().inner)?
+    } else if let Ok(noise) = value.cast::<PyNoise>() {
+        to_dict(py, &noise.get().inner)?
+    } else if let Ok(ranges) = value.cast::<PyRandomization>() {
+        to_dict(py, &ranges.get().inner)?
+    } else if let Ok(config) = value.cast::<PyEnvConfig>() {
+        return Ok(Some(pythonize(py, &config.get().inner)?));
+    } else {
+        return Ok(None);
     };
-    let kind: String = dtype
-        .getattr("kind")
-        .and_then(|kind| kind.extract())
-        .unwrap_or_default();
-    let width: usize = dtype
-        .getattr("itemsize")
-        .and_then(|width| width.extract())
-        .unwrap_or(8);
-    if kind != "f" || width == 8 {
-        return Ok(value.clone());
-    }
-    if width > 8 {
-        // A long double: the nearest float64 (its `tolist` would keep the long double).
-        return value.call_method1("astype", ("float64",));
-    }
-    // numpy prints a float as the shortest decimal that reads back as the same value.
-    value
-        .call_method1("astype", ("U32",))?
-        .call_method1("astype", ("float64",))
+    Ok(Some(fields.into_any()))
 }
+
 /// `target` (a name, a dict or angles) with the legacy `target_kwargs` merged in:
 /// `{"name": target, **target_kwargs}`.
 fn merge_target_kwargs<'py>(
@@ -133,112 +64,6 @@ fn merge_target_kwargs<'py>(
     }
     merged.update(kwargs.as_mapping())?;
     Ok(merged.into_any())
-}
-
-/// Checks that `value` has the kind of `default` (the field's default, as pythonize gives it):
-/// a bool or a string is not a number, a number is not a string; dicts and lists are checked
-/// entry by entry, and where no default shows the kind (a target's parameters, angles) no
-/// entry at any depth may be a bool. Serde would take `True` as 1.0, and its messages name
-/// Rust types, not Python ones.
-fn check_kind(path: &str, value: &Bound<'_, PyAny>, default: &Bound<'_, PyAny>) -> PyResult<()> {
-    let invalid = |kind: &str| {
-        kind_error(format!(
-            "EnvConfig.{path} = {} is invalid: must be {kind}",
-            shown(value)
-        ))
-    };
-    if default.is_instance_of::<PyBool>() {
-        if !value.is_instance_of::<PyBool>() {
-            return Err(invalid("True or False"));
-        }
-    } else if default.is_instance_of::<PyInt>() {
-        if !value.is_instance_of::<PyInt>() || value.is_instance_of::<PyBool>() {
-            return Err(invalid("an integer"));
-        }
-        // Every integer setting is a count: a negative one is a wrong value, not a wrong kind.
-        if value.lt(0)? {
-            return Err(ParameterError::new_err(format!(
-                "EnvConfig.{path} = {} is invalid: must be a non-negative integer",
-                shown(value)
-            )));
-        }
-    } else if default.is_instance_of::<PyFloat>() {
-        if !is_number(value) {
-            return Err(invalid("a real number"));
-        }
-    } else if default.is_instance_of::<PyString>() {
-        if !value.is_instance_of::<PyString>() {
-            return Err(invalid("a string"));
-        }
-    } else if let Some(defaults) = sequence(default) {
-        // Every list setting is a list of numbers (`average_seconds`, a range's (low, high)).
-        let Some(items) = sequence(value) else {
-            return Err(invalid(if defaults.is_empty() {
-                "a list of real numbers"
-            } else {
-                "a (low, high) pair of real numbers"
-            }));
-        };
-        for (index, item) in items.iter().enumerate() {
-            if !is_number(item) {
-                return Err(kind_error(format!(
-                    "EnvConfig.{path}[{index}] = {} is invalid: must be a real number",
-                    shown(item)
-                )));
-            }
-        }
-    } else if let (Ok(defaults), Ok(values)) = (default.cast::<PyDict>(), value.cast::<PyDict>()) {
-        for (key, item) in values.iter() {
-            match defaults.get_item(&key)? {
-                Some(default_item) => check_kind(&format!("{path}.{key}"), &item, &default_item)?,
-                None => check_no_bools(&format!("{path}.{key}"), &item)?,
-            }
-        }
-    } else {
-        check_no_bools(path, value)?;
-    }
-    Ok(())
-}
-
-/// The items of a list or a tuple; None for anything else.
-fn sequence<'py>(object: &Bound<'py, PyAny>) -> Option<Vec<Bound<'py, PyAny>>> {
-    if let Ok(list) = object.cast::<PyList>() {
-        return Some(list.iter().collect());
-    }
-    object
-        .cast::<PyTuple>()
-        .ok()
-        .map(|tuple| tuple.iter().collect())
-}
-
-fn is_number(object: &Bound<'_, PyAny>) -> bool {
-    (object.is_instance_of::<PyFloat>() || object.is_instance_of::<PyInt>())
-        && !object.is_instance_of::<PyBool>()
-}
-
-/// A KindError for the first bool in `value` (at any depth): no setting without a default to
-/// show its kind takes a flag (a target's parameters and angles are numbers).
-fn check_no_bools(path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
-    if value.is_instance_of::<PyBool>() {
-        return Err(kind_error(format!(
-            "EnvConfig.{path} = {} is invalid: must be a real number",
-            shown(value)
-        )));
-    }
-    if let Ok(dict) = value.cast::<PyDict>() {
-        for (key, item) in dict.iter() {
-            check_no_bools(&format!("{path}.{key}"), &item)?;
-        }
-    } else if let Ok(list) = value.cast::<PyList>() {
-        for (index, item) in list.iter().enumerate() {
-            check_no_bools(&format!("{path}[{index}]"), &item)?;
-        }
-    } else if let Ok(tuple) = value.cast::<PyTuple>() {
-        for (index, item) in tuple.iter().enumerate() {
-            check_no_bools(&format!("{path}[{index}]"), &item)?;
-        }
-    }
-    Ok(())
 }
 
 /// The settings given as a bool (`noise=False`, `randomize=True`) besides the bool fields.
@@ -302,10 +127,11 @@ pub(crate) fn config_from_settings(
                 }
                 continue;
             }
-            let value = plain(&key, &value)?;
+            let path = format!("EnvConfig.{key}");
+            let mut value = plain(&path, &value, &binding_fields)?;
             let flag = FLAG_SETTINGS.contains(&key.as_str()) && value.is_instance_of::<PyBool>();
             if let (false, Some(default)) = (flag, kind_template(py, &key, &defaults)?) {
-                check_kind(&key, &value, &default)?;
+                value = check_kind(&path, &value, &default)?;
             }
             merged.set_item(&key, value)?;
         }
@@ -315,23 +141,20 @@ pub(crate) fn config_from_settings(
                     Some(target) => target,
                     None => pythonize(py, &EnvConfig::default().target)?,
                 };
-                let kwargs = plain(TARGET_KWARGS, &kwargs)?;
-                check_no_bools(TARGET_KWARGS, &kwargs)?;
+                let path = format!("EnvConfig.{TARGET_KWARGS}");
+                let kwargs = plain(&path, &kwargs, &binding_fields)?;
+                check_no_bools(&path, &kwargs)?;
                 merged.set_item("target", merge_target_kwargs(target, &kwargs)?)?;
             }
         }
     }
-    let mut deserializer = Depythonizer::from_object(merged.as_any());
-    let config: EnvConfig =
-        serde_path_to_error::deserialize(&mut deserializer).map_err(|error| {
-            let path = error.path().to_string();
-            let message = format!("EnvConfig.{path}: {}", error.inner());
-            if path.starts_with("target") {
-                TargetError::new_err(message)
-            } else {
-                ParameterError::new_err(message)
-            }
-        })?;
+    let config: EnvConfig = from_python("EnvConfig", merged.as_any(), |path, message| {
+        if path.starts_with("target") {
+            TargetError::new_err(message)
+        } else {
+            ParameterError::new_err(message)
+        }
+    })?;
     config.validate().py_err()?;
     Ok(config)
 }
@@ -381,30 +204,6 @@ impl PyEnvConfig {
     fn field_docs() -> Vec<(&'static str, &'static str)> {
         FIELD_DOCS.to_vec()
     }
-    /// The rig, as a `Rig`.
-    #[getter]
-    fn rig(&self) -> PyRig {
-        PyRig::from(self.inner.rig)
-    }
-    /// The sensor noise, as a `Noise`.
-    #[getter]
-    fn noise(&self) -> PyNoise {
-        PyNoise::from(self.inner.noise)
-    }
-    /// The randomisation ranges, as a `Randomization`, or None.
-    #[getter]
-    fn randomize(&self) -> Option<PyRandomization> {
-        self.inner.randomize.map(PyRandomization::from)
-    }
-    /// Control steps per episode: `round(episode_seconds / control_dt)`.
-    #[getter]
-    fn episode_steps(&self) -> usize {
-        self.inner.episode_steps()
-    }
-    #[getter]
-    fn observation_size(&self) -> usize {
-        self.inner.observation_size()
-    }
     /// Any other field, as `to_dict` gives it.
     fn __getattr__<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
         let fields = pythonize(py, &self.inner)?.cast_into::<PyDict>()?;
@@ -415,12 +214,28 @@ impl PyEnvConfig {
         })
     }
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
-        let fields = pythonize(py, &self.inner)?.cast_into::<PyDict>()?;
-        let parts: PyResult<Vec<String>> = fields
-            .iter()
-            .map(|(key, value)| Ok(format!("{key}={}", value.repr()?)))
-            .collect();
-        Ok(format!("EnvConfig({})", parts?.join(", ")))
+        repr_of(
+            "EnvConfig",
+            &pythonize(py, &self.inner)?.cast_into::<PyDict>()?,
+        )
     }
 }
 frozen_value_methods!(PyEnvConfig, pythonize);
+
+getters!(PyEnvConfig, |config| {
+    /// The rig, as a `Rig`.
+    rig: PyRig => PyRig::from(config.inner.rig);
+    /// The sensor noise, as a `Noise`.
+    noise: PyNoise => PyNoise::from(config.inner.noise);
+    /// The randomisation ranges, as a `Randomization`, or None.
+    randomize: Option<PyRandomization> => config.inner.randomize.map(PyRandomization::from);
+    /// Control steps per episode: `round(episode_seconds / control_dt)`.
+    episode_steps: usize => config.inner.episode_steps();
+    observation_size: usize => config.inner.observation_size();
+});
+
+impl From<EnvConfig> for PyEnvConfig {
+    fn from(inner: EnvConfig) -> Self {
+        PyEnvConfig { inner }
+    }
+}

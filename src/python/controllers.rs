@@ -217,20 +217,14 @@ impl PyBangBangCore {
         }
         Ok(())
     }
-    #[getter]
-    fn band(&self) -> f64 {
-        self.controller.band
-    }
-    /// Setpoint shift [control steps past the next step's target].
-    #[getter]
-    fn preview_steps(&self) -> usize {
-        self.preview.steps
-    }
-    #[getter]
-    fn num_envs(&self) -> usize {
-        self.num_envs
-    }
 }
+
+getters!(PyBangBangCore, |bank| {
+    band: f64 => bank.controller.band;
+    /// Setpoint shift [control steps past the next step's target].
+    preview_steps: usize => bank.preview.steps;
+    num_envs: usize => bank.num_envs;
+});
 
 /// A bank of two-PID signal-mixing controllers (thesis Fig. 20). Gains, PWM period and
 /// preview may differ per lane, so that one bank runs every candidate of a tuning generation.
@@ -431,11 +425,11 @@ impl PyPidCore {
             .collect::<Vec<_>>()
             .into_pyarray(py)
     }
-    #[getter]
-    fn num_envs(&self) -> usize {
-        self.memories.len()
-    }
 }
+
+getters!(PyPidCore, |bank| {
+    num_envs: usize => bank.memories.len();
+});
 
 impl PyPidCore {
     /// One controller period of every lane.

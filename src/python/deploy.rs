@@ -72,31 +72,20 @@ impl PyController {
             valves.0.iter().map(|&open| u8::from(open)),
         ))
     }
-    /// `"mlp"` or `"pid"`.
-    #[getter]
-    fn kind(&self) -> &'static str {
-        self.inner.kind()
-    }
-    /// Targets each step takes: the next one and the preview.
-    #[getter]
-    fn targets_needed(&self) -> usize {
-        self.inner.targets_needed()
-    }
-    /// Seconds between steps [s].
-    #[getter]
-    fn control_dt(&self) -> f64 {
-        self.inner.config().control_dt
-    }
-    /// The env settings the controller was made for.
-    #[getter]
-    fn config(&self) -> PyEnvConfig {
-        PyEnvConfig {
-            inner: self.inner.config().clone(),
-        }
-    }
     /// The last step's observation (float32, the env's layout).
     #[getter]
     fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
         PyArray1::from_slice(py, self.inner.observation())
     }
 }
+
+getters!(PyController, |controller| {
+    /// `"mlp"` or `"pid"`.
+    kind: &'static str => controller.inner.kind();
+    /// Targets each step takes: the next one and the preview.
+    targets_needed: usize => controller.inner.targets_needed();
+    /// Seconds between steps [s].
+    control_dt: f64 => controller.inner.config().control_dt;
+    /// The env settings the controller was made for.
+    config: PyEnvConfig => PyEnvConfig::from(controller.inner.config().clone());
+});

@@ -68,6 +68,15 @@ pub(crate) fn info_dict<'py>(
     Ok(dict)
 }
 
+/// What `EnvCore.step` returns: (observation float32, reward, terminated, truncated, info).
+type Step<'py> = (
+    Bound<'py, PyArray1<f32>>,
+    f64,
+    bool,
+    bool,
+    Bound<'py, PyDict>,
+);
+
 /// One RL environment (the engine behind `mckibben_env.McKibbenEnv`).
 #[pyclass(module = "mckibben_env._core", name = "EnvCore")]
 pub struct PyEnvCore {
@@ -96,13 +105,6 @@ impl PyEnvCore {
             action_mode,
         })
     }
-    /// The environment's settings.
-    #[getter]
-    fn config(&self) -> PyEnvConfig {
-        PyEnvConfig {
-            inner: self.inner.config().clone(),
-        }
-    }
     /// Lays `weights` (names of `reward_weights`' fields) over the reward weights from the next
     /// step on; the episode goes on. Invalid weights raise `ParameterError` naming the field
     /// and leave the weights as they were.
@@ -130,18 +132,7 @@ impl PyEnvCore {
         ))
     }
     /// One control step; returns (observation, reward, terminated, truncated, info).
-    #[allow(clippy::type_complexity)]
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        action: &Bound<'_, PyAny>,
-    ) -> PyResult<(
-        Bound<'py, PyArray1<f32>>,
-        f64,
-        bool,
-        bool,
-        Bound<'py, PyDict>,
-    )> {
+    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'_, PyAny>) -> PyResult<Step<'py>> {
         let valves = single_action(action, self.action_mode)?;
         let outcome = self.inner.step(valves, &mut self.observation).py_err()?;
         Ok((
@@ -151,35 +142,6 @@ impl PyEnvCore {
             outcome.truncated,
             info_dict(py, &outcome.info, Some(&outcome))?,
         ))
-    }
-    #[getter]
-    fn observation_size(&self) -> usize {
-        self.inner.config().observation_size()
-    }
-    #[getter]
-    fn episode_steps(&self) -> usize {
-        self.inner.config().episode_steps()
-    }
-    #[getter]
-    fn control_dt(&self) -> f64 {
-        self.inner.config().control_dt
-    }
-    /// The current episode's rig (after randomisation).
-    #[getter]
-    fn rig(&self) -> PyRig {
-        PyRig::from(self.inner.simulator().geometry().rig)
-    }
-    #[getter]
-    fn noise(&self) -> PyNoise {
-        PyNoise::from(*self.inner.simulator().noise())
-    }
-    #[getter]
-    fn time(&self) -> f64 {
-        self.inner.simulator().time()
-    }
-    #[getter]
-    fn step_index(&self) -> usize {
-        self.inner.step_index()
     }
     /// The current episode's target angles, one per control step [rad].
     #[getter]
@@ -201,13 +163,23 @@ impl PyEnvCore {
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         state_dict(py, self.inner.simulator().state())
     }
-    /// Current valve states (as applied during the last step).
-    #[getter]
-    fn valves(&self) -> [bool; 4] {
-        self.inner.simulator().valves().0
-    }
     /// Test hook: poisons the state so the next step ends with termination_reason "numerical_error".
     fn force_nonfinite(&mut self) {
         self.inner.force_nonfinite();
     }
 }
+
+getters!(PyEnvCore, |env| {
+    /// The environment's settings.
+    config: PyEnvConfig => PyEnvConfig::from(env.inner.config().clone());
+    observation_size: usize => env.inner.config().observation_size();
+    episode_steps: usize => env.inner.config().episode_steps();
+    control_dt: f64 => env.inner.config().control_dt;
+    /// The current episode's rig (after randomisation).
+    rig: PyRig => PyRig::from(env.inner.simulator().geometry().rig);
+    noise: PyNoise => PyNoise::from(*env.inner.simulator().noise());
+    time: f64 => env.inner.simulator().time();
+    step_index: usize => env.inner.step_index();
+    /// Current valve states (as applied during the last step).
+    valves: [bool; 4] => env.inner.simulator().valves().0;
+});

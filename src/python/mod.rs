@@ -39,6 +39,25 @@ macro_rules! frozen_value_methods {
     };
 }
 
+/// Read-only properties of the binding class `$class`, one a line: `name: Type => value`,
+/// where `value` is an expression of the object, bound to `$this`, with the property's doc
+/// comment above it. pyo3 asks four lines of each such property.
+macro_rules! getters {
+    ($class:ident, |$this:ident| { $($(#[$doc:meta])* $name:ident: $type:ty => $value:expr;)+ }) => {
+        #[pyo3::pymethods]
+        impl $class {
+            $(
+                $(#[$doc])*
+                #[getter]
+                fn $name(&self) -> $type {
+                    let $this = self;
+                    $value
+                }
+            )+
+        }
+    };
+}
+
 mod actions;
 mod batch;
 mod config;
@@ -46,6 +65,7 @@ mod controllers;
 mod convert;
 mod deploy;
 mod env;
+mod fields;
 mod layout;
 mod parameters;
 mod replay;

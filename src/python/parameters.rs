@@ -1,55 +1,59 @@
 //! The parameter classes (Muscle, Rig, Noise, Randomization): frozen wrappers of the core's
 //! serde structs with the same fields.
 
-use super::convert::{
-    build, class_argument, float_field, repr_of, text_or, to_dict, value_to_python,
-};
+use super::convert::{class_argument, float_field, seed_argument, shown, text_or};
+use super::fields::{build, repr_of, to_dict};
 use super::{kind_error, IntoPy, ParameterError};
 use crate::control::settings::{ControllerSettings, FIELD_DOCS as CONTROLLER_FIELD_DOCS};
 use crate::physics::muscle::{ForceModel, Muscle};
 use crate::physics::rig::{Noise, Rig};
 use crate::physics::simulator::generator;
 use crate::task::randomize::Randomization;
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use pyo3::types::PyBool;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBool, PyDict};
 use serde::Serialize;
-use serde_json::Value;
 
 /// A parameter object's fields as a dict of Python values for attribute access; a nested
-/// object (a `Rig`'s muscles) becomes a `Muscle`.
+/// object (a `Rig`'s muscles, the only nesting) becomes a `Muscle`.
 pub(crate) fn attribute_fields<T: Serialize>(py: Python<'_>, value: &T) -> PyResult<Py<PyDict>> {
-    let json = serde_json::to_value(value).map_err(|e| PyValueError::new_err(e.to_string()))?;
-    let fields = PyDict::new(py);
-    for (name, field) in json.as_object().into_iter().flatten() {
-        let converted = match field {
-            Value::Object(_) => {
-                let muscle: Muscle = serde_json::from_value(field.clone())
-                    .map_err(|e| PyValueError::new_err(e.to_string()))?;
-                Bound::new(py, PyMuscle::from(muscle))?.into_any()
-            }
-            _ => value_to_python(py, field)?,
-        };
-        fields.set_item(name, converted)?;
+    let fields = to_dict(py, value)?;
+    let nested: Vec<_> = fields
+        .iter()
+        .filter(|(_, field)| field.is_instance_of::<PyDict>())
+        .collect();
+    for (name, field) in nested {
+        let muscle: Muscle = pythonize::depythonize(&field)?;
+        fields.set_item(name, PyMuscle::from(muscle))?;
     }
     Ok(fields.unbind())
 }
 
 /// A parameter object given for a nested field (`Rig(muscle1=Muscle(...))`) as the dict of
-/// its fields, which `build` reads like any dict of fields.
+/// its fields, which `build` reads like any dict of fields; a nested field given as anything
+/// else but a dict is refused here, where the class it takes is known.
 fn nested_as_dicts<'py>(
     fields: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Option<Bound<'py, PyDict>>> {
     let Some(fields) = fields else {
         return Ok(None);
     };
-    let converted = PyDict::new(fields.py());
+    let py = fields.py();
+    let defaults = to_dict(py, &Rig::default())?;
+    let converted = PyDict::new(py);
     for (key, value) in fields.iter() {
-        match value.cast::<PyMuscle>() {
-            Ok(muscle) => converted.set_item(key, to_dict(fields.py(), &muscle.get().inner)?)?,
-            Err(_) => converted.set_item(key, value)?,
+        let nested = defaults
+            .get_item(&key)?
+            .is_some_and(|default| default.is_instance_of::<PyDict>());
+        if let Ok(muscle) = value.cast::<PyMuscle>() {
+            converted.set_item(key, to_dict(py, &muscle.get().inner)?)?;
+        } else if nested && !value.is_instance_of::<PyDict>() {
+            return Err(kind_error(format!(
+                "Rig.{key} = {} is invalid: must be a Muscle or a dict of its fields",
+                shown(&value)
+            )));
+        } else {
+            converted.set_item(key, value)?;
         }
     }
     Ok(Some(converted))
@@ -118,8 +122,8 @@ macro_rules! parameter_class {
         impl $class {
             #[new]
             #[pyo3(signature = (**fields))]
-            fn new(fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-                let inner: $inner = build($name, ($fields)(fields)?.as_ref())?;
+            fn new(py: Python<'_>, fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+                let inner: $inner = build(py, $name, ($fields)(fields)?.as_ref())?;
                 ($check)(&inner).py_err()?;
                 Ok($class::from(inner))
             }
@@ -162,8 +166,12 @@ macro_rules! parameter_class {
                     super::convert::dict_argument(concat!($name, ".from_dict fields"), fields)?;
                 Ok(cls.call((), Some(&fields))?.unbind())
             }
-            fn __repr__(&self) -> String {
-                repr_of($name, &self.inner)
+            fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+                let fields = self
+                    .fields
+                    .get_or_try_init(py, || attribute_fields(py, &self.inner))?
+                    .bind(py);
+                repr_of($name, fields)
             }
         }
         frozen_value_methods!($class, to_dict);
@@ -179,26 +187,6 @@ parameter_class!(
 
 #[pymethods]
 impl PyMuscle {
-    /// Braid length b = L0 / cos(a0) [m].
-    #[getter]
-    fn braid_length(&self) -> f64 {
-        self.inner.geometry().braid_length
-    }
-    /// Braid turns n.
-    #[getter]
-    fn turns(&self) -> f64 {
-        self.inner.geometry().turns
-    }
-    /// Bladder volume V_b = pi R0^2 L0 [m^3].
-    #[getter]
-    fn bladder_volume(&self) -> f64 {
-        self.inner.geometry().bladder_volume
-    }
-    /// Shortest admissible length b / sqrt(3) [m].
-    #[getter]
-    fn min_length(&self) -> f64 {
-        self.inner.geometry().min_length()
-    }
     /// Tension at gauge pressure [Pa] and length [m], unclamped [N].
     #[pyo3(
         signature = (pressure, length, force_model = None),
@@ -230,6 +218,17 @@ impl PyMuscle {
             .volume(finite_argument("length", length)?))
     }
 }
+
+getters!(PyMuscle, |muscle| {
+    /// Braid length b = L0 / cos(a0) [m].
+    braid_length: f64 => muscle.inner.geometry().braid_length;
+    /// Braid turns n.
+    turns: f64 => muscle.inner.geometry().turns;
+    /// Bladder volume V_b = pi R0^2 L0 [m^3].
+    bladder_volume: f64 => muscle.inner.geometry().bladder_volume;
+    /// Shortest admissible length b / sqrt(3) [m].
+    min_length: f64 => muscle.inner.geometry().min_length();
+});
 
 parameter_class!(
     /// The muscle pair on its pulley, supply and valves; MODEL.md sections 2-3.
@@ -303,7 +302,7 @@ impl PyRandomization {
         rig: Option<&Bound<'_, PyAny>>,
         noise: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<(PyRig, PyNoise)> {
-        let seed = super::convert::seed_argument(Some(seed))?.ok_or_else(|| {
+        let seed = seed_argument(Some(seed))?.ok_or_else(|| {
             ParameterError::new_err("seed = None is invalid: must be an integer in [0, 2**64)")
         })?;
         let base = match rig.filter(|r| !r.is_none()) {

@@ -93,35 +93,6 @@ impl PySimulator {
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         state_dict(py, self.inner.state())
     }
-    #[getter]
-    fn time(&self) -> f64 {
-        self.inner.time()
-    }
-    /// Air drawn from the supply since reset [standard litres].
-    #[getter]
-    fn air_used(&self) -> f64 {
-        self.inner.air_used()
-    }
-    #[getter]
-    fn rig(&self) -> PyRig {
-        PyRig::from(self.inner.geometry().rig)
-    }
-    #[getter]
-    fn noise(&self) -> PyNoise {
-        PyNoise::from(*self.inner.noise())
-    }
-    #[getter]
-    fn control_dt(&self) -> f64 {
-        self.inner.stepping().control_dt
-    }
-    #[getter]
-    fn substep(&self) -> f64 {
-        self.inner.stepping().substep()
-    }
-    #[getter]
-    fn valve_model(&self) -> &'static str {
-        self.inner.stepping().valve_model.name()
-    }
     /// Steps through a (T, 4) array of valve states in one call (GIL released); returns a
     /// dict of length-T arrays recorded after each step.
     fn rollout<'py>(
@@ -195,3 +166,14 @@ impl PySimulator {
         Ok(dict)
     }
 }
+
+getters!(PySimulator, |simulator| {
+    time: f64 => simulator.inner.time();
+    /// Air drawn from the supply since reset [standard litres].
+    air_used: f64 => simulator.inner.air_used();
+    rig: PyRig => PyRig::from(simulator.inner.geometry().rig);
+    noise: PyNoise => PyNoise::from(*simulator.inner.noise());
+    control_dt: f64 => simulator.inner.stepping().control_dt;
+    substep: f64 => simulator.inner.stepping().substep();
+    valve_model: &'static str => simulator.inner.stepping().valve_model.name();
+});
