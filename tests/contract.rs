@@ -193,15 +193,21 @@ fn weights(tracking: f64, switch: f64, air: f64) -> RewardWeights {
     }
 }
 
+/// The reward tests' episode: the asymmetric rig, noiseless, 10 steps of `targets` under
+/// `VALVE_SEQUENCE`, rewarded with `reward_weights`.
+fn weighted_run(reward_weights: RewardWeights, targets: &[f64]) -> Run {
+    let config = EnvConfig {
+        reward_weights,
+        ..quiet_config(asymmetric_rig(), targets, 10)
+    };
+    run(config, 0, &VALVE_SEQUENCE)
+}
+
 #[test]
 fn tracking_reward_is_weight_times_abs_error_over_the_smaller_stop_angle() {
     let rig = asymmetric_rig();
     let targets = ramp_targets(12);
-    let config = EnvConfig {
-        reward_weights: weights(3.0, 0.0, 0.0),
-        ..quiet_config(rig, &targets, 10)
-    };
-    let run = run(config, 0, &VALVE_SEQUENCE);
+    let run = weighted_run(weights(3.0, 0.0, 0.0), &targets);
     let stop = stop_angle(&rig);
     assert_close("stop angle of the asymmetric rig [rad]", stop, 0.56, 1e-12);
     for (k, outcome) in run.outcomes.iter().enumerate() {
@@ -224,11 +230,7 @@ fn tracking_reward_is_weight_times_abs_error_over_the_smaller_stop_angle() {
 
 #[test]
 fn valve_switches_count_changes_from_the_previous_step() {
-    let config = EnvConfig {
-        reward_weights: weights(0.0, 0.7, 0.0),
-        ..quiet_config(asymmetric_rig(), &[0.1], 10)
-    };
-    let run = run(config, 0, &VALVE_SEQUENCE);
+    let run = weighted_run(weights(0.0, 0.7, 0.0), &[0.1]);
     // By hand: from closed (reset) to 1001 is 2 changes; 1001 again 0; to 0000 2; to 0110 2;
     // to 1000 3; to 1111 3; to 0100 3; to 0010 2.
     let expected = [2, 0, 2, 2, 3, 3, 3, 2];
@@ -275,11 +277,7 @@ fn valve_switches_restart_from_closed_valves_after_a_reset() {
 
 #[test]
 fn air_reward_is_weight_times_the_standard_litres_drawn_this_step() {
-    let config = EnvConfig {
-        reward_weights: weights(0.0, 0.0, 11.0),
-        ..quiet_config(asymmetric_rig(), &[0.1], 10)
-    };
-    let run = run(config, 0, &VALVE_SEQUENCE);
+    let run = weighted_run(weights(0.0, 0.0, 11.0), &[0.1]);
     let mut previous = 0.0;
     for (k, outcome) in run.outcomes.iter().enumerate() {
         let drawn = outcome.info.air_used - previous;
@@ -313,14 +311,11 @@ fn air_reward_is_weight_times_the_standard_litres_drawn_this_step() {
 #[test]
 fn pressure_reward_is_weight_times_the_mean_gauge_pressure_over_the_supply() {
     let rig = asymmetric_rig();
-    let config = EnvConfig {
-        reward_weights: RewardWeights {
-            pressure: 0.8,
-            ..weights(0.0, 0.0, 0.0)
-        },
-        ..quiet_config(rig, &[0.1], 10)
+    let pressure_only = RewardWeights {
+        pressure: 0.8,
+        ..weights(0.0, 0.0, 0.0)
     };
-    let run = run(config, 0, &VALVE_SEQUENCE);
+    let run = weighted_run(pressure_only, &[0.1]);
     let mut unequal = false;
     for (k, outcome) in run.outcomes.iter().enumerate() {
         let info = &outcome.info;
@@ -350,14 +345,11 @@ fn pressure_reward_is_weight_times_the_mean_gauge_pressure_over_the_supply() {
 fn reward_is_the_sum_of_the_documented_terms_with_every_weight_set() {
     let rig = asymmetric_rig();
     let targets = ramp_targets(12);
-    let config = EnvConfig {
-        reward_weights: RewardWeights {
-            pressure: 0.9,
-            ..weights(2.5, 0.3, 7.0)
-        },
-        ..quiet_config(rig, &targets, 10)
+    let every_weight = RewardWeights {
+        pressure: 0.9,
+        ..weights(2.5, 0.3, 7.0)
     };
-    let run = run(config, 0, &VALVE_SEQUENCE);
+    let run = weighted_run(every_weight, &targets);
     let mut previous_air = 0.0;
     let mut episode_return = 0.0;
     for (k, outcome) in run.outcomes.iter().enumerate() {

@@ -12,8 +12,21 @@ const CLOSED: Valves = Valves([false; 4]);
 mod common;
 use common::assert_relative;
 
+/// A noiseless simulator of `rig` at a 10 ms control step, reset: at rest, valves closed.
 fn quiet_simulator(rig: &Rig, model: ValveModel, substep: f64) -> Simulator {
-    Simulator::new(rig, model, Noise::off(), 0.01, substep, Some(0)).expect("valid rig")
+    let mut simulator =
+        Simulator::new(rig, model, Noise::off(), 0.01, substep, Some(0)).expect("valid rig");
+    simulator.reset(None);
+    simulator
+}
+
+/// The simulator's air mass is still `air`, its mass before the valves stayed closed.
+fn assert_no_air_drawn(simulator: &Simulator, air: f64) {
+    assert_eq!(
+        simulator.state().air_mass,
+        air,
+        "no air is drawn with the valves closed"
+    );
 }
 
 #[test]
@@ -109,7 +122,6 @@ fn arm_settles_where_the_muscle_torques_balance() {
     let rig = Rig::default();
     let geometry = rig.geometry().unwrap();
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
-    simulator.reset(None);
     // Three steps of filling muscle 1 and venting muscle 2, then hold (pressures constant).
     for _ in 0..3 {
         simulator.step(Valves([true, false, false, true]));
@@ -145,7 +157,6 @@ fn arm_settles_where_the_muscle_torques_balance() {
 fn closed_valves_hold_pressure_in_the_ramp_model() {
     let rig = Rig::default();
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
-    simulator.reset(None);
     simulator.step(Valves([true, false, false, true]));
     let (p1, p2, air) = (
         simulator.state().pressure1,
@@ -159,18 +170,13 @@ fn closed_valves_hold_pressure_in_the_ramp_model() {
             (p1, p2)
         );
     }
-    assert_eq!(
-        simulator.state().air_mass,
-        air,
-        "no air is drawn with the valves closed"
-    );
+    assert_no_air_drawn(&simulator, air);
 }
 
 #[test]
 fn ramp_pressures_change_at_the_fill_and_vent_rates_and_stay_within_supply() {
     let rig = Rig::default();
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
-    simulator.reset(None);
     simulator.step(Valves([true, false, false, true]));
     assert_relative(
         "p1 after one step",
@@ -200,7 +206,6 @@ fn closed_valves_conserve_air_in_the_orifice_model() {
     };
     let geometry = rig.geometry().unwrap();
     let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
-    simulator.reset(None);
     for _ in 0..5 {
         simulator.step(Valves([true, false, false, true]));
     }
@@ -228,18 +233,13 @@ fn closed_valves_conserve_air_in_the_orifice_model() {
     );
     assert_relative("P1 V1^kappa", end.0, start.0, 1e-6);
     assert_relative("P2 V2^kappa", end.1, start.1, 1e-6);
-    assert_eq!(
-        simulator.state().air_mass,
-        air,
-        "no air is drawn with the valves closed"
-    );
+    assert_no_air_drawn(&simulator, air);
 }
 
 #[test]
 fn orifice_pressures_stay_between_atmosphere_and_supply() {
     let rig = Rig::default();
     let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
-    simulator.reset(None);
     let mut air = 0.0;
     for k in 0..600u32 {
         let bits = (k.wrapping_mul(2_654_435_761) >> 7) as u8 & 0x0f;
@@ -265,7 +265,6 @@ fn orifice_pressures_stay_between_atmosphere_and_supply() {
 fn orifice_filling_approaches_supply_and_venting_approaches_atmosphere() {
     let rig = Rig::default();
     let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
-    simulator.reset(None);
     for _ in 0..300 {
         simulator.step(Valves([true, false, false, true]));
     }
@@ -287,7 +286,6 @@ fn stops_clamp_angle_and_zero_velocity_into_the_stop() {
     let rig = Rig::default();
     let geometry = rig.geometry().unwrap();
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
-    simulator.reset(None);
     for _ in 0..100 {
         simulator.step(Valves([true, false, false, true]));
         assert!(simulator.state().theta <= geometry.joint.theta_max);
@@ -335,7 +333,6 @@ fn free_response(damping: f64) -> (Rig, Vec<State>) {
         ..Rig::default()
     };
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
-    simulator.reset(None);
     simulator.step(Valves([true, false, false, true]));
     simulator.step(Valves([true, false, false, true]));
     let mut states = vec![*simulator.state()];
@@ -400,7 +397,6 @@ fn damped_free_response_loses_energy() {
 fn theta_after(substep: f64, model: ValveModel) -> f64 {
     let rig = Rig::default();
     let mut simulator = quiet_simulator(&rig, model, substep);
-    simulator.reset(None);
     // Pressures stay well inside [0, Ps] and the arm away from the stops, so the solution is smooth.
     let pattern = [
         Valves([true, false, false, true]),
@@ -810,7 +806,6 @@ fn ramp_air_is_not_drawn_while_the_exhaust_outpaces_the_open_inlet() {
         Valves([false, false, true, true]),
     ] {
         let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
-        simulator.reset(None);
         for _ in 0..10 {
             simulator.step(valves);
         }
@@ -843,7 +838,6 @@ fn orifice_rig_of_identical_muscles_rests_at_equal_pressures_and_mirrors_mirrore
     // the motion: theta -> -theta, P1 <-> P2 (section 3b's chambers are the same law).
     let rig = Rig::default();
     let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
-    simulator.reset(None);
     for _ in 0..100 {
         simulator.step(CLOSED);
     }
@@ -856,7 +850,6 @@ fn orifice_rig_of_identical_muscles_rests_at_equal_pressures_and_mirrors_mirrore
     );
     let run = |valves: Valves| {
         let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
-        simulator.reset(None);
         (0..20)
             .map(|_| {
                 simulator.step(valves);

@@ -25,6 +25,16 @@ fn assert_names(message: &str, parts: &[&str]) {
     }
 }
 
+/// The lightest, most damped plausible rig: the lower bound of `Rig.inertia` and the upper
+/// bound of `Rig.damping`.
+fn lightest_most_damped_rig() -> Rig {
+    Rig {
+        inertia: 1e-5,
+        damping: 100.0,
+        ..Rig::default()
+    }
+}
+
 #[test]
 fn muscle_fields_out_of_range_are_named() {
     let cases: [(Change<Muscle>, &str); 5] = [
@@ -89,33 +99,24 @@ fn a_range_of_motion_past_the_braid_limit_is_rejected() {
 
 #[test]
 fn substeps_that_do_not_divide_the_control_period_are_rejected() {
-    let message = message_of(Simulator::new(
-        &Rig::default(),
-        ValveModel::Ramp,
-        Noise::off(),
-        0.01,
-        0.003,
-        None,
-    ));
-    assert_names(&message, &["substep", "0.003", "whole fraction"]);
-    let message = message_of(Simulator::new(
-        &Rig::default(),
-        ValveModel::Ramp,
-        Noise::off(),
-        0.01,
-        0.02,
-        None,
-    ));
-    assert_names(&message, &["substep", "<= control_dt"]);
-    assert!(Simulator::new(
-        &Rig::default(),
-        ValveModel::Ramp,
-        Noise::off(),
-        0.01,
-        0.0025,
-        None
-    )
-    .is_ok());
+    // A default ramp simulator at a 10 ms control step and `substep`.
+    let simulator = |substep| {
+        Simulator::new(
+            &Rig::default(),
+            ValveModel::Ramp,
+            Noise::off(),
+            0.01,
+            substep,
+            None,
+        )
+    };
+    for (substep, parts) in [
+        (0.003, ["substep", "0.003", "whole fraction"].as_slice()),
+        (0.02, ["substep", "<= control_dt"].as_slice()),
+    ] {
+        assert_names(&message_of(simulator(substep)), parts);
+    }
+    assert!(simulator(0.0025).is_ok());
 }
 
 #[test]
@@ -236,14 +237,8 @@ fn a_sub_step_too_long_for_the_rigs_fastest_rate_is_rejected_naming_one_that_wor
     );
     check_substep(&default, ValveModel::Ramp, 1e-3)
         .expect("the default sub-step resolves the default rig");
-    // The lightest, most damped plausible rig: B / J = 1e7 1/s, which 1 ms cannot follow.
-    let stiff = Rig {
-        inertia: 1e-5,
-        damping: 100.0,
-        ..Rig::default()
-    }
-    .geometry()
-    .expect("a valid rig");
+    // B / J = 1e7 1/s, which 1 ms cannot follow.
+    let stiff = lightest_most_damped_rig().geometry().expect("a valid rig");
     let message = message_of(check_substep(&stiff, ValveModel::Ramp, 1e-3));
     assert_names(&message, &["substep", "below 2.78"]);
     check_substep(&stiff, ValveModel::Ramp, 2.0e-7)
@@ -281,11 +276,7 @@ fn the_orifice_models_chamber_rate_limits_the_sub_step_too() {
 fn a_state_past_the_speed_bound_is_flagged_before_it_is_infinite() {
     // Simulator::new checks no stability (an env's config does): the lightest, most damped
     // plausible rig at 1 ms diverges, and the bound catches it while the state is finite.
-    let rig = Rig {
-        inertia: 1e-5,
-        damping: 100.0,
-        ..Rig::default()
-    };
+    let rig = lightest_most_damped_rig();
     let mut simulator =
         Simulator::new(&rig, ValveModel::Ramp, Noise::off(), 0.01, 1e-3, Some(0)).expect("valid");
     assert!(simulator.state_is_physical(), "at rest");
