@@ -8,6 +8,8 @@ use mckibben_env::physics::simulator::Simulator;
 use mckibben_env::physics::valve::{ValveModel, Valves};
 
 const CLOSED: Valves = Valves([false; 4]);
+/// Muscle 1's inlet and muscle 2's exhaust open: the arm turns towards muscle 1.
+const FILL_1_VENT_2: Valves = Valves([true, false, false, true]);
 
 mod common;
 use common::assert_relative;
@@ -18,6 +20,13 @@ fn quiet_simulator(rig: &Rig, model: ValveModel, substep: f64) -> Simulator {
         Simulator::new(rig, model, Noise::off(), 0.01, substep, Some(0)).expect("valid rig");
     simulator.reset(None);
     simulator
+}
+
+/// Holds `valves` for `steps` control steps.
+fn hold(simulator: &mut Simulator, valves: Valves, steps: usize) {
+    for _ in 0..steps {
+        simulator.step(valves);
+    }
 }
 
 /// The simulator's air mass is still `air`, its mass before the valves stayed closed.
@@ -123,12 +132,8 @@ fn arm_settles_where_the_muscle_torques_balance() {
     let geometry = rig.geometry().unwrap();
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
     // Three steps of filling muscle 1 and venting muscle 2, then hold (pressures constant).
-    for _ in 0..3 {
-        simulator.step(Valves([true, false, false, true]));
-    }
-    for _ in 0..1500 {
-        simulator.step(CLOSED);
-    }
+    hold(&mut simulator, FILL_1_VENT_2, 3);
+    hold(&mut simulator, CLOSED, 1500);
     let s = *simulator.state();
     // Equilibrium by bisection on the torque at the held pressures.
     let (mut low, mut high) = (geometry.joint.theta_min, geometry.joint.theta_max);
@@ -157,7 +162,7 @@ fn arm_settles_where_the_muscle_torques_balance() {
 fn closed_valves_hold_pressure_in_the_ramp_model() {
     let rig = Rig::default();
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
-    simulator.step(Valves([true, false, false, true]));
+    simulator.step(FILL_1_VENT_2);
     let (p1, p2, air) = (
         simulator.state().pressure1,
         simulator.state().pressure2,
@@ -177,7 +182,7 @@ fn closed_valves_hold_pressure_in_the_ramp_model() {
 fn ramp_pressures_change_at_the_fill_and_vent_rates_and_stay_within_supply() {
     let rig = Rig::default();
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
-    simulator.step(Valves([true, false, false, true]));
+    simulator.step(FILL_1_VENT_2);
     assert_relative(
         "p1 after one step",
         simulator.state().pressure1,
@@ -190,9 +195,7 @@ fn ramp_pressures_change_at_the_fill_and_vent_rates_and_stay_within_supply() {
         250e3 - 1e6 * 0.01,
         1e-12,
     );
-    for _ in 0..100 {
-        simulator.step(Valves([true, false, false, true]));
-    }
+    hold(&mut simulator, FILL_1_VENT_2, 100);
     assert_eq!(simulator.state().pressure1, rig.supply_pressure);
     assert_eq!(simulator.state().pressure2, 0.0);
 }
@@ -206,9 +209,7 @@ fn closed_valves_conserve_air_in_the_orifice_model() {
     };
     let geometry = rig.geometry().unwrap();
     let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
-    for _ in 0..5 {
-        simulator.step(Valves([true, false, false, true]));
-    }
+    hold(&mut simulator, FILL_1_VENT_2, 5);
     let invariant = |s: &State| {
         let (l1, l2) = geometry.joint.lengths(s.theta);
         let v1 = geometry.joint.muscle1.volume(l1) + rig.dead_volume;
@@ -265,9 +266,7 @@ fn orifice_pressures_stay_between_atmosphere_and_supply() {
 fn orifice_filling_approaches_supply_and_venting_approaches_atmosphere() {
     let rig = Rig::default();
     let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
-    for _ in 0..300 {
-        simulator.step(Valves([true, false, false, true]));
-    }
+    hold(&mut simulator, FILL_1_VENT_2, 300);
     let s = *simulator.state();
     assert!(
         s.pressure1 > 0.99 * rig.supply_pressure,
@@ -287,7 +286,7 @@ fn stops_clamp_angle_and_zero_velocity_into_the_stop() {
     let geometry = rig.geometry().unwrap();
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
     for _ in 0..100 {
-        simulator.step(Valves([true, false, false, true]));
+        simulator.step(FILL_1_VENT_2);
         assert!(simulator.state().theta <= geometry.joint.theta_max);
     }
     assert_eq!(
@@ -333,8 +332,7 @@ fn free_response(damping: f64) -> (Rig, Vec<State>) {
         ..Rig::default()
     };
     let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
-    simulator.step(Valves([true, false, false, true]));
-    simulator.step(Valves([true, false, false, true]));
+    hold(&mut simulator, FILL_1_VENT_2, 2);
     let mut states = vec![*simulator.state()];
     for _ in 0..300 {
         simulator.step(CLOSED);
@@ -399,7 +397,7 @@ fn theta_after(substep: f64, model: ValveModel) -> f64 {
     let mut simulator = quiet_simulator(&rig, model, substep);
     // Pressures stay well inside [0, Ps] and the arm away from the stops, so the solution is smooth.
     let pattern = [
-        Valves([true, false, false, true]),
+        FILL_1_VENT_2,
         CLOSED,
         Valves([false, true, true, false]),
         CLOSED,
@@ -748,7 +746,7 @@ fn orifice_valves_switch_at_the_sub_step_nearest_the_valve_delay() {
     // with the delay at 3.2 ms equals 3 one-sub-step steps of the previous valves, then 7 of
     // the command; 0 s, 7 ms and 10 ms give 0, 7 and 10 sub-steps of the previous valves.
     let previous = Valves([false, true, true, false]);
-    let command = Valves([true, false, false, true]);
+    let command = FILL_1_VENT_2;
     let one_substep = Stepping {
         valve_model: ValveModel::Orifice,
         control_dt: 0.001,
@@ -806,9 +804,7 @@ fn ramp_air_is_not_drawn_while_the_exhaust_outpaces_the_open_inlet() {
         Valves([false, false, true, true]),
     ] {
         let mut simulator = quiet_simulator(&rig, ValveModel::Ramp, 0.001);
-        for _ in 0..10 {
-            simulator.step(valves);
-        }
+        hold(&mut simulator, valves, 10);
         let state = simulator.state();
         let muscle = if valves.inlet(0) { 1 } else { 2 };
         let pressure = if muscle == 1 {
@@ -838,9 +834,7 @@ fn orifice_rig_of_identical_muscles_rests_at_equal_pressures_and_mirrors_mirrore
     // the motion: theta -> -theta, P1 <-> P2 (section 3b's chambers are the same law).
     let rig = Rig::default();
     let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
-    for _ in 0..100 {
-        simulator.step(CLOSED);
-    }
+    hold(&mut simulator, CLOSED, 100);
     let s = *simulator.state();
     assert!(
         s.theta.abs() < 1e-12 && s.omega.abs() < 1e-12,
@@ -857,7 +851,7 @@ fn orifice_rig_of_identical_muscles_rests_at_equal_pressures_and_mirrors_mirrore
             })
             .collect::<Vec<State>>()
     };
-    let fill1 = run(Valves([true, false, false, true]));
+    let fill1 = run(FILL_1_VENT_2);
     let fill2 = run(Valves([false, true, true, false]));
     for (k, (a, b)) in fill1.iter().zip(&fill2).enumerate() {
         let pairs = [
