@@ -740,6 +740,7 @@ fn orifice_step(rig: &Rig, stepping: Stepping, previous: Valves, command: Valves
         &mut state,
         &[previous],
         &[command],
+        &[0.0],
     );
     state[0]
 }
@@ -780,6 +781,7 @@ fn orifice_valves_switch_at_the_sub_step_nearest_the_valve_delay() {
                 &mut expected,
                 &[valves],
                 &[valves],
+                &[0.0],
             );
         }
         let expected = expected[0];

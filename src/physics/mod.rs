@@ -10,6 +10,7 @@
 //! - [`plant`]: the state and its evolution over a control step, with the joint stops;
 //! - [`sensor`]: noisy, quantised measurements;
 //! - [`simulator`]: one apparatus with its clock and generator;
+//! - [`timing`]: sensor latency and command delay (opt-in sim-to-real effects);
 //! - [`stability`]: whether RK4 at a sub-step resolves a rig's fastest time scale;
 //! - [`replay`]: the mechanics driven by recorded pressure traces.
 
@@ -23,4 +24,5 @@ pub mod rig;
 pub mod sensor;
 pub mod simulator;
 pub mod stability;
+pub mod timing;
 pub mod valve;

@@ -108,7 +108,9 @@ impl<const L: usize> RigLanes<L> {
 }
 
 /// Advances `L` independent lanes (rigs) by one control step, in lockstep; `previous` are the
-/// valve states of the last step (used only for the orifice model's `valve_delay`).
+/// valve states of the last step, which hold until `command` reaches the valves:
+/// `command_delay[j]` [s] after the step starts (`timing::Delays`), plus the orifice model's
+/// `valve_delay`, on the sub-step grid.
 ///
 /// The lanes' constants and states are laid out side by side (`Lanes<L>`, structure of
 /// arrays), so each operation of the mechanics and the valves runs on all lanes at once: with
@@ -122,13 +124,16 @@ pub fn advance_lanes<const L: usize>(
     states: &mut [State; L],
     previous: &[Valves; L],
     command: &[Valves; L],
+    command_delay: &[f64; L],
 ) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor has AVX2, just checked.
-        return unsafe { advance_lanes_avx2(rigs, stepping, states, previous, command) };
+        return unsafe {
+            advance_lanes_avx2(rigs, stepping, states, previous, command, command_delay)
+        };
     }
-    advance_lanes_portable(rigs, stepping, states, previous, command)
+    advance_lanes_portable(rigs, stepping, states, previous, command, command_delay)
 }
 
 /// The same kernels compiled for AVX2 (4 lanes of f64 per register), chosen at run time so
@@ -143,8 +148,9 @@ fn advance_lanes_avx2<const L: usize>(
     states: &mut [State; L],
     previous: &[Valves; L],
     command: &[Valves; L],
+    command_delay: &[f64; L],
 ) {
-    advance_lanes_portable(rigs, stepping, states, previous, command)
+    advance_lanes_portable(rigs, stepping, states, previous, command, command_delay)
 }
 
 #[inline(always)]
@@ -154,61 +160,180 @@ fn advance_lanes_portable<const L: usize>(
     states: &mut [State; L],
     previous: &[Valves; L],
     command: &[Valves; L],
+    command_delay: &[f64; L],
 ) {
     match stepping.valve_model {
-        ValveModel::Ramp => advance_ramp_kernel(rigs, stepping, states, command),
-        ValveModel::Orifice => advance_orifice_kernel(rigs, stepping, states, previous, command),
+        ValveModel::Ramp => {
+            advance_ramp_kernel(rigs, stepping, states, previous, command, command_delay)
+        }
+        ValveModel::Orifice => {
+            advance_orifice_kernel(rigs, stepping, states, previous, command, command_delay)
+        }
     }
 }
 
-/// One muscle's pressure during a control step of the ramp model, exact: the valves hold
-/// still, so P(t) = start + rate t, clamped to [0, supply] [Pa].
+/// Whether sub-step `k` (of length `h` [s]) runs under the previous valve states, for valves
+/// that switch `switch_time` [s] after the step starts: the switch is rounded to the sub-step
+/// grid, as the one expression both valve kernels use.
+#[inline(always)]
+fn before_switch(k: u32, h: f64, switch_time: f64) -> bool {
+    k as f64 * h + 0.5 * h < switch_time
+}
+
+/// One muscle's pressure while its valves hold still, exact: P(t) = start + rate (t - origin),
+/// clamped to [0, supply] [Pa].
+#[derive(Clone, Copy)]
 struct PressureRamp<T> {
     start: T,
     rate: T,
+    /// When the ramp starts [s from the step's start]: 0 unless a command delay holds the
+    /// previous valves first. 0 is exact (t - 0 = t) and compiles away.
+    origin: T,
     supply: T,
 }
 
 impl<T: Real> PressureRamp<T> {
     #[inline(always)]
+    fn at_times(&self, t: T) -> T {
+        (self.start + self.rate * (t - self.origin)).clamp(T::splat(0.0), self.supply)
+    }
+    #[inline(always)]
     fn at(&self, t: f64) -> T {
-        (self.start + self.rate * T::splat(t)).clamp(T::splat(0.0), self.supply)
+        self.at_times(T::splat(t))
     }
 }
 
+/// Both muscles' pressure ramps and inlets over a stretch of a control step in which each
+/// lane's valves hold still.
+#[derive(Clone, Copy)]
+struct RampStretch<const L: usize> {
+    ramps: [PressureRamp<Lanes<L>>; 2],
+    inlets: [LaneMask<L>; 2],
+}
+
+impl<const L: usize> RampStretch<L> {
+    /// Muscle i's ramp from pressure `starts[i]` at `origin` under `valves`.
+    #[inline(always)]
+    fn new(
+        rigs: &RigLanes<L>,
+        starts: [Lanes<L>; 2],
+        valves: &[Valves; L],
+        origin: Lanes<L>,
+    ) -> Self {
+        let ramp = |muscle: usize| PressureRamp {
+            start: starts[muscle],
+            rate: Lanes::from_fn(|j| {
+                ramp_rate(
+                    rigs.fill_rate[j],
+                    rigs.vent_rate[j],
+                    valves[j].inlet(muscle),
+                    valves[j].exhaust(muscle),
+                )
+            }),
+            origin,
+            supply: rigs.supply,
+        };
+        RampStretch {
+            ramps: [ramp(0), ramp(1)],
+            inlets: [
+                LaneMask::from_fn(|j| valves[j].inlet(0)),
+                LaneMask::from_fn(|j| valves[j].inlet(1)),
+            ],
+        }
+    }
+
+    /// Lane by lane: `first`'s where `mask` holds, else `second`'s (no branch).
+    #[inline(always)]
+    fn select(mask: LaneMask<L>, first: &Self, second: &Self) -> Self {
+        let ramp = |i: usize| {
+            let (a, b) = (&first.ramps[i], &second.ramps[i]);
+            PressureRamp {
+                start: Lanes::select(mask, a.start, b.start),
+                rate: Lanes::select(mask, a.rate, b.rate),
+                origin: Lanes::select(mask, a.origin, b.origin),
+                supply: a.supply,
+            }
+        };
+        let inlet = |i: usize| {
+            LaneMask::from_fn(|j| {
+                if mask.0[j] {
+                    first.inlets[i].0[j]
+                } else {
+                    second.inlets[i].0[j]
+                }
+            })
+        };
+        RampStretch {
+            ramps: [ramp(0), ramp(1)],
+            inlets: [inlet(0), inlet(1)],
+        }
+    }
+}
+
+/// The ramp model: the pressures are exact ramps, under the previous valves until the
+/// command delay has passed (on the sub-step grid) and under the command after.
 #[inline(always)]
 fn advance_ramp_kernel<const L: usize>(
     rigs: &RigLanes<L>,
     stepping: &Stepping,
     states: &mut [State; L],
-    valves: &[Valves; L],
+    previous: &[Valves; L],
+    command: &[Valves; L],
+    command_delay: &[f64; L],
+) {
+    let starts = [
+        Lanes::from_fn(|j| states[j].pressure1),
+        Lanes::from_fn(|j| states[j].pressure2),
+    ];
+    let commanded = RampStretch::new(rigs, starts, command, Lanes::splat(0.0));
+    if command_delay.iter().all(|&delay| delay == 0.0) {
+        // The command holds the whole step: one stretch, chosen once, so a step without a
+        // command delay costs what it did before delays existed.
+        return ramp_substeps(rigs, stepping, states, |_| commanded);
+    }
+    let h = stepping.substep();
+    let held = RampStretch::new(rigs, starts, previous, Lanes::splat(0.0));
+    // Where each lane's valves switch, on the grid: the start of its first sub-step under the
+    // command; its ramps start there from the held ramps' pressures.
+    let switched_at = Lanes::from_fn(|j| {
+        let held_substeps = (0..stepping.substeps)
+            .take_while(|&k| before_switch(k, h, command_delay[j]))
+            .count();
+        held_substeps as f64 * h
+    });
+    let mut switched = commanded;
+    for (ramp, held_ramp) in switched.ramps.iter_mut().zip(&held.ramps) {
+        ramp.start = held_ramp.at_times(switched_at);
+        ramp.origin = switched_at;
+    }
+    ramp_substeps(rigs, stepping, states, |k| {
+        let holding = LaneMask::from_fn(|j| before_switch(k, h, command_delay[j]));
+        RampStretch::select(holding, &held, &switched)
+    })
+}
+
+/// The ramp model's sub-steps: `stretch(k)` gives the ramps and inlets of sub-step k.
+#[inline(always)]
+fn ramp_substeps<const L: usize>(
+    rigs: &RigLanes<L>,
+    stepping: &Stepping,
+    states: &mut [State; L],
+    stretch: impl Fn(u32) -> RampStretch<L>,
 ) {
     let h = stepping.substep();
     // A copy, not a reference: the single rig's kernel then ran 3 % fewer instructions
     // (callgrind), and the lanes' kernel as many.
     let joint = rigs.joint;
-    let (supply, mass_per_pascal_volume) = (rigs.supply, rigs.mass_per_pascal_volume);
-    // Muscle i's pressure ramp over the control step, from its pressure and valves i.
-    let ramp = |pressure: fn(&State) -> f64, muscle: usize| PressureRamp {
-        start: Lanes::from_fn(|j| pressure(&states[j])),
-        rate: Lanes::from_fn(|j| {
-            ramp_rate(
-                rigs.fill_rate[j],
-                rigs.vent_rate[j],
-                valves[j].inlet(muscle),
-                valves[j].exhaust(muscle),
-            )
-        }),
-        supply,
-    };
-    let (ramp1, ramp2) = (ramp(|s| s.pressure1, 0), ramp(|s| s.pressure2, 1));
-    let inlet1 = LaneMask::from_fn(|j| valves[j].inlet(0));
-    let inlet2 = LaneMask::from_fn(|j| valves[j].inlet(1));
+    let mass_per_pascal_volume = rigs.mass_per_pascal_volume;
     let mut theta = Lanes::from_fn(|j| states[j].theta);
     let mut omega = Lanes::from_fn(|j| states[j].omega);
     let mut air_mass = Lanes::from_fn(|j| states[j].air_mass);
-    let pressures = |t: f64| (ramp1.at(t), ramp2.at(t));
     for k in 0..stepping.substeps {
+        let RampStretch {
+            ramps: [ramp1, ramp2],
+            inlets: [inlet1, inlet2],
+        } = stretch(k);
+        let pressures = |t: f64| (ramp1.at(t), ramp2.at(t));
         let t = k as f64 * h;
         let next = rk4_step(
             t,
@@ -251,7 +376,11 @@ fn advance_ramp_kernel<const L: usize>(
         }
         (theta, omega) = joint.apply_stops(theta_next, omega_next);
     }
-    let (pressure1, pressure2) = pressures(stepping.control_dt);
+    let last = stretch(stepping.substeps - 1);
+    let (pressure1, pressure2) = (
+        last.ramps[0].at(stepping.control_dt),
+        last.ramps[1].at(stepping.control_dt),
+    );
     for (j, state) in states.iter_mut().enumerate() {
         *state = State {
             theta: theta.0[j],
@@ -375,7 +504,7 @@ fn orifice_derivative<const L: usize>(
 }
 
 /// Orifice model: pressures are states of the RK4, with the valves switching `valve_delay`
-/// after the command (rounded to the sub-step grid, per lane).
+/// plus the command delay after the step starts (rounded to the sub-step grid, per lane).
 #[inline(always)]
 fn advance_orifice_kernel<const L: usize>(
     rigs: &RigLanes<L>,
@@ -383,8 +512,11 @@ fn advance_orifice_kernel<const L: usize>(
     states: &mut [State; L],
     previous: &[Valves; L],
     command: &[Valves; L],
+    command_delay: &[f64; L],
 ) {
     let h = stepping.substep();
+    // The valves' dead time and the command's delay add up (a zero delay adds exactly 0).
+    let switch_time: [f64; L] = std::array::from_fn(|j| rigs.valve_delay[j] + command_delay[j]);
     // Copies, as in the ramp kernel.
     let (joint, chambers) = (rigs.joint, rigs.chambers);
     let (atmosphere, supply_absolute) = (chambers.atmosphere, chambers.supply_absolute);
@@ -398,7 +530,7 @@ fn advance_orifice_kernel<const L: usize>(
     for k in 0..stepping.substeps {
         let t = k as f64 * h;
         let valves = ValveLanes::new(std::array::from_fn(|j| {
-            if t + 0.5 * h < rigs.valve_delay[j] {
+            if before_switch(k, h, switch_time[j]) {
                 previous[j]
             } else {
                 command[j]
@@ -441,12 +573,23 @@ mod tests {
     use crate::task::randomize::Randomization;
     use rand::Rng;
 
-    type Kernel<'a> =
-        &'a dyn Fn([&RigGeometry; 4], &Stepping, &mut [State; 4], &[Valves; 4], &[Valves; 4]);
+    type Kernel<'a> = &'a dyn Fn(
+        [&RigGeometry; 4],
+        &Stepping,
+        &mut [State; 4],
+        &[Valves; 4],
+        &[Valves; 4],
+        &[f64; 4],
+    );
 
     /// Four randomised rigs (with valve delays) from random states, stepped with random
-    /// valves for 300 control steps; returns each lane's state after every step, as bits.
-    fn trajectories(valve_model: ValveModel, step: Kernel<'_>) -> Vec<[u64; 20]> {
+    /// valves for 300 control steps, with random command delays in [0, `longest_delay`) [s]
+    /// where it is > 0; returns each lane's state after every step, as bits.
+    fn trajectories(
+        valve_model: ValveModel,
+        longest_delay: f64,
+        step: Kernel<'_>,
+    ) -> Vec<[u64; 20]> {
         let mut rng = generator(Some(11));
         let geometries: Vec<RigGeometry> = (0..4)
             .map(|j| {
@@ -475,7 +618,21 @@ mod tests {
         (0..300)
             .map(|_| {
                 let command = std::array::from_fn(|_| Valves::from_bits(rng.random_range(0..16)));
-                step(geometries, &stepping, &mut states, &previous, &command);
+                let delays = std::array::from_fn(|_| {
+                    if longest_delay > 0.0 {
+                        rng.random_range(0.0..longest_delay)
+                    } else {
+                        0.0
+                    }
+                });
+                step(
+                    geometries,
+                    &stepping,
+                    &mut states,
+                    &previous,
+                    &command,
+                    &delays,
+                );
                 previous = command;
                 let mut bits = [0; 20];
                 for (j, s) in states.iter().enumerate() {
@@ -490,10 +647,19 @@ mod tests {
 
     #[test]
     fn lockstep_lanes_equal_single_lanes_and_the_portable_build_bit_for_bit() {
-        for valve_model in [ValveModel::Ramp, ValveModel::Orifice] {
+        // Without command delays, and with random per-lane ones (where one and a lane's valve
+        // delay pass the period, that lane holds its previous valves the whole step).
+        for (valve_model, longest_delay) in [
+            (ValveModel::Ramp, 0.0),
+            (ValveModel::Orifice, 0.0),
+            (ValveModel::Ramp, 0.0095),
+            (ValveModel::Orifice, 0.0045),
+        ] {
+            let case = format!("{valve_model:?}, command delays < {longest_delay} s");
             let single = trajectories(
                 valve_model,
-                &|geometries, stepping, states, previous, command| {
+                longest_delay,
+                &|geometries, stepping, states, previous, command, delays| {
                     for j in 0..4 {
                         advance_lanes_portable(
                             &RigLanes::gather([geometries[j]]),
@@ -501,44 +667,68 @@ mod tests {
                             std::array::from_mut(&mut states[j]),
                             &[previous[j]],
                             &[command[j]],
+                            &[delays[j]],
                         );
                     }
                 },
             );
-            let portable = trajectories(valve_model, &|g, stepping, states, previous, command| {
-                advance_lanes_portable(&RigLanes::gather(g), stepping, states, previous, command)
-            });
-            let dispatched =
-                trajectories(valve_model, &|g, stepping, states, previous, command| {
-                    advance_lanes(&RigLanes::gather(g), stepping, states, previous, command)
-                });
-            assert!(
-                single.last() != single.first(),
-                "{valve_model:?}: the lanes move"
+            let portable = trajectories(
+                valve_model,
+                longest_delay,
+                &|g, stepping, states, previous, command, delays| {
+                    advance_lanes_portable(
+                        &RigLanes::gather(g),
+                        stepping,
+                        states,
+                        previous,
+                        command,
+                        delays,
+                    )
+                },
             );
-            assert_eq!(portable, single, "{valve_model:?}: 4 lanes in lockstep (portable build) differ from one lane at a time");
+            let dispatched = trajectories(
+                valve_model,
+                longest_delay,
+                &|g, stepping, states, previous, command, delays| {
+                    advance_lanes(
+                        &RigLanes::gather(g),
+                        stepping,
+                        states,
+                        previous,
+                        command,
+                        delays,
+                    )
+                },
+            );
+            assert!(single.last() != single.first(), "{case}: the lanes move");
+            assert_eq!(
+                portable, single,
+                "{case}: 4 lanes in lockstep (portable build) differ from one lane at a time"
+            );
             assert_eq!(
                 dispatched, single,
-                "{valve_model:?}: the run-time dispatched kernel (AVX2 where available) differs"
+                "{case}: the run-time dispatched kernel (AVX2 where available) differs"
             );
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: AVX2 is present.
                 let avx2 = trajectories(
                     valve_model,
-                    &|g, stepping, states, previous, command| unsafe {
+                    longest_delay,
+                    &|g, stepping, states, previous, command, delays| unsafe {
                         advance_lanes_avx2(
                             &RigLanes::gather(g),
                             stepping,
                             states,
                             previous,
                             command,
+                            delays,
                         )
                     },
                 );
                 assert_eq!(
                     avx2, single,
-                    "{valve_model:?}: the AVX2 build differs from the portable one"
+                    "{case}: the AVX2 build differs from the portable one"
                 );
             }
         }

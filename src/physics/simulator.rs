@@ -6,6 +6,7 @@ use crate::physics::gas::standard_litres;
 use crate::physics::plant::{advance_lanes, RigLanes, State, Stepping};
 use crate::physics::rig::{Noise, Rig, RigGeometry};
 use crate::physics::sensor::{measure, Measurement};
+use crate::physics::timing::{DelayLine, Delays};
 use crate::physics::valve::{ValveModel, Valves};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -94,6 +95,10 @@ pub struct Simulator {
     valves: Valves,
     /// Control steps since reset.
     steps: u64,
+    /// Sensor latency and command delay (all zero unless `set_delays`).
+    delays: Delays,
+    /// The readings a latency of `delays.sensor_latency_steps` holds back.
+    readings: DelayLine,
     rng: Generator,
 }
 
@@ -126,8 +131,33 @@ impl Simulator {
             stepping,
             valves: Valves::default(),
             steps: 0,
+            delays: Delays::default(),
+            readings: DelayLine::new(0),
             rng: generator(seed),
         })
+    }
+
+    /// Replaces the sensor latency and command delay, checked against the control period
+    /// and the orifice model's valve delay (a refusal changes nothing); the caller restarts.
+    pub fn set_delays(&mut self, delays: Delays) -> Result<()> {
+        delays.validate(
+            self.stepping.control_dt,
+            self.stepping.valve_model,
+            self.geometry.rig.valve_delay,
+        )?;
+        self.delays = delays;
+        self.readings = DelayLine::new(delays.sensor_latency_steps);
+        Ok(())
+    }
+
+    /// `set_delays` on a new simulator.
+    pub fn with_delays(mut self, delays: Delays) -> Result<Self> {
+        self.set_delays(delays)?;
+        Ok(self)
+    }
+
+    pub fn delays(&self) -> &Delays {
+        &self.delays
     }
 
     /// The validated rig and its derived constants.
@@ -199,13 +229,14 @@ impl Simulator {
         self.state = State::at_rest(&self.geometry);
         self.valves = Valves::default();
         self.steps = 0;
+        self.readings.clear();
         self.measure()
     }
 
     /// Replaces the valve model (an episode's draw, `Randomization::orifice_probability`);
     /// the control period and sub-steps stay. The caller checked that the sub-step resolves
-    /// the rigs under it and that the orifice model's valve delay fits the control period
-    /// (`EnvConfig::validate`), and restarts.
+    /// the rigs under it and that the orifice model's valve delay and the command delay fit
+    /// the control period (`EnvConfig::validate`), and restarts.
     pub fn set_valve_model(&mut self, valve_model: ValveModel) {
         self.stepping.valve_model = valve_model;
     }
@@ -219,25 +250,37 @@ impl Simulator {
         self.rig_changes += 1;
     }
 
+    /// Reads the sensors and returns what the controller sees: this reading, or with a sensor
+    /// latency of k steps the reading of k calls ago (each call is one period's reading).
     pub fn measure(&mut self) -> Measurement {
-        measure(&self.state, &self.noise, &mut self.rng)
+        let reading = measure(&self.state, &self.noise, &mut self.rng);
+        self.readings.read(reading)
+    }
+
+    /// This control step's command delay [s] (`Delays::draw_command_delay`, from this
+    /// simulator's generator): drawn once per step, before the physics, by `step` or, for a
+    /// batch's lanes stepped together, by the batch.
+    pub(crate) fn draw_command_delay(&mut self) -> f64 {
+        self.delays.draw_command_delay(&mut self.rng)
     }
 
     /// Applies `valves` for one control step and returns the measurement at its end.
     pub fn step(&mut self, valves: Valves) -> Measurement {
+        let command_delay = self.draw_command_delay();
         advance_lanes(
             &self.constants,
             &self.stepping,
             std::array::from_mut(&mut self.state),
             &[self.valves],
             &[valves],
+            &[command_delay],
         );
         self.complete_step(valves)
     }
 
     /// A control step whose physics ran elsewhere (a batch's lanes in lockstep): `state` is
-    /// the plant's state after applying `valves` from this simulator's state. Returns the
-    /// measurement at its end.
+    /// the plant's state after applying `valves` from this simulator's state, with the
+    /// command delay `draw_command_delay` gave. Returns the measurement at its end.
     pub(crate) fn step_to(&mut self, valves: Valves, state: State) -> Measurement {
         self.state = state;
         self.complete_step(valves)

@@ -445,7 +445,7 @@ fn step_group(
     let mut advanced: Option<[State; LOCKSTEP_LANES]> = None;
     if let (Some(rigs), Ok(group), Ok(commands)) = (
         rigs,
-        <&[Env; LOCKSTEP_LANES]>::try_from(&*lanes),
+        <&mut [Env; LOCKSTEP_LANES]>::try_from(&mut *lanes),
         <&[Valves; LOCKSTEP_LANES]>::try_from(actions),
     ) {
         // Lanes step together under one valve model: a group whose lanes drew different ones
@@ -456,6 +456,8 @@ fn step_group(
             .iter()
             .all(|lane| lane.simulator().stepping().valve_model == model);
         if one_model && stepping.iter().all(|&steps| steps) {
+            // Each lane's command delay from its own generator, as its `Simulator::step` draws it.
+            let command_delays = std::array::from_fn(|j| group[j].draw_command_delay());
             let mut states = group.each_ref().map(|lane| *lane.simulator().state());
             let previous = group.each_ref().map(|lane| lane.simulator().valves());
             advance_lanes(
@@ -464,6 +466,7 @@ fn step_group(
                 &mut states,
                 &previous,
                 commands,
+                &command_delays,
             );
             advanced = Some(states);
         }

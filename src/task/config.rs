@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::physics::rig::{Noise, Rig};
 use crate::physics::simulator::stepping;
 use crate::physics::stability::check_substep;
+use crate::physics::timing::Delays;
 use crate::physics::valve::ValveModel;
 use crate::task::randomize::Randomization;
 use crate::task::reward::RewardWeights;
@@ -25,7 +26,7 @@ pub const MAX_AVERAGES: usize = 8;
 
 /// (field, meaning with unit) for every field of `EnvConfig`, in order, for generated docs
 /// (the Python env's docstring). A test checks that it names exactly the struct's fields.
-pub const FIELD_DOCS: [(&str, &str); 14] = [
+pub const FIELD_DOCS: [(&str, &str); 15] = [
     (
         "rig",
         "the apparatus, a `Rig` (muscles, pulley, supply, valves) or a dict of its fields",
@@ -37,6 +38,14 @@ pub const FIELD_DOCS: [(&str, &str); 14] = [
     (
         "noise",
         "sensor noise: `True` (the defaults), `False` (measurement = truth) or a `Noise`",
+    ),
+    (
+        "delays",
+        "sim-to-real timing, a dict with any of `sensor_latency_steps` (readings this many \
+         control steps old, 0 to 1000), `command_delay` [s] (the valves take a step's command \
+         this long after it starts, the orifice model's `Rig.valve_delay` after that) and \
+         `command_jitter` [s] (a uniform extra in [0, jitter] drawn per step); the valves must \
+         switch within the step; all 0 (the default): off",
     ),
     ("control_dt", "seconds between valve switchings [s], > 0"),
     ("substep", "RK4 step [s], a whole fraction of `control_dt`"),
@@ -124,6 +133,8 @@ pub struct EnvConfig {
     /// Sensor noise; `true` = the defaults, `false` = measurements equal the truth.
     #[serde(deserialize_with = "noise_or_flag")]
     pub noise: Noise,
+    /// Sensor latency and command delay with its jitter (`timing::Delays`); all zero = off.
+    pub delays: Delays,
     /// Seconds between valve switchings [s]; > 0.
     pub control_dt: f64,
     /// RK4 step [s]; a whole fraction of `control_dt`.
@@ -171,6 +182,7 @@ impl Default for EnvConfig {
             rig: Rig::default(),
             valve_model: ValveModel::Ramp,
             noise: Noise::default(),
+            delays: Delays::default(),
             control_dt: 0.01,
             substep: 0.001,
             episode_seconds: 10.0,
@@ -191,7 +203,7 @@ impl Default for EnvConfig {
 
 impl EnvConfig {
     /// Checks every field (the rig's geometry, noise, time steps, episode length, target,
-    /// weights, randomisation ranges, preview) and returns the first problem.
+    /// weights, randomisation ranges, preview, delays) and returns the first problem.
     pub fn validate(&self) -> Result<()> {
         let geometry = self.rig.geometry()?;
         self.noise.validate()?;
@@ -238,6 +250,10 @@ impl EnvConfig {
                 self.rig.valve_delay,
                 format!("<= control_dt = {}", self.control_dt),
             ));
+        }
+        for &valve_model in &valve_models {
+            self.delays
+                .validate(self.control_dt, valve_model, self.rig.valve_delay)?;
         }
         Ok(())
     }

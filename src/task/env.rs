@@ -144,7 +144,8 @@ impl Env {
             config.control_dt,
             config.substep,
             Some(0),
-        )?;
+        )?
+        .with_delays(config.delays)?;
         Ok(Env {
             simulator,
             rng: generator(None),
@@ -364,6 +365,12 @@ impl Env {
                 episode_length: self.step_index,
             },
         })
+    }
+
+    /// This step's command delay, for a batch that runs this lane's physics with others'
+    /// (`Simulator::draw_command_delay`).
+    pub(crate) fn draw_command_delay(&mut self) -> f64 {
+        self.simulator.draw_command_delay()
     }
 
     /// Test hook: poisons the state so that the next step ends with a numerical error.
