@@ -169,6 +169,7 @@ class Simulator:
         control_dt: float = 0.01,
         substep: float = 0.001,
         seed: int | None = None,
+        delays: dict[str, float] | None = None,
     ) -> Self: ...
     def reset(self, seed: int | None = None) -> npt.NDArray[np.float64]: ...
     def step(self, valves: Sequence[float] | npt.ArrayLike) -> npt.NDArray[np.float64]: ...
@@ -179,6 +180,7 @@ class Simulator:
     air_used: float
     rig: Rig
     noise: Noise
+    delays: dict[str, float]
     control_dt: float
     substep: float
     valve_model: str
@@ -190,6 +192,7 @@ class EnvSettings(TypedDict, total=False):
     rig: Rig | dict[str, Any] | None
     valve_model: Literal["ramp", "orifice"]
     noise: bool | Noise | dict[str, float]
+    delays: dict[str, float]
     control_dt: float
     substep: float
     episode_seconds: float

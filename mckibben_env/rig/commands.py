@@ -15,6 +15,18 @@ from mckibben_env import _core
 from mckibben_env.arguments import count, real
 
 
+def json_object(text: str) -> dict:
+    """An argparse type: a JSON object (its fields are checked by the core)."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        value = None
+    if not isinstance(value, dict):
+        shown = text if len(text) <= 60 else text[:57] + "..."
+        raise argparse.ArgumentTypeError(f"{shown!r} is invalid: must be a JSON object")
+    return value
+
+
 def add_commands(commands) -> None:
     """Adds ``export``, ``run`` and ``sim-rig`` to the ``mckibben`` subparsers."""
     export = commands.add_parser(
@@ -86,6 +98,14 @@ def add_commands(commands) -> None:
     sim.add_argument("--angle-quantum", type=float, default=0.0, help="ADC step of the angle [rad]")
     sim.add_argument("--pressure-quantum", type=float, default=0.0, help="ADC step of the pressures [Pa]")
     sim.add_argument("--control-dt", type=float, default=0.01, help="control period [s] (default %(default)s)")
+    sim.add_argument(
+        "--delays",
+        type=json_object,
+        default={},
+        metavar="JSON",
+        help="the env's delays setting, in simulated time: "
+        + dict(_core.EnvConfig.field_docs())["delays"].replace("%", "%%"),
+    )
     sim.add_argument("--latency-ms", type=float, default=0.0, help="reply delay [ms]")
     sim.add_argument("--jitter-ms", type=float, default=0.0, help="half-width of a uniform extra delay [ms]")
     sim.add_argument("--drop", type=float, default=0.0, help="probability that a reply is dropped")
@@ -181,6 +201,7 @@ def command_sim_rig(arguments) -> int:
         valve_model=arguments.valve_model,
         noise=noise,
         control_dt=arguments.control_dt,
+        delays=arguments.delays,
         seed=arguments.seed,
         latency_s=arguments.latency_ms / 1e3,
         jitter_s=arguments.jitter_ms / 1e3,

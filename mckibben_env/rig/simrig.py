@@ -7,7 +7,8 @@ by one control period under the valve states in force, then reads the sensors (t
 reads the rig at rest). The wall clock only delays replies (``latency_s``, ``jitter_s``) and
 drives the rig's own watchdog: no ``V`` for ``watchdog_s`` (``SAFE_AFTER_PERIODS`` control
 periods) puts the valves in the safe state, as a rig's firmware should. ADC quantisation and sensor noise are
-the simulator's own (``Noise(angle_quantum=..., pressure_quantum=...)``). Faults are injected
+the simulator's own (``Noise(angle_quantum=..., pressure_quantum=...)``), and so are the sensor latency and
+the command delay with its jitter in simulated time (``delays``: the env's ``delays`` setting). Faults are injected
 at chosen sample numbers (``faults``) or at random (``drop_probability``,
 ``garble_probability``, per reply).
 """
@@ -46,6 +47,9 @@ class SimRigSettings:
     control_dt: float = 0.01
     substep: float = 0.001
     seed: int = 0
+    #: Sensor latency and command delay in simulated time: the env's ``delays`` setting
+    #: (``EnvConfig.field_docs()``), as a dict; empty = off.
+    delays: dict = field(default_factory=dict)
     #: Delay of every reply [s], and the half-width of a uniform random delay added to it [s].
     latency_s: float = 0.0
     jitter_s: float = 0.0
@@ -81,7 +85,7 @@ class SimRigSettings:
 
     def simulator(self) -> _core.Simulator:
         """A simulator of these settings (the core checks them)."""
-        names = ("rig", "valve_model", "noise", "control_dt", "substep", "seed")
+        names = ("rig", "valve_model", "noise", "control_dt", "substep", "seed", "delays")
         return _core.Simulator(**{name: getattr(self, name) for name in names})
 
 

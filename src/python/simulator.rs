@@ -1,12 +1,13 @@
 //! The `Simulator` class: one apparatus stepped by valve commands.
 
 use super::actions::{batch_actions, single_action, ActionMode};
-use super::convert::{class_argument, describe, float_or, seed_argument, text_or};
+use super::convert::{class_argument, describe, dict_argument, float_or, seed_argument, text_or};
 use super::parameters::{noise_argument, PyNoise, PyRig};
-use super::{ActionError, IntoPy};
+use super::{ActionError, IntoPy, ParameterError};
 use crate::physics::rig::Rig;
 use crate::physics::sensor::Measurement;
 use crate::physics::simulator::Simulator;
+use crate::physics::timing::Delays;
 use crate::physics::valve::ValveModel;
 use numpy::{IntoPyArray, PyArray1, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -32,6 +33,15 @@ pub(crate) fn measurement_array<'py>(
     PyArray1::from_slice(py, &[m.angle, m.pressure1, m.pressure2])
 }
 
+/// `delays`: a dict of `Delays` fields (the env's `delays` setting), each named in its error.
+fn delays_argument(delays: &Bound<'_, PyAny>) -> PyResult<Delays> {
+    let fields = dict_argument("delays", delays)?;
+    let mut deserializer = pythonize::Depythonizer::from_object(fields.as_any());
+    serde_path_to_error::deserialize(&mut deserializer).map_err(|error| {
+        ParameterError::new_err(format!("delays.{}: {}", error.path(), error.inner()))
+    })
+}
+
 /// One apparatus, stepped by valve commands; see docs/CORE_API.md.
 #[pyclass(module = "mckibben_env._core", name = "Simulator")]
 pub struct PySimulator {
@@ -42,8 +52,8 @@ pub struct PySimulator {
 impl PySimulator {
     #[new]
     #[pyo3(
-        signature = (rig = None, valve_model = None, noise = None, control_dt = None, substep = None, seed = None),
-        text_signature = "(rig=None, valve_model='ramp', noise=None, control_dt=0.01, substep=0.001, seed=None)"
+        signature = (rig = None, valve_model = None, noise = None, control_dt = None, substep = None, seed = None, delays = None),
+        text_signature = "(rig=None, valve_model='ramp', noise=None, control_dt=0.01, substep=0.001, seed=None, delays=None)"
     )]
     fn new(
         rig: Option<&Bound<'_, PyAny>>,
@@ -52,6 +62,7 @@ impl PySimulator {
         control_dt: Option<&Bound<'_, PyAny>>,
         substep: Option<&Bound<'_, PyAny>>,
         seed: Option<&Bound<'_, PyAny>>,
+        delays: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let rig = match rig.filter(|r| !r.is_none()) {
             Some(rig) => class_argument::<PyRig>("rig", "Rig", rig)?.get().inner,
@@ -66,8 +77,19 @@ impl PySimulator {
         let control_dt = float_or("control_dt", control_dt, 0.01)?;
         let substep = float_or("substep", substep, 0.001)?;
         let seed = seed_argument(seed)?;
-        let inner = Simulator::new(&rig, model, noise, control_dt, substep, seed).py_err()?;
+        let delays = match delays.filter(|d| !d.is_none()) {
+            Some(delays) => delays_argument(delays)?,
+            None => Delays::default(),
+        };
+        let inner = Simulator::new(&rig, model, noise, control_dt, substep, seed)
+            .and_then(|simulator| simulator.with_delays(delays))
+            .py_err()?;
         Ok(PySimulator { inner })
+    }
+    /// Sensor latency and command delay: the env's `delays` setting, as a dict.
+    #[getter]
+    fn delays<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(pythonize::pythonize(py, self.inner.delays())?)
     }
     /// Back to rest; returns the measurement [angle rad, p1 Pa, p2 Pa].
     #[pyo3(signature = (seed = None))]

@@ -41,11 +41,12 @@ pub const FIELD_DOCS: [(&str, &str); 15] = [
     ),
     (
         "delays",
-        "sim-to-real timing, a dict with any of `sensor_latency_steps` (readings this many \
-         control steps old, 0 to 1000), `command_delay` [s] (the valves take a step's command \
-         this long after it starts, the orifice model's `Rig.valve_delay` after that) and \
-         `command_jitter` [s] (a uniform extra in [0, jitter] drawn per step); the valves must \
-         switch within the step; all 0 (the default): off",
+        "sim-to-real timing, a dict with any of `sensor_latency_steps` (the readings seen are \
+         this many control steps old, 0 to 1000), `command_delay` [s] (a step's valve command \
+         takes effect this long after the step starts, on top of the orifice model's \
+         `Rig.valve_delay`) and `command_jitter` [s] (the largest uniform random extra of that \
+         delay, drawn per step); the valves must switch within the step; all 0 (the default): \
+         off",
     ),
     ("control_dt", "seconds between valve switchings [s], > 0"),
     ("substep", "RK4 step [s], a whole fraction of `control_dt`"),
