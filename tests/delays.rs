@@ -46,7 +46,7 @@ fn reading_bits(m: &mckibben_env::physics::sensor::Measurement) -> [u64; 3] {
 }
 
 #[test]
-fn a_sensor_latency_of_k_steps_shows_exactly_the_readings_of_k_steps_before() {
+fn a_sensor_latency_of_k_steps_shows_exactly_the_readings_of_k_steps_earlier() {
     // Noise on and quantised: the latency draws nothing, so the delayed sensor shows the very
     // readings (noise included) of the undelayed one, k periods late; the first reading of an
     // episode stands for the periods before it, after every reset.
@@ -88,7 +88,7 @@ fn a_sensor_latency_of_k_steps_shows_exactly_the_readings_of_k_steps_before() {
 }
 
 #[test]
-fn an_env_with_sensor_latency_observes_the_readings_of_k_steps_before() {
+fn an_env_with_sensor_latency_observes_the_readings_of_k_steps_earlier() {
     let config = |k| EnvConfig {
         delays: Delays {
             sensor_latency_steps: k,
@@ -439,7 +439,7 @@ fn out_of_range_delays_are_refused_by_name_and_change_nothing() {
         "{text}"
     );
 
-    // A simulator keeps its delays when new ones are refused.
+    // A simulator keeps its delays when others are refused.
     let kept = Delays {
         command_delay: 0.003,
         command_jitter: 0.001,

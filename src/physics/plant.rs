@@ -288,7 +288,7 @@ fn advance_ramp_kernel<const L: usize>(
     let commanded = RampStretch::new(rigs, starts, command, Lanes::splat(0.0));
     if command_delay.iter().all(|&delay| delay == 0.0) {
         // The command holds the whole step: one stretch, chosen once, so a step without a
-        // command delay costs what it did before delays existed.
+        // command delay makes no per-sub-step choice.
         return ramp_substeps(rigs, stepping, states, |_| commanded);
     }
     let h = stepping.substep();
