@@ -492,6 +492,11 @@ EXTRA_SETTINGS = {
         target="random_steps",
     ),
     "discrete sine on orifice valves": dict(action_mode="discrete", target="sine", valve_model="orifice"),
+    "late sensors and jittered commands on orifice valves": dict(
+        delays={"sensor_latency_steps": 3, "command_delay": 0.002, "command_jitter": 0.003},
+        valve_model="orifice",
+        rig={"valve_delay": 0.001},
+    ),
     "tracking on drawn valve models": dict(
         target="tracking", randomize={"orifice_probability": 0.5, "base_probability": 0.25}, observe_rig=True
     ),
