@@ -387,57 +387,52 @@ fn out_of_range_delays_are_refused_by_name_and_change_nothing() {
         };
         Env::new(Arc::new(config)).expect_err("refused").to_string()
     };
-    let text = refused(
-        Delays {
-            command_delay: 0.011,
-            ..Delays::default()
-        },
-        ValveModel::Ramp,
-        0.0,
-    );
-    assert!(
-        text.contains("delays.command_delay")
-            && text.contains("0.011")
-            && text.contains("< control_dt = 0.01"),
-        "{text}"
-    );
-    let text = refused(
-        Delays {
-            command_jitter: -1e-3,
-            ..Delays::default()
-        },
-        ValveModel::Ramp,
-        0.0,
-    );
-    assert!(
-        text.contains("delays.command_jitter") && text.contains("-0.001"),
-        "{text}"
-    );
-    let text = refused(
-        Delays {
-            sensor_latency_steps: 5000,
-            ..Delays::default()
-        },
-        ValveModel::Ramp,
-        0.0,
-    );
-    assert!(
-        text.contains("delays.sensor_latency_steps") && text.contains("[0, 1000]"),
-        "{text}"
-    );
-    // With the orifice model the valve delay counts: 6 ms + 4 ms fill the whole period.
-    let text = refused(
-        Delays {
-            command_delay: 0.004,
-            ..Delays::default()
-        },
-        ValveModel::Orifice,
-        0.006,
-    );
-    assert!(
-        text.contains("delays.command_delay") && text.contains("Rig.valve_delay = 0.006"),
-        "{text}"
-    );
+    // (delays, valve model, the rig's valve delay [s], what the message must name)
+    let cases: [(Delays, ValveModel, f64, &[&str]); 4] = [
+        (
+            Delays {
+                command_delay: 0.011,
+                ..Delays::default()
+            },
+            ValveModel::Ramp,
+            0.0,
+            &["delays.command_delay", "0.011", "< control_dt = 0.01"],
+        ),
+        (
+            Delays {
+                command_jitter: -1e-3,
+                ..Delays::default()
+            },
+            ValveModel::Ramp,
+            0.0,
+            &["delays.command_jitter", "-0.001"],
+        ),
+        (
+            Delays {
+                sensor_latency_steps: 5000,
+                ..Delays::default()
+            },
+            ValveModel::Ramp,
+            0.0,
+            &["delays.sensor_latency_steps", "[0, 1000]"],
+        ),
+        // With the orifice model the valve delay counts: 6 ms + 4 ms fill the whole period.
+        (
+            Delays {
+                command_delay: 0.004,
+                ..Delays::default()
+            },
+            ValveModel::Orifice,
+            0.006,
+            &["delays.command_delay", "Rig.valve_delay = 0.006"],
+        ),
+    ];
+    for (delays, valve_model, valve_delay, names) in cases {
+        let text = refused(delays, valve_model, valve_delay);
+        for name in names {
+            assert!(text.contains(name), "{name:?} not in {text}");
+        }
+    }
 
     // A simulator keeps its delays when others are refused.
     let kept = Delays {

@@ -582,6 +582,32 @@ mod tests {
         &[f64; 4],
     );
 
+    /// A kernel over four lanes' gathered constants (`advance_lanes` and its builds).
+    type LanesKernel =
+        fn(&RigLanes<4>, &Stepping, &mut [State; 4], &[Valves; 4], &[Valves; 4], &[f64; 4]);
+
+    /// `trajectories` of the four lanes stepped together by `kernel`.
+    fn in_lockstep(
+        valve_model: ValveModel,
+        longest_delay: f64,
+        kernel: LanesKernel,
+    ) -> Vec<[u64; 20]> {
+        trajectories(
+            valve_model,
+            longest_delay,
+            &|g, stepping, states, previous, command, delays| {
+                kernel(
+                    &RigLanes::gather(g),
+                    stepping,
+                    states,
+                    previous,
+                    command,
+                    delays,
+                )
+            },
+        )
+    }
+
     /// Four randomised rigs (with valve delays) from random states, stepped with random
     /// valves for 300 control steps, with random command delays in [0, `longest_delay`) [s]
     /// where it is > 0; returns each lane's state after every step, as bits.
@@ -672,34 +698,8 @@ mod tests {
                     }
                 },
             );
-            let portable = trajectories(
-                valve_model,
-                longest_delay,
-                &|g, stepping, states, previous, command, delays| {
-                    advance_lanes_portable(
-                        &RigLanes::gather(g),
-                        stepping,
-                        states,
-                        previous,
-                        command,
-                        delays,
-                    )
-                },
-            );
-            let dispatched = trajectories(
-                valve_model,
-                longest_delay,
-                &|g, stepping, states, previous, command, delays| {
-                    advance_lanes(
-                        &RigLanes::gather(g),
-                        stepping,
-                        states,
-                        previous,
-                        command,
-                        delays,
-                    )
-                },
-            );
+            let portable = in_lockstep(valve_model, longest_delay, advance_lanes_portable::<4>);
+            let dispatched = in_lockstep(valve_model, longest_delay, advance_lanes::<4>);
             assert!(single.last() != single.first(), "{case}: the lanes move");
             assert_eq!(
                 portable, single,
@@ -712,18 +712,11 @@ mod tests {
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: AVX2 is present.
-                let avx2 = trajectories(
+                let avx2 = in_lockstep(
                     valve_model,
                     longest_delay,
-                    &|g, stepping, states, previous, command, delays| unsafe {
-                        advance_lanes_avx2(
-                            &RigLanes::gather(g),
-                            stepping,
-                            states,
-                            previous,
-                            command,
-                            delays,
-                        )
+                    |rigs, stepping, states, previous, command, delays| unsafe {
+                        advance_lanes_avx2(rigs, stepping, states, previous, command, delays)
                     },
                 );
                 assert_eq!(
