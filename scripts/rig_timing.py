@@ -98,8 +98,13 @@ def main() -> int:
         try:
             rig.wait(timeout=5)
         except subprocess.TimeoutExpired:
-            rig.kill()
-            rig.wait()
+            print("rig_timing: the simulated rig did not stop within 5 s; its threads' stacks:", file=sys.stderr)
+            rig.send_signal(signal.SIGUSR1)
+            try:
+                rig.wait(timeout=1)
+            except subprocess.TimeoutExpired:
+                rig.kill()
+                rig.wait()
     summary = {"reason": result.reason, "detail": result.detail, **result.timing()}
     summary["late_steps_parts"] = late_parts(result, LATE_STEP_SECONDS)
     if steal_before is not None and steal_after is not None:

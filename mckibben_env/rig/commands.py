@@ -186,8 +186,16 @@ def command_run(arguments) -> int:
 
 
 def command_sim_rig(arguments) -> int:
+    import faulthandler
+    import signal
+
     from mckibben_env.rig.simrig import SimRig, SimRigSettings
     from mckibben_env.serialization import load_rig
+
+    if hasattr(signal, "SIGUSR1"):
+        # `kill -USR1` prints every thread's stack to stderr: how a rig that does not stop is
+        # diagnosed.
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
 
     noise = _core.Noise() if arguments.noise else _core.Noise(angle_noise=0.0, pressure_noise=0.0)
     noise = _core.Noise(
