@@ -261,3 +261,30 @@ def test_the_rig_commands_have_help(command, capsys):
         main([command, "--help"])
     assert exit_status.value.code == 0
     assert "usage: mckibben " + command in capsys.readouterr().out
+
+
+@pytest.mark.skipif(not hasattr(signal, "sigtimedwait"), reason="POSIX signals")
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
+def test_the_sim_rig_command_stops_on_ctrl_c_and_sigterm(stop_signal):
+    # Each is taken by the main thread alone (sigtimedwait), whatever the rig's thread is doing:
+    # the process ends at once with its count of samples, exit status 0.
+    import subprocess
+    import sys
+
+    rig = subprocess.Popen(
+        [sys.executable, "-m", "mckibben_env.experiments.cli", "sim-rig"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        port = rig.stdout.readline().strip()
+        assert port.startswith("/dev/")
+        rig.send_signal(stop_signal)
+        _, errors = rig.communicate(timeout=20)
+    finally:
+        if rig.poll() is None:
+            rig.kill()
+            rig.wait()
+    assert rig.returncode == 0, errors
+    assert "sim-rig: 0 samples served" in errors

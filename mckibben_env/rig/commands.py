@@ -8,11 +8,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 
 from mckibben_env import _core
 from mckibben_env.arguments import count, real
+
+#: The signals that stop ``mckibben sim-rig``.
+STOP_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM})
 
 
 def json_object(text: str) -> dict:
@@ -187,7 +191,6 @@ def command_run(arguments) -> int:
 
 def command_sim_rig(arguments) -> int:
     import faulthandler
-    import signal
 
     from mckibben_env.rig.simrig import SimRig, SimRigSettings
     from mckibben_env.serialization import load_rig
@@ -219,15 +222,32 @@ def command_sim_rig(arguments) -> int:
     )
     seconds = None if arguments.seconds is None else real("--seconds", arguments.seconds, low=0.0, above=True)
     rig = SimRig(settings)
+    ended = None if seconds is None else time.monotonic() + seconds
+    # Ctrl-C and SIGTERM stop the rig however they arrive. Blocked in this thread (and so in the
+    # rig's thread, which inherits the mask), they are taken synchronously by sigtimedwait; a
+    # thread started before (a BLAS pool's) may take one instead, and then the handler below
+    # sees it. Python's KeyboardInterrupt alone is not relied on: after runs of 220-300 s at
+    # SCHED_FIFO, a SIGINT to the sleeping main thread raised none.
+    stopped = []
+    handlers = {number: signal.signal(number, lambda number, _: stopped.append(number)) for number in STOP_SIGNALS}
+    waits = hasattr(signal, "sigtimedwait")
+    if waits:
+        signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    # The port's line says the rig is ready, and so it is printed once the signals are taken.
     print(rig.port, flush=True)
     rig.start()
-    ended = None if seconds is None else time.monotonic() + seconds
     try:
-        while ended is None or time.monotonic() < ended:
-            time.sleep(0.1)
-    except KeyboardInterrupt:
-        pass
+        while not stopped and (ended is None or time.monotonic() < ended):
+            slice_seconds = 0.1 if ended is None else min(0.1, max(ended - time.monotonic(), 0.0))
+            if not waits:
+                time.sleep(slice_seconds)
+            elif signal.sigtimedwait(STOP_SIGNALS, slice_seconds) is not None:
+                break
     finally:
         rig.stop()
+        if waits:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+        for number, handler in handlers.items():
+            signal.signal(number, handler)
     print(f"sim-rig: {rig.samples} samples served", file=sys.stderr)
     return 0
