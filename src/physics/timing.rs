@@ -49,13 +49,10 @@ impl Delays {
                 format!("in [0, {MAX_SENSOR_LATENCY_STEPS}] control steps"),
             ));
         }
-        let dead_time = match valve_model {
-            ValveModel::Orifice => valve_delay,
-            ValveModel::Ramp => 0.0,
-        };
-        let dead_time_text = match valve_model {
-            ValveModel::Orifice => format!(" - Rig.valve_delay = {valve_delay}"),
-            ValveModel::Ramp => String::new(),
+        // The valves' own dead time, which only the orifice model has, and how a message names it.
+        let (dead_time, dead_time_text) = match valve_model {
+            ValveModel::Orifice => (valve_delay, format!(" - Rig.valve_delay = {valve_delay}")),
+            ValveModel::Ramp => (0.0, String::new()),
         };
         let jitter = self.command_jitter;
         if !(jitter.is_finite()
@@ -81,11 +78,6 @@ impl Delays {
             ));
         }
         Ok(())
-    }
-
-    /// Whether a command reaches the valves later than the period's start.
-    pub fn delays_commands(&self) -> bool {
-        self.command_delay > 0.0 || self.command_jitter > 0.0
     }
 
     /// This control period's command delay [s]: `command_delay` plus a uniform draw in
