@@ -27,6 +27,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypedDict, Unpack
 
 import numpy as np
 from cmaes import CMA
@@ -36,9 +37,24 @@ from mckibben_env.rollout import run_episodes
 
 GAIN_NAMES = ("kp_a", "ki_a", "kd_a", "kp_b", "ki_b", "kd_b")
 
-# Search box of the tuner in gain space; gains below the floor act as zero.
 # The controller's settings and defaults are defined once, in the core's ControllerSettings.
 CONTROLLER_DEFAULTS = _core.ControllerSettings()
+
+
+class ControllerKeywords(TypedDict, total=False):
+    """The PID's settings as keyword arguments: the fields of ``_core.ControllerSettings``,
+    which checks them and whose defaults stand for those not given."""
+
+    modulation: str
+    pwm_period: int
+    derivative_filter: float
+    integral_limit: float
+    dead_band: float
+    control_dt: float
+    preview_steps: int
+
+
+# Search box of the tuner in gain space; gains below the floor act as zero.
 GAIN_FLOOR = 1e-4
 GAIN_CEILING = 1e3
 PWM_PERIOD_RANGE = (1, 20)  # [control steps]
@@ -242,17 +258,7 @@ class PIDPolicy(_AngleFeedbackPolicy):
     rebuilds the same controller.
     """
 
-    def __init__(
-        self,
-        gains: PIDGains | None = None,
-        modulation: str = CONTROLLER_DEFAULTS.modulation,
-        pwm_period: int = CONTROLLER_DEFAULTS.pwm_period,
-        derivative_filter: float = CONTROLLER_DEFAULTS.derivative_filter,
-        integral_limit: float = CONTROLLER_DEFAULTS.integral_limit,
-        dead_band: float = CONTROLLER_DEFAULTS.dead_band,
-        control_dt: float = CONTROLLER_DEFAULTS.control_dt,
-        preview_steps: int = CONTROLLER_DEFAULTS.preview_steps,
-    ):
+    def __init__(self, gains: PIDGains | None = None, **settings: Unpack[ControllerKeywords]):
         super().__init__()
         self.gains = (
             PIDGains()
@@ -262,15 +268,7 @@ class PIDPolicy(_AngleFeedbackPolicy):
             )
         )
         # Checked (kinds included: a PWM period of 2.7 is an error, not 2) by ControllerSettings.
-        checked = _core.ControllerSettings(
-            control_dt=control_dt,
-            modulation=modulation,
-            pwm_period=pwm_period,
-            derivative_filter=derivative_filter,
-            integral_limit=integral_limit,
-            dead_band=dead_band,
-            preview_steps=preview_steps,
-        ).to_dict()
+        checked = _core.ControllerSettings(**settings).to_dict()
         # This order, which pid.json files keep.
         names = ("control_dt", "modulation", "pwm_period", "derivative_filter", "integral_limit", "dead_band")
         self.settings = {name: checked[name] for name in (*names, "preview_steps")}
@@ -530,16 +528,10 @@ def tune_pid(
     target_kwargs: dict | None = None,
     episode_steps: int | None = None,
     step_size: float = 0.5,
-    modulation: str = CONTROLLER_DEFAULTS.modulation,
-    pwm_period: int = CONTROLLER_DEFAULTS.pwm_period,
-    derivative_filter: float = CONTROLLER_DEFAULTS.derivative_filter,
-    integral_limit: float = CONTROLLER_DEFAULTS.integral_limit,
-    dead_band: float = CONTROLLER_DEFAULTS.dead_band,
-    control_dt: float = CONTROLLER_DEFAULTS.control_dt,
-    preview_steps: int = CONTROLLER_DEFAULTS.preview_steps,
     tune_preview: bool = False,
     max_preview: int | None = None,
     progress=None,
+    **settings: Unpack[ControllerKeywords],
 ) -> TuningResult:
     """Optimises the six PID gains (and optionally the PWM period and the setpoint shift) for
     least IAE.
@@ -562,7 +554,7 @@ def tune_pid(
         Env seeds; the objective is the IAE averaged over them.
     method : {"cma"}
         CMA-ES (the ``cmaes`` package): ``population`` candidates per generation, ``seed``
-        draws them. (The hand-written Nelder-Mead is gone.)
+        draws them.
     population : int
         CMA-ES candidates per generation, >= 2.
     iterations : int
@@ -580,12 +572,6 @@ def tune_pid(
     step_size : float
         Initial search spread in log-gain space (0.5: about a factor 1.65); the searched PWM
         period and shift start with half their (log) range.
-    modulation, pwm_period, derivative_filter, integral_limit, dead_band, control_dt
-        ``PIDPolicy`` settings held fixed during the search (``pwm_period`` is the start
-        when ``tune_modulation``).
-    preview_steps : int
-        Setpoint shift [control steps past the next step's target]; held fixed, or the start
-        of the search when ``tune_preview``.
     tune_preview : bool
         Also search the setpoint shift, an integer in [0, ``max_preview``]; the tuning
         episodes then carry ``max_preview`` preview entries.
@@ -596,6 +582,10 @@ def tune_pid(
     progress : callable, optional
         Called with the number of candidates after each batched evaluation (for example a
         ``tqdm`` bar's ``update``).
+    **settings
+        ``PIDPolicy``'s settings (``ControllerKeywords``), held fixed during the search;
+        ``pwm_period`` is its start when ``tune_modulation``, ``preview_steps`` (the setpoint
+        shift [control steps past the next step's target]) its start when ``tune_preview``.
 
     Returns
     -------
@@ -603,8 +593,7 @@ def tune_pid(
     """
     if method not in TUNING_METHODS:
         raise ValueError(
-            f"method = {method!r} is invalid: must be one of {list(TUNING_METHODS)} "
-            "(Nelder-Mead was removed; CMA-ES comes from the maintained cmaes package)"
+            f"method = {method!r} is invalid: must be one of {list(TUNING_METHODS)} (CMA-ES, from the cmaes package)"
         )
     # The search's own settings, checked before any episode runs (cmaes would assert).
     population = arguments.count("population", population, low=2)
@@ -612,16 +601,10 @@ def tune_pid(
     step_size = arguments.real("step_size", step_size, low=0.0, above=True)
     seed = arguments.count("seed", seed)
     initial = arguments.instance("initial", initial, (PIDGains, type(None)), "None or a PIDGains")
-    # The controller's settings, checked as PIDPolicy checks them.
-    _core.ControllerSettings(
-        modulation=modulation,
-        pwm_period=pwm_period,
-        derivative_filter=derivative_filter,
-        integral_limit=integral_limit,
-        dead_band=dead_band,
-        control_dt=control_dt,
-        preview_steps=preview_steps,
-    )
+    # The fixed settings exactly as PIDPolicy keeps (and validates) them.
+    pid_settings = dict(PIDPolicy(**settings).settings)
+    modulation, pwm_period = pid_settings["modulation"], pid_settings["pwm_period"]
+    control_dt, preview_steps = pid_settings["control_dt"], pid_settings["preview_steps"]
     if tune_modulation and modulation != "pwm":
         raise ValueError("tune_modulation searches the PWM period; it needs modulation='pwm'")
     if preview_steps < 0:
@@ -650,19 +633,6 @@ def tune_pid(
         target_kwargs=target_kwargs,
         # The preview entries the controllers read; they do not change the episodes.
         preview_steps=max_preview if tune_preview else preview_steps,
-    )
-    # The fixed settings exactly as PIDPolicy keeps (and validates) them.
-    pid_settings = dict(
-        PIDPolicy(
-            initial,
-            modulation=modulation,
-            pwm_period=pwm_period,
-            derivative_filter=derivative_filter,
-            integral_limit=integral_limit,
-            dead_band=dead_band,
-            control_dt=control_dt,
-            preview_steps=preview_steps,
-        ).settings
     )
 
     # Coordinates: six log-gains, then log(PWM period) and log(1 + shift) when searched; the
