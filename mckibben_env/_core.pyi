@@ -14,6 +14,7 @@ PRESSURE_SCALE: float
 OBSERVATION_BASE_SIZE: int
 VELOCITY_SMOOTHING: float
 STEP_INFO_KEYS: tuple[str, ...]
+VALVE_MODELS: tuple[str, ...]
 TARGET_NAMES: list[str]
 STEP_LEVELS: list[float]
 

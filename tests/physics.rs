@@ -526,11 +526,16 @@ fn orifice_flow_is_zero_not_nan_without_upstream_pressure() {
 fn valve_model_names_parse_back_and_unknown_names_are_rejected() {
     assert_eq!(ValveModel::Ramp.name(), "ramp");
     assert_eq!(ValveModel::Orifice.name(), "orifice");
-    for model in [ValveModel::Ramp, ValveModel::Orifice] {
+    assert_eq!(ValveModel::ALL, [ValveModel::Ramp, ValveModel::Orifice]);
+    for model in ValveModel::ALL {
         assert_eq!(ValveModel::parse(model.name()).unwrap(), model);
     }
-    assert!(ValveModel::parse("Ramp").is_err());
     assert!(ValveModel::parse("").is_err());
+    let message = ValveModel::parse("Ramp").unwrap_err().to_string();
+    assert!(
+        message.contains("valve_model") && message.contains(r#"one of "ramp", "orifice""#),
+        "{message}"
+    );
 }
 
 #[test]

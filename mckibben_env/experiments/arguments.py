@@ -219,6 +219,18 @@ def layer_sizes(text: str) -> list[int]:
     return sizes
 
 
+def add_valve_model_argument(parser: argparse.ArgumentParser) -> None:
+    """``--valve-model``: the core's valve models, its default the env's."""
+    from mckibben_env import _core
+
+    parser.add_argument(
+        "--valve-model",
+        choices=_core.VALVE_MODELS,
+        default=_core.EnvConfig().valve_model,
+        help="valve model (default %(default)s)",
+    )
+
+
 def add_rig_arguments(parser: argparse.ArgumentParser, spread: bool = True) -> None:
     """``--rig`` (and ``--rig-spread``): the nominal rig and its neighbourhood."""
     from mckibben_env.experiments.fit import DEFAULT_SPREAD

@@ -56,6 +56,7 @@ from mckibben_env.experiments.arguments import (
     add_rig_arguments,
     add_training_arguments,
     add_tuning_arguments,
+    add_valve_model_argument,
     non_negative_int,
     positive_float,
     positive_int,
@@ -167,9 +168,7 @@ def _add_tune_pid(commands) -> None:
         "gains JSON",
     )
     tune.set_defaults(out_is_file=True)
-    tune.add_argument(
-        "--valve-model", choices=("ramp", "orifice"), default="ramp", help="valve model (default %(default)s)"
-    )
+    add_valve_model_argument(tune)
     add_rig_arguments(tune, spread=False)
     add_tuning_arguments(tune)
 
@@ -253,9 +252,7 @@ def _add_simulate(commands) -> None:
         metavar="RIG_JSON",
         help="a rig file: save_json's format or a JSON object of Rig fields (default the nominal rig)",
     )
-    simulate.add_argument(
-        "--valve-model", choices=("ramp", "orifice"), default="ramp", help="valve model (default %(default)s)"
-    )
+    add_valve_model_argument(simulate)
     simulate.add_argument(
         "--noise",
         action=argparse.BooleanOptionalAction,

@@ -137,7 +137,7 @@ DEFAULT_PARAMETERS = ("damping", "fill_rate", "vent_rate", "precontraction", "in
 
 # The valve models a fit can use (MODEL.md section 3), and the choice between them ("auto", the
 # command's default: a rig builder cannot tell which model describes a real valve best).
-VALVE_MODELS = ("ramp", "orifice")
+VALVE_MODELS = _core.VALVE_MODELS
 AUTO = "auto"
 DEFAULT_VALVE_MODEL = AUTO
 # The flow parameters each valve model fits where the parameters asked name the other model's.

@@ -17,16 +17,24 @@ pub enum ValveModel {
 }
 
 impl ValveModel {
+    /// Every valve model, in the order their names are listed.
+    pub const ALL: [ValveModel; 2] = [ValveModel::Ramp, ValveModel::Orifice];
+
     pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "ramp" => Ok(ValveModel::Ramp),
-            "orifice" => Ok(ValveModel::Orifice),
-            other => Err(Error::parameter(
-                "valve_model",
-                format!("{other:?}"),
-                "\"ramp\" or \"orifice\"",
-            )),
-        }
+        Self::ALL
+            .into_iter()
+            .find(|model| model.name() == name)
+            .ok_or_else(|| {
+                let names: Vec<String> = Self::ALL
+                    .iter()
+                    .map(|model| format!("{:?}", model.name()))
+                    .collect();
+                Error::parameter(
+                    "valve_model",
+                    format!("{name:?}"),
+                    format!("one of {}", names.join(", ")),
+                )
+            })
     }
     pub fn name(self) -> &'static str {
         match self {

@@ -82,6 +82,7 @@ use replay::replay_pressures;
 use simulator::PySimulator;
 
 use crate::error::Error;
+use crate::physics::valve::ValveModel;
 use crate::task::env::STEP_INFO_KEYS;
 use crate::task::observation::{
     ANGLE_SCALE, ERROR_INTEGRAL_SCALE, OBSERVATION_BASE_SIZE, PRESSURE_SCALE, VELOCITY_SCALE,
@@ -221,6 +222,10 @@ pub(crate) fn _core(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add("OBSERVATION_BASE_SIZE", OBSERVATION_BASE_SIZE)?;
     module.add("VELOCITY_SMOOTHING", VELOCITY_SMOOTHING)?;
     module.add("STEP_INFO_KEYS", PyTuple::new(py, STEP_INFO_KEYS)?)?;
+    module.add(
+        "VALVE_MODELS",
+        PyTuple::new(py, ValveModel::ALL.map(ValveModel::name))?,
+    )?;
     module.add(
         "TARGET_NAMES",
         PyList::new(py, crate::task::target::TARGET_NAMES)?,
