@@ -18,6 +18,15 @@ from mckibben_env.arguments import count, real
 #: The signals that stop ``mckibben sim-rig``.
 STOP_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM})
 
+#: ``mckibben sim-rig``'s flags of the link's imperfections: (flag, ``SimRigSettings`` field, the
+#: flag's units per the field's unit, meaning). Each flag's default is the field's.
+LINK_FLAGS = (
+    ("--latency-ms", "latency_s", 1e3, "reply delay [ms]"),
+    ("--jitter-ms", "jitter_s", 1e3, "half-width of a uniform extra delay [ms]"),
+    ("--drop", "drop_probability", 1.0, "probability that a reply is dropped"),
+    ("--garble", "garble_probability", 1.0, "probability that a reply has a wrong byte"),
+)
+
 
 def json_object(text: str) -> dict:
     """An argparse type: a JSON object (its fields are checked by the core)."""
@@ -96,12 +105,20 @@ def add_commands(commands) -> None:
         description="Runs the simulator behind a pty and prints its path; mckibben run --port PATH drives it. "
         "Runs until Ctrl-C or --seconds.",
     )
+    from mckibben_env.rig.simrig import SimRigSettings
+
+    defaults = SimRigSettings()
     sim.add_argument("--rig", metavar="RIG_JSON", help="the simulated rig (default the nominal rig)")
-    sim.add_argument("--valve-model", choices=("ramp", "orifice"), default="ramp")
+    sim.add_argument("--valve-model", choices=_core.VALVE_MODELS, default=defaults.valve_model)
     sim.add_argument("--noise", action=argparse.BooleanOptionalAction, default=True, help="sensor noise")
-    sim.add_argument("--angle-quantum", type=float, default=0.0, help="ADC step of the angle [rad]")
-    sim.add_argument("--pressure-quantum", type=float, default=0.0, help="ADC step of the pressures [Pa]")
-    sim.add_argument("--control-dt", type=float, default=0.01, help="control period [s] (default %(default)s)")
+    for name, meaning in (
+        ("angle_quantum", "ADC step of the angle [rad]"),
+        ("pressure_quantum", "ADC step of the pressures [Pa]"),
+    ):
+        sim.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(defaults.noise, name), help=meaning)
+    sim.add_argument(
+        "--control-dt", type=float, default=defaults.control_dt, help="control period [s] (default %(default)s)"
+    )
     sim.add_argument(
         "--delays",
         type=json_object,
@@ -110,11 +127,16 @@ def add_commands(commands) -> None:
         help="the env's delays setting, in simulated time: "
         + dict(_core.EnvConfig.field_docs())["delays"].replace("%", "%%"),
     )
-    sim.add_argument("--latency-ms", type=float, default=0.0, help="reply delay [ms]")
-    sim.add_argument("--jitter-ms", type=float, default=0.0, help="half-width of a uniform extra delay [ms]")
-    sim.add_argument("--drop", type=float, default=0.0, help="probability that a reply is dropped")
-    sim.add_argument("--garble", type=float, default=0.0, help="probability that a reply has a wrong byte")
-    sim.add_argument("--seed", type=int, default=0, help="noise and fault seed (default %(default)s)")
+    for flag, name, units, meaning in LINK_FLAGS:
+        sim.add_argument(
+            flag,
+            type=float,
+            dest=name,
+            metavar=flag.removeprefix("--").replace("-", "_").upper(),
+            default=getattr(defaults, name) * units,
+            help=meaning,
+        )
+    sim.add_argument("--seed", type=int, default=defaults.seed, help="noise and fault seed (default %(default)s)")
     sim.add_argument(
         "--watchdog-ms",
         type=float,
@@ -214,10 +236,7 @@ def command_sim_rig(arguments) -> int:
         control_dt=arguments.control_dt,
         delays=arguments.delays,
         seed=arguments.seed,
-        latency_s=arguments.latency_ms / 1e3,
-        jitter_s=arguments.jitter_ms / 1e3,
-        drop_probability=arguments.drop,
-        garble_probability=arguments.garble,
+        **{name: getattr(arguments, name) / units for _, name, units, _ in LINK_FLAGS},
         watchdog_s=None if arguments.watchdog_ms is None else arguments.watchdog_ms / 1e3,
     )
     seconds = None if arguments.seconds is None else real("--seconds", arguments.seconds, low=0.0, above=True)

@@ -35,6 +35,8 @@ from mckibben_env.rig.protocol import SAFE_AFTER_PERIODS, SAFE_VALVES, ProtocolE
 FAULTS = ("silent", "stale", "garbage", "out_of_range", "unplug")
 #: The angle an ``out_of_range`` reply reports [rad]: past every rig's stops.
 OUT_OF_RANGE_ANGLE = 10.0
+#: The simulator's defaults are the env's (the core defines them once).
+_ENV_DEFAULTS = _core.EnvConfig()
 
 
 @dataclass
@@ -42,10 +44,10 @@ class SimRigSettings:
     """A simulated rig: the simulator's settings and the link's imperfections."""
 
     rig: _core.Rig = field(default_factory=_core.Rig)
-    valve_model: str = "ramp"
+    valve_model: str = _ENV_DEFAULTS.valve_model
     noise: _core.Noise = field(default_factory=_core.Noise)
-    control_dt: float = 0.01
-    substep: float = 0.001
+    control_dt: float = _ENV_DEFAULTS.control_dt
+    substep: float = _ENV_DEFAULTS.substep
     seed: int = 0
     #: Sensor latency and command delay in simulated time: the env's ``delays`` setting
     #: (``EnvConfig.field_docs()``), as a dict; empty = off.
