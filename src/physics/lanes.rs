@@ -148,11 +148,7 @@ impl<const L: usize> Lanes<L> {
     }
     #[inline(always)]
     fn zip(self, other: Self, operation: impl Fn(f64, f64) -> f64) -> Self {
-        let mut out = self.0;
-        for (value, other) in out.iter_mut().zip(other.0) {
-            *value = operation(*value, other);
-        }
-        Lanes(out)
+        Lanes(zip_lanes(self.0, other.0, operation))
     }
     #[inline(always)]
     fn compare(self, other: Self, operation: impl Fn(f64, f64) -> bool) -> LaneMask<L> {
@@ -174,30 +170,23 @@ impl<const L: usize> LaneMask<L> {
     pub fn any(self) -> bool {
         self.0.iter().any(|&value| value)
     }
-}
-
-impl<const L: usize> BitAnd for LaneMask<L> {
-    type Output = Self;
     #[inline(always)]
-    fn bitand(self, other: Self) -> Self {
-        let mut out = self.0;
-        for (value, other) in out.iter_mut().zip(other.0) {
-            *value &= other;
-        }
-        LaneMask(out)
+    fn zip(self, other: Self, operation: impl Fn(bool, bool) -> bool) -> Self {
+        LaneMask(zip_lanes(self.0, other.0, operation))
     }
 }
 
-impl<const L: usize> BitOr for LaneMask<L> {
-    type Output = Self;
-    #[inline(always)]
-    fn bitor(self, other: Self) -> Self {
-        let mut out = self.0;
-        for (value, other) in out.iter_mut().zip(other.0) {
-            *value |= other;
-        }
-        LaneMask(out)
+/// Lane j of the result is `operation(first[j], second[j])`.
+#[inline(always)]
+fn zip_lanes<T: Copy, const L: usize>(
+    mut first: [T; L],
+    second: [T; L],
+    operation: impl Fn(T, T) -> T,
+) -> [T; L] {
+    for (value, other) in first.iter_mut().zip(second) {
+        *value = operation(*value, other);
     }
+    first
 }
 
 impl<const L: usize> Neg for Lanes<L> {
@@ -221,10 +210,10 @@ macro_rules! gather_fields {
 }
 pub(crate) use gather_fields;
 
-/// Lane-by-lane arithmetic operators.
+/// Lane-by-lane operators: arithmetic on `Lanes`, logic on `LaneMask`.
 macro_rules! lane_operator {
-    ($trait:ident, $method:ident, $operator:tt) => {
-        impl<const L: usize> $trait for Lanes<L> {
+    ($type:ident, $trait:ident, $method:ident, $operator:tt) => {
+        impl<const L: usize> $trait for $type<L> {
             type Output = Self;
             #[inline(always)]
             fn $method(self, other: Self) -> Self {
@@ -233,10 +222,12 @@ macro_rules! lane_operator {
         }
     };
 }
-lane_operator!(Add, add, +);
-lane_operator!(Sub, sub, -);
-lane_operator!(Mul, mul, *);
-lane_operator!(Div, div, /);
+lane_operator!(Lanes, Add, add, +);
+lane_operator!(Lanes, Sub, sub, -);
+lane_operator!(Lanes, Mul, mul, *);
+lane_operator!(Lanes, Div, div, /);
+lane_operator!(LaneMask, BitAnd, bitand, &);
+lane_operator!(LaneMask, BitOr, bitor, |);
 
 /// `a op= b` as `a = a op b`: the same lane-by-lane operation (nalgebra's vector arithmetic
 /// is written with the assigning forms).
