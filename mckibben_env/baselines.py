@@ -27,7 +27,6 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypedDict, Unpack
 
 import numpy as np
 from cmaes import CMA
@@ -39,19 +38,6 @@ GAIN_NAMES = ("kp_a", "ki_a", "kd_a", "kp_b", "ki_b", "kd_b")
 
 # The controller's settings and defaults are defined once, in the core's ControllerSettings.
 CONTROLLER_DEFAULTS = _core.ControllerSettings()
-
-
-class ControllerKeywords(TypedDict, total=False):
-    """The PID's settings as keyword arguments: the fields of ``_core.ControllerSettings``,
-    which checks them and whose defaults stand for those not given."""
-
-    modulation: str
-    pwm_period: int
-    derivative_filter: float
-    integral_limit: float
-    dead_band: float
-    control_dt: float
-    preview_steps: int
 
 
 # Search box of the tuner in gain space; gains below the floor act as zero.
@@ -237,28 +223,19 @@ class PIDPolicy(_AngleFeedbackPolicy):
     ----------
     gains : PIDGains
         The six gains (duty per rad, per rad s, per rad/s).
-    modulation : {"pwm", "sigma_delta"}
-        PWM over ``pwm_period`` control steps (thesis) or first-order sigma-delta.
-    pwm_period : int
-        PWM period [control steps].
-    derivative_filter : float
-        Time constant of the derivative's low-pass [s]; 0 = unfiltered.
-    integral_limit : float
-        Anti-windup bound on |integral of error| [rad s].
-    dead_band : float
-        Errors smaller than this count as zero [rad].
-    control_dt : float
-        Controller period [s]; must equal the env's control_dt.
-    preview_steps : int
-        Setpoint shift [control steps]: the PIDs steer to the target this many steps after the
-        next step's target (0 = the thesis's controller); the env must have at least that many
-        preview entries (``McKibbenEnv(preview_steps=...)``).
+    **settings
+        The fields of ``ControllerSettings``, which checks them and holds the defaults of those
+        not given (``ControllerSettings.field_docs()`` says what each means): ``modulation``,
+        ``pwm_period``, ``derivative_filter``, ``integral_limit``, ``dead_band``,
+        ``control_dt`` and ``preview_steps`` (the setpoint shift: the PIDs steer to the target
+        this many steps after the next step's target; 0 = the thesis's controller; the env must
+        have at least that many preview entries, ``McKibbenEnv(preview_steps=...)``).
 
     ``settings`` holds every argument but the gains, so ``PIDPolicy(gains, **policy.settings)``
     rebuilds the same controller.
     """
 
-    def __init__(self, gains: PIDGains | None = None, **settings: Unpack[ControllerKeywords]):
+    def __init__(self, gains: PIDGains | None = None, **settings):
         super().__init__()
         self.gains = (
             PIDGains()
@@ -531,7 +508,7 @@ def tune_pid(
     tune_preview: bool = False,
     max_preview: int | None = None,
     progress=None,
-    **settings: Unpack[ControllerKeywords],
+    **settings,
 ) -> TuningResult:
     """Optimises the six PID gains (and optionally the PWM period and the setpoint shift) for
     least IAE.
@@ -583,7 +560,7 @@ def tune_pid(
         Called with the number of candidates after each batched evaluation (for example a
         ``tqdm`` bar's ``update``).
     **settings
-        ``PIDPolicy``'s settings (``ControllerKeywords``), held fixed during the search;
+        ``PIDPolicy``'s settings (the fields of ``ControllerSettings``), held fixed during the search;
         ``pwm_period`` is its start when ``tune_modulation``, ``preview_steps`` (the setpoint
         shift [control steps past the next step's target]) its start when ``tune_preview``.
 

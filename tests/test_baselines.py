@@ -10,7 +10,6 @@ from mckibben_env import ANGLE_SCALE, OBSERVATION_BASE_SIZE, ParameterError, Rig
 from mckibben_env.baselines import (
     PWM_PERIOD_RANGE,
     BangBangPolicy,
-    ControllerKeywords,
     PIDCandidates,
     PIDGains,
     PIDPolicy,
@@ -350,9 +349,3 @@ def test_tune_preview_arguments_are_checked():
 
 def test_the_bang_bang_band_has_one_default_for_the_bank_and_the_policy():
     assert _core.BangBangCore(1).band == _core.BangBangCore.DEFAULT_BAND == BangBangPolicy().band == 0.02
-
-
-def test_controller_keywords_are_the_fields_of_controller_settings():
-    # The keyword arguments of PIDPolicy and tune_pid are typed by ControllerKeywords; the core
-    # defines the settings, so the two must name the same fields.
-    assert list(ControllerKeywords.__annotations__) == list(_core.ControllerSettings().to_dict())
