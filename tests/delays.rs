@@ -14,11 +14,8 @@ use mckibben_env::task::randomize::Randomization;
 use mckibben_env::task::target::Target;
 use std::sync::Arc;
 
-fn valve_sequence(length: usize, salt: u32) -> Vec<Valves> {
-    (0..length as u32)
-        .map(|k| Valves::from_bits(((k ^ salt).wrapping_mul(2_654_435_761) >> 9) as u8 & 0x0f))
-        .collect()
-}
+mod common;
+use common::{step_from_rest, valve_sequence};
 
 /// A simulator of `rig` (10 ms steps of 1 ms sub-steps) with `delays`, seeded and reset.
 fn simulator(rig: &Rig, model: ValveModel, noise: Noise, delays: Delays, seed: u64) -> Simulator {
@@ -114,22 +111,6 @@ fn an_env_with_sensor_latency_observes_the_readings_of_k_steps_earlier() {
     }
 }
 
-/// One 10 ms control step of the default rig from rest, closed valves then `command`, with a
-/// command delay [s], under `stepping`.
-fn step_from_rest(rig: &Rig, stepping: Stepping, command: Valves, command_delay: f64) -> State {
-    let geometry = rig.geometry().expect("valid");
-    let mut state = [State::at_rest(&geometry)];
-    advance_lanes(
-        &RigLanes::gather([&geometry]),
-        &stepping,
-        &mut state,
-        &[Valves::default()],
-        &[command],
-        &[command_delay],
-    );
-    state[0]
-}
-
 #[test]
 fn a_command_delay_on_the_ramp_model_starts_the_pressure_rise_that_much_later() {
     // Inlet 1 opens at the step's start, delayed by d: muscle 1's pressure holds for d
@@ -158,7 +139,7 @@ fn a_command_delay_on_the_ramp_model_starts_the_pressure_rise_that_much_later() 
         (0.0068, 7),
         (0.0099, 10),
     ] {
-        let delayed = step_from_rest(&rig, ten_substeps, inlet1, delay);
+        let delayed = step_from_rest(&rig, ten_substeps, Valves::default(), inlet1, delay);
         let rise = delayed.pressure1 - start;
         let expected_rise = rig.fill_rate * (0.01 - held as f64 * 0.001);
         assert!(

@@ -10,11 +10,8 @@ use mckibben_env::task::randomize::Randomization;
 use mckibben_env::task::target::Target;
 use std::sync::Arc;
 
-fn valve_sequence(length: usize, salt: u32) -> Vec<Valves> {
-    (0..length as u32)
-        .map(|k| Valves::from_bits(((k ^ salt).wrapping_mul(2_654_435_761) >> 9) as u8 & 0x0f))
-        .collect()
-}
+mod common;
+use common::valve_sequence;
 
 /// The default rig with ramp valves, 10 ms control steps of 1 ms sub-steps, its generator
 /// seeded with `seed` and reset.

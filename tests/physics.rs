@@ -12,7 +12,7 @@ const CLOSED: Valves = Valves([false; 4]);
 const FILL_1_VENT_2: Valves = Valves([true, false, false, true]);
 
 mod common;
-use common::assert_relative;
+use common::{assert_relative, step_from_rest};
 
 /// A noiseless simulator of `rig` at a 10 ms control step, reset: at rest, valves closed.
 fn quiet_simulator(rig: &Rig, model: ValveModel, substep: f64) -> Simulator {
@@ -729,21 +729,6 @@ fn a_state_is_finite_only_when_every_field_is() {
     }
 }
 
-/// One control step of `rig` under the orifice model from rest, `previous` then `command`.
-fn orifice_step(rig: &Rig, stepping: Stepping, previous: Valves, command: Valves) -> State {
-    let geometry = rig.geometry().expect("valid rig");
-    let mut state = [State::at_rest(&geometry)];
-    advance_lanes(
-        &RigLanes::gather([&geometry]),
-        &stepping,
-        &mut state,
-        &[previous],
-        &[command],
-        &[0.0],
-    );
-    state[0]
-}
-
 #[test]
 fn orifice_valves_switch_at_the_sub_step_nearest_the_valve_delay() {
     // MODEL.md 3b: `valve_delay` is the dead time between the command and the valves; the
@@ -768,7 +753,7 @@ fn orifice_valves_switch_at_the_sub_step_nearest_the_valve_delay() {
             valve_delay: delay,
             ..Rig::default()
         };
-        let delayed = orifice_step(&rig, ten_substeps, previous, command);
+        let delayed = step_from_rest(&rig, ten_substeps, previous, command, 0.0);
         let geometry = rig.geometry().expect("valid rig");
         let constants = RigLanes::gather([&geometry]);
         let mut expected = [State::at_rest(&geometry)];

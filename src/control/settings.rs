@@ -119,10 +119,7 @@ impl ControllerSettings {
 mod tests {
     use super::*;
 
-    #[test]
-    fn field_docs_name_exactly_the_fields_in_order() {
-        crate::testing::assert_docs_name_every_field(&ControllerSettings::default(), &FIELD_DOCS);
-    }
+    crate::testing::field_docs_test!(ControllerSettings, FIELD_DOCS);
 
     #[test]
     fn the_defaults_are_the_thesis_controller_and_valid() {

@@ -217,13 +217,9 @@ mod tests {
     #[test]
     fn the_controller_observes_exactly_as_the_env_from_raw_readings() {
         let config = EnvConfig {
-            preview_steps: 3,
-            error_integral_seconds: 2.0,
-            average_seconds: vec![0.1, 1.0],
-            observe_rig: true,
             randomize: Some(Randomization::default()),
             episode_seconds: 2.0,
-            ..EnvConfig::default()
+            ..crate::testing::config_with_every_block()
         };
         let mut env = Env::new(Arc::new(config.clone())).expect("valid");
         let mut controller = Controller::new(pid_artefact(config.clone())).expect("valid");

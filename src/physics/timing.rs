@@ -159,26 +159,13 @@ mod tests {
         }
     }
 
+    // That a jittered delay is drawn within [delay, delay + jitter] and fills it is tested
+    // with the simulator's steps (tests/delays.rs).
     #[test]
-    fn the_drawn_delay_lies_in_delay_to_delay_plus_jitter_and_no_jitter_draws_nothing() {
-        let delays = Delays {
-            command_delay: 0.002,
-            command_jitter: 0.001,
-            ..Delays::default()
-        };
-        let mut rng = generator(Some(3));
-        let draws: Vec<f64> = (0..10_000)
-            .map(|_| delays.draw_command_delay(&mut rng))
-            .collect();
-        assert!(draws.iter().all(|&d| (0.002..=0.003).contains(&d)));
-        let (low, high) = draws
-            .iter()
-            .fold((f64::MAX, f64::MIN), |(l, h), &d| (l.min(d), h.max(d)));
-        // 10^4 uniform draws fill the interval to within 1e-3 of its width at each end.
-        assert!(low < 0.002 + 1e-6 && high > 0.003 - 1e-6, "{low} {high}");
+    fn without_jitter_the_delay_is_the_fixed_one_and_nothing_is_drawn() {
         let fixed = Delays {
-            command_jitter: 0.0,
-            ..delays
+            command_delay: 0.002,
+            ..Delays::default()
         };
         let (mut a, b) = (generator(Some(3)), generator(Some(3)));
         assert_eq!(fixed.draw_command_delay(&mut a), 0.002);

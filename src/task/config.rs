@@ -435,10 +435,7 @@ impl<'de> Deserialize<'de> for FlagOrRandomization {
 mod tests {
     use super::*;
 
-    #[test]
-    fn field_docs_name_exactly_the_fields_in_order() {
-        crate::testing::assert_docs_name_every_field(&EnvConfig::default(), &FIELD_DOCS);
-    }
+    crate::testing::field_docs_test!(EnvConfig, FIELD_DOCS);
 
     #[test]
     fn the_default_config_round_trips_through_serde() {

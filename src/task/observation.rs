@@ -360,16 +360,17 @@ pub fn layout(config: &EnvConfig) -> Vec<ObservationEntry> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::config_with_every_block;
 
     #[test]
     fn layout_indices_are_the_positions_in_order() {
-        let config = EnvConfig {
-            preview_steps: 3,
-            error_integral_seconds: 2.0,
-            ..EnvConfig::default()
-        };
+        let config = config_with_every_block();
         let entries = layout(&config);
         assert_eq!(entries.len(), config.observation_size());
+        assert_eq!(
+            entries.len(),
+            OBSERVATION_BASE_SIZE + 3 + 1 + 2 * AVERAGED.len() + RIG_ENTRIES.len()
+        );
         for (position, entry) in entries.iter().enumerate() {
             assert_eq!(entry.index, position, "{}", entry.name);
         }
@@ -379,28 +380,15 @@ mod tests {
             error_integral_seconds: 0.0,
             ..config
         };
-        assert_eq!(layout(&without).len(), OBSERVATION_BASE_SIZE + 3);
+        assert_eq!(layout(&without).len(), entries.len() - 1);
     }
 
     #[test]
     fn averages_follow_the_integral_one_block_per_time_constant() {
-        let config = EnvConfig {
-            preview_steps: 2,
-            error_integral_seconds: 2.0,
-            average_seconds: vec![0.1, 1.0],
-            ..EnvConfig::default()
-        };
+        let config = config_with_every_block();
         let entries = layout(&config);
-        assert_eq!(entries.len(), config.observation_size());
-        assert_eq!(
-            entries.len(),
-            OBSERVATION_BASE_SIZE + 2 + 1 + 2 * AVERAGED.len()
-        );
-        for (position, entry) in entries.iter().enumerate() {
-            assert_eq!(entry.index, position, "{}", entry.name);
-        }
         let first = averages_start(&config);
-        assert_eq!(first, index::error_integral(2) + 1);
+        assert_eq!(first, index::error_integral(3) + 1);
         assert_eq!(entries[first].name, "measured_angle_average_0.1s");
         assert_eq!(
             entries[first + AVERAGED.len()].name,
@@ -423,16 +411,10 @@ mod tests {
 
     #[test]
     fn rig_entries_close_the_layout_and_bound_every_plausible_rig() {
-        let config = EnvConfig {
-            preview_steps: 1,
-            average_seconds: vec![0.5],
-            observe_rig: true,
-            ..EnvConfig::default()
-        };
+        let config = config_with_every_block();
         let entries = layout(&config);
-        assert_eq!(entries.len(), config.observation_size());
         let first = rig_start(&config);
-        assert_eq!(first, averages_start(&config) + AVERAGED.len());
+        assert_eq!(first, averages_start(&config) + 2 * AVERAGED.len());
         assert_eq!(entries.len(), first + RIG_ENTRIES.len());
         for (k, entry) in entries[first..].iter().enumerate() {
             assert_eq!(entry.index, first + k);
