@@ -29,6 +29,14 @@ fn hold(simulator: &mut Simulator, valves: Valves, steps: usize) {
     }
 }
 
+/// The noiseless state of `rig` under the orifice model (0.5 ms sub-steps) after holding
+/// `valves` for `steps` control steps from rest.
+fn orifice_state_after(rig: &Rig, valves: Valves, steps: usize) -> State {
+    let mut simulator = quiet_simulator(rig, ValveModel::Orifice, 0.0005);
+    hold(&mut simulator, valves, steps);
+    *simulator.state()
+}
+
 /// The simulator's air mass is still `air`, its mass before the valves stayed closed.
 fn assert_no_air_drawn(simulator: &Simulator, air: f64) {
     assert_eq!(
@@ -265,9 +273,7 @@ fn orifice_pressures_stay_between_atmosphere_and_supply() {
 #[test]
 fn orifice_filling_approaches_supply_and_venting_approaches_atmosphere() {
     let rig = Rig::default();
-    let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
-    hold(&mut simulator, FILL_1_VENT_2, 300);
-    let s = *simulator.state();
+    let s = orifice_state_after(&rig, FILL_1_VENT_2, 300);
     assert!(
         s.pressure1 > 0.99 * rig.supply_pressure,
         "p1 = {} after 3 s filling",
@@ -825,9 +831,7 @@ fn orifice_rig_of_identical_muscles_rests_at_equal_pressures_and_mirrors_mirrore
     // the valves closed the arm stays at rest; and swapping the two muscles' valves mirrors
     // the motion: theta -> -theta, P1 <-> P2 (section 3b's chambers are the same law).
     let rig = Rig::default();
-    let mut simulator = quiet_simulator(&rig, ValveModel::Orifice, 0.0005);
-    hold(&mut simulator, CLOSED, 100);
-    let s = *simulator.state();
+    let s = orifice_state_after(&rig, CLOSED, 100);
     assert!(
         s.theta.abs() < 1e-12 && s.omega.abs() < 1e-12,
         "closed valves at equal pressures: theta {} rad, omega {} rad/s after 1 s",

@@ -232,21 +232,12 @@ fn check_episode(
 }
 
 proptest! {
-    #![proptest_config(config())]
+    // Half the cases from each strategy: as many per strategy as the other properties have.
+    #![proptest_config(ProptestConfig { cases: 2 * config().cases, ..config() })]
 
     #[test]
-    fn randomized_rigs_keep_state_finite_and_within_bounds(
-        (rig, noise) in randomized_rig(),
-        valve_model in valve_model(),
-        seed in any::<u64>(),
-        schedule in valve_schedule(),
-    ) {
-        check_episode(rig, noise, valve_model, seed, &schedule)?;
-    }
-
-    #[test]
-    fn perturbed_rigs_keep_state_finite_and_within_bounds(
-        (rig, noise) in perturbed_rig(),
+    fn randomized_and_perturbed_rigs_keep_state_finite_and_within_bounds(
+        (rig, noise) in prop_oneof![randomized_rig(), perturbed_rig()],
         valve_model in valve_model(),
         seed in any::<u64>(),
         schedule in valve_schedule(),
