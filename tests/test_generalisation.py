@@ -1,6 +1,7 @@
 """The generalisation benchmark (`mckibben benchmark`): the benchmark's controllers on target
 shapes, valve models and rigs that the fair benchmark never scores."""
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -83,7 +84,7 @@ def test_an_earlier_runs_retuned_pid_is_reused_only_for_the_same_pids(tmp_path):
     # The committed page's "steps" row, scored again with its re-tuned PID taken from the page:
     # the PIDs' rows equal the page's bit for bit, so the whole row does.
     earlier = BENCHMARK / "generalisation.json"
-    steps = generalisation.TEST_CONDITIONS[:1]
+    steps = generalisation.Scoring(conditions=generalisation.TEST_CONDITIONS[:1])
     summary = generalisation.run(BENCHMARK, steps, progress=lambda line: None, pid_scores=earlier)
     committed = json.loads(earlier.read_text())["rows"][0]
     assert summary["rows"][0] == committed and summary["pid_scores"] == str(earlier)
@@ -94,4 +95,6 @@ def test_an_earlier_runs_retuned_pid_is_reused_only_for_the_same_pids(tmp_path):
     with pytest.raises(generalisation.PidScoresError, match="pid_preview on 'steps'"):
         generalisation.run(BENCHMARK, steps, progress=lambda line: None, pid_scores=tmp_path / "doctored.json")
     with pytest.raises(generalisation.PidScoresError, match="rigs = 16, here 8"):
-        generalisation.run(BENCHMARK, steps, rigs=8, progress=lambda line: None, pid_scores=earlier)
+        generalisation.run(
+            BENCHMARK, dataclasses.replace(steps, rigs=8), progress=lambda line: None, pid_scores=earlier
+        )

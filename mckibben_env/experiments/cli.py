@@ -283,7 +283,7 @@ def _add_rig(commands) -> None:
 
 
 def _add_benchmark(commands) -> None:
-    from mckibben_env.experiments.generalisation import add_command  # mckibben benchmark (issue 34)
+    from mckibben_env.experiments.generalisation import add_command  # mckibben benchmark
 
     add_command(commands)
 

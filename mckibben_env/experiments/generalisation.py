@@ -26,6 +26,7 @@ seeds, for screening training recipes; they are never scored in a table.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -99,6 +100,25 @@ VALIDATION_CONDITIONS = (
     Condition("validation rigs: sine 0.7 Hz", _sine(0.7, amplitude=0.15), randomized=True),
     Condition("validation rigs: random steps, orifice valves", {"target": "random_steps", **ORIFICE}, randomized=True),
 )
+
+
+@dataclass(frozen=True)
+class Scoring:
+    """What a score runs: its ``conditions``, ``episodes`` per nominal-rig condition and
+    ``rigs`` per randomised one (their seeds from ``offset``), and whether the PID with preview
+    is re-tuned for each condition (``retune``)."""
+
+    conditions: tuple[Condition, ...] = TEST_CONDITIONS
+    episodes: int = 4
+    rigs: int = 16
+    retune: bool = True
+    offset: int = TEST_SEED_OFFSET
+
+
+#: The benchmark's score: the test conditions on held-out seeds, the PID re-tuned for each.
+TEST_SCORING = Scoring()
+#: How a training recipe is screened: the validation conditions on the validation seeds.
+VALIDATION_SCORING = Scoring(conditions=VALIDATION_CONDITIONS, retune=False, offset=VALIDATION_SEED_OFFSET)
 
 
 def condition_kwargs(base: dict, condition: Condition) -> dict:
@@ -218,26 +238,17 @@ def reused_pid_rows(path: Path, conditions, episodes: int, rigs: int) -> dict:
     return rows
 
 
-def run(
-    benchmark: Path,
-    conditions=TEST_CONDITIONS,
-    episodes: int = 4,
-    rigs: int = 16,
-    retune: bool = True,
-    offset: int = TEST_SEED_OFFSET,
-    progress=print,
-    pid_scores: Path | None = None,
-) -> dict:
+def run(benchmark: Path, scoring: Scoring = TEST_SCORING, progress=print, pid_scores: Path | None = None) -> dict:
     """Scores a benchmark folder's controllers (``ppo_seed*/``, ``pid.json``, ``pid_preview.json``)
-    on ``conditions``; returns the rows and a summary. ``pid_scores``: an earlier
+    as ``scoring`` says; returns the rows and a summary. ``pid_scores``: an earlier
     ``generalisation.json`` of the same PIDs whose re-tuned PID is reused (``reused_pid_rows``)."""
     seed_folders = sorted(Path(benchmark).glob("ppo_seed*"))
     if not seed_folders:
         raise ValueError(f"{benchmark} has no ppo_seed* folders (a `mckibben main --seeds ...` output)")
-    earlier = None if pid_scores is None else reused_pid_rows(pid_scores, conditions, episodes, rigs)
-    summary = score_folders(
-        seed_folders, Path(benchmark), conditions, episodes, rigs, retune, offset, progress, earlier=earlier
+    earlier = (
+        None if pid_scores is None else reused_pid_rows(pid_scores, scoring.conditions, scoring.episodes, scoring.rigs)
     )
+    summary = score_folders(seed_folders, Path(benchmark), scoring, progress, earlier=earlier)
     provenance_of_pids = {} if pid_scores is None else {"pid_scores": str(pid_scores)}
     return {"benchmark": str(benchmark), **provenance(), **provenance_of_pids, **summary}
 
@@ -272,16 +283,12 @@ def provenance() -> dict:
 def score_folders(
     policy_folders: list[Path],
     pid_folder: Path,
-    conditions=VALIDATION_CONDITIONS,
-    episodes: int = 4,
-    rigs: int = 16,
-    retune: bool = False,
-    offset: int = VALIDATION_SEED_OFFSET,
+    scoring: Scoring = VALIDATION_SCORING,
     progress=print,
     earlier: dict | None = None,
 ) -> dict:
     """Scores the run folders ``policy_folders`` (one per training seed) and the PIDs of
-    ``pid_folder`` on ``conditions``: by default the validation conditions on the validation
+    ``pid_folder`` as ``scoring`` says: by default the validation conditions on the validation
     seeds, which is how a training recipe is screened."""
     from mckibben_env.experiments.train import load_policy
 
@@ -289,16 +296,16 @@ def score_folders(
     base = evaluation_env_kwargs(learners[0].env_settings)
     pids = {name: load_pid(Path(pid_folder) / f"{name}.json") for name in ("pid", "pid_preview")}
     rows = []
-    for condition in conditions:
-        seeds = condition_seeds(condition, episodes, rigs, offset)
+    for condition in scoring.conditions:
+        seeds = condition_seeds(condition, scoring.episodes, scoring.rigs, scoring.offset)
         previous = None if earlier is None else earlier[condition.name]
-        rows.append(score_condition(learners, pids, base, condition, seeds, retune, previous))
+        rows.append(score_condition(learners, pids, base, condition, seeds, scoring.retune, previous))
         progress(table_row(rows[-1]))
     return {
         "seeds": [Path(folder).name for folder in policy_folders],
-        "episodes": episodes,
-        "rigs": rigs,
-        "retuned": retune,
+        "episodes": scoring.episodes,
+        "rigs": scoring.rigs,
+        "retuned": scoring.retune,
         "rows": rows,
         "conditions_met": sum(all(row["goals"].values()) for row in rows),
         "conditions": len(rows),
@@ -377,8 +384,15 @@ def add_command(commands) -> None:
         description=__doc__.split("\n\n")[0].replace("\n", " "),
     )
     parser.add_argument("folder", type=Path, help="a `mckibben main --seeds ...` output (ppo_seed*/, pid*.json)")
-    parser.add_argument("--episodes", type=int, default=4, help="nominal-rig episodes per condition (default 4)")
-    parser.add_argument("--rigs", type=int, default=16, help="randomised rigs per condition (default 16)")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        default=TEST_SCORING.episodes,
+        help="nominal-rig episodes per condition (default %(default)s)",
+    )
+    parser.add_argument(
+        "--rigs", type=int, default=TEST_SCORING.rigs, help="randomised rigs per condition (default %(default)s)"
+    )
     parser.add_argument("--no-retune", dest="retune", action="store_false", help="skip the re-tuned PID (seconds)")
     parser.add_argument(
         "--pid-scores",
@@ -397,11 +411,12 @@ def command(arguments) -> int:
         if getattr(arguments, name) < 1:
             raise ValueError(f"--{name} = {getattr(arguments, name)} is invalid: must be >= 1")
     print(TABLE_HEADER, flush=True)
+    scoring = dataclasses.replace(
+        TEST_SCORING, episodes=arguments.episodes, rigs=arguments.rigs, retune=arguments.retune
+    )
     summary = run(
         arguments.folder,
-        episodes=arguments.episodes,
-        rigs=arguments.rigs,
-        retune=arguments.retune,
+        scoring,
         progress=lambda line: print(line, flush=True),
         pid_scores=arguments.pid_scores,
     )
