@@ -9,6 +9,7 @@
 //! - [`integrator`]: fixed-step RK4;
 //! - [`plant`]: the state and its evolution over a control step, with the joint stops;
 //! - [`sensor`]: noisy, quantised measurements;
+//! - [`random`]: the seeded random-number generator;
 //! - [`simulator`]: one apparatus with its clock and generator;
 //! - [`timing`]: sensor latency and command delay (opt-in sim-to-real effects);
 //! - [`stability`]: whether RK4 at a sub-step resolves a rig's fastest time scale;
@@ -19,6 +20,7 @@ pub mod integrator;
 pub mod lanes;
 pub mod muscle;
 pub mod plant;
+pub mod random;
 pub mod replay;
 pub mod rig;
 pub mod sensor;

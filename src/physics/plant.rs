@@ -568,8 +568,8 @@ fn advance_orifice_kernel<const L: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::physics::random::generator;
     use crate::physics::rig::{Noise, Rig};
-    use crate::physics::simulator::generator;
     use crate::task::randomize::Randomization;
     use rand::Rng;
 

@@ -71,7 +71,7 @@ pub fn measure(state: &State, noise: &Noise, rng: &mut impl Rng) -> Measurement 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::physics::simulator::generator;
+    use crate::physics::random::generator;
 
     /// A state at angle `theta` [rad] and gauge pressures [Pa], at rest.
     fn at(theta: f64, pressure1: f64, pressure2: f64) -> State {

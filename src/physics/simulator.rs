@@ -8,20 +8,8 @@ use crate::physics::rig::{Noise, Rig, RigGeometry};
 use crate::physics::sensor::{measure, Measurement};
 use crate::physics::timing::{DelayLine, Delays};
 use crate::physics::valve::{ValveModel, Valves};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
-/// The generator used everywhere: ChaCha8 is portable and its stream is fixed by its
-/// specification, so a seed gives the same numbers on every platform and release.
-pub type Generator = ChaCha8Rng;
-
-/// A generator from a seed, or from the operating system's entropy when there is none.
-pub fn generator(seed: Option<u64>) -> Generator {
-    match seed {
-        Some(seed) => Generator::seed_from_u64(seed),
-        None => Generator::from_os_rng(),
-    }
-}
+pub use crate::physics::random::{generator, Generator};
 
 /// Shortest and longest control period [s] (MODEL.md section 9).
 pub const CONTROL_DT_RANGE: (f64, f64) = (1e-4, 1.0);

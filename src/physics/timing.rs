@@ -133,7 +133,7 @@ impl DelayLine {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::physics::simulator::generator;
+    use crate::physics::random::generator;
 
     fn reading(angle: f64) -> Measurement {
         Measurement {
