@@ -39,7 +39,6 @@ GAIN_NAMES = ("kp_a", "ki_a", "kd_a", "kp_b", "ki_b", "kd_b")
 # The controller's settings and defaults are defined once, in the core's ControllerSettings.
 CONTROLLER_DEFAULTS = _core.ControllerSettings()
 
-
 # Search box of the tuner in gain space; gains below the floor act as zero.
 GAIN_FLOOR = 1e-4
 GAIN_CEILING = 1e3
