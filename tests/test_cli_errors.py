@@ -172,7 +172,7 @@ CASES = {
         )
     },
     "export: a missing policy": (["export", "--policy", "no/such"], "no/such"),
-    "benchmark: 0 rigs": (["benchmark", "{empty_run/}", "--rigs", "0"], "--rigs"),
+    "benchmark: 0 rigs": (["benchmark", "{empty_run/}", "--rigs", "0"], "rigs = 0"),
     "benchmark: a folder with no policies": (["benchmark", "{empty_run/}"], "ppo_seed"),
 }
 

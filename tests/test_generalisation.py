@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mckibben_env import Randomization
+from mckibben_env import KindError, ParameterError, Randomization
 from mckibben_env.experiments import generalisation
 from mckibben_env.experiments.cli import main
 from mckibben_env.experiments.learning_curve import validation_seeds
@@ -98,3 +98,17 @@ def test_an_earlier_runs_retuned_pid_is_reused_only_for_the_same_pids(tmp_path):
         generalisation.run(
             BENCHMARK, dataclasses.replace(steps, rigs=8), progress=lambda line: None, pid_scores=earlier
         )
+
+
+@pytest.mark.parametrize(
+    ("settings", "error", "named"),
+    [
+        ({"rigs": 0}, ParameterError, "rigs = 0"),
+        ({"episodes": -1}, ParameterError, "episodes = -1"),
+        ({"episodes": 1.5}, KindError, "episodes = 1.5"),
+        ({"offset": -3}, ParameterError, "offset = -3"),
+    ],
+)
+def test_a_scoring_refuses_counts_out_of_range_naming_the_field(settings, error, named):
+    with pytest.raises(error, match=named):
+        generalisation.Scoring(**settings)

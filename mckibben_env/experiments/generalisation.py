@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mckibben_env import arguments
 from mckibben_env.experiments import run_folder
 from mckibben_env.experiments.compare import evaluation_env_kwargs, load_pid, retune_pid
 from mckibben_env.experiments.evaluate import run_policy
@@ -113,6 +114,12 @@ class Scoring:
     rigs: int = 16
     retune: bool = True
     offset: int = TEST_SEED_OFFSET
+
+    def __post_init__(self):
+        # Checked here, so that the command line and Python callers get one rule and message.
+        for name in ("episodes", "rigs"):
+            arguments.count(name, getattr(self, name), low=1)
+        arguments.count("offset", self.offset)
 
 
 #: The benchmark's score: the test conditions on held-out seeds, the PID re-tuned for each.
@@ -406,21 +413,16 @@ def add_command(commands) -> None:
     parser.set_defaults(handler=command)
 
 
-def command(arguments) -> int:
-    for name in ("episodes", "rigs"):
-        if getattr(arguments, name) < 1:
-            raise ValueError(f"--{name} = {getattr(arguments, name)} is invalid: must be >= 1")
+def command(options) -> int:
+    scoring = dataclasses.replace(TEST_SCORING, episodes=options.episodes, rigs=options.rigs, retune=options.retune)
     print(TABLE_HEADER, flush=True)
-    scoring = dataclasses.replace(
-        TEST_SCORING, episodes=arguments.episodes, rigs=arguments.rigs, retune=arguments.retune
-    )
     summary = run(
-        arguments.folder,
+        options.folder,
         scoring,
         progress=lambda line: print(line, flush=True),
-        pid_scores=arguments.pid_scores,
+        pid_scores=options.pid_scores,
     )
-    out = arguments.out or arguments.folder
+    out = options.out or options.folder
     write(summary, out)
     print(
         f"\nconditions met: {summary['conditions_met']} of {summary['conditions']}; written to {out}/generalisation.md"
