@@ -583,8 +583,6 @@ def tune_pid(
     control_dt, preview_steps = pid_settings["control_dt"], pid_settings["preview_steps"]
     if tune_modulation and modulation != "pwm":
         raise ValueError("tune_modulation searches the PWM period; it needs modulation='pwm'")
-    if preview_steps < 0:
-        raise ValueError(f"preview_steps = {preview_steps} is invalid: must be >= 0 control steps")
     if max_preview is not None and not tune_preview:
         raise ValueError("max_preview bounds the setpoint-shift search; it needs tune_preview=True")
     if tune_preview:
