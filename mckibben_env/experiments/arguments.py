@@ -323,6 +323,12 @@ TRAINING_FLAGS = (
         entropy_fraction,
         "make --ent-coef the start of a bonus falling linearly to 0 by this fraction of the budget; none = constant",
     ),
+    (
+        "--recurrent-units",
+        "recurrent_units",
+        non_negative_int,
+        "units of an LSTM before the policy and value layers (sb3-contrib's RecurrentPPO); 0 = an MLP policy",
+    ),
     ("--checkpoint-timesteps", "checkpoint_timesteps", positive_int, "env steps between checkpoints"),
     ("--threads", "torch_threads", positive_int, "torch threads"),
 )

@@ -65,13 +65,32 @@ def valves_from_discrete(actions) -> np.ndarray:
     return ((actions[..., None] >> np.arange(4)) & 1).astype(np.uint8)
 
 
+def learner_class(recurrent_units: int):
+    """The learner of a run and its policy: stable-baselines3's PPO with ``"MlpPolicy"``, or
+    with ``recurrent_units`` > 0 sb3-contrib's RecurrentPPO with ``recurrent.RecurrentValvePolicy``."""
+    if not recurrent_units:
+        from stable_baselines3 import PPO
+
+        return PPO, "MlpPolicy"
+    try:
+        from sb3_contrib import RecurrentPPO
+
+        from mckibben_env.experiments.recurrent import RecurrentValvePolicy
+    except ImportError as error:
+        raise ImportError(
+            f"recurrent_units = {recurrent_units} needs sb3-contrib: pip install 'mckibben-env[train]' "
+            "(or pip install sb3-contrib)"
+        ) from error
+    return RecurrentPPO, RecurrentValvePolicy
+
+
 class TrainedPolicy:
     """A trained PPO model behind stable-baselines3's ``predict``, observations normalised with
     the run's frozen statistics, answering valve states (uint8, (N, 4) or (4,)).
 
     Attributes
     ----------
-    model : stable_baselines3.PPO
+    model : stable_baselines3.PPO or sb3_contrib.RecurrentPPO
     normalization : stable_baselines3.common.vec_env.VecNormalize
         The saved statistics (``training`` off, no venv attached).
     config : dict
@@ -102,10 +121,10 @@ class TrainedPolicy:
 
 
 def load_policy(run_dir, checkpoint_timesteps: int | None = None) -> TrainedPolicy:
-    """The final policy of a run folder, or the checkpoint at ``checkpoint_timesteps``."""
+    """The final policy of a run folder, or the checkpoint at ``checkpoint_timesteps``; a
+    recurrent one (``config.json``'s ``recurrent_units`` > 0) keeps its LSTM state through
+    ``predict``'s ``state`` and resets it where ``episode_start`` is true."""
     import pickle
-
-    from stable_baselines3 import PPO
 
     run_dir = Path(run_dir)
     config = read_config(run_dir)
@@ -118,7 +137,8 @@ def load_policy(run_dir, checkpoint_timesteps: int | None = None) -> TrainedPoli
     for path in (model_path, normalization_path):
         if not path.is_file():
             raise FileNotFoundError(f"{path} not found")
-    model = PPO.load(model_path, device="cpu")
+    algorithm, _ = learner_class(int(config.get("recurrent_units", 0)))
+    model = algorithm.load(model_path, device="cpu")
     # VecNormalize pickles without its venv; the statistics alone normalise observations.
     with open(normalization_path, "rb") as file:
         normalization = pickle.load(file)

@@ -35,6 +35,7 @@ from mckibben_env.experiments.run_layout import (  # noqa: F401 (the run folder'
     TENSORBOARD_FOLDER,
     TRAINING_FILE,
     TrainedPolicy,
+    learner_class,
     load_policy,
     read_config,
     valves_from_discrete,
@@ -171,7 +172,7 @@ def training_env(overrides: dict | None = None) -> EnvConfig:
 
 # What training did before each of these settings existed (a constant air price): what a run
 # folder that does not record one was trained with.
-SETTINGS_BEFORE_THEY_EXISTED = {"final_air_weight_factor": 1.0, "air_weight_end_fraction": 1.0}
+SETTINGS_BEFORE_THEY_EXISTED = {"final_air_weight_factor": 1.0, "air_weight_end_fraction": 1.0, "recurrent_units": 0}
 
 
 @dataclass
@@ -242,6 +243,14 @@ class TrainSettings:
     select_checkpoint : bool
         The run's policy is the learning-curve point's with the highest median return on the
         validation rigs (never the held-out ones), not the final one (``learning_curve``).
+    recurrent_units : int
+        0 trains stable-baselines3's PPO with an MLP policy (the recipe). More trains
+        sb3-contrib's RecurrentPPO (``MlpLstmPolicy``): an LSTM of this many units before the
+        policy's and (a second one) before the value network's ``net_arch`` layers, its state
+        reset at each episode start. Why: a memory of the rig's responses to the valves, to
+        identify a rig the policy was not told (issue 34's third item); it costs several times
+        the env steps per second. Needs the ``train`` extra's sb3-contrib; a recurrent policy
+        is evaluated and compared like any other but not exported to the Rust controller.
     evaluation_rigs : rigsets.RigNeighbourhood or None
         The nominal rig and the neighbourhood of the learning curve's validation rigs (and of
         later evaluations: ``config.json``'s ``evaluation_rigs``, written only when given);
@@ -267,6 +276,7 @@ class TrainSettings:
     entropy_bonus_fraction: float | None = None
     final_air_weight_factor: float = 1.75
     air_weight_end_fraction: float = 1.0
+    recurrent_units: int = 0
 
     def __post_init__(self):
         unknown = set(self.ppo) - set(DEFAULT_PPO)
@@ -283,6 +293,8 @@ class TrainSettings:
         for name in ("timesteps", "num_envs", "checkpoint_timesteps", "torch_threads"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} = {getattr(self, name)} is invalid: must be >= 1")
+        if int(self.recurrent_units) < 0:
+            raise ValueError(f"recurrent_units = {self.recurrent_units} is invalid: must be >= 0 (0 = an MLP policy)")
         if not 0.0 <= self.final_learning_rate_fraction <= 1.0:
             raise ValueError(
                 f"final_learning_rate_fraction = {self.final_learning_rate_fraction} is invalid: must be in [0, 1]"
@@ -577,7 +589,6 @@ def _train_into(
     TrainingSummary
     """
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
     run_dir = Path(run_dir)
@@ -593,10 +604,14 @@ def _train_into(
         final_rate = ppo["learning_rate"] * settings.final_learning_rate_fraction
         schedule = BudgetSchedule(ppo["learning_rate"], final_rate, settings.max_seconds)
         ppo["learning_rate"] = schedule
-    model = PPO(
-        "MlpPolicy",
+    algorithm, policy_name = learner_class(settings.recurrent_units)
+    policy_kwargs: dict = {"net_arch": {"pi": net_arch, "vf": net_arch}}
+    if settings.recurrent_units:
+        policy_kwargs["lstm_hidden_size"] = int(settings.recurrent_units)
+    model = algorithm(
+        policy_name,
         env,
-        policy_kwargs={"net_arch": {"pi": net_arch, "vf": net_arch}},
+        policy_kwargs=policy_kwargs,
         tensorboard_log=str(run_dir / TENSORBOARD_FOLDER),
         seed=settings.seed,
         device="cpu",

@@ -38,6 +38,12 @@ def network_spec(model, normalization) -> dict:
     import torch
 
     policy = model.policy
+    if hasattr(policy, "lstm_actor"):
+        # The Rust controller has no LSTM: exporting the layers after it would be another policy.
+        raise ParameterError(
+            f"policy = {type(policy).__name__} is invalid: must be an MlpPolicy (a recurrent policy, "
+            "recurrent_units > 0, cannot be exported to the Rust controller yet)"
+        )
     if type(policy.features_extractor).__name__ != "FlattenExtractor":
         raise ParameterError(
             f"policy features extractor = {type(policy.features_extractor).__name__} is invalid: "

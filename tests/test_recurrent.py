@@ -1,0 +1,73 @@
+"""Training, loading and evaluating a recurrent policy (``TrainSettings.recurrent_units``)."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("sb3_contrib", reason="sb3-contrib is not installed: pip install 'mckibben-env[train]'")
+
+from mckibben_env import ParameterError  # noqa: E402
+from mckibben_env.experiments.compare import evaluation_env_kwargs  # noqa: E402
+from mckibben_env.experiments.evaluate import run_policy  # noqa: E402
+from mckibben_env.experiments.rigsets import held_out_seeds  # noqa: E402
+from mckibben_env.experiments.train import TrainSettings, load_policy, read_config, train  # noqa: E402
+from mckibben_env.rig.export import network_spec  # noqa: E402
+
+UNITS = 8
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    settings = TrainSettings(
+        timesteps=1024,
+        num_envs=8,
+        seed=5,
+        env={"preview_steps": 2, "error_integral_seconds": 0.0, "average_seconds": []},
+        ppo={"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16]},
+        recurrent_units=UNITS,
+        checkpoint_timesteps=512,
+        eval_timesteps=0,
+    )
+    return train(settings, tmp_path_factory.mktemp("recurrent"), progress=False)
+
+
+def test_a_recurrent_run_records_its_units_and_loads_as_an_lstm_policy(trained):
+    assert read_config(trained.run_dir)["recurrent_units"] == UNITS
+    policy = load_policy(trained.run_dir)
+    assert type(policy.model).__name__ == "RecurrentPPO"
+    assert policy.model.policy.lstm_actor.hidden_size == UNITS
+    # The checkpoints load the same way.
+    assert type(load_policy(trained.run_dir, checkpoint_timesteps=512).model).__name__ == "RecurrentPPO"
+
+
+def test_the_lstm_state_carries_memory_and_resets_at_an_episode_start(trained):
+    policy = load_policy(trained.run_dir)
+    size = policy.model.observation_space.shape[0]
+    observations = np.random.default_rng(0).normal(size=(3, size)).astype(np.float32)
+    start = np.ones(3, dtype=bool)
+    _, state = policy.predict(observations, state=None, episode_start=start)
+    assert state[0].shape == (1, 3, UNITS)
+    # The state moves with what the policy has seen, and an episode start clears it.
+    _, later = policy.predict(observations, state=state, episode_start=~start)
+    assert not np.array_equal(later[0], state[0])
+    _, restarted = policy.predict(observations, state=later, episode_start=start)
+    np.testing.assert_array_equal(restarted[0], state[0])
+
+
+def test_a_saved_recurrent_policy_reproduces_the_in_memory_evaluation_exactly(trained):
+    env_kwargs = evaluation_env_kwargs(trained.policy.env_settings)
+    seeds = held_out_seeds(2)
+    in_memory = run_policy(trained.policy, env_kwargs=env_kwargs, seeds=seeds)
+    reloaded = run_policy(load_policy(trained.run_dir), env_kwargs=env_kwargs, seeds=seeds)
+    for first, second in zip(in_memory, reloaded, strict=True):
+        assert first["iae"] == second["iae"] and first["air_used"] == second["air_used"]
+
+
+def test_a_recurrent_policy_is_refused_by_the_controller_export_by_name(trained):
+    policy = load_policy(trained.run_dir)
+    with pytest.raises(ParameterError, match="policy = RecurrentValvePolicy is invalid: must be an MlpPolicy"):
+        network_spec(policy.model, policy.normalization)
+
+
+def test_recurrent_units_must_not_be_negative():
+    with pytest.raises(ValueError, match="recurrent_units = -1 is invalid: must be >= 0"):
+        TrainSettings(recurrent_units=-1)
