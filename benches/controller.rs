@@ -56,6 +56,7 @@ fn mlp_controller() -> Controller {
             clip: 10.0,
         },
         activation: Activation::Tanh,
+        lstm: None,
         layers: vec![
             random_layer(size, HIDDEN, &mut rng),
             random_layer(HIDDEN, HIDDEN, &mut rng),

@@ -1,15 +1,18 @@
-"""Training, loading and evaluating a recurrent policy (``TrainSettings.recurrent_units``)."""
+"""Training, loading, evaluating and exporting a recurrent policy (``TrainSettings.recurrent_units``)."""
+
+import json
 
 import numpy as np
 import pytest
 
 pytest.importorskip("sb3_contrib", reason="sb3-contrib is not installed: pip install 'mckibben-env[train]'")
 
-from mckibben_env import ParameterError  # noqa: E402
+from mckibben_env import ParameterError, _core  # noqa: E402
 from mckibben_env.experiments.compare import evaluation_env_kwargs  # noqa: E402
 from mckibben_env.experiments.evaluate import run_policy  # noqa: E402
 from mckibben_env.experiments.rigsets import held_out_seeds  # noqa: E402
 from mckibben_env.experiments.train import TrainSettings, load_policy, read_config, train  # noqa: E402
+from mckibben_env.rig import export, parity  # noqa: E402
 from mckibben_env.rig.export import network_spec  # noqa: E402
 
 UNITS = 8
@@ -62,10 +65,52 @@ def test_a_saved_recurrent_policy_reproduces_the_in_memory_evaluation_exactly(tr
         assert first["iae"] == second["iae"] and first["air_used"] == second["air_used"]
 
 
-def test_a_recurrent_policy_is_refused_by_the_controller_export_by_name(trained):
+def test_the_exported_recurrent_controller_decides_as_the_python_policy(trained):
     policy = load_policy(trained.run_dir)
-    with pytest.raises(ParameterError, match="policy = RecurrentValvePolicy is invalid: must be an MlpPolicy"):
-        network_spec(policy.model, policy.normalization)
+    artefact = export.policy_artefact(trained.run_dir)
+    assert len(artefact["controller"]["lstm"]["recurrent"]["bias"]) == 4 * UNITS
+    controller = _core.Controller.from_json(json.dumps(artefact))
+    # Three episodes and a half on randomised rigs: the LSTM's state is carried and cleared at
+    # each episode start on both sides.
+    result = parity.compare(controller, policy, policy.env_settings, 3500, seed=11)
+    assert result.episodes >= 4
+    assert result.observation_differences == 0
+    assert result.decision_differences == 0
+
+
+def test_a_controller_that_forgets_its_state_decides_otherwise(trained):
+    """The parity above is not blind to the memory: without its resets, the controller's
+    decisions part from the policy's."""
+    policy = load_policy(trained.run_dir)
+    controller = _core.Controller.from_json(json.dumps(export.policy_artefact(trained.run_dir)))
+    stateless = _StatelessPolicy(policy)
+    result = parity.compare(controller, stateless, policy.env_settings, 1000, seed=11)
+    assert result.decision_differences > 0
+
+
+class _StatelessPolicy:
+    """The policy with its LSTM state cleared before every step."""
+
+    def __init__(self, policy):
+        self.policy = policy
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        start = np.ones(len(observation), dtype=bool)
+        return self.policy.predict(observation, state=None, episode_start=start, deterministic=deterministic)
+
+
+def test_an_lstm_of_two_layers_is_refused_by_the_export_by_name(trained):
+    import torch
+
+    policy = load_policy(trained.run_dir)
+    model = policy.model
+    original = model.policy.lstm_actor
+    model.policy.lstm_actor = torch.nn.LSTM(original.input_size, UNITS, num_layers=2)
+    try:
+        with pytest.raises(ParameterError, match="policy LSTM = .* is invalid: must be one layer"):
+            network_spec(model, policy.normalization)
+    finally:
+        model.policy.lstm_actor = original
 
 
 def test_recurrent_units_must_not_be_negative():

@@ -248,9 +248,9 @@ class TrainSettings:
         sb3-contrib's RecurrentPPO (``MlpLstmPolicy``): an LSTM of this many units before the
         policy's and (a second one) before the value network's ``net_arch`` layers, its state
         reset at each episode start. Why: a memory of the rig's responses to the valves, to
-        identify a rig the policy was not told (issue 34's third item); it costs several times
+        identify a rig the policy was not told (docs/EXPERIMENTS.md, 2026-12-24); it costs several times
         the env steps per second. Needs the ``train`` extra's sb3-contrib; a recurrent policy
-        is evaluated and compared like any other but not exported to the Rust controller.
+        is evaluated, compared and exported to the Rust controller like any other.
     evaluation_rigs : rigsets.RigNeighbourhood or None
         The nominal rig and the neighbourhood of the learning curve's validation rigs (and of
         later evaluations: ``config.json``'s ``evaluation_rigs``, written only when given);

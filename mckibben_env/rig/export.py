@@ -4,8 +4,9 @@ to one plain JSON file that the Rust ``Controller`` runs without Python or torch
 The file (``format`` ``"mckibben-controller"``, ``version`` 1) holds the env settings the
 controller reads its observation with (``env``: an ``EnvConfig`` as ``to_dict`` gives it; its rig
 is the one the rig entries describe, its target what ``mckibben run`` tracks) and the controller:
-``{"kind": "mlp", "normalization": {mean, var, epsilon, clip}, "activation", "layers":
-[{weight, bias}], "action_head": {weight, bias}}`` or ``{"kind": "pid", "gains": {...},
+``{"kind": "mlp", "normalization": {mean, var, epsilon, clip}, "activation", "lstm": {"input":
+{weight, bias}, "recurrent": {weight, bias}} (a recurrent policy's only), "layers": [{weight,
+bias}], "action_head": {weight, bias}}`` or ``{"kind": "pid", "gains": {...},
 "settings": {...}}`` as ``PIDPolicy`` writes them. Every number is written as Python's shortest
 repr, which reads back to the same float64 (and a float32 weight to the same float32).
 """
@@ -26,23 +27,28 @@ ACTIVATIONS = {"Tanh": "tanh", "ReLU": "relu"}
 
 def _layer(linear) -> dict:
     """A torch ``Linear`` as ``{weight: [[...]], bias: [...]}`` (float32 values, exact)."""
+    return _parameters(linear.weight, linear.bias)
+
+
+def _parameters(weight, bias) -> dict:
     return {
-        "weight": linear.weight.detach().cpu().numpy().astype("float32").tolist(),
-        "bias": linear.bias.detach().cpu().numpy().astype("float32").tolist(),
+        "weight": weight.detach().cpu().numpy().astype("float32").tolist(),
+        "bias": bias.detach().cpu().numpy().astype("float32").tolist(),
     }
 
 
 def network_spec(model, normalization) -> dict:
-    """The deterministic action path of a stable-baselines3 PPO ``MlpPolicy`` behind
-    ``VecNormalize``: the ``controller`` entry of an artefact."""
+    """The deterministic action path of a stable-baselines3 PPO ``MlpPolicy`` (or sb3-contrib
+    RecurrentPPO ``MlpLstmPolicy``: its actor's LSTM too) behind ``VecNormalize``: the
+    ``controller`` entry of an artefact."""
     import torch
 
     policy = model.policy
-    if hasattr(policy, "lstm_actor"):
-        # The Rust controller has no LSTM: exporting the layers after it would be another policy.
+    lstm = getattr(policy, "lstm_actor", None)
+    if lstm is not None and (lstm.num_layers != 1 or lstm.bidirectional or lstm.proj_size):
         raise ParameterError(
-            f"policy = {type(policy).__name__} is invalid: must be an MlpPolicy (a recurrent policy, "
-            "recurrent_units > 0, cannot be exported to the Rust controller yet)"
+            f"policy LSTM = {lstm} is invalid: must be one layer, one direction, no projection "
+            "(sb3-contrib's MlpLstmPolicy default)"
         )
     if type(policy.features_extractor).__name__ != "FlattenExtractor":
         raise ParameterError(
@@ -64,6 +70,12 @@ def network_spec(model, normalization) -> dict:
                 )
             activation = name
     statistics = normalization.obs_rms
+    recurrent = {}
+    if lstm is not None:
+        recurrent["lstm"] = {
+            "input": _parameters(lstm.weight_ih_l0, lstm.bias_ih_l0),
+            "recurrent": _parameters(lstm.weight_hh_l0, lstm.bias_hh_l0),
+        }
     return {
         "kind": "mlp",
         "normalization": {
@@ -73,6 +85,7 @@ def network_spec(model, normalization) -> dict:
             "clip": float(normalization.clip_obs),
         },
         "activation": activation or "tanh",
+        **recurrent,
         "layers": layers,
         "action_head": _layer(policy.action_net),
     }

@@ -34,19 +34,25 @@ def compare(controller: _core.Controller, policy, env_settings: dict, steps: int
     _start_episode(controller, policy, core)
     decisions = observations = 0
     controller_seconds = 0.0
+    # A recurrent policy's memory, carried from step to step and cleared at an episode start.
+    state, episode_start = None, np.ones(1, dtype=bool)
     for _ in range(steps):
         reading = core.measurement
         ahead = core.targets_ahead
         started = time.perf_counter()
         exported = controller.step(reading[0], reading[1], reading[2], ahead)
         controller_seconds += time.perf_counter() - started
-        expected, _ = policy.predict(observation, deterministic=True)
+        expected, state = policy.predict(
+            observation[None], state=state, episode_start=episode_start, deterministic=True
+        )
+        episode_start = np.zeros(1, dtype=bool)
         expected = np.asarray(expected, dtype=np.uint8).reshape(4)
         decisions += int(not np.array_equal(exported, expected))
         observations += int(not np.array_equal(controller.observation, observation))
         observation, _, terminated, truncated, _ = core.step(expected)
         if terminated or truncated:
             observation, _ = core.reset()
+            episode_start = np.ones(1, dtype=bool)
             episodes += 1
             _start_episode(controller, policy, core)
     return Parity(steps, episodes, decisions, observations, controller_seconds / steps)

@@ -34,19 +34,34 @@ pub enum ControllerSpec {
     Pid(PidSpec),
 }
 
-/// A stable-baselines3 `MlpPolicy`'s deterministic action path behind `VecNormalize`.
+/// A stable-baselines3 `MlpPolicy`'s deterministic action path behind `VecNormalize`, or
+/// sb3-contrib's `MlpLstmPolicy`'s (an LSTM between the normalisation and the hidden layers).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MlpSpec {
     pub normalization: Normalization,
     /// `"tanh"` or `"relu"`, after every hidden layer (not after the action head).
     pub activation: Activation,
+    /// The policy's LSTM (absent for an `MlpPolicy`): its output feeds `layers`; its state
+    /// starts at zero each episode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lstm: Option<LstmSpec>,
     /// The policy network's hidden layers, input first.
     pub layers: Vec<Layer>,
     /// The action head: 4 logits (one per valve, open when its probability `sigmoid(logit)`
     /// rounds to 1) for `"multibinary"`, 16 (one per valve combination, bit i = valve i, the
     /// largest wins) for `"discrete"`.
     pub action_head: Layer,
+}
+
+/// One torch `LSTM` layer of `hidden` units: `input` holds `weight_ih_l0` (`4 hidden` rows, one
+/// per gate and unit, the gates in torch's order input, forget, cell, output) and `bias_ih_l0`;
+/// `recurrent` holds `weight_hh_l0` (`4 hidden` rows of `hidden` entries) and `bias_hh_l0`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LstmSpec {
+    pub input: Layer,
+    pub recurrent: Layer,
 }
 
 /// `VecNormalize`'s frozen observation statistics: an entry is

@@ -101,13 +101,14 @@ impl Controller {
         Ok(())
     }
 
-    /// Starts an episode: the pipeline's and the PID's memory are cleared and the valves
+    /// Starts an episode: the pipeline's, the PID's and the LSTM's memory are cleared and the valves
     /// count as closed.
     pub fn reset(&mut self) {
         self.tracked_target = None;
         self.valves = Valves::default();
-        if let Policy::Pid { memory, .. } = &mut self.policy {
-            *memory = PidMemory::default();
+        match &mut self.policy {
+            Policy::Mlp(network) => network.reset(),
+            Policy::Pid { memory, .. } => *memory = PidMemory::default(),
         }
     }
 

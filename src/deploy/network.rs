@@ -1,8 +1,9 @@
-//! The policy network of an exported stable-baselines3 `MlpPolicy`: `VecNormalize`'s
-//! normalisation, the hidden layers, the action head and the deterministic action (the most
-//! likely one), as `TrainedPolicy.predict` computes them.
+//! The policy network of an exported stable-baselines3 `MlpPolicy` (or sb3-contrib
+//! `MlpLstmPolicy`): `VecNormalize`'s normalisation, the LSTM if any, the hidden layers, the
+//! action head and the deterministic action (the most likely one), as `TrainedPolicy.predict`
+//! computes them.
 
-use crate::deploy::artefact::{Activation, Layer, MlpSpec};
+use crate::deploy::artefact::{Activation, Layer, LstmSpec, MlpSpec};
 use crate::error::{Error, Result};
 use crate::physics::valve::Valves;
 use crate::task::config::ActionMode;
@@ -69,6 +70,76 @@ impl Dense {
     }
 }
 
+/// One LSTM layer and its state (`hidden`, `cell`), which `reset` clears.
+#[derive(Debug, Clone, PartialEq)]
+struct Lstm {
+    input: Dense,
+    recurrent: Dense,
+    hidden: Vec<f64>,
+    cell: Vec<f64>,
+    gates: Vec<f64>,
+    recurrent_gates: Vec<f64>,
+}
+
+impl Lstm {
+    fn new(spec: &LstmSpec, inputs: usize) -> Result<Self> {
+        let units = spec.recurrent.bias.len() / 4;
+        if units == 0 || spec.recurrent.bias.len() != 4 * units {
+            return Err(Error::parameter(
+                "controller.lstm.recurrent.bias",
+                format!("{} entries", spec.recurrent.bias.len()),
+                "4 entries per unit (the input, forget, cell and output gates), at least 4",
+            ));
+        }
+        let input = Dense::new(&spec.input, inputs, "controller.lstm.input")?;
+        let recurrent = Dense::new(&spec.recurrent, units, "controller.lstm.recurrent")?;
+        if input.outputs != 4 * units {
+            return Err(Error::parameter(
+                "controller.lstm.input.bias",
+                format!("{} entries", input.outputs),
+                format!(
+                    "{} entries (4 per unit of controller.lstm.recurrent)",
+                    4 * units
+                ),
+            ));
+        }
+        Ok(Lstm {
+            input,
+            recurrent,
+            hidden: vec![0.0; units],
+            cell: vec![0.0; units],
+            gates: vec![0.0; 4 * units],
+            recurrent_gates: vec![0.0; 4 * units],
+        })
+    }
+
+    fn reset(&mut self) {
+        self.hidden.fill(0.0);
+        self.cell.fill(0.0);
+    }
+
+    /// One step of torch's LSTM cell on `input`; the new hidden state is the output. The state
+    /// is kept in float32 values, as torch keeps it, so that the two do not drift apart over an
+    /// episode.
+    fn step(&mut self, input: &[f64]) -> &[f64] {
+        self.input.apply(input, &mut self.gates);
+        self.recurrent
+            .apply(&self.hidden, &mut self.recurrent_gates);
+        let units = self.hidden.len();
+        let sigmoid = |x: f64| 1.0 / (1.0 + (-x).exp());
+        for unit in 0..units {
+            let gate =
+                |k: usize| self.gates[k * units + unit] + self.recurrent_gates[k * units + unit];
+            let (input_gate, forget_gate) = (sigmoid(gate(0)), sigmoid(gate(1)));
+            let (cell_input, output_gate) = (gate(2).tanh(), sigmoid(gate(3)));
+            let cell = forget_gate * self.cell[unit] + input_gate * cell_input;
+            self.cell[unit] = f64::from(cell as f32);
+            self.hidden[unit] = f64::from((output_gate * self.cell[unit].tanh()) as f32);
+        }
+        &self.hidden
+    }
+}
+
 /// The network and its normalisation, with scratch buffers so that a step allocates nothing.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Network {
@@ -77,6 +148,7 @@ pub struct Network {
     deviation: Vec<f64>,
     clip: f64,
     activation: Activation,
+    lstm: Option<Lstm>,
     hidden: Vec<Dense>,
     head: Dense,
     action_mode: ActionMode,
@@ -117,7 +189,16 @@ impl Network {
         }
         crate::error::check_positive("controller.normalization.epsilon", normalization.epsilon)?;
         crate::error::check_positive("controller.normalization.clip", normalization.clip)?;
-        let mut inputs = observation_size;
+        let lstm = match &spec.lstm {
+            Some(lstm) => Some(Lstm::new(lstm, observation_size)?),
+            None => None,
+        };
+        let lstm_units = lstm.as_ref().map_or(0, |lstm| lstm.hidden.len());
+        let mut inputs = if lstm.is_some() {
+            lstm_units
+        } else {
+            observation_size
+        };
         let mut hidden = Vec::with_capacity(spec.layers.len());
         for (k, layer) in spec.layers.iter().enumerate() {
             let dense = Dense::new(layer, inputs, &format!("controller.layers[{k}]"))?;
@@ -139,7 +220,7 @@ impl Network {
         let widest = hidden
             .iter()
             .map(|dense| dense.outputs)
-            .chain([observation_size, logits])
+            .chain([observation_size, logits, lstm_units])
             .max()
             .unwrap_or(logits);
         Ok(Network {
@@ -151,6 +232,7 @@ impl Network {
                 .collect(),
             clip: normalization.clip,
             activation: spec.activation,
+            lstm,
             hidden,
             head,
             action_mode,
@@ -159,7 +241,15 @@ impl Network {
         })
     }
 
-    /// The deterministic valve states for one observation in the env's layout.
+    /// Clears the LSTM's state (an episode starts); a network without one has no state.
+    pub fn reset(&mut self) {
+        if let Some(lstm) = &mut self.lstm {
+            lstm.reset();
+        }
+    }
+
+    /// The deterministic valve states for one observation in the env's layout (the next step
+    /// of the episode, for a network with an LSTM).
     pub fn act(&mut self, observation: &[f32]) -> Valves {
         // VecNormalize computes in float64 and the policy reads float32 (torch's `float()`).
         for ((slot, &value), (mean, deviation)) in self
@@ -170,6 +260,10 @@ impl Network {
         {
             let normalized = ((f64::from(value) - mean) / deviation).clamp(-self.clip, self.clip);
             *slot = f64::from(normalized as f32);
+        }
+        if let Some(lstm) = &mut self.lstm {
+            let output = lstm.step(&self.input[..observation.len()]);
+            self.input[..output.len()].copy_from_slice(output);
         }
         for dense in &self.hidden {
             dense.apply(&self.input, &mut self.scratch);
@@ -199,5 +293,97 @@ impl Network {
                 Valves(std::array::from_fn(|j| (best >> j) & 1 == 1))
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn layer(weight: &[[f32; 2]], bias: &[f32]) -> Layer {
+        Layer {
+            weight: weight.iter().map(|row| row.to_vec()).collect(),
+            bias: bias.to_vec(),
+        }
+    }
+
+    /// A 2-input, 2-unit torch `LSTM` (weights multiples of 1/8, exact in float32 and in
+    /// decimal) and its outputs for three inputs, as torch 2.16 computed them.
+    #[test]
+    fn the_lstm_steps_as_torch_and_restarts_from_zero_state() {
+        let spec = LstmSpec {
+            input: layer(
+                &[
+                    [-0.625, 0.875],
+                    [1.0, 0.125],
+                    [-0.25, -0.375],
+                    [0.5, -0.375],
+                    [-0.5, 0.75],
+                    [1.5, 3.375],
+                    [-1.5, -1.25],
+                    [1.875, -0.5],
+                ],
+                &[0.0, 0.25, 0.0, -0.875, -1.125, -0.25, 0.25, -0.25],
+            ),
+            recurrent: layer(
+                &[
+                    [-0.625, 0.875],
+                    [1.125, 1.25],
+                    [-1.5, 2.625],
+                    [-0.5, 0.375],
+                    [-1.625, -0.5],
+                    [-0.5, -0.5],
+                    [-1.125, 1.125],
+                    [-0.125, 0.75],
+                ],
+                &[2.0, 0.0, 0.125, -0.75, 1.125, 2.75, 0.125, -0.875],
+            ),
+        };
+        let inputs = [[0.5, -1.0], [0.25, 0.75], [-1.5, 0.125]];
+        let torch = [
+            [-0.3412308394908905, -0.04667390510439873],
+            [0.14368575811386108, 0.12718543410301208],
+            [0.5858377814292908, 0.0034963409416377544],
+        ];
+        let mut lstm = Lstm::new(&spec, 2).expect("valid");
+        for _episode in 0..2 {
+            for (input, expected) in inputs.iter().zip(&torch) {
+                let output = lstm.step(input);
+                for (value, reference) in output.iter().zip(expected) {
+                    // torch sums float32 in its own order: a few float32 roundings apart.
+                    assert!(
+                        (value - reference).abs() < 1e-6,
+                        "{value} against torch's {reference}"
+                    );
+                }
+            }
+            lstm.reset();
+        }
+    }
+
+    #[test]
+    fn an_lstm_whose_sizes_disagree_is_refused_naming_the_field() {
+        let square = |rows: usize| Layer {
+            weight: vec![vec![0.5; 2]; rows],
+            bias: vec![0.0; rows],
+        };
+        let spec = LstmSpec {
+            input: square(6),
+            recurrent: square(8),
+        };
+        let error = Lstm::new(&spec, 2).expect_err("6 input rows for 2 units");
+        assert!(
+            error.to_string().contains("controller.lstm.input.bias"),
+            "{error}"
+        );
+        let spec = LstmSpec {
+            input: square(8),
+            recurrent: square(7),
+        };
+        let error = Lstm::new(&spec, 2).expect_err("7 is not 4 per unit");
+        assert!(
+            error.to_string().contains("controller.lstm.recurrent.bias"),
+            "{error}"
+        );
     }
 }
