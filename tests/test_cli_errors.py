@@ -115,6 +115,7 @@ CASES = {
     "train: negative time limit": (["train", "--max-minutes", "-1"], "--max-minutes"),
     "train: seed -1": (["train", "--seed", "-1"], "--seed"),
     "train: 0 lanes": (["train", "--num-envs", "0"], "--num-envs"),
+    "train: -1 recurrent units": (["train", "--recurrent-units", "-1"], "--recurrent-units"),
     "train: 0 timesteps": (["train", "--timesteps", "0"], "--timesteps"),
     "train: tracking weight nan": (["train", "--tracking-weight", "nan"], "--tracking-weight"),
     "train: negative switch weight": (["train", "--switch-weight", "-1"], "switch"),
