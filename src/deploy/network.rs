@@ -367,23 +367,17 @@ mod tests {
             weight: vec![vec![0.5; 2]; rows],
             bias: vec![0.0; rows],
         };
-        let spec = LstmSpec {
-            input: square(6),
-            recurrent: square(8),
-        };
-        let error = Lstm::new(&spec, 2).expect_err("6 input rows for 2 units");
-        assert!(
-            error.to_string().contains("controller.lstm.input.bias"),
-            "{error}"
-        );
-        let spec = LstmSpec {
-            input: square(8),
-            recurrent: square(7),
-        };
-        let error = Lstm::new(&spec, 2).expect_err("7 is not 4 per unit");
-        assert!(
-            error.to_string().contains("controller.lstm.recurrent.bias"),
-            "{error}"
-        );
+        // (input rows, recurrent rows) for 2 inputs, and the field each mismatch is named by.
+        for (input_rows, recurrent_rows, field) in [
+            (6, 8, "controller.lstm.input.bias"),
+            (8, 7, "controller.lstm.recurrent.bias"),
+        ] {
+            let spec = LstmSpec {
+                input: square(input_rows),
+                recurrent: square(recurrent_rows),
+            };
+            let error = Lstm::new(&spec, 2).expect_err("sizes that disagree");
+            assert!(error.to_string().contains(field), "{error}");
+        }
     }
 }
