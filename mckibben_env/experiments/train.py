@@ -248,9 +248,10 @@ class TrainSettings:
         sb3-contrib's RecurrentPPO (``MlpLstmPolicy``): an LSTM of this many units before the
         policy's and (a second one) before the value network's ``net_arch`` layers, its state
         reset at each episode start. Why: a memory of the rig's responses to the valves, to
-        identify a rig the policy was not told (docs/EXPERIMENTS.md, 2026-12-24); it costs several times
-        the env steps per second. Needs the ``train`` extra's sb3-contrib; a recurrent policy
-        is evaluated, compared and exported to the Rust controller like any other.
+        identify a rig the policy was not told; 64 units before 128 x 128 layers cost about
+        2.2x the time per env step (docs/EXPERIMENTS.md, a recurrent policy, 2026-12-24). Needs
+        the ``train`` extra's sb3-contrib; a recurrent policy is evaluated, compared and
+        exported to the Rust controller like any other.
     evaluation_rigs : rigsets.RigNeighbourhood or None
         The nominal rig and the neighbourhood of the learning curve's validation rigs (and of
         later evaluations: ``config.json``'s ``evaluation_rigs``, written only when given);
