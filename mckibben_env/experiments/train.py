@@ -249,7 +249,7 @@ class TrainSettings:
         policy's and (a second one) before the value network's ``net_arch`` layers, its state
         reset at each episode start. Why: a memory of the rig's responses to the valves, to
         identify a rig the policy was not told; 64 units before 128 x 128 layers cost about
-        2.2x the time per env step (docs/EXPERIMENTS.md, a recurrent policy, 2026-12-24). Needs
+        3x the time per env step (docs/EXPERIMENTS.md, a recurrent policy, 2026-12-24). Needs
         the ``train`` extra's sb3-contrib; a recurrent policy is evaluated, compared and
         exported to the Rust controller like any other.
     evaluation_rigs : rigsets.RigNeighbourhood or None
