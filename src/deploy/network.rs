@@ -194,11 +194,10 @@ impl Network {
             None => None,
         };
         let lstm_units = lstm.as_ref().map_or(0, |lstm| lstm.hidden.len());
-        let mut inputs = if lstm.is_some() {
-            lstm_units
-        } else {
-            observation_size
-        };
+        // The dense layers read the LSTM's output when there is one, else the observation.
+        let mut inputs = lstm
+            .as_ref()
+            .map_or(observation_size, |lstm| lstm.hidden.len());
         let mut hidden = Vec::with_capacity(spec.layers.len());
         for (k, layer) in spec.layers.iter().enumerate() {
             let dense = Dense::new(layer, inputs, &format!("controller.layers[{k}]"))?;
