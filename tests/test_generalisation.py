@@ -112,3 +112,18 @@ def test_an_earlier_runs_retuned_pid_is_reused_only_for_the_same_pids(tmp_path):
 def test_a_scoring_refuses_counts_out_of_range_naming_the_field(settings, error, named):
     with pytest.raises(error, match=named):
         generalisation.Scoring(**settings)
+
+
+def test_the_page_names_the_commit_of_the_code_that_ran_wherever_it_runs(tmp_path, monkeypatch):
+    # A benchmark folder is usually outside the checkout; the commit is the package's, not the
+    # working directory's (which has none, or another project's).
+    import subprocess
+
+    package = Path(generalisation.__file__).resolve().parent
+    checkout = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], cwd=package, capture_output=True, text=True, check=False
+    )
+    if checkout.returncode != 0:
+        pytest.skip("the package is not in a git checkout here")
+    monkeypatch.chdir(tmp_path)
+    assert generalisation.provenance()["commit"] == checkout.stdout.strip()

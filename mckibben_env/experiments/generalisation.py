@@ -261,8 +261,9 @@ def run(benchmark: Path, scoring: Scoring = TEST_SCORING, progress=print, pid_sc
 
 
 def provenance() -> dict:
-    """When, at which commit and on what machine a benchmark ran (the commit is None outside a
-    git checkout)."""
+    """When, at which commit and on what machine a benchmark ran. The commit is that of the
+    checkout this package runs from, wherever the command runs, and None when the package is not
+    in a git checkout (an installed wheel)."""
     import datetime
     import os
     import platform
@@ -270,7 +271,12 @@ def provenance() -> dict:
 
     try:
         commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True, timeout=10
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         commit = None
