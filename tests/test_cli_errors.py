@@ -116,6 +116,7 @@ CASES = {
     "train: seed -1": (["train", "--seed", "-1"], "--seed"),
     "train: 0 lanes": (["train", "--num-envs", "0"], "--num-envs"),
     "train: -1 recurrent units": (["train", "--recurrent-units", "-1"], "--recurrent-units"),
+    "train: no critic LSTM without an LSTM": (["train", "--no-recurrent-critic"], "recurrent_critic = False"),
     "train: 0 timesteps": (["train", "--timesteps", "0"], "--timesteps"),
     "train: tracking weight nan": (["train", "--tracking-weight", "nan"], "--tracking-weight"),
     "train: negative switch weight": (["train", "--switch-weight", "-1"], "switch"),

@@ -18,19 +18,27 @@ from mckibben_env.rig.export import network_spec  # noqa: E402
 UNITS = 8
 
 
+def small_recurrent_run(folder, **settings):
+    return train(
+        TrainSettings(
+            timesteps=1024,
+            num_envs=8,
+            seed=5,
+            env={"preview_steps": 2, "error_integral_seconds": 0.0, "average_seconds": []},
+            ppo={"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16]},
+            recurrent_units=UNITS,
+            checkpoint_timesteps=512,
+            eval_timesteps=0,
+            **settings,
+        ),
+        folder,
+        progress=False,
+    )
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    settings = TrainSettings(
-        timesteps=1024,
-        num_envs=8,
-        seed=5,
-        env={"preview_steps": 2, "error_integral_seconds": 0.0, "average_seconds": []},
-        ppo={"n_steps": 64, "batch_size": 256, "n_epochs": 1, "net_arch": [16]},
-        recurrent_units=UNITS,
-        checkpoint_timesteps=512,
-        eval_timesteps=0,
-    )
-    return train(settings, tmp_path_factory.mktemp("recurrent"), progress=False)
+    return small_recurrent_run(tmp_path_factory.mktemp("recurrent"))
 
 
 def test_a_recurrent_run_records_its_units_and_loads_as_an_lstm_policy(trained):
@@ -116,3 +124,24 @@ def test_an_lstm_of_two_layers_is_refused_by_the_export_by_name(trained):
 def test_recurrent_units_must_not_be_negative():
     with pytest.raises(ValueError, match="recurrent_units = -1 is invalid: must be >= 0"):
         TrainSettings(recurrent_units=-1)
+
+
+def test_a_critic_without_its_own_lstm_trains_loads_and_exports_the_policys_lstm(tmp_path):
+    run = small_recurrent_run(tmp_path, recurrent_critic=False)
+    assert read_config(run.run_dir)["recurrent_critic"] is False
+    policy = load_policy(run.run_dir)
+    # One LSTM, the policy's; the value network reads the observation through a linear layer.
+    assert policy.model.policy.lstm_critic is None
+    assert policy.model.policy.lstm_actor.hidden_size == UNITS
+    controller = _core.Controller.from_json(json.dumps(export.policy_artefact(run.run_dir)))
+    result = parity.compare(controller, policy, policy.env_settings, 1200, seed=12)
+    assert result.observation_differences == 0 and result.decision_differences == 0
+
+
+def test_the_default_critic_has_its_own_lstm(trained):
+    assert load_policy(trained.run_dir).model.policy.lstm_critic.hidden_size == UNITS
+
+
+def test_dropping_the_critics_lstm_of_an_mlp_policy_is_refused_naming_both_fields():
+    with pytest.raises(ValueError, match="recurrent_critic = False is invalid with recurrent_units = 0"):
+        TrainSettings(recurrent_critic=False)

@@ -329,6 +329,12 @@ TRAINING_FLAGS = (
         non_negative_int,
         "units of an LSTM before the policy and value layers (sb3-contrib's RecurrentPPO); 0 = an MLP policy",
     ),
+    (
+        "--recurrent-critic",
+        "recurrent_critic",
+        None,
+        "with --recurrent-units, give the value network its own LSTM; --no-recurrent-critic: a linear layer instead",
+    ),
     ("--checkpoint-timesteps", "checkpoint_timesteps", positive_int, "env steps between checkpoints"),
     ("--threads", "torch_threads", positive_int, "torch threads"),
 )

@@ -172,7 +172,12 @@ def training_env(overrides: dict | None = None) -> EnvConfig:
 
 # What training did before each of these settings existed (a constant air price): what a run
 # folder that does not record one was trained with.
-SETTINGS_BEFORE_THEY_EXISTED = {"final_air_weight_factor": 1.0, "air_weight_end_fraction": 1.0, "recurrent_units": 0}
+SETTINGS_BEFORE_THEY_EXISTED = {
+    "final_air_weight_factor": 1.0,
+    "air_weight_end_fraction": 1.0,
+    "recurrent_units": 0,
+    "recurrent_critic": True,
+}
 
 
 @dataclass
@@ -252,6 +257,12 @@ class TrainSettings:
         3x the time per env step (docs/EXPERIMENTS.md, a recurrent policy, 2026-12-24). Needs
         the ``train`` extra's sb3-contrib; a recurrent policy is evaluated, compared and
         exported to the Rust controller like any other.
+    recurrent_critic : bool
+        With ``recurrent_units`` > 0: True gives the value network its own LSTM (sb3-contrib's
+        default); False has it read the observation through one linear layer instead
+        (``enable_critic_lstm=False``), so each step runs one LSTM, not two. The exported
+        controller holds the policy's LSTM alone either way. Refused as False for an MLP policy,
+        where it would mean nothing.
     evaluation_rigs : rigsets.RigNeighbourhood or None
         The nominal rig and the neighbourhood of the learning curve's validation rigs (and of
         later evaluations: ``config.json``'s ``evaluation_rigs``, written only when given);
@@ -278,6 +289,7 @@ class TrainSettings:
     final_air_weight_factor: float = 1.75
     air_weight_end_fraction: float = 1.0
     recurrent_units: int = 0
+    recurrent_critic: bool = True
 
     def __post_init__(self):
         unknown = set(self.ppo) - set(DEFAULT_PPO)
@@ -296,6 +308,10 @@ class TrainSettings:
                 raise ValueError(f"{name} = {getattr(self, name)} is invalid: must be >= 1")
         if int(self.recurrent_units) < 0:
             raise ValueError(f"recurrent_units = {self.recurrent_units} is invalid: must be >= 0 (0 = an MLP policy)")
+        if not self.recurrent_critic and not self.recurrent_units:
+            raise ValueError(
+                "recurrent_critic = False is invalid with recurrent_units = 0: an MLP policy's critic has no LSTM to drop"
+            )
         if not 0.0 <= self.final_learning_rate_fraction <= 1.0:
             raise ValueError(
                 f"final_learning_rate_fraction = {self.final_learning_rate_fraction} is invalid: must be in [0, 1]"
@@ -609,6 +625,7 @@ def _train_into(
     policy_kwargs: dict = {"net_arch": {"pi": net_arch, "vf": net_arch}}
     if settings.recurrent_units:
         policy_kwargs["lstm_hidden_size"] = int(settings.recurrent_units)
+        policy_kwargs["enable_critic_lstm"] = bool(settings.recurrent_critic)
     model = algorithm(
         policy_name,
         env,
