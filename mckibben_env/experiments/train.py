@@ -260,9 +260,10 @@ class TrainSettings:
     recurrent_critic : bool
         With ``recurrent_units`` > 0: True gives the value network its own LSTM (sb3-contrib's
         default); False has it read the observation through one linear layer instead
-        (``enable_critic_lstm=False``), so each step runs one LSTM, not two. The exported
-        controller holds the policy's LSTM alone either way. Refused as False for an MLP policy,
-        where it would mean nothing.
+        (``enable_critic_lstm=False``), so each step runs one LSTM, not two: 1.4-1.6x faster per
+        env step, but it learned worse per env step (docs/EXPERIMENTS.md, screen 14,
+        2026-12-24). The exported controller holds the policy's LSTM alone either way. Refused
+        as False for an MLP policy, where it would mean nothing.
     evaluation_rigs : rigsets.RigNeighbourhood or None
         The nominal rig and the neighbourhood of the learning curve's validation rigs (and of
         later evaluations: ``config.json``'s ``evaluation_rigs``, written only when given);
