@@ -189,15 +189,14 @@ impl Network {
         }
         crate::error::check_positive("controller.normalization.epsilon", normalization.epsilon)?;
         crate::error::check_positive("controller.normalization.clip", normalization.clip)?;
-        let lstm = match &spec.lstm {
-            Some(lstm) => Some(Lstm::new(lstm, observation_size)?),
-            None => None,
-        };
-        let lstm_units = lstm.as_ref().map_or(0, |lstm| lstm.hidden.len());
-        // The dense layers read the LSTM's output when there is one, else the observation.
-        let mut inputs = lstm
+        let lstm = spec
+            .lstm
             .as_ref()
-            .map_or(observation_size, |lstm| lstm.hidden.len());
+            .map(|lstm| Lstm::new(lstm, observation_size))
+            .transpose()?;
+        let lstm_units = lstm.as_ref().map(|lstm| lstm.hidden.len());
+        // The dense layers read the LSTM's output when there is one, else the observation.
+        let mut inputs = lstm_units.unwrap_or(observation_size);
         let mut hidden = Vec::with_capacity(spec.layers.len());
         for (k, layer) in spec.layers.iter().enumerate() {
             let dense = Dense::new(layer, inputs, &format!("controller.layers[{k}]"))?;
@@ -219,7 +218,7 @@ impl Network {
         let widest = hidden
             .iter()
             .map(|dense| dense.outputs)
-            .chain([observation_size, logits, lstm_units])
+            .chain([observation_size, logits, lstm_units.unwrap_or(0)])
             .max()
             .unwrap_or(logits);
         Ok(Network {
