@@ -75,6 +75,23 @@ def test_the_command_writes_a_row_per_condition_and_ppo_beats_the_thesis_pid(tmp
     assert f"Conditions met: {summary['conditions_met']} of {len(names)}" in page
 
 
+def test_the_screen_scores_the_validation_conditions_on_their_own_page(tmp_path, capsys):
+    out = tmp_path / "screen"
+    arguments = ["benchmark", str(BENCHMARK), "--validation", "--episodes", "1", "--rigs", "1", "--no-retune"]
+    assert main([*arguments, "--out", str(out)]) == 0
+    summary = json.loads((out / "validation.json").read_text())
+    assert [row["condition"] for row in summary["rows"]] == [c.name for c in generalisation.VALIDATION_CONDITIONS]
+    assert summary["offset"] == generalisation.VALIDATION_SCORING.offset and summary["page"] == "validation"
+    page = (out / "validation.md").read_text()
+    assert page.startswith("# Validation screen") and f"seeds from {summary['offset']}" in page
+    assert not (out / "generalisation.md").exists() and "validation.md" in capsys.readouterr().out
+    # A screen's page is not a benchmark's: its PID rows are refused for the test conditions.
+    with pytest.raises(generalisation.PidScoresError, match="offset = 20000000, here 30000000"):
+        generalisation.reused_pid_rows(
+            out / "validation.json", dataclasses.replace(generalisation.TEST_SCORING, episodes=1, rigs=1)
+        )
+
+
 def test_the_command_refuses_a_folder_without_seeds(tmp_path, capsys):
     assert main(["benchmark", str(tmp_path), "--no-retune"]) == 2
     assert "no ppo_seed* folders" in capsys.readouterr().err
@@ -98,6 +115,42 @@ def test_an_earlier_runs_retuned_pid_is_reused_only_for_the_same_pids(tmp_path):
         generalisation.run(
             BENCHMARK, dataclasses.replace(steps, rigs=8), progress=lambda line: None, pid_scores=earlier
         )
+
+
+def _episode(iae: float, air: float) -> dict:
+    return {"iae": iae, "air_used": air, generalisation.LEVEL_END_GOAL: 0, "trace": {"theta": np.linspace(0, 0.1, 5)}}
+
+
+def test_a_score_keeps_each_episodes_iae_and_air_in_seed_order():
+    score = generalisation.scored([_episode(0.3, 2.0), _episode(0.1, 4.0), _episode(0.2, 1.0)])
+    assert score["episode_iae"] == [0.3, 0.1, 0.2] and score["episode_air"] == [2.0, 4.0, 1.0]
+    assert score["iae"] == 0.2 and score["air"] == 2.0
+
+
+def test_scores_agree_on_the_fields_both_hold_and_disagree_on_any_bit():
+    here = generalisation.scored([_episode(0.3, 2.0), _episode(0.1, 4.0)])
+    older_page = {name: value for name, value in here.items() if not name.startswith("episode_")}
+    assert generalisation.same_scores(older_page, here) and generalisation.same_scores(here, dict(here))
+    assert not generalisation.same_scores({**here, "episode_iae": [0.3, 0.1 + 1e-15]}, here)
+    assert not generalisation.same_scores({}, here)
+
+
+def test_the_page_says_on_how_many_rigs_ppo_meets_the_goal_against_that_rigs_pid():
+    row = {"condition": "new rigs: x", "randomized": True, "episode_iae_ratio": [0.5, 0.9, 1.7, 0.95]}
+    line = generalisation.rig_by_rig(row)
+    assert "on 2 of 4 rigs" in line and "0.50 to 1.70" in line and "rig 2" in line
+    assert generalisation.rig_by_rig({**row, "randomized": False}) is None
+    assert generalisation.rig_by_rig({"condition": "y", "randomized": True}) is None
+
+
+def test_a_rows_rig_ratios_are_the_median_over_seeds_against_the_better_pid_on_each_rig(tmp_path):
+    # One randomised condition on two rigs, without re-tuning: the better PID is the PID with preview.
+    condition = next(c for c in generalisation.TEST_CONDITIONS if c.randomized)
+    scoring = generalisation.Scoring(conditions=(condition,), rigs=2, retune=False)
+    row = generalisation.run(BENCHMARK, scoring, progress=lambda line: None)["rows"][0]
+    median = np.median([seed["episode_iae"] for seed in row["ppo_seeds"]], axis=0)
+    assert row["episode_iae_ratio"] == pytest.approx(median / np.array(row["pid_preview"]["episode_iae"]))
+    assert len(row["pid"]["episode_air"]) == 2 and len(row["ppo_seeds"][0]["episode_iae"]) == 2
 
 
 @pytest.mark.parametrize(

@@ -21,7 +21,8 @@ A condition's goal: the median over seeds of PPO's IAE <= ``IAE_GOAL`` x that PI
 that sits at a joint stop for more than ``STOP_GOAL`` of its time.
 
 ``VALIDATION_CONDITIONS`` are other instances, on the learning curve's validation rigs and
-seeds, for screening training recipes; they are never scored in a table.
+seeds, for screening training recipes (``mckibben benchmark --validation``, the same protocol,
+the PID re-tuned for each of those conditions and rigs); they are never a benchmark's result.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from mckibben_env import arguments
 from mckibben_env.experiments import run_folder
 from mckibben_env.experiments.compare import evaluation_env_kwargs, load_pid, retune_pid
 from mckibben_env.experiments.evaluate import run_policy
-from mckibben_env.experiments.learning_curve import VALIDATION_SEED_OFFSET
+from mckibben_env.experiments.learning_curve import VALIDATION_RIGS, VALIDATION_SEED_OFFSET
 from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
 
 # Rig and noise seeds no benchmark (10_000_000 + i), validation (20_000_000 + i) or training
@@ -106,14 +107,15 @@ VALIDATION_CONDITIONS = (
 @dataclass(frozen=True)
 class Scoring:
     """What a score runs: its ``conditions``, ``episodes`` per nominal-rig condition and
-    ``rigs`` per randomised one (their seeds from ``offset``), and whether the PID with preview
-    is re-tuned for each condition (``retune``)."""
+    ``rigs`` per randomised one (their seeds from ``offset``), whether the PID with preview
+    is re-tuned for each condition (``retune``), and the name of its page (``page``.md/.json)."""
 
     conditions: tuple[Condition, ...] = TEST_CONDITIONS
     episodes: int = 4
     rigs: int = 16
     retune: bool = True
     offset: int = TEST_SEED_OFFSET
+    page: str = "generalisation"
 
     def __post_init__(self):
         # Checked here, so that the command line and Python callers get one rule and message.
@@ -124,8 +126,14 @@ class Scoring:
 
 #: The benchmark's score: the test conditions on held-out seeds, the PID re-tuned for each.
 TEST_SCORING = Scoring()
-#: How a training recipe is screened: the validation conditions on the validation seeds.
-VALIDATION_SCORING = Scoring(conditions=VALIDATION_CONDITIONS, retune=False, offset=VALIDATION_SEED_OFFSET)
+#: How a training recipe is screened: the validation conditions on the learning curve's
+#: validation rigs (as many as its default, ``VALIDATION_RIGS``) and seeds, the PID re-tuned for each.
+#: Without the re-tuning the PID tuned on the nominal rig's steps is a weak reference on the
+#: validation rigs (about 2x the re-tuned PID's IAE there, and several times its air), so a screen
+#: scored against it hides where a recipe loses.
+VALIDATION_SCORING = Scoring(
+    conditions=VALIDATION_CONDITIONS, rigs=VALIDATION_RIGS, offset=VALIDATION_SEED_OFFSET, page="validation"
+)
 
 
 def condition_kwargs(base: dict, condition: Condition) -> dict:
@@ -152,13 +160,24 @@ def stop_fraction(theta: np.ndarray) -> float:
 
 def scored(episodes: list[dict]) -> dict:
     """Median IAE [rad s] and air [std L] of ``run_policy`` episodes (recorded), the level ends off
-    by more than 0.05 rad, and the largest fraction of an episode spent at a stop."""
+    by more than 0.05 rad, the largest fraction of an episode spent at a stop, and each episode's
+    IAE and air in seed order (``episode_iae``, ``episode_air``: on a randomised condition, rig by
+    rig, so that controllers can be set against each other on each rig)."""
     return {
         "iae": float(np.median([episode["iae"] for episode in episodes])),
         "air": float(np.median([episode["air_used"] for episode in episodes])),
         "level_ends_off": int(sum(episode[LEVEL_END_GOAL] for episode in episodes)),
         "stop_fraction": max(stop_fraction(episode["trace"]["theta"]) for episode in episodes),
+        "episode_iae": [float(episode["iae"]) for episode in episodes],
+        "episode_air": [float(episode["air_used"]) for episode in episodes],
     }
+
+
+def same_scores(earlier: dict, here: dict) -> bool:
+    """Whether two ``scored`` entries agree bit for bit on every field both hold (pages written
+    before ``scored`` kept each episode's scores hold the medians alone)."""
+    shared = earlier.keys() & here.keys()
+    return bool(shared) and all(earlier[name] == here[name] for name in shared)
 
 
 def retuned_episodes(reference, kwargs: dict, condition: Condition, seeds: list[int]) -> list[dict]:
@@ -189,7 +208,7 @@ def score_condition(
     row["ppo"] = {key: float(np.median([seed[key] for seed in per_seed])) for key in ("iae", "air")}
     for name, pid in pids.items():
         row[name] = scored(run_policy(pid, env_kwargs=kwargs, seeds=seeds, record=True))
-        if earlier is not None and earlier[name] != row[name]:
+        if earlier is not None and not same_scores(earlier[name], row[name]):
             raise PidScoresError(
                 f"the earlier run's {name} on {condition.name!r} scored {earlier[name]}, here {row[name]}: "
                 "not the same PIDs, episodes or rigs, so its re-tuned PID cannot be reused"
@@ -213,6 +232,11 @@ def score_condition(
 
     row["iae_ratio"] = row["ppo"]["iae"] / best["iae"]
     row["air_ratio"] = row["ppo"]["air"] / best["air"]
+    if "episode_iae" in best:  # absent where the re-tuned PID comes from an older page
+        median_over_seeds = np.median([seed["episode_iae"] for seed in per_seed], axis=0)
+        row["episode_iae_ratio"] = [
+            float(ppo / pid) for ppo, pid in zip(median_over_seeds, best["episode_iae"], strict=True)
+        ]
     row["goals"] = goals(row["ppo"])
     row["goals"]["level_ends"] = condition.randomized or all(seed["level_ends_off"] == 0 for seed in per_seed)
     row["goals"]["stops"] = all(seed["stop_fraction"] <= STOP_GOAL for seed in per_seed)
@@ -224,22 +248,25 @@ class PidScoresError(ValueError):
     """An earlier benchmark's PID rows that do not belong to this benchmark's PIDs and episodes."""
 
 
-def reused_pid_rows(path: Path, conditions, episodes: int, rigs: int) -> dict:
+def reused_pid_rows(path: Path, scoring: Scoring) -> dict:
     """``{condition name: row}`` of an earlier ``generalisation.json`` to take the re-tuned PID
     from (``--pid-scores``). Re-tuning is deterministic (seeded CMA-ES on seeded episodes), so
     the re-tuned PID of the same PIDs on the same episodes is the same; ``score_condition``
     checks the two PIDs' rows bit for bit before it takes it. The file must have re-tuned, with
-    the same episodes and rigs, every condition asked."""
+    the same episodes, rigs and seeds, every condition asked. Pages written before the seeds'
+    offset was recorded are the benchmark's (``TEST_SEED_OFFSET``)."""
     from mckibben_env.serialization import read_json_object
 
-    document = read_json_object(path, "generalisation.json")
-    for name, value in (("episodes", episodes), ("rigs", rigs)):
+    document = read_json_object(path, Path(path).name)
+    document.setdefault("offset", TEST_SEED_OFFSET)
+    for name in ("episodes", "rigs", "offset"):
+        value = getattr(scoring, name)
         if document.get(name) != value:
             raise PidScoresError(f"--pid-scores {path}: {name} = {document.get(name)}, here {value}: must be equal")
     if not document.get("retuned"):
         raise PidScoresError(f"--pid-scores {path}: that run did not re-tune the PID")
     rows = {row["condition"]: row for row in document.get("rows", [])}
-    missing = [condition.name for condition in conditions if condition.name not in rows]
+    missing = [condition.name for condition in scoring.conditions if condition.name not in rows]
     if missing:
         raise PidScoresError(f"--pid-scores {path}: has no row for {', '.join(missing)}")
     return rows
@@ -252,9 +279,7 @@ def run(benchmark: Path, scoring: Scoring = TEST_SCORING, progress=print, pid_sc
     seed_folders = sorted(Path(benchmark).glob("ppo_seed*"))
     if not seed_folders:
         raise ValueError(f"{benchmark} has no ppo_seed* folders (a `mckibben main --seeds ...` output)")
-    earlier = (
-        None if pid_scores is None else reused_pid_rows(pid_scores, scoring.conditions, scoring.episodes, scoring.rigs)
-    )
+    earlier = None if pid_scores is None else reused_pid_rows(pid_scores, scoring)
     summary = score_folders(seed_folders, Path(benchmark), scoring, progress, earlier=earlier)
     provenance_of_pids = {} if pid_scores is None else {"pid_scores": str(pid_scores)}
     return {"benchmark": str(benchmark), **provenance(), **provenance_of_pids, **summary}
@@ -318,6 +343,8 @@ def score_folders(
         "seeds": [Path(folder).name for folder in policy_folders],
         "episodes": scoring.episodes,
         "rigs": scoring.rigs,
+        "offset": scoring.offset,
+        "page": scoring.page,
         "retuned": scoring.retune,
         "rows": rows,
         "conditions_met": sum(all(row["goals"].values()) for row in rows),
@@ -354,14 +381,34 @@ def table_row(row: dict) -> str:
     return f"| {row['condition']} | " + " | ".join(columns) + " |"
 
 
+def rig_by_rig(row: dict) -> str | None:
+    """A randomised condition's line of the page: on how many of its rigs the median over seeds of
+    PPO's IAE meets the goal against the better PID's on that rig, and the range of the ratios."""
+    ratios = row.get("episode_iae_ratio")
+    if not row["randomized"] or not ratios:
+        return None
+    won = sum(ratio <= IAE_GOAL for ratio in ratios)
+    worst = int(np.argmax(ratios))
+    return (
+        f"- {row['condition']}: <= {IAE_GOAL}x on {won} of {len(ratios)} rigs; "
+        f"ratios {min(ratios):.2f} to {max(ratios):.2f} (the worst: rig {worst})"
+    )
+
+
 def report(summary: dict) -> str:
-    """The benchmark's markdown page."""
+    """The benchmark's markdown page, or a screen's (``VALIDATION_SCORING``)."""
+    page = summary.get("page", TEST_SCORING.page)
+    title = (
+        "# Generalisation benchmark"
+        if page == TEST_SCORING.page
+        else "# Validation screen (for choosing a training recipe: not a benchmark's result)"
+    )
     lines = [
-        "# Generalisation benchmark",
+        title,
         "",
         f"Run on {summary.get('date')} at commit {summary.get('commit')} on {summary.get('machine')}. "
         f"Controllers of `{summary['benchmark']}` ({', '.join(summary['seeds'])}); {summary['episodes']} noise seeds per "
-        f"nominal-rig condition, {summary['rigs']} rigs per randomised one (seeds from {TEST_SEED_OFFSET}). "
+        f"nominal-rig condition, {summary['rigs']} rigs per randomised one (seeds from {summary.get('offset', TEST_SEED_OFFSET)}). "
         f"Goal per condition: PPO's median IAE <= {IAE_GOAL}x the better PID with preview at <= {AIR_GOAL}x its air, "
         f"no nominal level end off by more than 0.05 rad, no episode at a stop for over {STOP_GOAL:.0%} of it. "
         "'seeds' lists per seed whether its IAE and air meet the goal (y/n)."
@@ -379,14 +426,26 @@ def report(summary: dict) -> str:
         + ("" if summary["retuned"] else " (without the re-tuned PID: not the benchmark's protocol)")
         + ".",
     ]
+    rigs = [line for line in map(rig_by_rig, summary["rows"]) if line]
+    if rigs:
+        lines += [
+            "",
+            "Rig by rig: the median over seeds of PPO's IAE on each rig over the better PID's on the same rig "
+            f"(each rig's IAE and air are in {page}.json).",
+            "",
+            *rigs,
+        ]
     return "\n".join(lines) + "\n"
 
 
-def write(summary: dict, out: Path) -> None:
-    """``generalisation.md`` and ``generalisation.json`` in ``out``."""
+def write(summary: dict, out: Path) -> Path:
+    """The page's markdown and JSON in ``out`` (``generalisation.md``/``.json``, or the screen's
+    ``validation.md``/``.json``); returns the markdown's path."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "generalisation.md").write_text(report(summary))
-    run_folder.write_json(out / "generalisation.json", summary)
+    page = summary.get("page", TEST_SCORING.page)
+    (out / f"{page}.md").write_text(report(summary))
+    run_folder.write_json(out / f"{page}.json", summary)
+    return out / f"{page}.md"
 
 
 def add_command(commands) -> None:
@@ -398,13 +457,23 @@ def add_command(commands) -> None:
     )
     parser.add_argument("folder", type=Path, help="a `mckibben main --seeds ...` output (ppo_seed*/, pid*.json)")
     parser.add_argument(
-        "--episodes",
-        type=int,
-        default=TEST_SCORING.episodes,
-        help="nominal-rig episodes per condition (default %(default)s)",
+        "--validation",
+        action="store_true",
+        help="score the validation conditions on the validation rigs and seeds instead, as a training recipe is "
+        f"screened (writes {VALIDATION_SCORING.page}.md/.json; never a benchmark's result)",
     )
     parser.add_argument(
-        "--rigs", type=int, default=TEST_SCORING.rigs, help="randomised rigs per condition (default %(default)s)"
+        "--episodes",
+        type=int,
+        default=None,
+        help=f"nominal-rig episodes per condition (default {TEST_SCORING.episodes}; "
+        f"{VALIDATION_SCORING.episodes} with --validation)",
+    )
+    parser.add_argument(
+        "--rigs",
+        type=int,
+        default=None,
+        help=f"randomised rigs per condition (default {TEST_SCORING.rigs}; {VALIDATION_SCORING.rigs} with --validation)",
     )
     parser.add_argument("--no-retune", dest="retune", action="store_false", help="skip the re-tuned PID (seconds)")
     parser.add_argument(
@@ -412,15 +481,17 @@ def add_command(commands) -> None:
         type=Path,
         default=None,
         metavar="JSON",
-        help="an earlier generalisation.json of the same PIDs, episodes and rigs: its re-tuned PID is reused "
+        help="an earlier page (.json) of the same PIDs, conditions, episodes and rigs: its re-tuned PID is reused "
         "(checked: the PIDs' rows must equal its own) instead of re-tuned, which takes most of the run",
     )
-    parser.add_argument("--out", type=Path, default=None, help="folder for generalisation.md/.json (default FOLDER)")
+    parser.add_argument("--out", type=Path, default=None, help="folder for the page's .md/.json (default FOLDER)")
     parser.set_defaults(handler=command)
 
 
 def command(options) -> int:
-    scoring = dataclasses.replace(TEST_SCORING, episodes=options.episodes, rigs=options.rigs, retune=options.retune)
+    scoring = VALIDATION_SCORING if options.validation else TEST_SCORING
+    counts = {name: getattr(options, name) for name in ("episodes", "rigs") if getattr(options, name) is not None}
+    scoring = dataclasses.replace(scoring, retune=options.retune, **counts)
     print(TABLE_HEADER, flush=True)
     summary = run(
         options.folder,
@@ -428,9 +499,6 @@ def command(options) -> int:
         progress=lambda line: print(line, flush=True),
         pid_scores=options.pid_scores,
     )
-    out = options.out or options.folder
-    write(summary, out)
-    print(
-        f"\nconditions met: {summary['conditions_met']} of {summary['conditions']}; written to {out}/generalisation.md"
-    )
+    page = write(summary, options.out or options.folder)
+    print(f"\nconditions met: {summary['conditions_met']} of {summary['conditions']}; written to {page}")
     return 0
