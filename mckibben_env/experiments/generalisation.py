@@ -244,6 +244,12 @@ def score_condition(
     return row
 
 
+def page_settings(document: dict) -> tuple[str, int]:
+    """A page's name and its seeds' offset; pages written before either was recorded are the
+    benchmark's (``TEST_SCORING``)."""
+    return document.get("page", TEST_SCORING.page), document.get("offset", TEST_SCORING.offset)
+
+
 class PidScoresError(ValueError):
     """An earlier benchmark's PID rows that do not belong to this benchmark's PIDs and episodes."""
 
@@ -253,16 +259,18 @@ def reused_pid_rows(path: Path, scoring: Scoring) -> dict:
     from (``--pid-scores``). Re-tuning is deterministic (seeded CMA-ES on seeded episodes), so
     the re-tuned PID of the same PIDs on the same episodes is the same; ``score_condition``
     checks the two PIDs' rows bit for bit before it takes it. The file must have re-tuned, with
-    the same episodes, rigs and seeds, every condition asked. Pages written before the seeds'
-    offset was recorded are the benchmark's (``TEST_SEED_OFFSET``)."""
+    the same episodes, rigs and seeds (``page_settings``), every condition asked."""
     from mckibben_env.serialization import read_json_object
 
     document = read_json_object(path, Path(path).name)
-    document.setdefault("offset", TEST_SEED_OFFSET)
-    for name in ("episodes", "rigs", "offset"):
-        value = getattr(scoring, name)
-        if document.get(name) != value:
-            raise PidScoresError(f"--pid-scores {path}: {name} = {document.get(name)}, here {value}: must be equal")
+    recorded = {
+        "episodes": document.get("episodes"),
+        "rigs": document.get("rigs"),
+        "offset": page_settings(document)[1],
+    }
+    for name, value in recorded.items():
+        if value != getattr(scoring, name):
+            raise PidScoresError(f"--pid-scores {path}: {name} = {value}, here {getattr(scoring, name)}: must be equal")
     if not document.get("retuned"):
         raise PidScoresError(f"--pid-scores {path}: that run did not re-tune the PID")
     rows = {row["condition"]: row for row in document.get("rows", [])}
@@ -397,7 +405,7 @@ def rig_by_rig(row: dict) -> str | None:
 
 def report(summary: dict) -> str:
     """The benchmark's markdown page, or a screen's (``VALIDATION_SCORING``)."""
-    page = summary.get("page", TEST_SCORING.page)
+    page, offset = page_settings(summary)
     title = (
         "# Generalisation benchmark"
         if page == TEST_SCORING.page
@@ -408,7 +416,7 @@ def report(summary: dict) -> str:
         "",
         f"Run on {summary.get('date')} at commit {summary.get('commit')} on {summary.get('machine')}. "
         f"Controllers of `{summary['benchmark']}` ({', '.join(summary['seeds'])}); {summary['episodes']} noise seeds per "
-        f"nominal-rig condition, {summary['rigs']} rigs per randomised one (seeds from {summary.get('offset', TEST_SEED_OFFSET)}). "
+        f"nominal-rig condition, {summary['rigs']} rigs per randomised one (seeds from {offset}). "
         f"Goal per condition: PPO's median IAE <= {IAE_GOAL}x the better PID with preview at <= {AIR_GOAL}x its air, "
         f"no nominal level end off by more than 0.05 rad, no episode at a stop for over {STOP_GOAL:.0%} of it. "
         "'seeds' lists per seed whether its IAE and air meet the goal (y/n)."
@@ -442,7 +450,7 @@ def write(summary: dict, out: Path) -> Path:
     """The page's markdown and JSON in ``out`` (``generalisation.md``/``.json``, or the screen's
     ``validation.md``/``.json``); returns the markdown's path."""
     out.mkdir(parents=True, exist_ok=True)
-    page = summary.get("page", TEST_SCORING.page)
+    page = page_settings(summary)[0]
     (out / f"{page}.md").write_text(report(summary))
     run_folder.write_json(out / f"{page}.json", summary)
     return out / f"{page}.md"
