@@ -1007,6 +1007,152 @@ fn average_entries_restart_at_a_reset_from_the_first_observation() {
     }
 }
 
+/// The response entries (`observe_response`) as the env's docstring defines them, recomputed
+/// from the observation's own measured pressures and valve entries: for each muscle, a step
+/// counts towards its fill (vent) estimate when its inlet (exhaust) alone was open in that step
+/// and in the one before, and the pressure read before it lay below 0.9 (above 0.1) times the
+/// supply; the first counted step sets the estimate to the step's rate, later ones move it 0.2
+/// of the way; before any, the estimates are +1 (fill) and -1 (vent), and the scale is 1e6 Pa/s.
+fn expected_responses(run: &Run, supply_pressure: f64) -> Vec<[f64; 4]> {
+    let pressure = |observation: &[f32], muscle: usize| {
+        f64::from(observation[layout::PRESSURE1 + muscle]) * PRESSURE_SCALE
+    };
+    let open = |observation: &[f32], valve: usize| observation[layout::VALVES + valve] == 1.0;
+    let mut estimates = [1.0, -1.0, 1.0, -1.0];
+    let mut counted = [false; 4];
+    let mut expected = vec![estimates];
+    let mut before = &run.reset_observation;
+    for observation in &run.observations {
+        for muscle in 0..2 {
+            let (inlet, exhaust) = (
+                open(observation, 2 * muscle),
+                open(observation, 2 * muscle + 1),
+            );
+            let held = inlet == open(before, 2 * muscle) && exhaust == open(before, 2 * muscle + 1);
+            let previous = pressure(before, muscle);
+            let slot = if inlet && !exhaust && previous < 0.9 * supply_pressure {
+                2 * muscle
+            } else if exhaust && !inlet && previous > 0.1 * supply_pressure {
+                2 * muscle + 1
+            } else {
+                continue;
+            };
+            if held {
+                let rate = (pressure(observation, muscle) - previous) / 0.01 / 1e6;
+                estimates[slot] = if counted[slot] {
+                    estimates[slot] + 0.2 * (rate - estimates[slot])
+                } else {
+                    rate
+                };
+                counted[slot] = true;
+            }
+        }
+        expected.push(estimates);
+        before = observation;
+    }
+    expected
+}
+
+/// The response entries of every observation of `run` (the reset's first), which close the
+/// observation.
+fn response_entries(run: &Run) -> Vec<[f64; 4]> {
+    std::iter::once(&run.reset_observation)
+        .chain(run.observations.iter())
+        .map(|observation| {
+            let start = observation.len() - 4;
+            std::array::from_fn(|k| f64::from(observation[start + k]))
+        })
+        .collect()
+}
+
+#[test]
+fn response_entries_are_the_documented_running_estimates_of_measured_pressure_rates() {
+    // Orifice valves and sensor noise, so that the rates vary with the pressure and from step to
+    // step; a sequence that holds, switches, opens both valves of a muscle and shuts both, and
+    // runs each muscle into both ends of the window.
+    let steps = 160;
+    let rig = asymmetric_rig();
+    let config = EnvConfig {
+        valve_model: ValveModel::Orifice,
+        noise: Noise::default(),
+        observe_response: true,
+        ..quiet_config(rig, &[0.0], steps)
+    };
+    assert_eq!(
+        config.observation_size(),
+        layout::PREVIEW + 4,
+        "observation size"
+    );
+    let both1_shut2 = Valves([true, true, false, false]);
+    let sequence: Vec<Valves> = (0..steps)
+        .map(|k| match k % 80 {
+            0..=29 => FILL1_VENT2,
+            30..=32 => both1_shut2,
+            33..=34 => Valves([false; 4]),
+            35..=69 => VENT1_FILL2,
+            _ => FILL1_VENT2,
+        })
+        .collect();
+    let run = run(config, 5, &sequence);
+    let expected = expected_responses(&run, rig.supply_pressure);
+    let measured = response_entries(&run);
+    for (k, (measured, expected)) in measured.iter().zip(&expected).enumerate() {
+        for slot in 0..4 {
+            // The observation's pressures are f32: a rate from them differs by about 1e-6 of
+            // the scale from the one the env computes from its f64 readings.
+            assert_close(
+                &format!("step {k}: response entry {slot}"),
+                measured[slot],
+                expected[slot],
+                1e-4,
+            );
+        }
+    }
+    let last = expected.last().expect("steps");
+    for slot in 0..4 {
+        assert!(
+            (last[slot] - [1.0, -1.0, 1.0, -1.0][slot]).abs() > 0.05,
+            "estimate {slot} should have left the prior: {last:?}"
+        );
+    }
+}
+
+#[test]
+fn response_entries_read_the_ramp_rates_and_keep_them_where_the_ramp_clamps() {
+    let rig = Rig {
+        fill_rate: 0.8e6,
+        vent_rate: 1.2e6,
+        ..asymmetric_rig()
+    };
+    let steps = 100;
+    let config = EnvConfig {
+        observe_response: true,
+        ..quiet_config(rig, &[0.0], steps)
+    };
+    let run = run(config, 3, &vec![FILL1_VENT2; steps]);
+    let measured = response_entries(&run);
+    // The first step switches from the resting valves, so it does not count: the prior stays.
+    assert_eq!(measured[1], [1.0, -1.0, 1.0, -1.0]);
+    for (k, entries) in measured.iter().enumerate().skip(2) {
+        assert_close(&format!("step {k}: fill 1"), entries[0], 0.8, 1e-6);
+        assert_close(&format!("step {k}: vent 2"), entries[3], -1.2, 1e-6);
+        assert_eq!(
+            (entries[1], entries[2]),
+            (-1.0, 1.0),
+            "step {k}: unused valves"
+        );
+    }
+    // By the end muscle 1 sits at the supply and muscle 2 at the room, where the rate is 0.
+    let info = run.info(steps - 1);
+    assert_close(
+        "pressure 1 at the end",
+        info.pressure1,
+        rig.supply_pressure,
+        1.0,
+    );
+    assert_close("pressure 2 at the end", info.pressure2, 0.0, 1.0);
+}
+
 // ---------------------------------------------------------------------------------------
 // Air from first principles (MODEL.md 3): standard litres = drawn mass / rho0 * 1000.
 

@@ -26,7 +26,7 @@ pub const MAX_AVERAGES: usize = 8;
 
 /// (field, meaning with unit) for every field of `EnvConfig`, in order, for generated docs
 /// (the Python env's docstring). A test checks that it names exactly the struct's fields.
-pub const FIELD_DOCS: [(&str, &str); 15] = [
+pub const FIELD_DOCS: [(&str, &str); 16] = [
     (
         "rig",
         "the apparatus, a `Rig` (muscles, pulley, supply, valves) or a dict of its fields",
@@ -94,6 +94,12 @@ pub const FIELD_DOCS: [(&str, &str); 15] = [
         "append the episode's rig parameters a builder knows (muscle geometry, pulley, \
          precontraction, inertia, supply pressure, valve flow), each over the nominal rig's, to \
          the observation (bool)",
+    ),
+    (
+        "observe_response",
+        "append four running estimates of the measured pressure rate [Pa/s] of each muscle \
+         with its inlet alone open and with its exhaust alone open, from the readings and the \
+         valves applied, over the nominal rig's ramp rate (bool)",
     ),
     (
         "action_mode",
@@ -173,6 +179,13 @@ pub struct EnvConfig {
     /// drives, as a PID tuned for that rig knows it through its gains. Hidden even so: the
     /// bladder modulus, the damping and the noise.
     pub observe_rig: bool,
+    /// Append `observation::RESPONSE_ENTRIES`: for each muscle, running estimates of its
+    /// measured pressure rate while its inlet alone is open (fill) and while its exhaust alone
+    /// is (vent), built from the readings and the valves applied, as a rig's controller can
+    /// build them. They show the flow the valves give at the pressure they work at, which the
+    /// rig entries cannot: whether they behave like ramps or orifices, and the orifices' fill
+    /// of a large muscle (`task::pipeline` says which steps count).
+    pub observe_response: bool,
     /// `"multibinary"` (four valve states) or `"discrete"` (one integer, bit i = valve i).
     pub action_mode: ActionMode,
 }
@@ -197,6 +210,7 @@ impl Default for EnvConfig {
             error_integral_seconds: 0.0,
             average_seconds: Vec::new(),
             observe_rig: false,
+            observe_response: false,
             action_mode: ActionMode::MultiBinary,
         }
     }

@@ -67,6 +67,53 @@ pub fn rig_start(config: &EnvConfig) -> usize {
     averages_start(config) + config.average_seconds.len() * AVERAGED.len()
 }
 
+/// Where the response entries start (`EnvConfig::observe_response`): after the rig entries.
+pub fn response_start(config: &EnvConfig) -> usize {
+    rig_start(config)
+        + if config.observe_rig {
+            RIG_ENTRIES.len()
+        } else {
+            0
+        }
+}
+
+/// Scale of the response entries [Pa/s]: the nominal rig's ramp rate (`Rig::fill_rate` and
+/// `Rig::vent_rate` of `Rig::default()`), so that the nominal rig's ramp valves read +-1.
+pub const PRESSURE_RATE_SCALE: f64 = 1.0e6;
+
+/// Weight of the newest qualifying step in a response estimate (an exponential average over
+/// the steps that qualify, not over time): about five steps of memory, enough to average the
+/// sensor noise of a difference of two readings (2.8 kPa against the nominal 10 kPa a step)
+/// while following the pressure-dependent flow of orifice valves.
+pub const RESPONSE_SMOOTHING: f64 = 0.2;
+
+/// The pressures [fraction of the supply] between which a step counts towards the fill
+/// estimate (the reading before it below the upper fraction) and the vent estimate (above the
+/// lower one): near the supply or the room the ramp model clamps, and the rate read there says
+/// nothing of the valve.
+pub const RESPONSE_WINDOW: (f64, f64) = (0.1, 0.9);
+
+/// The response entries (`EnvConfig::observe_response`), in order: (name, description). Each
+/// is a muscle's measured pressure rate [Pa/s] over the steps whose valve state qualifies.
+pub const RESPONSE_ENTRIES: [(&str, &str); 4] = [
+    (
+        "response_fill1",
+        "running estimate of muscle 1's measured pressure rate with its inlet alone open",
+    ),
+    (
+        "response_vent1",
+        "running estimate of muscle 1's measured pressure rate with its exhaust alone open",
+    ),
+    (
+        "response_fill2",
+        "running estimate of muscle 2's measured pressure rate with its inlet alone open",
+    ),
+    (
+        "response_vent2",
+        "running estimate of muscle 2's measured pressure rate with its exhaust alone open",
+    ),
+];
+
 /// One rig parameter the observation can show (`EnvConfig::observe_rig`): its value is the
 /// parameter over the nominal rig's (`Rig::default()`), the same reference for every env,
 /// so one policy reads every rig alike.
@@ -131,14 +178,11 @@ impl RigEntry {
 // of the layout, which reads `config` (one direction, no import circle).
 impl EnvConfig {
     /// Entries of the observation: the base entries, the preview, the error integral, the
-    /// averages and the rig entries.
+    /// averages, the rig entries and the response entries.
     pub fn observation_size(&self) -> usize {
-        OBSERVATION_BASE_SIZE
-            + self.preview_steps
-            + usize::from(self.has_error_integral())
-            + self.average_seconds.len() * AVERAGED.len()
-            + if self.observe_rig {
-                RIG_ENTRIES.len()
+        response_start(self)
+            + if self.observe_response {
+                RESPONSE_ENTRIES.len()
             } else {
                 0
             }
@@ -267,8 +311,9 @@ fn base_bounds(index: usize, config: &EnvConfig) -> (f32, f32) {
 /// Every entry of `config`'s observation, in order: the base entries, `preview_steps` preview
 /// targets (entry k, 1-based, named `preview_k`), the error integral's entry when `config` has
 /// one, for each time constant T of `average_seconds` the averages of the `AVERAGED`
-/// entries (named `<entry>_average_<T>s`, in the entry's unit and scale), and with
-/// `observe_rig` the `RIG_ENTRIES` (named `rig_<parameter>`).
+/// entries (named `<entry>_average_<T>s`, in the entry's unit and scale), with
+/// `observe_rig` the `RIG_ENTRIES` (named `rig_<parameter>`), and with `observe_response`
+/// the `RESPONSE_ENTRIES`.
 pub fn layout(config: &EnvConfig) -> Vec<ObservationEntry> {
     let base_entry = |&(name, index, unit, scale, description): &(
         &'static str,
@@ -350,10 +395,28 @@ pub fn layout(config: &EnvConfig) -> Vec<ObservationEntry> {
                 high: ((entry.range.1 / scale) as f32).next_up(),
             }
         });
+    // A running average of rates between two readings within PRESSURE_READ_RANGE.
+    let span = PRESSURE_READ_RANGE.1 - PRESSURE_READ_RANGE.0;
+    let (rate_low, rate_high) = symmetric(span / config.control_dt, PRESSURE_RATE_SCALE);
+    let response_first = response_start(config);
+    let response = RESPONSE_ENTRIES
+        .iter()
+        .enumerate()
+        .filter(|_| config.observe_response)
+        .map(move |(k, &(name, description))| ObservationEntry {
+            name: name.to_string(),
+            index: response_first + k,
+            unit: "Pa/s",
+            scale: PRESSURE_RATE_SCALE,
+            description,
+            low: rate_low,
+            high: rate_high,
+        });
     base.chain(preview)
         .chain(integral)
         .chain(averages)
         .chain(rig)
+        .chain(response)
         .collect()
 }
 
@@ -369,7 +432,12 @@ mod tests {
         assert_eq!(entries.len(), config.observation_size());
         assert_eq!(
             entries.len(),
-            OBSERVATION_BASE_SIZE + 3 + 1 + 2 * AVERAGED.len() + RIG_ENTRIES.len()
+            OBSERVATION_BASE_SIZE
+                + 3
+                + 1
+                + 2 * AVERAGED.len()
+                + RIG_ENTRIES.len()
+                + RESPONSE_ENTRIES.len()
         );
         for (position, entry) in entries.iter().enumerate() {
             assert_eq!(entry.index, position, "{}", entry.name);
@@ -415,8 +483,8 @@ mod tests {
         let entries = layout(&config);
         let first = rig_start(&config);
         assert_eq!(first, averages_start(&config) + 2 * AVERAGED.len());
-        assert_eq!(entries.len(), first + RIG_ENTRIES.len());
-        for (k, entry) in entries[first..].iter().enumerate() {
+        assert_eq!(response_start(&config), first + RIG_ENTRIES.len());
+        for (k, entry) in entries[first..response_start(&config)].iter().enumerate() {
             assert_eq!(entry.index, first + k);
             assert_eq!(entry.name, format!("rig_{}", RIG_ENTRIES[k].name));
             // The nominal rig reads 1, inside the bounds; the bounds are the plausible range.
@@ -429,6 +497,50 @@ mod tests {
         assert_eq!(entries[first + 2].scale, 0.001);
         let without = EnvConfig {
             observe_rig: false,
+            observe_response: false,
+            ..config
+        };
+        assert_eq!(layout(&without).len(), first);
+    }
+
+    #[test]
+    fn response_entries_close_the_layout_and_bound_any_rate_the_sensors_can_read() {
+        let config = config_with_every_block();
+        let entries = layout(&config);
+        let first = response_start(&config);
+        assert_eq!(entries.len(), first + RESPONSE_ENTRIES.len());
+        let names: Vec<&str> = entries[first..].iter().map(|e| e.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "response_fill1",
+                "response_vent1",
+                "response_fill2",
+                "response_vent2"
+            ]
+        );
+        // The nominal rig's ramp rates read +-1; the bounds hold a jump across the whole
+        // reading range in one step.
+        assert_eq!(PRESSURE_RATE_SCALE, Rig::default().fill_rate);
+        assert_eq!(PRESSURE_RATE_SCALE, Rig::default().vent_rate);
+        let span = (PRESSURE_READ_RANGE.1 - PRESSURE_READ_RANGE.0) / config.control_dt;
+        for entry in &entries[first..] {
+            assert_eq!((entry.unit, entry.scale), ("Pa/s", PRESSURE_RATE_SCALE));
+            assert!(f64::from(entry.high) >= span / PRESSURE_RATE_SCALE);
+            assert_eq!(entry.low, -entry.high);
+        }
+        // Without the rig entries the response entries follow the averages.
+        let without_rig = EnvConfig {
+            observe_rig: false,
+            ..config.clone()
+        };
+        assert_eq!(response_start(&without_rig), rig_start(&without_rig));
+        assert_eq!(
+            layout(&without_rig).len(),
+            entries.len() - RIG_ENTRIES.len()
+        );
+        let without = EnvConfig {
+            observe_response: false,
             ..config
         };
         assert_eq!(layout(&without).len(), first);

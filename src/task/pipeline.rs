@@ -1,7 +1,7 @@
 //! The observation pipeline: what turns raw readings (the measured angle and pressures), the
 //! valve states last applied and the targets ahead into one observation in the layout of
 //! `task::observation`, with its memory (the velocity filter, the error integral, the moving
-//! averages) and the rig entries. The env observes through it, and so does an exported
+//! averages, the response estimates) and the rig entries. The env observes through it, and so does an exported
 //! controller on a rig (`deploy::Controller`), so that both see exactly the same numbers.
 
 use crate::physics::rig::Rig;
@@ -9,9 +9,79 @@ use crate::physics::sensor::Measurement;
 use crate::physics::valve::Valves;
 use crate::task::config::EnvConfig;
 use crate::task::observation::{
-    averages_start, index, rig_start, ANGLE_SCALE, AVERAGED, ERROR_INTEGRAL_SCALE,
-    OBSERVATION_BASE_SIZE, PRESSURE_SCALE, RIG_ENTRIES, VELOCITY_SCALE, VELOCITY_SMOOTHING,
+    averages_start, index, response_start, rig_start, ANGLE_SCALE, AVERAGED, ERROR_INTEGRAL_SCALE,
+    OBSERVATION_BASE_SIZE, PRESSURE_RATE_SCALE, PRESSURE_SCALE, RESPONSE_SMOOTHING,
+    RESPONSE_WINDOW, RIG_ENTRIES, VELOCITY_SCALE, VELOCITY_SMOOTHING,
 };
+
+/// The response estimates' memory (`EnvConfig::observe_response`): what a step needs from the
+/// one before it to read how the pressures answered the valves.
+#[derive(Debug, Clone, PartialEq)]
+struct Response {
+    /// The supply pressure [Pa] of the rig driven, which bounds `RESPONSE_WINDOW`.
+    supply_pressure: f64,
+    /// The measured pressures [Pa] of the last observation.
+    previous_pressures: [f64; 2],
+    /// The valves applied in the step before the last (at the start, the resting state).
+    previous_valves: Valves,
+    /// Fill 1, vent 1, fill 2, vent 2 [Pa/s], in `observation::RESPONSE_ENTRIES`' order.
+    estimates: [f64; 4],
+    /// Whether each estimate has counted a step yet (the first one sets it).
+    counted: [bool; 4],
+}
+
+impl Response {
+    /// The estimates before any step counts: the nominal rig's ramp rates, +-`PRESSURE_RATE_SCALE`.
+    const PRIOR: [f64; 4] = [
+        PRESSURE_RATE_SCALE,
+        -PRESSURE_RATE_SCALE,
+        PRESSURE_RATE_SCALE,
+        -PRESSURE_RATE_SCALE,
+    ];
+
+    fn start(&mut self, reading: &Measurement, valves: Valves) {
+        self.previous_pressures = [reading.pressure1, reading.pressure2];
+        self.previous_valves = valves;
+        self.estimates = Self::PRIOR;
+        self.counted = [false; 4];
+    }
+
+    /// Counts the step that applied `valves` and ended with `reading`, `control_dt` [s] long.
+    /// A muscle's step counts towards its fill (vent) estimate when its inlet (exhaust) alone
+    /// was open in it and in the step before, so that a valve's opening delay and a reading's
+    /// latency do not reach the estimate, and the pressure before it was inside
+    /// `RESPONSE_WINDOW`.
+    fn count(&mut self, reading: &Measurement, valves: Valves, control_dt: f64) {
+        let pressures = [reading.pressure1, reading.pressure2];
+        let (low, high) = RESPONSE_WINDOW;
+        for (muscle, (&now, &before)) in pressures.iter().zip(&self.previous_pressures).enumerate()
+        {
+            let (inlet, exhaust) = (valves.inlet(muscle), valves.exhaust(muscle));
+            let held = inlet == self.previous_valves.inlet(muscle)
+                && exhaust == self.previous_valves.exhaust(muscle);
+            let rate = (now - before) / control_dt;
+            let slot = if inlet && !exhaust && before < high * self.supply_pressure {
+                2 * muscle
+            } else if exhaust && !inlet && before > low * self.supply_pressure {
+                2 * muscle + 1
+            } else {
+                continue;
+            };
+            if !held || !rate.is_finite() {
+                continue;
+            }
+            let estimate = &mut self.estimates[slot];
+            *estimate = if self.counted[slot] {
+                *estimate + RESPONSE_SMOOTHING * (rate - *estimate)
+            } else {
+                rate
+            };
+            self.counted[slot] = true;
+        }
+        self.previous_pressures = pressures;
+        self.previous_valves = valves;
+    }
+}
 
 /// The pipeline's settings and memory for one episode at a time.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +111,9 @@ pub struct ObservationPipeline {
     observe_rig: bool,
     /// The rig entries of the rig driven (`set_rig`); empty without `observe_rig`.
     rig_values: Vec<f64>,
+    /// Where the response entries start, and their memory (`EnvConfig::observe_response`).
+    response_start: usize,
+    response: Option<Response>,
 }
 
 impl ObservationPipeline {
@@ -63,6 +136,14 @@ impl ObservationPipeline {
             average_weights: config.average_weights(),
             observe_rig: config.observe_rig,
             rig_values: Vec::new(),
+            response_start: response_start(config),
+            response: config.observe_response.then(|| Response {
+                supply_pressure: config.rig.supply_pressure,
+                previous_pressures: [0.0; 2],
+                previous_valves: Valves::default(),
+                estimates: Response::PRIOR,
+                counted: [false; 4],
+            }),
         }
     }
 
@@ -77,10 +158,13 @@ impl ObservationPipeline {
     }
 
     /// Shows `rig`'s parameters in the rig entries from here on (nothing without
-    /// `observe_rig`).
+    /// `observe_rig`), and bounds the response estimates' window by its supply pressure.
     pub fn set_rig(&mut self, rig: &Rig) {
         if self.observe_rig {
             self.rig_values = RIG_ENTRIES.iter().map(|entry| entry.value(rig)).collect();
+        }
+        if let Some(response) = &mut self.response {
+            response.supply_pressure = rig.supply_pressure;
         }
     }
 
@@ -96,6 +180,9 @@ impl ObservationPipeline {
         self.previous_angle = reading.angle;
         self.velocity = 0.0;
         self.error_integral = 0.0;
+        if let Some(response) = &mut self.response {
+            response.start(reading, valves);
+        }
         let values = self.base_values(reading, valves, targets[0]);
         self.update_averages(&values, true);
         self.write(&values, targets, observation);
@@ -120,6 +207,9 @@ impl ObservationPipeline {
         targets: &[f64],
         observation: &mut [f32],
     ) {
+        if let Some(response) = &mut self.response {
+            response.count(reading, valves, self.control_dt);
+        }
         let values = self.base_values(reading, valves, targets[0]);
         self.update_averages(&values, false);
         self.write(&values, targets, observation);
@@ -192,6 +282,14 @@ impl ObservationPipeline {
             .zip(&self.rig_values)
         {
             *slot = value as f32;
+        }
+        if let Some(response) = &self.response {
+            for (slot, &estimate) in observation[self.response_start..]
+                .iter_mut()
+                .zip(&response.estimates)
+            {
+                *slot = (estimate / PRESSURE_RATE_SCALE) as f32;
+            }
         }
     }
 }
