@@ -113,10 +113,12 @@ fn same_seed_gives_identical_trajectory_and_different_seeds_different_noise() {
     );
 }
 
+/// With the response entries, whose memory of the readings and valves each lane keeps.
 fn config(target: Target, randomization: Option<Randomization>, episode_steps: usize) -> EnvConfig {
     EnvConfig {
         target,
         randomize: randomization,
+        observe_response: true,
         ..EnvConfig::default()
     }
     .with_episode_steps(episode_steps)

@@ -404,6 +404,49 @@ def test_rig_entries_are_each_lanes_rig_over_the_nominal_and_change_at_each_auto
     assert names == [f"rig_{name}" for name in NOMINAL_RIG_PARAMETERS]
 
 
+def test_response_entries_restart_at_each_autoreset_and_tell_the_valve_models_apart():
+    # CORE_API "Observation": with observe_response the observation ends with four running
+    # estimates of the pressure rates, which read the nominal ramps (+1, -1, +1, -1) before a
+    # step counts. Two lanes, one with ramp valves and one with orifice valves of a large
+    # muscle, muscle 1 filling and muscle 2 venting; episodes of 15 steps, without sensor noise
+    # so that the ramp reads its rate exactly.
+    prior = np.array([1.0, -1.0, 1.0, -1.0], dtype=np.float32)
+    large = {"rest_length": 0.14, "rest_radius": 0.012, "wall_thickness": 0.001}
+    for valve_model, rig, fill_between in [
+        ("ramp", {}, (1.0 - 1e-6, 1.0 + 1e-6)),
+        ("orifice", {"muscle1": large, "muscle2": large}, (0.05, 0.8)),
+    ]:
+        envs = gymnasium.make_vec(
+            "McKibben-v0",
+            num_envs=2,
+            valve_model=valve_model,
+            rig=rig,
+            episode_seconds=15 * CONTROL_DT,
+            noise=False,
+            observe_response=True,
+        )
+        names = [entry["name"] for entry in observation_layout(envs.unwrapped._core.config)][-4:]
+        assert names == ["response_fill1", "response_vent1", "response_fill2", "response_vent2"]
+        observations, _ = envs.reset(seed=4)
+        np.testing.assert_array_equal(observations[:, -4:], np.stack([prior, prior]), err_msg="at the reset")
+        fill1_vent2 = np.array([[1, 0, 0, 1]] * 2, dtype=np.uint8)
+        restarts = 0
+        for step in range(40):
+            observations, _, terminated, truncated, _ = envs.step(fill1_vent2)
+            episode_step = step % 16  # 15 steps, then the autoreset's observation
+            if episode_step == 15:
+                np.testing.assert_array_equal(
+                    observations[:, -4:], np.stack([prior, prior]), err_msg="after an autoreset"
+                )
+                restarts += 1
+            elif episode_step >= 2:
+                fill = observations[:, -4]
+                assert np.all((fill_between[0] < fill) & (fill < fill_between[1])), (valve_model, step, fill)
+                # Muscle 2's inlet never opens and muscle 1's exhaust never does.
+                np.testing.assert_array_equal(observations[:, [-3, -2]], [[-1.0, 1.0]] * 2)
+        assert restarts == 2
+
+
 def test_observation_space_bounds_are_the_sensor_and_target_ranges():
     # README/CORE_API: angle and targets in +-pi rad, error in +-2 pi, velocity in +-2 pi /
     # control_dt rad/s, pressures in [-100 kPa, 2.1 MPa], valves in [0, 1], each / its scale

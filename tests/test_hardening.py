@@ -93,6 +93,7 @@ CASES = {
         "at most 8 time constants",
     ),
     "observe_rig given as a number": (lambda: McKibbenEnv(observe_rig=1), KindError, "observe_rig"),
+    "observe_response given as a string": (lambda: McKibbenEnv(observe_response="yes"), KindError, "observe_response"),
     "valve_model given as a number": (lambda: McKibbenEnv(valve_model=1), KindError, "valve_model"),
     "episode_seconds given as a string": (lambda: McKibbenEnv(episode_seconds="10"), KindError, "episode"),
     "num_envs given as True": (lambda: _core.BatchCore(True), KindError, "num_envs"),
@@ -488,6 +489,7 @@ EXTRA_SETTINGS = {
         error_integral_seconds=0.5,
         average_seconds=[0.05, 0.5],
         observe_rig=True,
+        observe_response=True,
         randomize=True,
         target="random_steps",
     ),
@@ -498,7 +500,10 @@ EXTRA_SETTINGS = {
         rig={"valve_delay": 0.001},
     ),
     "tracking on drawn valve models": dict(
-        target="tracking", randomize={"orifice_probability": 0.5, "base_probability": 0.25}, observe_rig=True
+        target="tracking",
+        randomize={"orifice_probability": 0.5, "base_probability": 0.25},
+        observe_rig=True,
+        observe_response=True,
     ),
     "another rig, period, noise and reward": dict(
         rig={"inertia": 0.12, "damping": 0.6},
