@@ -204,6 +204,7 @@ class EnvSettings(TypedDict, total=False):
     error_integral_seconds: float
     average_seconds: list[float]
     observe_rig: bool
+    observe_fitted_rig: bool
     observe_response: bool
     action_mode: Literal["multibinary", "discrete"]
 

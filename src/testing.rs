@@ -27,13 +27,15 @@ macro_rules! field_docs_test {
 pub(crate) use field_docs_test;
 
 /// An env config whose observation has every block: three preview entries, the error
-/// integral, moving averages of 0.1 s and 1 s, the rig's entries and the response entries.
+/// integral, moving averages of 0.1 s and 1 s, the rig's entries (the builder's and the
+/// fitted ones) and the response entries.
 pub fn config_with_every_block() -> crate::task::env::EnvConfig {
     crate::task::env::EnvConfig {
         preview_steps: 3,
         error_integral_seconds: 2.0,
         average_seconds: vec![0.1, 1.0],
         observe_rig: true,
+        observe_fitted_rig: true,
         observe_response: true,
         ..Default::default()
     }

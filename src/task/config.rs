@@ -26,7 +26,7 @@ pub const MAX_AVERAGES: usize = 8;
 
 /// (field, meaning with unit) for every field of `EnvConfig`, in order, for generated docs
 /// (the Python env's docstring). A test checks that it names exactly the struct's fields.
-pub const FIELD_DOCS: [(&str, &str); 16] = [
+pub const FIELD_DOCS: [(&str, &str); 17] = [
     (
         "rig",
         "the apparatus, a `Rig` (muscles, pulley, supply, valves) or a dict of its fields",
@@ -94,6 +94,11 @@ pub const FIELD_DOCS: [(&str, &str); 16] = [
         "append the episode's rig parameters a builder knows (muscle geometry, pulley, \
          precontraction, inertia, supply pressure, valve flow), each over the nominal rig's, to \
          the observation (bool)",
+    ),
+    (
+        "observe_fitted_rig",
+        "append the episode's rig parameters a fit of a recording gives (both bladder moduli, \
+         the joint damping), each over the nominal rig's, after the builder's ones (bool)",
     ),
     (
         "observe_response",
@@ -179,6 +184,11 @@ pub struct EnvConfig {
     /// drives, as a PID tuned for that rig knows it through its gains. Hidden even so: the
     /// bladder modulus, the damping and the noise.
     pub observe_rig: bool,
+    /// Append `observation::FITTED_RIG_ENTRIES` after the builder's: the episode's bladder
+    /// moduli and joint damping, which a fit of a recording gives (`mckibben fit`). A PID
+    /// re-tuned for a rig in simulation knows them through its gains; a policy that reads them
+    /// knows as much. On a real rig they come from the fit, as the rest of the rig does.
+    pub observe_fitted_rig: bool,
     /// Append `observation::RESPONSE_ENTRIES`: for each muscle, running estimates of its
     /// measured pressure rate while its inlet alone is open (fill) and while its exhaust alone
     /// is (vent), built from the readings and the valves applied, as a rig's controller can
@@ -210,6 +220,7 @@ impl Default for EnvConfig {
             error_integral_seconds: 0.0,
             average_seconds: Vec::new(),
             observe_rig: false,
+            observe_fitted_rig: false,
             observe_response: false,
             action_mode: ActionMode::MultiBinary,
         }

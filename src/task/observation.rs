@@ -3,11 +3,12 @@
 //! Python side (policies, evaluation, spaces, docs) reads it from there.
 
 use crate::physics::muscle::{
-    BRAID_ANGLE_RANGE, REST_LENGTH_RANGE, REST_RADIUS_RANGE, WALL_THICKNESS_RANGE,
+    BLADDER_MODULUS_RANGE, BRAID_ANGLE_RANGE, REST_LENGTH_RANGE, REST_RADIUS_RANGE,
+    WALL_THICKNESS_RANGE,
 };
 use crate::physics::rig::{
-    Rig, INERTIA_RANGE, PRECONTRACTION_RANGE, PULLEY_RADIUS_RANGE, SONIC_CONDUCTANCE_RANGE,
-    SUPPLY_PRESSURE_RANGE, VALVE_RATE_RANGE,
+    Rig, DAMPING_RANGE, INERTIA_RANGE, PRECONTRACTION_RANGE, PULLEY_RADIUS_RANGE,
+    SONIC_CONDUCTANCE_RANGE, SUPPLY_PRESSURE_RANGE, VALVE_RATE_RANGE,
 };
 use crate::physics::sensor::{ANGLE_READ_LIMIT, PRESSURE_READ_RANGE};
 use crate::task::config::EnvConfig;
@@ -67,14 +68,41 @@ pub fn rig_start(config: &EnvConfig) -> usize {
     averages_start(config) + config.average_seconds.len() * AVERAGED.len()
 }
 
+/// Which rig entries an observation shows (`EnvConfig::observe_rig`, `observe_fitted_rig`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RigShown {
+    pub builder: bool,
+    pub fitted: bool,
+}
+
+impl RigShown {
+    pub fn of(config: &EnvConfig) -> Self {
+        RigShown {
+            builder: config.observe_rig,
+            fitted: config.observe_fitted_rig,
+        }
+    }
+    /// The entries, in order: `RIG_ENTRIES` if `builder`, then `FITTED_RIG_ENTRIES` if
+    /// `fitted`.
+    pub fn entries(self) -> impl Iterator<Item = &'static RigEntry> {
+        let builder: &'static [RigEntry] = if self.builder { &RIG_ENTRIES } else { &[] };
+        let fitted: &'static [RigEntry] = if self.fitted {
+            &FITTED_RIG_ENTRIES
+        } else {
+            &[]
+        };
+        builder.iter().chain(fitted)
+    }
+}
+
+/// The rig entries of `config`'s observation, in order (`RigShown::entries`).
+pub fn rig_entries(config: &EnvConfig) -> impl Iterator<Item = &'static RigEntry> {
+    RigShown::of(config).entries()
+}
+
 /// Where the response entries start (`EnvConfig::observe_response`): after the rig entries.
 pub fn response_start(config: &EnvConfig) -> usize {
-    rig_start(config)
-        + if config.observe_rig {
-            RIG_ENTRIES.len()
-        } else {
-            0
-        }
+    rig_start(config) + rig_entries(config).count()
 }
 
 /// Scale of the response entries [Pa/s]: the nominal rig's ramp rate (`Rig::fill_rate` and
@@ -147,6 +175,16 @@ pub const RIG_ENTRIES: [RigEntry; 15] = [
     rig_entry("fill_rate", "Pa/s", |rig| rig.fill_rate, VALVE_RATE_RANGE),
     rig_entry("vent_rate", "Pa/s", |rig| rig.vent_rate, VALVE_RATE_RANGE),
     rig_entry("sonic_conductance", "m^3/(s Pa)", |rig| rig.sonic_conductance, SONIC_CONDUCTANCE_RANGE),
+];
+
+/// The rig parameters a fit of a recording gives (`mckibben fit`) and the parts do not tell:
+/// each bladder's modulus (below a pressure that grows with it a muscle's cord goes slack) and
+/// the joint's damping (`EnvConfig::observe_fitted_rig`). Not shown even so: the sensor noise.
+#[rustfmt::skip]
+pub const FITTED_RIG_ENTRIES: [RigEntry; 3] = [
+    rig_entry("muscle1_bladder_modulus", "Pa", |rig| rig.muscle1.bladder_modulus, BLADDER_MODULUS_RANGE),
+    rig_entry("muscle2_bladder_modulus", "Pa", |rig| rig.muscle2.bladder_modulus, BLADDER_MODULUS_RANGE),
+    rig_entry("damping", "N m s/rad", |rig| rig.damping, DAMPING_RANGE),
 ];
 
 const fn rig_entry(
@@ -379,22 +417,19 @@ pub fn layout(config: &EnvConfig) -> Vec<ObservationEntry> {
             })
         });
     let rig_first = rig_start(config);
-    let rig = RIG_ENTRIES
-        .iter()
-        .enumerate()
-        .filter(|_| config.observe_rig)
-        .map(move |(k, entry)| {
-            let scale = entry.scale();
-            ObservationEntry {
-                name: format!("rig_{}", entry.name),
-                index: rig_first + k,
-                unit: entry.unit,
-                scale,
-                description: "the episode's rig parameter over the nominal rig's (observe_rig)",
-                low: ((entry.range.0 / scale) as f32).next_down(),
-                high: ((entry.range.1 / scale) as f32).next_up(),
-            }
-        });
+    let rig = rig_entries(config).enumerate().map(move |(k, entry)| {
+        let scale = entry.scale();
+        ObservationEntry {
+            name: format!("rig_{}", entry.name),
+            index: rig_first + k,
+            unit: entry.unit,
+            scale,
+            description: "the episode's rig parameter over the nominal rig's (observe_rig, \
+                              observe_fitted_rig)",
+            low: ((entry.range.0 / scale) as f32).next_down(),
+            high: ((entry.range.1 / scale) as f32).next_up(),
+        }
+    });
     // A running average of rates between two readings within PRESSURE_READ_RANGE.
     let span = PRESSURE_READ_RANGE.1 - PRESSURE_READ_RANGE.0;
     let (rate_low, rate_high) = symmetric(span / config.control_dt, PRESSURE_RATE_SCALE);
@@ -437,6 +472,7 @@ mod tests {
                 + 1
                 + 2 * AVERAGED.len()
                 + RIG_ENTRIES.len()
+                + FITTED_RIG_ENTRIES.len()
                 + RESPONSE_ENTRIES.len()
         );
         for (position, entry) in entries.iter().enumerate() {
@@ -478,25 +514,44 @@ mod tests {
     }
 
     #[test]
-    fn rig_entries_close_the_layout_and_bound_every_plausible_rig() {
+    fn rig_entries_follow_the_averages_and_bound_every_plausible_rig() {
         let config = config_with_every_block();
         let entries = layout(&config);
         let first = rig_start(&config);
         assert_eq!(first, averages_start(&config) + 2 * AVERAGED.len());
-        assert_eq!(response_start(&config), first + RIG_ENTRIES.len());
+        let tables: Vec<&RigEntry> = RIG_ENTRIES.iter().chain(&FITTED_RIG_ENTRIES).collect();
+        assert_eq!(response_start(&config), first + tables.len());
         for (k, entry) in entries[first..response_start(&config)].iter().enumerate() {
             assert_eq!(entry.index, first + k);
-            assert_eq!(entry.name, format!("rig_{}", RIG_ENTRIES[k].name));
+            assert_eq!(entry.name, format!("rig_{}", tables[k].name));
             // The nominal rig reads 1, inside the bounds; the bounds are the plausible range.
             assert!(entry.low < 1.0 && 1.0 < entry.high, "{}", entry.name);
-            let (low, high) = RIG_ENTRIES[k].range;
+            let (low, high) = tables[k].range;
             assert!((entry.low as f64) <= low / entry.scale, "{}", entry.name);
             assert!((entry.high as f64) >= high / entry.scale, "{}", entry.name);
         }
         assert_eq!(entries[first + 2].name, "rig_muscle1_wall_thickness");
         assert_eq!(entries[first + 2].scale, 0.001);
+        let fitted = first + RIG_ENTRIES.len();
+        assert_eq!(entries[fitted].name, "rig_muscle1_bladder_modulus");
+        assert_eq!(entries[fitted + 2].name, "rig_damping");
+        // Either table alone, at the same place.
+        let fitted_only = EnvConfig {
+            observe_rig: false,
+            ..config.clone()
+        };
+        assert_eq!(
+            layout(&fitted_only)[first].name,
+            "rig_muscle1_bladder_modulus"
+        );
+        let builder_only = EnvConfig {
+            observe_fitted_rig: false,
+            ..config.clone()
+        };
+        assert_eq!(response_start(&builder_only), first + RIG_ENTRIES.len());
         let without = EnvConfig {
             observe_rig: false,
+            observe_fitted_rig: false,
             observe_response: false,
             ..config
         };
@@ -532,12 +587,13 @@ mod tests {
         // Without the rig entries the response entries follow the averages.
         let without_rig = EnvConfig {
             observe_rig: false,
+            observe_fitted_rig: false,
             ..config.clone()
         };
         assert_eq!(response_start(&without_rig), rig_start(&without_rig));
         assert_eq!(
             layout(&without_rig).len(),
-            entries.len() - RIG_ENTRIES.len()
+            entries.len() - RIG_ENTRIES.len() - FITTED_RIG_ENTRIES.len()
         );
         let without = EnvConfig {
             observe_response: false,

@@ -9,9 +9,9 @@ use crate::physics::sensor::Measurement;
 use crate::physics::valve::Valves;
 use crate::task::config::EnvConfig;
 use crate::task::observation::{
-    averages_start, index, response_start, rig_start, ANGLE_SCALE, AVERAGED, ERROR_INTEGRAL_SCALE,
-    OBSERVATION_BASE_SIZE, PRESSURE_RATE_SCALE, PRESSURE_SCALE, RESPONSE_SMOOTHING,
-    RESPONSE_WINDOW, RIG_ENTRIES, VELOCITY_SCALE, VELOCITY_SMOOTHING,
+    averages_start, index, response_start, rig_start, RigShown, ANGLE_SCALE, AVERAGED,
+    ERROR_INTEGRAL_SCALE, OBSERVATION_BASE_SIZE, PRESSURE_RATE_SCALE, PRESSURE_SCALE,
+    RESPONSE_SMOOTHING, RESPONSE_WINDOW, VELOCITY_SCALE, VELOCITY_SMOOTHING,
 };
 
 /// The response estimates' memory (`EnvConfig::observe_response`): what a step needs from the
@@ -107,9 +107,9 @@ pub struct ObservationPipeline {
     averages: Vec<f64>,
     /// Their weights of the newest value, `EnvConfig::average_weights`.
     average_weights: Vec<f64>,
-    /// Whether the observation shows the rig (`EnvConfig::observe_rig`).
-    observe_rig: bool,
-    /// The rig entries of the rig driven (`set_rig`); empty without `observe_rig`.
+    /// The rig entries the observation shows.
+    rig_shown: RigShown,
+    /// Their values on the rig driven (`set_rig`).
     rig_values: Vec<f64>,
     /// Where the response entries start, and their memory (`EnvConfig::observe_response`).
     response_start: usize,
@@ -134,7 +134,7 @@ impl ObservationPipeline {
             error_integral_decay: config.error_integral_decay(),
             averages: vec![0.0; config.average_seconds.len() * AVERAGED.len()],
             average_weights: config.average_weights(),
-            observe_rig: config.observe_rig,
+            rig_shown: RigShown::of(config),
             rig_values: Vec::new(),
             response_start: response_start(config),
             response: config.observe_response.then(|| Response {
@@ -157,12 +157,14 @@ impl ObservationPipeline {
         1 + self.preview_steps
     }
 
-    /// Shows `rig`'s parameters in the rig entries from here on (nothing without
-    /// `observe_rig`), and bounds the response estimates' window by its supply pressure.
+    /// Shows `rig`'s parameters in the rig entries from here on, and bounds the response
+    /// estimates' window by its supply pressure.
     pub fn set_rig(&mut self, rig: &Rig) {
-        if self.observe_rig {
-            self.rig_values = RIG_ENTRIES.iter().map(|entry| entry.value(rig)).collect();
-        }
+        self.rig_values = self
+            .rig_shown
+            .entries()
+            .map(|entry| entry.value(rig))
+            .collect();
         if let Some(response) = &mut self.response {
             response.supply_pressure = rig.supply_pressure;
         }
