@@ -248,19 +248,20 @@ fn every_randomised_field_of_every_draw_lies_in_its_own_range() {
     }
 }
 
-/// With `observe_rig`, after every reset (the first and later ones, each on a freshly drawn
+/// With `observe_rig` and `observe_fitted_rig`, after every reset (the first and later ones, each on a freshly drawn
 /// rig) the observation's rig entries hold the driven rig's values over the nominal rig's,
 /// within the entries' bounds, and nothing else.
 #[test]
 fn the_observed_rig_entries_are_the_values_of_the_rig_driven_after_every_reset() {
     use mckibben_env::physics::valve::Valves;
     use mckibben_env::task::env::Env;
-    use mckibben_env::task::observation::{layout, rig_start, RIG_ENTRIES};
+    use mckibben_env::task::observation::{layout, rig_entries, rig_start, RIG_ENTRIES};
     use std::sync::Arc;
 
     let config = EnvConfig {
         randomize: Some(Randomization::default()),
         observe_rig: true,
+        observe_fitted_rig: true,
         episode_seconds: 0.2,
         ..EnvConfig::default()
     };
@@ -284,7 +285,7 @@ fn the_observed_rig_entries_are_the_values_of_the_rig_driven_after_every_reset()
         )
         .expect("reset");
         let rig = &env.simulator().geometry().rig;
-        for (k, entry) in RIG_ENTRIES.iter().enumerate() {
+        for (k, entry) in rig_entries(&config).enumerate() {
             let observed = observation[first + k];
             assert_eq!(
                 observed,

@@ -404,6 +404,47 @@ def test_rig_entries_are_each_lanes_rig_over_the_nominal_and_change_at_each_auto
     assert names == [f"rig_{name}" for name in NOMINAL_RIG_PARAMETERS]
 
 
+# CORE_API "Observation": with observe_fitted_rig, after the builder's entries, the rig
+# parameters a fit gives, each over the nominal rig's (Rig() defaults, the thesis's and MODEL.md's).
+NOMINAL_FITTED_PARAMETERS = {
+    "muscle1_bladder_modulus": (lambda rig: rig.muscle1.bladder_modulus, 1e6),
+    "muscle2_bladder_modulus": (lambda rig: rig.muscle2.bladder_modulus, 1e6),
+    "damping": (lambda rig: rig.damping, 0.8),
+}
+
+
+def test_fitted_rig_entries_follow_the_builders_and_are_each_lanes_rig_over_the_nominal():
+    envs = gymnasium.make_vec(
+        "McKibben-v0",
+        num_envs=2,
+        randomize=True,
+        episode_seconds=20 * CONTROL_DT,
+        observe_rig=True,
+        observe_fitted_rig=True,
+    )
+    start = 10 + len(NOMINAL_RIG_PARAMETERS)
+    names = [entry["name"] for entry in observation_layout(envs.unwrapped._core.config)][start:]
+    assert names == [f"rig_{name}" for name in NOMINAL_FITTED_PARAMETERS]
+    core = envs.unwrapped._core
+
+    def expected() -> np.ndarray:
+        return np.array(
+            [[value(rig) / nominal for value, nominal in NOMINAL_FITTED_PARAMETERS.values()] for rig in core.rigs()],
+            dtype=np.float32,
+        )
+
+    observations, _ = envs.reset(seed=5)
+    seen = set()
+    for _ in range(45):
+        np.testing.assert_array_equal(observations[:, start:], expected(), err_msg="fitted rig entries")
+        seen.update(tuple(row) for row in observations[:, start:])
+        observations, *_ = envs.step(np.ones((2, 4), dtype=np.uint8))
+    assert len(seen) >= 6, "every episode must show its own rig: two lanes, three episodes each"
+    nominal = McKibbenEnv(observe_fitted_rig=True)
+    observation, _ = nominal.reset(seed=0)
+    np.testing.assert_allclose(observation[10:], 1.0, rtol=1e-7, err_msg="the nominal rig reads 1")
+
+
 def test_response_entries_restart_at_each_autoreset_and_tell_the_valve_models_apart():
     # CORE_API "Observation": with observe_response the observation ends with four running
     # estimates of the pressure rates, which read the nominal ramps (+1, -1, +1, -1) before a
