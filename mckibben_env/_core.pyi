@@ -206,6 +206,7 @@ class EnvSettings(TypedDict, total=False):
     observe_rig: bool
     observe_fitted_rig: bool
     observe_response: bool
+    observe_slack: bool
     action_mode: Literal["multibinary", "discrete"]
 
 @final

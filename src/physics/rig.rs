@@ -268,6 +268,22 @@ impl Joint {
     }
 }
 
+impl Joint {
+    /// Each muscle's slack pressure at joint angle `theta` [Pa, gauge]: the pressure below
+    /// which its tension (Eq. 10 or Eq. 1) is negative, so its cord is slack. Tension is
+    /// linear in the pressure, F(P) = F(0) + P (F(1 Pa) - F(0)), so the pressure is
+    /// -F(0) / (F(1 Pa) - F(0)); negative where the stretched bladder pulls by itself.
+    pub fn slack_pressures(&self, theta: f64) -> (f64, f64) {
+        let (length1, length2) = self.lengths(theta);
+        let slack = |muscle: &MuscleGeometry, length: f64| {
+            let unpressurised = muscle.force(self.force_model, 0.0, length);
+            let per_pascal = muscle.force(self.force_model, 1.0, length) - unpressurised;
+            -unpressurised / per_pascal
+        };
+        (slack(&self.muscle1, length1), slack(&self.muscle2, length2))
+    }
+}
+
 impl<T: Real> Joint<T> {
     /// Muscle lengths at joint angle theta (Eqs. 22-23) [m].
     #[inline(always)]

@@ -26,7 +26,7 @@ pub const MAX_AVERAGES: usize = 8;
 
 /// (field, meaning with unit) for every field of `EnvConfig`, in order, for generated docs
 /// (the Python env's docstring). A test checks that it names exactly the struct's fields.
-pub const FIELD_DOCS: [(&str, &str); 17] = [
+pub const FIELD_DOCS: [(&str, &str); 18] = [
     (
         "rig",
         "the apparatus, a `Rig` (muscles, pulley, supply, valves) or a dict of its fields",
@@ -105,6 +105,12 @@ pub const FIELD_DOCS: [(&str, &str); 17] = [
         "append four running estimates of the measured pressure rate [Pa/s] of each muscle \
          with its inlet alone open and with its exhaust alone open, from the readings and the \
          valves applied, over the nominal rig's ramp rate (bool)",
+    ),
+    (
+        "observe_slack",
+        "append each muscle's slack pressure at the measured angle [Pa]: the gauge pressure \
+         below which its cord goes slack on the episode's rig (the force law solved for zero \
+         tension), over 500 kPa (bool)",
     ),
     (
         "action_mode",
@@ -196,6 +202,12 @@ pub struct EnvConfig {
     /// rig entries cannot: whether they behave like ramps or orifices, and the orifices' fill
     /// of a large muscle (`task::pipeline` says which steps count).
     pub observe_response: bool,
+    /// Append `observation::SLACK_ENTRIES`: each muscle's slack pressure at the measured angle,
+    /// the gauge pressure below which its tension is negative and its cord slack
+    /// (`Joint::slack_pressures` on the episode's whole rig, the fitted parameters included).
+    /// Above it a muscle pulls; below it the arm does not answer that muscle at all. It spans
+    /// 0-300 kPa over the randomisation ranges, mostly with the bladder modulus.
+    pub observe_slack: bool,
     /// `"multibinary"` (four valve states) or `"discrete"` (one integer, bit i = valve i).
     pub action_mode: ActionMode,
 }
@@ -222,6 +234,7 @@ impl Default for EnvConfig {
             observe_rig: false,
             observe_fitted_rig: false,
             observe_response: false,
+            observe_slack: false,
             action_mode: ActionMode::MultiBinary,
         }
     }

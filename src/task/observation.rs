@@ -105,6 +105,29 @@ pub fn response_start(config: &EnvConfig) -> usize {
     rig_start(config) + rig_entries(config).count()
 }
 
+/// Where the slack entries start (`EnvConfig::observe_slack`): after the response entries.
+pub fn slack_start(config: &EnvConfig) -> usize {
+    response_start(config)
+        + if config.observe_response {
+            RESPONSE_ENTRIES.len()
+        } else {
+            0
+        }
+}
+
+/// The slack entries (`EnvConfig::observe_slack`), in order: (name, description). Scaled by
+/// `PRESSURE_SCALE`, clamped to the pressure sensors' range (`PRESSURE_READ_RANGE`).
+pub const SLACK_ENTRIES: [(&str, &str); 2] = [
+    (
+        "slack_pressure1",
+        "muscle 1's slack pressure at the measured angle: below it its cord is slack",
+    ),
+    (
+        "slack_pressure2",
+        "muscle 2's slack pressure at the measured angle: below it its cord is slack",
+    ),
+];
+
 /// Scale of the response entries [Pa/s]: the nominal rig's ramp rate (`Rig::fill_rate` and
 /// `Rig::vent_rate` of `Rig::default()`), so that the nominal rig's ramp valves read +-1.
 pub const PRESSURE_RATE_SCALE: f64 = 1.0e6;
@@ -218,9 +241,9 @@ impl EnvConfig {
     /// Entries of the observation: the base entries, the preview, the error integral, the
     /// averages, the rig entries and the response entries.
     pub fn observation_size(&self) -> usize {
-        response_start(self)
-            + if self.observe_response {
-                RESPONSE_ENTRIES.len()
+        slack_start(self)
+            + if self.observe_slack {
+                SLACK_ENTRIES.len()
             } else {
                 0
             }
@@ -447,11 +470,27 @@ pub fn layout(config: &EnvConfig) -> Vec<ObservationEntry> {
             low: rate_low,
             high: rate_high,
         });
+    let (pressure_low, pressure_high) = base_bounds(index::MEASURED_PRESSURE1, config);
+    let slack_first = slack_start(config);
+    let slack = SLACK_ENTRIES
+        .iter()
+        .enumerate()
+        .filter(|_| config.observe_slack)
+        .map(move |(k, &(name, description))| ObservationEntry {
+            name: name.to_string(),
+            index: slack_first + k,
+            unit: "Pa",
+            scale: PRESSURE_SCALE,
+            description,
+            low: pressure_low,
+            high: pressure_high,
+        });
     base.chain(preview)
         .chain(integral)
         .chain(averages)
         .chain(rig)
         .chain(response)
+        .chain(slack)
         .collect()
 }
 

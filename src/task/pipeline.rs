@@ -4,12 +4,13 @@
 //! averages, the response estimates) and the rig entries. The env observes through it, and so does an exported
 //! controller on a rig (`deploy::Controller`), so that both see exactly the same numbers.
 
-use crate::physics::rig::Rig;
+use crate::physics::rig::{Joint, Rig};
 use crate::physics::sensor::Measurement;
+use crate::physics::sensor::PRESSURE_READ_RANGE;
 use crate::physics::valve::Valves;
 use crate::task::config::EnvConfig;
 use crate::task::observation::{
-    averages_start, index, response_start, rig_start, RigShown, ANGLE_SCALE, AVERAGED,
+    averages_start, index, response_start, rig_start, slack_start, RigShown, ANGLE_SCALE, AVERAGED,
     ERROR_INTEGRAL_SCALE, OBSERVATION_BASE_SIZE, PRESSURE_RATE_SCALE, PRESSURE_SCALE,
     RESPONSE_SMOOTHING, RESPONSE_WINDOW, VELOCITY_SCALE, VELOCITY_SMOOTHING,
 };
@@ -114,6 +115,11 @@ pub struct ObservationPipeline {
     /// Where the response entries start, and their memory (`EnvConfig::observe_response`).
     response_start: usize,
     response: Option<Response>,
+    /// Where the slack entries start, and the joint of the rig driven whose force law gives
+    /// them (`EnvConfig::observe_slack`; `None` without it or before `set_rig`).
+    slack_start: usize,
+    observe_slack: bool,
+    joint: Option<Joint>,
 }
 
 impl ObservationPipeline {
@@ -144,6 +150,9 @@ impl ObservationPipeline {
                 estimates: Response::PRIOR,
                 counted: [false; 4],
             }),
+            slack_start: slack_start(config),
+            observe_slack: config.observe_slack,
+            joint: None,
         }
     }
 
@@ -168,6 +177,10 @@ impl ObservationPipeline {
         if let Some(response) = &mut self.response {
             response.supply_pressure = rig.supply_pressure;
         }
+        if self.observe_slack {
+            // The env and a controller validate their rig before they drive it.
+            self.joint = rig.geometry().ok().map(|geometry| geometry.joint);
+        }
     }
 
     /// An episode's first observation from its first `reading`, with `valves` the state the
@@ -187,7 +200,7 @@ impl ObservationPipeline {
         }
         let values = self.base_values(reading, valves, targets[0]);
         self.update_averages(&values, true);
-        self.write(&values, targets, observation);
+        self.write(reading, &values, targets, observation);
     }
 
     /// Moves the velocity filter and the error integral on by the step that ended with
@@ -214,7 +227,7 @@ impl ObservationPipeline {
         }
         let values = self.base_values(reading, valves, targets[0]);
         self.update_averages(&values, false);
-        self.write(&values, targets, observation);
+        self.write(reading, &values, targets, observation);
     }
 
     /// The base entries of the observation (before the preview), scaled, in f64.
@@ -254,10 +267,12 @@ impl ObservationPipeline {
         }
     }
 
-    /// Writes the observation, its base entries from `values` (`base_values`, computed once
-    /// per step for the averages and the observation).
+    /// Writes the observation after `reading` (whose angle the slack entries are at), its base
+    /// entries from `values` (`base_values`, computed once per step for the averages and the
+    /// observation).
     fn write(
         &self,
+        reading: &Measurement,
         values: &[f64; OBSERVATION_BASE_SIZE],
         targets: &[f64],
         observation: &mut [f32],
@@ -291,6 +306,15 @@ impl ObservationPipeline {
                 .zip(&response.estimates)
             {
                 *slot = (estimate / PRESSURE_RATE_SCALE) as f32;
+            }
+        }
+        if let Some(joint) = &self.joint {
+            let (slack1, slack2) = joint.slack_pressures(reading.angle);
+            let (low, high) = PRESSURE_READ_RANGE;
+            for (k, slack) in [slack1, slack2].into_iter().enumerate() {
+                // Near the braid's limit length the force per pascal nears 0 and the quotient
+                // grows without bound: the sensors' range bounds it, as it bounds the readings.
+                observation[self.slack_start + k] = finite(slack.clamp(low, high) / PRESSURE_SCALE);
             }
         }
     }
