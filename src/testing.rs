@@ -28,7 +28,7 @@ pub(crate) use field_docs_test;
 
 /// An env config whose observation has every block: three preview entries, the error
 /// integral, moving averages of 0.1 s and 1 s, the rig's entries (the builder's and the
-/// fitted ones) and the response entries.
+/// fitted ones), the response entries and the slack entries.
 pub fn config_with_every_block() -> crate::task::env::EnvConfig {
     crate::task::env::EnvConfig {
         preview_steps: 3,
@@ -37,6 +37,7 @@ pub fn config_with_every_block() -> crate::task::env::EnvConfig {
         observe_rig: true,
         observe_fitted_rig: true,
         observe_response: true,
+        observe_slack: true,
         ..Default::default()
     }
 }

@@ -89,6 +89,51 @@ fn default_muscle_matches_model_check_values() {
     );
 }
 
+/// The slack pressure (the observation's `observe_slack`) from MODEL.md's check values: at
+/// 0.95 L0 the default muscle's tension is -55.72 N at 0 Pa and 177.73 N at 250 kPa, and linear
+/// in the pressure between, so it crosses zero at 250 kPa x 55.72 / (55.72 + 177.73).
+#[test]
+fn slack_pressure_is_where_the_tension_crosses_zero() {
+    let joint = Rig::default().geometry().expect("valid").joint;
+    // L1 = L0 (1 - e0) - Rp theta = 0.95 L0 at theta = -0.03 L0 / Rp; L2 is then 0.89 L0.
+    let theta = -0.03 * 0.14 / 0.02;
+    let (slack1, slack2) = joint.slack_pressures(theta);
+    assert_relative(
+        "slack pressure at 0.95 L0 [Pa]",
+        slack1,
+        250e3 * 55.72 / (55.72 + 177.73),
+        2e-4,
+    );
+    let (length1, length2) = joint.lengths(theta);
+    for (muscle, slack, length) in [
+        (&joint.muscle1, slack1, length1),
+        (&joint.muscle2, slack2, length2),
+    ] {
+        let tension = muscle.thesis_force(slack, length);
+        assert!(
+            tension.abs() < 1e-9,
+            "tension at the slack pressure: {tension} N"
+        );
+        assert!(muscle.thesis_force(slack + 1e3, length) > 0.0);
+    }
+    // The shorter muscle 2 needs more pressure before it pulls.
+    assert!(slack2 > slack1, "{slack2} against {slack1}");
+    let ideal = Rig {
+        force_model: ForceModel::Ideal,
+        ..Rig::default()
+    };
+    let (ideal1, ideal2) = ideal
+        .geometry()
+        .expect("valid")
+        .joint
+        .slack_pressures(theta);
+    assert_eq!(
+        (ideal1.abs(), ideal2.abs()),
+        (0.0, 0.0),
+        "Eq. 1 pulls at any pressure"
+    );
+}
+
 #[test]
 fn radius_at_rest_length_is_rest_radius_and_ideal_force_vanishes_at_min_length() {
     let geometry = Muscle::default().geometry();

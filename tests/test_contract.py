@@ -445,6 +445,52 @@ def test_fitted_rig_entries_follow_the_builders_and_are_each_lanes_rig_over_the_
     np.testing.assert_allclose(observation[10:], 1.0, rtol=1e-7, err_msg="the nominal rig reads 1")
 
 
+def thesis_tension(muscle, pressure: float, length: float) -> float:
+    """MODEL.md section 1, Eq. 10: the thesis model's tension [N] at gauge pressure [Pa] and length [m]."""
+    braid = muscle.rest_length / math.cos(muscle.rest_braid_angle)
+    turns = braid * math.sin(muscle.rest_braid_angle) / (2 * math.pi * muscle.rest_radius)
+    radius = math.sqrt(braid**2 - length**2) / (2 * math.pi * turns)
+    bladder_volume = math.pi * muscle.rest_radius**2 * muscle.rest_length
+    ideal = pressure * (3 * length**2 - braid**2) / (4 * math.pi * turns**2)
+    hoop = muscle.bladder_modulus * muscle.wall_thickness * length**2 / (2 * math.pi * turns**2)
+    hoop *= 1 / muscle.rest_radius - 1 / radius
+    axial = muscle.bladder_modulus * bladder_volume * (1 / muscle.rest_length - 1 / length)
+    return ideal - hoop + axial
+
+
+def test_slack_entries_are_where_each_muscles_tension_crosses_zero_at_the_measured_angle():
+    # CORE_API "Observation": with observe_slack the observation ends with each muscle's slack
+    # pressure at the measured angle (MODEL.md sections 1-2: L1 = L0_1 (1 - e0) - Rp theta,
+    # L2 = L0_2 (1 - e0) + Rp theta), over 500 kPa; randomised rigs and noisy angles.
+    envs = gymnasium.make_vec(
+        "McKibben-v0", num_envs=2, randomize=True, episode_seconds=20 * CONTROL_DT, observe_slack=True
+    )
+    core = envs.unwrapped._core
+    observations, _ = envs.reset(seed=7)
+    checked = 0
+    for step in range(45):
+        for observation, rig in zip(observations, core.rigs(), strict=True):
+            theta = float(observation[0]) * ANGLE_SCALE
+            travel = rig.pulley_radius * theta
+            lengths = (
+                rig.muscle1.rest_length * (1 - rig.precontraction) - travel,
+                rig.muscle2.rest_length * (1 - rig.precontraction) + travel,
+            )
+            for k, (muscle, length) in enumerate(zip((rig.muscle1, rig.muscle2), lengths, strict=True)):
+                slack = float(observation[-2 + k]) * PRESSURE_SCALE
+                # Both the angle and the slack entry are float32: the tension at the entry is 0
+                # within its rounding (a relative 1e-7 of the pressure times the force per pascal).
+                assert abs(thesis_tension(muscle, slack, length)) < 1e-3, (
+                    step,
+                    k,
+                    thesis_tension(muscle, slack, length),
+                )
+                assert thesis_tension(muscle, slack + 5e3, length) > 0.0
+                checked += 1
+        observations, *_ = envs.step(np.array([[1, 0, 0, 1], [0, 1, 1, 0]], dtype=np.uint8))
+    assert checked == 180
+
+
 def test_response_entries_restart_at_each_autoreset_and_tell_the_valve_models_apart():
     # CORE_API "Observation": with observe_response the observation ends with four running
     # estimates of the pressure rates, which read the nominal ramps (+1, -1, +1, -1) before a

@@ -94,6 +94,7 @@ CASES = {
     ),
     "observe_rig given as a number": (lambda: McKibbenEnv(observe_rig=1), KindError, "observe_rig"),
     "observe_response given as a string": (lambda: McKibbenEnv(observe_response="yes"), KindError, "observe_response"),
+    "observe_slack given as a list": (lambda: McKibbenEnv(observe_slack=[True]), KindError, "observe_slack"),
     "observe_fitted_rig given as a number": (
         lambda: McKibbenEnv(observe_fitted_rig=0),
         KindError,
@@ -496,6 +497,7 @@ EXTRA_SETTINGS = {
         observe_rig=True,
         observe_fitted_rig=True,
         observe_response=True,
+        observe_slack=True,
         randomize=True,
         target="random_steps",
     ),

@@ -100,7 +100,7 @@ class McKibbenEnv(gymnasium.Env, RewardWeightsSetter):
 
     A float32 vector of `10 + preview_steps` entries (one more with `error_integral_seconds`,
     nine more per time constant of `average_seconds`, fifteen more with `observe_rig`, three more with
-    `observe_fitted_rig`, four more with `observe_response`). Every entry is finite; the space's
+    `observe_fitted_rig`, four more with `observe_response`, two more with `observe_slack`). Every entry is finite; the space's
     bounds are the float32 range because sensor noise leaves the measurements without a
     hard bound. The scales are fixed (independent of the rig), so one policy reads every
     rig alike. The ranges are those of the default rig without noise, target "random_steps".
@@ -119,7 +119,8 @@ class McKibbenEnv(gymnasium.Env, RewardWeightsSetter):
     | then | per time constant T of `average_seconds`: moving averages of entries 0 and 2-9, each A <- A + (1 - exp(-control_dt / T)) (entry - A) from the entry's value at the reset (names `<entry>_average_<T>s`) | the entry's | the entry's | the entry's |
     | then | with `observe_rig`: the episode's muscle geometry (rest length, rest radius, wall thickness, rest braid angle of muscle 1, then of muscle 2), pulley radius, precontraction, inertia, supply pressure, fill rate, vent rate and sonic conductance (names `rig_<parameter>`) | the parameter's | / the nominal rig's value | the nominal rig: 1 |
     | then | with `observe_fitted_rig`: the episode's bladder moduli of muscle 1 and muscle 2 and joint damping, which a fit of a recording gives (names `rig_<parameter>`) | the parameter's | / the nominal rig's value | the nominal rig: 1 |
-    | last | with `observe_response`: running estimates of each muscle's measured pressure rate with its inlet alone open and with its exhaust alone open (names `response_fill1`, `response_vent1`, `response_fill2`, `response_vent2`); a step counts when that valve alone was open in it and in the step before, and the pressure read before it was below 0.9 (fill) or above 0.1 (vent) times the supply; the first counted step sets the estimate to the step's rate, later ones move it 0.2 of the way; before any, +1 (fill) and -1 (vent) | Pa/s | / 1e6 (`PRESSURE_RATE_SCALE`) | nominal ramp valves: +-1 |
+    | then | with `observe_response`: running estimates of each muscle's measured pressure rate with its inlet alone open and with its exhaust alone open (names `response_fill1`, `response_vent1`, `response_fill2`, `response_vent2`); a step counts when that valve alone was open in it and in the step before, and the pressure read before it was below 0.9 (fill) or above 0.1 (vent) times the supply; the first counted step sets the estimate to the step's rate, later ones move it 0.2 of the way; before any, +1 (fill) and -1 (vent) | Pa/s | / 1e6 (`PRESSURE_RATE_SCALE`) | nominal ramp valves: +-1 |
+    | last | with `observe_slack`: each muscle's slack pressure at the measured angle, the gauge pressure below which its tension is negative and its cord slack, from the force law on the episode's rig (names `slack_pressure1`, `slack_pressure2`) | Pa, gauge | / 500e3 | the nominal rig at 0 rad: 0.17 (85 kPa) |
 
     Angle 0 is the middle of the range; the angle is positive when muscle 1 is the shorter.
 

@@ -513,6 +513,7 @@ mod tests {
                 + RIG_ENTRIES.len()
                 + FITTED_RIG_ENTRIES.len()
                 + RESPONSE_ENTRIES.len()
+                + SLACK_ENTRIES.len()
         );
         for (position, entry) in entries.iter().enumerate() {
             assert_eq!(entry.index, position, "{}", entry.name);
@@ -592,18 +593,22 @@ mod tests {
             observe_rig: false,
             observe_fitted_rig: false,
             observe_response: false,
+            observe_slack: false,
             ..config
         };
         assert_eq!(layout(&without).len(), first);
     }
 
     #[test]
-    fn response_entries_close_the_layout_and_bound_any_rate_the_sensors_can_read() {
+    fn response_entries_follow_the_rig_and_bound_any_rate_the_sensors_can_read() {
         let config = config_with_every_block();
         let entries = layout(&config);
         let first = response_start(&config);
-        assert_eq!(entries.len(), first + RESPONSE_ENTRIES.len());
-        let names: Vec<&str> = entries[first..].iter().map(|e| e.name.as_str()).collect();
+        assert_eq!(slack_start(&config), first + RESPONSE_ENTRIES.len());
+        let names: Vec<&str> = entries[first..slack_start(&config)]
+            .iter()
+            .map(|e| e.name.as_str())
+            .collect();
         assert_eq!(
             names,
             [
@@ -618,7 +623,7 @@ mod tests {
         assert_eq!(PRESSURE_RATE_SCALE, Rig::default().fill_rate);
         assert_eq!(PRESSURE_RATE_SCALE, Rig::default().vent_rate);
         let span = (PRESSURE_READ_RANGE.1 - PRESSURE_READ_RANGE.0) / config.control_dt;
-        for entry in &entries[first..] {
+        for entry in &entries[first..slack_start(&config)] {
             assert_eq!((entry.unit, entry.scale), ("Pa/s", PRESSURE_RATE_SCALE));
             assert!(f64::from(entry.high) >= span / PRESSURE_RATE_SCALE);
             assert_eq!(entry.low, -entry.high);
@@ -636,6 +641,28 @@ mod tests {
         );
         let without = EnvConfig {
             observe_response: false,
+            ..config
+        };
+        assert_eq!(
+            layout(&without).len(),
+            entries.len() - RESPONSE_ENTRIES.len()
+        );
+    }
+
+    #[test]
+    fn slack_entries_close_the_layout_in_the_pressures_scale_and_bounds() {
+        let config = config_with_every_block();
+        let entries = layout(&config);
+        let first = slack_start(&config);
+        assert_eq!(entries.len(), first + SLACK_ENTRIES.len());
+        let pressure = &entries[index::MEASURED_PRESSURE1];
+        for (k, entry) in entries[first..].iter().enumerate() {
+            assert_eq!(entry.name, format!("slack_pressure{}", k + 1));
+            assert_eq!((entry.unit, entry.scale), ("Pa", PRESSURE_SCALE));
+            assert_eq!((entry.low, entry.high), (pressure.low, pressure.high));
+        }
+        let without = EnvConfig {
+            observe_slack: false,
             ..config
         };
         assert_eq!(layout(&without).len(), first);
