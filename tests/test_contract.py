@@ -363,6 +363,13 @@ NOMINAL_RIG_PARAMETERS = {
 }
 
 
+def rig_entries_over_nominal(rigs, parameters: dict) -> np.ndarray:
+    """Each rig's parameters over the nominal rig's, (lanes, parameters) float32."""
+    return np.array(
+        [[value(rig) / nominal for value, nominal in parameters.values()] for rig in rigs], dtype=np.float32
+    )
+
+
 def test_rig_entries_are_each_lanes_rig_over_the_nominal_and_change_at_each_autoreset():
     # Randomised rigs, two lanes, episodes of 20 steps: after the reset and after every
     # autoreset each lane's entries are its new rig's parameters over the nominal ones, and
@@ -381,10 +388,7 @@ def test_rig_entries_are_each_lanes_rig_over_the_nominal_and_change_at_each_auto
     core = envs.unwrapped._core
 
     def expected() -> np.ndarray:
-        return np.array(
-            [[value(rig) / nominal for value, nominal in NOMINAL_RIG_PARAMETERS.values()] for rig in core.rigs()],
-            dtype=np.float32,
-        )
+        return rig_entries_over_nominal(core.rigs(), NOMINAL_RIG_PARAMETERS)
 
     observations, _ = envs.reset(seed=11)
     np.testing.assert_array_equal(observations[:, start:], expected(), err_msg="rig entries at the reset")
@@ -428,10 +432,7 @@ def test_fitted_rig_entries_follow_the_builders_and_are_each_lanes_rig_over_the_
     core = envs.unwrapped._core
 
     def expected() -> np.ndarray:
-        return np.array(
-            [[value(rig) / nominal for value, nominal in NOMINAL_FITTED_PARAMETERS.values()] for rig in core.rigs()],
-            dtype=np.float32,
-        )
+        return rig_entries_over_nominal(core.rigs(), NOMINAL_FITTED_PARAMETERS)
 
     observations, _ = envs.reset(seed=5)
     seen = set()

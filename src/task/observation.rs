@@ -369,6 +369,28 @@ fn base_bounds(index: usize, config: &EnvConfig) -> (f32, f32) {
     }
 }
 
+/// The entries of a table of (name, description) from index `first` on, all in one unit and
+/// scale [unit, physical quantity per value] and within the same bounds.
+fn named_entries(
+    table: &'static [(&'static str, &'static str)],
+    first: usize,
+    (unit, scale): (&'static str, f64),
+    (low, high): (f32, f32),
+) -> impl Iterator<Item = ObservationEntry> {
+    table
+        .iter()
+        .enumerate()
+        .map(move |(k, &(name, description))| ObservationEntry {
+            name: name.to_string(),
+            index: first + k,
+            unit,
+            scale,
+            description,
+            low,
+            high,
+        })
+}
+
 /// Every entry of `config`'s observation, in order: the base entries, `preview_steps` preview
 /// targets (entry k, 1-based, named `preview_k`), the error integral's entry when `config` has
 /// one, for each time constant T of `average_seconds` the averages of the `AVERAGED`
@@ -455,36 +477,27 @@ pub fn layout(config: &EnvConfig) -> Vec<ObservationEntry> {
     });
     // A running average of rates between two readings within PRESSURE_READ_RANGE.
     let span = PRESSURE_READ_RANGE.1 - PRESSURE_READ_RANGE.0;
-    let (rate_low, rate_high) = symmetric(span / config.control_dt, PRESSURE_RATE_SCALE);
-    let response_first = response_start(config);
-    let response = RESPONSE_ENTRIES
-        .iter()
-        .enumerate()
-        .filter(|_| config.observe_response)
-        .map(move |(k, &(name, description))| ObservationEntry {
-            name: name.to_string(),
-            index: response_first + k,
-            unit: "Pa/s",
-            scale: PRESSURE_RATE_SCALE,
-            description,
-            low: rate_low,
-            high: rate_high,
-        });
-    let (pressure_low, pressure_high) = base_bounds(index::MEASURED_PRESSURE1, config);
-    let slack_first = slack_start(config);
-    let slack = SLACK_ENTRIES
-        .iter()
-        .enumerate()
-        .filter(|_| config.observe_slack)
-        .map(move |(k, &(name, description))| ObservationEntry {
-            name: name.to_string(),
-            index: slack_first + k,
-            unit: "Pa",
-            scale: PRESSURE_SCALE,
-            description,
-            low: pressure_low,
-            high: pressure_high,
-        });
+    let rate_bounds = symmetric(span / config.control_dt, PRESSURE_RATE_SCALE);
+    let response = named_entries(
+        if config.observe_response {
+            &RESPONSE_ENTRIES
+        } else {
+            &[]
+        },
+        response_start(config),
+        ("Pa/s", PRESSURE_RATE_SCALE),
+        rate_bounds,
+    );
+    let slack = named_entries(
+        if config.observe_slack {
+            &SLACK_ENTRIES
+        } else {
+            &[]
+        },
+        slack_start(config),
+        ("Pa", PRESSURE_SCALE),
+        base_bounds(index::MEASURED_PRESSURE1, config),
+    );
     base.chain(preview)
         .chain(integral)
         .chain(averages)
