@@ -248,9 +248,9 @@ fn every_randomised_field_of_every_draw_lies_in_its_own_range() {
     }
 }
 
-/// With `observe_rig` and `observe_fitted_rig`, after every reset (the first and later ones, each on a freshly drawn
-/// rig) the observation's rig entries hold the driven rig's values over the nominal rig's,
-/// within the entries' bounds, and nothing else.
+/// With `observe_rig` and `observe_fitted_rig`, after every reset (the first and later ones,
+/// each on a freshly drawn rig) the observation's rig entries hold the driven rig's values over
+/// the nominal rig's, within the entries' bounds, and nothing else.
 #[test]
 fn the_observed_rig_entries_are_the_values_of_the_rig_driven_after_every_reset() {
     use mckibben_env::physics::valve::Valves;

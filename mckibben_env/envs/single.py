@@ -99,10 +99,10 @@ class McKibbenEnv(gymnasium.Env, RewardWeightsSetter):
     ## Observation Space
 
     A float32 vector of `10 + preview_steps` entries (one more with `error_integral_seconds`,
-    nine more per time constant of `average_seconds`, fifteen more with `observe_rig`, three more with
-    `observe_fitted_rig`, four more with `observe_response`, two more with `observe_slack`). Every entry is finite; the space's
-    bounds are the float32 range because sensor noise leaves the measurements without a
-    hard bound. The scales are fixed (independent of the rig), so one policy reads every
+    nine more per time constant of `average_seconds`, fifteen more with `observe_rig`, three
+    more with `observe_fitted_rig`, four more with `observe_response`, two more with
+    `observe_slack`). Every entry is finite and within the space's bounds: the sensors' and the
+    targets' ranges over each entry's scale (`observation_layout`'s `low` and `high`). The scales are fixed (independent of the rig), so one policy reads every
     rig alike. The ranges are those of the default rig without noise, target "random_steps".
 
     | index | entry | unit before scaling | scaling | range |

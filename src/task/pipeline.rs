@@ -1,12 +1,12 @@
 //! The observation pipeline: what turns raw readings (the measured angle and pressures), the
 //! valve states last applied and the targets ahead into one observation in the layout of
 //! `task::observation`, with its memory (the velocity filter, the error integral, the moving
-//! averages, the response estimates) and the rig entries. The env observes through it, and so does an exported
-//! controller on a rig (`deploy::Controller`), so that both see exactly the same numbers.
+//! averages, the response estimates), the rig entries and the slack pressures. The env observes
+//! through it, and so does an exported controller on a rig (`deploy::Controller`), so that both
+//! see exactly the same numbers.
 
 use crate::physics::rig::{Joint, Rig};
-use crate::physics::sensor::Measurement;
-use crate::physics::sensor::PRESSURE_READ_RANGE;
+use crate::physics::sensor::{Measurement, PRESSURE_READ_RANGE};
 use crate::physics::valve::Valves;
 use crate::task::config::EnvConfig;
 use crate::task::observation::{
@@ -166,8 +166,8 @@ impl ObservationPipeline {
         1 + self.preview_steps
     }
 
-    /// Shows `rig`'s parameters in the rig entries from here on, and bounds the response
-    /// estimates' window by its supply pressure.
+    /// Shows `rig`'s parameters in the rig entries from here on, bounds the response
+    /// estimates' window by its supply pressure, and computes the slack pressures on its joint.
     pub fn set_rig(&mut self, rig: &Rig) {
         self.rig_values = self
             .rig_shown
