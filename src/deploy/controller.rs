@@ -49,7 +49,7 @@ impl Controller {
         let config = &artefact.env;
         config.validate()?;
         let mut pipeline = ObservationPipeline::new(config);
-        pipeline.set_rig(&config.rig);
+        pipeline.set_rig(&config.rig.geometry()?);
         let policy = match &artefact.controller {
             ControllerSpec::Mlp(spec) => {
                 Policy::Mlp(Network::new(spec, pipeline.size(), config.action_mode)?)
@@ -96,8 +96,7 @@ impl Controller {
     /// Shows `rig` in the observation's rig entries (`observe_rig`) from the next step on:
     /// the rig driven, when it is not the artefact's.
     pub fn set_rig(&mut self, rig: &Rig) -> Result<()> {
-        rig.geometry()?;
-        self.pipeline.set_rig(rig);
+        self.pipeline.set_rig(&rig.geometry()?);
         Ok(())
     }
 

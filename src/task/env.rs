@@ -237,7 +237,7 @@ impl Env {
             self.air_price = config.reward_weights.air_price(&geometry.rig);
             self.simulator.set_rig(geometry, noise);
         }
-        self.pipeline.set_rig(&self.simulator.geometry().rig);
+        self.pipeline.set_rig(self.simulator.geometry());
         let stop_angle = self.stop_angle();
         let count = self.episode_steps + config.preview_steps + 1;
         config.target.generate(

@@ -5,7 +5,7 @@
 //! through it, and so does an exported controller on a rig (`deploy::Controller`), so that both
 //! see exactly the same numbers.
 
-use crate::physics::rig::{Joint, Rig};
+use crate::physics::rig::{Joint, RigGeometry};
 use crate::physics::sensor::{Measurement, PRESSURE_READ_RANGE};
 use crate::physics::valve::Valves;
 use crate::task::config::EnvConfig;
@@ -166,9 +166,11 @@ impl ObservationPipeline {
         1 + self.preview_steps
     }
 
-    /// Shows `rig`'s parameters in the rig entries from here on, bounds the response
-    /// estimates' window by its supply pressure, and computes the slack pressures on its joint.
-    pub fn set_rig(&mut self, rig: &Rig) {
+    /// Shows the rig of `geometry` (a validated rig, `Rig::geometry`) in the rig entries from
+    /// here on, bounds the response estimates' window by its supply pressure, and computes the
+    /// slack pressures on its joint.
+    pub fn set_rig(&mut self, geometry: &RigGeometry) {
+        let rig = &geometry.rig;
         self.rig_values = self
             .rig_shown
             .entries()
@@ -178,8 +180,7 @@ impl ObservationPipeline {
             response.supply_pressure = rig.supply_pressure;
         }
         if self.observe_slack {
-            // The env and a controller validate their rig before they drive it.
-            self.joint = rig.geometry().ok().map(|geometry| geometry.joint);
+            self.joint = Some(geometry.joint);
         }
     }
 
