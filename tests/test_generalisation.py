@@ -73,6 +73,33 @@ def test_the_command_writes_a_row_per_condition_and_ppo_beats_the_thesis_pid(tmp
         assert row["iae_ratio"] == pytest.approx(row["ppo"]["iae"] / row["pid_preview"]["iae"])
         assert row["goals"]["iae"] == (row["iae_ratio"] <= generalisation.IAE_GOAL)
     assert f"Conditions met: {summary['conditions_met']} of {len(names)}" in page
+    column = np.median([row["iae_ratio"] for row in summary["rows"]])
+    assert summary["median_ratio"]["iae"] == pytest.approx(column) and f"IAE {column:.3f}, air" in page
+
+
+def _row(seed_iae: list[float], seed_air: list[float], pid_iae: float, pid_air: float) -> dict:
+    """A page's row of PPO seeds against a better PID, with the table's ratios."""
+    return {
+        "ppo_seeds": [{"iae": iae, "air": air} for iae, air in zip(seed_iae, seed_air, strict=True)],
+        "best_pid": {"iae": pid_iae, "air": pid_air},
+        "iae_ratio": float(np.median(seed_iae)) / pid_iae,
+        "air_ratio": float(np.median(seed_air)) / pid_air,
+    }
+
+
+def test_the_seed_medians_take_each_seeds_ratio_over_the_conditions_before_the_median_over_seeds():
+    # Seed 0 wins one condition by far and loses two: its own median is its loss, 1.2.
+    rows = [
+        _row([0.1, 0.8, 0.5], [1.0, 1.0, 1.0], 1.0, 1.0),
+        _row([1.2, 0.8, 0.9], [2.0, 1.0, 1.0], 1.0, 2.0),
+        _row([1.2, 0.7, 0.6], [1.0, 3.0, 1.0], 1.0, 1.0),
+    ]
+    medians = generalisation.median_ratios(rows)
+    assert [seed["iae"] for seed in medians["seed_median_ratios"]] == pytest.approx([1.2, 0.8, 0.6])
+    assert medians["median_seed_ratio"]["iae"] == pytest.approx(0.8)
+    assert medians["median_ratio"]["iae"] == pytest.approx(0.7)  # the rows' medians: 0.5, 0.9, 0.7
+    assert [seed["air"] for seed in medians["seed_median_ratios"]] == pytest.approx([1.0, 1.0, 1.0])
+    assert medians["median_ratio"]["air"] == pytest.approx(1.0)  # the rows' medians: 1.0, 0.5, 1.0
 
 
 def test_the_screen_scores_the_validation_conditions_on_their_own_page(tmp_path, capsys):

@@ -357,7 +357,43 @@ def score_folders(
         "rows": rows,
         "conditions_met": sum(all(row["goals"].values()) for row in rows),
         "conditions": len(rows),
+        **median_ratios(rows),
     }
+
+
+def median_ratios(rows: list[dict]) -> dict:
+    """Two one-number summaries of a page's PPO / better-PID ratios. ``median_ratio``: the median
+    over conditions of the table's column (the median over seeds against the better PID), which
+    the benchmark-length tries compare. ``seed_median_ratios``: per seed, the median over conditions
+    of that seed's own ratio, and ``median_seed_ratio`` their median, which the screens compare
+    (docs/EXPERIMENTS.md): a seed that wins on few conditions by much cannot carry it."""
+    keys = ("iae", "air")
+    per_seed = [
+        {key: float(np.median([row["ppo_seeds"][seed][key] / row["best_pid"][key] for row in rows])) for key in keys}
+        for seed in range(len(rows[0]["ppo_seeds"]))
+    ]
+    return {
+        "median_ratio": {key: float(np.median([row[f"{key}_ratio"] for row in rows])) for key in keys},
+        "seed_median_ratios": per_seed,
+        "median_seed_ratio": {key: float(np.median([seed[key] for seed in per_seed])) for key in keys},
+    }
+
+
+def _median_text(summary: dict) -> list[str]:
+    """The page's lines of ``median_ratios``; none on a page written before they were recorded."""
+    if "median_ratio" not in summary:
+        return []
+    column, seeds, middle = summary["median_ratio"], summary["seed_median_ratios"], summary["median_seed_ratio"]
+
+    def per_seed(key: str) -> str:
+        return ", ".join(f"{seed[key]:.3f}" for seed in seeds)
+
+    return [
+        "",
+        f"Median over the conditions of PPO / the better PID (the table's column): IAE {column['iae']:.3f}, "
+        f"air {column['air']:.3f}. Each seed's median over the conditions of its own ratio: IAE "
+        f"{middle['iae']:.3f} ({per_seed('iae')}), air {middle['air']:.3f} ({per_seed('air')}).",
+    ]
 
 
 TABLE_HEADER = (
@@ -433,6 +469,7 @@ def report(summary: dict) -> str:
         f"Conditions met: {summary['conditions_met']} of {summary['conditions']}"
         + ("" if summary["retuned"] else " (without the re-tuned PID: not the benchmark's protocol)")
         + ".",
+        *_median_text(summary),
     ]
     rigs = [line for line in map(rig_by_rig, summary["rows"]) if line]
     if rigs:
@@ -509,4 +546,5 @@ def command(options) -> int:
     )
     page = write(summary, options.out or options.folder)
     print(f"\nconditions met: {summary['conditions_met']} of {summary['conditions']}; written to {page}")
+    print("\n".join(_median_text(summary)).strip())
     return 0
