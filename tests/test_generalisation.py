@@ -1,6 +1,7 @@
 """The generalisation benchmark (`mckibben benchmark`): the benchmark's controllers on target
 shapes, valve models and rigs that the fair benchmark never scores."""
 
+import csv
 import dataclasses
 import json
 import math
@@ -207,3 +208,43 @@ def test_the_page_names_the_commit_of_the_code_that_ran_wherever_it_runs(tmp_pat
         pytest.skip("the package is not in a git checkout here")
     monkeypatch.chdir(tmp_path)
     assert generalisation.provenance()["commit"] == checkout.stdout.strip()
+
+
+def test_a_trace_reproduces_the_pages_scores_of_its_episode(tmp_path, capsys):
+    # The committed screen page of the benchmark's controllers: every controller's IAE and air on
+    # validation rig 3, the re-tuned PID re-tuned afresh, equal the page's numbers for that rig.
+    page = json.loads((BENCHMARK / "validation.json").read_text())
+    name, index = "validation rigs: random steps, orifice valves", 3
+    (row,) = [row for row in page["rows"] if row["condition"] == name]
+    arguments = ["benchmark", str(BENCHMARK), "--validation", "--trace", name, "--episode-index", str(index)]
+    assert main([*arguments, "--out", str(tmp_path)]) == 0
+    stem = tmp_path / "trace_validation_rigs_random_steps_orifice_valves_3"
+    scores = json.loads(stem.with_suffix(".json").read_text())["scores"]
+    pages = {f"ppo_seed{seed}": score for seed, score in enumerate(row["ppo_seeds"])}
+    pages.update({key: row[key] for key in ("pid", "pid_preview", "pid_preview_retuned")})
+    assert set(scores) == set(pages)
+    for controller, score in pages.items():
+        assert scores[controller] == {"iae": score["episode_iae"][index], "air": score["episode_air"][index]}, (
+            controller
+        )
+    with open(stem.with_suffix(".csv")) as handle:
+        header, *lines = list(csv.reader(handle))
+    assert header[:2] == ["time_s", "target_rad"] and "pid_preview_retuned_angle_rad" in header
+    assert len(lines) > 900 and all(len(line) == len(header) for line in lines)
+    assert stem.with_suffix(".png").stat().st_size > 0
+    assert f"pid_preview_retuned: IAE {scores['pid_preview_retuned']['iae']:.3f}" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "arguments, named",
+    [
+        (["--trace", "no such condition"], "'steps', 'steps, orifice valves'"),
+        (["--trace", "steps", "--episode-index", "4"], "--episode-index = 4"),
+        (["--trace", "new rigs: steps", "--episode-index", "-1"], "--episode-index = -1"),
+        (["--episode-index", "1"], "--episode-index is invalid without --trace"),
+    ],
+)
+def test_a_trace_refuses_a_condition_or_episode_that_the_page_has_not(tmp_path, capsys, arguments, named):
+    out = tmp_path / "trace"
+    assert main(["benchmark", str(BENCHMARK), "--no-retune", *arguments, "--out", str(out)]) == 2
+    assert named in capsys.readouterr().err and not out.exists()
