@@ -231,6 +231,13 @@ def test_a_trace_reproduces_the_pages_scores_of_its_episode(tmp_path, capsys):
         header, *lines = list(csv.reader(handle))
     assert header[:2] == ["time_s", "target_rad"] and "pid_preview_retuned_angle_rad" in header
     assert len(lines) > 900 and all(len(line) == len(header) for line in lines)
+    # The page runs the re-tuned PID on the rig fixed, not drawn: another random-step sequence.
+    assert json.loads(stem.with_suffix(".json").read_text())["own_targets"] == ["pid_preview_retuned"]
+    shared, own = (
+        np.array([float(line[header.index(column)]) for line in lines])
+        for column in ("target_rad", "pid_preview_retuned_target_rad")
+    )
+    assert not np.array_equal(shared, own) and set(np.round(shared, 6)) != set(np.round(own, 6))
     assert stem.with_suffix(".png").stat().st_size > 0
     assert f"pid_preview_retuned: IAE {scores['pid_preview_retuned']['iae']:.3f}" in capsys.readouterr().out
 

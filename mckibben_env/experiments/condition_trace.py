@@ -8,6 +8,12 @@ the page's own (the condition's ``K``-th reset seed: its ``K``-th rig on a rando
 its ``K``-th noise seed on the nominal rig), and the re-tuned PID is re-tuned as the page re-tunes
 it (on that rig's own episode, or on the nominal rig with the nominal tuning seeds), so every
 IAE and air of the trace equals the page's for that episode.
+
+On a randomised condition the page runs the re-tuned PID on the rig fixed rather than drawn
+(``generalisation.retuned_episodes``), which draws its sensor noise and, for a random target
+(random steps), its target sequence from other samples of the same distributions. The trace
+shows that: a controller whose target differs from the learners' gets its own target column and
+a dashed target line of its own.
 """
 
 from __future__ import annotations
@@ -83,6 +89,15 @@ def file_stem(traced: dict) -> str:
     return f"trace_{words}_{traced['episode_index']}"
 
 
+def own_targets(traced: dict) -> list[str]:
+    """The controllers whose episode's target differs from the first controller's (a training
+    seed's): the re-tuned PID's on a random target of a randomised condition (the module's
+    docstring says why)."""
+    episodes = traced["episodes"]
+    first = next(iter(episodes.values()))["trace"]["target"]
+    return [name for name, episode in episodes.items() if not np.array_equal(episode["trace"]["target"], first)]
+
+
 def write(traced: dict, out: Path) -> Path:
     """``out/<file_stem>.csv`` (time [s], target [rad], then each controller's angle [rad] and
     cumulative air [std L]), ``.json`` (each controller's IAE and air, the episode's seed) and
@@ -92,6 +107,8 @@ def write(traced: dict, out: Path) -> Path:
     episodes = traced["episodes"]
     first = next(iter(episodes.values()))["trace"]
     columns = {"time_s": first["time"], "target_rad": first["target"]}
+    for name in own_targets(traced):
+        columns[f"{name}_target_rad"] = episodes[name]["trace"]["target"]
     for name, episode in episodes.items():
         columns[f"{name}_angle_rad"] = episode["trace"]["theta"]
         columns[f"{name}_air_std_l"] = episode["trace"]["air_used"]
@@ -103,7 +120,7 @@ def write(traced: dict, out: Path) -> Path:
         name: {"iae": float(episode["iae"]), "air": float(episode["air_used"])} for name, episode in episodes.items()
     }
     summary = {key: traced[key] for key in ("condition", "randomized", "episode_index", "seed")}
-    run_folder.write_json(out / f"{stem}.json", {**summary, "scores": scores})
+    run_folder.write_json(out / f"{stem}.json", {**summary, "own_targets": own_targets(traced), "scores": scores})
     plot(out / f"{stem}.png", traced)
     return out / f"{stem}.csv"
 
@@ -117,9 +134,13 @@ def plot(path: Path, traced: dict) -> None:
     episodes = traced["episodes"]
     first = next(iter(episodes.values()))["trace"]
     angles.plot(first["time"], first["target"], color="black", linewidth=1, label="target")
+    own = own_targets(traced)
     for name, episode in episodes.items():
         label = f"{name} (IAE {episode['iae']:.3f} rad s)"
-        angles.plot(episode["trace"]["time"], episode["trace"]["theta"], linewidth=0.9, label=label)
+        (line,) = angles.plot(episode["trace"]["time"], episode["trace"]["theta"], linewidth=0.9, label=label)
+        if name in own:
+            time, target = episode["trace"]["time"], episode["trace"]["target"]
+            angles.plot(time, target, color=line.get_color(), linestyle="--", linewidth=0.8, label=f"{name}'s target")
         air.plot(episode["trace"]["time"], episode["trace"]["air_used"], linewidth=0.9, label=name)
     where = f"rig {traced['episode_index']}" if traced["randomized"] else f"noise seed {traced['episode_index']}"
     angles.set_title(f"{traced['condition']}: {where} (reset seed {traced['seed']})")

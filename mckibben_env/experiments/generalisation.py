@@ -14,7 +14,11 @@ search of the gains alone, both warm-started from the benchmark's PID with previ
 kept): on the nominal rig tuned on the condition's target and valves with the nominal PIDs'
 tuning seeds, on each randomised rig tuned on that rig's own episode (its best case). PPO's
 ratios are against the better, by median IAE on these very episodes (which favours the PID), of
-the PID with preview and its re-tuning.
+the PID with preview and its re-tuning. On a randomised rig the re-tuned PID runs with the rig
+fixed rather than drawn, as the fair benchmark's per-rig PID does, so its sensor noise and, for
+a random target (random steps), its target sequence are other samples of the same distributions
+than the other controllers' episode on that rig: its rig-by-rig ratios compare the same rig, not
+the same episode (``mckibben benchmark --trace`` shows both).
 
 A condition's goal: the median over seeds of PPO's IAE <= ``IAE_GOAL`` x that PID's at <=
 ``AIR_GOAL`` x its air; on the nominal rig no level end off by more than 0.05 rad; and no episode
@@ -183,7 +187,8 @@ def same_scores(earlier: dict, here: dict) -> bool:
 def retuned_episodes(reference, kwargs: dict, condition: Condition, seeds: list[int]) -> list[dict]:
     """Episodes of the PID with preview re-tuned for the condition (``compare.retune_pid``):
     once on the nominal rig with the nominal PIDs' tuning seeds, or on each randomised rig alone
-    (that rig, its noise and its seed, as the fair benchmark does)."""
+    (that rig, its noise level and its seed, as the fair benchmark does; with the rig fixed the
+    seed's stream draws other noise samples and random-step levels than a drawn rig's lane)."""
     if not condition.randomized:
         policy = retune_pid(reference, seeds=NOMINAL_TUNING_SEEDS, env_kwargs=kwargs)
         return run_policy(policy, env_kwargs=kwargs, seeds=seeds, record=True)
@@ -476,7 +481,8 @@ def report(summary: dict) -> str:
         lines += [
             "",
             "Rig by rig: the median over seeds of PPO's IAE on each rig over the better PID's on the same rig "
-            f"(each rig's IAE and air are in {page}.json).",
+            f"(each rig's IAE and air are in {page}.json). The re-tuned PID runs each rig fixed, not drawn: "
+            "the same rig with other noise samples and, on random steps, another random-step sequence.",
             "",
             *rigs,
         ]
