@@ -283,9 +283,10 @@ def _add_rig(commands) -> None:
 
 
 def _add_benchmark(commands) -> None:
+    from mckibben_env.experiments import condition_trace  # mckibben benchmark --trace
     from mckibben_env.experiments.generalisation import add_command  # mckibben benchmark
 
-    add_command(commands)
+    condition_trace.add_options(add_command(commands))
 
 
 # The commands, in the order of ``mckibben --help``. A command whose ``--out`` names one file,

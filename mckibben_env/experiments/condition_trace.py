@@ -1,5 +1,6 @@
 """One episode of a benchmark condition, traced for every controller of the page
-(``mckibben benchmark FOLDER --trace CONDITION --episode-index K``).
+(``mckibben benchmark FOLDER --trace CONDITION --episode-index K``: this module adds those two
+options to the benchmark's command).
 
 A page says on which rig PPO loses to the re-tuned PID (its rig-by-rig line and ``episode_iae``);
 the trace shows how: each training seed's angle, the two PIDs' and the PID with preview re-tuned
@@ -152,3 +153,41 @@ def plot(path: Path, traced: dict) -> None:
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)
+
+
+def add_options(parser) -> None:
+    """``--trace`` and ``--episode-index`` on ``mckibben benchmark``'s parser, whose handler
+    becomes ``command``: the page without ``--trace``, the trace with it."""
+    parser.add_argument(
+        "--trace",
+        default=None,
+        metavar="CONDITION",
+        help="instead of the page, trace one episode of this condition (its name as on the page) for every "
+        "controller and write trace_*.csv/.json/.png (mckibben_env.experiments.condition_trace)",
+    )
+    parser.add_argument(
+        "--episode-index",
+        type=int,
+        default=None,
+        metavar="K",
+        help="with --trace, the condition's K-th episode: its K-th rig, or on the nominal rig its K-th noise seed "
+        f"(default {DEFAULT_EPISODE_INDEX}, the first)",
+    )
+    parser.set_defaults(handler=command)
+
+
+def command(options) -> int:
+    """``mckibben benchmark``: the page (``generalisation.command``), or with ``--trace`` one
+    episode for every controller."""
+    if options.trace is None:
+        if options.episode_index is not None:
+            raise arguments.ParameterError("--episode-index is invalid without --trace: it picks the traced episode")
+        return generalisation.command(options)
+    scoring = generalisation.scoring_of(options)
+    index = DEFAULT_EPISODE_INDEX if options.episode_index is None else options.episode_index
+    traced = trace_condition(options.folder, scoring, options.trace, index)
+    written = write(traced, options.out or options.folder)
+    for name, episode in traced["episodes"].items():
+        print(f"{name}: IAE {episode['iae']:.3f} rad s, air {episode['air_used']:.3f} std L", flush=True)
+    print(f"written to {written} (and .json, .png)")
+    return 0

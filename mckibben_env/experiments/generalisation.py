@@ -499,8 +499,8 @@ def write(summary: dict, out: Path) -> Path:
     return out / f"{page}.md"
 
 
-def add_command(commands) -> None:
-    """``mckibben benchmark``: registered on the CLI's sub-parsers."""
+def add_command(commands):
+    """``mckibben benchmark``: registered on the CLI's sub-parsers; returns its parser."""
     parser = commands.add_parser(
         "benchmark",
         help="score a benchmark folder's controllers on every target shape, valve model and rig condition",
@@ -536,34 +536,22 @@ def add_command(commands) -> None:
         "(checked: the PIDs' rows must equal its own) instead of re-tuned, which takes most of the run",
     )
     parser.add_argument(
-        "--trace",
-        default=None,
-        metavar="CONDITION",
-        help="instead of the page, trace one episode of this condition (its name as on the page) for every "
-        "controller and write trace_*.csv/.json/.png (mckibben_env.experiments.condition_trace)",
-    )
-    parser.add_argument(
-        "--episode-index",
-        type=int,
-        default=None,
-        metavar="K",
-        help="with --trace, the condition's K-th episode: its K-th rig, or on the nominal rig its K-th noise seed "
-        "(default the first)",
-    )
-    parser.add_argument(
         "--out", type=Path, default=None, help="folder for the page's .md/.json or the trace (default FOLDER)"
     )
     parser.set_defaults(handler=command)
+    return parser
+
+
+def scoring_of(options) -> Scoring:
+    """The command line's scoring: the benchmark's or, with ``--validation``, the screen's, with
+    its counts and re-tuning as given."""
+    scoring = VALIDATION_SCORING if options.validation else TEST_SCORING
+    counts = {name: getattr(options, name) for name in ("episodes", "rigs") if getattr(options, name) is not None}
+    return dataclasses.replace(scoring, retune=options.retune, **counts)
 
 
 def command(options) -> int:
-    scoring = VALIDATION_SCORING if options.validation else TEST_SCORING
-    counts = {name: getattr(options, name) for name in ("episodes", "rigs") if getattr(options, name) is not None}
-    scoring = dataclasses.replace(scoring, retune=options.retune, **counts)
-    if options.trace is not None:
-        return trace_command(options, scoring)
-    if options.episode_index is not None:
-        raise arguments.ParameterError("--episode-index is invalid without --trace: it picks the traced episode")
+    scoring = scoring_of(options)
     print(TABLE_HEADER, flush=True)
     summary = run(
         options.folder,
@@ -574,17 +562,4 @@ def command(options) -> int:
     page = write(summary, options.out or options.folder)
     print(f"\nconditions met: {summary['conditions_met']} of {summary['conditions']}; written to {page}")
     print("\n".join(_median_text(summary)).strip())
-    return 0
-
-
-def trace_command(options, scoring: Scoring) -> int:
-    """``mckibben benchmark FOLDER --trace CONDITION``: one episode for every controller."""
-    from mckibben_env.experiments import condition_trace
-
-    index = condition_trace.DEFAULT_EPISODE_INDEX if options.episode_index is None else options.episode_index
-    traced = condition_trace.trace_condition(options.folder, scoring, options.trace, index)
-    written = condition_trace.write(traced, options.out or options.folder)
-    for name, episode in traced["episodes"].items():
-        print(f"{name}: IAE {episode['iae']:.3f} rad s, air {episode['air_used']:.3f} std L", flush=True)
-    print(f"written to {written} (and .json, .png)")
     return 0
