@@ -20,6 +20,7 @@ a dashed target line of its own.
 from __future__ import annotations
 
 import csv
+import io
 import re
 from pathlib import Path
 
@@ -55,11 +56,9 @@ def trace_condition(
     condition = condition_named(scoring, condition_name)
     count = scoring.rigs if condition.randomized else scoring.episodes
     arguments.count("--episode-index", episode_index, high=count - 1)
-    seed_folders = sorted(Path(folder).glob("ppo_seed*"))
-    if not seed_folders:
-        raise ValueError(f"{folder} has no ppo_seed* folders (a `mckibben main --seeds ...` output)")
+    runs = generalisation.seed_folders(folder)
     seeds = generalisation.condition_seeds(condition, scoring.episodes, scoring.rigs, scoring.offset)
-    learners = {path.name: load_policy(path) for path in seed_folders}
+    learners = {path.name: load_policy(path) for path in runs}
     pids = {name: load_pid(Path(folder) / f"{name}.json") for name in ("pid", "pid_preview")}
     kwargs = generalisation.condition_kwargs(
         evaluation_env_kwargs(next(iter(learners.values())).env_settings), condition
@@ -107,27 +106,30 @@ def write(traced: dict, out: Path) -> Path:
     stem = file_stem(traced)
     episodes = traced["episodes"]
     first = next(iter(episodes.values()))["trace"]
+    own = own_targets(traced)
     columns = {"time_s": first["time"], "target_rad": first["target"]}
-    for name in own_targets(traced):
+    for name in own:
         columns[f"{name}_target_rad"] = episodes[name]["trace"]["target"]
     for name, episode in episodes.items():
         columns[f"{name}_angle_rad"] = episode["trace"]["theta"]
         columns[f"{name}_air_std_l"] = episode["trace"]["air_used"]
-    with open(out / f"{stem}.csv", "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(columns)
-        writer.writerows(zip(*(np.asarray(values).tolist() for values in columns.values()), strict=True))
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(columns)
+    writer.writerows(zip(*(np.asarray(values).tolist() for values in columns.values()), strict=True))
+    run_folder.write_text(out / f"{stem}.csv", text.getvalue())
     scores = {
         name: {"iae": float(episode["iae"]), "air": float(episode["air_used"])} for name, episode in episodes.items()
     }
     summary = {key: traced[key] for key in ("condition", "randomized", "episode_index", "seed")}
-    run_folder.write_json(out / f"{stem}.json", {**summary, "own_targets": own_targets(traced), "scores": scores})
-    plot(out / f"{stem}.png", traced)
+    run_folder.write_json(out / f"{stem}.json", {**summary, "own_targets": own, "scores": scores})
+    plot(out / f"{stem}.png", traced, own)
     return out / f"{stem}.csv"
 
 
-def plot(path: Path, traced: dict) -> None:
-    """The target and every controller's angle above, their cumulative air below."""
+def plot(path: Path, traced: dict, own: list[str]) -> None:
+    """The target and every controller's angle above, their cumulative air below; the
+    controllers of ``own`` (``own_targets``) with their own target, dashed."""
     from mckibben_env.experiments.compare import _pyplot
 
     plt = _pyplot()
@@ -135,7 +137,6 @@ def plot(path: Path, traced: dict) -> None:
     episodes = traced["episodes"]
     first = next(iter(episodes.values()))["trace"]
     angles.plot(first["time"], first["target"], color="black", linewidth=1, label="target")
-    own = own_targets(traced)
     for name, episode in episodes.items():
         label = f"{name} (IAE {episode['iae']:.3f} rad s)"
         (line,) = angles.plot(episode["trace"]["time"], episode["trace"]["theta"], linewidth=0.9, label=label)

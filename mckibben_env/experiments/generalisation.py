@@ -285,15 +285,21 @@ def reused_pid_rows(path: Path, scoring: Scoring) -> dict:
     return rows
 
 
+def seed_folders(benchmark: Path) -> list[Path]:
+    """A benchmark folder's training-seed runs (``ppo_seed*/``, in name order); a ValueError if
+    it has none."""
+    folders = sorted(Path(benchmark).glob("ppo_seed*"))
+    if not folders:
+        raise ValueError(f"{benchmark} has no ppo_seed* folders (a `mckibben main --seeds ...` output)")
+    return folders
+
+
 def run(benchmark: Path, scoring: Scoring = TEST_SCORING, progress=print, pid_scores: Path | None = None) -> dict:
     """Scores a benchmark folder's controllers (``ppo_seed*/``, ``pid.json``, ``pid_preview.json``)
     as ``scoring`` says; returns the rows and a summary. ``pid_scores``: an earlier
     ``generalisation.json`` of the same PIDs whose re-tuned PID is reused (``reused_pid_rows``)."""
-    seed_folders = sorted(Path(benchmark).glob("ppo_seed*"))
-    if not seed_folders:
-        raise ValueError(f"{benchmark} has no ppo_seed* folders (a `mckibben main --seeds ...` output)")
     earlier = None if pid_scores is None else reused_pid_rows(pid_scores, scoring)
-    summary = score_folders(seed_folders, Path(benchmark), scoring, progress, earlier=earlier)
+    summary = score_folders(seed_folders(benchmark), Path(benchmark), scoring, progress, earlier=earlier)
     provenance_of_pids = {} if pid_scores is None else {"pid_scores": str(pid_scores)}
     return {"benchmark": str(benchmark), **provenance(), **provenance_of_pids, **summary}
 
