@@ -506,6 +506,7 @@ def tune_pid(
     step_size: float = 0.5,
     tune_preview: bool = False,
     max_preview: int | None = None,
+    randomize=None,
     progress=None,
     **settings,
 ) -> TuningResult:
@@ -555,6 +556,11 @@ def tune_pid(
         Largest shift the search may pick [control steps] (default ``DEFAULT_MAX_PREVIEW``);
         give the preview of the policy the PID is compared with, so that it sees no further.
         Only with ``tune_preview``.
+    randomize : Randomization, optional
+        Domain randomisation of the tuning episodes (``BatchCore``'s ``randomize``): every lane
+        of seed s draws its rig, noise and target from s as an env's reset with seed s does, so
+        the search tunes on that drawn rig's own episodes. ``rig`` and ``noise`` are then the
+        base the draws start from.
     progress : callable, optional
         Called with the number of candidates after each batched evaluation (for example a
         ``tqdm`` bar's ``update``).
@@ -607,6 +613,7 @@ def tune_pid(
         target_kwargs=target_kwargs,
         # The preview entries the controllers read; they do not change the episodes.
         preview_steps=max_preview if tune_preview else preview_steps,
+        randomize=randomize,
     )
 
     # Coordinates: six log-gains, then log(PWM period) and log(1 + shift) when searched; the

@@ -300,8 +300,9 @@ def retune_pid(
     budget: dict | None = None,
 ) -> PIDPolicy:
     """``reference`` tuned again for one rig (default the nominal ``Rig()``), its ``noise`` and
-    ``seeds``, on the target and valves of ``env_kwargs`` (default the "steps" schedule and the
-    ramp valves): two searches warm-started from its gains, PWM period and setpoint shift, the
+    ``seeds``, on the target, valves and randomisation of ``env_kwargs`` (default the "steps"
+    schedule, the ramp valves and none; with a ``randomize``, each seed's episode is its drawn
+    rig's, ``rig`` and ``noise`` the base of the draw): two searches warm-started from its gains, PWM period and setpoint shift, the
     better kept. One is the nominal PIDs' protocol (``budget``, default ``TUNING_BUDGET``: CMA-ES
     population x iterations, the PWM period searched, and the shift when ``reference`` has a
     preview, within the preview entries of ``env_kwargs`` so that it sees no further than the
@@ -319,6 +320,7 @@ def retune_pid(
             noise=noise,
             target=env_kwargs.get("target", "steps"),
             target_kwargs=env_kwargs.get("target_kwargs"),
+            randomize=env_kwargs.get("randomize"),
             seeds=seeds,
             initial=reference.gains,
             **reference.settings,
@@ -341,22 +343,27 @@ def evaluate_retuned_pid(
     """The PID re-tuned on each held-out rig: an upper bound for classical control.
 
     On held-out rig i the PID is ``retune_pid(reference, ...)`` (give the PID with preview to
-    re-tune that one), tuned on that rig's own "steps" episode with the rig's sensor noise and
-    evaluation seed, and evaluated on that episode: its best case, as the nominal PIDs' tuning
-    is on the nominal rig's test schedule. A search that does not beat the reference there
-    keeps it. The rig is fixed rather than drawn, so its noise realisation differs from the
-    other controllers' episode on that rig (same noise level, other samples). On the nominal
-    rig the re-tuned PID is the nominal PID, so ``nominal``'s episodes are reused. The
-    held-out rigs are ``neighbourhood``'s (default ``Randomization()``'s).
+    re-tune that one), tuned on that rig's own "steps" episode and evaluated on it: its best
+    case, as the nominal PIDs' tuning is on the nominal rig's test schedule. The episode is the
+    other controllers' episode on that rig, drawn from its seed as theirs is (the same rig,
+    noise level and noise samples). A search that does not beat the reference there keeps it.
+    On the nominal rig the re-tuned PID is the nominal PID, so ``nominal``'s episodes are
+    reused. The held-out rigs are ``neighbourhood``'s (default ``Randomization()``'s).
     """
     neighbourhood = RigNeighbourhood() if neighbourhood is None else neighbourhood
-    env_kwargs = {key: value for key, value in (env_kwargs or {}).items() if key not in ("rig", "noise", "randomize")}
+    randomized = {**(env_kwargs or {}), **neighbourhood.randomized_kwargs()}  # as ``evaluate_policy``'s
     held_out = []
     seeds = held_out_seeds(rig_count)
-    pairs = list(zip(neighbourhood.rigs(seeds), seeds, strict=False))
-    for (rig, noise), seed in pairs if progress is None else progress(pairs):
-        policy = retune_pid(reference, rig=rig, noise=noise, seeds=(seed,), env_kwargs=env_kwargs, budget=budget)
-        held_out.extend(run_policy(policy, env_kwargs={**env_kwargs, "rig": rig, "noise": noise}, seeds=[seed]))
+    for seed in seeds if progress is None else progress(seeds):
+        policy = retune_pid(
+            reference,
+            rig=neighbourhood.rig,
+            noise=randomized.get("noise", True),
+            seeds=(seed,),
+            env_kwargs=randomized,
+            budget=budget,
+        )
+        held_out.extend(run_policy(policy, env_kwargs=randomized, seeds=[seed]))
     return Evaluation(name="pid_retuned", nominal=list(nominal.nominal), held_out=held_out, trace=None)
 
 

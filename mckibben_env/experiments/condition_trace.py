@@ -10,11 +10,9 @@ its ``K``-th noise seed on the nominal rig), and the re-tuned PID is re-tuned as
 it (on that rig's own episode, or on the nominal rig with the nominal tuning seeds), so every
 IAE and air of the trace equals the page's for that episode.
 
-On a randomised condition the page runs the re-tuned PID on the rig fixed rather than drawn
-(``generalisation.retuned_episodes``), which draws its sensor noise and, for a random target
-(random steps), its target sequence from other samples of the same distributions. The trace
-shows that: a controller whose target differs from the learners' gets its own target column and
-a dashed target line of its own.
+Every controller runs the same episode: on a randomised condition the page re-tunes the PID on
+the learners' episode of that rig, drawn from its seed (``generalisation.retuned_episodes``), so
+the trace has one target, and ``write`` refuses a trace whose controllers' targets differ.
 """
 
 from __future__ import annotations
@@ -89,27 +87,26 @@ def file_stem(traced: dict) -> str:
     return f"trace_{words}_{traced['episode_index']}"
 
 
-def own_targets(traced: dict) -> list[str]:
-    """The controllers whose episode's target differs from the first controller's (a training
-    seed's): the re-tuned PID's on a random target of a randomised condition (the module's
-    docstring says why)."""
+def check_one_target(traced: dict) -> None:
+    """A ValueError naming the controllers whose target differs from the first controller's (a
+    training seed's): their episodes are not the page's episode, so the trace would mislead."""
     episodes = traced["episodes"]
     first = next(iter(episodes.values()))["trace"]["target"]
-    return [name for name, episode in episodes.items() if not np.array_equal(episode["trace"]["target"], first)]
+    others = [name for name, episode in episodes.items() if not np.array_equal(episode["trace"]["target"], first)]
+    if others:
+        raise ValueError(f"{', '.join(others)} ran another target than the learners on {traced['condition']!r}")
 
 
 def write(traced: dict, out: Path) -> Path:
     """``out/<file_stem>.csv`` (time [s], target [rad], then each controller's angle [rad] and
     cumulative air [std L]), ``.json`` (each controller's IAE and air, the episode's seed) and
     ``.png``; returns the CSV's path."""
+    check_one_target(traced)
     out.mkdir(parents=True, exist_ok=True)
     stem = file_stem(traced)
     episodes = traced["episodes"]
     first = next(iter(episodes.values()))["trace"]
-    own = own_targets(traced)
     columns = {"time_s": first["time"], "target_rad": first["target"]}
-    for name in own:
-        columns[f"{name}_target_rad"] = episodes[name]["trace"]["target"]
     for name, episode in episodes.items():
         columns[f"{name}_angle_rad"] = episode["trace"]["theta"]
         columns[f"{name}_air_std_l"] = episode["trace"]["air_used"]
@@ -122,14 +119,13 @@ def write(traced: dict, out: Path) -> Path:
         name: {"iae": float(episode["iae"]), "air": float(episode["air_used"])} for name, episode in episodes.items()
     }
     summary = {key: traced[key] for key in ("condition", "randomized", "episode_index", "seed")}
-    run_folder.write_json(out / f"{stem}.json", {**summary, "own_targets": own, "scores": scores})
-    plot(out / f"{stem}.png", traced, own)
+    run_folder.write_json(out / f"{stem}.json", {**summary, "scores": scores})
+    plot(out / f"{stem}.png", traced)
     return out / f"{stem}.csv"
 
 
-def plot(path: Path, traced: dict, own: list[str]) -> None:
-    """The target and every controller's angle above, their cumulative air below; the
-    controllers of ``own`` (``own_targets``) with their own target, dashed."""
+def plot(path: Path, traced: dict) -> None:
+    """The target and every controller's angle above, their cumulative air below."""
     from mckibben_env.experiments.compare import _pyplot
 
     plt = _pyplot()
@@ -139,10 +135,7 @@ def plot(path: Path, traced: dict, own: list[str]) -> None:
     angles.plot(first["time"], first["target"], color="black", linewidth=1, label="target")
     for name, episode in episodes.items():
         label = f"{name} (IAE {episode['iae']:.3f} rad s)"
-        (line,) = angles.plot(episode["trace"]["time"], episode["trace"]["theta"], linewidth=0.9, label=label)
-        if name in own:
-            time, target = episode["trace"]["time"], episode["trace"]["target"]
-            angles.plot(time, target, color=line.get_color(), linestyle="--", linewidth=0.8, label=f"{name}'s target")
+        angles.plot(episode["trace"]["time"], episode["trace"]["theta"], linewidth=0.9, label=label)
         air.plot(episode["trace"]["time"], episode["trace"]["air_used"], linewidth=0.9, label=name)
     where = f"rig {traced['episode_index']}" if traced["randomized"] else f"noise seed {traced['episode_index']}"
     angles.set_title(f"{traced['condition']}: {where} (reset seed {traced['seed']})")

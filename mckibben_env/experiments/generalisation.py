@@ -14,11 +14,11 @@ search of the gains alone, both warm-started from the benchmark's PID with previ
 kept): on the nominal rig tuned on the condition's target and valves with the nominal PIDs'
 tuning seeds, on each randomised rig tuned on that rig's own episode (its best case). PPO's
 ratios are against the better, by median IAE on these very episodes (which favours the PID), of
-the PID with preview and its re-tuning. On a randomised rig the re-tuned PID runs with the rig
-fixed rather than drawn, as the fair benchmark's per-rig PID does, so its sensor noise and, for
-a random target (random steps), its target sequence are other samples of the same distributions
-than the other controllers' episode on that rig: its rig-by-rig ratios compare the same rig, not
-the same episode (``mckibben benchmark --trace`` shows both).
+the PID with preview and its re-tuning. On a randomised rig the re-tuned PID is tuned and
+scored on the other controllers' episode of that rig, drawn from the same seed (the same rig,
+noise samples and, for random steps, target sequence), so its rig-by-rig ratios compare the same
+episode (``mckibben benchmark --trace`` shows it). ``RETUNED_ON`` records this protocol on the
+page; ``--pid-scores`` takes the re-tuned PID only from a page of the same protocol.
 
 A condition's goal: the median over seeds of PPO's IAE <= ``IAE_GOAL`` x that PID's at <=
 ``AIR_GOAL`` x its air; on the nominal rig no level end off by more than 0.05 rad; and no episode
@@ -49,6 +49,9 @@ from mckibben_env.experiments.rigsets import RigNeighbourhood, held_out_seeds
 TEST_SEED_OFFSET = 30_000_000
 # The noise seeds the benchmark tunes its nominal PIDs on (the CLI's --tune-seeds default).
 NOMINAL_TUNING_SEEDS = (0, 1, 2, 3)
+# The re-tuned PID's episodes on a randomised rig, recorded on each page: the learners' episode,
+# drawn from its seed. Pages without it ran the rig fixed (other noise samples and random steps).
+RETUNED_ON = "drawn rig"
 # A condition's goals: PPO's median IAE and air over the better PID with preview's.
 IAE_GOAL = 0.90
 AIR_GOAL = 1.0
@@ -186,17 +189,18 @@ def same_scores(earlier: dict, here: dict) -> bool:
 
 def retuned_episodes(reference, kwargs: dict, condition: Condition, seeds: list[int]) -> list[dict]:
     """Episodes of the PID with preview re-tuned for the condition (``compare.retune_pid``):
-    once on the nominal rig with the nominal PIDs' tuning seeds, or on each randomised rig alone
-    (that rig, its noise level and its seed, as the fair benchmark does; with the rig fixed the
-    seed's stream draws other noise samples and random-step levels than a drawn rig's lane)."""
+    once on the nominal rig with the nominal PIDs' tuning seeds, or on each randomised rig alone,
+    tuned on that rig's own episode and scored on it, as the fair benchmark does. The episode is
+    drawn from its seed as the learners' is, so it has their rig, noise samples and target."""
     if not condition.randomized:
         policy = retune_pid(reference, seeds=NOMINAL_TUNING_SEEDS, env_kwargs=kwargs)
         return run_policy(policy, env_kwargs=kwargs, seeds=seeds, record=True)
-    fixed = {name: value for name, value in kwargs.items() if name != "randomize"}
     episodes = []
-    for (rig, noise), seed in zip(RigNeighbourhood().rigs(seeds), seeds, strict=True):
-        policy = retune_pid(reference, rig=rig, noise=noise, seeds=(seed,), env_kwargs=fixed)
-        episodes.extend(run_policy(policy, env_kwargs={**fixed, "rig": rig, "noise": noise}, seeds=[seed], record=True))
+    for seed in seeds:
+        policy = retune_pid(
+            reference, rig=kwargs.get("rig"), noise=kwargs.get("noise", True), seeds=(seed,), env_kwargs=kwargs
+        )
+        episodes.extend(run_policy(policy, env_kwargs=kwargs, seeds=[seed], record=True))
     return episodes
 
 
@@ -278,6 +282,11 @@ def reused_pid_rows(path: Path, scoring: Scoring) -> dict:
             raise PidScoresError(f"--pid-scores {path}: {name} = {value}, here {getattr(scoring, name)}: must be equal")
     if not document.get("retuned"):
         raise PidScoresError(f"--pid-scores {path}: that run did not re-tune the PID")
+    if document.get("retuned_on") != RETUNED_ON:
+        raise PidScoresError(
+            f"--pid-scores {path}: retuned_on = {document.get('retuned_on')!r}, here {RETUNED_ON!r}: that run "
+            "re-tuned the PID on other episodes (each randomised rig fixed, not drawn); re-tune without --pid-scores"
+        )
     rows = {row["condition"]: row for row in document.get("rows", [])}
     missing = [condition.name for condition in scoring.conditions if condition.name not in rows]
     if missing:
@@ -365,6 +374,7 @@ def score_folders(
         "offset": scoring.offset,
         "page": scoring.page,
         "retuned": scoring.retune,
+        "retuned_on": RETUNED_ON if scoring.retune else None,
         "rows": rows,
         "conditions_met": sum(all(row["goals"].values()) for row in rows),
         "conditions": len(rows),
@@ -487,8 +497,7 @@ def report(summary: dict) -> str:
         lines += [
             "",
             "Rig by rig: the median over seeds of PPO's IAE on each rig over the better PID's on the same rig "
-            f"(each rig's IAE and air are in {page}.json). The re-tuned PID runs each rig fixed, not drawn: "
-            "the same rig with other noise samples and, on random steps, another random-step sequence.",
+            f"(each rig's IAE and air are in {page}.json), on the same episode.",
             "",
             *rigs,
         ]
