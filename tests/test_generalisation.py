@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from mckibben_env import KindError, ParameterError, Randomization
-from mckibben_env.experiments import generalisation
+from mckibben_env.experiments import condition_trace, generalisation
 from mckibben_env.experiments.cli import main
 from mckibben_env.experiments.learning_curve import validation_seeds
 from mckibben_env.experiments.rigsets import held_out_seeds
@@ -143,6 +143,11 @@ def test_an_earlier_runs_retuned_pid_is_reused_only_for_the_same_pids(tmp_path):
         generalisation.run(
             BENCHMARK, dataclasses.replace(steps, rigs=8), progress=lambda line: None, pid_scores=earlier
         )
+    # A page whose re-tuned PID ran each randomised rig fixed (no retuned_on) is another protocol.
+    older = {name: value for name, value in json.loads(earlier.read_text()).items() if name != "retuned_on"}
+    (tmp_path / "older.json").write_text(json.dumps(older))
+    with pytest.raises(generalisation.PidScoresError, match="retuned_on = None, here 'drawn rig'"):
+        generalisation.run(BENCHMARK, steps, progress=lambda line: None, pid_scores=tmp_path / "older.json")
 
 
 def _episode(iae: float, air: float) -> dict:
@@ -231,15 +236,32 @@ def test_a_trace_reproduces_the_pages_scores_of_its_episode(tmp_path, capsys):
         header, *lines = list(csv.reader(handle))
     assert header[:2] == ["time_s", "target_rad"] and "pid_preview_retuned_angle_rad" in header
     assert len(lines) > 900 and all(len(line) == len(header) for line in lines)
-    # The page runs the re-tuned PID on the rig fixed, not drawn: another random-step sequence.
-    assert json.loads(stem.with_suffix(".json").read_text())["own_targets"] == ["pid_preview_retuned"]
-    shared, own = (
-        np.array([float(line[header.index(column)]) for line in lines])
-        for column in ("target_rad", "pid_preview_retuned_target_rad")
-    )
-    assert not np.array_equal(shared, own) and set(np.round(shared, 6)) != set(np.round(own, 6))
+    # One target column: the re-tuned PID ran the learners' episode of that rig (drawn from its seed).
+    assert [column for column in header if column.endswith("target_rad")] == ["target_rad"]
     assert stem.with_suffix(".png").stat().st_size > 0
     assert f"pid_preview_retuned: IAE {scores['pid_preview_retuned']['iae']:.3f}" in capsys.readouterr().out
+
+
+def test_a_trace_whose_controllers_ran_other_targets_is_refused(tmp_path):
+    def episode(target):
+        trace = {
+            "time": np.arange(3) * 0.01,
+            "target": np.asarray(target),
+            "theta": np.zeros(3),
+            "air_used": np.zeros(3),
+        }
+        return {"trace": trace, "iae": 0.0, "air_used": 0.0}
+
+    traced = {
+        "condition": "new rigs: steps",
+        "randomized": True,
+        "episode_index": 0,
+        "seed": 30_000_000,
+        "episodes": {"ppo_seed0": episode([0.0, 0.1, 0.1]), "pid_preview_retuned": episode([0.0, 0.2, 0.2])},
+    }
+    with pytest.raises(ValueError, match="pid_preview_retuned ran another target than the learners"):
+        condition_trace.write(traced, tmp_path / "trace")
+    assert not (tmp_path / "trace").exists()
 
 
 @pytest.mark.parametrize(

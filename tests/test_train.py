@@ -354,3 +354,26 @@ def test_selected_checkpoint_is_the_learning_curve_point_of_best_validation_retu
     rescored = score(load_policy(tmp_path), env_kwargs, rigs=2)
     for key in ("nominal_iae", "validation_iae", "validation_return"):
         assert rescored[key] == pytest.approx(best[key], rel=1e-12), key
+
+
+def test_a_finished_run_recorded_before_an_env_setting_existed_is_reused_with_that_settings_default(tmp_path):
+    # Runs trained before the delays and the observation options existed lack them in config.json;
+    # they ran as those settings' defaults do, so --reuse-training takes them (and still refuses
+    # a recorded value that differs).
+    from mckibben_env.experiments.train import finished_training, settings_document
+
+    settings = TrainSettings(timesteps=64)
+    config = settings_document(settings)
+    for name in ("delays", "observe_slack", "observe_response"):
+        del config["env"][name]
+    del config["env"]["randomize"]["orifice_probability"]
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    for name in ("model.zip", "vecnormalize.pkl"):
+        (tmp_path / name).write_bytes(b"")
+    recorded = {"timesteps": 64, "wall_seconds": 1.0, "steps_per_second": 64.0, "stopped_by_time_limit": False}
+    (tmp_path / "training.json").write_text(json.dumps(recorded))
+    assert finished_training(tmp_path, settings).timesteps == 64
+    config["env"]["observe_rig"] = not config["env"]["observe_rig"]
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match="env.observe_rig = "):
+        finished_training(tmp_path, settings)

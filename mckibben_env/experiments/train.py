@@ -422,6 +422,11 @@ def finished_training(run_dir, settings: TrainSettings) -> TrainingSummary:
         # A folder that records the env's keyword arguments (``env``) beside the EnvConfig
         # they gave (``env_config``): the EnvConfig is the settings compared.
         recorded["env"] = recorded.pop("env_config")
+    if isinstance(recorded.get("env"), dict):
+        # An env setting added after the run is missing from its record; its default is how the
+        # run's env ran (a new setting defaults to the behaviour before it), so the record is
+        # resolved through EnvConfig as the run's env was.
+        recorded["env"] = json.loads(json.dumps(EnvConfig.from_dict(recorded["env"]).to_dict()))
     for name in (TRAINING_FILE, MODEL_FILE, NORMALIZATION_FILE):
         if not (run_dir / name).is_file():
             raise FileNotFoundError(f"{run_dir / name} not found: {run_dir} holds no finished training")
