@@ -318,6 +318,21 @@ def test_episode_iae_of_a_preview_candidate_is_what_run_policy_measures():
     assert thesis[0] != objective  # the shift reached the candidate lanes
 
 
+def test_a_tuning_with_randomize_runs_each_seeds_drawn_rig_episode():
+    # Every lane of seed s draws rig s and its random steps, as an env's reset with seed s does:
+    # the tuner's start scores what run_policy measures on that drawn episode, not the base rig's.
+    policy = PIDPolicy(TUNED_GAINS, pwm_period=20)
+    drawn = dict(target="random_steps", randomize=_core.Randomization())
+    seed = 20_000_003
+    result = tune_pid(seeds=(seed,), initial=policy.gains, population=2, iterations=1, **drawn, **policy.settings)
+    (episode,) = run_policy(policy, {**drawn, "episode_seconds": 10.0}, seeds=[seed])
+    assert result.iae_initial == pytest.approx(episode["iae"], rel=1e-12)
+    base = tune_pid(
+        seeds=(seed,), initial=policy.gains, population=2, iterations=1, target="random_steps", **policy.settings
+    )
+    assert base.iae_initial != pytest.approx(episode["iae"], rel=1e-6)
+
+
 def test_tune_preview_finds_a_positive_shift_on_the_steps_target():
     # From the default gains and the thesis's 5-step PWM, no preview: 48 candidates.
     result = tune_pid(population=8, iterations=6, seed=0, tune_preview=True, max_preview=10)
