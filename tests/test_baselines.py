@@ -324,11 +324,11 @@ def test_a_tuning_with_randomize_runs_each_seeds_drawn_rig_episode():
     policy = PIDPolicy(TUNED_GAINS, pwm_period=20)
     drawn = dict(target="random_steps", randomize=_core.Randomization())
     seed = 20_000_003
-    result = tune_pid(seeds=(seed,), initial=policy.gains, population=2, iterations=1, **drawn, **policy.settings)
+    result = tune_pid(seeds=(seed,), initial=policy.gains, population=4, iterations=1, **drawn, **policy.settings)
     (episode,) = run_policy(policy, {**drawn, "episode_seconds": 10.0}, seeds=[seed])
     assert result.iae_initial == pytest.approx(episode["iae"], rel=1e-12)
     base = tune_pid(
-        seeds=(seed,), initial=policy.gains, population=2, iterations=1, target="random_steps", **policy.settings
+        seeds=(seed,), initial=policy.gains, population=4, iterations=1, target="random_steps", **policy.settings
     )
     assert base.iae_initial != pytest.approx(episode["iae"], rel=1e-6)
 

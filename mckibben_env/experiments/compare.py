@@ -302,8 +302,8 @@ def retune_pid(
     """``reference`` tuned again for one rig (default the nominal ``Rig()``), its ``noise`` and
     ``seeds``, on the target, valves and randomisation of ``env_kwargs`` (default the "steps"
     schedule, the ramp valves and none; with a ``randomize``, each seed's episode is its drawn
-    rig's, ``rig`` and ``noise`` the base of the draw): two searches warm-started from its gains, PWM period and setpoint shift, the
-    better kept. One is the nominal PIDs' protocol (``budget``, default ``TUNING_BUDGET``: CMA-ES
+    rig's, ``rig`` and ``noise`` the base of the draw): two searches warm-started from its gains,
+    PWM period and setpoint shift, the better kept. One is the nominal PIDs' protocol (``budget``, default ``TUNING_BUDGET``: CMA-ES
     population x iterations, the PWM period searched, and the shift when ``reference`` has a
     preview, within the preview entries of ``env_kwargs`` so that it sees no further than the
     learner); the other ``LOCAL_REFINEMENT`` of the gains alone."""
