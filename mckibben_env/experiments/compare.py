@@ -293,20 +293,19 @@ def evaluate_policy(
 
 def retune_pid(
     reference: PIDPolicy,
-    rig=None,
-    noise=True,
     seeds=(0,),
     env_kwargs: dict | None = None,
     budget: dict | None = None,
 ) -> PIDPolicy:
-    """``reference`` tuned again for one rig (default the nominal ``Rig()``), its ``noise`` and
-    ``seeds``, on the target, valves and randomisation of ``env_kwargs`` (default the "steps"
-    schedule, the ramp valves and none; with a ``randomize``, each seed's episode is its drawn
-    rig's, ``rig`` and ``noise`` the base of the draw): two searches warm-started from its gains,
-    PWM period and setpoint shift, the better kept. One is the nominal PIDs' protocol (``budget``, default ``TUNING_BUDGET``: CMA-ES
-    population x iterations, the PWM period searched, and the shift when ``reference`` has a
-    preview, within the preview entries of ``env_kwargs`` so that it sees no further than the
-    learner); the other ``LOCAL_REFINEMENT`` of the gains alone."""
+    """``reference`` tuned again on ``seeds``' episodes of the env ``env_kwargs`` describes: its
+    rig (default the nominal ``Rig()``), noise (default on), target (default the "steps"
+    schedule), valves (default ramp) and randomisation (default none; with a ``randomize``, each
+    seed's episode is its drawn rig's, the rig and noise the base of the draw). Two searches
+    warm-started from its gains, PWM period and setpoint shift, the better kept. One is the
+    nominal PIDs' protocol (``budget``, default ``TUNING_BUDGET``: CMA-ES population x
+    iterations, the PWM period searched, and the shift when ``reference`` has a preview, within
+    the preview entries of ``env_kwargs`` so that it sees no further than the learner); the
+    other ``LOCAL_REFINEMENT`` of the gains alone."""
     env_kwargs = env_kwargs or {}
     budget = {**TUNING_BUDGET, **(budget or {})}
     shift = {}
@@ -315,9 +314,9 @@ def retune_pid(
         shift = {"tune_preview": True, "max_preview": max(available, reference.preview_steps)}
     tunings = [
         tune_pid(
-            rig=rig,
+            rig=env_kwargs.get("rig"),
             valve_model=env_kwargs.get("valve_model", "ramp"),
-            noise=noise,
+            noise=env_kwargs.get("noise", True),
             target=env_kwargs.get("target", "steps"),
             target_kwargs=env_kwargs.get("target_kwargs"),
             randomize=env_kwargs.get("randomize"),
@@ -355,14 +354,7 @@ def evaluate_retuned_pid(
     held_out = []
     seeds = held_out_seeds(rig_count)
     for seed in seeds if progress is None else progress(seeds):
-        policy = retune_pid(
-            reference,
-            rig=neighbourhood.rig,
-            noise=randomized.get("noise", True),
-            seeds=(seed,),
-            env_kwargs=randomized,
-            budget=budget,
-        )
+        policy = retune_pid(reference, seeds=(seed,), env_kwargs=randomized, budget=budget)
         held_out.extend(run_policy(policy, env_kwargs=randomized, seeds=[seed]))
     return Evaluation(name="pid_retuned", nominal=list(nominal.nominal), held_out=held_out, trace=None)
 

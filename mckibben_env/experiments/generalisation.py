@@ -197,9 +197,7 @@ def retuned_episodes(reference, kwargs: dict, condition: Condition, seeds: list[
         return run_policy(policy, env_kwargs=kwargs, seeds=seeds, record=True)
     episodes = []
     for seed in seeds:
-        policy = retune_pid(
-            reference, rig=kwargs.get("rig"), noise=kwargs.get("noise", True), seeds=(seed,), env_kwargs=kwargs
-        )
+        policy = retune_pid(reference, seeds=(seed,), env_kwargs=kwargs)
         episodes.extend(run_policy(policy, env_kwargs=kwargs, seeds=[seed], record=True))
     return episodes
 
