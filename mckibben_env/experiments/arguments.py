@@ -335,6 +335,12 @@ TRAINING_FLAGS = (
         None,
         "with --recurrent-units, give the value network its own LSTM; --no-recurrent-critic: a linear layer instead",
     ),
+    (
+        "--warm-start-steps",
+        "warm_start_steps",
+        non_negative_int,
+        "control steps per lane of a PID with preview whose valve states the policy first imitates; 0 = none",
+    ),
     ("--checkpoint-timesteps", "checkpoint_timesteps", positive_int, "env steps between checkpoints"),
     ("--threads", "torch_threads", positive_int, "torch threads"),
 )

@@ -116,6 +116,7 @@ def evaluation_callback(
     latest: dict | None = None,
     neighbourhood: RigNeighbourhood | None = None,
     selected_folder=None,
+    started: float | None = None,
 ):
     """An SB3 callback that adds a learning-curve point every ``eval_timesteps`` env steps
     (and one at the end of training; ``score`` on ``neighbourhood``), built on first use so
@@ -123,7 +124,8 @@ def evaluation_callback(
     progress display). With ``selected_folder``, the model and normalisation statistics of
     the point with the highest ``validation_return`` so far are saved there
     under a run folder's file names (``train.MODEL_FILE``, ``train.NORMALIZATION_FILE``) and the callback's ``selected`` holds
-    that point."""
+    that point. Wall times count from ``started`` (a ``time.perf_counter`` value; default the
+    start of ``learn``)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     from mckibben_env.experiments.compare import evaluation_env_kwargs
@@ -135,7 +137,7 @@ def evaluation_callback(
 
     class LearningCurve(BaseCallback):
         def _on_training_start(self) -> None:
-            self.started = time.perf_counter()
+            self.started = time.perf_counter() if started is None else started
             self.next_evaluation = 0
             self.selected: dict | None = None
             with path.open("w", newline="") as file:

@@ -12,6 +12,8 @@ A run folder holds everything needed to use or rebuild a policy:
 ``vecnormalize.pkl``   the observation (and reward) normalisation statistics of ``model.zip``
 ``final/``             with ``select_checkpoint``: the final model and statistics
 ``training.json``      what happened: timesteps done, wall time [s], env steps per second
+``warm_start.json``    with ``warm_start_steps``: the cloned PID, its env steps, the cloning's
+                       losses and wall times (``warm_start.WarmStartSummary``)
 ``eval.csv``           the learning curve (``learning_curve``): IAE and air of the deterministic
                        policy on the nominal benchmark and validation rigs, every
                        ``eval_timesteps`` env steps
@@ -37,6 +39,7 @@ MODEL_FILE = "model.zip"
 NORMALIZATION_FILE = "vecnormalize.pkl"
 CONFIG_FILE = "config.json"
 TRAINING_FILE = "training.json"
+WARM_START_FILE = "warm_start.json"
 CHECKPOINT_FOLDER = "checkpoints"
 TENSORBOARD_FOLDER = "tensorboard"
 CHECKPOINT_PREFIX = "ppo"

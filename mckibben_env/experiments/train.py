@@ -34,6 +34,7 @@ from mckibben_env.experiments.run_layout import (  # noqa: F401 (the run folder'
     SELECTED_FOLDER,
     TENSORBOARD_FOLDER,
     TRAINING_FILE,
+    WARM_START_FILE,
     TrainedPolicy,
     learner_class,
     load_policy,
@@ -177,6 +178,7 @@ SETTINGS_BEFORE_THEY_EXISTED = {
     "air_weight_end_fraction": 1.0,
     "recurrent_units": 0,
     "recurrent_critic": True,
+    "warm_start_steps": 0,
 }
 
 
@@ -264,6 +266,14 @@ class TrainSettings:
         env step, but it learned worse per env step (docs/EXPERIMENTS.md, screen 14,
         2026-12-24). The exported controller holds the policy's LSTM alone either way. Refused
         as False for an MLP policy, where it would mean nothing.
+    warm_start_steps : int
+        0 starts PPO from an untrained policy (the recipe). More first clones a PID with preview
+        (``warm_start``: tuned on the run's training target and nominal rig) that drives every
+        lane for this many control steps; its tuning, steps and cloning count in
+        ``max_seconds`` and in the learning curve's wall time, its env steps are not PPO's
+        (``warm_start.json`` records them). An MLP policy with multibinary actions only. Why:
+        an untrained policy first beats the PID with preview 33-90 s into a run; one that starts
+        as a PID starts near it.
     evaluation_rigs : rigsets.RigNeighbourhood or None
         The nominal rig and the neighbourhood of the learning curve's validation rigs (and of
         later evaluations: ``config.json``'s ``evaluation_rigs``, written only when given);
@@ -291,6 +301,7 @@ class TrainSettings:
     air_weight_end_fraction: float = 1.0
     recurrent_units: int = 0
     recurrent_critic: bool = True
+    warm_start_steps: int = 0
 
     def __post_init__(self):
         unknown = set(self.ppo) - set(DEFAULT_PPO)
@@ -312,6 +323,14 @@ class TrainSettings:
         if not self.recurrent_critic and not self.recurrent_units:
             raise ValueError(
                 "recurrent_critic = False is invalid with recurrent_units = 0: an MLP policy's critic has no LSTM to drop"
+            )
+        if int(self.warm_start_steps) < 0:
+            raise ValueError(f"warm_start_steps = {self.warm_start_steps} is invalid: must be >= 0 (0 = no warm start)")
+        if self.warm_start_steps and (self.recurrent_units or self.env.action_mode != "multibinary"):
+            raise ValueError(
+                f"warm_start_steps = {self.warm_start_steps} is invalid with recurrent_units = {self.recurrent_units} "
+                f"and action_mode = {self.env.action_mode!r}: the warm start clones into an MLP policy with "
+                "multibinary actions"
             )
         if not 0.0 <= self.final_learning_rate_fraction <= 1.0:
             raise ValueError(
@@ -455,14 +474,15 @@ def make_training_env(settings: TrainSettings, step_infos: bool = False):
     )
 
 
-def _time_limit_callback(max_seconds: float):
+def _time_limit_callback(max_seconds: float, started: float):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class TimeLimit(BaseCallback):
-        """Stops training at the first step after ``max_seconds`` of wall time."""
+        """Stops training at the first step after ``max_seconds`` of wall time since
+        ``started`` (``time.perf_counter``)."""
 
         def _on_training_start(self) -> None:
-            self.started = time.perf_counter()
+            self.started = started
 
         def _on_step(self) -> bool:
             return time.perf_counter() - self.started < max_seconds
@@ -483,8 +503,9 @@ class BudgetSchedule:
         self.end_fraction = end_fraction
         self.started: float | None = None
 
-    def start(self) -> None:
-        self.started = time.perf_counter()
+    def start(self, at: float | None = None) -> None:
+        """Starts the wall clock now, or at ``at`` (a ``time.perf_counter`` value)."""
+        self.started = time.perf_counter() if at is None else at
 
     def used(self, progress_remaining: float) -> float:
         fraction = 1.0 - progress_remaining
@@ -644,6 +665,13 @@ def _train_into(
     )
     if settings.initial_open_probability is not None:
         _set_initial_open_probability(model, settings.initial_open_probability)
+    # The budget's clock starts here: a warm start's tuning, steps and cloning count in it.
+    started = time.perf_counter()
+    if settings.warm_start_steps:
+        from mckibben_env.experiments.warm_start import warm_start
+
+        summary = warm_start(model, env, settings.env, int(settings.warm_start_steps), settings.seed)
+        run_folder.write_json(run_dir / WARM_START_FILE, summary.to_dict())
     callbacks = [
         CheckpointCallback(
             save_freq=max(settings.checkpoint_timesteps // settings.num_envs, 1),
@@ -653,7 +681,7 @@ def _train_into(
         )
     ]
     if settings.max_seconds is not None:
-        callbacks.append(_time_limit_callback(settings.max_seconds))
+        callbacks.append(_time_limit_callback(settings.max_seconds, started))
     entropy_schedule = None
     if settings.entropy_bonus_fraction is not None:
         entropy_schedule = BudgetSchedule(
@@ -683,6 +711,7 @@ def _train_into(
             latest_point,
             settings.evaluation_rigs,
             selected_folder=run_dir / SELECTED_FOLDER if settings.select_checkpoint else None,
+            started=started,
         )
         callbacks.append(curve)
     if progress:
@@ -690,10 +719,9 @@ def _train_into(
 
         callbacks.append(training_callback(settings.timesteps, settings.max_seconds, latest_point))
 
-    started = time.perf_counter()
     for budgeted in (schedule, entropy_schedule, air_schedule):
         if budgeted is not None:
-            budgeted.start()
+            budgeted.start(started)
     with _distribution_checks(not lean):
         model.learn(total_timesteps=settings.timesteps, callback=CallbackList(callbacks), tb_log_name="ppo")
     wall_seconds = time.perf_counter() - started
