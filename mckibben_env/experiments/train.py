@@ -273,7 +273,10 @@ class TrainSettings:
         ``max_seconds`` and in the learning curve's wall time, its env steps are not PPO's
         (``warm_start.json`` records them). An MLP policy with multibinary actions only. Why:
         an untrained policy first beats the PID with preview 33-90 s into a run; one that starts
-        as a PID starts near it.
+        as a PID starts near it. Off in the recipe: with 1500 steps the 3-minute runs ended
+        worse than the recipe's (nominal 0.293 against 0.286 rad s, held out 0.362 against
+        0.340) and first beat the PID with preview no sooner, since PPO first loses the clone
+        (docs/EXPERIMENTS.md, a warm start from the PID, 2026-12-25).
     evaluation_rigs : rigsets.RigNeighbourhood or None
         The nominal rig and the neighbourhood of the learning curve's validation rigs (and of
         later evaluations: ``config.json``'s ``evaluation_rigs``, written only when given);
