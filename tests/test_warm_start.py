@@ -58,7 +58,7 @@ def test_demonstrated_returns_are_the_discounted_sums_of_the_rewards_within_each
     expected = rewards[:-1] + 0.9 * returns[1:] * ~ends[:-1]
     np.testing.assert_allclose(returns[:-1], expected, rtol=1e-5, atol=1e-6)
     # 400 steps of 1000-step episodes end no episode; the value mask leaves out the last
-    # 5 / (1 - gamma) = 50 steps, whose windows are too short to stand for a value.
+    # VALUE_WINDOW_HORIZONS / (1 - gamma) = 50 steps, whose windows are too short to stand for a value.
     assert not ends.any()
     mask = demonstrations.value_mask.reshape(-1, lanes)
     assert mask[:350].all() and not mask[350:].any()

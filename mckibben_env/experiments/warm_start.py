@@ -13,6 +13,10 @@ normalisation, which so starts from the teacher's observations and returns), ``c
 policy's valve probabilities fitted to the teacher's valve states by their log-likelihood, and
 the value network to the discounted returns of the same steps, so that PPO's first advantages
 are not a random critic's).
+
+Measured (docs/EXPERIMENTS.md, a warm start from the PID, 2026-12-25): at 3 minutes it learned
+less than the recipe and first beat the PID with preview no sooner, since PPO first loses the
+clone; the recipe leaves it off.
 """
 
 from __future__ import annotations
@@ -32,6 +36,9 @@ TEACHER_EPISODES = 4
 # Passes over the demonstrations, and the value loss's weight (PPO's own vf_coef).
 CLONING_EPOCHS = 5
 VALUE_COEFFICIENT = 0.5
+# A return stands for the value only if its window holds this many discount horizons
+# (1 / (1 - gamma) steps each): past 5 the cut-off tail weighs under e^-5, 0.7 %.
+VALUE_WINDOW_HORIZONS = 5.0
 
 
 @dataclass
@@ -41,7 +48,7 @@ class Demonstrations:
     valve states, ``rewards`` (M,) normalised rewards, ``ends`` (M,) True where a lane's
     episode ended with that step, ``returns`` (M,) their discounted sums within each episode and
     ``value_mask`` (M,) True where the return's window is long enough to stand for the value
-    (at least ``5 / (1 - gamma)`` steps before the demonstrations end). Step-major: sample
+    (at least ``VALUE_WINDOW_HORIZONS / (1 - gamma)`` steps before the demonstrations end). Step-major: sample
     ``step * lanes + lane``."""
 
     observations: np.ndarray
@@ -75,7 +82,8 @@ class WarmStartSummary:
 def tune_teacher(config: EnvConfig, seed: int):
     """The teacher: a PID with ``config``'s preview, tuned (``TEACHER_TUNING``) on
     ``TEACHER_EPISODES`` episodes of ``config``'s target on its nominal rig, with its valve
-    model and noise, seeds ``seed`` onwards (training seeds). Returns the ``TuningResult``."""
+    model, noise and control step, seeds ``seed`` onwards (training seeds); ``tune_pid``'s episodes
+    have the core's default substep and delays, whatever ``config``'s. Returns the ``TuningResult``."""
     from mckibben_env.baselines import tune_pid
     from mckibben_env.experiments.compare import preview_tuning
 
@@ -124,7 +132,7 @@ def demonstrate(env, teacher, steps_per_lane: int, gamma: float) -> Demonstratio
     for step in range(steps_per_lane - 1, -1, -1):
         running = scaled[step] + gamma * running * ~ends[step]
         returns[step] = running
-    horizon = int(round(5.0 / max(1.0 - gamma, 1e-6)))
+    horizon = int(round(VALUE_WINDOW_HORIZONS / max(1.0 - gamma, 1e-6)))
     mask = np.zeros((steps_per_lane, lanes), dtype=bool)
     mask[: max(steps_per_lane - horizon, 0)] = True
     return Demonstrations(
