@@ -341,6 +341,19 @@ TRAINING_FLAGS = (
         non_negative_int,
         "control steps per lane of a PID with preview whose valve states the policy first imitates; 0 = none",
     ),
+    (
+        "--kickstart-factor",
+        "kickstart_factor",
+        finite_float,
+        "after each update, fit the policy to a watching PID with preview's valve states at PPO's learning rate "
+        "times this factor, falling linearly to 0 by --kickstart-fraction of the budget; 0 = none",
+    ),
+    (
+        "--kickstart-fraction",
+        "kickstart_fraction",
+        positive_fraction,
+        "the fraction of the budget by which the kickstart factor falls to 0",
+    ),
     ("--checkpoint-timesteps", "checkpoint_timesteps", positive_int, "env steps between checkpoints"),
     ("--threads", "torch_threads", positive_int, "torch threads"),
 )

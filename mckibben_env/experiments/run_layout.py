@@ -14,6 +14,8 @@ A run folder holds everything needed to use or rebuild a policy:
 ``training.json``      what happened: timesteps done, wall time [s], env steps per second
 ``warm_start.json``    with ``warm_start_steps``: the cloned PID, its env steps, the cloning's
                        losses and wall times (``warm_start.WarmStartSummary``)
+``kickstart.json``     with ``kickstart_factor``: the teacher PID's gains, settings, tuned IAE
+                       and tuning time (``kickstart``)
 ``eval.csv``           the learning curve (``learning_curve``): IAE and air of the deterministic
                        policy on the nominal benchmark and validation rigs, every
                        ``eval_timesteps`` env steps
@@ -40,6 +42,7 @@ NORMALIZATION_FILE = "vecnormalize.pkl"
 CONFIG_FILE = "config.json"
 TRAINING_FILE = "training.json"
 WARM_START_FILE = "warm_start.json"
+KICKSTART_FILE = "kickstart.json"
 CHECKPOINT_FOLDER = "checkpoints"
 TENSORBOARD_FOLDER = "tensorboard"
 CHECKPOINT_PREFIX = "ppo"

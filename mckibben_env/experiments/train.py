@@ -29,6 +29,7 @@ from mckibben_env.experiments.run_layout import (  # noqa: F401 (the run folder'
     CHECKPOINT_PREFIX,
     CONFIG_FILE,
     FINAL_FOLDER,
+    KICKSTART_FILE,
     MODEL_FILE,
     NORMALIZATION_FILE,
     SELECTED_FOLDER,
@@ -179,6 +180,8 @@ SETTINGS_BEFORE_THEY_EXISTED = {
     "recurrent_units": 0,
     "recurrent_critic": True,
     "warm_start_steps": 0,
+    "kickstart_factor": 0.0,
+    "kickstart_fraction": 0.25,
 }
 
 
@@ -277,6 +280,16 @@ class TrainSettings:
         worse than the recipe's (nominal 0.293 against 0.286 rad s, held out 0.362 against
         0.340) and first beat the PID with preview no sooner, since PPO first loses the clone
         (docs/EXPERIMENTS.md, a warm start from the PID, 2026-12-25).
+    kickstart_factor : float
+        0 trains PPO alone (the recipe). More kickstarts it (``kickstart``): a PID with preview
+        (the warm start's teacher) watches every training step, and after each update one pass
+        of minibatches fits the policy's valve probabilities to the valve states it would have
+        set, with its own Adam at PPO's learning rate times a factor that falls linearly from
+        this value to 0 by ``kickstart_fraction`` of the budget. Its tuning and passes count in
+        ``max_seconds``. An MLP policy with multibinary actions only. Why: PPO first loses a
+        warm start's clone; a cloning term kept while PPO learns holds it.
+    kickstart_fraction : float
+        The fraction of the budget, in (0, 1], by which ``kickstart_factor`` falls to 0.
     evaluation_rigs : rigsets.RigNeighbourhood or None
         The nominal rig and the neighbourhood of the learning curve's validation rigs (and of
         later evaluations: ``config.json``'s ``evaluation_rigs``, written only when given);
@@ -305,6 +318,8 @@ class TrainSettings:
     recurrent_units: int = 0
     recurrent_critic: bool = True
     warm_start_steps: int = 0
+    kickstart_factor: float = 0.0
+    kickstart_fraction: float = 0.25
 
     def __post_init__(self):
         unknown = set(self.ppo) - set(DEFAULT_PPO)
@@ -333,6 +348,18 @@ class TrainSettings:
             raise ValueError(
                 f"warm_start_steps = {self.warm_start_steps} is invalid with recurrent_units = {self.recurrent_units} "
                 f"and action_mode = {self.env.action_mode!r}: the warm start clones into an MLP policy with "
+                "multibinary actions"
+            )
+        if not (math.isfinite(self.kickstart_factor) and self.kickstart_factor >= 0.0):
+            raise ValueError(
+                f"kickstart_factor = {self.kickstart_factor} is invalid: must be a finite number >= 0 (0 = none)"
+            )
+        if not 0.0 < self.kickstart_fraction <= 1.0:
+            raise ValueError(f"kickstart_fraction = {self.kickstart_fraction} is invalid: must be in (0, 1]")
+        if self.kickstart_factor and (self.recurrent_units or self.env.action_mode != "multibinary"):
+            raise ValueError(
+                f"kickstart_factor = {self.kickstart_factor} is invalid with recurrent_units = {self.recurrent_units} "
+                f"and action_mode = {self.env.action_mode!r}: kickstarting clones into an MLP policy with "
                 "multibinary actions"
             )
         if not 0.0 <= self.final_learning_rate_fraction <= 1.0:
@@ -675,6 +702,25 @@ def _train_into(
 
         summary = warm_start(model, env, settings.env, int(settings.warm_start_steps), settings.seed)
         run_folder.write_json(run_dir / WARM_START_FILE, summary.to_dict())
+    kickstart_schedule = None
+    if settings.kickstart_factor:
+        from mckibben_env.experiments.kickstart import teacher_actions_callback
+        from mckibben_env.experiments.warm_start import tune_teacher
+
+        tuning = tune_teacher(settings.env, settings.seed)
+        teacher = tuning.policy()
+        run_folder.write_json(
+            run_dir / KICKSTART_FILE,
+            {
+                "teacher_gains": asdict(teacher.gains),
+                "teacher_settings": dict(teacher.settings),
+                "teacher_iae": float(tuning.iae_tuned),
+                "tuning_seconds": time.perf_counter() - started,
+            },
+        )
+        kickstart_schedule = BudgetSchedule(
+            settings.kickstart_factor, 0.0, settings.max_seconds, end_fraction=settings.kickstart_fraction
+        )
     callbacks = [
         CheckpointCallback(
             save_freq=max(settings.checkpoint_timesteps // settings.num_envs, 1),
@@ -683,6 +729,8 @@ def _train_into(
             save_vecnormalize=True,
         )
     ]
+    if kickstart_schedule is not None:
+        callbacks.append(teacher_actions_callback(teacher, env, kickstart_schedule, settings.timesteps, settings.seed))
     if settings.max_seconds is not None:
         callbacks.append(_time_limit_callback(settings.max_seconds, started))
     entropy_schedule = None
@@ -722,7 +770,7 @@ def _train_into(
 
         callbacks.append(training_callback(settings.timesteps, settings.max_seconds, latest_point))
 
-    for budgeted in (schedule, entropy_schedule, air_schedule):
+    for budgeted in (schedule, entropy_schedule, air_schedule, kickstart_schedule):
         if budgeted is not None:
             budgeted.start(started)
     with _distribution_checks(not lean):
