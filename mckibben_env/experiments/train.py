@@ -695,18 +695,14 @@ def _train_into(
     )
     if settings.initial_open_probability is not None:
         _set_initial_open_probability(model, settings.initial_open_probability)
-    # The budget's clock starts here: a warm start's tuning, steps and cloning count in it.
+    # The budget's clock starts here: a teacher's tuning, a warm start's steps and cloning count in it.
     started = time.perf_counter()
-    if settings.warm_start_steps:
-        from mckibben_env.experiments.warm_start import warm_start
-
-        summary = warm_start(model, env, settings.env, int(settings.warm_start_steps), settings.seed)
-        run_folder.write_json(run_dir / WARM_START_FILE, summary.to_dict())
+    tuning = None
     kickstart_schedule = None
     if settings.kickstart_factor:
-        from mckibben_env.experiments.kickstart import teacher_actions_callback
         from mckibben_env.experiments.warm_start import tune_teacher
 
+        # One teacher for the kickstart and a warm start, if both.
         tuning = tune_teacher(settings.env, settings.seed)
         teacher = tuning.policy()
         run_folder.write_json(
@@ -721,6 +717,11 @@ def _train_into(
         kickstart_schedule = BudgetSchedule(
             settings.kickstart_factor, 0.0, settings.max_seconds, end_fraction=settings.kickstart_fraction
         )
+    if settings.warm_start_steps:
+        from mckibben_env.experiments.warm_start import warm_start
+
+        summary = warm_start(model, env, settings.env, int(settings.warm_start_steps), settings.seed, tuning)
+        run_folder.write_json(run_dir / WARM_START_FILE, summary.to_dict())
     callbacks = [
         CheckpointCallback(
             save_freq=max(settings.checkpoint_timesteps // settings.num_envs, 1),
@@ -730,6 +731,8 @@ def _train_into(
         )
     ]
     if kickstart_schedule is not None:
+        from mckibben_env.experiments.kickstart import teacher_actions_callback
+
         callbacks.append(teacher_actions_callback(teacher, env, kickstart_schedule, settings.timesteps, settings.seed))
     if settings.max_seconds is not None:
         callbacks.append(_time_limit_callback(settings.max_seconds, started))

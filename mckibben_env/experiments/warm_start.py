@@ -183,12 +183,14 @@ def clone(policy, demonstrations: Demonstrations, batch_size: int, learning_rate
     return losses
 
 
-def warm_start(model, env, config: EnvConfig, steps_per_lane: int, seed: int) -> WarmStartSummary:
-    """Tunes the teacher, lets it drive ``env`` for ``steps_per_lane`` steps per lane and
-    clones it into ``model``'s policy (a stable-baselines3 ``PPO`` with an MLP policy and
-    multibinary actions, trained on ``env``)."""
+def warm_start(model, env, config: EnvConfig, steps_per_lane: int, seed: int, tuning=None) -> WarmStartSummary:
+    """Tunes the teacher (unless given its ``tune_teacher`` result, ``tuning``, whose time is then
+    not counted here), lets it drive ``env`` for ``steps_per_lane`` steps per lane and clones it
+    into ``model``'s policy (a stable-baselines3 ``PPO`` with an MLP policy and multibinary
+    actions, trained on ``env``)."""
     started = time.perf_counter()
-    tuning = tune_teacher(config, seed)
+    if tuning is None:
+        tuning = tune_teacher(config, seed)
     teacher = tuning.policy()
     tuned = time.perf_counter()
     demonstrations = demonstrate(env, teacher, steps_per_lane, float(model.gamma))
