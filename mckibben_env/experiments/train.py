@@ -344,24 +344,20 @@ class TrainSettings:
             )
         if int(self.warm_start_steps) < 0:
             raise ValueError(f"warm_start_steps = {self.warm_start_steps} is invalid: must be >= 0 (0 = no warm start)")
-        if self.warm_start_steps and (self.recurrent_units or self.env.action_mode != "multibinary"):
-            raise ValueError(
-                f"warm_start_steps = {self.warm_start_steps} is invalid with recurrent_units = {self.recurrent_units} "
-                f"and action_mode = {self.env.action_mode!r}: the warm start clones into an MLP policy with "
-                "multibinary actions"
-            )
         if not (math.isfinite(self.kickstart_factor) and self.kickstart_factor >= 0.0):
             raise ValueError(
                 f"kickstart_factor = {self.kickstart_factor} is invalid: must be a finite number >= 0 (0 = none)"
             )
         if not 0.0 < self.kickstart_fraction <= 1.0:
             raise ValueError(f"kickstart_fraction = {self.kickstart_fraction} is invalid: must be in (0, 1]")
-        if self.kickstart_factor and (self.recurrent_units or self.env.action_mode != "multibinary"):
-            raise ValueError(
-                f"kickstart_factor = {self.kickstart_factor} is invalid with recurrent_units = {self.recurrent_units} "
-                f"and action_mode = {self.env.action_mode!r}: kickstarting clones into an MLP policy with "
-                "multibinary actions"
-            )
+        # Both clone a PID's valve states into the valve logits of an MLP policy.
+        for name, what in (("warm_start_steps", "the warm start"), ("kickstart_factor", "kickstarting")):
+            if getattr(self, name) and (self.recurrent_units or self.env.action_mode != "multibinary"):
+                raise ValueError(
+                    f"{name} = {getattr(self, name)} is invalid with recurrent_units = {self.recurrent_units} "
+                    f"and action_mode = {self.env.action_mode!r}: {what} clones into an MLP policy with "
+                    "multibinary actions"
+                )
         if not 0.0 <= self.final_learning_rate_fraction <= 1.0:
             raise ValueError(
                 f"final_learning_rate_fraction = {self.final_learning_rate_fraction} is invalid: must be in [0, 1]"
