@@ -287,7 +287,10 @@ class TrainSettings:
         set, with its own Adam at PPO's learning rate times a factor that falls linearly from
         this value to 0 by ``kickstart_fraction`` of the budget. Its tuning and passes count in
         ``max_seconds``. An MLP policy with multibinary actions only. Why: PPO first loses a
-        warm start's clone; a cloning term kept while PPO learns holds it.
+        warm start's clone, and a cloning term kept while PPO learns could hold it. Off in the
+        recipe: with 1 the 3-minute runs ended better on the nominal rig (0.323 against 0.334 rad
+        s) and worse on the held-out rigs (0.392 against 0.376), and first beat the PID with
+        preview no sooner (docs/EXPERIMENTS.md, kickstarting at 3 minutes, 2026-12-25).
     kickstart_fraction : float
         The fraction of the budget, in (0, 1], by which ``kickstart_factor`` falls to 0.
     evaluation_rigs : rigsets.RigNeighbourhood or None
