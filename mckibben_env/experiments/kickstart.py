@@ -13,6 +13,10 @@ normalised observations (their log-likelihood, the warm start's loss), with its 
 learning rate is PPO's times the schedule's factor. Why a separate pass with its own learning
 rate, not a term in PPO's loss: Adam's steps do not shrink with a loss's weight, and a pass
 before PPO's update would make PPO's ratio count the clone's move as its own.
+
+Measured (docs/EXPERIMENTS.md, kickstarting, 2026-12-25): it did not keep a warm start's clone
+past 500 k env steps, and at 3 minutes with a factor of 1 it ended better on the nominal rig and
+worse on the held-out rigs than the recipe; the recipe leaves it off.
 """
 
 from __future__ import annotations
