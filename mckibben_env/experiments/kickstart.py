@@ -3,7 +3,7 @@ with preview (the teacher), with a step size that fades to nothing early in the 
 
 Why: the warm start (``warm_start``) clones the teacher before PPO, and PPO first loses the clone
 (docs/EXPERIMENTS.md, a warm start from the PID, 2026-12-25); a cloning term kept while PPO learns
-holds the policy near the teacher until PPO's own advantages lead it further.
+pulls the policy back towards the teacher for as long as its factor lasts.
 
 How: ``TeacherActions`` (a callback) lets the teacher read every raw observation the policy
 acts on during a rollout and records the valve states it would set (the teacher only watches:

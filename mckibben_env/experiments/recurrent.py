@@ -17,8 +17,9 @@ class RecurrentValvePolicy(MlpLstmPolicy):
 
     Why one call: the buffer cuts its update sequences at every episode start, so an episode
     can start only at a sequence's first step; sb3-contrib then still steps the LSTM one time
-    step at a time in Python whenever any sequence of a minibatch starts an episode, which is
-    almost every minibatch (docs/PERFORMANCE.md, the recurrent update)."""
+    step at a time in Python whenever any sequence of a minibatch starts an episode: every
+    minibatch of the first rollout, and of each rollout in which the lanes' episodes end (one in
+    15.6 with the recipe's 10-s episodes; docs/PERFORMANCE.md, the recurrent update)."""
 
     def evaluate_actions(self, obs, actions, lstm_states, episode_starts):
         return super().evaluate_actions(obs, actions.float(), lstm_states, episode_starts)
