@@ -48,7 +48,7 @@ PATHS = {
 }
 
 
-def kept_rollouts(rollouts: int, seed: int) -> list:
+def kept_rollouts(rollouts: int, seed: int, num_envs: int = 128) -> list:
     """Trains the recipe for ``rollouts`` rollouts; returns, per rollout, the model's state
     before its update (parameters, optimiser, rollout buffer, random state) and the model."""
     original = RecurrentPPO.train
@@ -71,7 +71,11 @@ def kept_rollouts(rollouts: int, seed: int) -> list:
     kept_model: list = []
     RecurrentPPO.train = keep_then_update
     try:
-        settings = TrainSettings(timesteps=rollouts * 128 * 64, seed=seed, eval_timesteps=10**12, **RECIPE)
+        # The recipe's minibatches of 1024, or the whole rollout of fewer lanes.
+        recipe = {**RECIPE, "ppo": {**RECIPE["ppo"], "batch_size": min(1024, num_envs * 64)}}
+        settings = TrainSettings(
+            timesteps=rollouts * num_envs * 64, num_envs=num_envs, seed=seed, eval_timesteps=10**12, **recipe
+        )
         with tempfile.TemporaryDirectory() as folder:
             train(settings, folder, progress=False)
     finally:
@@ -95,14 +99,15 @@ def timed_update(model, state, path) -> tuple[float, torch.Tensor]:
     return spent, torch.cat([parameter.detach().flatten() for parameter in model.policy.parameters()])
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rollouts", type=int, default=4, help="rollouts trained and timed (default 4)")
     parser.add_argument("--repeats", type=int, default=3, help="timings of each path per rollout (default 3)")
     parser.add_argument("--seed", type=int, default=0)
-    arguments = parser.parse_args()
+    parser.add_argument("--num-envs", type=int, default=128, help="lanes (default 128, the recipe's)")
+    arguments = parser.parse_args(argv)
     torch.set_num_threads(1)
-    kept, model = kept_rollouts(arguments.rollouts, arguments.seed)
+    kept, model = kept_rollouts(arguments.rollouts, arguments.seed, arguments.num_envs)
     one_call = PATHS["one call"]
     totals = {name: 0.0 for name in PATHS}
     try:
@@ -129,7 +134,8 @@ def main() -> None:
         f"all {len(kept)} updates: loop {totals['loop']:.2f} CPU s, one call {totals['one call']:.2f} CPU s "
         f"({totals['loop'] / totals['one call']:.2f}x)"
     )
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
