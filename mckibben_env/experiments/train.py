@@ -699,20 +699,13 @@ def _train_into(
     tuning = None
     kickstart_schedule = None
     if settings.kickstart_factor:
-        from mckibben_env.experiments.warm_start import tune_teacher
+        from mckibben_env.experiments.warm_start import teacher_record, tune_teacher
 
         # One teacher for the kickstart and a warm start, if both.
         tuning = tune_teacher(settings.env, settings.seed)
         teacher = tuning.policy()
-        run_folder.write_json(
-            run_dir / KICKSTART_FILE,
-            {
-                "teacher_gains": asdict(teacher.gains),
-                "teacher_settings": dict(teacher.settings),
-                "teacher_iae": float(tuning.iae_tuned),
-                "tuning_seconds": time.perf_counter() - started,
-            },
-        )
+        record = {**teacher_record(tuning), "tuning_seconds": time.perf_counter() - started}
+        run_folder.write_json(run_dir / KICKSTART_FILE, record)
         kickstart_schedule = BudgetSchedule(
             settings.kickstart_factor, 0.0, settings.max_seconds, end_fraction=settings.kickstart_fraction
         )

@@ -104,6 +104,17 @@ def tune_teacher(config: EnvConfig, seed: int):
     )
 
 
+def teacher_record(tuning) -> dict:
+    """What a run folder records of a ``tune_teacher`` result: the teacher's gains, settings and
+    tuned IAE [rad s] (``warm_start.json``, ``kickstart.json``)."""
+    teacher = tuning.policy()
+    return {
+        "teacher_gains": asdict(teacher.gains),
+        "teacher_settings": dict(teacher.settings),
+        "teacher_iae": float(tuning.iae_tuned),
+    }
+
+
 def demonstrate(env, teacher, steps_per_lane: int, gamma: float) -> Demonstrations:
     """``steps_per_lane`` steps of every lane of ``env`` (a ``VecNormalize`` in training mode
     over the training lanes) driven by ``teacher`` (an SB3-style ``predict`` reading the raw
@@ -197,9 +208,7 @@ def warm_start(model, env, config: EnvConfig, steps_per_lane: int, seed: int, tu
     demonstrated = time.perf_counter()
     losses = clone(model.policy, demonstrations, int(model.batch_size), float(model.lr_schedule(1.0)), seed)
     return WarmStartSummary(
-        teacher_gains=asdict(teacher.gains),
-        teacher_settings=dict(teacher.settings),
-        teacher_iae=float(tuning.iae_tuned),
+        **teacher_record(tuning),
         env_steps=int(steps_per_lane * env.num_envs),
         tuning_seconds=tuned - started,
         demonstration_seconds=demonstrated - tuned,
