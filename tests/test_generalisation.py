@@ -150,6 +150,32 @@ def test_an_earlier_runs_retuned_pid_is_reused_only_for_the_same_pids(tmp_path):
         generalisation.run(BENCHMARK, steps, progress=lambda line: None, pid_scores=tmp_path / "older.json")
 
 
+def test_a_condition_the_earlier_page_lacks_is_re_tuned_and_the_others_reused(monkeypatch):
+    # A condition added to a list costs its own re-tuning alone: the page's condition is taken
+    # from the page, the new one re-tuned (here by a stand-in that scores the PID unchanged).
+    from mckibben_env.experiments.evaluate import run_policy
+
+    retuned = []
+
+    def stand_in(reference, kwargs, condition, seeds):
+        retuned.append(condition.name)
+        return run_policy(reference, env_kwargs=kwargs, seeds=seeds, record=True)
+
+    monkeypatch.setattr(generalisation, "retuned_episodes", stand_in)
+    earlier = BENCHMARK / "validation.json"
+    on_page = generalisation.VALIDATION_CONDITIONS[0]
+    added = generalisation.Condition("steps, a condition no page has", {"target": "steps"})
+    scoring = dataclasses.replace(generalisation.VALIDATION_SCORING, conditions=(on_page, added))
+    printed = []
+    summary = generalisation.run(BENCHMARK, scoring, progress=printed.append, pid_scores=earlier)
+    assert retuned == [added.name]
+    assert any(line.startswith(f"{added.name}: no row in --pid-scores") for line in printed)
+    page_row = next(row for row in json.loads(earlier.read_text())["rows"] if row["condition"] == on_page.name)
+    first, second = summary["rows"]
+    assert first["pid_preview_retuned"] == page_row["pid_preview_retuned"]
+    assert second["pid_preview_retuned"] == second["pid_preview"]
+
+
 def _episode(iae: float, air: float) -> dict:
     return {"iae": iae, "air_used": air, generalisation.LEVEL_END_GOAL: 0, "trace": {"theta": np.linspace(0, 0.1, 5)}}
 

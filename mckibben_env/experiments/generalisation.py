@@ -108,6 +108,13 @@ VALIDATION_CONDITIONS = (
     Condition("validation rigs: random steps", {"target": "random_steps"}, randomized=True),
     Condition("validation rigs: sine 0.7 Hz", _sine(0.7, amplitude=0.15), randomized=True),
     Condition("validation rigs: random steps, orifice valves", {"target": "random_steps", **ORIFICE}, randomized=True),
+    # A smooth target on rigs with orifice valves: the test conditions' worst kind (TEST_CONDITIONS'
+    # last), which a screen without it cannot see.
+    Condition(
+        "validation rigs: triangle 0.3 Hz, 0.15 rad, orifice valves",
+        {"target": "triangle", "target_kwargs": {"amplitude": 0.15, "frequency": 0.3}, **ORIFICE},
+        randomized=True,
+    ),
 )
 
 
@@ -266,7 +273,8 @@ def reused_pid_rows(path: Path, scoring: Scoring) -> dict:
     from (``--pid-scores``). Re-tuning is deterministic (seeded CMA-ES on seeded episodes), so
     the re-tuned PID of the same PIDs on the same episodes is the same; ``score_condition``
     checks the two PIDs' rows bit for bit before it takes it. The file must have re-tuned, with
-    the same episodes, rigs and seeds (``page_settings``), every condition asked."""
+    the same episodes, rigs and seeds (``page_settings``). A condition it has no row for is
+    re-tuned (``score_folders``), so a condition added to a list costs its own re-tuning alone."""
     from mckibben_env.serialization import read_json_object
 
     document = read_json_object(path, Path(path).name)
@@ -285,11 +293,7 @@ def reused_pid_rows(path: Path, scoring: Scoring) -> dict:
             f"--pid-scores {path}: retuned_on = {document.get('retuned_on')!r}, here {RETUNED_ON!r}: that run "
             "re-tuned the PID on other episodes (each randomised rig fixed, not drawn); re-tune without --pid-scores"
         )
-    rows = {row["condition"]: row for row in document.get("rows", [])}
-    missing = [condition.name for condition in scoring.conditions if condition.name not in rows]
-    if missing:
-        raise PidScoresError(f"--pid-scores {path}: has no row for {', '.join(missing)}")
-    return rows
+    return {row["condition"]: row for row in document.get("rows", [])}
 
 
 def seed_folders(benchmark: Path) -> list[Path]:
@@ -362,7 +366,9 @@ def score_folders(
     rows = []
     for condition in scoring.conditions:
         seeds = condition_seeds(condition, scoring.episodes, scoring.rigs, scoring.offset)
-        previous = None if earlier is None else earlier[condition.name]
+        previous = None if earlier is None else earlier.get(condition.name)
+        if earlier is not None and previous is None and scoring.retune:
+            progress(f"{condition.name}: no row in --pid-scores, re-tuning the PID with preview")
         rows.append(score_condition(learners, pids, base, condition, seeds, scoring.retune, previous))
         progress(table_row(rows[-1]))
     return {
@@ -545,8 +551,9 @@ def add_command(commands):
         type=Path,
         default=None,
         metavar="JSON",
-        help="an earlier page (.json) of the same PIDs, conditions, episodes and rigs: its re-tuned PID is reused "
-        "(checked: the PIDs' rows must equal its own) instead of re-tuned, which takes most of the run",
+        help="an earlier page (.json) of the same PIDs, episodes and rigs: its re-tuned PID is reused "
+        "(checked: the PIDs' rows must equal its own) instead of re-tuned, which takes most of the run; "
+        "conditions it has no row for are re-tuned",
     )
     parser.add_argument(
         "--out", type=Path, default=None, help="folder for the page's .md/.json or the trace (default FOLDER)"
